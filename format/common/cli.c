@@ -1,0 +1,98 @@
+/* cli.c — flag parsing, thread counts and the progress bar shared by the tools. */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "format/common/cli_internal.h"
+
+/* Parses a whole base-10 integer in [lo, hi]; see header. */
+int tw_cli_parse_long(const char *prog, const char *flag, const char *s, long lo, long hi,
+                      long *out)
+{
+    char *end = NULL;
+    errno = 0;
+    long v = s ? strtol(s, &end, 10) : 0;
+    if (!s || !*s || *end || errno || v < lo || v > hi) {
+        fprintf(stderr, "%s: %s: '%s' is not an integer in [%ld, %ld]\n", prog, flag,
+                s ? s : "(missing)", lo, hi);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+/* Parses a whole finite double in [lo, hi]; see header. */
+int tw_cli_parse_double(const char *prog, const char *flag, const char *s, double lo,
+                        double hi, double *out)
+{
+    char *end = NULL;
+    errno = 0;
+    double v = s ? strtod(s, &end) : 0.0;
+    if (!s || !*s || *end || errno || !isfinite(v) || v < lo || v > hi) {
+        fprintf(stderr, "%s: %s: '%s' is not a number in [%g, %g]\n", prog, flag,
+                s ? s : "(missing)", lo, hi);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+/* Returns n, or the online core count (at least 1) when n is 0. */
+unsigned tw_cli_threads(long n)
+{
+    if (n > 0) return (unsigned)n;
+    long c = sysconf(_SC_NPROCESSORS_ONLN);
+    return c > 0 ? (unsigned)c : 1u;
+}
+
+/* Returns CLOCK_MONOTONIC in seconds. */
+double tw_now_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Starts a progress bar; see header. */
+void tw_progress_start(tw_progress *p, const char *label, uint64_t total, int quiet)
+{
+    p->label = label;
+    p->total = total ? total : 1;
+    p->start = tw_now_seconds();
+    p->last_draw = 0.0;
+    p->enabled = !quiet && isatty(STDERR_FILENO);
+    p->drawn = 0;
+}
+
+/* Redraws the bar when due; see header. */
+void tw_progress_update(tw_progress *p, uint64_t done)
+{
+    if (!p->enabled) return;
+    double now = tw_now_seconds();
+    double el = now - p->start;
+    if (el < 1.0 || now - p->last_draw < 0.1) return;
+    p->last_draw = now;
+    double frac = done >= p->total ? 1.0 : (double)done / (double)p->total;
+    int width = 30, fill = (int)(frac * width);
+    char bar[31];
+    for (int i = 0; i < width; i++) bar[i] = i < fill ? '#' : '.';
+    bar[width] = '\0';
+    double eta = frac > 0.0 ? el * (1.0 - frac) / frac : 0.0;
+    fprintf(stderr, "\r%s [%s] %5.1f%%  %.0fs elapsed, ETA %.0fs   ", p->label, bar,
+            100.0 * frac, el, eta);
+    fflush(stderr);
+    p->drawn = 1;
+}
+
+/* Clears the bar line; see header. */
+void tw_progress_finish(tw_progress *p)
+{
+    if (p->enabled && p->drawn) {
+        fprintf(stderr, "\r%*s\r", 79, "");
+        fflush(stderr);
+    }
+    p->drawn = 0;
+}

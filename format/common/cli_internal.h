@@ -1,0 +1,50 @@
+/* cli_internal.h — what the three tools (twgen, twsolve, twinfo) share: strict number
+ * parsing for flags, the --threads rule, and the stderr progress bar.  Private.
+ *
+ * Exit statuses of every tool: 0 ok, 1 failure, 2 usage error (TW_EXIT_*). */
+#ifndef TW_CLI_INTERNAL_H
+#define TW_CLI_INTERNAL_H
+
+#include <stdint.h>
+
+#include "triwave/common.h"
+
+enum { TW_EXIT_OK = 0, TW_EXIT_FAILURE = 1, TW_EXIT_USAGE = 2 };
+
+/* Parses all of s as a base-10 integer in [lo, hi] into *out; returns 0, or -1 after
+ * printing "PROG: FLAG: 'S' is not an integer in [lo, hi]" to stderr. */
+int tw_cli_parse_long(const char *prog, const char *flag, const char *s, long lo, long hi,
+                      long *out);
+
+/* Parses all of s as a finite double in [lo, hi]; same reporting as tw_cli_parse_long. */
+int tw_cli_parse_double(const char *prog, const char *flag, const char *s, double lo,
+                        double hi, double *out);
+
+/* Returns the thread count for --threads N: N itself, or the number of online cores for 0. */
+unsigned tw_cli_threads(long n);
+
+/* A progress bar on stderr with percentage and ETA.  It draws only when enabled, stderr is a
+ * terminal and the job has run over a second; redraws at most 10 times a second. */
+typedef struct tw_progress {
+    const char *label;   /* shown before the bar */
+    uint64_t total;      /* units of work */
+    double start;        /* monotonic seconds at start */
+    double last_draw;    /* monotonic seconds of the last redraw */
+    int enabled;         /* 0 when quiet or stderr is not a terminal */
+    int drawn;           /* 1 once something was drawn (finish then ends the line) */
+} tw_progress;
+
+/* Starts a bar of `total` units; quiet != 0 disables it. */
+void tw_progress_start(tw_progress *p, const char *label, uint64_t total, int quiet);
+
+/* Reports that `done` units of total are complete (thread-safe enough: call from one
+ * thread, e.g. inside an OpenMP master/critical section). */
+void tw_progress_update(tw_progress *p, uint64_t done);
+
+/* Clears the bar line if one was drawn. */
+void tw_progress_finish(tw_progress *p);
+
+/* Returns monotonic seconds (CLOCK_MONOTONIC). */
+double tw_now_seconds(void);
+
+#endif

@@ -1,0 +1,53 @@
+/* twgen_main.c — entry point of twgen, the offline generator: dispatches git-style
+ * subcommands to precompute/cli/. */
+#include <stdio.h>
+#include <string.h>
+
+#include "format/common/cli_internal.h"
+#include "precompute/cli/commands_internal.h"
+#include "triwave/common.h"
+
+typedef struct twgen_command {
+    const char *name;                 /* subcommand word */
+    int (*run)(int argc, char **argv);
+    const char *summary;              /* one line for the usage text */
+} twgen_command;
+
+static const twgen_command twgen_commands[] = {
+    {"tensor", twgen_cmd_tensor, "exact, pruned triple-product tensors (single, batch, shards)"},
+    {"merge", twgen_cmd_merge, "join the shard files of one job into the complete file"},
+    {"scene", twgen_cmd_scene, "bake a mesh: visibility and BRDF slices in wavelets"},
+    {"compaction", twgen_cmd_compaction, "energy compaction of an image per wavelet family"},
+};
+
+/* Prints the top-level usage to fp. */
+static void twgen_usage(FILE *fp)
+{
+    fprintf(fp, "usage: twgen COMMAND [ARGS]   (twgen COMMAND --help for details)\n\n"
+                "triwave %s offline generator. Commands:\n", tw_version_string());
+    for (size_t i = 0; i < sizeof twgen_commands / sizeof twgen_commands[0]; i++)
+        fprintf(fp, "  %-11s %s\n", twgen_commands[i].name, twgen_commands[i].summary);
+    fprintf(fp, "\nOptions: --help, --version.  Exit status: 0 ok, 1 failure, 2 usage.\n");
+}
+
+/* Dispatches argv[1] to its subcommand; returns its exit status. */
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        twgen_usage(stderr);
+        return TW_EXIT_USAGE;
+    }
+    if (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h") || !strcmp(argv[1], "help")) {
+        twgen_usage(stdout);
+        return TW_EXIT_OK;
+    }
+    if (!strcmp(argv[1], "--version")) {
+        printf("twgen (triwave) %s\n", tw_version_string());
+        return TW_EXIT_OK;
+    }
+    for (size_t i = 0; i < sizeof twgen_commands / sizeof twgen_commands[0]; i++)
+        if (!strcmp(argv[1], twgen_commands[i].name)) return twgen_commands[i].run(argc - 1, argv + 1);
+    fprintf(stderr, "twgen: unknown command '%s'\n", argv[1]);
+    twgen_usage(stderr);
+    return TW_EXIT_USAGE;
+}

@@ -1,0 +1,29 @@
+#!/bin/sh
+# deps.sh — make sure the Debian packages triwave builds and tests with are installed.
+#
+# Usage: scripts/deps.sh [build|check|demo]
+# Installs what is missing with apt-get when run as root; otherwise prints the exact
+# command to run and exits 1.  Python packages are needed only to regenerate reference
+# data (scripts/gen_*.py); the C build never needs them.
+set -eu
+need="libzstd-dev libopenexr-dev libembree-dev liblapacke-dev libopenblas-dev libstb-dev pkg-config gcc make"
+case "${1:-build}" in
+  check) need="$need clang libclang-rt-14-dev" ;;
+esac
+missing=""
+for p in $need; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing="$missing $p"
+  fi
+done
+[ -z "$missing" ] && exit 0
+if [ "$(id -u)" = 0 ]; then
+  echo "deps.sh: installing missing Debian packages:$missing" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq >&2 || true
+  apt-get install -y -qq $missing >&2
+else
+  echo "deps.sh: missing Debian packages:$missing" >&2
+  echo "run:  sudo apt-get install -y$missing" >&2
+  exit 1
+fi

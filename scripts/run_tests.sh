@@ -1,0 +1,38 @@
+#!/bin/sh
+# run_tests.sh — run every test program, keep each log, print one closing tally.
+#
+# Usage: scripts/run_tests.sh BIN...   (from the repository root; `make check` calls it)
+# Each test program ends with a line "NAME: P passed, F failed" (tests/harness.h) and exits
+# non-zero when anything failed.  A program that crashes or exits non-zero without such a line
+# counts as one failure.  Tests run single-threaded in BLAS so results are reproducible.
+set -u
+B=${B:-build}
+export OPENBLAS_NUM_THREADS=1
+export TW_REPO_ROOT=$(pwd)
+pass=0; fail=0; bad=""
+for t in "$@"; do
+  name=$(basename "$t")
+  log="$B/tests/$name.log"
+  start=$(date +%s)
+  timeout 900 "$t" >"$log" 2>&1
+  rc=$?
+  secs=$(( $(date +%s) - start ))
+  line=$(grep -E '^[A-Za-z0-9_.-]+: [0-9]+ passed, [0-9]+ failed' "$log" | tail -n 1)
+  p=$(echo "$line" | sed -n 's/.*: \([0-9]*\) passed, \([0-9]*\) failed.*/\1/p')
+  f=$(echo "$line" | sed -n 's/.*: \([0-9]*\) passed, \([0-9]*\) failed.*/\2/p')
+  p=${p:-0}; f=${f:-0}
+  if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then f=1; fi
+  pass=$((pass + p)); fail=$((fail + f))
+  if [ "$f" -ne 0 ]; then
+    bad="$bad $name"
+    echo "FAIL $name (exit $rc, ${secs}s) — last lines of $log:"
+    grep -E 'FAIL|error|Error' "$log" | head -n 20
+    tail -n 5 "$log"
+  else
+    skips=$(grep -c '^SKIP' "$log")
+    echo "ok   $name: $p checks, ${secs}s$( [ "$skips" -gt 0 ] && echo ", $skips skipped (see log)")"
+  fi
+done
+[ -n "$bad" ] && echo "failed programs:$bad"
+echo "check: $pass passed, $fail failed"
+[ "$fail" -eq 0 ]

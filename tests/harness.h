@@ -1,0 +1,105 @@
+/* harness.h — the tiny test harness every tests/test_*.c program uses.
+ *
+ * CHECK(cond, fmt, ...) counts a pass or prints a FAIL line with file and line; CHECK_NEAR
+ * compares doubles with an absolute-or-relative tolerance and prints both values.  Seeded
+ * randomized cases call th_seed(), which takes TW_SEED from the environment (or a fixed
+ * default) and prints it, so any failure can be replayed.  th_data(path) finds the shared
+ * real data (../shared/data, or $TW_SHARED_DATA) and returns NULL, after printing a SKIP
+ * line, when it is absent.  main() ends with `return th_finish("name");`, which prints the
+ * closing "name: P passed, F failed" line that scripts/run_tests.sh reads. */
+#ifndef TW_TESTS_HARNESS_H
+#define TW_TESTS_HARNESS_H
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+static long th_pass_count, th_fail_count;
+
+#define CHECK(cond, ...)                                                              \
+    do {                                                                              \
+        if (cond) {                                                                   \
+            th_pass_count++;                                                          \
+        } else {                                                                      \
+            th_fail_count++;                                                          \
+            fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__);                      \
+            fprintf(stderr, __VA_ARGS__);                                             \
+            fputc('\n', stderr);                                                      \
+        }                                                                             \
+    } while (0)
+
+/* Passes when |a-b| <= tol * max(1, |b|) (relative for large b, absolute near zero). */
+#define CHECK_NEAR(a, b, tol, ...)                                                    \
+    do {                                                                              \
+        double th_a_ = (a), th_b_ = (b), th_t_ = (tol);                               \
+        double th_s_ = fabs(th_b_) > 1.0 ? fabs(th_b_) : 1.0;                         \
+        if (fabs(th_a_ - th_b_) <= th_t_ * th_s_ && th_a_ == th_a_) {                 \
+            th_pass_count++;                                                          \
+        } else {                                                                      \
+            th_fail_count++;                                                          \
+            fprintf(stderr, "FAIL %s:%d: got %.17g want %.17g (tol %g): ", __FILE__,  \
+                    __LINE__, th_a_, th_b_, th_t_);                                   \
+            fprintf(stderr, __VA_ARGS__);                                             \
+            fputc('\n', stderr);                                                      \
+        }                                                                             \
+    } while (0)
+
+/* Returns the seed for this run (TW_SEED or 20261212) and prints it. */
+static inline uint64_t th_seed(void)
+{
+    const char *s = getenv("TW_SEED");
+    uint64_t seed = s ? strtoull(s, NULL, 10) : 20261212u;
+    printf("seed: %llu (set TW_SEED to replay)\n", (unsigned long long)seed);
+    return seed;
+}
+
+/* splitmix64: returns the next pseudo-random 64-bit value of *state. */
+static inline uint64_t th_rand_u64(uint64_t *state)
+{
+    uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+/* Returns a uniform double in [0, 1). */
+static inline double th_rand_unit(uint64_t *state)
+{
+    return (double)(th_rand_u64(state) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+/* Returns a malloc'd path to REL inside the shared real data, or NULL (printing SKIP) if the
+ * data or the file is missing.  Caller frees. */
+static inline char *th_data(const char *rel)
+{
+    const char *root = getenv("TW_SHARED_DATA");
+    char buf[4096];
+    struct stat st;
+    if (!root) {
+        const char *repo = getenv("TW_REPO_ROOT");
+        snprintf(buf, sizeof buf, "%s/../shared/data", repo ? repo : ".");
+        root = buf;
+    }
+    char *path = malloc(strlen(root) + strlen(rel) + 2);
+    if (!path) return NULL;
+    sprintf(path, "%s/%s", root, rel);
+    if (stat(path, &st) != 0) {
+        printf("SKIP: shared data file %s not found (set TW_SHARED_DATA)\n", path);
+        free(path);
+        return NULL;
+    }
+    return path;
+}
+
+/* Prints the closing tally line and returns the process exit status. */
+static inline int th_finish(const char *name)
+{
+    printf("%s: %ld passed, %ld failed\n", name, th_pass_count, th_fail_count);
+    fflush(stdout);
+    return th_fail_count ? 1 : 0;
+}
+
+#endif
