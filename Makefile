@@ -59,7 +59,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps deps-check check check-run demo bench asan fuzz install uninstall clean
+.PHONY: all deps check check-run demo bench asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -67,6 +67,10 @@ all: deps $(LIB_A) $(LIB_SO) $(TOOLS) $(B)/triwave.pc
 
 deps:
 	@sh scripts/deps.sh build
+
+# Every compilation waits for the dependency check (order-only: it never forces a rebuild).
+$(FORMAT_OBJ) $(IO_OBJ) $(PRE_OBJ) $(SOL_OBJ) $(TEST_BIN:%=%.o) $(BENCH_BIN:%=%.o) \
+  $(B)/format/twinfo_main.o $(B)/precompute/twgen_main.o $(B)/solver/twsolve_main.o: | deps
 
 # ---- compilation ---------------------------------------------------------------------
 $(B)/format/%.o: format/%.c
@@ -139,11 +143,8 @@ $(B)/tests/%: $(B)/tests/%.o $(ALL_ARCHIVES)
 $(B)/bench/%: $(B)/bench/%.o $(ALL_ARCHIVES)
 	$(CC) -o $@ $< $(ALL_ARCHIVES) $(ALL_LDFLAGS) $(ALL_LIBS)
 
-check: deps-check all $(TEST_BIN)
+check: all $(TEST_BIN)
 	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)
-
-deps-check:
-	@sh scripts/deps.sh check
 
 demo: all
 	@B=$(B) sh scripts/demo.sh
@@ -157,7 +158,8 @@ asan:
 	  EXTRA_LDFLAGS="-fsanitize=address,undefined" check
 
 FUZZ_SECONDS ?= 60
-fuzz: deps-check
+fuzz:
+	@sh scripts/deps.sh fuzz
 	@B=$(B) FUZZ_SECONDS=$(FUZZ_SECONDS) sh scripts/run_fuzz.sh $(FUZZ_SRC)
 
 # ---- install -------------------------------------------------------------------------

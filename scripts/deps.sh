@@ -1,14 +1,14 @@
 #!/bin/sh
 # deps.sh — make sure the Debian packages triwave builds and tests with are installed.
 #
-# Usage: scripts/deps.sh [build|check|demo]
+# Usage: scripts/deps.sh [build|fuzz]
 # Installs what is missing with apt-get when run as root; otherwise prints the exact
 # command to run and exits 1.  Python packages are needed only to regenerate reference
 # data (scripts/gen_*.py); the C build never needs them.
 set -eu
 need="libzstd-dev libopenexr-dev libembree-dev liblapacke-dev libopenblas-dev libstb-dev pkg-config gcc make"
 case "${1:-build}" in
-  check) need="$need clang libclang-rt-14-dev" ;;
+  fuzz) need="$need clang libclang-rt-14-dev" ;;
 esac
 missing=""
 for p in $need; do
