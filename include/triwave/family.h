@@ -18,11 +18,18 @@ extern "C" {
 
 typedef struct tw_family tw_family;
 
+/* Longest filter accepted (built-ins go to 40; custom filters are refused above this). */
+#define TW_FAMILY_MAX_LENGTH 256
+
+/* Tolerance of the custom-filter checks: |Σh − √2| and |Σ h_k h_{k+2m} − δ_m|. */
+#define TW_FAMILY_FILTER_TOLERANCE 1e-12
+
 /* Creates a family from a built-in name ("coif2") or, when `spec` names no built-in
  * family, from a filter file (one coefficient a line; '#' starts a comment; blank lines
  * ignored).  Custom filters are validated: even length >= 2, all finite, sum √2 to 1e-12,
  * orthonormal to 1e-12 (Σ h_k h_{k+2m} = δ_m); a failure names the condition and by how much
- * it failed.  On success *out owns a new handle (tw_family_destroy); on error *out is NULL. */
+ * it failed.  Files larger than 1 MiB or filters longer than TW_FAMILY_MAX_LENGTH are refused.
+ * A spec that is neither gives TW_ERR_NOT_FOUND.  On success *out owns a new handle (tw_family_destroy); on error *out is NULL. */
 TW_API tw_result tw_family_create(const char *spec, tw_family **out, tw_error *err);
 
 /* Creates a family from n coefficients of rec_lo under the given display name, with the
@@ -48,6 +55,14 @@ TW_API unsigned tw_family_vanishing_moments(const tw_family *f);
 
 /* Returns the width of the support of φ and ψ, N-1 (0 would mean a delta; never returned). */
 TW_API unsigned tw_family_support(const tw_family *f);
+
+/* Returns the N coefficients of rec_hi, g[j] = (-1)^j h[N-1-j] (borrowed; valid while f
+ * lives). */
+TW_API const double *tw_family_rec_hi(const tw_family *f);
+
+/* Returns max over m of |Σ_k h_k h_{k+2m} − δ_m|: how far the filter is from orthonormal.
+ * About 1e-16 for db/coif; PyWavelets' sym digits reach 1.4e-11 (sym20), see family.c. */
+TW_API double tw_family_orthonormality_error(const tw_family *f);
 
 /* Returns 1 when f is built in, 0 for a custom filter. */
 TW_API int tw_family_is_builtin(const tw_family *f);
