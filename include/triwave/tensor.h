@@ -1,0 +1,246 @@
+/* triwave/tensor.h — triple-product tensors C_ijk = ∫∫ Ψ_i Ψ_j Ψ_k du dv stored in a triwave
+ * container (file kind TW_FILE_TENSOR; layouts in docs/FORMAT.md §Tensor).
+ *
+ * Indices.  i, j, k are face basis indices b = row·2^L + col (DESIGN.md §2) of families F1,
+ * F2, F3.  Two storage forms:
+ *   - separable: 1D factor blocks (dims 1).  Every 2D basis function is a(v)·b(u) with 1D
+ *     factors of one level, so C_2D(i,j,k) = C_1D(v_i,v_j,v_k) · C_1D(u_i,u_j,u_k).  A 1D
+ *     block key holds (type, level) per slot (type 0 = φ, 1 = ψ); entries are translates.
+ *   - materialized: 2D blocks (dims 2).  A key holds (2D block type, level) per slot (0 = aa
+ *     (b = 0, level 0), 1 = ad, 2 = da, 3 = dd); entries are face indices.
+ *
+ * Symmetry.  Slots whose families have identical filters may be permuted; the file stores
+ * only canonical entries (docs/FORMAT.md §Symmetry) and readers expand:
+ *   dims 2: face indices non-decreasing over the permutable slots (all equal: i <= j <= k);
+ *   dims 1: per slot the tuple (level, type, translate), non-decreasing over the permutable
+ *           slots (so block keys have non-decreasing (level, type), and inside a block whose
+ *           permutable slots have equal (level, type), translates are non-decreasing).
+ *
+ * ε semantics.  A materialized file holds the entries with |C| > ε (ε = tw_tensor_eps).  A
+ * separable file's getters and iterators return the product of the two stored 1D factors and
+ * treat products with |C| <= ε as zero, so both forms answer the same queries the same way
+ * (up to factors the generator itself pruned, which its prune report states).
+ *
+ * Lifetimes.  A tw_tensor is reference counted; everything it hands out (families, params,
+ * borrowed arrays in tw_tensor_block_data) stays valid until the last release, unless a
+ * function says otherwise.  All reader functions are thread-safe on one handle. */
+#ifndef TRIWAVE_TENSOR_H
+#define TRIWAVE_TENSOR_H
+
+#include "triwave/common.h"
+#include "triwave/container.h"
+#include "triwave/family.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum { TW_TENSOR_SEPARABLE = 1, TW_TENSOR_MATERIALIZED = 2 } tw_tensor_form;
+typedef enum { TW_PRECISION_F64 = 1, TW_PRECISION_F32 = 2 } tw_precision;
+
+/* Symmetry flags: which slot pairs may be swapped (tw_tensor_symmetry). */
+enum {
+    TW_SYM_IJ = 1, /* F1 == F2 */
+    TW_SYM_JK = 2, /* F2 == F3 */
+    TW_SYM_IK = 4  /* F1 == F3 */
+};
+
+/* Block types of a 2D (materialized) block slot. */
+enum { TW_BLOCK_AA = 0, TW_BLOCK_AD = 1, TW_BLOCK_DA = 2, TW_BLOCK_DD = 3 };
+/* Function types of a 1D factor block slot. */
+enum { TW_FACTOR_PHI = 0, TW_FACTOR_PSI = 1 };
+
+typedef struct tw_tensor_block_key {
+    uint8_t dims;     /* 1 = 1D factor block (separable form), 2 = 2D block (materialized) */
+    uint8_t type[3];  /* dims 1: 0 = φ, 1 = ψ; dims 2: 0 = aa, 1 = ad, 2 = da, 3 = dd */
+    uint8_t level[3]; /* level of slot i, j, k: 0..L-1 */
+} tw_tensor_block_key;
+
+/* Returns dims<<48 | level0<<40 | level1<<32 | level2<<24 | type0<<16 | type1<<8 | type2;
+ * the total order of blocks is the order of this value. */
+TW_API uint64_t tw_tensor_block_key_pack(const tw_tensor_block_key *k);
+
+/* Unpacks v (bits above 55 must be 0) into *k; returns TW_ERR_RANGE if v cannot be a key. */
+TW_API tw_result tw_tensor_block_key_unpack(uint64_t v, tw_tensor_block_key *k);
+
+/* Splits a face index b (< 4^L) into 2D block type, level and the v/u 1D factors:
+ * factor (type, translate) per axis; any output pointer may be NULL.  TW_ERR_RANGE if
+ * b >= 4^L or L > 15. */
+TW_API tw_result tw_tensor_face_index_split(unsigned L, uint32_t b, uint8_t *type2d,
+                                            uint8_t *level, uint8_t vf[2], uint32_t *vt,
+                                            uint8_t uf[2], uint32_t *ut);
+
+typedef struct tw_prune_stats {
+    uint64_t kept;            /* entries stored */
+    uint64_t dropped;         /* nonzero entries with |C| <= eps not stored */
+    double   kept_energy;     /* Σ C² of stored entries */
+    double   dropped_energy;  /* Σ C² of entries not stored */
+    double   max_dropped;     /* largest |C| not stored */
+    double   max_kept;        /* largest |C| stored */
+    uint32_t skipped;         /* 1: block skipped whole by the decay bound; dropped fields are
+                                 then upper bounds (max_dropped = the bound) */
+} tw_prune_stats;
+
+/* ---- writer ------------------------------------------------------------------------ */
+
+typedef struct tw_tensor_writer tw_tensor_writer;
+
+typedef struct tw_tensor_write_options {
+    size_t size;                /* sizeof(tw_tensor_write_options): ABI growth */
+    const tw_family *family[3]; /* F1, F2, F3 for slots i, j, k: names AND filters stored */
+    unsigned levels;            /* L */
+    double eps;                 /* prune threshold on 2D magnitude (0 = none) */
+    tw_tensor_form form;
+    tw_precision precision;
+    unsigned threads;           /* compression threads; output byte-identical for any count */
+    const char *params_json;    /* creation parameters stored verbatim (NULL = none) */
+    uint32_t shard_index;       /* this file is shard shard_index of shard_count; 0 of 1 = whole */
+    uint32_t shard_count;
+} tw_tensor_write_options;
+
+/* Starts a tensor file at `path` (atomic: nothing appears there before finish).  Checks the
+ * options (1 <= L <= 10, form and precision known, families non-NULL, 0 <= eps finite,
+ * shard_index < shard_count; shard_count 0 is read as 1).  On success *out owns the writer. */
+TW_API tw_result tw_tensor_writer_create(const char *path, const tw_tensor_write_options *opt,
+                                         tw_tensor_writer **out, tw_error *err);
+
+/* Adds one block: entries sorted by (i,j,k), unique, values finite and nonzero.
+ * dims 1: (i,j,k) are translates within the block's levels (0..2^level-1);
+ * dims 2: (i,j,k) are face basis indices (0..4^L-1) inside the key's 2D blocks.
+ * dims must match the writer's form; with symmetric families only canonical keys/entries.
+ * Blocks must be added in increasing tw_tensor_block_key_pack order (checked).
+ * n = 0 with stats->skipped = 1 records a block skipped whole (its stats are kept).
+ * stats may be NULL (then kept = n, kept_energy and max_kept computed, nothing dropped).
+ * In float32 files values are rounded to nearest float (must stay nonzero and finite). */
+TW_API tw_result tw_tensor_writer_add_block(tw_tensor_writer *w, const tw_tensor_block_key *key,
+                                            size_t n, const uint32_t *idx /* 3n */,
+                                            const double *value, const tw_prune_stats *stats,
+                                            tw_error *err);
+
+/* Writes index and metadata and renames the file into place (atomic). */
+TW_API tw_result tw_tensor_writer_finish(tw_tensor_writer *w, tw_error *err);
+
+/* Frees the writer; NULL ok; an unfinished file's temporary is removed. */
+TW_API void tw_tensor_writer_destroy(tw_tensor_writer *w);
+
+/* ---- reader ------------------------------------------------------------------------ */
+
+typedef struct tw_tensor tw_tensor;
+
+/* Opens a tensor file (mmap; reads header, table, metadata and the block index only).
+ * Validates the tensor metadata (families rebuilt from the stored filters, L, form,
+ * precision, index records against the table).  opt may be NULL. */
+TW_API tw_result tw_tensor_open(const char *path, const tw_container_open_options *opt,
+                                tw_tensor **out, tw_error *err);
+
+/* Adds a reference; returns t. */
+TW_API tw_tensor *tw_tensor_retain(tw_tensor *t);
+
+/* Drops a reference; the last one frees everything.  NULL ignored. */
+TW_API void tw_tensor_release(tw_tensor *t);
+
+/* Returns the underlying container (borrowed, valid while t lives). */
+TW_API tw_container *tw_tensor_container(const tw_tensor *t);
+
+TW_API tw_tensor_form tw_tensor_get_form(const tw_tensor *t); /* storage form */
+TW_API tw_precision tw_tensor_get_precision(const tw_tensor *t); /* stored value type */
+TW_API unsigned tw_tensor_levels(const tw_tensor *t);        /* L; faces are 2^L × 2^L */
+TW_API double tw_tensor_eps(const tw_tensor *t);             /* prune threshold ε */
+/* Returns family of slot 0..2 (rebuilt from the stored filter, stored name), NULL if slot>2. */
+TW_API const tw_family *tw_tensor_family(const tw_tensor *t, unsigned slot);
+/* Returns the TW_SYM_* flags of the stored symmetry (0 = no symmetry, 7 = all equal). */
+TW_API unsigned tw_tensor_symmetry(const tw_tensor *t);
+/* Returns 1 when all three families are equal (fully symmetric storage), else 0. */
+TW_API int tw_tensor_is_symmetric(const tw_tensor *t);
+/* Fills *total with the sum of all blocks' prune stats (max fields: maxima; skipped: count of
+ * skipped blocks). */
+TW_API void tw_tensor_prune_totals(const tw_tensor *t, tw_prune_stats *total);
+/* Writes shard index and count (either pointer may be NULL). */
+TW_API void tw_tensor_shard(const tw_tensor *t, uint32_t *index, uint32_t *count);
+/* Returns the stored creation parameters (JSON text, borrowed) or NULL. */
+TW_API const char *tw_tensor_params_json(const tw_tensor *t);
+/* Returns the generator/library version string stored at write time (borrowed). */
+TW_API const char *tw_tensor_writer_version(const tw_tensor *t);
+
+/* Per-block information (enumeration in key order). */
+typedef struct tw_tensor_block_info {
+    tw_tensor_block_key key; /* block key */
+    tw_prune_stats stats;    /* the generator's prune report for the block */
+    uint64_t entries;        /* stored (canonical) entries */
+    uint32_t chunks;         /* stored chunks (a block is split in chunks of <= 2^20 entries) */
+    uint64_t stored_bytes;   /* bytes in the file (index + value streams) */
+    uint64_t decoded_bytes;  /* bytes of the decoded streams */
+} tw_tensor_block_info;
+
+/* Returns the number of stored blocks (including skipped ones with 0 entries). */
+TW_API size_t tw_tensor_block_count(const tw_tensor *t);
+
+/* Fills *info for block b (key order); TW_ERR_RANGE if b >= count. */
+TW_API tw_result tw_tensor_block_info_at(const tw_tensor *t, size_t b, tw_tensor_block_info *info);
+
+/* Finds the stored block with this key; TW_ERR_NOT_FOUND if none. */
+TW_API tw_result tw_tensor_find_block(const tw_tensor *t, const tw_tensor_block_key *key,
+                                      size_t *b);
+
+/* Decoded entries of one stored block (canonical entries only, in stored order). */
+typedef struct tw_tensor_block_data {
+    size_t n;             /* entries */
+    const uint32_t *idx;  /* 3n indices (translates for dims 1, face indices for dims 2) */
+    const double *value;  /* n values */
+    int value_borrowed;   /* 1: value points into the map (raw f64 stream), valid until the
+                             last release of the tensor */
+    void *priv;           /* owned buffers; free with tw_tensor_block_data_free */
+} tw_tensor_block_data;
+
+/* Decodes stored block b (all chunks) into *out; free with tw_tensor_block_data_free.  Adds
+ * the decoded stream sizes to the bytes-decompressed counter.  Safe to call concurrently. */
+TW_API tw_result tw_tensor_block_load(tw_tensor *t, size_t b, tw_tensor_block_data *out,
+                                      tw_error *err);
+
+/* Frees what tw_tensor_block_load allocated; NULL or zeroed data ok. */
+TW_API void tw_tensor_block_data_free(tw_tensor_block_data *d);
+
+/* Returns C_ijk for face indices in any order (symmetric storage expanded), either form;
+ * 0 when not stored.  TW_ERR_RANGE for an index >= 4^L.  Decoded chunks are cached in the
+ * handle (bounded), so repeated lookups are cheap. */
+TW_API tw_result tw_tensor_get(tw_tensor *t, uint32_t i, uint32_t j, uint32_t k, double *value,
+                               tw_error *err);
+
+/* Which 2D blocks an iteration visits: a 2D block (types t0..t2, levels l0..l2) is selected
+ * when for every slot s: level_min[s] <= l_s <= level_max[s] and bit t_s of type_mask[s]. */
+typedef struct tw_tensor_select {
+    uint8_t level_min[3]; /* per slot, inclusive */
+    uint8_t level_max[3]; /* per slot, inclusive */
+    uint8_t type_mask[3]; /* per slot, bit t = accept 2D type t (0x0f = all) */
+} tw_tensor_select;
+
+/* Fills *s to select every block. */
+TW_API void tw_tensor_select_all(tw_tensor_select *s);
+
+/* Called once per visited entry with face indices and value; return nonzero to stop. */
+typedef int (*tw_tensor_visit_fn)(void *user, uint32_t i, uint32_t j, uint32_t k, double value);
+
+enum {
+    TW_FOREACH_CANONICAL = 0, /* only canonical (i,j,k) under the file's symmetry */
+    TW_FOREACH_ALL = 1        /* every permutation: the full tensor, each entry once */
+};
+
+/* Visits the 2D entries of the selected blocks (sel NULL = all) for either form; for the
+ * separable form products with |C| <= ε are skipped.  Order: block by block (key order of
+ * the stored blocks), unspecified inside.  Returns TW_OK, or TW_ERR_INVALID_ARGUMENT when
+ * stopped by the callback, or a decode error. */
+TW_API tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
+                                   tw_tensor_visit_fn fn, void *user, tw_error *err);
+
+/* Returns the decoded bytes delivered so far by this tensor's container (thread-safe). */
+TW_API uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t);
+
+/* Checks the container (tw_container_verify) and the tensor invariants of every block:
+ * indices in range, inside the key's blocks, sorted, unique, canonical; values finite and
+ * nonzero; entry counts matching the index. */
+TW_API tw_result tw_tensor_verify(tw_tensor *t, tw_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
