@@ -442,6 +442,47 @@ static void test_monte_carlo(uint64_t *rng)
     }
 }
 
+/* tw_domain_face_coords agrees with from_dir on a direction's own face and continues the
+ * face's gnomonic chart past its edges (the neighbour's points land just outside [0,1]). */
+static void test_face_coords(uint64_t *rng)
+{
+    tw_domain d;
+    tw_domain_init(&d, TW_DOMAIN_CUBE, 3);
+    int bad = 0, outside = 0;
+    for (int trial = 0; trial < 20000; trial++) {
+        double w[3], u, v, fu, fv;
+        unsigned f;
+        rand_dir(rng, w);
+        tw_domain_from_dir(&d, w, &f, &u, &v);
+        if (!tw_domain_face_coords(&d, f, w, &fu, &fv) || fabs(fu - u) > 1e-15 ||
+            fabs(fv - v) > 1e-15)
+            bad++;
+        for (unsigned g = 0; g < 6; g++) { /* any face whose hemisphere holds w */
+            if (g == f || !tw_domain_face_coords(&d, g, w, &fu, &fv)) continue;
+            if (fu >= 0 && fu <= 1 && fv >= 0 && fv <= 1) bad++; /* would contradict from_dir */
+            double back[3], a = 2 * fu - 1, b = 2 * fv - 1;
+            /* reconstruct through the face table of sphere.h with unclamped (a, b) */
+            switch (g) {
+            case 0: back[0] = 1;  back[1] = -b; back[2] = a;  break;
+            case 1: back[0] = -1; back[1] = -b; back[2] = -a; break;
+            case 2: back[0] = a;  back[1] = 1;  back[2] = -b; break;
+            case 3: back[0] = a;  back[1] = -1; back[2] = b;  break;
+            case 4: back[0] = -a; back[1] = -b; back[2] = 1;  break;
+            default: back[0] = a; back[1] = -b; back[2] = -1; break;
+            }
+            double l = sqrt(back[0] * back[0] + back[1] * back[1] + back[2] * back[2]);
+            for (int k = 0; k < 3; k++) back[k] /= l;
+            if (dist3(back, w) > 1e-12) bad++;
+            outside++;
+        }
+    }
+    CHECK(bad == 0 && outside > 1000, "face_coords: %d bad, %d off-face projections", bad,
+          outside);
+    const double behind[3] = {-1, 0.1, 0.2};
+    double u, v;
+    CHECK(tw_domain_face_coords(&d, TW_CUBE_POS_X, behind, &u, &v) == 0, "behind +X refused");
+}
+
 /* Runs every sphere-domain test. */
 int main(void)
 {
@@ -455,5 +496,6 @@ int main(void)
     test_cube_adjacency(&rng);
     test_edge_determinism();
     test_monte_carlo(&rng);
+    test_face_coords(&rng);
     return th_finish("test_sphere");
 }

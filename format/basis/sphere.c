@@ -214,6 +214,32 @@ void tw_domain_from_dir(const tw_domain *d, const double dir[3], unsigned *face,
     *v = clamp_half_open(0.5 * (t + 1.0));
 }
 
+/* Projects dir into the chart of one face; see sphere.h. */
+int tw_domain_face_coords(const tw_domain *d, unsigned face, const double dir[3], double *u,
+                          double *v)
+{
+    double n2 = dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2];
+    if (!(n2 > 0.0) || !isfinite(n2)) return 0;
+    if (d->kind == TW_DOMAIN_OCTA) {
+        unsigned f;
+        tw_domain_from_dir(d, dir, &f, u, v);
+        return 1;
+    }
+    double x = dir[0], y = dir[1], z = dir[2], a, b;
+    switch (face) {
+    case TW_CUBE_POS_X: if (!(x > 0)) return 0; a = z / x;  b = -y / x; break;
+    case TW_CUBE_NEG_X: if (!(x < 0)) return 0; a = z / x;  b = y / x;  break;
+    case TW_CUBE_POS_Y: if (!(y > 0)) return 0; a = x / y;  b = -z / y; break;
+    case TW_CUBE_NEG_Y: if (!(y < 0)) return 0; a = -x / y; b = -z / y; break;
+    case TW_CUBE_POS_Z: if (!(z > 0)) return 0; a = -x / z; b = -y / z; break;
+    case TW_CUBE_NEG_Z: if (!(z < 0)) return 0; a = -x / z; b = y / z;  break;
+    default: return 0;
+    }
+    *u = 0.5 * (a + 1.0);
+    *v = 0.5 * (b + 1.0);
+    return 1;
+}
+
 /* Maps (face, u, v) to a unit direction; see sphere.h. */
 void tw_domain_to_dir(const tw_domain *d, unsigned face, double u, double v, double dir[3])
 {

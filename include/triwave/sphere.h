@@ -78,6 +78,14 @@ TW_API size_t tw_domain_texels(const tw_domain *d);
 TW_API void tw_domain_from_dir(const tw_domain *d, const double dir[3], unsigned *face,
                                double *u, double *v);
 
+/* Writes the coordinates (u, v) of dir in the chart of one given face, even outside that
+ * face: for a cube face the gnomonic projection onto the face plane (u, v may leave [0,1]
+ * when dir belongs to a neighbouring face); for the octahedral map the same as
+ * tw_domain_from_dir.  Returns 1, or 0 (u, v untouched) when dir cannot be projected
+ * (zero, non-finite, or at or behind the cube face's plane through the centre). */
+TW_API int tw_domain_face_coords(const tw_domain *d, unsigned face, const double dir[3],
+                                 double *u, double *v);
+
 /* Maps face coordinates (u, v) ∈ [0,1]² on a face to the unit direction dir (values outside
  * are clamped to [0,1]; a face number out of range is taken modulo the face count). */
 TW_API void tw_domain_to_dir(const tw_domain *d, unsigned face, double u, double v,
