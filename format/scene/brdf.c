@@ -170,6 +170,15 @@ tw_result tw_brdf_validate(const tw_brdf *b, tw_error *err)
     return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "brdf: unknown model %d", (int)b->model);
 }
 
+/* Writes the shortest %g form of x (up to 17 digits) that parses back to x into buf. */
+static void fmt_num(char *buf, size_t n, double x)
+{
+    for (int prec = 1; prec <= 17; prec++) {
+        snprintf(buf, n, "%.*g", prec, x);
+        if (strtod(buf, NULL) == x) return;
+    }
+}
+
 /* Parses all of s as a finite double into *v; returns 0 or -1. */
 static int parse_num(const char *s, double *v)
 {
@@ -271,21 +280,29 @@ tw_result tw_brdf_parse(const char *spec, const char *merl_table, tw_brdf *out, 
         if (np > 2) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "brdf '%s': lambert[:albedo]", spec);
         b.model = TW_BRDF_LAMBERT;
         b.albedo = np > 1 ? v[0] : 1.0;
-        snprintf(b.spec, sizeof b.spec, "lambert:%.17g", b.albedo);
+        char x[32];
+        fmt_num(x, sizeof x, b.albedo);
+        snprintf(b.spec, sizeof b.spec, "lambert:%s", x);
     } else if (!strcmp(model, "phong") || !strcmp(model, "blinn")) {
         if (np < 2 || np > 3)
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "brdf '%s': %s:n[:scale]", spec, model);
         b.model = model[0] == 'p' ? TW_BRDF_PHONG : TW_BRDF_BLINN;
         b.exponent = v[0];
         b.albedo = np > 2 ? v[1] : 1.0;
-        snprintf(b.spec, sizeof b.spec, "%s:%.17g:%.17g", model, b.exponent, b.albedo);
+        char x[32], y[32];
+        fmt_num(x, sizeof x, b.exponent);
+        fmt_num(y, sizeof y, b.albedo);
+        snprintf(b.spec, sizeof b.spec, "%s:%s:%s", model, x, y);
     } else if (!strcmp(model, "ggx")) {
         if (np < 2 || np > 3)
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "brdf '%s': ggx:alpha[:f0]", spec);
         b.model = TW_BRDF_GGX;
         b.alpha = v[0];
         b.f0 = np > 2 ? v[1] : 1.0;
-        snprintf(b.spec, sizeof b.spec, "ggx:%.17g:%.17g", b.alpha, b.f0);
+        char x[32], y[32];
+        fmt_num(x, sizeof x, b.alpha);
+        fmt_num(y, sizeof y, b.f0);
+        snprintf(b.spec, sizeof b.spec, "ggx:%s:%s", x, y);
     } else if (!strcmp(model, "merl")) {
         if (np < 2 || np > 3 || !*part[1] || strlen(part[1]) >= sizeof b.material)
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "brdf '%s': merl:NAME[:r|g|b|lum]", spec);

@@ -1,13 +1,372 @@
-/* scene_cmd.c — twgen scene: placeholder until its owner lands the real command. */
+/* scene_cmd.c — twgen scene: bake a mesh into a scene file (visibility and BRDF slices in
+ * wavelets, reference visibility), with strict flag parsing and atomic output. */
+#include <errno.h>
+#include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
 
+#include "format/common/cli_internal.h"
+#include "io/mesh.h"
 #include "precompute/cli/commands_internal.h"
+#include "precompute/scene/bake_internal.h"
+#include "triwave/family.h"
 
-/* Reports that the command is not built yet; returns 1. */
+#define SCENE_PROG "twgen scene"
+#define SCENE_DEFAULT_MERL "../shared/data/brdf/merl_fits_dj_brdf/merl_abc_fits.csv"
+
+/* Prints the usage text to fp. */
+static void scene_usage(FILE *fp)
+{
+    fprintf(fp,
+        "usage: twgen scene MESH -o OUT.tws [options]\n"
+        "\n"
+        "Bakes a mesh (OBJ or PLY): per vertex, visibility over the sphere domain (Embree\n"
+        "occlusion rays) and the BRDF slice for the camera's view direction (with max(cos,0)\n"
+        "and the solid angle folded in), each projected into a wavelet family and truncated.\n"
+        "\n"
+        "  -o, --output PATH        scene file to write (atomically)\n"
+        "  --domain cube|octa       sphere domain (default cube)\n"
+        "  --res N                  texels per face side, a power of two 1..1024 (default 32)\n"
+        "  --family-v F             wavelet family of visibility (default haar)\n"
+        "  --family-rho F           wavelet family of the BRDF slice (default haar)\n"
+        "  --brdf SPEC              lambert[:albedo] | phong:n[:scale] | blinn:n[:scale] |\n"
+        "                           ggx:alpha[:f0] | merl:NAME[:r|g|b|lum] (default lambert)\n"
+        "  --merl-table PATH        ABC fit table for merl: (default $TW_MERL_TABLE or\n"
+        "                           %s)\n"
+        "  --camera EYE:TARGET[:UP][:FOV]  vectors as x,y,z, FOV in degrees (default: looking\n"
+        "                           at the bounding-box centre from +Z, up +Y, 45 degrees)\n"
+        "  --keep N                 keep the N largest coefficients per vertex (V and rho)\n"
+        "  --keep-energy F          keep the fewest largest reaching energy fraction F (0,1]\n"
+        "  --keep-v N, --keep-rho N, --keep-energy-v F, --keep-energy-rho F   per signal\n"
+        "                           (default: keep every nonzero coefficient)\n"
+        "  --rays-per-texel N       stratified rays per texel, a square number (default 16)\n"
+        "  --brdf-samples S         S x S BRDF samples per texel (default 4)\n"
+        "  --reference-level L      level of the stored reference visibility, > log2(res),\n"
+        "                           <= 10; 0 = none (default log2(res)+1)\n"
+        "  --ray-offset X           self-hit offset along the normal (default 1e-4 x bbox\n"
+        "                           diagonal)\n"
+        "  --seed N                 jitter seed (default 1)\n"
+        "  --chunk-vertices N       vertices per stored chunk (default automatic)\n"
+        "  --threads N              worker threads, 0 = all cores (default 0)\n"
+        "  --json                   print the summary as JSON on stdout\n"
+        "  -q, --quiet              no progress bar, no summary;  -v, --verbose: more detail\n"
+        "  -h, --help               this text\n"
+        "\n"
+        "Below a vertex's horizon visibility is 0 (the tangent plane blocks it); rho is 0 there.\n"
+        "Exit status: 0 ok, 1 failure, 2 usage.\n", SCENE_DEFAULT_MERL);
+}
+
+/* Parses "x,y,z" into v; returns 0 or -1 after printing a message naming the flag. */
+static int parse_vec3(const char *flag, const char *s, double v[3])
+{
+    char *end;
+    const char *p = s;
+    for (int a = 0; a < 3; a++) {
+        errno = 0;
+        v[a] = strtod(p, &end);
+        if (end == p || errno || !isfinite(v[a]) || (a < 2 && *end != ',') || (a == 2 && *end)) {
+            fprintf(stderr, "%s: %s: '%s' is not a vector x,y,z\n", SCENE_PROG, flag, s);
+            return -1;
+        }
+        p = end + 1;
+    }
+    return 0;
+}
+
+/* Parses --camera EYE:TARGET[:UP][:FOV] into the info; returns 0 or -1. */
+static int parse_camera(const char *s, tw_scene_info *in)
+{
+    char buf[512];
+    char *part[4] = {0};
+    int np = 0;
+    if (strlen(s) >= sizeof buf) {
+        fprintf(stderr, "%s: --camera: value too long\n", SCENE_PROG);
+        return -1;
+    }
+    strcpy(buf, s);
+    for (char *p = buf, *q; np < 4; p = q + 1) {
+        part[np++] = p;
+        q = strchr(p, ':');
+        if (!q) break;
+        *q = '\0';
+        if (np == 4) {
+            fprintf(stderr, "%s: --camera: '%s' has too many ':' fields\n", SCENE_PROG, s);
+            return -1;
+        }
+    }
+    if (np < 2) {
+        fprintf(stderr, "%s: --camera: '%s' is not EYE:TARGET[:UP][:FOV]\n", SCENE_PROG, s);
+        return -1;
+    }
+    if (parse_vec3("--camera eye", part[0], in->eye) || parse_vec3("--camera target", part[1], in->target))
+        return -1;
+    int k = 2;
+    if (k < np && strchr(part[k], ',')) {
+        if (parse_vec3("--camera up", part[k], in->up)) return -1;
+        k++;
+    }
+    if (k < np) {
+        if (tw_cli_parse_double(SCENE_PROG, "--camera fov", part[k], 1.0, 179.0, &in->fov_deg))
+            return -1;
+        k++;
+    }
+    if (k != np) {
+        fprintf(stderr, "%s: --camera: '%s' is not EYE:TARGET[:UP][:FOV]\n", SCENE_PROG, s);
+        return -1;
+    }
+    double d2 = 0, u2 = 0, cr[3];
+    for (int a = 0; a < 3; a++) {
+        d2 += (in->target[a] - in->eye[a]) * (in->target[a] - in->eye[a]);
+        u2 += in->up[a] * in->up[a];
+    }
+    double dv[3] = {in->target[0] - in->eye[0], in->target[1] - in->eye[1], in->target[2] - in->eye[2]};
+    cr[0] = dv[1] * in->up[2] - dv[2] * in->up[1];
+    cr[1] = dv[2] * in->up[0] - dv[0] * in->up[2];
+    cr[2] = dv[0] * in->up[1] - dv[1] * in->up[0];
+    if (!(d2 > 0) || !(u2 > 0) || !(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2] > 1e-12 * d2 * u2)) {
+        fprintf(stderr, "%s: --camera: eye equals target, or up is zero or parallel to the view\n",
+                SCENE_PROG);
+        return -1;
+    }
+    return 0;
+}
+
+/* Returns the flag's value (argv[i+1]) and advances *i, or NULL after printing a message. */
+static const char *flag_value(int argc, char **argv, int *i)
+{
+    if (*i + 1 >= argc) {
+        fprintf(stderr, "%s: %s needs a value\n", SCENE_PROG, argv[*i]);
+        return NULL;
+    }
+    return argv[++*i];
+}
+
+/* Prints a JSON string literal of s (escaping quotes, backslashes and controls). */
+static void json_str(const char *s)
+{
+    putchar('"');
+    for (; *s; s++) {
+        unsigned char ch = (unsigned char)*s;
+        if (ch == '"' || ch == '\\') printf("\\%c", ch);
+        else if (ch < 0x20) printf("\\u%04x", ch);
+        else putchar(ch);
+    }
+    putchar('"');
+}
+
+/* Runs twgen scene; returns the exit status. */
 int twgen_cmd_scene(int argc, char **argv)
 {
-    (void)argc;
-    (void)argv;
-    fprintf(stderr, "twgen scene: not built yet\n");
-    return 1;
+    tw_scene_info in;
+    tw_scene_info_defaults(&in);
+    in.seed = 1;
+    in.chunk_vertices = 0;
+    in.domain.level = 5;
+    const char *mesh_path = NULL, *out = NULL, *brdf = "lambert", *merl = getenv("TW_MERL_TABLE");
+    int quiet = 0, verbose = 0, json = 0, have_camera = 0, ref_set = 0;
+    long threads = 0, lv;
+    double dv;
+    long ref_level = 0;
+    if (!merl) merl = SCENE_DEFAULT_MERL;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v;
+        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+            scene_usage(stdout);
+            return TW_EXIT_OK;
+        } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
+            quiet = 1;
+        } else if (!strcmp(a, "-v") || !strcmp(a, "--verbose")) {
+            verbose = 1;
+        } else if (!strcmp(a, "--json")) {
+            json = 1;
+        } else if (a[0] == '-' && a[1] != '\0') {
+            if (!(v = flag_value(argc, argv, &i))) return TW_EXIT_USAGE;
+            if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+                out = v;
+            } else if (!strcmp(a, "--domain")) {
+                tw_error e;
+                if (tw_domain_kind_parse(v, &in.domain.kind, &e) != TW_OK) {
+                    fprintf(stderr, "%s: --domain: %s\n", SCENE_PROG, e.message);
+                    return TW_EXIT_USAGE;
+                }
+            } else if (!strcmp(a, "--res")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 1024, &lv)) return TW_EXIT_USAGE;
+                if (lv & (lv - 1)) {
+                    fprintf(stderr, "%s: --res: %ld is not a power of two\n", SCENE_PROG, lv);
+                    return TW_EXIT_USAGE;
+                }
+                in.domain.level = 0;
+                while ((1L << in.domain.level) < lv) in.domain.level++;
+            } else if (!strcmp(a, "--family-v") || !strcmp(a, "--family-rho")) {
+                if (strlen(v) >= TW_SCENE_FAMILY_MAX || !*v) {
+                    fprintf(stderr, "%s: %s: name empty or too long\n", SCENE_PROG, a);
+                    return TW_EXIT_USAGE;
+                }
+                strcpy(a[9] == 'v' ? in.family_v : in.family_rho, v);
+            } else if (!strcmp(a, "--brdf")) {
+                brdf = v;
+            } else if (!strcmp(a, "--merl-table")) {
+                merl = v;
+            } else if (!strcmp(a, "--camera")) {
+                if (parse_camera(v, &in)) return TW_EXIT_USAGE;
+                have_camera = 1;
+            } else if (!strcmp(a, "--keep") || !strcmp(a, "--keep-v") || !strcmp(a, "--keep-rho")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 1L << 26, &lv)) return TW_EXIT_USAGE;
+                for (int s = 0; s < 2; s++)
+                    if (a[6] == '\0' || (s == 0 && a[7] == 'v') || (s == 1 && a[7] == 'r'))
+                        in.keep[s] = (tw_keep_policy){TW_KEEP_COUNT, (uint32_t)lv, 0.0};
+            } else if (!strcmp(a, "--keep-energy") || !strcmp(a, "--keep-energy-v") ||
+                       !strcmp(a, "--keep-energy-rho")) {
+                if (tw_cli_parse_double(SCENE_PROG, a, v, 1e-12, 1.0, &dv)) return TW_EXIT_USAGE;
+                for (int s = 0; s < 2; s++)
+                    if (a[13] == '\0' || (s == 0 && a[14] == 'v') || (s == 1 && a[14] == 'r'))
+                        in.keep[s] = (tw_keep_policy){TW_KEEP_ENERGY, 0, dv};
+            } else if (!strcmp(a, "--rays-per-texel")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 65536, &lv)) return TW_EXIT_USAGE;
+                long r = (long)floor(sqrt((double)lv) + 0.5);
+                if (r * r != lv) {
+                    fprintf(stderr, "%s: --rays-per-texel: %ld is not a square number (1, 4, 9, "
+                            "16, ...)\n", SCENE_PROG, lv);
+                    return TW_EXIT_USAGE;
+                }
+                in.rays_per_texel = (uint32_t)lv;
+            } else if (!strcmp(a, "--brdf-samples")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 64, &lv)) return TW_EXIT_USAGE;
+                in.brdf_samples = (uint32_t)lv;
+            } else if (!strcmp(a, "--reference-level")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 0, 10, &ref_level)) return TW_EXIT_USAGE;
+                ref_set = 1;
+            } else if (!strcmp(a, "--ray-offset")) {
+                if (tw_cli_parse_double(SCENE_PROG, a, v, 1e-12, 1e12, &in.ray_offset))
+                    return TW_EXIT_USAGE;
+            } else if (!strcmp(a, "--seed")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 0, 0x7FFFFFFFFFFFFFFFL, &lv)) return TW_EXIT_USAGE;
+                in.seed = (uint64_t)lv;
+            } else if (!strcmp(a, "--chunk-vertices")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 1L << 24, &lv)) return TW_EXIT_USAGE;
+                in.chunk_vertices = (uint32_t)lv;
+            } else if (!strcmp(a, "--threads")) {
+                if (tw_cli_parse_long(SCENE_PROG, a, v, 0, 1024, &threads)) return TW_EXIT_USAGE;
+            } else {
+                fprintf(stderr, "%s: unknown option '%s' (see --help)\n", SCENE_PROG, a);
+                return TW_EXIT_USAGE;
+            }
+        } else if (!mesh_path) {
+            mesh_path = a;
+        } else {
+            fprintf(stderr, "%s: unexpected argument '%s' (one mesh only)\n", SCENE_PROG, a);
+            return TW_EXIT_USAGE;
+        }
+    }
+    if (!mesh_path || !out) {
+        fprintf(stderr, "%s: %s missing\n", SCENE_PROG, !mesh_path ? "MESH" : "-o OUT.tws");
+        scene_usage(stderr);
+        return TW_EXIT_USAGE;
+    }
+    if (!ref_set) ref_level = in.domain.level + 1 <= 10 ? in.domain.level + 1 : 0;
+    if (ref_level != 0 && (unsigned)ref_level <= in.domain.level) {
+        fprintf(stderr, "%s: --reference-level: %ld must be 0 or greater than the level %u of "
+                "--res %u\n", SCENE_PROG, ref_level, in.domain.level, 1u << in.domain.level);
+        return TW_EXIT_USAGE;
+    }
+    in.reference_level = (unsigned)ref_level;
+    tw_error e;
+    for (int s = 0; s < 2; s++) {
+        tw_family *f;
+        if (tw_family_create(s ? in.family_rho : in.family_v, &f, &e) != TW_OK) {
+            fprintf(stderr, "%s: --family-%s: %s\n", SCENE_PROG, s ? "rho" : "v", e.message);
+            return TW_EXIT_USAGE;
+        }
+        tw_family_destroy(f);
+    }
+    tw_result r = tw_brdf_parse(brdf, merl, &in.brdf, &e);
+    if (r != TW_OK) {
+        fprintf(stderr, "%s: --brdf: %s\n", SCENE_PROG, e.message);
+        return r == TW_ERR_INVALID_ARGUMENT || r == TW_ERR_NOT_FOUND ? TW_EXIT_USAGE : TW_EXIT_FAILURE;
+    }
+    tw_mesh mesh;
+    r = tw_mesh_load(mesh_path, &mesh, &e);
+    if (r != TW_OK) {
+        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
+        return TW_EXIT_FAILURE;
+    }
+    double lo[3], hi[3], diag = 0;
+    tw_mesh_bounds(&mesh, lo, hi);
+    for (int a = 0; a < 3; a++) diag += (hi[a] - lo[a]) * (hi[a] - lo[a]);
+    diag = sqrt(diag);
+    if (!have_camera)
+        for (int a = 0; a < 3; a++) {
+            in.target[a] = 0.5 * (lo[a] + hi[a]);
+            in.eye[a] = in.target[a] + (a == 2 ? 1.5 * diag : a == 1 ? 0.2 * diag : 0.0);
+        }
+    snprintf(in.source, sizeof in.source, "%s", mesh_path);
+    tw_bake *b;
+    r = tw_bake_create(&mesh, &in, &b, &e);
+    if (r != TW_OK) {
+        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
+        tw_mesh_free(&mesh);
+        return TW_EXIT_FAILURE;
+    }
+    const tw_scene_info *ei = tw_bake_info(b);
+    if (verbose && !quiet)
+        fprintf(stderr, "%s: %u vertices, %u triangles, %s %ux%u, V %s, rho %s, brdf %s, "
+                "%u rays/texel, reference level %u, offset %g, chunks of %u\n", SCENE_PROG,
+                mesh.vertex_count, mesh.triangle_count, tw_domain_kind_name(ei->domain.kind),
+                1u << ei->domain.level, 1u << ei->domain.level, ei->family_v, ei->family_rho,
+                ei->brdf.spec, ei->rays_per_texel, ei->reference_level, ei->ray_offset,
+                ei->chunk_vertices);
+    tw_bake_stats st;
+    unsigned nt = tw_cli_threads(threads);
+    r = tw_bake_run(b, out, nt, quiet || json, &st, &e);
+    if (r != TW_OK) {
+        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
+        tw_bake_destroy(b);
+        tw_mesh_free(&mesh);
+        return TW_EXIT_FAILURE;
+    }
+    struct stat sb;
+    long long size = stat(out, &sb) == 0 ? (long long)sb.st_size : -1;
+    double rps = st.seconds_trace > 0 ? st.rays_cast / st.seconds_trace : 0;
+    if (json) {
+        printf("{\"output\": ");
+        json_str(out);
+        printf(", \"mesh\": ");
+        json_str(mesh_path);
+        printf(", \"vertices\": %u, \"triangles\": %u, \"domain\": \"%s\", \"res\": %u, "
+               "\"family_v\": ", mesh.vertex_count, mesh.triangle_count,
+               tw_domain_kind_name(ei->domain.kind), 1u << ei->domain.level);
+        json_str(ei->family_v);
+        printf(", \"family_rho\": ");
+        json_str(ei->family_rho);
+        printf(", \"brdf\": ");
+        json_str(ei->brdf.spec);
+        printf(", \"rays_per_texel\": %u, \"reference_level\": %u, \"ray_offset\": %.9g, "
+               "\"threads\": %u, \"rays_cast\": %llu, \"rays_escaped\": %llu, "
+               "\"rays_below_horizon\": %llu, \"trace_seconds\": %.6f, \"rays_per_second\": %.6g, "
+               "\"seconds\": %.6f, \"nnz_v\": %llu, \"nnz_rho\": %llu, "
+               "\"kept_energy_v_mean\": %.9g, \"kept_energy_v_min\": %.9g, "
+               "\"kept_energy_rho_mean\": %.9g, \"kept_energy_rho_min\": %.9g, \"bytes\": %lld}\n",
+               ei->rays_per_texel, ei->reference_level, ei->ray_offset, nt,
+               (unsigned long long)st.rays_cast, (unsigned long long)st.rays_escaped,
+               (unsigned long long)st.rays_blocked_horizon, st.seconds_trace, rps,
+               st.seconds_total, (unsigned long long)st.nnz[0], (unsigned long long)st.nnz[1],
+               st.kept_energy_mean[0], st.kept_energy_min[0], st.kept_energy_mean[1],
+               st.kept_energy_min[1], size);
+    } else if (!quiet) {
+        printf("%s: %u vertices, %llu rays traced in %.2f s (%.2f Mrays/s, %u threads), %.2f s "
+               "total\n", out, mesh.vertex_count, (unsigned long long)st.rays_cast,
+               st.seconds_trace, rps * 1e-6, nt, st.seconds_total);
+        printf("  V (%s): %llu coefficients (%.1f/vertex), kept energy mean %.6f min %.6f\n",
+               ei->family_v, (unsigned long long)st.nnz[0], (double)st.nnz[0] / mesh.vertex_count,
+               st.kept_energy_mean[0], st.kept_energy_min[0]);
+        printf("  rho (%s, %s): %llu coefficients (%.1f/vertex), kept energy mean %.6f min %.6f\n",
+               ei->family_rho, ei->brdf.spec, (unsigned long long)st.nnz[1],
+               (double)st.nnz[1] / mesh.vertex_count, st.kept_energy_mean[1], st.kept_energy_min[1]);
+        printf("  file: %lld bytes\n", size);
+    }
+    tw_bake_destroy(b);
+    tw_mesh_free(&mesh);
+    return TW_EXIT_OK;
 }
