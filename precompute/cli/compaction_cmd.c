@@ -1,13 +1,397 @@
-/* compaction_cmd.c — twgen compaction: placeholder until its owner lands the real command. */
+/* compaction_cmd.c — `twgen compaction`: how well each wavelet family compacts the energy of
+ * an image (the interim demo of issue 2).  For each family the image is projected onto the
+ * periodized orthonormal face basis (tw_dwt2_project) and the command reports how many
+ * coefficients hold 99% / 99.9% / 99.99% of the energy and the L2 error of keeping only the
+ * largest 1% / 5%.  Input: a PFM image (grey or RGB → Rec. 709 luminance), centre-cropped
+ * to the largest power-of-two square (at most 2^--level), or the built-in test image.
+ * The PFM reader here is local and minimal until the io/ readers land. */
+#include <math.h>
+#include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
+#include "format/common/cli_internal.h"
 #include "precompute/cli/commands_internal.h"
+#include "precompute/cli/compaction_internal.h"
+#include "triwave/dwt.h"
 
-/* Reports that the command is not built yet; returns 1. */
+#define DEFAULT_FAMILIES "haar,db2,db4,db8,sym4,sym8,coif1,coif2,coif3,coif5"
+#define MAX_FAMILIES 64
+#define PFM_MAX_SIDE 65536 /* refuse PFM headers claiming more pixels per side */
+
+/* ---- measurement ---------------------------------------------------------------------- */
+
+/* qsort comparator: descending doubles. */
+static int cmp_desc(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x < y) - (x > y);
+}
+
+/* Keeps the mean and the `keep` largest-magnitude details of coef (n of them; sq holds the
+ * detail squares sorted descending), reconstructs that into buf and returns the pixel L2
+ * error against img relative to ||img − mean||.  Ties at the threshold are kept in index
+ * order until exactly `keep` details are kept. */
+static double keep_top_error(const tw_family *f, const double *img, const double *coef,
+                             const double *sq, size_t n, size_t keep, unsigned L, double *buf,
+                             double *work)
+{
+    double thr = keep == 0 ? INFINITY : sq[keep - 1];
+    size_t above = 0, ties = 0;
+    for (size_t b = 1; b < n; b++) above += coef[b] * coef[b] > thr;
+    buf[0] = coef[0];
+    for (size_t b = 1; b < n; b++) {
+        double s = coef[b] * coef[b];
+        int take = s > thr || (s == thr && above + ties < keep && (ties++, 1));
+        buf[b] = take ? coef[b] : 0.0;
+    }
+    tw_dwt2_reconstruct(f, buf, L, work);
+    double mean = 0.0, e = 0.0, ref = 0.0;
+    for (size_t i = 0; i < n; i++) mean += img[i];
+    mean /= (double)n;
+    for (size_t i = 0; i < n; i++) {
+        e += (buf[i] - img[i]) * (buf[i] - img[i]);
+        ref += (img[i] - mean) * (img[i] - mean);
+    }
+    return ref > 0.0 ? sqrt(e / ref) : 0.0;
+}
+
+tw_result tw_compaction_measure(const tw_family *f, const double *img, unsigned L,
+                                tw_compaction *out)
+{
+    if (!f || !img || !out || L > TW_DWT_MAX_LEVEL) return TW_ERR_INVALID_ARGUMENT;
+    size_t n = (size_t)1 << (2 * L);
+    double *coef = malloc(n * sizeof *coef), *sq = malloc(n * sizeof *sq);
+    double *buf = malloc(n * sizeof *buf), *work = malloc(tw_dwt_work_size(L) * sizeof *work);
+    if (!coef || !sq || !buf || !work) {
+        free(coef);
+        free(sq);
+        free(buf);
+        free(work);
+        return TW_ERR_OUT_OF_MEMORY;
+    }
+    memcpy(coef, img, n * sizeof *coef);
+    tw_dwt2_project(f, coef, L, work);
+    size_t nd = n - 1;
+    for (size_t b = 1; b < n; b++) sq[b - 1] = coef[b] * coef[b];
+    qsort(sq, nd, sizeof *sq, cmp_desc);
+    double total = 0.0;
+    for (size_t i = nd; i-- > 0;) total += sq[i]; /* small to large: less rounding */
+    out->energy = total;
+    const double frac[3] = {0.99, 0.999, 0.9999};
+    for (int k = 0; k < 3; k++) {
+        double acc = 0.0;
+        size_t need = 0;
+        while (need < nd && acc < frac[k] * total) acc += sq[need++];
+        out->need[k] = need;
+    }
+    const double top[2] = {0.01, 0.05};
+    for (int k = 0; k < 2; k++) {
+        size_t keep = (size_t)ceil(top[k] * (double)n);
+        keep = keep > 0 ? keep - 1 : 0; /* the mean is one of the kept coefficients */
+        out->err_top[k] = keep_top_error(f, img, coef, sq, n, keep, L, buf, work);
+    }
+    free(coef);
+    free(sq);
+    free(buf);
+    free(work);
+    return TW_OK;
+}
+
+void tw_compaction_test_image(double *img, unsigned L)
+{
+    size_t n = (size_t)1 << L;
+    const double pi = 3.14159265358979323846;
+    for (size_t r = 0; r < n; r++) {
+        double v = ((double)r + 0.5) / (double)n;
+        for (size_t c = 0; c < n; c++) {
+            double u = ((double)c + 0.5) / (double)n;
+            /* smooth and periodic (so the periodized basis sees no seam) ... */
+            double x = 0.5 + 0.3 * sin(2 * pi * u) * cos(2 * pi * v) +
+                       0.15 * sin(4 * pi * (u + v)) +
+                       0.2 * exp(-((u - 0.3) * (u - 0.3) + (v - 0.7) * (v - 0.7)) / 0.01);
+            /* ... plus a few edges: a disc, a thin wavy line, a small square */
+            double du = u - 0.62, dv = v - 0.38;
+            if (du * du + dv * dv < 0.15 * 0.15) x += 0.1;
+            if (fabs(v - 0.85 - 0.04 * sin(2 * pi * u)) < 0.004) x += 0.1;
+            if (u > 0.15 && u < 0.25 && v > 0.15 && v < 0.25) x -= 0.1;
+            img[r * n + c] = x;
+        }
+    }
+}
+
+/* ---- a minimal PFM reader ----------------------------------------------------------- */
+
+/* Reads one whitespace-delimited header token of at most cap−1 chars; returns 0 or -1. */
+static int pfm_token(FILE *fp, char *tok, size_t cap)
+{
+    int ch;
+    size_t k = 0;
+    do ch = fgetc(fp);
+    while (ch == ' ' || ch == '\t' || ch == '\n' || ch == '\r');
+    while (ch != EOF && ch != ' ' && ch != '\t' && ch != '\n' && ch != '\r') {
+        if (k + 1 >= cap) return -1;
+        tok[k++] = (char)ch;
+        ch = fgetc(fp);
+    }
+    tok[k] = '\0';
+    return k > 0 ? 0 : -1; /* the single whitespace after the scale token is consumed */
+}
+
+/* Loads a PFM as luminance, centre-cropped to the largest 2^L square with L <= max_level;
+ * returns a malloc'd image and sets *L, or NULL after printing what was wrong. */
+static double *pfm_load(const char *path, unsigned max_level, unsigned *L)
+{
+    FILE *fp = fopen(path, "rb");
+    if (!fp) {
+        perror(path);
+        return NULL;
+    }
+    char magic[8], ws[24], hs[24], ss[48];
+    double *img = NULL;
+    float *row = NULL;
+    if (pfm_token(fp, magic, sizeof magic) || pfm_token(fp, ws, sizeof ws) ||
+        pfm_token(fp, hs, sizeof hs) || pfm_token(fp, ss, sizeof ss)) {
+        fprintf(stderr, "twgen compaction: %s: not a PFM file (bad header)\n", path);
+        goto fail;
+    }
+    int ch3 = !strcmp(magic, "PF"), ch1 = !strcmp(magic, "Pf");
+    char *e1, *e2, *e3;
+    long w = strtol(ws, &e1, 10), h = strtol(hs, &e2, 10);
+    double scale = strtod(ss, &e3);
+    if (!(ch3 || ch1) || *e1 || *e2 || *e3 || w < 1 || h < 1 || w > PFM_MAX_SIDE ||
+        h > PFM_MAX_SIDE || scale == 0.0 || !isfinite(scale)) {
+        fprintf(stderr, "twgen compaction: %s: not a PFM file (magic '%s', width '%s', height "
+                "'%s', scale '%s')\n", path, magic, ws, hs, ss);
+        goto fail;
+    }
+    size_t chans = ch3 ? 3 : 1;
+    long side = w < h ? w : h;
+    unsigned l = 0;
+    while (l < max_level && (2L << l) <= side) l++;
+    size_t n = (size_t)1 << l, x0 = (size_t)(w - (long)n) / 2, y0 = (size_t)(h - (long)n) / 2;
+    img = malloc(n * n * sizeof *img);
+    row = malloc((size_t)w * chans * sizeof *row);
+    if (!img || !row) {
+        fprintf(stderr, "twgen compaction: %s: out of memory\n", path);
+        goto fail;
+    }
+    int little = scale < 0.0;
+    uint16_t probe = 1;
+    int host_little = *(uint8_t *)&probe == 1;
+    for (long y = 0; y < h; y++) { /* PFM rows run bottom to top */
+        if (fread(row, sizeof *row * chans, (size_t)w, fp) != (size_t)w) {
+            fprintf(stderr, "twgen compaction: %s: truncated pixel data (row %ld of %ld)\n",
+                    path, y, h);
+            goto fail;
+        }
+        size_t yy = (size_t)(h - 1 - y);
+        if (yy < y0 || yy >= y0 + n) continue;
+        for (size_t x = 0; x < n; x++) {
+            float px[3];
+            for (size_t c = 0; c < chans; c++) {
+                uint32_t bits;
+                memcpy(&bits, &row[(x0 + x) * chans + c], 4);
+                if (little != host_little) bits = __builtin_bswap32(bits);
+                memcpy(&px[c], &bits, 4);
+            }
+            double v = chans == 3 ? 0.2126 * px[0] + 0.7152 * px[1] + 0.0722 * px[2] : px[0];
+            if (!isfinite(v)) {
+                fprintf(stderr, "twgen compaction: %s: pixel (%zu, %zu) is not finite\n", path,
+                        x0 + x, yy);
+                goto fail;
+            }
+            img[(yy - y0) * n + x] = v;
+        }
+    }
+    fclose(fp);
+    free(row);
+    *L = l;
+    return img;
+fail:
+    fclose(fp);
+    free(row);
+    free(img);
+    return NULL;
+}
+
+/* ---- command line --------------------------------------------------------------------- */
+
+/* Prints the usage text to fp. */
+static void usage(FILE *fp)
+{
+    fprintf(fp,
+            "usage: twgen compaction [--input IMAGE.pfm] [--level L] [--family LIST] [--json]\n"
+            "                        [--threads N] [-q] [-v]\n\n"
+            "Energy compaction per wavelet family: the image is projected onto the periodized\n"
+            "orthonormal 2^L x 2^L face basis; for each family prints the number of detail\n"
+            "coefficients holding 99%% / 99.9%% / 99.99%% of the energy (the mean excluded) and\n"
+            "the relative L2 error ||f - f_K|| / ||f - mean|| when only the largest 1%% / 5%%\n"
+            "of the coefficients are kept.\n\n"
+            "  --input FILE   PFM image (grey or RGB -> luminance), centre-cropped to the\n"
+            "                 largest power-of-two square of side <= 2^L; default: a built-in\n"
+            "                 smooth-plus-edges test image of side 2^L\n"
+            "  --level L      1..12 (default 8: 256 x 256)\n"
+            "  --family LIST  comma-separated names or filter files (default\n"
+            "                 " DEFAULT_FAMILIES ")\n"
+            "  --json         machine-readable output on stdout\n"
+            "  --threads N    families measured in parallel (0 = all cores; default 1)\n"
+            "  -q / -v        no progress bar / also print timings\n"
+            "Exit status: 0 ok, 1 failure, 2 usage.\n");
+}
+
+/* Splits the comma list into names (modified in place); returns the count or -1. */
+static int split_families(char *list, char **names)
+{
+    int count = 0;
+    for (char *tok = strtok(list, ","); tok; tok = strtok(NULL, ",")) {
+        if (count == MAX_FAMILIES) return -1;
+        names[count++] = tok;
+    }
+    return count;
+}
+
+/* Prints s as a JSON string literal. */
+static void json_string(const char *s)
+{
+    putchar('"');
+    for (; *s; s++) {
+        unsigned char ch = (unsigned char)*s;
+        if (ch == '"' || ch == '\\') printf("\\%c", ch);
+        else if (ch < 0x20) printf("\\u%04x", ch);
+        else putchar(ch);
+    }
+    putchar('"');
+}
+
 int twgen_cmd_compaction(int argc, char **argv)
 {
-    (void)argc;
-    (void)argv;
-    fprintf(stderr, "twgen compaction: not built yet\n");
-    return 1;
+    const char *input = NULL;
+    char famlist[4096] = DEFAULT_FAMILIES;
+    long level = 8, threads = 1;
+    int json = 0, quiet = 0, verbose = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        int has_val = i + 1 < argc;
+        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+            usage(stdout);
+            return TW_EXIT_OK;
+        } else if (!strcmp(a, "--json")) {
+            json = 1;
+        } else if (!strcmp(a, "-q")) {
+            quiet = 1;
+        } else if (!strcmp(a, "-v")) {
+            verbose = 1;
+        } else if (!strcmp(a, "--input") && has_val) {
+            input = argv[++i];
+        } else if (!strcmp(a, "--level") && has_val) {
+            if (tw_cli_parse_long("twgen compaction", "--level", argv[++i], 1,
+                                  TW_DWT_MAX_LEVEL, &level))
+                return TW_EXIT_USAGE;
+        } else if (!strcmp(a, "--threads") && has_val) {
+            if (tw_cli_parse_long("twgen compaction", "--threads", argv[++i], 0, 1024,
+                                  &threads))
+                return TW_EXIT_USAGE;
+        } else if (!strcmp(a, "--family") && has_val) {
+            if (strlen(argv[i + 1]) >= sizeof famlist || !*argv[i + 1]) {
+                fprintf(stderr, "twgen compaction: --family: empty or too long list\n");
+                return TW_EXIT_USAGE;
+            }
+            strcpy(famlist, argv[++i]);
+        } else {
+            fprintf(stderr, "twgen compaction: %s '%s'\n",
+                    a[0] == '-' && !has_val ? "missing value or unknown option"
+                                            : "unknown argument",
+                    a);
+            usage(stderr);
+            return TW_EXIT_USAGE;
+        }
+    }
+    char *names[MAX_FAMILIES];
+    int nf = split_families(famlist, names);
+    if (nf <= 0) {
+        fprintf(stderr, "twgen compaction: --family: between 1 and %d names\n", MAX_FAMILIES);
+        return TW_EXIT_USAGE;
+    }
+    tw_family *fams[MAX_FAMILIES] = {0};
+    int status = TW_EXIT_FAILURE;
+    double *img = NULL;
+    for (int k = 0; k < nf; k++) {
+        tw_error err;
+        if (tw_family_create(names[k], &fams[k], &err) != TW_OK) {
+            fprintf(stderr, "twgen compaction: %s\n", err.message);
+            goto done;
+        }
+    }
+    unsigned L = (unsigned)level;
+    if (input) {
+        img = pfm_load(input, L, &L);
+        if (!img) goto done;
+    } else {
+        img = malloc(((size_t)1 << (2 * L)) * sizeof *img);
+        if (!img) {
+            fprintf(stderr, "twgen compaction: out of memory for a %u-level image\n", L);
+            goto done;
+        }
+        tw_compaction_test_image(img, L);
+    }
+    tw_compaction res[MAX_FAMILIES];
+    double secs[MAX_FAMILIES];
+    int failed = 0, done_count = 0;
+    tw_progress bar;
+    tw_progress_start(&bar, "compaction", (uint64_t)nf, quiet);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(tw_cli_threads(threads))
+    for (int k = 0; k < nf; k++) {
+        double t0 = tw_now_seconds();
+        if (tw_compaction_measure(fams[k], img, L, &res[k]) != TW_OK) {
+#pragma omp atomic write
+            failed = 1;
+        }
+        secs[k] = tw_now_seconds() - t0;
+#pragma omp critical
+        tw_progress_update(&bar, (uint64_t)++done_count);
+    }
+    tw_progress_finish(&bar);
+    if (failed) {
+        fprintf(stderr, "twgen compaction: out of memory for a %u-level image\n", L);
+        goto done;
+    }
+    size_t n = (size_t)1 << (2 * L);
+    const char *src = input ? input : "built-in test image";
+    if (json) {
+        printf("{\"image\": ");
+        json_string(src);
+        printf(", \"side\": %zu, \"level\": %u, \"coefficients\": %zu, \"families\": [", n >> L,
+               L, n);
+        for (int k = 0; k < nf; k++) {
+            printf("%s\n  {\"family\": ", k ? "," : "");
+            json_string(tw_family_name(fams[k]));
+            printf(", \"filter_length\": %zu, \"vanishing_moments\": %u, \"energy\": %.17g, "
+                   "\"need_99\": %zu, \"need_99_9\": %zu, \"need_99_99\": %zu, "
+                   "\"rel_l2_top_1pct\": %.6g, \"rel_l2_top_5pct\": %.6g, \"seconds\": %.6f}",
+                   tw_family_length(fams[k]), tw_family_vanishing_moments(fams[k]),
+                   res[k].energy, res[k].need[0], res[k].need[1], res[k].need[2],
+                   res[k].err_top[0], res[k].err_top[1], secs[k]);
+        }
+        printf("\n]}\n");
+    } else {
+        printf("%s, %zu x %zu (L = %u), %zu coefficients; energy excludes the mean\n", src,
+               n >> L, n >> L, L, n);
+        printf("%-10s %3s %3s %10s %10s %10s %12s %12s%s\n", "family", "N", "vm", "99%",
+               "99.9%", "99.99%", "L2 top 1%", "L2 top 5%", verbose ? "      ms" : "");
+        for (int k = 0; k < nf; k++) {
+            printf("%-10s %3zu %3u %10zu %10zu %10zu %12.4e %12.4e", tw_family_name(fams[k]),
+                   tw_family_length(fams[k]), tw_family_vanishing_moments(fams[k]),
+                   res[k].need[0], res[k].need[1], res[k].need[2], res[k].err_top[0],
+                   res[k].err_top[1]);
+            if (verbose) printf(" %8.2f", secs[k] * 1e3);
+            putchar('\n');
+        }
+    }
+    status = fflush(stdout) == 0 ? TW_EXIT_OK : TW_EXIT_FAILURE;
+done:
+    for (int k = 0; k < nf; k++) tw_family_destroy(fams[k]);
+    free(img);
+    return status;
 }
