@@ -62,10 +62,15 @@ def write_filters():
                                           " ".join(repr(float(v)) for v in hi)))
 
 
+WORST = {"orth": 0.0, "what": ""}
+
+
 def check_orthonormal(matrix, what):
     e = np.max(np.abs(matrix @ matrix.T - np.eye(matrix.shape[0])))
     if e > 1e-10:
         sys.exit("%s: pywt's transform is not orthonormal (max |M M^T - I| = %g)" % (what, e))
+    if e > WORST["orth"]:
+        WORST["orth"], WORST["what"] = e, what
     return e
 
 
@@ -143,6 +148,8 @@ def main():
         f.write("# KIND FAMILY L D FILE  (written by scripts/gen_pywt_reference.py, pywt %s,"
                 " numpy %s)\n" % (pywt.__version__, np.__version__))
         f.write("\n".join(index) + "\n")
+    print("%d cases; pywt transform matrices orthonormal, worst max |M M^T - I| = %.3g (%s)"
+          % (len(index), WORST["orth"], WORST["what"]))
 
 
 if __name__ == "__main__":
