@@ -36,6 +36,18 @@
 #define TW_INLINE static inline
 #endif
 
+/* The block kernels are also compiled for AVX2 and picked at load time (GCC/clang function
+ * multiversioning on x86-64 ELF); the lanes do the same operations in the same order, so
+ * results are bit-identical to the baseline SSE2 code. */
+#if defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define TW_MULTIVERSION __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef TW_MULTIVERSION
+#define TW_MULTIVERSION
+#endif
+
 size_t tw_dwt_work_size(unsigned L)
 {
     if (L > TW_DWT_MAX_LEVEL) return 0;
@@ -148,12 +160,14 @@ static void step_inverse(const tw_family *f, double *x, size_t m, double *work)
     }
 }
 
-/* ---- column kernels on blocks of COLS interleaved columns ---------------------------- */
+/* ---- block kernels: COLS signals at once, interleaved ------------------------------- */
 
-/* Analysis of interleaved ext into rows [0,half) and [half,2·half) of block a (stride n),
- * writing w <= COLS columns. */
-TW_INLINE void col_analysis(const double *h, const double *g, size_t N, const double *ext,
-                            double *a, size_t n, size_t half, size_t w)
+/* Analysis of COLS interleaved signals ext[t·COLS + c] into the outputs of signal c < w:
+ * lo[i·si + c·sc] and hi[i·si + c·sc], i < half (columns: si = n, sc = 1; rows: si = 1,
+ * sc = n). */
+TW_INLINE void blk_analysis(const double *h, const double *g, size_t N, const double *ext,
+                            double *lo, double *hi, size_t si, size_t sc, size_t half,
+                            size_t w)
 {
     for (size_t i = 0; i < half; i++) {
         double sa[COLS] = {0}, sd[COLS] = {0};
@@ -165,32 +179,24 @@ TW_INLINE void col_analysis(const double *h, const double *g, size_t N, const do
                 sd[c] += gj * e[c];
             }
         }
-        double *lo = a + i * n, *hi = a + (half + i) * n;
-        if (w == COLS) {
-            for (size_t c = 0; c < COLS; c++) {
-                lo[c] = sa[c];
-                hi[c] = sd[c];
-            }
-        } else {
-            for (size_t c = 0; c < w; c++) {
-                lo[c] = sa[c];
-                hi[c] = sd[c];
-            }
+        for (size_t c = 0; c < w; c++) {
+            lo[i * si + c * sc] = sa[c];
+            hi[i * si + c * sc] = sd[c];
         }
     }
 }
 
-/* Synthesis of rows [0,half) / [half,2·half) of block a (stride n, w columns) into the
- * interleaved accumulator y (zeroed, (m+N−2)·COLS). */
-TW_INLINE void col_synthesis(const double *h, const double *g, size_t N, const double *a,
-                             size_t n, double *y, size_t half, size_t w)
+/* Synthesis of signal c < w from lo[i·si + c·sc], hi[i·si + c·sc] into the interleaved
+ * accumulator y[t·COLS + c] (zeroed, (m+N−2)·COLS). */
+TW_INLINE void blk_synthesis(const double *h, const double *g, size_t N, const double *lo,
+                             const double *hi, size_t si, size_t sc, double *y, size_t half,
+                             size_t w)
 {
     for (size_t i = 0; i < half; i++) {
         double va[COLS] = {0}, vd[COLS] = {0};
-        const double *lo = a + i * n, *hi = a + (half + i) * n;
         for (size_t c = 0; c < w; c++) {
-            va[c] = lo[c];
-            vd[c] = hi[c];
+            va[c] = lo[i * si + c * sc];
+            vd[c] = hi[i * si + c * sc];
         }
         for (size_t j = 0; j < N; j++) {
             double *e = y + (2 * i + j) * COLS;
@@ -200,52 +206,52 @@ TW_INLINE void col_synthesis(const double *h, const double *g, size_t N, const d
     }
 }
 
-/* Runs col_analysis with a compile-time tap count for the common lengths. */
-static void col_analysis_dispatch(const tw_family *f, const double *ext, double *a, size_t n,
-                                  size_t half, size_t w)
+/* Runs blk_analysis with a compile-time tap count for the common lengths. */
+TW_MULTIVERSION static void blk_analysis_dispatch(const tw_family *f, const double *ext, double *lo,
+                                  double *hi, size_t si, size_t sc, size_t half, size_t w)
 {
     const double *h = f->h, *g = f->g;
     switch (f->n) {
-    case 2: col_analysis(h, g, 2, ext, a, n, half, w); break;
-    case 4: col_analysis(h, g, 4, ext, a, n, half, w); break;
-    case 6: col_analysis(h, g, 6, ext, a, n, half, w); break;
-    case 8: col_analysis(h, g, 8, ext, a, n, half, w); break;
-    case 10: col_analysis(h, g, 10, ext, a, n, half, w); break;
-    case 12: col_analysis(h, g, 12, ext, a, n, half, w); break;
-    case 16: col_analysis(h, g, 16, ext, a, n, half, w); break;
-    case 18: col_analysis(h, g, 18, ext, a, n, half, w); break;
-    case 20: col_analysis(h, g, 20, ext, a, n, half, w); break;
-    case 24: col_analysis(h, g, 24, ext, a, n, half, w); break;
-    case 30: col_analysis(h, g, 30, ext, a, n, half, w); break;
-    case 40: col_analysis(h, g, 40, ext, a, n, half, w); break;
-    default: col_analysis(h, g, f->n, ext, a, n, half, w); break;
+    case 2: blk_analysis(h, g, 2, ext, lo, hi, si, sc, half, w); break;
+    case 4: blk_analysis(h, g, 4, ext, lo, hi, si, sc, half, w); break;
+    case 6: blk_analysis(h, g, 6, ext, lo, hi, si, sc, half, w); break;
+    case 8: blk_analysis(h, g, 8, ext, lo, hi, si, sc, half, w); break;
+    case 10: blk_analysis(h, g, 10, ext, lo, hi, si, sc, half, w); break;
+    case 12: blk_analysis(h, g, 12, ext, lo, hi, si, sc, half, w); break;
+    case 16: blk_analysis(h, g, 16, ext, lo, hi, si, sc, half, w); break;
+    case 18: blk_analysis(h, g, 18, ext, lo, hi, si, sc, half, w); break;
+    case 20: blk_analysis(h, g, 20, ext, lo, hi, si, sc, half, w); break;
+    case 24: blk_analysis(h, g, 24, ext, lo, hi, si, sc, half, w); break;
+    case 30: blk_analysis(h, g, 30, ext, lo, hi, si, sc, half, w); break;
+    case 40: blk_analysis(h, g, 40, ext, lo, hi, si, sc, half, w); break;
+    default: blk_analysis(h, g, f->n, ext, lo, hi, si, sc, half, w); break;
     }
 }
 
-/* Runs col_synthesis with a compile-time tap count for the common lengths. */
-static void col_synthesis_dispatch(const tw_family *f, const double *a, size_t n, double *y,
-                                   size_t half, size_t w)
+/* Runs blk_synthesis with a compile-time tap count for the common lengths. */
+TW_MULTIVERSION static void blk_synthesis_dispatch(const tw_family *f, const double *lo, const double *hi,
+                                   size_t si, size_t sc, double *y, size_t half, size_t w)
 {
     const double *h = f->h, *g = f->g;
     switch (f->n) {
-    case 2: col_synthesis(h, g, 2, a, n, y, half, w); break;
-    case 4: col_synthesis(h, g, 4, a, n, y, half, w); break;
-    case 6: col_synthesis(h, g, 6, a, n, y, half, w); break;
-    case 8: col_synthesis(h, g, 8, a, n, y, half, w); break;
-    case 10: col_synthesis(h, g, 10, a, n, y, half, w); break;
-    case 12: col_synthesis(h, g, 12, a, n, y, half, w); break;
-    case 16: col_synthesis(h, g, 16, a, n, y, half, w); break;
-    case 18: col_synthesis(h, g, 18, a, n, y, half, w); break;
-    case 20: col_synthesis(h, g, 20, a, n, y, half, w); break;
-    case 24: col_synthesis(h, g, 24, a, n, y, half, w); break;
-    case 30: col_synthesis(h, g, 30, a, n, y, half, w); break;
-    case 40: col_synthesis(h, g, 40, a, n, y, half, w); break;
-    default: col_synthesis(h, g, f->n, a, n, y, half, w); break;
+    case 2: blk_synthesis(h, g, 2, lo, hi, si, sc, y, half, w); break;
+    case 4: blk_synthesis(h, g, 4, lo, hi, si, sc, y, half, w); break;
+    case 6: blk_synthesis(h, g, 6, lo, hi, si, sc, y, half, w); break;
+    case 8: blk_synthesis(h, g, 8, lo, hi, si, sc, y, half, w); break;
+    case 10: blk_synthesis(h, g, 10, lo, hi, si, sc, y, half, w); break;
+    case 12: blk_synthesis(h, g, 12, lo, hi, si, sc, y, half, w); break;
+    case 16: blk_synthesis(h, g, 16, lo, hi, si, sc, y, half, w); break;
+    case 18: blk_synthesis(h, g, 18, lo, hi, si, sc, y, half, w); break;
+    case 20: blk_synthesis(h, g, 20, lo, hi, si, sc, y, half, w); break;
+    case 24: blk_synthesis(h, g, 24, lo, hi, si, sc, y, half, w); break;
+    case 30: blk_synthesis(h, g, 30, lo, hi, si, sc, y, half, w); break;
+    case 40: blk_synthesis(h, g, 40, lo, hi, si, sc, y, half, w); break;
+    default: blk_synthesis(h, g, f->n, lo, hi, si, sc, y, half, w); break;
     }
 }
 
-/* Analysis step along axis 0 of the top-left m×m block of the n-wide array a, columns
- * [c0, c0+w), w <= COLS; work >= (m+N)·COLS doubles. */
+/* Analysis step along axis 0 (columns) of the top-left m×m block of the n-wide array a, for
+ * columns [c0, c0+w), w <= COLS; work >= (m+N)·COLS doubles. */
 static void cols_forward(const tw_family *f, double *a, size_t n, size_t m, size_t c0,
                          size_t w, double *work)
 {
@@ -263,7 +269,7 @@ static void cols_forward(const tw_family *f, double *a, size_t n, size_t m, size
         }
         if (++idx == m) idx = 0;
     }
-    col_analysis_dispatch(f, work, blk, n, m / 2, w);
+    blk_analysis_dispatch(f, work, blk, blk + (m / 2) * n, n, 1, m / 2, w);
 }
 
 /* Synthesis step along axis 0; inverse of cols_forward. */
@@ -273,7 +279,7 @@ static void cols_inverse(const tw_family *f, double *a, size_t n, size_t m, size
     size_t N = f->n, T = m + N - 2, idx = wrap_start(N / 2 - 1, m);
     double *blk = a + c0;
     memset(work, 0, T * COLS * sizeof *work);
-    col_synthesis_dispatch(f, blk, n, work, m / 2, w);
+    blk_synthesis_dispatch(f, blk, blk + (m / 2) * n, n, 1, work, m / 2, w);
     for (size_t t = 0; t < T; t++) {
         double *dst = blk + idx * n;
         const double *src = work + t * COLS;
@@ -281,6 +287,41 @@ static void cols_inverse(const tw_family *f, double *a, size_t n, size_t m, size
             for (size_t c = 0; c < w; c++) dst[c] = src[c];
         } else {
             for (size_t c = 0; c < w; c++) dst[c] += src[c];
+        }
+        if (++idx == m) idx = 0;
+    }
+}
+
+/* Analysis step along axis 1 (rows) of rows [r0, r0+w) of the top-left m×m block: the rows
+ * are gathered interleaved (a transpose of an m×w strip) and share the block kernel. */
+static void rows_forward(const tw_family *f, double *a, size_t n, size_t m, size_t r0,
+                         size_t w, double *work)
+{
+    size_t N = f->n, T = m + N - 2, idx = wrap_start(N / 2 - 1, m);
+    double *blk = a + r0 * n;
+    if (w < COLS) memset(work, 0, T * COLS * sizeof *work);
+    for (size_t t = 0; t < T; t++) {
+        double *dst = work + t * COLS;
+        for (size_t k = 0; k < w; k++) dst[k] = blk[k * n + idx];
+        if (++idx == m) idx = 0;
+    }
+    blk_analysis_dispatch(f, work, blk, blk + m / 2, 1, n, m / 2, w);
+}
+
+/* Synthesis step along axis 1; inverse of rows_forward. */
+static void rows_inverse(const tw_family *f, double *a, size_t n, size_t m, size_t r0,
+                         size_t w, double *work)
+{
+    size_t N = f->n, T = m + N - 2, idx = wrap_start(N / 2 - 1, m);
+    double *blk = a + r0 * n;
+    memset(work, 0, T * COLS * sizeof *work);
+    blk_synthesis_dispatch(f, blk, blk + m / 2, 1, n, work, m / 2, w);
+    for (size_t t = 0; t < T; t++) {
+        const double *src = work + t * COLS;
+        if (t < m) {
+            for (size_t k = 0; k < w; k++) blk[k * n + idx] = src[k];
+        } else {
+            for (size_t k = 0; k < w; k++) blk[k * n + idx] += src[k];
         }
         if (++idx == m) idx = 0;
     }
@@ -316,7 +357,8 @@ tw_result tw_dwt2_forward(const tw_family *f, double *a, unsigned L, double *wor
     if (check_args(f, a, L, work) != TW_OK) return TW_ERR_INVALID_ARGUMENT;
     size_t n = (size_t)1 << L;
     for (size_t m = n; m >= 2; m /= 2) {
-        for (size_t r = 0; r < m; r++) step_forward(f, a + r * n, m, work);
+        for (size_t r0 = 0; r0 < m; r0 += COLS)
+            rows_forward(f, a, n, m, r0, m - r0 < COLS ? m - r0 : COLS, work);
         for (size_t c0 = 0; c0 < m; c0 += COLS)
             cols_forward(f, a, n, m, c0, m - c0 < COLS ? m - c0 : COLS, work);
     }
@@ -330,7 +372,8 @@ tw_result tw_dwt2_inverse(const tw_family *f, double *a, unsigned L, double *wor
     for (size_t m = 2; m <= n; m *= 2) {
         for (size_t c0 = 0; c0 < m; c0 += COLS)
             cols_inverse(f, a, n, m, c0, m - c0 < COLS ? m - c0 : COLS, work);
-        for (size_t r = 0; r < m; r++) step_inverse(f, a + r * n, m, work);
+        for (size_t r0 = 0; r0 < m; r0 += COLS)
+            rows_inverse(f, a, n, m, r0, m - r0 < COLS ? m - r0 : COLS, work);
     }
     return TW_OK;
 }
