@@ -10,8 +10,12 @@
  *
  * These functions transform numbers; they do not scale.  To get the coefficients of the
  * orthonormal L²([0,1]²) basis from pixel values f, multiply by 2^-L first (2^(-L/2) in 1D),
- * or use tw_dwt2_project.  `work` is caller-owned scratch of tw_dwt_work_size() doubles;
- * no function allocates.  L is limited to 0..TW_DWT_MAX_LEVEL. */
+ * or use tw_dwt2_project.  `work` is caller-owned scratch of tw_dwt_work_size() doubles
+ * (its contents are overwritten; nothing outside x / a and work is written); no function
+ * allocates.  L is limited to 0..TW_DWT_MAX_LEVEL.  A family may be shared by threads that
+ * each use their own work buffer.  The step formula and the accuracy against PyWavelets
+ * (1.1e-15 relative over tests/data/pywt) are in docs/CONVENTIONS.md "Wavelet families";
+ * round trips are exact to ~1e-15 for db/coif/haar and to ~1e-10 for sym (pywt's digits). */
 #ifndef TRIWAVE_DWT_H
 #define TRIWAVE_DWT_H
 
@@ -24,7 +28,8 @@ extern "C" {
 
 #define TW_DWT_MAX_LEVEL 12
 
-/* Returns the number of doubles of scratch the 1D and 2D transforms of 2^L need. */
+/* Returns the number of doubles of scratch the 1D and 2D transforms of 2^L need, for any
+ * family (8·(2^L + TW_FAMILY_MAX_LENGTH)); 0 when L > TW_DWT_MAX_LEVEL. */
 TW_API size_t tw_dwt_work_size(unsigned L);
 
 /* Forward 1D transform of x[0..2^L) in place to depth d; TW_ERR_INVALID_ARGUMENT if L or d
