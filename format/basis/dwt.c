@@ -17,9 +17,10 @@
  *   2. Columns are processed in blocks of COLS adjacent columns stored interleaved in the
  *      workspace (ext[t·COLS + c]), so a column pass reads whole cache lines and the inner
  *      loop over c is a fixed-length vector loop.
- *   3. Filter lengths 2..20 (and 24, 30, 40) get kernels whose tap loop has a compile-time
+ *   3. Filter lengths 2..20, 24, 30 and 40 get kernels whose tap loop has a compile-time
  *      trip count (dispatch in the *_dispatch functions); other lengths use the same code
- *      with a run-time count.
+ *      with a run-time count.  The block analysis kernel sums even and odd taps in separate
+ *      accumulators (more independent add chains), then adds the two.
  *   4. The workspace holds COLS·(2^L + TW_FAMILY_MAX_LENGTH) doubles and nothing else is
  *      written outside x / a. */
 #include <math.h>
@@ -101,6 +102,7 @@ static void row_analysis_dispatch(const tw_family *f, const double *ext, double 
     case 8: row_analysis(h, g, 8, ext, lo, hi, half); break;
     case 10: row_analysis(h, g, 10, ext, lo, hi, half); break;
     case 12: row_analysis(h, g, 12, ext, lo, hi, half); break;
+    case 14: row_analysis(h, g, 14, ext, lo, hi, half); break;
     case 16: row_analysis(h, g, 16, ext, lo, hi, half); break;
     case 18: row_analysis(h, g, 18, ext, lo, hi, half); break;
     case 20: row_analysis(h, g, 20, ext, lo, hi, half); break;
@@ -123,6 +125,7 @@ static void row_synthesis_dispatch(const tw_family *f, const double *lo, const d
     case 8: row_synthesis(h, g, 8, lo, hi, y, half); break;
     case 10: row_synthesis(h, g, 10, lo, hi, y, half); break;
     case 12: row_synthesis(h, g, 12, lo, hi, y, half); break;
+    case 14: row_synthesis(h, g, 14, lo, hi, y, half); break;
     case 16: row_synthesis(h, g, 16, lo, hi, y, half); break;
     case 18: row_synthesis(h, g, 18, lo, hi, y, half); break;
     case 20: row_synthesis(h, g, 20, lo, hi, y, half); break;
@@ -170,18 +173,21 @@ TW_INLINE void blk_analysis(const double *h, const double *g, size_t N, const do
                             size_t w)
 {
     for (size_t i = 0; i < half; i++) {
-        double sa[COLS] = {0}, sd[COLS] = {0};
-        for (size_t j = 0; j < N; j++) {
-            const double *e = ext + (2 * i + j) * COLS;
-            double hj = h[j], gj = g[j];
+        /* even and odd taps accumulate separately: twice the independent add chains */
+        double sa[COLS] = {0}, sd[COLS] = {0}, ta[COLS] = {0}, td[COLS] = {0};
+        for (size_t j = 0; j < N; j += 2) {
+            const double *e = ext + (2 * i + j) * COLS, *o = e + COLS;
+            double hj = h[j], gj = g[j], hk = h[j + 1], gk = g[j + 1];
             for (size_t c = 0; c < COLS; c++) {
                 sa[c] += hj * e[c];
                 sd[c] += gj * e[c];
+                ta[c] += hk * o[c];
+                td[c] += gk * o[c];
             }
         }
         for (size_t c = 0; c < w; c++) {
-            lo[i * si + c * sc] = sa[c];
-            hi[i * si + c * sc] = sd[c];
+            lo[i * si + c * sc] = sa[c] + ta[c];
+            hi[i * si + c * sc] = sd[c] + td[c];
         }
     }
 }
@@ -218,6 +224,7 @@ TW_MULTIVERSION static void blk_analysis_dispatch(const tw_family *f, const doub
     case 8: blk_analysis(h, g, 8, ext, lo, hi, si, sc, half, w); break;
     case 10: blk_analysis(h, g, 10, ext, lo, hi, si, sc, half, w); break;
     case 12: blk_analysis(h, g, 12, ext, lo, hi, si, sc, half, w); break;
+    case 14: blk_analysis(h, g, 14, ext, lo, hi, si, sc, half, w); break;
     case 16: blk_analysis(h, g, 16, ext, lo, hi, si, sc, half, w); break;
     case 18: blk_analysis(h, g, 18, ext, lo, hi, si, sc, half, w); break;
     case 20: blk_analysis(h, g, 20, ext, lo, hi, si, sc, half, w); break;
@@ -240,6 +247,7 @@ TW_MULTIVERSION static void blk_synthesis_dispatch(const tw_family *f, const dou
     case 8: blk_synthesis(h, g, 8, lo, hi, si, sc, y, half, w); break;
     case 10: blk_synthesis(h, g, 10, lo, hi, si, sc, y, half, w); break;
     case 12: blk_synthesis(h, g, 12, lo, hi, si, sc, y, half, w); break;
+    case 14: blk_synthesis(h, g, 14, lo, hi, si, sc, y, half, w); break;
     case 16: blk_synthesis(h, g, 16, lo, hi, si, sc, y, half, w); break;
     case 18: blk_synthesis(h, g, 18, lo, hi, si, sc, y, half, w); break;
     case 20: blk_synthesis(h, g, 20, lo, hi, si, sc, y, half, w); break;
