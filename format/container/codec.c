@@ -1,0 +1,238 @@
+/* codec.c — the container's checksum (XXH64, written from its published algorithm) and the
+ * byte-shuffle / delta filters applied before zstd (docs/FORMAT.md §Checksum, §Filters). */
+#include <stdint.h>
+#include <string.h>
+
+#include "format/container/container_internal.h"
+
+/* ---- XXH64 -------------------------------------------------------------------------- */
+
+#define TW_P1 0x9E3779B185EBCA87ull
+#define TW_P2 0xC2B2AE3D27D4EB4Full
+#define TW_P3 0x165667B19E3779F9ull
+#define TW_P4 0x85EBCA77C2B2AE63ull
+#define TW_P5 0x27D4EB2F165667C5ull
+
+/* Returns x rotated left by r bits (0 < r < 64). */
+static inline uint64_t tw_rotl64(uint64_t x, int r) { return (x << r) | (x >> (64 - r)); }
+
+/* Returns the little-endian u64 at p (unaligned). */
+static inline uint64_t tw_rd64(const uint8_t *p)
+{
+    uint64_t v;
+    memcpy(&v, p, 8);
+    if (!tw_host_little_endian()) v = __builtin_bswap64(v);
+    return v;
+}
+
+/* Returns the little-endian u32 at p (unaligned). */
+static inline uint32_t tw_rd32(const uint8_t *p)
+{
+    uint32_t v;
+    memcpy(&v, p, 4);
+    if (!tw_host_little_endian()) v = __builtin_bswap32(v);
+    return v;
+}
+
+/* One accumulator round: returns acc after absorbing one 8-byte lane. */
+static inline uint64_t tw_xxh_round(uint64_t acc, uint64_t lane)
+{
+    acc += lane * TW_P2;
+    acc = tw_rotl64(acc, 31);
+    return acc * TW_P1;
+}
+
+/* Folds accumulator v into the hash h. */
+static inline uint64_t tw_xxh_merge(uint64_t h, uint64_t v)
+{
+    h ^= tw_xxh_round(0, v);
+    return h * TW_P1 + TW_P4;
+}
+
+/* Returns XXH64(data, n, seed 0). */
+uint64_t tw_hash64(const void *data, size_t n)
+{
+    const uint8_t *p = data;
+    const uint8_t *end = p + n;
+    uint64_t h;
+    if (n >= 32) {
+        uint64_t v1 = TW_P1 + TW_P2, v2 = TW_P2, v3 = 0, v4 = (uint64_t)0 - TW_P1;
+        const uint8_t *limit = end - 32;
+        do {
+            v1 = tw_xxh_round(v1, tw_rd64(p));
+            v2 = tw_xxh_round(v2, tw_rd64(p + 8));
+            v3 = tw_xxh_round(v3, tw_rd64(p + 16));
+            v4 = tw_xxh_round(v4, tw_rd64(p + 24));
+            p += 32;
+        } while (p <= limit);
+        h = tw_rotl64(v1, 1) + tw_rotl64(v2, 7) + tw_rotl64(v3, 12) + tw_rotl64(v4, 18);
+        h = tw_xxh_merge(h, v1);
+        h = tw_xxh_merge(h, v2);
+        h = tw_xxh_merge(h, v3);
+        h = tw_xxh_merge(h, v4);
+    } else {
+        h = TW_P5;
+    }
+    h += (uint64_t)n;
+    while (end - p >= 8) {
+        h ^= tw_xxh_round(0, tw_rd64(p));
+        h = tw_rotl64(h, 27) * TW_P1 + TW_P4;
+        p += 8;
+    }
+    if (end - p >= 4) {
+        h ^= (uint64_t)tw_rd32(p) * TW_P1;
+        h = tw_rotl64(h, 23) * TW_P2 + TW_P3;
+        p += 4;
+    }
+    while (p < end) {
+        h ^= (uint64_t)(*p) * TW_P5;
+        h = tw_rotl64(h, 11) * TW_P1;
+        p++;
+    }
+    h ^= h >> 33;
+    h *= TW_P2;
+    h ^= h >> 29;
+    h *= TW_P3;
+    h ^= h >> 32;
+    return h;
+}
+
+/* ---- byte shuffle ------------------------------------------------------------------- */
+
+/* Writes byte planes of n elements of `size` bytes; specialised for 4 and 8. */
+void tw_shuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
+{
+    if (size == 4) {
+        uint8_t *d0 = dst, *d1 = dst + n, *d2 = dst + 2 * n, *d3 = dst + 3 * n;
+        for (size_t i = 0; i < n; i++) {
+            const uint8_t *s = src + 4 * i;
+            d0[i] = s[0]; d1[i] = s[1]; d2[i] = s[2]; d3[i] = s[3];
+        }
+        return;
+    }
+    for (size_t b = 0; b < size; b++) {
+        uint8_t *d = dst + b * n;
+        const uint8_t *s = src + b;
+        for (size_t i = 0; i < n; i++) d[i] = s[i * size];
+    }
+}
+
+/* Gathers one element of 8 byte planes (plane stride n) at position i. */
+static inline uint64_t tw_gather8(const uint8_t *src, size_t n, size_t i)
+{
+    return (uint64_t)src[i] | ((uint64_t)src[n + i] << 8) | ((uint64_t)src[2 * n + i] << 16) |
+           ((uint64_t)src[3 * n + i] << 24) | ((uint64_t)src[4 * n + i] << 32) |
+           ((uint64_t)src[5 * n + i] << 40) | ((uint64_t)src[6 * n + i] << 48) |
+           ((uint64_t)src[7 * n + i] << 56);
+}
+
+/* Gathers one element of 4 byte planes (plane stride n) at position i. */
+static inline uint32_t tw_gather4(const uint8_t *src, size_t n, size_t i)
+{
+    return (uint32_t)src[i] | ((uint32_t)src[n + i] << 8) | ((uint32_t)src[2 * n + i] << 16) |
+           ((uint32_t)src[3 * n + i] << 24);
+}
+
+/* Inverse of tw_shuffle; the 4- and 8-byte cases assemble little-endian words. */
+void tw_unshuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
+{
+    if (size == 8 && tw_host_little_endian()) {
+        for (size_t i = 0; i < n; i++) {
+            uint64_t v = tw_gather8(src, n, i);
+            memcpy(dst + 8 * i, &v, 8);
+        }
+        return;
+    }
+    if (size == 4 && tw_host_little_endian()) {
+        for (size_t i = 0; i < n; i++) {
+            uint32_t v = tw_gather4(src, n, i);
+            memcpy(dst + 4 * i, &v, 4);
+        }
+        return;
+    }
+    for (size_t b = 0; b < size; b++) {
+        const uint8_t *s = src + b * n;
+        uint8_t *d = dst + b;
+        for (size_t i = 0; i < n; i++) d[i * size] = s[i];
+    }
+}
+
+/* Loads element i (size 2, 4 or 8 bytes, little-endian) of src as u64. */
+static inline uint64_t tw_load_elem(const uint8_t *src, size_t i, size_t size)
+{
+    uint64_t v = 0;
+    for (size_t b = 0; b < size; b++) v |= (uint64_t)src[i * size + b] << (8 * b);
+    return v;
+}
+
+/* Differences then shuffle; see container_internal.h. */
+void tw_delta_shuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
+{
+    uint64_t mask = size == 8 ? UINT64_MAX : (((uint64_t)1 << (8 * size)) - 1);
+    uint64_t prev = 0;
+    for (size_t i = 0; i < n; i++) {
+        uint64_t v = tw_load_elem(src, i, size);
+        uint64_t d = (v - prev) & mask;
+        prev = v;
+        for (size_t b = 0; b < size; b++) dst[b * n + i] = (uint8_t)(d >> (8 * b));
+    }
+}
+
+/* Unshuffle fused with the running sum; see container_internal.h. */
+void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
+{
+    if (size == 4 && tw_host_little_endian()) {
+        uint32_t acc = 0;
+        for (size_t i = 0; i < n; i++) {
+            acc += tw_gather4(src, n, i);
+            memcpy(dst + 4 * i, &acc, 4);
+        }
+        return;
+    }
+    if (size == 8 && tw_host_little_endian()) {
+        uint64_t acc = 0;
+        for (size_t i = 0; i < n; i++) {
+            acc += tw_gather8(src, n, i);
+            memcpy(dst + 8 * i, &acc, 8);
+        }
+        return;
+    }
+    uint64_t mask = size == 8 ? UINT64_MAX : (((uint64_t)1 << (8 * size)) - 1);
+    uint64_t acc = 0;
+    for (size_t i = 0; i < n; i++) {
+        uint64_t d = 0;
+        for (size_t b = 0; b < size; b++) d |= (uint64_t)src[b * n + i] << (8 * b);
+        acc = (acc + d) & mask;
+        for (size_t b = 0; b < size; b++) dst[i * size + b] = (uint8_t)(acc >> (8 * b));
+    }
+}
+
+/* ---- element types ------------------------------------------------------------------ */
+
+/* Returns the element size of t, or 0 when unknown. */
+size_t tw_elem_size(tw_elem_type t)
+{
+    switch (t) {
+    case TW_ELEM_U8: return 1;
+    case TW_ELEM_U16: return 2;
+    case TW_ELEM_U32: return 4;
+    case TW_ELEM_U64: return 8;
+    case TW_ELEM_F32: return 4;
+    case TW_ELEM_F64: return 8;
+    default: return 0;
+    }
+}
+
+/* Returns a static name of t. */
+const char *tw_elem_type_name(tw_elem_type t)
+{
+    switch (t) {
+    case TW_ELEM_U8: return "u8";
+    case TW_ELEM_U16: return "u16";
+    case TW_ELEM_U32: return "u32";
+    case TW_ELEM_U64: return "u64";
+    case TW_ELEM_F32: return "f32";
+    case TW_ELEM_F64: return "f64";
+    default: return "?";
+    }
+}
