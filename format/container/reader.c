@@ -602,6 +602,12 @@ tw_result tw_container_block_load(tw_container *c, size_t index, const void **da
         return tw_error_set(err, TW_ERR_RANGE, "%s: block index %zu >= block count %llu", c->path,
                             index, (unsigned long long)c->nblocks);
     if (b.codec == TW_CODEC_RAW) return tw_container_block_view(c, index, data, err);
+    /* check the frame header before allocating what it claims */
+    if (ZSTD_getFrameContentSize(c->map + b.offset, (size_t)b.stored_size) != b.decoded_size)
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu (kind %u, key %llu): zstd frame "
+                            "header does not declare the table's %llu bytes", c->path, index,
+                            (unsigned)b.kind, (unsigned long long)b.key,
+                            (unsigned long long)b.decoded_size);
     void *buf = malloc((size_t)b.decoded_size);
     if (!buf)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory (%llu bytes) loading "
@@ -662,6 +668,14 @@ tw_result tw_container_verify(tw_container *c, tw_error *err)
     for (size_t i = 0; i < n && rc == TW_OK; i++) {
         tw_container_block_info b;
         tw_ct_entry(c, i, &b);
+        if (b.codec == TW_CODEC_ZSTD &&
+            ZSTD_getFrameContentSize(c->map + b.offset, (size_t)b.stored_size) != b.decoded_size) {
+            rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu (kind %u, key %llu): zstd frame "
+                              "header does not declare the table's %llu bytes", c->path, i,
+                              (unsigned)b.kind, (unsigned long long)b.key,
+                              (unsigned long long)b.decoded_size);
+            break;
+        }
         void *buf = malloc(b.decoded_size ? (size_t)b.decoded_size : 1);
         if (!buf) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", c->path);
         rc = tw_ct_decode(c, i, &b, buf, 1, err);
