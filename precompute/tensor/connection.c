@@ -1,0 +1,193 @@
+/* connection.c — three-term connection coefficients Λ(l, m) from the refinement eigenproblem
+ * (see connection_internal.h for the equations).
+ *
+ * Method: enumerate S = {(l, m): the supports [0,N1−1], [l, l+N2−1], [m, m+N3−1] share an
+ * interval}; collapse the mask triple into w(d1, d2) = √2 Σ_a h1_a h2_{a+d1} h3_{a+d2}, so
+ * that (TΛ)(l, m) = Σ_{d1,d2} w(d1,d2) Λ(2l+d1, 2m+d2); build A = T − I densely; replace the
+ * first row by the normalization Σ Λ = 1 (the columns of T − I sum to zero, so that row is
+ * redundant); LU-factor (dgetrf), estimate the condition (dgecon) and solve (dgetrs).  A
+ * singular or near-singular A means eigenvalue 1 is not simple, which we refuse.  The size
+ * is |S| ≈ 3N²/4 (4,447 for db20): a dense LU of a few seconds at worst. */
+#include <lapacke.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/error_internal.h"
+#include "precompute/tensor/connection_internal.h"
+
+/* Returns 1 when (l, m) lies in S for lengths n1, n2, n3, else 0. */
+static int cc3_in_support(long l, long m, long n1, long n2, long n3)
+{
+    /* open-interval overlap of [0,n1-1], [l,l+n2-1], [m,m+n3-1] */
+    long lo = 0, hi = n1 - 1;
+    if (l > lo) lo = l;
+    if (m > lo) lo = m;
+    if (l + n2 - 1 < hi) hi = l + n2 - 1;
+    if (m + n3 - 1 < hi) hi = m + n3 - 1;
+    return lo < hi;
+}
+
+/* Checks one mask: length >= 2, finite, sum √2 to 1e-10; returns TW_OK or fills err. */
+static tw_result cc3_check_mask(const double *h, size_t n, int slot, tw_error *err)
+{
+    if (!h || n < 2 || n > 4096)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "connection coefficients: mask %d has length %zu (need 2..4096)",
+                            slot, n);
+    double s = 0.0;
+    for (size_t i = 0; i < n; i++) {
+        if (!isfinite(h[i]))
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                                "connection coefficients: mask %d coefficient %zu is not finite",
+                                slot, i);
+        s += h[i];
+    }
+    if (fabs(s - sqrt(2.0)) > 1e-10)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "connection coefficients: mask %d sums to %.17g, not sqrt(2)", slot,
+                            s);
+    return TW_OK;
+}
+
+/* Solves the eigenproblem; see header. */
+tw_result tw_cc3_compute(const double *h1, size_t n1, const double *h2, size_t n2,
+                         const double *h3, size_t n3, tw_cc3 *out, tw_error *err)
+{
+    tw_result r;
+    if (!out) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "connection coefficients: out is NULL");
+    memset(out, 0, sizeof *out);
+    if ((r = cc3_check_mask(h1, n1, 1, err)) || (r = cc3_check_mask(h2, n2, 2, err)) ||
+        (r = cc3_check_mask(h3, n3, 3, err)))
+        return r;
+    long N1 = (long)n1, N2 = (long)n2, N3 = (long)n3;
+    long lmin = -(N2 - 2), lmax = N1 - 2, mmin = -(N3 - 2), mmax = N1 - 2;
+    long nl = lmax - lmin + 1, nm = mmax - mmin + 1;
+    /* index map box -> unknown number (or -1) */
+    long *map = malloc((size_t)(nl * nm) * sizeof *map);
+    long d1min = -(N1 - 1), d1n = N1 + N2 - 1, d2min = -(N1 - 1), d2n = N1 + N3 - 1;
+    double *w = calloc((size_t)(d1n * d2n), sizeof *w);
+    if (!map || !w) {
+        free(map);
+        free(w);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "connection coefficients: out of memory");
+    }
+    size_t n = 0;
+    for (long l = lmin; l <= lmax; l++)
+        for (long m = mmin; m <= mmax; m++)
+            map[(l - lmin) * nm + (m - mmin)] = cc3_in_support(l, m, N1, N2, N3) ? (long)n++ : -1;
+    const double s2 = sqrt(2.0);
+    for (long a = 0; a < N1; a++)
+        for (long b = 0; b < N2; b++)
+            for (long c = 0; c < N3; c++)
+                w[(b - a - d1min) * d2n + (c - a - d2min)] += s2 * h1[a] * h2[b] * h3[c];
+    double *A = calloc(n * n, sizeof *A);
+    double *T = calloc(n * n, sizeof *T); /* kept for the residual */
+    double *x = calloc(n, sizeof *x);
+    lapack_int *piv = malloc(n * sizeof *piv);
+    double *val = calloc((size_t)(nl * nm), sizeof *val);
+    if (!A || !T || !x || !piv || !val) {
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
+                         "connection coefficients: out of memory for %zu unknowns", n);
+        goto done;
+    }
+    for (long l = lmin; l <= lmax; l++)
+        for (long m = mmin; m <= mmax; m++) {
+            long row = map[(l - lmin) * nm + (m - mmin)];
+            if (row < 0) continue;
+            for (long d1 = 0; d1 < d1n; d1++) {
+                long lp = 2 * l + d1 + d1min;
+                if (lp < lmin || lp > lmax) continue;
+                for (long d2 = 0; d2 < d2n; d2++) {
+                    long mp = 2 * m + d2 + d2min;
+                    if (mp < mmin || mp > mmax) continue;
+                    long col = map[(lp - lmin) * nm + (mp - mmin)];
+                    if (col < 0) continue;
+                    T[(size_t)row * n + (size_t)col] += w[d1 * d2n + d2];
+                }
+            }
+        }
+    memcpy(A, T, n * n * sizeof *A);
+    for (size_t i = 0; i < n; i++) A[i * n + i] -= 1.0;
+    for (size_t j = 0; j < n; j++) A[j] = 1.0; /* normalization row */
+    x[0] = 1.0;
+    double anorm = LAPACKE_dlange(LAPACK_ROW_MAJOR, '1', (lapack_int)n, (lapack_int)n, A,
+                                  (lapack_int)n);
+    lapack_int info = LAPACKE_dgetrf(LAPACK_ROW_MAJOR, (lapack_int)n, (lapack_int)n, A,
+                                     (lapack_int)n, piv);
+    if (info < 0) {
+        r = tw_error_set(err, TW_ERR_INTERNAL, "connection coefficients: dgetrf argument %d",
+                         (int)-info);
+        goto done;
+    }
+    double rcond = 0.0;
+    if (info == 0 &&
+        LAPACKE_dgecon(LAPACK_ROW_MAJOR, '1', (lapack_int)n, A, (lapack_int)n, anorm, &rcond) != 0)
+        rcond = 0.0;
+    out->rcond = rcond;
+    if (info > 0 || !(rcond >= TW_CC3_MIN_RCOND)) {
+        r = tw_error_set(err, TW_ERR_NUMERICAL,
+                         "connection coefficients: eigenvalue 1 of the refinement operator is "
+                         "not simple (%zu unknowns, reciprocal condition %.3g < %.1g)",
+                         n, rcond, TW_CC3_MIN_RCOND);
+        goto done;
+    }
+    LAPACKE_dgetrs(LAPACK_ROW_MAJOR, 'N', (lapack_int)n, 1, A, (lapack_int)n, piv, x, 1);
+    /* residual ‖TΛ − Λ‖∞ */
+    double res = 0.0;
+    for (size_t i = 0; i < n; i++) {
+        double s = -x[i];
+        const double *Ti = T + i * n;
+        for (size_t j = 0; j < n; j++) s += Ti[j] * x[j];
+        if (!(fabs(s) <= res)) res = fabs(s);
+    }
+    out->residual = res;
+    if (!(res <= TW_CC3_MAX_RESIDUAL)) {
+        r = tw_error_set(err, TW_ERR_NUMERICAL,
+                         "connection coefficients: eigen-residual |T L - L| = %.3g exceeds %.1g "
+                         "(%zu unknowns, reciprocal condition %.3g)",
+                         res, TW_CC3_MAX_RESIDUAL, n, rcond);
+        goto done;
+    }
+    for (long i = 0; i < nl * nm; i++)
+        if (map[i] >= 0) val[i] = x[map[i]];
+    out->lmin = lmin;
+    out->lmax = lmax;
+    out->mmin = mmin;
+    out->mmax = mmax;
+    out->nm = nm;
+    out->unknowns = n;
+    out->value = val;
+    val = NULL;
+    r = TW_OK;
+done:
+    free(map);
+    free(w);
+    free(A);
+    free(T);
+    free(x);
+    free(piv);
+    free(val);
+    if (r != TW_OK) {
+        double keep_rc = out->rcond, keep_res = out->residual;
+        memset(out, 0, sizeof *out);
+        out->rcond = keep_rc;
+        out->residual = keep_res;
+    }
+    return r;
+}
+
+/* Returns Λ(l, m) or 0 outside the box. */
+double tw_cc3_get(const tw_cc3 *c, long l, long m)
+{
+    if (!c->value || l < c->lmin || l > c->lmax || m < c->mmin || m > c->mmax) return 0.0;
+    return c->value[(l - c->lmin) * c->nm + (m - c->mmin)];
+}
+
+/* Frees and zeroes. */
+void tw_cc3_free(tw_cc3 *c)
+{
+    if (!c) return;
+    free(c->value);
+    memset(c, 0, sizeof *c);
+}
