@@ -1,0 +1,65 @@
+/* factor_internal.h — exact multi-level periodized 1D factor tensors.
+ *
+ * On one axis of a 2^L face the 1D factor functions are φ_l,t and ψ_l,t for levels
+ * l = 0..L−1 and translates t = 0..2^l−1, defined (DESIGN.md §2) by PyWavelets' periodized
+ * analysis applied to the finest scaling functions φ_{L,x}(u) = 2^{L/2} φ(2^L u − x).  They are
+ * numbered by the frame index
+ *     f = 2·(2^l − 1) + type·2^l + t          (type 0 = φ, 1 = ψ)
+ * which orders functions by (level, type, translate); F = 2^(L+1) − 2 functions in all.
+ *
+ * The factor tensor c[f][g][h] = ∫_0^1 f1 g2 h3 du (families F1, F2, F3 per slot) is
+ * computed exactly: Q_L(a,b,c) = ∫ φ1_{L,a} φ2_{L,b} φ3_{L,c} = 2^{L/2} Σ_{p,q} Λ(b−a+p2^L,
+ * c−a+q2^L) from the connection coefficients, then the analysis is applied along each axis.
+ * Values with |c| <= floor = TW_FACTOR_FLOOR · max|c| are rounding noise of exact zeros and
+ * are set to 0 (Haar, φ_0 and disjoint supports give exact zeros). */
+#ifndef TW_FACTOR_INTERNAL_H
+#define TW_FACTOR_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "precompute/tensor/connection_internal.h"
+#include "triwave/common.h"
+
+#define TW_FACTOR_MAX_LEVEL 7   /* dense F³ doubles: 131 MB at L = 7 */
+#define TW_FACTOR_FLOOR 1e-13   /* noise floor relative to the tensor's largest |c| */
+
+/* A mask (filter) for one slot: rec_lo coefficients, borrowed. */
+typedef struct tw_mask {
+    const double *h; /* rec_lo, sum √2 */
+    size_t n;        /* length (even) */
+} tw_mask;
+
+/* The dense 1D factor tensor of one family triple at one L. */
+typedef struct tw_factor1d {
+    unsigned L;           /* levels */
+    size_t F;             /* functions per axis, 2^(L+1) − 2 */
+    double *c;            /* F³ values, c[(f·F + g)·F + h]; owned */
+    double max_abs;       /* largest |c| */
+    double floor;         /* noise floor that was applied */
+    uint64_t floored;     /* nonzero values at or below the floor set to 0 */
+    double max_floored;   /* largest |c| set to 0 by the floor */
+    double cc_residual;   /* eigen-residual of the connection coefficients */
+} tw_factor1d;
+
+/* Returns the frame index of (level, type, translate). */
+static inline size_t tw_factor_index(unsigned level, unsigned type, size_t t)
+{
+    return 2 * (((size_t)1 << level) - 1) + (size_t)type * ((size_t)1 << level) + t;
+}
+
+/* Applies the periodized multi-level analysis of mask m to x[0..2^L) and writes the F frame
+ * coefficients to out (⟨x, f⟩ for every frame function f, x given as finest coefficients);
+ * work needs 2^L doubles. */
+void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out, double *work);
+
+/* Computes the factor tensor for masks m[0..2] at 1 <= L <= TW_FACTOR_MAX_LEVEL with up to
+ * `threads` OpenMP threads (result independent of the count).  Errors: connection
+ * coefficient failures (TW_ERR_NUMERICAL), TW_ERR_OUT_OF_MEMORY, TW_ERR_INVALID_ARGUMENT. */
+tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
+                              tw_factor1d *out, tw_error *err);
+
+/* Frees the values and zeroes *t; NULL ok. */
+void tw_factor1d_free(tw_factor1d *t);
+
+#endif

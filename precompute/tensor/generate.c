@@ -1,0 +1,725 @@
+/* generate.c — tensor generation: sorted factor lists, exact prune statistics by two
+ * pointers, product enumeration for materialized blocks, 1D factor blocks for the separable
+ * form, and in-order, sharded emission to a sink (generate_internal.h for the invariants).
+ *
+ * Sections: factor lists · 2D blocks (classes, stats, enumeration) · 1D blocks · driver. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/error_internal.h"
+#include "precompute/tensor/generate_internal.h"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+/* ==== factor lists ====================================================================== */
+
+/* Magnitude-sorted nonzero entries of one oriented 1D block (descriptor per slot). */
+typedef struct gen_list {
+    uint32_t *flat;   /* flat indices into the dense factor tensor, |c| descending; owned */
+    size_t n;         /* entries */
+    double max_abs;   /* largest |c| (0 when empty) */
+} gen_list;
+
+typedef struct gen_ctx {
+    const tw_gen_job *job;   /* the job */
+    tw_factor1d fac;         /* dense exact 1D tensor */
+    unsigned L;              /* levels */
+    unsigned D;              /* descriptors per slot: 2L, s = 2·level + type */
+    gen_list *lists;         /* D³ oriented lists, index (s0·D + s1)·D + s2 */
+    unsigned sym;            /* TW_SYM_* flags */
+    int npairs;              /* canonical pairs (a < b): face/translate a <= b */
+    int pair[2][2];          /* the pairs */
+} gen_ctx;
+
+static const double *g_sort_c; /* values for the comparator (set before each qsort) */
+
+/* Orders flat indices by |c| descending, then index ascending (deterministic). */
+static int gen_cmp_mag(const void *pa, const void *pb)
+{
+    uint32_t a = *(const uint32_t *)pa, b = *(const uint32_t *)pb;
+    double x = fabs(g_sort_c[a]), y = fabs(g_sort_c[b]);
+    if (x > y) return -1;
+    if (x < y) return 1;
+    return (a > b) - (a < b);
+}
+
+/* Returns the frame base index of descriptor s (= 2·level + type). */
+static size_t gen_base(unsigned s)
+{
+    return tw_factor_index(s / 2, s % 2, 0);
+}
+
+/* Sorts v[0..n) of flat indices by magnitude with a merge sort (thread-safe, stable). */
+static void gen_msort(uint32_t *v, uint32_t *tmp, size_t n, const double *c)
+{
+    if (n < 2) return;
+    if (n <= 16) { /* insertion sort */
+        for (size_t i = 1; i < n; i++) {
+            uint32_t x = v[i];
+            double ax = fabs(c[x]);
+            size_t j = i;
+            while (j > 0) {
+                double ay = fabs(c[v[j - 1]]);
+                if (ay > ax || (ay == ax && v[j - 1] < x)) break;
+                v[j] = v[j - 1];
+                j--;
+            }
+            v[j] = x;
+        }
+        return;
+    }
+    size_t h = n / 2;
+    gen_msort(v, tmp, h, c);
+    gen_msort(v + h, tmp, n - h, c);
+    size_t i = 0, j = h, k = 0;
+    while (i < h && j < n) {
+        double a = fabs(c[v[i]]), b = fabs(c[v[j]]);
+        if (a > b || (a == b && v[i] < v[j])) tmp[k++] = v[i++];
+        else tmp[k++] = v[j++];
+    }
+    while (i < h) tmp[k++] = v[i++];
+    while (j < n) tmp[k++] = v[j++];
+    memcpy(v, tmp, n * sizeof *v);
+}
+
+/* Builds every oriented list; returns TW_OK or TW_ERR_OUT_OF_MEMORY. */
+static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
+{
+    const unsigned D = g->D;
+    const size_t F = g->fac.F;
+    const double *c = g->fac.c;
+    size_t nl = (size_t)D * D * D;
+    g->lists = calloc(nl, sizeof *g->lists);
+    if (!g->lists) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+    int fail = 0;
+#pragma omp parallel for schedule(dynamic, 4) num_threads(g->job->threads) reduction(| : fail)
+    for (size_t o = 0; o < nl; o++) {
+        unsigned s0 = (unsigned)(o / (D * D)), s1 = (unsigned)(o / D % D), s2 = (unsigned)(o % D);
+        size_t n0 = (size_t)1 << (s0 / 2), n1 = (size_t)1 << (s1 / 2), n2 = (size_t)1 << (s2 / 2);
+        size_t b0 = gen_base(s0), b1 = gen_base(s1), b2 = gen_base(s2);
+        size_t cnt = 0;
+        for (size_t a = 0; a < n0; a++)
+            for (size_t b = 0; b < n1; b++)
+                for (size_t d = 0; d < n2; d++)
+                    if (c[((b0 + a) * F + b1 + b) * F + b2 + d] != 0.0) cnt++;
+        gen_list *L = &g->lists[o];
+        if (!cnt) continue;
+        L->flat = malloc(cnt * sizeof *L->flat);
+        uint32_t *tmp = malloc(cnt * sizeof *tmp);
+        if (!L->flat || !tmp) {
+            free(tmp);
+            fail = 1;
+            continue;
+        }
+        size_t k = 0;
+        for (size_t a = 0; a < n0; a++)
+            for (size_t b = 0; b < n1; b++)
+                for (size_t d = 0; d < n2; d++) {
+                    size_t fl = ((b0 + a) * F + b1 + b) * F + b2 + d;
+                    if (c[fl] != 0.0) L->flat[k++] = (uint32_t)fl;
+                }
+        gen_msort(L->flat, tmp, cnt, c);
+        free(tmp);
+        L->n = cnt;
+        L->max_abs = fabs(c[L->flat[0]]);
+    }
+    (void)g_sort_c;
+    (void)gen_cmp_mag;
+    if (fail) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory (lists)");
+    return TW_OK;
+}
+
+/* Returns the oriented list for descriptors s[3]. */
+static const gen_list *gen_list_of(const gen_ctx *g, const unsigned s[3])
+{
+    return &g->lists[((size_t)s[0] * g->D + s[1]) * g->D + s[2]];
+}
+
+/* Writes the three translates of flat index fl in list with descriptors s[3]. */
+static void gen_translates(const gen_ctx *g, const unsigned s[3], uint32_t fl, uint32_t t[3])
+{
+    size_t F = g->fac.F;
+    size_t f = fl / (F * F), gg = fl / F % F, h = fl % F;
+    t[0] = (uint32_t)(f - gen_base(s[0]));
+    t[1] = (uint32_t)(gg - gen_base(s[1]));
+    t[2] = (uint32_t)(h - gen_base(s[2]));
+}
+
+/* ==== prune statistics ================================================================= */
+
+/* Adds b into a (sums, maxima; skipped counts). */
+static void gen_stats_add(tw_prune_stats *a, const tw_prune_stats *b)
+{
+    a->kept += b->kept;
+    a->dropped += b->dropped;
+    a->kept_energy += b->kept_energy;
+    a->dropped_energy += b->dropped_energy;
+    if (b->max_dropped > a->max_dropped) a->max_dropped = b->max_dropped;
+    if (b->max_kept > a->max_kept) a->max_kept = b->max_kept;
+    a->skipped += b->skipped;
+}
+
+/* Exact stats of all products va[i]·ub[j] against eps by two pointers: both magnitude lists
+ * descending; ue2s[j] = Σ_{j' >= j} ub[j']² (suffix energies, ue2s[nu] = 0). */
+static void gen_two_pointer(const double *va, size_t nv, const double *ub, const double *ue2s,
+                            size_t nu, double eps, tw_prune_stats *st)
+{
+    size_t j = nu; /* number of u partners above eps for the current v: non-increasing */
+    /* start: for the largest v find the cut */
+    for (size_t i = 0; i < nv; i++) {
+        double a = va[i];
+        if (i == 0) {
+            j = 0;
+            while (j < nu && a * ub[j] > eps) j++;
+        } else {
+            while (j > 0 && !(a * ub[j - 1] > eps)) j--;
+        }
+        double a2 = a * a;
+        st->kept += j;
+        st->dropped += nu - j;
+        st->kept_energy += a2 * (ue2s[0] - ue2s[j]);
+        st->dropped_energy += a2 * ue2s[j];
+        if (j > 0 && a * ub[0] > st->max_kept) st->max_kept = a * ub[0];
+        if (j < nu && a * ub[j] > st->max_dropped) st->max_dropped = a * ub[j];
+    }
+}
+
+/* ==== 2D blocks ========================================================================= */
+
+/* Geometry of one 2D block key: per slot the v and u descriptors and index offsets. */
+typedef struct gen_key2 {
+    tw_tensor_block_key key; /* the key */
+    unsigned vs[3], us[3];   /* v and u descriptors (2·level + type) */
+    uint32_t roff[3];        /* row offset of the slot's block */
+    uint32_t coff[3];        /* column offset */
+} gen_key2;
+
+/* Fills the geometry of 2D key (levels lv, types ty). */
+static void gen_key2_make(gen_key2 *k, const unsigned lv[3], const unsigned ty[3])
+{
+    memset(k, 0, sizeof *k);
+    k->key.dims = 2;
+    for (int s = 0; s < 3; s++) {
+        unsigned vt = (ty[s] == TW_BLOCK_DA || ty[s] == TW_BLOCK_DD);
+        unsigned ut = (ty[s] == TW_BLOCK_AD || ty[s] == TW_BLOCK_DD);
+        k->key.level[s] = (uint8_t)lv[s];
+        k->key.type[s] = (uint8_t)ty[s];
+        k->vs[s] = 2 * lv[s] + vt;
+        k->us[s] = 2 * lv[s] + ut;
+        k->roff[s] = vt ? (1u << lv[s]) : 0;
+        k->coff[s] = ut ? (1u << lv[s]) : 0;
+    }
+}
+
+/* Class split of one 2D key: v entries by equal-row mask, u entries allowed per mask. */
+typedef struct gen_split {
+    uint32_t *v[4];  /* v flat indices of class M (rows equal on the pairs in M), sorted */
+    size_t nv[4];
+    uint32_t *u[4];  /* u flat indices allowed for class M (cols ordered on M), sorted */
+    size_t nu[4];
+    uint32_t *mem;   /* one allocation behind all arrays */
+} gen_split;
+
+/* Splits the lists of key k; returns 0, or -1 when out of memory. */
+static int gen_split_make(const gen_ctx *g, const gen_key2 *k, gen_split *sp)
+{
+    memset(sp, 0, sizeof *sp);
+    const gen_list *vl = gen_list_of(g, k->vs), *ul = gen_list_of(g, k->us);
+    if (!vl->n || !ul->n) return 0;
+    sp->mem = malloc((vl->n + 4 * ul->n) * sizeof *sp->mem);
+    if (!sp->mem) return -1;
+    /* count v per class */
+    uint8_t *cls = malloc(vl->n > ul->n ? vl->n : ul->n);
+    if (!cls) {
+        free(sp->mem);
+        sp->mem = NULL;
+        return -1;
+    }
+    size_t cnt[4] = {0, 0, 0, 0};
+    for (size_t i = 0; i < vl->n; i++) {
+        uint32_t t[3];
+        gen_translates(g, k->vs, vl->flat[i], t);
+        unsigned m = 0;
+        int ok = 1;
+        for (int p = 0; p < g->npairs; p++) {
+            uint32_t ra = k->roff[g->pair[p][0]] + t[g->pair[p][0]];
+            uint32_t rb = k->roff[g->pair[p][1]] + t[g->pair[p][1]];
+            if (ra > rb) ok = 0;
+            else if (ra == rb) m |= 1u << p;
+        }
+        cls[i] = ok ? (uint8_t)m : 0xff;
+        if (ok) cnt[m]++;
+    }
+    uint32_t *at = sp->mem;
+    for (int m = 0; m < 4; m++) {
+        sp->v[m] = at;
+        at += cnt[m];
+    }
+    for (size_t i = 0; i < vl->n; i++)
+        if (cls[i] != 0xff) sp->v[cls[i]][sp->nv[cls[i]]++] = vl->flat[i];
+    for (size_t i = 0; i < ul->n; i++) {
+        uint32_t t[3];
+        gen_translates(g, k->us, ul->flat[i], t);
+        unsigned le = 0;
+        for (int p = 0; p < g->npairs; p++) {
+            uint32_t ca = k->coff[g->pair[p][0]] + t[g->pair[p][0]];
+            uint32_t cb = k->coff[g->pair[p][1]] + t[g->pair[p][1]];
+            if (ca <= cb) le |= 1u << p;
+        }
+        cls[i] = (uint8_t)le;
+    }
+    for (int m = 0; m < 4; m++) {
+        sp->u[m] = at;
+        if (sp->nv[m])
+            for (size_t i = 0; i < ul->n; i++)
+                if ((cls[i] & m) == (unsigned)m) sp->u[m][sp->nu[m]++] = ul->flat[i];
+        at += ul->n;
+    }
+    free(cls);
+    return 0;
+}
+
+/* Computes the exact prune stats of 2D key k; *cand = number of nonzero candidates. */
+static int gen_key2_stats(const gen_ctx *g, const gen_key2 *k, double eps, tw_prune_stats *st,
+                          uint64_t *cand)
+{
+    memset(st, 0, sizeof *st);
+    *cand = 0;
+    gen_split sp;
+    if (gen_split_make(g, k, &sp)) return -1;
+    const double *c = g->fac.c;
+    for (int m = 0; m < 4; m++) {
+        size_t nv = sp.nv[m], nu = sp.nu[m];
+        if (!nv || !nu) continue;
+        double *va = malloc(nv * sizeof *va), *ub = malloc(nu * sizeof *ub),
+               *ue = malloc((nu + 1) * sizeof *ue);
+        if (!va || !ub || !ue) {
+            free(va);
+            free(ub);
+            free(ue);
+            free(sp.mem);
+            return -1;
+        }
+        for (size_t i = 0; i < nv; i++) va[i] = fabs(c[sp.v[m][i]]);
+        for (size_t i = 0; i < nu; i++) ub[i] = fabs(c[sp.u[m][i]]);
+        ue[nu] = 0.0;
+        for (size_t i = nu; i-- > 0;) ue[i] = ue[i + 1] + ub[i] * ub[i];
+        gen_two_pointer(va, nv, ub, ue, nu, eps, st);
+        *cand += (uint64_t)nv * nu;
+        free(va);
+        free(ub);
+        free(ue);
+    }
+    free(sp.mem);
+    return 0;
+}
+
+/* One 2D entry during enumeration: packed (i,j,k) and value. */
+typedef struct gen_entry {
+    uint64_t key; /* i << 4L | j << 2L | k */
+    double v;     /* C_ijk */
+} gen_entry;
+
+/* LSD radix sort of e[0..n) by key (bits = significant key bits); tmp holds n entries. */
+static void gen_radix(gen_entry *e, gen_entry *tmp, size_t n, unsigned bits)
+{
+    enum { RB = 11, RN = 1 << RB };
+    size_t *cnt = malloc(RN * sizeof *cnt);
+    if (!cnt) return; /* caller checks order afterwards */
+    gen_entry *src = e, *dst = tmp;
+    for (unsigned sh = 0; sh < bits; sh += RB) {
+        memset(cnt, 0, RN * sizeof *cnt);
+        for (size_t i = 0; i < n; i++) cnt[(src[i].key >> sh) & (RN - 1)]++;
+        size_t s = 0;
+        for (size_t b = 0; b < RN; b++) {
+            size_t t = cnt[b];
+            cnt[b] = s;
+            s += t;
+        }
+        for (size_t i = 0; i < n; i++) dst[cnt[(src[i].key >> sh) & (RN - 1)]++] = src[i];
+        gen_entry *x = src;
+        src = dst;
+        dst = x;
+    }
+    if (src != e) memcpy(e, src, n * sizeof *e);
+    free(cnt);
+}
+
+/* Enumerates the kept entries of key k (expected count `want`) into idx/val (malloc'd). */
+static tw_result gen_key2_enumerate(const gen_ctx *g, const gen_key2 *k, double eps,
+                                    uint64_t want, uint32_t **idx_out, double **val_out,
+                                    tw_error *err)
+{
+    *idx_out = NULL;
+    *val_out = NULL;
+    if (!want) return TW_OK;
+    gen_split sp;
+    if (gen_split_make(g, k, &sp))
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+    gen_entry *e = malloc((size_t)want * sizeof *e), *tmp = malloc((size_t)want * sizeof *tmp);
+    uint32_t *idx = malloc((size_t)want * 3 * sizeof *idx);
+    double *val = malloc((size_t)want * sizeof *val);
+    if (!e || !tmp || !idx || !val) {
+        free(e);
+        free(tmp);
+        free(idx);
+        free(val);
+        free(sp.mem);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
+                            "generator: out of memory for a block of %llu entries",
+                            (unsigned long long)want);
+    }
+    const double *c = g->fac.c;
+    const unsigned L = g->L;
+    size_t n = 0;
+    for (int m = 0; m < 4; m++) {
+        for (size_t a = 0; a < sp.nv[m]; a++) {
+            uint32_t fv = sp.v[m][a];
+            double v = c[fv], av = fabs(v);
+            uint32_t tv[3];
+            gen_translates(g, k->vs, fv, tv);
+            uint64_t rows[3];
+            for (int s = 0; s < 3; s++) rows[s] = (uint64_t)(k->roff[s] + tv[s]) << L;
+            for (size_t b = 0; b < sp.nu[m]; b++) {
+                uint32_t fu = sp.u[m][b];
+                double u = c[fu];
+                if (!(av * fabs(u) > eps)) break;
+                if (n == want) goto overflow;
+                uint32_t tu[3];
+                gen_translates(g, k->us, fu, tu);
+                uint64_t i0 = rows[0] + k->coff[0] + tu[0], i1 = rows[1] + k->coff[1] + tu[1],
+                         i2 = rows[2] + k->coff[2] + tu[2];
+                e[n].key = (i0 << (4 * L)) | (i1 << (2 * L)) | i2;
+                e[n].v = v * u;
+                n++;
+            }
+        }
+    }
+    free(sp.mem);
+    sp.mem = NULL;
+    if (n != want) goto overflow;
+    gen_radix(e, tmp, n, 6 * L);
+    free(tmp);
+    tmp = NULL;
+    const uint64_t mask = ((uint64_t)1 << (2 * L)) - 1;
+    for (size_t i = 0; i < n; i++) {
+        if (i && e[i].key <= e[i - 1].key) {
+            free(e);
+            free(idx);
+            free(val);
+            return tw_error_set(err, TW_ERR_INTERNAL, "generator: entries not unique after sort");
+        }
+        idx[3 * i] = (uint32_t)(e[i].key >> (4 * L));
+        idx[3 * i + 1] = (uint32_t)((e[i].key >> (2 * L)) & mask);
+        idx[3 * i + 2] = (uint32_t)(e[i].key & mask);
+        val[i] = e[i].v;
+    }
+    free(e);
+    *idx_out = idx;
+    *val_out = val;
+    return TW_OK;
+overflow:
+    free(sp.mem);
+    free(e);
+    free(tmp);
+    free(idx);
+    free(val);
+    return tw_error_set(err, TW_ERR_INTERNAL,
+                        "generator: enumeration found a different count than the stats (%llu)",
+                        (unsigned long long)want);
+}
+
+/* ==== 1D factor blocks (separable form) ================================================ */
+
+/* Returns the largest |c| of any u-partner block of the 1D block (levels lv, types ty). */
+static double gen_partner_max(const gen_ctx *g, const unsigned lv[3], const unsigned ty[3])
+{
+    double best = 0.0;
+    for (unsigned p = 0; p < 8; p++) {
+        unsigned s[3];
+        int ok = 1;
+        for (int q = 0; q < 3; q++) {
+            unsigned yp = (p >> q) & 1u;
+            if (lv[q] > 0 && ty[q] == TW_FACTOR_PHI && yp == TW_FACTOR_PHI) ok = 0;
+            s[q] = 2 * lv[q] + yp;
+        }
+        if (!ok) continue;
+        double m = gen_list_of(g, s)->max_abs;
+        if (m > best) best = m;
+    }
+    return best;
+}
+
+/* Returns 1 when descriptors s[3] form a canonical 1D key under the symmetry. */
+static int gen_key1_canonical(const gen_ctx *g, const unsigned s[3])
+{
+    for (int p = 0; p < g->npairs; p++)
+        if (s[g->pair[p][0]] > s[g->pair[p][1]]) return 0;
+    return 1;
+}
+
+/* Collects the canonical entries of 1D block (lv, ty) kept by the partner threshold.  With
+ * idx == NULL only counts/stats; returns the number of canonical nonzero entries. */
+static uint64_t gen_key1_collect(const gen_ctx *g, const unsigned lv[3], const unsigned ty[3],
+                                 double eps, uint32_t *idx, double *val, tw_prune_stats *st)
+{
+    unsigned s[3] = {2 * lv[0] + ty[0], 2 * lv[1] + ty[1], 2 * lv[2] + ty[2]};
+    size_t F = g->fac.F, b0 = gen_base(s[0]), b1 = gen_base(s[1]), b2 = gen_base(s[2]);
+    size_t n0 = (size_t)1 << lv[0], n1 = (size_t)1 << lv[1], n2 = (size_t)1 << lv[2];
+    double pm = gen_partner_max(g, lv, ty);
+    double thr = eps > 0.0 ? (pm > 0.0 ? eps / pm : INFINITY) : 0.0;
+    int eq[2] = {0, 0};
+    for (int p = 0; p < g->npairs; p++) eq[p] = s[g->pair[p][0]] == s[g->pair[p][1]];
+    memset(st, 0, sizeof *st);
+    uint64_t cand = 0, k = 0;
+    for (uint32_t a = 0; a < n0; a++)
+        for (uint32_t b = 0; b < n1; b++)
+            for (uint32_t d = 0; d < n2; d++) {
+                uint32_t t[3] = {a, b, d};
+                int ok = 1;
+                for (int p = 0; p < g->npairs; p++)
+                    if (eq[p] && t[g->pair[p][0]] > t[g->pair[p][1]]) ok = 0;
+                if (!ok) continue;
+                double v = g->fac.c[((b0 + a) * F + b1 + b) * F + b2 + d];
+                if (v == 0.0) continue;
+                cand++;
+                double av = fabs(v);
+                if (av > thr) {
+                    st->kept++;
+                    st->kept_energy += v * v;
+                    if (av > st->max_kept) st->max_kept = av;
+                    if (idx) {
+                        idx[3 * k] = a;
+                        idx[3 * k + 1] = b;
+                        idx[3 * k + 2] = d;
+                        val[k] = v;
+                    }
+                    k++;
+                } else {
+                    st->dropped++;
+                    st->dropped_energy += v * v;
+                    if (av > st->max_dropped) st->max_dropped = av;
+                }
+            }
+    return cand;
+}
+
+/* ==== driver ============================================================================ */
+
+/* Returns the TW_SYM_* flags of the masks; see header. */
+unsigned tw_gen_symmetry(const tw_mask m[3])
+{
+    unsigned f = 0;
+#define TW_SAME(a, b) \
+    (m[a].n == m[b].n && !memcmp(m[a].h, m[b].h, m[a].n * sizeof(double)))
+    if (TW_SAME(0, 1)) f |= TW_SYM_IJ;
+    if (TW_SAME(1, 2)) f |= TW_SYM_JK;
+    if (TW_SAME(0, 2)) f |= TW_SYM_IK;
+#undef TW_SAME
+    return f;
+}
+
+/* One block of the job: its key, stats, and (materialized) expected entry count. */
+typedef struct gen_block {
+    tw_tensor_block_key key; /* key */
+    unsigned lv[3], ty[3];   /* levels and types (2D types or 1D φ/ψ by form) */
+    tw_prune_stats st;       /* exact prune stats */
+} gen_block;
+
+/* Runs the job; see header. */
+tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *err)
+{
+    tw_gen_summary sum;
+    memset(&sum, 0, sizeof sum);
+    if (!job || !job->sink || job->threads < 1 || job->shard_count < 1 ||
+        job->shard_index >= job->shard_count || !(job->eps >= 0.0) || !isfinite(job->eps))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "generator: invalid job");
+    gen_ctx g;
+    memset(&g, 0, sizeof g);
+    g.job = job;
+    g.L = job->levels;
+    g.D = 2 * job->levels;
+    g.sym = tw_gen_symmetry(job->mask);
+    if ((g.sym & (TW_SYM_IJ | TW_SYM_JK)) == (TW_SYM_IJ | TW_SYM_JK)) {
+        g.npairs = 2;
+        g.pair[0][0] = 0, g.pair[0][1] = 1, g.pair[1][0] = 1, g.pair[1][1] = 2;
+    } else if (g.sym & TW_SYM_IJ) {
+        g.npairs = 1, g.pair[0][0] = 0, g.pair[0][1] = 1;
+    } else if (g.sym & TW_SYM_JK) {
+        g.npairs = 1, g.pair[0][0] = 1, g.pair[0][1] = 2;
+    } else if (g.sym & TW_SYM_IK) {
+        g.npairs = 1, g.pair[0][0] = 0, g.pair[0][1] = 2;
+    }
+    sum.symmetry = g.sym;
+    double t0 = 0.0;
+#ifdef _OPENMP
+    t0 = omp_get_wtime();
+#endif
+    tw_result r = tw_factor1d_compute(job->mask, job->levels, job->threads, &g.fac, err);
+    if (r != TW_OK) return r;
+#ifdef _OPENMP
+    sum.seconds_factor = omp_get_wtime() - t0;
+#endif
+    (void)t0;
+    sum.floored = g.fac.floored;
+    sum.max_floored = g.fac.max_floored;
+    sum.floor = g.fac.floor;
+    sum.cc_residual = g.fac.cc_residual;
+    sum.max_1d = g.fac.max_abs;
+    gen_block *blocks = NULL;
+    size_t nb = 0;
+    const unsigned L = g.L;
+    if ((r = gen_build_lists(&g, err)) != TW_OK) goto done;
+    /* all 2D keys in pack order, with exact stats */
+    size_t n2 = (size_t)(3 * L + 1) * (3 * L + 1) * (3 * L + 1); /* >= keys */
+    gen_block *k2 = calloc(n2, sizeof *k2);
+    uint64_t *cand2 = calloc(n2, sizeof *cand2);
+    if (!k2 || !cand2) {
+        free(k2);
+        free(cand2);
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+        goto done;
+    }
+    size_t nk2 = 0;
+    for (unsigned l0 = 0; l0 < L; l0++)
+        for (unsigned l1 = 0; l1 < L; l1++)
+            for (unsigned l2 = 0; l2 < L; l2++)
+                for (unsigned a = 0; a < 4; a++)
+                    for (unsigned b = 0; b < 4; b++)
+                        for (unsigned c = 0; c < 4; c++) {
+                            if ((a == 0 && l0) || (b == 0 && l1) || (c == 0 && l2)) continue;
+                            gen_block *B = &k2[nk2++];
+                            B->lv[0] = l0, B->lv[1] = l1, B->lv[2] = l2;
+                            B->ty[0] = a, B->ty[1] = b, B->ty[2] = c;
+                        }
+    int fail = 0;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(job->threads) reduction(| : fail)
+    for (size_t i = 0; i < nk2; i++) {
+        gen_key2 k;
+        gen_key2_make(&k, k2[i].lv, k2[i].ty);
+        k2[i].key = k.key;
+        if (gen_key2_stats(&g, &k, job->eps, &k2[i].st, &cand2[i])) fail = 1;
+        if (cand2[i] && k2[i].st.kept == 0) k2[i].st.skipped = 1;
+    }
+    if (fail) {
+        free(k2);
+        free(cand2);
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory (stats)");
+        goto done;
+    }
+    for (size_t i = 0; i < nk2; i++)
+        if (cand2[i]) gen_stats_add(&sum.total_2d, &k2[i].st);
+    if (job->form == TW_TENSOR_MATERIALIZED) {
+        for (size_t i = 0; i < nk2; i++)
+            if (cand2[i]) k2[nb++] = k2[i];
+        blocks = k2;
+    } else {
+        free(k2);
+        blocks = calloc((size_t)8 * L * L * L, sizeof *blocks);
+        if (!blocks) {
+            free(cand2);
+            r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+            goto done;
+        }
+        for (unsigned l0 = 0; l0 < L; l0++)
+            for (unsigned l1 = 0; l1 < L; l1++)
+                for (unsigned l2 = 0; l2 < L; l2++)
+                    for (unsigned a = 0; a < 2; a++)
+                        for (unsigned b = 0; b < 2; b++)
+                            for (unsigned c = 0; c < 2; c++) {
+                                gen_block B;
+                                memset(&B, 0, sizeof B);
+                                B.lv[0] = l0, B.lv[1] = l1, B.lv[2] = l2;
+                                B.ty[0] = a, B.ty[1] = b, B.ty[2] = c;
+                                unsigned s[3] = {2 * l0 + a, 2 * l1 + b, 2 * l2 + c};
+                                if (!gen_key1_canonical(&g, s)) continue;
+                                if (!gen_key1_collect(&g, B.lv, B.ty, job->eps, NULL, NULL, &B.st))
+                                    continue;
+                                if (!B.st.kept) B.st.skipped = 1;
+                                B.key.dims = 1;
+                                for (int q = 0; q < 3; q++) {
+                                    B.key.level[q] = (uint8_t)B.lv[q];
+                                    B.key.type[q] = (uint8_t)B.ty[q];
+                                }
+                                gen_stats_add(&sum.total_1d, &B.st);
+                                blocks[nb++] = B;
+                            }
+    }
+    free(cand2);
+    sum.blocks = nb;
+    /* emission: parallel generation, ordered hand-off */
+    volatile int stop = 0;
+    tw_error first_err;
+    memset(&first_err, 0, sizeof first_err);
+    tw_result first_r = TW_OK;
+    uint64_t done_blocks = 0, mine = 0;
+    for (size_t i = 0; i < nb; i++)
+        if (i % job->shard_count == job->shard_index) mine++;
+#pragma omp parallel for ordered schedule(dynamic, 1) num_threads(job->threads)
+    for (size_t i = 0; i < nb; i++) {
+        if (i % job->shard_count != job->shard_index) continue;
+        uint32_t *idx = NULL;
+        double *val = NULL;
+        size_t n = 0;
+        tw_error e;
+        memset(&e, 0, sizeof e);
+        tw_result rr = TW_OK;
+        gen_block *B = &blocks[i];
+        if (!stop) {
+            if (job->form == TW_TENSOR_MATERIALIZED) {
+                gen_key2 k;
+                gen_key2_make(&k, B->lv, B->ty);
+                rr = gen_key2_enumerate(&g, &k, job->eps, B->st.kept, &idx, &val, &e);
+                n = (size_t)B->st.kept;
+            } else if (B->st.kept) {
+                n = (size_t)B->st.kept;
+                idx = malloc(3 * n * sizeof *idx);
+                val = malloc(n * sizeof *val);
+                tw_prune_stats st2;
+                if (!idx || !val)
+                    rr = tw_error_set(&e, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+                else
+                    gen_key1_collect(&g, B->lv, B->ty, job->eps, idx, val, &st2);
+            }
+        }
+#pragma omp ordered
+        {
+            if (!stop && rr != TW_OK) {
+                stop = 1;
+                first_r = rr;
+                first_err = e;
+            }
+            if (!stop) {
+                rr = job->sink(job->sink_user, &B->key, n, idx, val, &B->st, &e);
+                if (rr != TW_OK) {
+                    stop = 1;
+                    first_r = rr;
+                    first_err = e;
+                } else {
+                    sum.blocks_emitted++;
+                    sum.entries_emitted += n;
+                    done_blocks++;
+                    if (job->progress) job->progress(job->progress_user, done_blocks, mine);
+                }
+            }
+        }
+        free(idx);
+        free(val);
+    }
+    if (first_r != TW_OK) {
+        r = first_r;
+        if (err) *err = first_err;
+    }
+done:
+    free(blocks);
+    if (g.lists) {
+        for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) free(g.lists[i].flat);
+        free(g.lists);
+    }
+    tw_factor1d_free(&g.fac);
+    if (summary) *summary = sum;
+    return r;
+}
