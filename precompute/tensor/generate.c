@@ -34,18 +34,6 @@ typedef struct gen_ctx {
     int pair[2][2];          /* the pairs */
 } gen_ctx;
 
-static const double *g_sort_c; /* values for the comparator (set before each qsort) */
-
-/* Orders flat indices by |c| descending, then index ascending (deterministic). */
-static int gen_cmp_mag(const void *pa, const void *pb)
-{
-    uint32_t a = *(const uint32_t *)pa, b = *(const uint32_t *)pb;
-    double x = fabs(g_sort_c[a]), y = fabs(g_sort_c[b]);
-    if (x > y) return -1;
-    if (x < y) return 1;
-    return (a > b) - (a < b);
-}
-
 /* Returns the frame base index of descriptor s (= 2·level + type). */
 static size_t gen_base(unsigned s)
 {
@@ -126,8 +114,6 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
         L->n = cnt;
         L->max_abs = fabs(c[L->flat[0]]);
     }
-    (void)g_sort_c;
-    (void)gen_cmp_mag;
     if (fail) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory (lists)");
     return TW_OK;
 }
