@@ -281,8 +281,77 @@ static void test_from_filter(void)
     CHECK(strcmp(tw_family_name(NULL), "(null)") == 0, "NULL name is not NULL");
 }
 
+/* tw_family_from_text: length-delimited text, and seeded random texts (tokens and raw
+ * bytes) that must each give either a valid family or an error naming the text. */
+static void test_from_text(uint64_t *rng)
+{
+    const char text[] = "0.7071067811865476\n0.7071067811865476\ngarbage after the length";
+    tw_family *f = NULL;
+    tw_error err;
+    CHECK(tw_family_from_text("t", text, 38, &f, &err) == TW_OK, "from_text: %s", err.message);
+    CHECK(f && tw_family_length(f) == 2 && tw_family_vanishing_moments(f) == 1, "text haar");
+    tw_family_destroy(f);
+    CHECK(tw_family_from_text("t", text, sizeof text - 1, &f, &err) == TW_ERR_INVALID_ARGUMENT,
+          "the garbage counts when inside len");
+    CHECK(strstr(err.message, "t: line 3: 'garbage after the length' is not a") != NULL, "%s",
+          err.message);
+    CHECK(tw_family_from_text("t", "0.7\0", 4, &f, &err) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(err.message, "NUL"), "NUL inside len");
+    CHECK(tw_family_from_text("t", NULL, 0, &f, &err) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(err.message, "no coefficients"), "empty text");
+    const char *tokens[] = {"0.7071067811865476", "0.4829629131445341", "-0.1294095225512604",
+                            "0.8365163037378079", "0.2241438680420134", "#", "# c", "\n",
+                            "\n", "\n", " ", "\t", "\r\n", "abc", "1e999", "nan", "-inf",
+                            "0x1.6a09e667f3bcdp-1", "1", "0", "-", "+", ".", "1e", "--1"};
+    size_t nt = sizeof tokens / sizeof tokens[0];
+    int ok = 0, bad = 0;
+    char buf[512];
+    for (int iter = 0; iter < 3000; iter++) {
+        size_t len = 0;
+        int raw = iter % 4 == 3, decorated = iter % 4 == 2;
+        size_t want = (size_t)(th_rand_u64(rng) % 200);
+        if (decorated) { /* db2 with random blanks, comments and line ends: must pass */
+            const char *db2[4] = {"0.48296291314453414", "0.83651630373780791",
+                                  "0.22414386804201339", "-0.12940952255126037"};
+            const char *pre[4] = {"", " ", "\t", "\n# note\n"};
+            const char *post[4] = {"\n", "\r\n", " # c\n", "\t\n\n"};
+            for (int k = 0; k < 4; k++)
+                len += (size_t)snprintf(buf + len, sizeof buf - len, "%s%s%s",
+                                        pre[th_rand_u64(rng) % 4], db2[k],
+                                        post[th_rand_u64(rng) % 4]);
+            want = 0;
+        }
+        while (len < want && len + 40 < sizeof buf) {
+            if (raw) {
+                buf[len++] = (char)(1 + th_rand_u64(rng) % 255);
+            } else {
+                const char *t = tokens[th_rand_u64(rng) % nt];
+                memcpy(buf + len, t, strlen(t));
+                len += strlen(t);
+            }
+        }
+        tw_result r = tw_family_from_text("rnd", buf, len, &f, &err);
+        CHECK(!decorated || r == TW_OK, "decorated db2 %d: %s", iter, err.message);
+        if (r == TW_OK) {
+            ok++;
+            double sum = 0.0;
+            for (size_t i = 0; i < tw_family_length(f); i++) sum += tw_family_rec_lo(f)[i];
+            CHECK(fabs(sum - sqrt(2.0)) <= 1e-12 && tw_family_orthonormality_error(f) <= 1e-12,
+                  "accepted random filter is valid");
+            tw_family_destroy(f);
+        } else {
+            bad++;
+            CHECK(f == NULL && strncmp(err.message, "rnd: ", 5) == 0 && err.code == r,
+                  "random text %d: result %d message '%s'", iter, (int)r, err.message);
+        }
+    }
+    printf("random filter texts: %d accepted, %d refused\n", ok, bad);
+    CHECK(ok >= 750 && bad >= 1500, "accepted %d (the 750 decorated db2), refused %d", ok, bad);
+}
+
 int main(void)
 {
+    uint64_t rng = th_seed();
     snprintf(tmp_dir, sizeof tmp_dir, "/tmp/tw_test_family.XXXXXX");
     if (!mkdtemp(tmp_dir)) {
         perror("mkdtemp");
@@ -293,6 +362,7 @@ int main(void)
     test_closed_forms();
     test_custom_files();
     test_from_filter();
+    test_from_text(&rng);
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_dir);
     if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", tmp_dir);

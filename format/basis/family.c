@@ -239,6 +239,39 @@ static tw_result family_parse(const char *path, char *text, double *c, size_t *n
     return TW_OK;
 }
 
+/* Parses the NUL-terminated text buf (modified) named `name` and creates the family. */
+static tw_result family_from_buffer(const char *name, char *buf, tw_family **out,
+                                    tw_error *err)
+{
+    double c[TW_FAMILY_MAX_LENGTH];
+    size_t n = 0;
+    tw_result r = family_parse(name, buf, c, &n, err);
+    if (r != TW_OK) return r;
+    return tw_family_from_filter(name, c, n, out, err);
+}
+
+tw_result tw_family_from_text(const char *name, const char *text, size_t len, tw_family **out,
+                              tw_error *err)
+{
+    if (out) *out = NULL;
+    if (!name || !out || (!text && len > 0))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "tw_family_from_text: NULL "
+                            "argument");
+    if (len > FAMILY_FILE_MAX_BYTES)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: filter text larger than %u "
+                            "bytes", name, FAMILY_FILE_MAX_BYTES);
+    if (len > 0 && memchr(text, '\0', len))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: contains a NUL byte (not a "
+                            "text file)", name);
+    char *buf = malloc(len + 1);
+    if (!buf) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", name);
+    if (len > 0) memcpy(buf, text, len);
+    buf[len] = '\0';
+    tw_result r = family_from_buffer(name, buf, out, err);
+    free(buf);
+    return r;
+}
+
 tw_result tw_family_create(const char *spec, tw_family **out, tw_error *err)
 {
     if (out) *out = NULL;
@@ -257,12 +290,9 @@ tw_result tw_family_create(const char *spec, tw_family **out, tw_error *err)
     char *text = NULL;
     tw_result r = family_read_file(spec, &text, err);
     if (r != TW_OK) return r;
-    double c[TW_FAMILY_MAX_LENGTH];
-    size_t n = 0;
-    r = family_parse(spec, text, c, &n, err);
+    r = family_from_buffer(spec, text, out, err);
     free(text);
-    if (r != TW_OK) return r;
-    return tw_family_from_filter(spec, c, n, out, err);
+    return r;
 }
 
 void tw_family_destroy(tw_family *f)

@@ -37,6 +37,12 @@ TW_API tw_result tw_family_create(const char *spec, tw_family **out, tw_error *e
 TW_API tw_result tw_family_from_filter(const char *name, const double *rec_lo, size_t n,
                                        tw_family **out, tw_error *err);
 
+/* Creates a family from the text of a filter file (len bytes, need not be NUL-terminated;
+ * same format, limits and validation as tw_family_create; messages start with `name`).
+ * Lets a tool rebuild a custom family from filter text it stored elsewhere. */
+TW_API tw_result tw_family_from_text(const char *name, const char *text, size_t len,
+                                     tw_family **out, tw_error *err);
+
 /* Frees a family; NULL is ignored. */
 TW_API void tw_family_destroy(tw_family *f);
 
