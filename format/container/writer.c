@@ -98,7 +98,8 @@ static tw_result tw_ct_fail(tw_container_writer *w, tw_error *err, tw_result cod
 
 /* ---- encoding ----------------------------------------------------------------------- */
 
-/* Encodes job j with context cctx: picks filter and codec, fills out/out_size/hash. */
+/* Encodes job j with context cctx: picks filter and codec, fills out/out_size/hash.  Never
+ * touches j->done: only the worker sets it, under the mutex, as its last access to j. */
 static void tw_ct_encode(tw_ct_job *j, ZSTD_CCtx *cctx, int level)
 {
     size_t es = tw_elem_size(j->elem);
@@ -132,7 +133,6 @@ static void tw_ct_encode(tw_ct_job *j, ZSTD_CCtx *cctx, int level)
             snprintf(j->msg, sizeof j->msg, "zstd compression of block (kind %u, key %llu) "
                      "failed: %s", (unsigned)j->kind, (unsigned long long)j->key,
                      ZSTD_getErrorName(cs));
-            j->done = 1;
             return;
         }
         if (cs < j->bytes) {
@@ -146,13 +146,11 @@ static void tw_ct_encode(tw_ct_job *j, ZSTD_CCtx *cctx, int level)
         }
     }
     j->hash = tw_hash64(j->out, j->out_size);
-    j->done = 1;
     return;
 oom:
     j->rc = TW_ERR_OUT_OF_MEMORY;
     snprintf(j->msg, sizeof j->msg, "out of memory encoding block (kind %u, key %llu, %zu bytes)",
              (unsigned)j->kind, (unsigned long long)j->key, j->bytes);
-    j->done = 1;
 }
 
 /* Frees a job and its buffers. */
