@@ -5,8 +5,8 @@
  * Columns: Mpix/s = pixels transformed forward and back per second (one pair counts once);
  * GB/s = 2·8·pixels bytes per pair / time (each transform reads and writes the array once at
  * the least); "x memcpy" = time of the pair / time of one memcpy of the array (how many
- * memcpy's a forward+inverse costs).  Each cell repeats for at least 0.25 s; the best of
- * three such runs is printed. */
+ * memcpy's a forward+inverse costs).  Each cell repeats for at least MIN_SECONDS; the best of
+ * RUNS such runs is printed. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -14,15 +14,16 @@
 #include "format/common/cli_internal.h"
 #include "triwave/dwt.h"
 
-#define MIN_SECONDS 0.25
+#define MIN_SECONDS 0.08
+#define RUNS 7 /* best of RUNS timed runs: robust on a shared machine */
 
 static volatile double sink; /* keeps the copies and transforms observable */
 
-/* Returns the best seconds per memcpy of `bytes` over three timed runs. */
+/* Returns the best seconds per memcpy of `bytes` over RUNS timed runs. */
 static double time_memcpy(double *dst, const double *src, size_t count)
 {
     double best = 1e30;
-    for (int run = 0; run < 3; run++) {
+    for (int run = 0; run < RUNS; run++) {
         long reps = 0;
         double t0 = tw_now_seconds(), t;
         do {
@@ -35,11 +36,11 @@ static double time_memcpy(double *dst, const double *src, size_t count)
     return best;
 }
 
-/* Returns the best seconds per forward+inverse pair over three timed runs. */
+/* Returns the best seconds per forward+inverse pair over RUNS timed runs. */
 static double time_pair(const tw_family *f, double *a, unsigned L, double *work)
 {
     double best = 1e30;
-    for (int run = 0; run < 3; run++) {
+    for (int run = 0; run < RUNS; run++) {
         long reps = 0;
         double t0 = tw_now_seconds(), t;
         do {

@@ -8,6 +8,9 @@ Needs numpy and pywt (python3-numpy, python3-pywt).  Output, all under tests/dat
   index.txt        one line per transform case:  KIND FAMILY L D FILE
                    KIND dwt1 / idwt1: 1D signal of 2^L samples, depth D;
                    KIND dwt2 / idwt2: 2^L x 2^L array, full depth (D = L).
+  compaction.txt   for twgen compaction's built-in test image at L = 6 (the same formula as
+                   tw_compaction_test_image): FAMILY NEED_99 NEED_99.9 NEED_99.99 ERR_1% ERR_5%
+                   from pywt's coefficients (errors by Parseval from the dropped energy).
   *.f64            raw little-endian float64: the input, then pywt's output, same length.
                    dwt1:  concatenate(wavedec(x, w, 'periodization', level=D))
                    idwt1: waverec(split of c in that layout, w, 'periodization')
@@ -101,9 +104,43 @@ def idwt2(c, w, L):
     return pywt.waverec2(coeffs, w, mode="periodization")
 
 
+def compaction_image(L):
+    """The built-in test image of precompute/cli/compaction_cmd.c, at pixel centres."""
+    n = 2 ** L
+    v, u = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(n) + 0.5) / n, indexing="ij")
+    pi = 3.14159265358979323846
+    x = 0.5 + 0.3 * np.sin(2 * pi * u) * np.cos(2 * pi * v) + 0.15 * np.sin(4 * pi * (u + v)) \
+        + 0.2 * np.exp(-((u - 0.3) ** 2 + (v - 0.7) ** 2) / 0.01)
+    du, dv = u - 0.62, v - 0.38
+    x = x + 0.1 * (du * du + dv * dv < 0.15 * 0.15)
+    x = x + 0.1 * (np.abs(v - 0.85 - 0.04 * np.sin(2 * pi * u)) < 0.004)
+    x = x - 0.1 * ((u > 0.15) & (u < 0.25) & (v > 0.15) & (v < 0.25))
+    return x
+
+
+def write_compaction(L=6):
+    img = compaction_image(L)
+    n = img.size
+    with open(os.path.join(OUT, "compaction.txt"), "w") as f:
+        f.write("# FAMILY NEED_99 NEED_99.9 NEED_99.99 ERR_TOP_1PCT ERR_TOP_5PCT  (L = %d)\n" % L)
+        for fam in ["haar", "db2", "db4", "sym4", "coif1", "coif2", "coif3", "coif5"]:
+            c = dwt2(img * 2.0 ** -L, pywt.Wavelet(fam), L).ravel()
+            sq = np.sort(c[1:] ** 2)[::-1]
+            total = sq.sum()
+            cum = np.cumsum(sq)
+            need = [int(np.searchsorted(cum, p * total) + 1) for p in (0.99, 0.999, 0.9999)]
+            errs = []
+            for p in (0.01, 0.05):
+                keep = int(math.ceil(p * n)) - 1
+                errs.append(math.sqrt(sq[keep:].sum() / total))
+            f.write("%s %d %d %d %.12g %.12g\n" % (fam, need[0], need[1], need[2], errs[0],
+                                                    errs[1]))
+
+
 def main():
     os.makedirs(OUT, exist_ok=True)
     write_filters()
+    write_compaction()
     rng = np.random.RandomState(20261212)
     index = []
 

@@ -118,6 +118,46 @@ static int run(const char *args)
     return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
+/* The built-in image at L = 6 against PyWavelets' coefficients of the same formula
+ * (tests/data/pywt/compaction.txt): counts within ±1 (libm vs numpy rounding at a threshold),
+ * errors to 1e-9 relative. */
+static void test_vs_pywt(void)
+{
+    const char *root = getenv("TW_REPO_ROOT");
+    char path[4096];
+    snprintf(path, sizeof path, "%s/tests/data/pywt/compaction.txt", root ? root : ".");
+    FILE *fp = fopen(path, "r");
+    CHECK(fp != NULL, "open %s", path);
+    if (!fp) return;
+    unsigned L = 6;
+    double *img = malloc(((size_t)1 << (2 * L)) * sizeof *img);
+    tw_compaction_test_image(img, L);
+    char line[256], fam[32];
+    int rows = 0;
+    while (fgets(line, sizeof line, fp)) {
+        long need[3];
+        double e1, e5;
+        if (line[0] == '#' ||
+            sscanf(line, "%31s %ld %ld %ld %lf %lf", fam, &need[0], &need[1], &need[2], &e1,
+                   &e5) != 6)
+            continue;
+        tw_family *f = NULL;
+        tw_family_create(fam, &f, NULL);
+        tw_compaction r;
+        CHECK(f && tw_compaction_measure(f, img, L, &r) == TW_OK, "%s measure", fam);
+        for (int k = 0; k < 3; k++)
+            CHECK(labs((long)r.need[k] - need[k]) <= 1, "%s need[%d] %zu, pywt %ld", fam, k,
+                  r.need[k], need[k]);
+        CHECK_NEAR(r.err_top[0], e1, 1e-9, "%s top 1%% vs pywt", fam);
+        CHECK_NEAR(r.err_top[1], e5, 1e-9, "%s top 5%% vs pywt", fam);
+        tw_family_destroy(f);
+        rows++;
+    }
+    fclose(fp);
+    free(img);
+    CHECK(rows == 8, "pywt compaction rows %d", rows);
+}
+
 /* Exit statuses: 0 ok, 1 failure (unknown family, bad input file), 2 usage. */
 static void test_cli(void)
 {
@@ -148,6 +188,7 @@ int main(void)
 {
     test_closed_forms();
     test_parseval();
+    test_vs_pywt();
     test_cli();
     return th_finish("test_compaction");
 }
