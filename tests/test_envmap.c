@@ -257,6 +257,102 @@ static int write_test_exr(const char *path, int w, int h, int ox, int oy, const 
     return ok;
 }
 
+/* Writes a tiled (optionally mip-mapped) RGB float EXR directly with OpenEXRCore: data
+ * window origin (ox, oy), tiles of tw × th; level l holds value (x + 3y + 7c) mod 23 + l·100
+ * so that reading a level other than 0 would be noticed. */
+static int write_tiled_exr(const char *path, int w, int h, int ox, int oy, int tw, int th,
+                           int mip)
+{
+    exr_context_t ctxt;
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    int part;
+    if (exr_start_write(&ctxt, path, EXR_WRITE_FILE_DIRECTLY, &init)) return 0;
+    exr_add_part(ctxt, "t", EXR_STORAGE_TILED, &part);
+    exr_attr_box2i_t dw;
+    memset(&dw, 0, sizeof dw);
+    dw.min.x = ox;
+    dw.min.y = oy;
+    dw.max.x = ox + w - 1;
+    dw.max.y = oy + h - 1;
+    exr_attr_v2f_t swc;
+    memset(&swc, 0, sizeof swc);
+    exr_initialize_required_attr(ctxt, part, &dw, &dw, 1.0f, &swc, 1.0f,
+                                 EXR_LINEORDER_INCREASING_Y, EXR_COMPRESSION_ZIP);
+    static const char *names[3] = {"B", "G", "R"};
+    for (int c = 0; c < 3; c++)
+        exr_add_channel(ctxt, part, names[c], EXR_PIXEL_FLOAT, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
+    exr_set_tile_descriptor(ctxt, part, (uint32_t)tw, (uint32_t)th,
+                            mip ? EXR_TILE_MIPMAP_LEVELS : EXR_TILE_ONE_LEVEL, EXR_TILE_ROUND_DOWN);
+    exr_attr_set_envmap(ctxt, part, "envmap", EXR_ENVMAP_LATLONG);
+    if (exr_write_header(ctxt)) return 0;
+    int32_t levels = 1;
+    exr_get_tile_levels(ctxt, part, &levels, NULL);
+    float *buf = malloc(sizeof(float) * (size_t)tw * th);
+    exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
+    int ready = 0, ok = 1;
+    for (int l = 0; l < levels && ok; l++) {
+        int32_t lw, lh;
+        exr_get_level_sizes(ctxt, part, l, l, &lw, &lh);
+        for (int ty = 0; ty * th < lh && ok; ty++)
+            for (int tx = 0; tx * tw < lw && ok; tx++) {
+                exr_chunk_info_t ci;
+                ok = exr_write_tile_chunk_info(ctxt, part, tx, ty, l, l, &ci) == 0;
+                ok = ok && (ready ? exr_encoding_update(ctxt, part, &ci, &enc)
+                                  : exr_encoding_initialize(ctxt, part, &ci, &enc)) == 0;
+                ready = 1;
+                float *planes = malloc(sizeof(float) * 3 * (size_t)ci.width * ci.height);
+                for (int c = 0; ok && c < enc.channel_count; c++) {
+                    int k = !strcmp(enc.channels[c].channel_name, "R") ? 0
+                          : !strcmp(enc.channels[c].channel_name, "G") ? 1 : 2;
+                    float *pl = planes + (size_t)c * ci.width * ci.height;
+                    for (int y = 0; y < ci.height; y++)
+                        for (int x = 0; x < ci.width; x++) {
+                            int gx = tx * tw + x, gy = ty * th + y;
+                            pl[(size_t)y * ci.width + x] = (float)((gx + 3 * gy + 7 * k) % 23 + 100 * l);
+                        }
+                    enc.channels[c].encode_from_ptr = (const uint8_t *)pl;
+                    enc.channels[c].user_pixel_stride = 4;
+                    enc.channels[c].user_line_stride = 4 * ci.width;
+                    enc.channels[c].user_bytes_per_element = 4;
+                    enc.channels[c].user_data_type = EXR_PIXEL_FLOAT;
+                }
+                ok = ok && exr_encoding_choose_default_routines(ctxt, part, &enc) == 0 &&
+                     exr_encoding_run(ctxt, part, &enc) == 0;
+                free(planes);
+            }
+    }
+    if (ready) exr_encoding_destroy(ctxt, &enc);
+    ok = exr_finish(&ctxt) == 0 && ok;
+    free(buf);
+    return ok;
+}
+
+/* Tiled files (one level and mip-mapped, partial edge tiles, data-window offsets) read
+ * level 0 exactly. */
+static void test_exr_tiled(void)
+{
+    for (int mip = 0; mip < 2; mip++) {
+        int w = 70, h = 35, ox = mip ? -13 : 4, oy = mip ? 9 : -2;
+        if (!write_tiled_exr(tmp_path("tile.exr"), w, h, ox, oy, 16, 8, mip)) {
+            CHECK(0, "fixture tiled EXR write failed");
+            continue;
+        }
+        tw_image img;
+        tw_error err;
+        tw_result r = tw_envmap_read(tmp_path("tile.exr"), NULL, &img, &err);
+        CHECK(r == TW_OK, "tiled mip=%d: %s", mip, err.message);
+        if (r != TW_OK) continue;
+        int bad = 0;
+        for (int y = 0; y < h; y++)
+            for (int x = 0; x < w; x++)
+                for (int c = 0; c < 3; c++)
+                    bad += img.rgb[3 * ((size_t)y * w + x) + c] != (float)((x + 3 * y + 7 * c) % 23);
+        CHECK(img.width == w && img.height == h && bad == 0 && img.layout == TW_ENVMAP_LATLONG,
+              "tiled mip=%d: level 0 exact (%d wrong)", mip, bad);
+        tw_image_free(&img);
+    }
+}
+
 /* EXRs written directly with OpenEXRCore read back exactly: RGB/RGBA/Y, uint/half/float,
  * lossless compressions, data-window offsets. */
 static void test_exr_variants(void)
@@ -302,6 +398,33 @@ static void test_exr_variants(void)
                 tw_image_free(&img);
             }
     CHECK(cases == 45, "all 45 EXR variants read (%d)", cases);
+    /* Lossy compressions the library implements: PXR24 keeps 24-bit floats (these values
+     * exactly); B44/B44A quantize 4x4 half blocks (measured worst 9.8% on small values
+     * next to large ones in this ramp). */
+    static const exr_compression_t lossy[] = {EXR_COMPRESSION_PXR24, EXR_COMPRESSION_B44,
+                                              EXR_COMPRESSION_B44A};
+    for (int li = 0; li < 3; li++) {
+        exr_pixel_type_t t = li == 0 ? EXR_PIXEL_FLOAT : EXR_PIXEL_HALF;
+        if (!write_test_exr(tmp_path("l.exr"), 40, 24, 0, 0, rgb, 3, t, lossy[li], 0.25)) {
+            CHECK(0, "fixture lossy EXR write failed");
+            continue;
+        }
+        tw_image img;
+        tw_error err;
+        tw_result r = tw_image_read(tmp_path("l.exr"), NULL, &img, &err);
+        CHECK(r == TW_OK, "lossy comp %d: %s", (int)lossy[li], err.message);
+        if (r != TW_OK) continue;
+        double worst = 0;
+        for (int yy = 0; yy < 24; yy++)
+            for (int xx = 0; xx < 40; xx++)
+                for (int c = 0; c < 3; c++) {
+                    double want = ((xx + 3 * yy + 7 * c) % 23 + 0.5) * 0.25;
+                    worst = fmax(worst, fabs(img.rgb[3 * ((size_t)yy * 40 + xx) + c] - want) / want);
+                }
+        CHECK(worst < (li == 0 ? 1e-4 : 0.15), "lossy comp %d: worst relative error %.3g",
+              (int)lossy[li], worst);
+        tw_image_free(&img);
+    }
     /* A file with no usable channel names the channels it has. */
     static const char *zq[2] = {"Q", "Z"};
     write_test_exr(tmp_path("nochan.exr"), 4, 4, 0, 0, zq, 2, EXR_PIXEL_FLOAT,
@@ -892,6 +1015,7 @@ int main(void)
     test_pfm();
     test_validation();
     test_exr_variants();
+    test_exr_tiled();
     test_exr_writer_and_corruption(&rng);
     test_writers();
     test_latlong_geometry();
