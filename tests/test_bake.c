@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include "io/mesh.h"
+#include "precompute/cli/commands_internal.h"
 #include "precompute/scene/bake_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
@@ -577,6 +578,112 @@ static void test_round_trip(void)
     tw_mesh_free(&sph);
 }
 
+/* ---- the twgen scene command ----------------------------------------------------------- */
+
+/* Runs twgen scene with a NULL-terminated argument list; returns its exit status. */
+static int run_cmd(const char *const *args)
+{
+    char *argv[64];
+    int argc = 0;
+    argv[argc++] = (char *)"scene";
+    for (; *args && argc < 63; args++) argv[argc++] = (char *)*args;
+    argv[argc] = NULL;
+    fflush(stdout);
+    return twgen_cmd_scene(argc, argv);
+}
+
+/* Exit statuses: 2 for every bad flag or value, 1 for a bad mesh, 0 for a good run; no
+ * output file unless the run succeeded; the camera with up and fov reaches the file. */
+static void test_cli(void)
+{
+    char obj[256], out[256];
+    snprintf(obj, sizeof obj, "/tmp/tw_test_bake_cli_%d.obj", (int)getpid());
+    snprintf(out, sizeof out, "/tmp/tw_test_bake_cli_%d.tws", (int)getpid());
+    FILE *fp = fopen(obj, "w");
+    fputs("v 0 0 0\nv 1 0 0\nv 1 0 -1\nv 0 0 -1\nv 0.5 0.5 -0.5\nf 1 2 5\nf 2 3 5\nf 3 4 5\n"
+          "f 4 1 5\nf 1 4 3 2\n", fp);
+    fclose(fp);
+    const char *O = out, *M = obj;
+    struct { const char *args[12]; int want; } cases[] = {
+        {{NULL}, 2},
+        {{"--help", NULL}, 0},
+        {{M, NULL}, 2},
+        {{"-o", O, NULL}, 2},
+        {{M, "-o", O, "--res", "33", NULL}, 2},
+        {{M, "-o", O, "--res", "0", NULL}, 2},
+        {{M, "-o", O, "--res", "2048", NULL}, 2},
+        {{M, "-o", O, "--domain", "sphere", NULL}, 2},
+        {{M, "-o", O, "--family-v", "nope", NULL}, 2},
+        {{M, "-o", O, "--family-rho", "db99", NULL}, 2},
+        {{M, "-o", O, "--brdf", "ggx:5", NULL}, 2},
+        {{M, "-o", O, "--brdf", "merl:x", "--merl-table", "/nonexistent", NULL}, 1},
+        {{M, "-o", O, "--camera", "1,2:3", NULL}, 2},
+        {{M, "-o", O, "--camera", "0,0,1:0,0,1", NULL}, 2},
+        {{M, "-o", O, "--camera", "0,0,1:0,0,0:0,0,1", NULL}, 2},
+        {{M, "-o", O, "--camera", "0,0,1:0,0,0:0,1,0:200", NULL}, 2},
+        {{M, "-o", O, "--rays-per-texel", "5", NULL}, 2},
+        {{M, "-o", O, "--res", "16", "--reference-level", "3", NULL}, 2},
+        {{M, "-o", O, "--reference-level", "11", NULL}, 2},
+        {{M, "-o", O, "--keep", "0", NULL}, 2},
+        {{M, "-o", O, "--keep-energy", "1.5", NULL}, 2},
+        {{M, "-o", O, "--threads", "-1", NULL}, 2},
+        {{M, "-o", O, "--brdf-samples", "x", NULL}, 2},
+        {{M, "-o", O, "--frobnicate", "1", NULL}, 2},
+        {{M, M, "-o", O, NULL}, 2},
+        {{M, "-o", O, "--res", NULL}, 2},
+        {{"/nonexistent/mesh.obj", "-o", O, "-q", NULL}, 1},
+    };
+    int ok = 1;
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        unlink(out);
+        int got = run_cmd(cases[i].args);
+        if (got != cases[i].want) {
+            ok = 0;
+            fprintf(stderr, "FAIL case %zu: exit %d, want %d\n", i, got, cases[i].want);
+        }
+        if (access(out, F_OK) == 0) {
+            ok = 0;
+            fprintf(stderr, "FAIL case %zu left an output file\n", i);
+        }
+    }
+    CHECK(ok, "every bad invocation exits 2 (usage) or 1 (failure) without output");
+    /* A corrupt mesh: exit 1, no output. */
+    fp = fopen(obj, "w");
+    fputs("v 0 0 0\nv 1 0 0\nf 1 2 3\n", fp);
+    fclose(fp);
+    const char *bad[] = {M, "-o", O, "-q", NULL};
+    CHECK(run_cmd(bad) == 1 && access(out, F_OK) != 0, "corrupt mesh: exit 1, no file");
+    fp = fopen(obj, "w");
+    fputs("v 0 0 0\nv 1 0 0\nv 1 0 -1\nv 0 0 -1\nv 0.5 0.5 -0.5\nf 1 2 5\nf 2 3 5\nf 3 4 5\n"
+          "f 4 1 5\nf 1 4 3 2\n", fp);
+    fclose(fp);
+    const char *good[] = {M, "-o", O, "--res", "4", "--domain", "octa", "--family-v", "db2",
+                          "--family-rho", "sym4", "--brdf", "blinn:30", "--camera",
+                          "0,1,3:0,0,0:0,1,0:30", "--keep-v", "5", "--keep-energy-rho", "0.9",
+                          "--rays-per-texel", "4", "--threads", "2", "-q", NULL};
+    CHECK(run_cmd(good) == 0, "good run exits 0");
+    tw_scene *sc;
+    tw_error e;
+    if (tw_scene_open(out, &sc, &e) == TW_OK) {
+        tw_scene_info in;
+        in.size = sizeof in;
+        tw_scene_get_info(sc, &in);
+        CHECK(in.domain.kind == TW_DOMAIN_OCTA && in.domain.level == 2 &&
+                  in.reference_level == 3 && !strcmp(in.family_v, "db2") &&
+                  !strcmp(in.family_rho, "sym4") && in.brdf.model == TW_BRDF_BLINN &&
+                  in.brdf.exponent == 30 && in.eye[2] == 3 && in.up[1] == 1 &&
+                  in.fov_deg == 30 && in.keep[0].mode == TW_KEEP_COUNT && in.keep[0].count == 5 &&
+                  in.keep[1].mode == TW_KEEP_ENERGY && in.keep[1].energy == 0.9 &&
+                  in.vertex_count == 5 && in.triangle_count == 6,
+              "flags reach the file");
+        tw_scene_release(sc);
+    } else {
+        CHECK(0, "open CLI output: %s", e.message);
+    }
+    unlink(out);
+    unlink(obj);
+}
+
 /* Returns 0 when all checks passed. */
 int main(void)
 {
@@ -586,5 +693,6 @@ int main(void)
     test_brdf_slices();
     test_keep(seed);
     test_round_trip();
+    test_cli();
     return th_finish("test_bake");
 }
