@@ -15,6 +15,7 @@
 
 #include "precompute/tensor/generate_internal.h"
 #include "tests/harness.h"
+#include "triwave/dwt.h"
 #include "triwave/family.h"
 
 /* ---- collecting sink -------------------------------------------------------------- */
@@ -466,6 +467,87 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
     tw_factor1d_free(&fac);
 }
 
+/* ---- the frame transform agrees with tw_dwt1_forward (PyWavelets layout) at every depth -- */
+
+static void test_frame_vs_dwt(void)
+{
+    const char *names[] = {"haar", "db2", "coif2", "sym4", "db6"};
+    uint64_t st = 12345;
+    for (int q = 0; q < 5; q++) {
+        tw_family *f;
+        tw_error err;
+        if (tw_family_create(names[q], &f, &err) != TW_OK) {
+            CHECK(0, "%s", names[q]);
+            continue;
+        }
+        tw_mask m = {tw_family_rec_lo(f), tw_family_length(f)};
+        for (unsigned L = 1; L <= 6; L++) {
+            size_t n = (size_t)1 << L, F = 2 * n - 2;
+            double *x = malloc(n * sizeof *x), *y = malloc(n * sizeof *y),
+                   *fr = malloc(F * sizeof *fr), *wk = malloc(n * sizeof *wk),
+                   *dw = malloc(tw_dwt_work_size(L) * sizeof *dw);
+            for (size_t i = 0; i < n; i++) x[i] = th_rand_unit(&st) - 0.5;
+            tw_factor_frame(&m, L, x, fr, wk);
+            double worst = 0.0;
+            for (unsigned d = 1; d <= L; d++) {
+                memcpy(y, x, n * sizeof *y);
+                if (tw_dwt1_forward(f, y, L, d, dw) != TW_OK) {
+                    CHECK(0, "dwt1 %s L=%u d=%u", names[q], L, d);
+                    continue;
+                }
+                size_t na = (size_t)1 << (L - d);
+                for (size_t t = 0; t < na; t++)
+                    worst = fmax(worst, fabs(y[t] - fr[tw_factor_index(L - d, 0, t)]));
+                size_t at = na;
+                for (unsigned k = d; k >= 1; k--) {
+                    size_t nd = (size_t)1 << (L - k);
+                    for (size_t t = 0; t < nd; t++)
+                        worst = fmax(worst, fabs(y[at + t] - fr[tw_factor_index(L - k, 1, t)]));
+                    at += nd;
+                }
+            }
+            CHECK(worst < 1e-13, "%s L=%u: frame vs tw_dwt1_forward differ by %g", names[q], L, worst);
+            free(x), free(y), free(fr), free(wk), free(dw);
+        }
+        tw_family_destroy(f);
+    }
+}
+
+/* ---- the 2D layout: inverse tw_dwt2 of a unit vector = v-factor ⊗ u-factor ------------ */
+
+static void test_layout_2d(void)
+{
+    const unsigned L = 3;
+    const size_t n = (size_t)1 << L;
+    tw_family *f;
+    tw_error err;
+    if (tw_family_create("db3", &f, &err) != TW_OK) {
+        CHECK(0, "db3");
+        return;
+    }
+    const double *h = tw_family_rec_lo(f);
+    size_t N = tw_family_length(f);
+    double *a = malloc(n * n * sizeof *a), *wk = malloc(tw_dwt_work_size(L) * sizeof *wk),
+           *v = malloc(n * sizeof *v), *u = malloc(n * sizeof *u);
+    double worst = 0.0;
+    for (uint32_t b = 0; b < n * n; b++) {
+        memset(a, 0, n * n * sizeof *a);
+        a[b] = 1.0;
+        tw_dwt2_inverse(f, a, L, wk);
+        int lev, typ;
+        uint32_t tv, tu;
+        haar_decode(L, b, &lev, &typ, &tv, &tu); /* layout decode, family independent */
+        int vt = (typ == 2 || typ == 3), ut = (typ == 1 || typ == 3);
+        factor_coeffs(h, N, L, vt, (unsigned)lev, tv, v);
+        factor_coeffs(h, N, L, ut, (unsigned)lev, tu, u);
+        for (size_t r = 0; r < n; r++)
+            for (size_t c = 0; c < n; c++) worst = fmax(worst, fabs(a[r * n + c] - v[r] * u[c]));
+    }
+    CHECK(worst < 1e-13, "2D layout: inverse dwt2 differs from v (x) u by %g", worst);
+    free(a), free(wk), free(v), free(u);
+    tw_family_destroy(f);
+}
+
 /* ---- orthonormality and symmetry of every built-in family ------------------------- */
 
 static void test_builtins(void)
@@ -581,6 +663,8 @@ static void test_pruning(const char *fam, unsigned L, double eps)
 int main(void)
 {
     test_haar();
+    test_frame_vs_dwt();
+    test_layout_2d();
     fam3 t1 = {{"db2", "db2", "db2"}}, t2 = {{"coif1", "coif1", "coif1"}},
          t3 = {{"sym4", "sym4", "sym4"}}, t4 = {{"db2", "coif1", "sym4"}},
          t5 = {{"haar", "coif2", "coif2"}};
