@@ -1,13 +1,548 @@
-/* tensor_cmd.c — twgen tensor: placeholder until its owner lands the real command. */
+/* tensor_cmd.c — twgen tensor: exact, pruned triple-product tensors; one file (-o), a batch
+ * of configurations (--outdir, with manifest.json and verified reruns), or one shard of
+ * either (--shard i/n, joined by twgen merge).  Method and ε semantics: docs/TENSORS.md. */
+#include <ctype.h>
+#include <errno.h>
+#include <limits.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
 
+#include "format/common/atomic_internal.h"
+#include "format/common/cli_internal.h"
 #include "precompute/cli/commands_internal.h"
+#include "precompute/cli/tensor_run_internal.h"
 
-/* Reports that the command is not built yet; returns 1. */
+#define TC_MAX_CONFIGS 4096 /* batch limit: families × levels × eps */
+
+/* Prints the usage text to fp. */
+static void tc_usage(FILE *fp)
+{
+    fputs("usage: twgen tensor --family SPEC --levels L [--eps E] -o FILE [options]\n"
+          "       twgen tensor --family LIST --levels A:B [--eps E[,E...]] --outdir DIR [options]\n"
+          "\n"
+          "Exact triple-product tensors C_ijk = integral of Psi_i Psi_j Psi_k over one face\n"
+          "(2^L x 2^L, PyWavelets layout), pruned at |C| <= eps (docs/TENSORS.md).\n"
+          "\n"
+          "  --family SPEC     one family for all three slots (coif2), or F1,F2,F3 for i,j,k\n"
+          "                    (haar,coif2,coif2); a family is a built-in name or a filter file\n"
+          "  --family LIST     with --outdir: comma list of families, ranges (coif1:coif5), and\n"
+          "                    mixed triples written F1+F2+F3; one file per configuration\n"
+          "  --levels L|A:B    face levels, 1..7\n"
+          "  --eps E           prune threshold on |C| (default 0: keep every nonzero)\n"
+          "  --materialize     store 2D blocks (default: separable 1D factor blocks)\n"
+          "  --precision P     f64 (default) or f32\n"
+          "  --threads N       worker threads (0 = all cores; default 0); output is identical\n"
+          "  --shard I/N       make part I (0-based) of N; join with twgen merge\n"
+          "  -o FILE           output file (single job)\n"
+          "  --outdir DIR      batch output directory (created); writes DIR/manifest.json\n"
+          "  --json            print a JSON summary on stdout\n"
+          "  -q, -v            quiet (no progress, no summary) / verbose\n"
+          "  -h, --help        this text\n"
+          "Exit status: 0 ok, 1 failure, 2 usage.\n",
+          fp);
+}
+
+/* One configuration of a batch. */
+typedef struct tc_config {
+    char family[3][PATH_MAX]; /* specs per slot */
+    unsigned levels;          /* L */
+    double eps;               /* ε */
+} tc_config;
+
+/* Parsed command line. */
+typedef struct tc_args {
+    const char *family;       /* --family */
+    const char *levels;       /* --levels */
+    const char *eps;          /* --eps */
+    const char *out;          /* -o */
+    const char *outdir;       /* --outdir */
+    int materialize;          /* --materialize */
+    tw_precision precision;   /* --precision */
+    long threads;             /* --threads */
+    uint32_t shard_index;     /* --shard */
+    uint32_t shard_count;
+    int json, quiet, verbose; /* flags */
+} tc_args;
+
+/* Parses "A" or "A:B" into [lo, hi] within 1..TW_FACTOR_MAX_LEVEL; 0 or -1 (message printed). */
+static int tc_parse_levels(const char *s, unsigned *lo, unsigned *hi)
+{
+    char buf[64];
+    long a, b;
+    snprintf(buf, sizeof buf, "%s", s);
+    char *colon = strchr(buf, ':');
+    if (colon) *colon = 0;
+    if (tw_cli_parse_long("twgen tensor", "--levels", buf, 1, TW_FACTOR_MAX_LEVEL, &a)) return -1;
+    b = a;
+    if (colon && tw_cli_parse_long("twgen tensor", "--levels", colon + 1, 1, TW_FACTOR_MAX_LEVEL, &b))
+        return -1;
+    if (b < a) {
+        fprintf(stderr, "twgen tensor: --levels: range '%s' is decreasing\n", s);
+        return -1;
+    }
+    *lo = (unsigned)a;
+    *hi = (unsigned)b;
+    return 0;
+}
+
+/* Splits "coif12" into prefix "coif" and number 12; returns 0 or -1. */
+static int tc_split_name(const char *s, char *prefix, size_t cap, long *num)
+{
+    size_t n = strlen(s), i = n;
+    while (i > 0 && isdigit((unsigned char)s[i - 1])) i--;
+    if (i == 0 || i == n || i >= cap || n - i > 3) return -1;
+    memcpy(prefix, s, i);
+    prefix[i] = 0;
+    *num = strtol(s + i, NULL, 10);
+    return 0;
+}
+
+/* Appends the families named by one batch item (a name, a file, a range A:B) to out[*n]. */
+static int tc_expand_item(const char *item, char (*out)[PATH_MAX], size_t *n, size_t cap)
+{
+    struct stat st;
+    const char *colon = strchr(item, ':');
+    if (!colon || stat(item, &st) == 0) {
+        if (*n >= cap || strlen(item) >= PATH_MAX) return -1;
+        snprintf(out[(*n)++], PATH_MAX, "%s", item);
+        return 0;
+    }
+    char a[64], b[64], pa[64], pb[64];
+    long x, y;
+    size_t la = (size_t)(colon - item);
+    if (la >= sizeof a || strlen(colon + 1) >= sizeof b) return -1;
+    memcpy(a, item, la);
+    a[la] = 0;
+    snprintf(b, sizeof b, "%s", colon + 1);
+    if (tc_split_name(a, pa, sizeof pa, &x) || tc_split_name(b, pb, sizeof pb, &y) ||
+        strcmp(pa, pb) || y < x) {
+        fprintf(stderr, "twgen tensor: --family: '%s' is not a range like coif1:coif5\n", item);
+        return -1;
+    }
+    for (long k = x; k <= y; k++) {
+        if (*n >= cap) return -1;
+        snprintf(out[(*n)++], PATH_MAX, "%s%ld", pa, k);
+    }
+    return 0;
+}
+
+/* Returns a file-name-safe short name for a family spec (basename, no extension). */
+static void tc_safe_name(const char *spec, char *out, size_t cap)
+{
+    const char *b = strrchr(spec, '/');
+    b = b ? b + 1 : spec;
+    size_t k = 0;
+    for (; *b && k + 1 < cap; b++) {
+        if (*b == '.' && strchr(b + 1, '.') == NULL && k > 0) break; /* drop last extension */
+        out[k++] = (isalnum((unsigned char)*b) || *b == '-' || *b == '_') ? *b : '_';
+    }
+    out[k] = 0;
+}
+
+/* Builds the predictable file name of a batch configuration (with shard suffix). */
+static void tc_file_name(const tc_args *a, const tc_config *c, char *out, size_t cap)
+{
+    char f[3][96];
+    for (int s = 0; s < 3; s++) tc_safe_name(c->family[s], f[s], sizeof f[s]);
+    char fams[320];
+    if (!strcmp(c->family[0], c->family[1]) && !strcmp(c->family[1], c->family[2]))
+        snprintf(fams, sizeof fams, "%s", f[0]);
+    else
+        snprintf(fams, sizeof fams, "%s+%s+%s", f[0], f[1], f[2]);
+    char shard[64] = "";
+    if (a->shard_count > 1)
+        snprintf(shard, sizeof shard, ".shard-%u-of-%u", a->shard_index, a->shard_count);
+    snprintf(out, cap, "%s-L%u-eps%g-%s-%s.twt%s", fams, c->levels, c->eps,
+             a->materialize ? "mat" : "sep", a->precision == TW_PRECISION_F32 ? "f32" : "f64",
+             shard);
+}
+
+/* Prints a human summary of one run to stderr. */
+static void tc_print(const tc_args *a, const char *path, unsigned L, const tw_tensor_outcome *o)
+{
+    if (a->quiet) return;
+    const tw_prune_stats *p = &o->gen.total_2d;
+    fprintf(stderr,
+            "%s: %s,%s,%s L=%u: %llu entries in %llu blocks, %llu bytes (%.2f B/entry), "
+            "%.2f s\n  2D prune report: kept %llu, dropped %llu, max dropped |C| %.3g, "
+            "dropped energy %.3g (kept %.6g)\n",
+            path, o->families[0], o->families[1], o->families[2], L,
+            (unsigned long long)o->entries, (unsigned long long)o->gen.blocks_emitted,
+            (unsigned long long)o->bytes,
+            o->entries ? (double)o->bytes / (double)o->entries : 0.0, o->seconds,
+            (unsigned long long)p->kept, (unsigned long long)p->dropped, p->max_dropped,
+            p->dropped_energy, p->kept_energy);
+    if (a->verbose)
+        fprintf(stderr,
+                "  exact 1D tensor %.3f s, max |C_1D| %.6g, connection residual %.2e, noise "
+                "floor %.2e removed %llu values (max %.2e)\n",
+                o->gen.seconds_factor, o->gen.max_1d, o->gen.cc_residual, o->gen.floor,
+                (unsigned long long)o->gen.floored, o->gen.max_floored);
+}
+
+/* Writes one run as a JSON object to fp. */
+static void tc_json(FILE *fp, const char *file, const tc_config *c, const tc_args *a,
+                    const tw_tensor_outcome *o, const char *status)
+{
+    fprintf(fp, "{\"file\": \"%s\", \"families\": [\"%s\", \"%s\", \"%s\"], \"levels\": %u, "
+                "\"eps\": %.17g, \"form\": \"%s\", \"precision\": \"%s\", \"entries\": %llu, "
+                "\"bytes\": %llu, \"seconds\": %.3f, \"status\": \"%s\", \"shard\": [%u, %u], "
+                "\"prune_2d\": ",
+            file, o->families[0], o->families[1], o->families[2], c->levels, c->eps,
+            a->materialize ? "materialized" : "separable",
+            a->precision == TW_PRECISION_F32 ? "f32" : "f64", (unsigned long long)o->entries,
+            (unsigned long long)o->bytes, o->seconds, status, a->shard_index, a->shard_count);
+    tw_tensor_json_stats(fp, &o->gen.total_2d);
+    fputc('}', fp);
+}
+
+/* Fills a spec from args and a configuration. */
+static void tc_spec(const tc_args *a, const tc_config *c, tw_tensor_spec *sp)
+{
+    memset(sp, 0, sizeof *sp);
+    for (int s = 0; s < 3; s++) sp->family[s] = c->family[s];
+    sp->levels = c->levels;
+    sp->eps = c->eps;
+    sp->form = a->materialize ? TW_TENSOR_MATERIALIZED : TW_TENSOR_SEPARABLE;
+    sp->precision = a->precision;
+    sp->threads = tw_cli_threads(a->threads);
+    sp->shard_index = a->shard_index;
+    sp->shard_count = a->shard_count;
+    sp->quiet = a->quiet;
+}
+
+/* Returns 1 when an existing file at path verifies and matches configuration c. */
+static int tc_present_ok(const char *path, const tc_args *a, const tc_config *c,
+                         tw_tensor_outcome *o)
+{
+    struct stat st;
+    if (stat(path, &st) != 0) return 0;
+    tw_tensor *t = NULL;
+    tw_error err;
+    int ok = 0;
+    if (tw_tensor_open(path, NULL, &t, &err) == TW_OK && tw_tensor_verify(t, &err) == TW_OK) {
+        uint32_t si, sc;
+        tw_tensor_shard(t, &si, &sc);
+        ok = tw_tensor_levels(t) == c->levels && tw_tensor_eps(t) == c->eps &&
+             tw_tensor_get_form(t) == (a->materialize ? TW_TENSOR_MATERIALIZED : TW_TENSOR_SEPARABLE) &&
+             tw_tensor_get_precision(t) == a->precision && si == a->shard_index &&
+             sc == a->shard_count;
+        for (int s = 0; s < 3 && ok; s++) {
+            tw_family *f;
+            if (tw_family_create(c->family[s], &f, &err) != TW_OK) {
+                ok = 0;
+                break;
+            }
+            const tw_family *g = tw_tensor_family(t, s);
+            ok = g && tw_family_length(f) == tw_family_length(g) &&
+                 !memcmp(tw_family_rec_lo(f), tw_family_rec_lo(g),
+                         tw_family_length(f) * sizeof(double));
+            snprintf(o->families[s], sizeof o->families[s], "%s", tw_family_name(f));
+            tw_family_destroy(f);
+        }
+        if (ok) {
+            uint64_t e = 0;
+            for (size_t b = 0; b < tw_tensor_block_count(t); b++) {
+                tw_tensor_block_info bi;
+                if (tw_tensor_block_info_at(t, b, &bi) == TW_OK) e += bi.entries;
+            }
+            o->entries = e;
+            o->bytes = (uint64_t)st.st_size;
+            const char *pj = tw_tensor_params_json(t);
+            (void)pj;
+        }
+    } else if (!a->quiet) {
+        fprintf(stderr, "twgen tensor: %s is present but does not verify (%s); regenerating\n",
+                path, err.message);
+    }
+    tw_tensor_release(t);
+    return ok;
+}
+
+/* Runs a batch; returns the exit status. */
+static int tc_batch(const tc_args *a, const tc_config *cfg, size_t ncfg)
+{
+    if (mkdir(a->outdir, 0777) != 0 && errno != EEXIST) {
+        fprintf(stderr, "twgen tensor: --outdir %s: %s\n", a->outdir, strerror(errno));
+        return TW_EXIT_FAILURE;
+    }
+    char *mbuf = NULL;
+    size_t mlen = 0;
+    FILE *mf = open_memstream(&mbuf, &mlen);
+    if (!mf) return TW_EXIT_FAILURE;
+    fputs("{\"manifest\": \"twgen tensor batch\", \"entries\": [\n", mf);
+    int status = TW_EXIT_OK;
+    for (size_t i = 0; i < ncfg; i++) {
+        char name[PATH_MAX], path[2 * PATH_MAX];
+        tc_file_name(a, &cfg[i], name, sizeof name);
+        snprintf(path, sizeof path, "%s/%s", a->outdir, name);
+        tw_tensor_outcome o;
+        memset(&o, 0, sizeof o);
+        const char *st = "generated";
+        if (tc_present_ok(path, a, &cfg[i], &o)) {
+            st = "present, verified";
+            if (!a->quiet) fprintf(stderr, "%s: present and verified, skipped\n", path);
+        } else {
+            tw_tensor_spec sp;
+            tc_spec(a, &cfg[i], &sp);
+            tw_error err;
+            if (tw_tensor_run(&sp, path, &o, &err) != TW_OK) {
+                fprintf(stderr, "twgen tensor: %s: %s\n", path, err.message);
+                st = "failed";
+                status = TW_EXIT_FAILURE;
+            } else {
+                tc_print(a, path, cfg[i].levels, &o);
+            }
+        }
+        fputs(i ? ",\n  " : "  ", mf);
+        tc_json(mf, name, &cfg[i], a, &o, st);
+        if (a->json) {
+            tc_json(stdout, name, &cfg[i], a, &o, st);
+            fputc('\n', stdout);
+        }
+    }
+    fputs("\n]}\n", mf);
+    fclose(mf);
+    char mpath[2 * PATH_MAX];
+    const char *mname = "manifest.json";
+    char shard_m[64];
+    if (a->shard_count > 1) {
+        snprintf(shard_m, sizeof shard_m, "manifest.shard-%u-of-%u.json", a->shard_index,
+                 a->shard_count);
+        mname = shard_m;
+    }
+    snprintf(mpath, sizeof mpath, "%s/%s", a->outdir, mname);
+    tw_atomic_file af;
+    tw_error err;
+    if (tw_atomic_open(&af, mpath, &err) != TW_OK ||
+        fwrite(mbuf, 1, mlen, af.fp) != mlen || tw_atomic_commit(&af, &err) != TW_OK) {
+        fprintf(stderr, "twgen tensor: %s: %s\n", mpath, err.message);
+        tw_atomic_abort(&af);
+        status = TW_EXIT_FAILURE;
+    }
+    free(mbuf);
+    return status;
+}
+
+/* Parses "I/N" for --shard; 0 or -1 with a message. */
+static int tc_parse_shard(const char *s, uint32_t *i, uint32_t *n)
+{
+    char buf[64];
+    long a, b;
+    snprintf(buf, sizeof buf, "%s", s ? s : "");
+    char *sl = strchr(buf, '/');
+    if (!sl) {
+        fprintf(stderr, "twgen tensor: --shard: '%s' is not I/N\n", s ? s : "(missing)");
+        return -1;
+    }
+    *sl = 0;
+    if (tw_cli_parse_long("twgen tensor", "--shard (N)", sl + 1, 1, 1 << 20, &b) ||
+        tw_cli_parse_long("twgen tensor", "--shard (I)", buf, 0, b - 1, &a))
+        return -1;
+    *i = (uint32_t)a;
+    *n = (uint32_t)b;
+    return 0;
+}
+
+/* twgen tensor entry point. */
 int twgen_cmd_tensor(int argc, char **argv)
 {
-    (void)argc;
-    (void)argv;
-    fprintf(stderr, "twgen tensor: not built yet\n");
-    return 1;
+    tc_args a;
+    memset(&a, 0, sizeof a);
+    a.precision = TW_PRECISION_F64;
+    a.shard_count = 1;
+    for (int i = 1; i < argc; i++) {
+        const char *o = argv[i];
+        const char *val = i + 1 < argc ? argv[i + 1] : NULL;
+#define TC_NEED_VALUE()                                                                  \
+    do {                                                                                 \
+        if (!val) {                                                                      \
+            fprintf(stderr, "twgen tensor: %s needs a value\n", o);                      \
+            return TW_EXIT_USAGE;                                                        \
+        }                                                                                \
+        i++;                                                                             \
+    } while (0)
+        if (!strcmp(o, "-h") || !strcmp(o, "--help")) {
+            tc_usage(stdout);
+            return TW_EXIT_OK;
+        } else if (!strcmp(o, "--family")) {
+            TC_NEED_VALUE();
+            a.family = val;
+        } else if (!strcmp(o, "--levels")) {
+            TC_NEED_VALUE();
+            a.levels = val;
+        } else if (!strcmp(o, "--eps")) {
+            TC_NEED_VALUE();
+            a.eps = val;
+        } else if (!strcmp(o, "-o")) {
+            TC_NEED_VALUE();
+            a.out = val;
+        } else if (!strcmp(o, "--outdir")) {
+            TC_NEED_VALUE();
+            a.outdir = val;
+        } else if (!strcmp(o, "--materialize")) {
+            a.materialize = 1;
+        } else if (!strcmp(o, "--precision")) {
+            TC_NEED_VALUE();
+            if (!strcmp(val, "f32")) a.precision = TW_PRECISION_F32;
+            else if (!strcmp(val, "f64")) a.precision = TW_PRECISION_F64;
+            else {
+                fprintf(stderr, "twgen tensor: --precision: '%s' is not f32 or f64\n", val);
+                return TW_EXIT_USAGE;
+            }
+        } else if (!strcmp(o, "--threads")) {
+            TC_NEED_VALUE();
+            if (tw_cli_parse_long("twgen tensor", "--threads", val, 0, 1024, &a.threads))
+                return TW_EXIT_USAGE;
+        } else if (!strcmp(o, "--shard")) {
+            TC_NEED_VALUE();
+            if (tc_parse_shard(val, &a.shard_index, &a.shard_count)) return TW_EXIT_USAGE;
+        } else if (!strcmp(o, "--json")) {
+            a.json = 1;
+        } else if (!strcmp(o, "-q")) {
+            a.quiet = 1;
+        } else if (!strcmp(o, "-v")) {
+            a.verbose = 1;
+        } else {
+            fprintf(stderr, "twgen tensor: unknown option '%s' (see twgen tensor --help)\n", o);
+            return TW_EXIT_USAGE;
+        }
+#undef TC_NEED_VALUE
+    }
+    if (!a.family || !a.levels) {
+        fprintf(stderr, "twgen tensor: %s is required (see twgen tensor --help)\n",
+                !a.family ? "--family" : "--levels");
+        return TW_EXIT_USAGE;
+    }
+    if (!!a.out == !!a.outdir) {
+        fprintf(stderr, "twgen tensor: give exactly one of -o FILE and --outdir DIR\n");
+        return TW_EXIT_USAGE;
+    }
+    unsigned llo, lhi;
+    if (tc_parse_levels(a.levels, &llo, &lhi)) return TW_EXIT_USAGE;
+    double epsv[64];
+    size_t neps = 0;
+    {
+        char buf[1024];
+        snprintf(buf, sizeof buf, "%s", a.eps ? a.eps : "0");
+        for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
+            if (neps == 64 || tw_cli_parse_double("twgen tensor", "--eps", tok, 0.0, 1e300, &epsv[neps]))
+                return TW_EXIT_USAGE;
+            neps++;
+        }
+        if (!neps) {
+            fprintf(stderr, "twgen tensor: --eps: '%s' is empty\n", a.eps);
+            return TW_EXIT_USAGE;
+        }
+    }
+    if (a.out) { /* single job */
+        if (llo != lhi || neps != 1) {
+            fprintf(stderr, "twgen tensor: -o makes one file: --levels and --eps take one value "
+                            "(use --outdir for ranges)\n");
+            return TW_EXIT_USAGE;
+        }
+        tc_config c;
+        memset(&c, 0, sizeof c);
+        char buf[3 * PATH_MAX];
+        snprintf(buf, sizeof buf, "%s", a.family);
+        int nf = 0;
+        for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
+            if (nf == 3 || strlen(tok) >= PATH_MAX) {
+                nf = 4;
+                break;
+            }
+            snprintf(c.family[nf++], PATH_MAX, "%s", tok);
+        }
+        if (nf != 1 && nf != 3) {
+            fprintf(stderr, "twgen tensor: --family: '%s' must be one family or three (F1,F2,F3)\n",
+                    a.family);
+            return TW_EXIT_USAGE;
+        }
+        if (nf == 1) memcpy(c.family[1], c.family[0], PATH_MAX), memcpy(c.family[2], c.family[0], PATH_MAX);
+        c.levels = llo;
+        c.eps = epsv[0];
+        tw_tensor_spec sp;
+        tc_spec(&a, &c, &sp);
+        tw_tensor_outcome o;
+        tw_error err;
+        if (tw_tensor_run(&sp, a.out, &o, &err) != TW_OK) {
+            fprintf(stderr, "twgen tensor: %s: %s\n", a.out, err.message);
+            return TW_EXIT_FAILURE;
+        }
+        tc_print(&a, a.out, c.levels, &o);
+        if (a.json) {
+            tc_json(stdout, a.out, &c, &a, &o, "generated");
+            fputc('\n', stdout);
+        }
+        return TW_EXIT_OK;
+    }
+    /* batch: families × levels × eps */
+    static char fams[TC_MAX_CONFIGS][3][PATH_MAX];
+    size_t nfam = 0;
+    char *list = strdup(a.family);
+    if (!list) return TW_EXIT_FAILURE;
+    int bad = 0;
+    for (char *sv = NULL, *tok = strtok_r(list, ",", &sv); tok && !bad; tok = strtok_r(NULL, ",", &sv)) {
+        char part[3][PATH_MAX];
+        size_t np = 0;
+        char *plus = strchr(tok, '+');
+        if (plus) { /* mixed triple F1+F2+F3 */
+            char *sv2 = NULL;
+            for (char *p = strtok_r(tok, "+", &sv2); p; p = strtok_r(NULL, "+", &sv2)) {
+                if (np == 3) {
+                    np = 4;
+                    break;
+                }
+                snprintf(part[np++], PATH_MAX, "%s", p);
+            }
+            if (np != 3 || nfam == TC_MAX_CONFIGS) {
+                fprintf(stderr, "twgen tensor: --family: a mixed triple needs F1+F2+F3\n");
+                bad = 1;
+                break;
+            }
+            for (int s = 0; s < 3; s++) memcpy(fams[nfam][s], part[s], PATH_MAX);
+            nfam++;
+        } else {
+            static char one[TC_MAX_CONFIGS][PATH_MAX];
+            size_t n1 = 0;
+            if (tc_expand_item(tok, one, &n1, TC_MAX_CONFIGS)) {
+                bad = 1;
+                break;
+            }
+            for (size_t k = 0; k < n1; k++) {
+                if (nfam == TC_MAX_CONFIGS) {
+                    bad = 1;
+                    break;
+                }
+                for (int s = 0; s < 3; s++) memcpy(fams[nfam][s], one[k], PATH_MAX);
+                nfam++;
+            }
+        }
+    }
+    free(list);
+    if (bad || !nfam) {
+        fprintf(stderr, "twgen tensor: --family: cannot read the list '%s'\n", a.family);
+        return TW_EXIT_USAGE;
+    }
+    size_t ncfg = nfam * (lhi - llo + 1) * neps;
+    if (ncfg > TC_MAX_CONFIGS) {
+        fprintf(stderr, "twgen tensor: %zu configurations exceed the limit of %d\n", ncfg,
+                TC_MAX_CONFIGS);
+        return TW_EXIT_USAGE;
+    }
+    tc_config *cfg = calloc(ncfg, sizeof *cfg);
+    if (!cfg) return TW_EXIT_FAILURE;
+    size_t k = 0;
+    for (size_t f = 0; f < nfam; f++)
+        for (unsigned L = llo; L <= lhi; L++)
+            for (size_t e = 0; e < neps; e++, k++) {
+                for (int s = 0; s < 3; s++) memcpy(cfg[k].family[s], fams[f][s], PATH_MAX);
+                cfg[k].levels = L;
+                cfg[k].eps = epsv[e];
+            }
+    int st = tc_batch(&a, cfg, ncfg);
+    free(cfg);
+    return st;
 }

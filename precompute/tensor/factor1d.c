@@ -11,40 +11,104 @@
 #include "format/common/error_internal.h"
 #include "precompute/tensor/factor_internal.h"
 
-/* One periodized analysis step (PyWavelets 'periodization'): a[0..n) → lo, hi of n/2, with
- * cA[o] = Σ_j dec_lo[j] a[(N/2 + 2o − j) mod n] and likewise for dec_hi. */
-static void frame_step(const tw_mask *m, const double *a, size_t n, double *lo, double *hi)
+/* Computes output o of one periodized analysis step (PyWavelets 'periodization'):
+ * cA[o] = Σ_j dec_lo[j] a[(N/2 + 2o − j) mod n], cD likewise with dec_hi, where
+ * dec_lo[j] = h[N−1−j] and dec_hi[j] = (−1)^(N−1−j) h[j]. */
+static inline void frame_one(const double *h, size_t N, const double *a, size_t n, size_t o,
+                             double *lo, double *hi)
 {
-    const double *h = m->h;
-    size_t N = m->n;
-    for (size_t o = 0; o < n / 2; o++) {
-        double sl = 0.0, sh = 0.0;
+    double sl = 0.0, sh = 0.0;
+    long top = (long)(N / 2 + 2 * o);
+    if (top < (long)n && top - (long)(N - 1) >= 0) { /* no wrap */
+        const double *p = a + top;
         for (size_t j = 0; j < N; j++) {
-            /* dec_lo[j] = h[N-1-j], dec_hi[j] = (-1)^(N-1-j) h[j] */
-            long pos = (long)(N / 2 + 2 * o) - (long)j;
-            pos %= (long)n;
+            double v = p[-(long)j];
+            sl += h[N - 1 - j] * v;
+            sh += (((N - 1 - j) & 1) ? -h[j] : h[j]) * v;
+        }
+    } else {
+        for (size_t j = 0; j < N; j++) {
+            long pos = (top - (long)j) % (long)n;
             if (pos < 0) pos += (long)n;
             double v = a[pos];
             sl += h[N - 1 - j] * v;
             sh += (((N - 1 - j) & 1) ? -h[j] : h[j]) * v;
         }
-        lo[o] = sl;
-        hi[o] = sh;
+    }
+    lo[o] = sl;
+    hi[o] = sh;
+}
+
+/* Multi-level analysis of x whose nonzeros lie in the cyclic range [start, start+len) of
+ * 0..2^L−1; out (F values) is fully written.  Outputs whose filter window misses the range
+ * are exact zeros and are not computed. */
+static void frame_sparse(const tw_mask *m, unsigned L, const double *x, size_t start, size_t len,
+                         double *out, double *work)
+{
+    size_t n = (size_t)1 << L, F = 2 * n - 2, N = m->n;
+    memset(out, 0, F * sizeof *out);
+    memcpy(work, x, n * sizeof *work);
+    long s0 = (long)start;
+    size_t ln = len;
+    for (unsigned j = L; j >= 1; j--) {
+        size_t nn = (size_t)1 << j, half = nn / 2;
+        double *lo = out + tw_factor_index(j - 1, 0, 0);
+        double *hi = out + tw_factor_index(j - 1, 1, 0);
+        long first, cnt;
+        if (ln >= nn) {
+            first = 0, cnt = (long)half;
+        } else {
+            /* o with 2o in [s0 − N/2, s0 + ln − 1 + N/2 − 1] */
+            long a0 = s0 - (long)(N / 2), a1 = s0 + (long)ln + (long)(N / 2) - 2;
+            first = (a0 >= 0) ? a0 / 2 : -((-a0 + 1) / 2);
+            long last = (a1 >= 0) ? a1 / 2 : -((-a1 + 1) / 2);
+            cnt = last - first + 1;
+            if (cnt >= (long)half) first = 0, cnt = (long)half;
+        }
+        for (long q = 0; q < cnt; q++) {
+            long o = (first + q) % (long)half;
+            if (o < 0) o += (long)half;
+            frame_one(m->h, N, work, nn, (size_t)o, lo, hi);
+        }
+        memcpy(work, lo, half * sizeof *work);
+        s0 = ((first % (long)half) + (long)half) % (long)half;
+        ln = (size_t)cnt;
     }
 }
 
 /* Multi-level analysis into the frame layout; see header. */
 void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out, double *work)
 {
-    size_t n = (size_t)1 << L;
-    memcpy(work, x, n * sizeof *work);
-    for (unsigned j = L; j >= 1; j--) {
-        size_t half = (size_t)1 << (j - 1);
-        double *lo = out + tw_factor_index(j - 1, 0, 0);
-        double *hi = out + tw_factor_index(j - 1, 1, 0);
-        frame_step(m, work, (size_t)1 << j, lo, hi);
-        memcpy(work, lo, half * sizeof *work);
+    frame_sparse(m, L, x, 0, (size_t)1 << L, out, work);
+}
+
+/* Returns the smallest cyclic range [*start, *start + len) holding every nonzero of x[0..n)
+ * (len 0 when x is all zero). */
+static size_t nonzero_range(const double *x, size_t n, size_t *start)
+{
+    /* longest cyclic run of zeros; its complement is the range */
+    size_t best = 0, best_end = 0, run = 0, first_run = 0;
+    int seen = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (x[i] == 0.0) {
+            run++;
+            if (run > best) best = run, best_end = i + 1;
+        } else {
+            if (!seen) first_run = run;
+            seen = 1;
+            run = 0;
+        }
     }
+    if (!seen) {
+        *start = 0;
+        return 0;
+    }
+    if (run + first_run > best) { /* wrap-around zero run */
+        best = run + first_run;
+        best_end = first_run;
+    }
+    *start = best_end % n;
+    return n - best;
 }
 
 /* Computes the tensor; see header. */
@@ -61,7 +125,7 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     if (r != TW_OK) return r;
     const size_t n = (size_t)1 << L, F = 2 * n - 2;
     double *q2 = calloc(n * n, sizeof *q2);
-    double *R1 = malloc(n * n * F * sizeof *R1);
+    double *R1 = malloc(F * n * n * sizeof *R1);
     double *R2 = NULL, *C = NULL;
     if (!q2 || !R1) goto oom;
     /* wrap-around table q2[d1][d2] = 2^{L/2} Σ Λ(l, m) over l ≡ d1, m ≡ d2 (mod n) */
@@ -78,35 +142,41 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     out->cc_residual = cc.residual;
     tw_cc3_free(&cc);
     if (threads < 1) threads = 1;
-    /* axis 3: R1[x][y][h] = Σ_z W3[h][z] Q[x][y][z], Q[x][y][z] = q2[(y−x)][(z−x)] */
-#pragma omp parallel num_threads(threads)
-    {
-        double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work);
-#pragma omp for schedule(static)
-        for (size_t xy = 0; xy < n * n; xy++) {
-            size_t x = xy / n, y = xy % n;
-            const double *row = q2 + ((y + n - x) % n) * n;
-            for (size_t z = 0; z < n; z++) vec[z] = row[(z + n - x) % n];
-            tw_factor_frame(&m[2], L, vec, R1 + xy * F, work);
-        }
-        free(vec);
-        free(work);
-    }
-    free(q2);
-    q2 = NULL;
-    R2 = malloc(n * F * F * sizeof *R2);
-    if (!R2) goto oom;
-    /* axis 2: R2[x][g][h] = Σ_y W2[g][y] R1[x][y][h] */
+    /* axis 1: R1[f][y][z] = Σ_x W1[f][x] Q[x][y][z], Q[x][y][z] = q2[(y−x)][(z−x)] */
 #pragma omp parallel num_threads(threads)
     {
         double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work),
                *o = malloc(F * sizeof *o);
 #pragma omp for schedule(static)
-        for (size_t xh = 0; xh < n * F; xh++) {
-            size_t x = xh / F, h = xh % F;
-            for (size_t y = 0; y < n; y++) vec[y] = R1[(x * n + y) * F + h];
-            tw_factor_frame(&m[1], L, vec, o, work);
-            for (size_t g = 0; g < F; g++) R2[(x * F + g) * F + h] = o[g];
+        for (size_t yz = 0; yz < n * n; yz++) {
+            size_t y = yz / n, z = yz % n, st;
+            for (size_t x = 0; x < n; x++) vec[x] = q2[((y + n - x) % n) * n + (z + n - x) % n];
+            size_t len = nonzero_range(vec, n, &st);
+            if (len) frame_sparse(&m[0], L, vec, st, len, o, work);
+            else memset(o, 0, F * sizeof *o);
+            for (size_t f = 0; f < F; f++) R1[(f * n + y) * n + z] = o[f];
+        }
+        free(vec);
+        free(work);
+        free(o);
+    }
+    free(q2);
+    q2 = NULL;
+    R2 = malloc(F * F * n * sizeof *R2);
+    if (!R2) goto oom;
+    /* axis 2: R2[f][g][z] = Σ_y W2[g][y] R1[f][y][z] */
+#pragma omp parallel num_threads(threads)
+    {
+        double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work),
+               *o = malloc(F * sizeof *o);
+#pragma omp for schedule(static)
+        for (size_t fz = 0; fz < F * n; fz++) {
+            size_t f = fz / n, z = fz % n, st;
+            for (size_t y = 0; y < n; y++) vec[y] = R1[(f * n + y) * n + z];
+            size_t len = nonzero_range(vec, n, &st);
+            if (len) frame_sparse(&m[1], L, vec, st, len, o, work);
+            else memset(o, 0, F * sizeof *o);
+            for (size_t g = 0; g < F; g++) R2[(f * F + g) * n + z] = o[g];
         }
         free(vec);
         free(work);
@@ -116,20 +186,18 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     R1 = NULL;
     C = malloc(F * F * F * sizeof *C);
     if (!C) goto oom;
-    /* axis 1: C[f][g][h] = Σ_x W1[f][x] R2[x][g][h] */
+    /* axis 3: C[f][g][h] = Σ_z W3[h][z] R2[f][g][z] (contiguous in and out) */
 #pragma omp parallel num_threads(threads)
     {
-        double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work),
-               *o = malloc(F * sizeof *o);
-#pragma omp for schedule(static)
-        for (size_t gh = 0; gh < F * F; gh++) {
-            for (size_t x = 0; x < n; x++) vec[x] = R2[x * F * F + gh];
-            tw_factor_frame(&m[0], L, vec, o, work);
-            for (size_t f = 0; f < F; f++) C[f * F * F + gh] = o[f];
+        double *work = malloc(n * sizeof *work);
+#pragma omp for schedule(dynamic, 64)
+        for (size_t fg = 0; fg < F * F; fg++) {
+            const double *vec = R2 + fg * n;
+            size_t st, len = nonzero_range(vec, n, &st);
+            if (len) frame_sparse(&m[2], L, vec, st, len, C + fg * F, work);
+            else memset(C + fg * F, 0, F * sizeof *C);
         }
-        free(vec);
         free(work);
-        free(o);
     }
     free(R2);
     R2 = NULL;

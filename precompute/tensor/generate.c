@@ -16,11 +16,18 @@
 
 /* ==== factor lists ====================================================================== */
 
+/* One nonzero 1D factor value with its translates packed t0 | t1 << 8 | t2 << 16. */
+typedef struct gen_ent {
+    double v;     /* C_1D value */
+    uint32_t tp;  /* packed translates (L <= 7: each < 128) */
+    uint32_t pad; /* keeps the struct 16 bytes */
+} gen_ent;
+
 /* Magnitude-sorted nonzero entries of one oriented 1D block (descriptor per slot). */
 typedef struct gen_list {
-    uint32_t *flat;   /* flat indices into the dense factor tensor, |c| descending; owned */
+    gen_ent *e;       /* entries, |v| descending then tp ascending; owned */
     size_t n;         /* entries */
-    double max_abs;   /* largest |c| (0 when empty) */
+    double max_abs;   /* largest |v| (0 when empty) */
 } gen_list;
 
 typedef struct gen_ctx {
@@ -40,18 +47,22 @@ static size_t gen_base(unsigned s)
     return tw_factor_index(s / 2, s % 2, 0);
 }
 
-/* Sorts v[0..n) of flat indices by magnitude with a merge sort (thread-safe, stable). */
-static void gen_msort(uint32_t *v, uint32_t *tmp, size_t n, const double *c)
+/* Returns 1 when a sorts before b: larger magnitude first, then smaller tp. */
+static inline int gen_before(const gen_ent *a, const gen_ent *b)
+{
+    double x = fabs(a->v), y = fabs(b->v);
+    return x > y || (x == y && a->tp < b->tp);
+}
+
+/* Sorts v[0..n) with a merge sort (thread-safe, deterministic); tmp holds n entries. */
+static void gen_msort(gen_ent *v, gen_ent *tmp, size_t n)
 {
     if (n < 2) return;
-    if (n <= 16) { /* insertion sort */
+    if (n <= 16) {
         for (size_t i = 1; i < n; i++) {
-            uint32_t x = v[i];
-            double ax = fabs(c[x]);
+            gen_ent x = v[i];
             size_t j = i;
-            while (j > 0) {
-                double ay = fabs(c[v[j - 1]]);
-                if (ay > ax || (ay == ax && v[j - 1] < x)) break;
+            while (j > 0 && gen_before(&x, &v[j - 1])) {
                 v[j] = v[j - 1];
                 j--;
             }
@@ -60,14 +71,10 @@ static void gen_msort(uint32_t *v, uint32_t *tmp, size_t n, const double *c)
         return;
     }
     size_t h = n / 2;
-    gen_msort(v, tmp, h, c);
-    gen_msort(v + h, tmp, n - h, c);
+    gen_msort(v, tmp, h);
+    gen_msort(v + h, tmp, n - h);
     size_t i = 0, j = h, k = 0;
-    while (i < h && j < n) {
-        double a = fabs(c[v[i]]), b = fabs(c[v[j]]);
-        if (a > b || (a == b && v[i] < v[j])) tmp[k++] = v[i++];
-        else tmp[k++] = v[j++];
-    }
+    while (i < h && j < n) tmp[k++] = gen_before(&v[j], &v[i]) ? v[j++] : v[i++];
     while (i < h) tmp[k++] = v[i++];
     while (j < n) tmp[k++] = v[j++];
     memcpy(v, tmp, n * sizeof *v);
@@ -90,29 +97,35 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
         size_t b0 = gen_base(s0), b1 = gen_base(s1), b2 = gen_base(s2);
         size_t cnt = 0;
         for (size_t a = 0; a < n0; a++)
-            for (size_t b = 0; b < n1; b++)
-                for (size_t d = 0; d < n2; d++)
-                    if (c[((b0 + a) * F + b1 + b) * F + b2 + d] != 0.0) cnt++;
+            for (size_t b = 0; b < n1; b++) {
+                const double *row = c + ((b0 + a) * F + b1 + b) * F + b2;
+                for (size_t d = 0; d < n2; d++) cnt += row[d] != 0.0;
+            }
         gen_list *L = &g->lists[o];
         if (!cnt) continue;
-        L->flat = malloc(cnt * sizeof *L->flat);
-        uint32_t *tmp = malloc(cnt * sizeof *tmp);
-        if (!L->flat || !tmp) {
+        L->e = malloc(cnt * sizeof *L->e);
+        gen_ent *tmp = malloc(cnt * sizeof *tmp);
+        if (!L->e || !tmp) {
             free(tmp);
             fail = 1;
             continue;
         }
         size_t k = 0;
         for (size_t a = 0; a < n0; a++)
-            for (size_t b = 0; b < n1; b++)
-                for (size_t d = 0; d < n2; d++) {
-                    size_t fl = ((b0 + a) * F + b1 + b) * F + b2 + d;
-                    if (c[fl] != 0.0) L->flat[k++] = (uint32_t)fl;
-                }
-        gen_msort(L->flat, tmp, cnt, c);
+            for (size_t b = 0; b < n1; b++) {
+                const double *row = c + ((b0 + a) * F + b1 + b) * F + b2;
+                for (size_t d = 0; d < n2; d++)
+                    if (row[d] != 0.0) {
+                        L->e[k].v = row[d];
+                        L->e[k].tp = (uint32_t)(a | b << 8 | d << 16);
+                        L->e[k].pad = 0;
+                        k++;
+                    }
+            }
+        gen_msort(L->e, tmp, cnt);
         free(tmp);
         L->n = cnt;
-        L->max_abs = fabs(c[L->flat[0]]);
+        L->max_abs = fabs(L->e[0].v);
     }
     if (fail) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory (lists)");
     return TW_OK;
@@ -124,14 +137,10 @@ static const gen_list *gen_list_of(const gen_ctx *g, const unsigned s[3])
     return &g->lists[((size_t)s[0] * g->D + s[1]) * g->D + s[2]];
 }
 
-/* Writes the three translates of flat index fl in list with descriptors s[3]. */
-static void gen_translates(const gen_ctx *g, const unsigned s[3], uint32_t fl, uint32_t t[3])
+/* Returns translate q (0..2) of packed tp. */
+static inline uint32_t gen_t(uint32_t tp, int q)
 {
-    size_t F = g->fac.F;
-    size_t f = fl / (F * F), gg = fl / F % F, h = fl % F;
-    t[0] = (uint32_t)(f - gen_base(s[0]));
-    t[1] = (uint32_t)(gg - gen_base(s[1]));
-    t[2] = (uint32_t)(h - gen_base(s[2]));
+    return (tp >> (8 * q)) & 0xffu;
 }
 
 /* ==== prune statistics ================================================================= */
@@ -202,11 +211,11 @@ static void gen_key2_make(gen_key2 *k, const unsigned lv[3], const unsigned ty[3
 
 /* Class split of one 2D key: v entries by equal-row mask, u entries allowed per mask. */
 typedef struct gen_split {
-    uint32_t *v[4];  /* v flat indices of class M (rows equal on the pairs in M), sorted */
+    gen_ent *v[4];   /* v entries of class M (rows equal on the pairs in M), sorted */
     size_t nv[4];
-    uint32_t *u[4];  /* u flat indices allowed for class M (cols ordered on M), sorted */
+    gen_ent *u[4];   /* u entries allowed for class M (cols ordered on M), sorted */
     size_t nu[4];
-    uint32_t *mem;   /* one allocation behind all arrays */
+    gen_ent *mem;    /* one allocation behind all arrays */
 } gen_split;
 
 /* Splits the lists of key k; returns 0, or -1 when out of memory. */
@@ -215,45 +224,41 @@ static int gen_split_make(const gen_ctx *g, const gen_key2 *k, gen_split *sp)
     memset(sp, 0, sizeof *sp);
     const gen_list *vl = gen_list_of(g, k->vs), *ul = gen_list_of(g, k->us);
     if (!vl->n || !ul->n) return 0;
-    sp->mem = malloc((vl->n + 4 * ul->n) * sizeof *sp->mem);
-    if (!sp->mem) return -1;
-    /* count v per class */
     uint8_t *cls = malloc(vl->n > ul->n ? vl->n : ul->n);
-    if (!cls) {
+    sp->mem = malloc((vl->n + 4 * ul->n) * sizeof *sp->mem);
+    if (!sp->mem || !cls) {
+        free(cls);
         free(sp->mem);
         sp->mem = NULL;
         return -1;
     }
     size_t cnt[4] = {0, 0, 0, 0};
     for (size_t i = 0; i < vl->n; i++) {
-        uint32_t t[3];
-        gen_translates(g, k->vs, vl->flat[i], t);
+        uint32_t tp = vl->e[i].tp;
         unsigned m = 0;
         int ok = 1;
         for (int p = 0; p < g->npairs; p++) {
-            uint32_t ra = k->roff[g->pair[p][0]] + t[g->pair[p][0]];
-            uint32_t rb = k->roff[g->pair[p][1]] + t[g->pair[p][1]];
+            int a = g->pair[p][0], b = g->pair[p][1];
+            uint32_t ra = k->roff[a] + gen_t(tp, a), rb = k->roff[b] + gen_t(tp, b);
             if (ra > rb) ok = 0;
             else if (ra == rb) m |= 1u << p;
         }
         cls[i] = ok ? (uint8_t)m : 0xff;
         if (ok) cnt[m]++;
     }
-    uint32_t *at = sp->mem;
+    gen_ent *at = sp->mem;
     for (int m = 0; m < 4; m++) {
         sp->v[m] = at;
         at += cnt[m];
     }
     for (size_t i = 0; i < vl->n; i++)
-        if (cls[i] != 0xff) sp->v[cls[i]][sp->nv[cls[i]]++] = vl->flat[i];
+        if (cls[i] != 0xff) sp->v[cls[i]][sp->nv[cls[i]]++] = vl->e[i];
     for (size_t i = 0; i < ul->n; i++) {
-        uint32_t t[3];
-        gen_translates(g, k->us, ul->flat[i], t);
+        uint32_t tp = ul->e[i].tp;
         unsigned le = 0;
         for (int p = 0; p < g->npairs; p++) {
-            uint32_t ca = k->coff[g->pair[p][0]] + t[g->pair[p][0]];
-            uint32_t cb = k->coff[g->pair[p][1]] + t[g->pair[p][1]];
-            if (ca <= cb) le |= 1u << p;
+            int a = g->pair[p][0], b = g->pair[p][1];
+            if (k->coff[a] + gen_t(tp, a) <= k->coff[b] + gen_t(tp, b)) le |= 1u << p;
         }
         cls[i] = (uint8_t)le;
     }
@@ -261,7 +266,7 @@ static int gen_split_make(const gen_ctx *g, const gen_key2 *k, gen_split *sp)
         sp->u[m] = at;
         if (sp->nv[m])
             for (size_t i = 0; i < ul->n; i++)
-                if ((cls[i] & m) == (unsigned)m) sp->u[m][sp->nu[m]++] = ul->flat[i];
+                if ((cls[i] & m) == (unsigned)m) sp->u[m][sp->nu[m]++] = ul->e[i];
         at += ul->n;
     }
     free(cls);
@@ -276,29 +281,34 @@ static int gen_key2_stats(const gen_ctx *g, const gen_key2 *k, double eps, tw_pr
     *cand = 0;
     gen_split sp;
     if (gen_split_make(g, k, &sp)) return -1;
-    const double *c = g->fac.c;
+    size_t maxu = 0;
+    for (int m = 0; m < 4; m++)
+        if (sp.nu[m] > maxu) maxu = sp.nu[m];
+    double *va = NULL, *ub = malloc((maxu + 1) * sizeof *ub), *ue = malloc((maxu + 1) * sizeof *ue);
+    size_t maxv = 0;
+    for (int m = 0; m < 4; m++)
+        if (sp.nv[m] > maxv) maxv = sp.nv[m];
+    va = malloc((maxv + 1) * sizeof *va);
+    if (!va || !ub || !ue) {
+        free(va);
+        free(ub);
+        free(ue);
+        free(sp.mem);
+        return -1;
+    }
     for (int m = 0; m < 4; m++) {
         size_t nv = sp.nv[m], nu = sp.nu[m];
         if (!nv || !nu) continue;
-        double *va = malloc(nv * sizeof *va), *ub = malloc(nu * sizeof *ub),
-               *ue = malloc((nu + 1) * sizeof *ue);
-        if (!va || !ub || !ue) {
-            free(va);
-            free(ub);
-            free(ue);
-            free(sp.mem);
-            return -1;
-        }
-        for (size_t i = 0; i < nv; i++) va[i] = fabs(c[sp.v[m][i]]);
-        for (size_t i = 0; i < nu; i++) ub[i] = fabs(c[sp.u[m][i]]);
+        for (size_t i = 0; i < nv; i++) va[i] = fabs(sp.v[m][i].v);
+        for (size_t i = 0; i < nu; i++) ub[i] = fabs(sp.u[m][i].v);
         ue[nu] = 0.0;
         for (size_t i = nu; i-- > 0;) ue[i] = ue[i + 1] + ub[i] * ub[i];
         gen_two_pointer(va, nv, ub, ue, nu, eps, st);
         *cand += (uint64_t)nv * nu;
-        free(va);
-        free(ub);
-        free(ue);
     }
+    free(va);
+    free(ub);
+    free(ue);
     free(sp.mem);
     return 0;
 }
@@ -358,26 +368,23 @@ static tw_result gen_key2_enumerate(const gen_ctx *g, const gen_key2 *k, double 
                             "generator: out of memory for a block of %llu entries",
                             (unsigned long long)want);
     }
-    const double *c = g->fac.c;
     const unsigned L = g->L;
     size_t n = 0;
     for (int m = 0; m < 4; m++) {
         for (size_t a = 0; a < sp.nv[m]; a++) {
-            uint32_t fv = sp.v[m][a];
-            double v = c[fv], av = fabs(v);
-            uint32_t tv[3];
-            gen_translates(g, k->vs, fv, tv);
-            uint64_t rows[3];
-            for (int s = 0; s < 3; s++) rows[s] = (uint64_t)(k->roff[s] + tv[s]) << L;
+            double v = sp.v[m][a].v, av = fabs(v);
+            uint32_t tv = sp.v[m][a].tp;
+            uint64_t base[3];
+            for (int s = 0; s < 3; s++)
+                base[s] = ((uint64_t)(k->roff[s] + gen_t(tv, s)) << L) + k->coff[s];
+            const gen_ent *ul = sp.u[m];
             for (size_t b = 0; b < sp.nu[m]; b++) {
-                uint32_t fu = sp.u[m][b];
-                double u = c[fu];
+                double u = ul[b].v;
                 if (!(av * fabs(u) > eps)) break;
                 if (n == want) goto overflow;
-                uint32_t tu[3];
-                gen_translates(g, k->us, fu, tu);
-                uint64_t i0 = rows[0] + k->coff[0] + tu[0], i1 = rows[1] + k->coff[1] + tu[1],
-                         i2 = rows[2] + k->coff[2] + tu[2];
+                uint32_t tu = ul[b].tp;
+                uint64_t i0 = base[0] + gen_t(tu, 0), i1 = base[1] + gen_t(tu, 1),
+                         i2 = base[2] + gen_t(tu, 2);
                 e[n].key = (i0 << (4 * L)) | (i1 << (2 * L)) | i2;
                 e[n].v = v * u;
                 n++;
@@ -559,6 +566,7 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     size_t nb = 0;
     const unsigned L = g.L;
     if ((r = gen_build_lists(&g, err)) != TW_OK) goto done;
+    for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) sum.nonzero_1d += g.lists[i].n;
     /* all 2D keys in pack order, with exact stats */
     size_t n2 = (size_t)(3 * L + 1) * (3 * L + 1) * (3 * L + 1); /* >= keys */
     gen_block *k2 = calloc(n2, sizeof *k2);
@@ -636,6 +644,7 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     }
     free(cand2);
     sum.blocks = nb;
+    if (job->ready) job->ready(job->ready_user, &sum);
     /* emission: parallel generation, ordered hand-off */
     volatile int stop = 0;
     tw_error first_err;
@@ -702,7 +711,7 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
 done:
     free(blocks);
     if (g.lists) {
-        for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) free(g.lists[i].flat);
+        for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) free(g.lists[i].e);
         free(g.lists);
     }
     tw_factor1d_free(&g.fac);

@@ -27,6 +27,8 @@ typedef tw_result (*tw_gen_sink_fn)(void *user, const tw_tensor_block_key *key, 
 /* Reports progress: blocks done of total (called from one thread at a time). */
 typedef void (*tw_gen_progress_fn)(void *user, uint64_t done, uint64_t total);
 
+struct tw_gen_summary;
+
 typedef struct tw_gen_job {
     tw_mask mask[3];          /* filters of F1, F2, F3 (borrowed) */
     unsigned levels;          /* L, 1..TW_FACTOR_MAX_LEVEL */
@@ -39,6 +41,11 @@ typedef struct tw_gen_job {
     void *sink_user;          /* passed to sink */
     tw_gen_progress_fn progress; /* may be NULL */
     void *progress_user;      /* passed to progress */
+    void (*ready)(void *user, const struct tw_gen_summary *s); /* may be NULL: called once
+                                 the block list and every total are known, before the first
+                                 block is emitted (the summary stays valid until tw_gen_run
+                                 returns) */
+    void *ready_user;         /* passed to ready */
 } tw_gen_job;
 
 /* What a run measured (totals over the whole job, all shards). */
@@ -54,6 +61,7 @@ typedef struct tw_gen_summary {
     double floor;             /* the noise floor */
     double cc_residual;       /* connection-coefficient eigen-residual */
     double max_1d;            /* largest |C_1D| */
+    uint64_t nonzero_1d;      /* nonzero values of the dense 1D tensor (all orientations) */
     double seconds_factor;    /* time for the exact 1D tensor */
 } tw_gen_summary;
 
