@@ -7,7 +7,9 @@
  * first row by the normalization Σ Λ = 1 (the columns of T − I sum to zero, so that row is
  * redundant); LU-factor (dgetrf), estimate the condition (dgecon) and solve (dgetrs).  A
  * singular or near-singular A means eigenvalue 1 is not simple, which we refuse.  The size
- * is |S| ≈ 3N²/4 (4,447 for db20): a dense LU of a few seconds at worst. */
+ * is |S| ≈ 3N²/4 (4,447 for db20); when slots 2 and 3 share a mask, Λ(l,m) = Λ(m,l) halves
+ * the unknowns (2,262 for db20: an eighth of the LU work, ~0.4 s).  The eigen-residual is
+ * computed over all of S from the masks, independently of the reduced system. */
 #include <lapacke.h>
 #include <math.h>
 #include <stdlib.h>
@@ -72,27 +74,36 @@ tw_result tw_cc3_compute(const double *h1, size_t n1, const double *h2, size_t n
         free(w);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "connection coefficients: out of memory");
     }
+    /* slots 2 and 3 with one mask: Λ(l, m) = Λ(m, l), so only l <= m are unknowns */
+    const int sym = n2 == n3 && !memcmp(h2, h3, n2 * sizeof *h2);
     size_t n = 0;
     for (long l = lmin; l <= lmax; l++)
         for (long m = mmin; m <= mmax; m++)
-            map[(l - lmin) * nm + (m - mmin)] = cc3_in_support(l, m, N1, N2, N3) ? (long)n++ : -1;
+            map[(l - lmin) * nm + (m - mmin)] =
+                (cc3_in_support(l, m, N1, N2, N3) && (!sym || l <= m)) ? (long)n++ : -1;
+    if (sym) /* (l, m) with l > m share the unknown of (m, l) */
+        for (long l = lmin; l <= lmax; l++)
+            for (long m = mmin; m < l && m <= mmax; m++)
+                if (cc3_in_support(l, m, N1, N2, N3))
+                    map[(l - lmin) * nm + (m - mmin)] = map[(m - lmin) * nm + (l - mmin)];
     const double s2 = sqrt(2.0);
     for (long a = 0; a < N1; a++)
         for (long b = 0; b < N2; b++)
             for (long c = 0; c < N3; c++)
                 w[(b - a - d1min) * d2n + (c - a - d2min)] += s2 * h1[a] * h2[b] * h3[c];
     double *A = calloc(n * n, sizeof *A);
-    double *T = calloc(n * n, sizeof *T); /* kept for the residual */
     double *x = calloc(n, sizeof *x);
     lapack_int *piv = malloc(n * sizeof *piv);
     double *val = calloc((size_t)(nl * nm), sizeof *val);
-    if (!A || !T || !x || !piv || !val) {
+    if (!A || !x || !piv || !val) {
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
                          "connection coefficients: out of memory for %zu unknowns", n);
         goto done;
     }
+    /* A = T − I on the unknowns (rows: canonical (l, m) only) */
     for (long l = lmin; l <= lmax; l++)
         for (long m = mmin; m <= mmax; m++) {
+            if (sym && l > m) continue;
             long row = map[(l - lmin) * nm + (m - mmin)];
             if (row < 0) continue;
             for (long d1 = 0; d1 < d1n; d1++) {
@@ -103,13 +114,19 @@ tw_result tw_cc3_compute(const double *h1, size_t n1, const double *h2, size_t n
                     if (mp < mmin || mp > mmax) continue;
                     long col = map[(lp - lmin) * nm + (mp - mmin)];
                     if (col < 0) continue;
-                    T[(size_t)row * n + (size_t)col] += w[d1 * d2n + d2];
+                    A[(size_t)row * n + (size_t)col] += w[d1 * d2n + d2];
                 }
             }
+            A[(size_t)row * n + (size_t)row] -= 1.0;
         }
-    memcpy(A, T, n * n * sizeof *A);
-    for (size_t i = 0; i < n; i++) A[i * n + i] -= 1.0;
-    for (size_t j = 0; j < n; j++) A[j] = 1.0; /* normalization row */
+    /* normalization row Σ_{l,m} Λ = 1 replaces row 0: the rows, weighted by how many
+     * (l, m) each stands for, sum to zero (1ᵀ(T − I) = 0), so row 0 is redundant */
+    for (size_t j = 0; j < n; j++) A[j] = 0.0;
+    for (long l = lmin; l <= lmax; l++)
+        for (long m = mmin; m <= mmax; m++) {
+            long col = map[(l - lmin) * nm + (m - mmin)];
+            if (col >= 0) A[col] += 1.0;
+        }
     x[0] = 1.0;
     double anorm = LAPACKE_dlange(LAPACK_ROW_MAJOR, '1', (lapack_int)n, (lapack_int)n, A,
                                   (lapack_int)n);
@@ -133,14 +150,25 @@ tw_result tw_cc3_compute(const double *h1, size_t n1, const double *h2, size_t n
         goto done;
     }
     LAPACKE_dgetrs(LAPACK_ROW_MAJOR, 'N', (lapack_int)n, 1, A, (lapack_int)n, piv, x, 1);
-    /* residual ‖TΛ − Λ‖∞ */
+    for (long i = 0; i < nl * nm; i++)
+        if (map[i] >= 0) val[i] = x[map[i]];
+    /* residual ‖TΛ − Λ‖∞ over every (l, m) of S, from the mask triple directly */
     double res = 0.0;
-    for (size_t i = 0; i < n; i++) {
-        double s = -x[i];
-        const double *Ti = T + i * n;
-        for (size_t j = 0; j < n; j++) s += Ti[j] * x[j];
-        if (!(fabs(s) <= res)) res = fabs(s);
-    }
+    for (long l = lmin; l <= lmax; l++)
+        for (long m = mmin; m <= mmax; m++) {
+            if (map[(l - lmin) * nm + (m - mmin)] < 0) continue;
+            double t = -val[(l - lmin) * nm + (m - mmin)];
+            for (long d1 = 0; d1 < d1n; d1++) {
+                long lp = 2 * l + d1 + d1min;
+                if (lp < lmin || lp > lmax) continue;
+                for (long d2 = 0; d2 < d2n; d2++) {
+                    long mp = 2 * m + d2 + d2min;
+                    if (mp < mmin || mp > mmax) continue;
+                    t += w[d1 * d2n + d2] * val[(lp - lmin) * nm + (mp - mmin)];
+                }
+            }
+            if (!(fabs(t) <= res)) res = fabs(t);
+        }
     out->residual = res;
     if (!(res <= TW_CC3_MAX_RESIDUAL)) {
         r = tw_error_set(err, TW_ERR_NUMERICAL,
@@ -149,8 +177,7 @@ tw_result tw_cc3_compute(const double *h1, size_t n1, const double *h2, size_t n
                          res, TW_CC3_MAX_RESIDUAL, n, rcond);
         goto done;
     }
-    for (long i = 0; i < nl * nm; i++)
-        if (map[i] >= 0) val[i] = x[map[i]];
+
     out->lmin = lmin;
     out->lmax = lmax;
     out->mmin = mmin;
@@ -164,7 +191,6 @@ done:
     free(map);
     free(w);
     free(A);
-    free(T);
     free(x);
     free(piv);
     free(val);

@@ -1,0 +1,298 @@
+/* test_tensor_cli.c — twgen tensor and twgen merge as a user runs them (separate processes
+ * via system()): shards merged byte-identical to the unsharded file, thread counts 1 and 2
+ * byte-identical, batch runs with manifest and verified reruns, both storage forms answering
+ * the same queries through the reader, the stored prune report against a brute-force split
+ * of an ε = 0 file, and every bad flag refused with exit status 2. */
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "tests/harness.h"
+#include "triwave/tensor.h"
+
+static char g_twgen[1024]; /* path of build/twgen */
+static char g_dir[1024];   /* scratch directory */
+
+/* Runs a shell command; returns its exit status (or -1). */
+static int run(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static int run(const char *fmt, ...)
+{
+    char cmd[8192];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(cmd, sizeof cmd, fmt, ap);
+    va_end(ap);
+    int st = system(cmd);
+    if (st == -1 || !WIFEXITED(st)) return -1;
+    return WEXITSTATUS(st);
+}
+
+/* Returns 1 when two files have identical bytes (and both exist). */
+static int same_bytes(const char *a, const char *b)
+{
+    FILE *x = fopen(a, "rb"), *y = fopen(b, "rb");
+    int same = x && y;
+    while (same) {
+        int c = fgetc(x), d = fgetc(y);
+        if (c != d) same = 0;
+        if (c == EOF || d == EOF) break;
+    }
+    if (x) fclose(x);
+    if (y) fclose(y);
+    return same;
+}
+
+/* Shards as separate processes, merged, equal the unsharded file byte for byte. */
+static void test_shards(const char *form, const char *prec)
+{
+    CHECK(run("%s tensor --family db2 --levels 4 --eps 1e-5 %s --precision %s -q -o %s/full.twt",
+              g_twgen, form, prec, g_dir) == 0, "unsharded run (%s %s)", form, prec);
+    char parts[2048] = "";
+    for (int i = 0; i < 3; i++) {
+        CHECK(run("%s tensor --family db2 --levels 4 --eps 1e-5 %s --precision %s -q --threads 1 "
+                  "--shard %d/3 -o %s/part%d.twt", g_twgen, form, prec, i, g_dir, i) == 0,
+              "shard %d", i);
+        char p[1100];
+        snprintf(p, sizeof p, " %s/part%d.twt", g_dir, 2 - i); /* any order */
+        strcat(parts, p);
+    }
+    CHECK(run("%s merge -q -o %s/merged.twt%s", g_twgen, g_dir, parts) == 0, "merge");
+    char a[1100], b[1100];
+    snprintf(a, sizeof a, "%s/full.twt", g_dir);
+    snprintf(b, sizeof b, "%s/merged.twt", g_dir);
+    CHECK(same_bytes(a, b), "%s %s: merged shards differ from the unsharded file", form, prec);
+    /* missing, duplicated, foreign parts */
+    CHECK(run("%s merge -q -o %s/bad.twt %s/part0.twt %s/part1.twt 2>/dev/null", g_twgen, g_dir,
+              g_dir, g_dir) == 1, "merge with a missing part must fail");
+    CHECK(run("%s merge -q -o %s/bad.twt %s/part0.twt %s/part0.twt %s/part1.twt 2>/dev/null",
+              g_twgen, g_dir, g_dir, g_dir, g_dir) == 1, "merge with a duplicated part must fail");
+    CHECK(run("%s tensor --family db2 --levels 4 --eps 1e-4 %s --precision %s -q --shard 1/3 -o "
+              "%s/other1.twt", g_twgen, form, prec, g_dir) == 0, "foreign shard");
+    CHECK(run("%s merge -q -o %s/bad.twt %s/part0.twt %s/other1.twt %s/part2.twt 2>/dev/null",
+              g_twgen, g_dir, g_dir, g_dir, g_dir) == 1, "merge of different jobs must fail");
+    struct stat st;
+    snprintf(a, sizeof a, "%s/bad.twt", g_dir);
+    CHECK(stat(a, &st) != 0, "a failed merge left %s behind", a);
+}
+
+/* Thread counts give identical bytes. */
+static void test_threads(void)
+{
+    CHECK(run("%s tensor --family coif1,db2,db2 --levels 4 --eps 1e-6 --materialize -q --threads 1 "
+              "-o %s/t1.twt", g_twgen, g_dir) == 0, "threads 1");
+    CHECK(run("%s tensor --family coif1,db2,db2 --levels 4 --eps 1e-6 --materialize -q --threads 2 "
+              "-o %s/t2.twt", g_twgen, g_dir) == 0, "threads 2");
+    char a[1100], b[1100];
+    snprintf(a, sizeof a, "%s/t1.twt", g_dir);
+    snprintf(b, sizeof b, "%s/t2.twt", g_dir);
+    CHECK(same_bytes(a, b), "threads 1 and 2 differ");
+}
+
+/* Collects values of a materialized file via foreach. */
+typedef struct vis {
+    uint64_t n;        /* entries */
+    double e2, max;    /* energy above eps, max */
+    double eps;        /* threshold for the split */
+    uint64_t above;    /* entries with |C| > eps */
+    double dropped_e;  /* energy at or below eps */
+    double max_drop;   /* largest |C| at or below eps */
+} vis;
+
+/* foreach callback: splits entries at eps. */
+static int vis_fn(void *user, uint32_t i, uint32_t j, uint32_t k, double v)
+{
+    (void)i, (void)j, (void)k;
+    vis *s = user;
+    s->n++;
+    double a = fabs(v);
+    if (a > s->eps) s->above++, s->e2 += v * v;
+    else {
+        s->dropped_e += v * v;
+        if (a > s->max_drop) s->max_drop = a;
+    }
+    return 0;
+}
+
+/* Stored prune report against a brute-force split of the ε = 0 file; both forms agree. */
+static void test_report_and_forms(void)
+{
+    const double eps = 1e-3;
+    CHECK(run("%s tensor --family sym4 --levels 4 --materialize -q -o %s/all.twt", g_twgen, g_dir) == 0,
+          "eps 0 file");
+    CHECK(run("%s tensor --family sym4 --levels 4 --eps 1e-3 --materialize -q -o %s/mat.twt", g_twgen,
+              g_dir) == 0, "materialized file");
+    CHECK(run("%s tensor --family sym4 --levels 4 --eps 1e-3 -q -o %s/sep.twt", g_twgen, g_dir) == 0,
+          "separable file");
+    char p[1100];
+    tw_tensor *all = NULL, *mat = NULL, *sep = NULL;
+    tw_error err;
+    snprintf(p, sizeof p, "%s/all.twt", g_dir);
+    CHECK(tw_tensor_open(p, NULL, &all, &err) == TW_OK, "open %s: %s", p, err.message);
+    snprintf(p, sizeof p, "%s/mat.twt", g_dir);
+    CHECK(tw_tensor_open(p, NULL, &mat, &err) == TW_OK, "open %s: %s", p, err.message);
+    snprintf(p, sizeof p, "%s/sep.twt", g_dir);
+    CHECK(tw_tensor_open(p, NULL, &sep, &err) == TW_OK, "open %s: %s", p, err.message);
+    if (!all || !mat || !sep) goto out;
+    vis v;
+    memset(&v, 0, sizeof v);
+    v.eps = eps;
+    CHECK(tw_tensor_foreach(all, NULL, TW_FOREACH_CANONICAL, vis_fn, &v, &err) == TW_OK, "foreach");
+    tw_prune_stats tot;
+    tw_tensor_prune_totals(mat, &tot);
+    printf("sym4 L=4 eps=1e-3: stored report kept %llu dropped %llu dropped energy %.6e max dropped "
+           "%.4e; brute force from the eps=0 file: %llu, %llu, %.6e, %.4e\n",
+           (unsigned long long)tot.kept, (unsigned long long)tot.dropped, tot.dropped_energy,
+           tot.max_dropped, (unsigned long long)v.above, (unsigned long long)(v.n - v.above),
+           v.dropped_e, v.max_drop);
+    CHECK(tot.kept == v.above, "kept %llu vs brute force %llu", (unsigned long long)tot.kept,
+          (unsigned long long)v.above);
+    CHECK(tot.dropped == v.n - v.above, "dropped %llu vs brute force %llu",
+          (unsigned long long)tot.dropped, (unsigned long long)(v.n - v.above));
+    CHECK_NEAR(tot.dropped_energy, v.dropped_e, 1e-9 * v.dropped_e, "dropped energy");
+    CHECK(tot.max_dropped == v.max_drop, "max dropped %.17g vs %.17g", tot.max_dropped, v.max_drop);
+    /* both forms answer the same queries: random triples, and the stored entries of mat */
+    uint64_t st = th_seed();
+    double worst = 0.0;
+    size_t nonzero = 0;
+    for (int q = 0; q < 20000; q++) {
+        uint32_t i = (uint32_t)(th_rand_u64(&st) % 256), j = (uint32_t)(th_rand_u64(&st) % 256),
+                 k = (uint32_t)(th_rand_u64(&st) % 256);
+        if (q % 4 == 0) j = i, k = (uint32_t)(th_rand_u64(&st) % 16); /* denser region */
+        double a = 0, b = 0;
+        tw_tensor_get(mat, i, j, k, &a, &err);
+        tw_tensor_get(sep, i, j, k, &b, &err);
+        if (a != 0) nonzero++;
+        if (fabs(a - b) > worst) worst = fabs(a - b);
+    }
+    printf("separable vs materialized: %zu nonzero of 20000 random lookups, max difference %.2e\n",
+           nonzero, worst);
+    CHECK(worst < 1e-14, "separable and materialized files disagree by %g", worst);
+    CHECK(nonzero > 100, "too few nonzero lookups (%zu) for the comparison to mean much", nonzero);
+out:
+    tw_tensor_release(all);
+    tw_tensor_release(mat);
+    tw_tensor_release(sep);
+}
+
+/* Batch mode: ranges, one file per configuration, manifest, verified reruns. */
+static void test_batch(void)
+{
+    CHECK(run("%s tensor --family db1:db2,haar+coif1+coif1 --levels 2:3 --eps 1e-6 -q --outdir "
+              "%s/batch", g_twgen, g_dir) == 0, "batch");
+    const char *want[] = {"db1-L2-eps1e-06-sep-f64.twt", "db2-L3-eps1e-06-sep-f64.twt",
+                          "haar+coif1+coif1-L3-eps1e-06-sep-f64.twt", "manifest.json"};
+    char p[1200];
+    struct stat s1, s2;
+    for (int i = 0; i < 4; i++) {
+        snprintf(p, sizeof p, "%s/batch/%s", g_dir, want[i]);
+        CHECK(stat(p, &s1) == 0, "batch output %s missing", p);
+    }
+    snprintf(p, sizeof p, "%s/batch/manifest.json", g_dir);
+    FILE *fp = fopen(p, "r");
+    char buf[16384] = "";
+    if (fp) {
+        size_t n = fread(buf, 1, sizeof buf - 1, fp);
+        buf[n] = 0;
+        fclose(fp);
+    }
+    int files = 0;
+    for (char *q = buf; (q = strstr(q, "\"file\"")); q++) files++;
+    CHECK(files == 6, "manifest lists %d files, want 6", files);
+    CHECK(strstr(buf, "\"entries\"") && strstr(buf, "\"bytes\"") && strstr(buf, "\"seconds\""),
+          "manifest fields");
+    /* rerun: present files verify and are skipped; a damaged one is regenerated */
+    snprintf(p, sizeof p, "%s/batch/%s", g_dir, want[1]);
+    stat(p, &s1);
+    char dmg[1200];
+    snprintf(dmg, sizeof dmg, "%s/batch/%s", g_dir, want[0]);
+    FILE *d = fopen(dmg, "r+b");
+    if (d) {
+        fseek(d, 200, SEEK_SET);
+        fputc(0x5a, d);
+        fclose(d);
+    }
+    CHECK(run("%s tensor --family db1:db2,haar+coif1+coif1 --levels 2:3 --eps 1e-6 --outdir %s/batch "
+              "2>%s/rerun.log", g_twgen, g_dir, g_dir) == 0, "rerun");
+    stat(p, &s2);
+    CHECK(s1.st_mtime == s2.st_mtime && s1.st_ino == s2.st_ino, "a verified file was rewritten");
+    snprintf(p, sizeof p, "%s/rerun.log", g_dir);
+    fp = fopen(p, "r");
+    size_t n = fp ? fread(buf, 1, sizeof buf - 1, fp) : 0;
+    buf[n] = 0;
+    if (fp) fclose(fp);
+    CHECK(strstr(buf, "present and verified") != NULL, "rerun did not skip verified files");
+    CHECK(strstr(buf, "does not verify") != NULL, "rerun did not notice the damaged file");
+    tw_tensor *t = NULL;
+    tw_error err;
+    CHECK(tw_tensor_open(dmg, NULL, &t, &err) == TW_OK && tw_tensor_verify(t, &err) == TW_OK,
+          "damaged file was not regenerated: %s", err.message);
+    tw_tensor_release(t);
+}
+
+/* Bad flags: a message naming the flag and exit status 2. */
+static void test_bad_flags(void)
+{
+    const char *bad[] = {"tensor --family coif2 --levels 9 -o x.twt",
+                         "tensor --family coif2 --levels 0 -o x.twt",
+                         "tensor --family coif2 --levels 6 --eps -1 -o x.twt",
+                         "tensor --family coif2 --levels 6 --eps abc -o x.twt",
+                         "tensor --family coif2 --levels 6 --precision f16 -o x.twt",
+                         "tensor --family coif2 --levels 6 --threads -3 -o x.twt",
+                         "tensor --family coif2 --levels 6 --shard 3/3 -o x.twt",
+                         "tensor --family coif2 --levels 6 --shard 1 -o x.twt",
+                         "tensor --family a,b -o x.twt --levels 3",
+                         "tensor --family coif2 --levels 4:6 -o x.twt",
+                         "tensor --family coif2 --levels 6",
+                         "tensor --levels 6 -o x.twt",
+                         "tensor --family coif2 --levels 6 -o x.twt --bogus",
+                         "tensor --family coif2 --levels",
+                         "tensor --family coif9:coif1 --levels 3 --outdir d",
+                         "merge x.twt",
+                         "merge -o",
+                         "merge -o out.twt --frob a.twt"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        int rc = run("cd %s && %s %s >/dev/null 2>%s/err.txt", g_dir, g_twgen, bad[i], g_dir);
+        char p[1100], msg[1024] = "";
+        snprintf(p, sizeof p, "%s/err.txt", g_dir);
+        FILE *fp = fopen(p, "r");
+        if (fp) {
+            size_t n = fread(msg, 1, sizeof msg - 1, fp);
+            msg[n] = 0;
+            fclose(fp);
+        }
+        CHECK(rc == 2 && strlen(msg) > 10, "'twgen %s' gave exit %d, message '%s'", bad[i], rc, msg);
+    }
+    CHECK(run("%s tensor --family nosuchfamily --levels 3 -o %s/x.twt 2>/dev/null", g_twgen, g_dir) == 1,
+          "unknown family must fail with 1");
+    char p[1100];
+    struct stat st;
+    snprintf(p, sizeof p, "%s/x.twt", g_dir);
+    CHECK(stat(p, &st) != 0, "failed run left %s", p);
+    CHECK(run("%s tensor --help >/dev/null", g_twgen) == 0, "tensor --help");
+    CHECK(run("%s merge --help >/dev/null", g_twgen) == 0, "merge --help");
+}
+
+int main(void)
+{
+    const char *b = getenv("B");
+    snprintf(g_twgen, sizeof g_twgen, "%s/%s/twgen", getenv("TW_REPO_ROOT") ? getenv("TW_REPO_ROOT") : ".",
+             b ? b : "build");
+    snprintf(g_dir, sizeof g_dir, "/tmp/tw_tensor_cli.%d", (int)getpid());
+    if (access(g_twgen, X_OK) != 0) {
+        CHECK(0, "%s not built", g_twgen);
+        return th_finish("test_tensor_cli");
+    }
+    run("rm -rf %s && mkdir -p %s", g_dir, g_dir);
+    test_shards("--materialize", "f32");
+    test_shards("", "f64");
+    test_threads();
+    test_report_and_forms();
+    test_batch();
+    test_bad_flags();
+    run("rm -rf %s", g_dir);
+    return th_finish("test_tensor_cli");
+}
