@@ -112,21 +112,23 @@ static void test_pfm(void)
           "Pf grey expanded to RGB");
     tw_image_free(&img);
     /* Bad headers and sizes: each a clean TW_ERR_CORRUPT naming the field. */
-    static const struct { const char *bytes; const char *word; } bad[] = {
-        {"PX\n1 1\n-1\n\0\0\0\0", "magic"},
-        {"PF\n0 1\n-1\n", "width"},
-        {"PF\n-3 1\n-1\n", "width"},
-        {"PF\n99999999999999999999 1\n-1\n", "width"},
-        {"PF\n1 1x\n-1\n", "height"},
-        {"PF\n100000 100000\n-1\n", "exceeds"},
-        {"PF\n1 1\n0\n", "scale"},
-        {"PF\n1 1\nnan\n", "scale"},
-        {"PF\n2 2\n-1\n\0\0\0\0\0\0\0\0", "truncated"},
-        {"PF\n1 1\n-1\n\0\0\0\0\0\0\0\0\0\0\0\0\0\0", "trailing"},
+#define BAD_PFM(bytes, word) {bytes, sizeof(bytes) - 1, word}
+    static const struct { const char *bytes; size_t len; const char *word; } bad[] = {
+        BAD_PFM("PX\n1 1\n-1\n\0\0\0\0", "magic"),
+        BAD_PFM("PF\n0 1\n-1\n", "width"),
+        BAD_PFM("PF\n-3 1\n-1\n", "width"),
+        BAD_PFM("PF\n99999999999999999999 1\n-1\n", "width"),
+        BAD_PFM("PF\n1 1x\n-1\n", "height"),
+        BAD_PFM("PF\n100000 100000\n-1\n", "exceeds"),
+        BAD_PFM("PF\n1 1\n0\n", "scale"),
+        BAD_PFM("PF\n1 1\nnan\n", "scale"),
+        BAD_PFM("PF\n2 2\n-1\n\0\0\0\0\0\0\0\0", "truncated"),
+        BAD_PFM("PF\n1 1\n-1\n\0\0\0\0\0\0\0\0\0\0\0\0\0\0", "trailing"),
+        BAD_PFM("PF\n1 1\n-1", "whitespace"),
     };
-    static const size_t lens[] = {15, 11, 12, 31, 12, 20, 10, 12, 19, 24};
+#undef BAD_PFM
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
-        write_bytes(tmp_path("bad.pfm"), bad[i].bytes, lens[i]);
+        write_bytes(tmp_path("bad.pfm"), bad[i].bytes, bad[i].len);
         tw_result r = tw_image_read(tmp_path("bad.pfm"), NULL, &img, &err);
         CHECK(r != TW_OK && img.rgb == NULL && strstr(err.message, bad[i].word),
               "bad PFM %zu: r=%d message '%s' should mention '%s'", i, r, err.message,
