@@ -371,6 +371,32 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
     cx.max_depth = depth < 0 ? 0 : depth > 14 ? 14 : depth;
     depth = (int)ceil(log2(2.0 * pixel / texel));
     cx.clip_depth = depth < 0 ? 0 : depth > 14 ? 14 : depth;
+    /* Lat-long fast path: the texels of the corner/midpoint lattice of a pixel row (2W+1
+     * columns × 3 rows, the last row shared with the next pixel row) are computed once; a
+     * pixel whose nine lattice points agree goes whole into that texel, any other goes
+     * through splat() (whose inset points also settle lattice points lying exactly on a
+     * texel edge). */
+    size_t *lat = NULL;
+    double *sn = NULL, *cs = NULL;
+    if (env->layout == TW_ENVMAP_LATLONG) {
+        size_t cols = 2 * (size_t)w + 1;
+        lat = malloc(sizeof(size_t) * 3 * cols);
+        sn = malloc(sizeof(double) * cols);
+        cs = malloc(sizeof(double) * cols);
+        if (!lat || !sn || !cs) {
+            free(lat);
+            free(sn);
+            free(cs);
+            free(cx.energy);
+            free(cx.area);
+            return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "resample: out of memory");
+        }
+        for (size_t k = 0; k < cols; k++) {
+            double phi = TW_PI * (double)k / w;
+            sn[k] = sin(phi);
+            cs[k] = cos(phi);
+        }
+    }
     for (int y = 0; y < h; y++) {
         double t0, t1;
         if (env->layout == TW_ENVMAP_CUBE) {
@@ -380,6 +406,16 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
         } else {
             t0 = cos(TW_PI * y / h);
             t1 = cos(TW_PI * (y + 1) / h);
+            size_t cols = 2 * (size_t)w + 1;
+            const double ts[3] = {t0, t0 + 0.5 * (t1 - t0), t1};
+            for (int j = y == 0 ? 0 : 1; j < 3; j++) {
+                if (y > 0 && j == 1) memcpy(lat, lat + 2 * cols, sizeof(size_t) * cols);
+                double r = sqrt(fmax(0.0, 1.0 - ts[j] * ts[j]));
+                for (size_t k = 0; k < cols; k++) {
+                    double dir[3] = {sn[k] * r, ts[j], -cs[k] * r};
+                    lat[(size_t)j * cols + k] = tw_domain_texel_of_dir(d, dir);
+                }
+            }
         }
         for (int x = 0; x < w; x++) {
             const float *p = env->rgb + 3 * ((size_t)y * (size_t)w + (size_t)x);
@@ -391,10 +427,22 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
             } else {
                 s0 = 2.0 * TW_PI * x / w;
                 s1 = 2.0 * TW_PI * (x + 1) / w;
+                size_t cols = 2 * (size_t)w + 1, k0 = 2 * (size_t)x, first = lat[k0];
+                int same = 1;
+                for (int j = 0; j < 3 && same; j++)
+                    for (size_t k = k0; k < k0 + 3; k++) same &= lat[(size_t)j * cols + k] == first;
+                if (same) {
+                    deposit(&cx, first, (s1 - s0) * fabs(t1 - t0));
+                    cx.patches++;
+                    continue;
+                }
             }
             splat(&cx, s0, s1, t0, t1, 0);
         }
     }
+    free(lat);
+    free(sn);
+    free(cs);
     double worst = 0.0;
     size_t t = 0;
     for (unsigned f = 0; f < tw_domain_faces(d); f++)
