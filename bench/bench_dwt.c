@@ -5,8 +5,9 @@
  * Columns: Mpix/s = pixels transformed forward and back per second (one pair counts once);
  * GB/s = 2·8·pixels bytes per pair / time (each transform reads and writes the array once at
  * the least); "x memcpy" = time of the pair / time of one memcpy of the array (how many
- * memcpy's a forward+inverse costs).  Each cell repeats for at least MIN_SECONDS; the best of
- * RUNS such runs is printed. */
+ * memcpy's a forward+inverse costs).  Every number is the fastest single call seen over at
+ * least MIN_SECONDS and MIN_REPS calls: on a shared machine the minimum is the stable
+ * statistic (other jobs only ever add time). */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -14,42 +15,36 @@
 #include "format/common/cli_internal.h"
 #include "triwave/dwt.h"
 
-#define MIN_SECONDS 0.08
-#define RUNS 7 /* best of RUNS timed runs: robust on a shared machine */
+#define MIN_SECONDS 0.5 /* each cell repeats single timed calls for at least this long */
+#define MIN_REPS 20      /* and at least this many times */
 
 static volatile double sink; /* keeps the copies and transforms observable */
 
-/* Returns the best seconds per memcpy of `bytes` over RUNS timed runs. */
+/* Returns the fastest single memcpy of count doubles seen in MIN_SECONDS / MIN_REPS. */
 static double time_memcpy(double *dst, const double *src, size_t count)
 {
-    double best = 1e30;
-    for (int run = 0; run < RUNS; run++) {
-        long reps = 0;
-        double t0 = tw_now_seconds(), t;
-        do {
-            memcpy(dst, src, count * sizeof *dst);
-            sink += dst[reps % count];
-            reps++;
-        } while ((t = tw_now_seconds() - t0) < MIN_SECONDS);
-        if (t / (double)reps < best) best = t / (double)reps;
+    double best = 1e30, start = tw_now_seconds();
+    for (long reps = 0; reps < MIN_REPS || tw_now_seconds() - start < MIN_SECONDS; reps++) {
+        double t0 = tw_now_seconds();
+        memcpy(dst, src, count * sizeof *dst);
+        double t = tw_now_seconds() - t0;
+        sink += dst[(size_t)reps % count];
+        if (t < best) best = t;
     }
     return best;
 }
 
-/* Returns the best seconds per forward+inverse pair over RUNS timed runs. */
+/* Returns the fastest single forward+inverse pair seen in MIN_SECONDS / MIN_REPS. */
 static double time_pair(const tw_family *f, double *a, unsigned L, double *work)
 {
-    double best = 1e30;
-    for (int run = 0; run < RUNS; run++) {
-        long reps = 0;
-        double t0 = tw_now_seconds(), t;
-        do {
-            tw_dwt2_forward(f, a, L, work);
-            tw_dwt2_inverse(f, a, L, work);
-            sink += a[0];
-            reps++;
-        } while ((t = tw_now_seconds() - t0) < MIN_SECONDS);
-        if (t / (double)reps < best) best = t / (double)reps;
+    double best = 1e30, start = tw_now_seconds();
+    for (long reps = 0; reps < MIN_REPS || tw_now_seconds() - start < MIN_SECONDS; reps++) {
+        double t0 = tw_now_seconds();
+        tw_dwt2_forward(f, a, L, work);
+        tw_dwt2_inverse(f, a, L, work);
+        double t = tw_now_seconds() - t0;
+        sink += a[0];
+        if (t < best) best = t;
     }
     return best;
 }
