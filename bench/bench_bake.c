@@ -56,7 +56,27 @@ static uint64_t raw_trace(RTCScene scene, const float *org, const float *dir, ui
     return esc;
 }
 
-/* Part 1: bake vs raw rtcOccluded1 on the same rays. */
+/* Times the bake's tracing stage over the sample vertices (every step-th) on `threads`
+ * threads; returns the seconds and adds the rays to *rays. */
+static double time_bake_trace(const tw_bake *b, uint32_t nv, uint32_t step, int threads,
+                              uint64_t *rays)
+{
+    uint64_t total = 0;
+    double t0 = tw_now_seconds();
+#pragma omp parallel num_threads(threads) reduction(+ : total)
+    {
+        uint16_t *esc = malloc(tw_bake_grid_texels(b) * sizeof *esc);
+#pragma omp for schedule(dynamic, 4)
+        for (uint32_t v = 0; v < nv; v += step) total += tw_bake_trace_vertex(b, v, esc);
+        free(esc);
+    }
+    *rays = total;
+    return tw_now_seconds() - t0;
+}
+
+/* Part 1: bake vs raw rtcOccluded1 on the same rays.  The machine is shared, so the raw
+ * baseline and the bake's tracing stage are measured alternately, three rounds, best of
+ * each; the whole bake (written file included) runs once. */
 static void bench_rays(const char *mesh_path)
 {
     tw_mesh m;
@@ -92,53 +112,61 @@ static void bench_rays(const char *mesh_path)
         return;
     }
     int threads = (int)tw_cli_threads(0);
-    char path[256];
-    snprintf(path, sizeof path, "/tmp/bench_bake_%d.tws", (int)getpid());
-    tw_bake_stats st;
-    if (tw_bake_run(b, path, (unsigned)threads, 1, &st, &e) != TW_OK) {
-        printf("bake failed: %s\n", e.message);
-        tw_bake_destroy(b);
-        tw_mesh_free(&m);
-        return;
-    }
-    unlink(path);
-    /* The same rays for every 8th vertex, traced raw. */
-    uint64_t total = 0;
+    /* The same rays as the bake traces for every 8th vertex. */
     uint32_t step = 8;
+    uint64_t total = 0;
     for (uint32_t v = 0; v < m.vertex_count; v += step) total += tw_bake_vertex_rays(b, v, NULL, NULL, 0);
     float *org = malloc(total * 3 * sizeof(float)), *dir = malloc(total * 3 * sizeof(float));
     uint64_t at = 0;
     for (uint32_t v = 0; v < m.vertex_count; v += step)
         at += tw_bake_vertex_rays(b, v, org + 3 * at, dir + 3 * at, total - at);
     RTCScene scene = tw_bake_embree_scene(b);
-    double best1 = 1e30, bestN = 1e30;
-    uint64_t esc = 0;
+    double raw1 = 1e30, rawN = 1e30, pk = 1e30, single = 1e30;
+    uint64_t esc = 0, rp = 0, rs = 0;
     for (int rep = 0; rep < 3; rep++) {
         double t0 = tw_now_seconds();
-        esc = raw_trace(scene, org, dir, total, 1);
-        double t1 = tw_now_seconds();
-        raw_trace(scene, org, dir, total, threads);
-        double t2 = tw_now_seconds();
-        if (t1 - t0 < best1) best1 = t1 - t0;
-        if (t2 - t1 < bestN) bestN = t2 - t1;
+        esc = raw_trace(scene, org, dir, total, threads);
+        rawN = fmin(rawN, tw_now_seconds() - t0);
+        tw_bake_set_packets(b, 1);
+        pk = fmin(pk, time_bake_trace(b, m.vertex_count, step, threads, &rp));
+        tw_bake_set_packets(b, 0);
+        single = fmin(single, time_bake_trace(b, m.vertex_count, step, threads, &rs));
+        t0 = tw_now_seconds();
+        raw_trace(scene, org, dir, total, 1);
+        raw1 = fmin(raw1, tw_now_seconds() - t0);
     }
-    double raw1 = total / best1, rawN = total / bestN;
-    double bake_trace = st.rays_cast / st.seconds_trace, bake_total = st.rays_cast / st.seconds_total;
-    printf("bake: %llu rays traced (%llu below the horizon, not traced), %.2f s tracing, "
-           "%.2f s total on %d threads\n", (unsigned long long)st.rays_cast,
-           (unsigned long long)st.rays_blocked_horizon, st.seconds_trace, st.seconds_total, threads);
-    printf("raw:  %llu of the same rays (every %u-th vertex), escaped fraction %.4f (bake %.4f)\n\n",
-           (unsigned long long)total, step, (double)esc / total,
-           (double)st.rays_escaped / st.rays_cast);
-    printf("| measurement | Mrays/s | vs raw rtcOccluded1, %d threads |\n|---|---|---|\n", threads);
-    printf("| raw rtcOccluded1, 1 thread | %.2f | %.2f |\n", raw1 * 1e-6, raw1 / rawN);
-    printf("| raw rtcOccluded1, %d threads (baseline) | %.2f | 1.00 |\n", threads, rawN * 1e-6);
-    printf("| bake tracing stage (ray generation, horizon test, counting) | %.2f | %.2f |\n",
-           bake_trace * 1e-6, bake_trace / rawN);
-    printf("| bake end to end (+ BRDF slices, 2 projections, keep, compression, write) | %.2f | %.2f |\n",
-           bake_total * 1e-6, bake_total / rawN);
-    printf("\ntarget: bake >= 50%% of raw: tracing stage %s, end to end %s\n",
-           bake_trace >= 0.5 * rawN ? "MET" : "NOT MET", bake_total >= 0.5 * rawN ? "MET" : "NOT MET");
+    tw_bake_set_packets(b, 1);
+    char path[256];
+    snprintf(path, sizeof path, "/tmp/bench_bake_%d.tws", (int)getpid());
+    tw_bake_stats st;
+    tw_result r = tw_bake_run(b, path, (unsigned)threads, 1, &st, &e);
+    unlink(path);
+    double r_raw = total / rawN;
+    printf("sample: every %u-th vertex, %llu rays (above the horizon; escaped fraction %.4f); "
+           "%d threads; best of 3 alternating rounds\n\n", step, (unsigned long long)total,
+           (double)esc / total, threads);
+    printf("| measurement (same rays) | Mrays/s | vs raw rtcOccluded1 |\n|---|---|---|\n");
+    printf("| raw rtcOccluded1, %d threads (baseline) | %.2f | 1.00 |\n", threads, r_raw * 1e-6);
+    printf("| raw rtcOccluded1, 1 thread | %.2f | %.2f |\n", total / raw1 * 1e-6, total / raw1 / r_raw);
+    printf("| bake tracing stage, 8-ray packets (default) | %.2f | %.2f |\n", rp / pk * 1e-6,
+           rp / pk / r_raw);
+    printf("| bake tracing stage, rtcOccluded1 | %.2f | %.2f |\n", rs / single * 1e-6,
+           rs / single / r_raw);
+    if (r == TW_OK) {
+        double whole = st.rays_cast / st.seconds_total;
+        printf("| whole bake, all %u vertices (+ BRDF slices, projections, keep, write) | %.2f | %.2f |\n",
+               m.vertex_count, whole * 1e-6, whole / r_raw);
+        printf("\nwhole bake: %llu rays, %.2f s (tracing %.2f s), %llu + %llu coefficients\n",
+               (unsigned long long)st.rays_cast, st.seconds_total, st.seconds_trace,
+               (unsigned long long)st.nnz[0], (unsigned long long)st.nnz[1]);
+        printf("target (bake >= 50%% of raw rtcOccluded1): tracing stage %s, whole bake %s\n",
+               rp / pk >= 0.5 * r_raw ? "MET" : "NOT MET", whole >= 0.5 * r_raw ? "MET" : "NOT MET");
+    } else {
+        printf("whole bake failed: %s\n", e.message);
+    }
+    if (rp != total || rs != total) printf("WARNING: ray counts differ: %llu %llu %llu\n",
+                                           (unsigned long long)rp, (unsigned long long)rs,
+                                           (unsigned long long)total);
     free(org);
     free(dir);
     tw_bake_destroy(b);

@@ -390,7 +390,39 @@ static void test_keep(uint64_t seed)
     CHECK(ok_frac, "kept energy fraction matches Σ kept² / Σ all²");
     CHECK(ok_energy, "energy mode keeps the fewest reaching the goal");
     CHECK(ok_all, "keep all: every nonzero, fraction 1");
-    double z[4] = {0, 0, 0, 0}, fr;
+    /* Ties: lower indices first; quantized random vectors full of ties keep the invariants. */
+    double tie[6] = {1, -1, 1, 0.5, -1, 1}, fr;
+    tw_keep_policy k3 = {TW_KEEP_COUNT, 3, 0};
+    CHECK(tw_bake_keep(&k3, tie, 6, idx, val, &fr) == 3 && idx[0] == 0 && idx[1] == 1 &&
+              idx[2] == 2, "ties broken by lower index");
+    int tie_ok = 1;
+    for (int trial = 0; trial < 300; trial++) {
+        for (uint32_t i = 0; i < n; i++) c[i] = (double)((int)(th_rand_u64(&st) % 9) - 4);
+        tw_keep_policy kk = {TW_KEEP_COUNT, 1 + (uint32_t)(th_rand_u64(&st) % 500), 0};
+        uint32_t got = tw_bake_keep(&kk, c, n, idx, val, &fr), nz = 0;
+        for (uint32_t i = 0; i < n; i++) nz += c[i] != 0;
+        if (got != (kk.count < nz ? kk.count : nz)) tie_ok = 0;
+        double minkept = 1e300;
+        for (uint32_t i = 0; i < got; i++) {
+            minkept = fmin(minkept, fabs(c[idx[i]]));
+            if (i && idx[i] <= idx[i - 1]) tie_ok = 0;
+        }
+        /* Dropped: never larger than the smallest kept; equal ones only after the last kept
+         * of that magnitude. */
+        uint32_t last_min = 0;
+        for (uint32_t i = 0; i < got; i++)
+            if (fabs(c[idx[i]]) == minkept) last_min = idx[i];
+        for (uint32_t i = 0, j = 0; i < n; i++) {
+            if (j < got && idx[j] == i) {
+                j++;
+                continue;
+            }
+            if (c[i] == 0) continue;
+            if (fabs(c[i]) > minkept || (fabs(c[i]) == minkept && i < last_min)) tie_ok = 0;
+        }
+    }
+    CHECK(tie_ok, "keep count with many ties: count, order, top, lowest index among ties");
+    double z[4] = {0, 0, 0, 0};
     tw_keep_policy k = {TW_KEEP_COUNT, 2, 0};
     CHECK(tw_bake_keep(&k, z, 4, idx, val, &fr) == 0 && fr == 1.0, "all-zero vector");
 }
@@ -570,6 +602,21 @@ static void test_round_trip(void)
         CHECK(access(p2, F_OK) != 0, "no partial file after a failed writer");
         free(refb);
     }
+    /* Packets and single rays trace the same rays with the same answers. */
+    uint64_t ng = tw_bake_grid_texels(b);
+    uint16_t *e1 = malloc(ng * 2), *e2 = malloc(ng * 2);
+    int same = 1;
+    for (uint32_t v = 0; v < m.vertex_count; v++) {
+        tw_bake_set_packets(b, 1);
+        uint64_t r1 = tw_bake_trace_vertex(b, v, e1);
+        tw_bake_set_packets(b, 0);
+        uint64_t r2 = tw_bake_trace_vertex(b, v, e2);
+        if (r1 != r2 || memcmp(e1, e2, ng * 2)) same = 0;
+    }
+    tw_bake_set_packets(b, 1);
+    CHECK(same, "8-ray packets and rtcOccluded1 give identical escaped counts");
+    free(e1);
+    free(e2);
     free(f1);
     unlink(p1);
     unlink(p2);

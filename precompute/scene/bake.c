@@ -38,6 +38,7 @@ struct tw_bake {
     tw_family *fam[2];         /* families of V and ρ̃ */
     RTCDevice device;          /* Embree device */
     RTCScene scene;            /* Embree scene of the mesh */
+    int packets;               /* 1: trace 8-ray packets (default), 0: rtcOccluded1 */
 };
 
 /* Sets flush-to-zero and denormals-are-zero on the calling thread (Embree's advice). */
@@ -151,6 +152,7 @@ tw_result tw_bake_create(const tw_mesh *mesh, const tw_scene_info *settings, tw_
     tw_bake *b = calloc(1, sizeof *b);
     if (!b) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory");
     b->mesh = mesh;
+    b->packets = 1;
     b->info = *s;
     b->info.size = sizeof b->info;
     b->info.vertex_count = mesh->vertex_count;
@@ -226,10 +228,33 @@ void *tw_bake_embree_scene(const tw_bake *b) { return b->scene; }
  * Per vertex
  * ====================================================================================== */
 
+/* A packet of up to 8 rays from one origin, traced with rtcOccluded8. */
+typedef struct bake_packet {
+    struct RTCRay8 ray;  /* the packet (origins set once per vertex) */
+    uint32_t tex[8];     /* grid texel of each lane */
+    int n;               /* lanes filled */
+} bake_packet;
+
+/* Traces the filled lanes of pk and adds each escaped lane to esc[tex]; empties pk. */
+static void bake_packet_flush(const tw_bake *b, bake_packet *pk, uint16_t *esc,
+                              struct RTCIntersectContext *ctx)
+{
+    int valid[8];
+    for (int k = 0; k < 8; k++) {
+        valid[k] = k < pk->n ? -1 : 0;
+        pk->ray.tfar[k] = INFINITY;
+    }
+    rtcOccluded8(valid, b->scene, ctx, &pk->ray);
+    for (int k = 0; k < pk->n; k++)
+        if (pk->ray.tfar[k] >= 0.0f) esc[pk->tex[k]]++;
+    pk->n = 0;
+}
+
 /* Calls the ray loop of vertex v: for every grid texel t and stratum, the direction; when
  * `trace` is set counts escaped rays per grid texel into esc[t] (grid_texels entries) and
  * returns the rays traced; otherwise stores up to cap rays in org/dir and returns how many
- * there are. */
+ * there are.  Tracing uses 8-ray packets of consecutive strata (neighbouring directions from
+ * one origin: coherent), which Embree traverses faster than single rays. */
 static uint64_t bake_rays(const tw_bake *b, uint32_t v, int trace, uint16_t *esc, float *org,
                           float *dirs, uint64_t cap)
 {
@@ -241,12 +266,20 @@ static uint64_t bake_rays(const tw_bake *b, uint32_t v, int trace, uint16_t *esc
     double inv = 1.0 / ((double)b->Ng * b->sg);
     struct RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
-    struct RTCRay ray;
+    ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    bake_packet pk;
+    if (trace) {
+        memset(&pk, 0, sizeof pk);
+        for (int k = 0; k < 8; k++) {
+            pk.ray.org_x[k] = o[0], pk.ray.org_y[k] = o[1], pk.ray.org_z[k] = o[2];
+            pk.ray.mask[k] = 0xFFFFFFFFu;
+        }
+        memset(esc, 0, b->grid_texels * sizeof *esc);
+    }
     for (unsigned f = 0; f < b->faces; f++)
         for (uint32_t row = 0; row < b->Ng; row++)
             for (uint32_t col = 0; col < b->Ng; col++) {
-                uint64_t t = ((uint64_t)f * b->Ng + row) * b->Ng + col;
-                unsigned hits = 0;
+                uint32_t t = (uint32_t)(((uint64_t)f * b->Ng + row) * b->Ng + col);
                 for (uint32_t i = 0; i < b->sg; i++)
                     for (uint32_t j = 0; j < b->sg; j++) {
                         double ju = bake_unit(&st), jv = bake_unit(&st), d[3];
@@ -263,22 +296,47 @@ static uint64_t bake_rays(const tw_bake *b, uint32_t v, int trace, uint16_t *esc
                             count++;
                             continue;
                         }
-                        ray.org_x = o[0], ray.org_y = o[1], ray.org_z = o[2];
-                        ray.dir_x = (float)d[0], ray.dir_y = (float)d[1], ray.dir_z = (float)d[2];
-                        ray.tnear = 0.0f;
-                        ray.tfar = INFINITY;
-                        ray.time = 0.0f;
-                        ray.mask = 0xFFFFFFFFu;
-                        ray.id = 0;
-                        ray.flags = 0;
-                        rtcOccluded1(b->scene, &ctx, &ray);
+                        if (!b->packets) {
+                            struct RTCRay ray;
+                            ray.org_x = o[0], ray.org_y = o[1], ray.org_z = o[2];
+                            ray.dir_x = (float)d[0], ray.dir_y = (float)d[1];
+                            ray.dir_z = (float)d[2];
+                            ray.tnear = 0.0f;
+                            ray.tfar = INFINITY;
+                            ray.time = 0.0f;
+                            ray.mask = 0xFFFFFFFFu;
+                            ray.id = 0;
+                            ray.flags = 0;
+                            rtcOccluded1(b->scene, &ctx, &ray);
+                            count++;
+                            if (ray.tfar >= 0.0f) esc[t]++;
+                            continue;
+                        }
+                        int k = pk.n++;
+                        pk.ray.dir_x[k] = (float)d[0];
+                        pk.ray.dir_y[k] = (float)d[1];
+                        pk.ray.dir_z[k] = (float)d[2];
+                        pk.tex[k] = t;
                         count++;
-                        if (ray.tfar >= 0.0f) hits++;
+                        if (pk.n == 8) bake_packet_flush(b, &pk, esc, &ctx);
                     }
-                if (trace) esc[t] = (uint16_t)hits;
             }
+    if (trace && pk.n) bake_packet_flush(b, &pk, esc, &ctx);
     return count;
 }
+
+/* Chooses packets or single rays; see header. */
+void tw_bake_set_packets(tw_bake *b, int on) { b->packets = on != 0; }
+
+/* Traces vertex v; see header. */
+uint64_t tw_bake_trace_vertex(const tw_bake *b, uint32_t v, uint16_t *esc)
+{
+    bake_ftz_daz();
+    return bake_rays(b, v, 1, esc, NULL, NULL, 0);
+}
+
+/* Returns the grid texel count; see header. */
+uint64_t tw_bake_grid_texels(const tw_bake *b) { return b->grid_texels; }
 
 /* Returns the rays of vertex v; see header. */
 uint64_t tw_bake_vertex_rays(const tw_bake *b, uint32_t v, float *org, float *dir, uint64_t cap)
@@ -444,7 +502,35 @@ static int bake_u32_cmp(const void *pa, const void *pb)
     return a < b ? -1 : a > b;
 }
 
-/* Applies a keep policy; see header. */
+/* Returns the k-th largest (k = 0: the largest) of x[0..n), reordering x (quickselect). */
+static double bake_kth_largest(double *x, uint32_t n, uint32_t k)
+{
+    uint32_t lo = 0, hi = n - 1;
+    while (lo < hi) {
+        double a = x[lo], b = x[lo + (hi - lo) / 2], c = x[hi];
+        double pivot = a > b ? (b > c ? b : (a > c ? c : a)) : (a > c ? a : (b > c ? c : b));
+        uint32_t i = lo, j = hi;
+        while (i <= j) {
+            while (x[i] > pivot) i++;
+            while (x[j] < pivot) j--;
+            if (i <= j) {
+                double t = x[i];
+                x[i] = x[j];
+                x[j] = t;
+                i++;
+                if (j == 0) break;
+                j--;
+            }
+        }
+        if (k <= j) hi = j;
+        else if (k >= i) lo = i;
+        else return x[k];
+    }
+    return x[k];
+}
+
+/* Applies a keep policy; see header.  Count mode selects the threshold in O(n)
+ * (quickselect) and collects in index order; energy mode sorts by magnitude. */
 uint32_t tw_bake_keep(const tw_keep_policy *k, const double *c, uint32_t n, uint32_t *idx,
                       float *val, double *fraction)
 {
@@ -456,20 +542,34 @@ uint32_t tw_bake_keep(const tw_keep_policy *k, const double *c, uint32_t n, uint
             idx[nz++] = i;
         }
     uint32_t keep = nz;
-    if (k->mode != TW_KEEP_ALL && nz > 0) {
+    if (k->mode == TW_KEEP_COUNT && k->count < nz) {
+        double *mag = malloc((size_t)nz * sizeof *mag);
+        if (mag) {
+            for (uint32_t i = 0; i < nz; i++) mag[i] = fabs(c[idx[i]]);
+            double tau = bake_kth_largest(mag, nz, k->count - 1);
+            uint32_t above = 0;
+            for (uint32_t i = 0; i < nz; i++) above += fabs(c[idx[i]]) > tau;
+            uint32_t ties = k->count - above; /* equal to tau, lowest indices first */
+            keep = 0;
+            for (uint32_t i = 0; i < nz; i++) {
+                double m = fabs(c[idx[i]]);
+                if (m > tau || (m == tau && ties > 0)) {
+                    if (m == tau) ties--;
+                    idx[keep++] = idx[i];
+                }
+            }
+            free(mag);
+        }
+    } else if (k->mode == TW_KEEP_ENERGY && nz > 0) {
         bake_coef *s = malloc((size_t)nz * sizeof *s);
         if (s) {
             for (uint32_t i = 0; i < nz; i++) s[i] = (bake_coef){fabs(c[idx[i]]), idx[i]};
             qsort(s, nz, sizeof *s, bake_coef_cmp);
-            if (k->mode == TW_KEEP_COUNT) {
-                keep = k->count < nz ? k->count : nz;
-            } else {
-                double acc = 0.0, goal = k->energy * total;
-                keep = 0;
-                while (keep < nz && acc < goal) {
-                    acc += s[keep].mag * s[keep].mag;
-                    keep++;
-                }
+            double acc = 0.0, goal = k->energy * total;
+            keep = 0;
+            while (keep < nz && acc < goal) {
+                acc += s[keep].mag * s[keep].mag;
+                keep++;
             }
             for (uint32_t i = 0; i < keep; i++) idx[i] = s[i].idx;
             free(s);

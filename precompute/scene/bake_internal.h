@@ -62,6 +62,17 @@ tw_result tw_bake_vertex_dense(tw_bake *b, uint32_t v, double *vis, double *rho,
  * into org/dir, at most cap of them; returns how many there are (may exceed cap). */
 uint64_t tw_bake_vertex_rays(const tw_bake *b, uint32_t v, float *org, float *dir, uint64_t cap);
 
+/* Selects 8-ray packets (on, the default: rtcOccluded8 on consecutive strata) or single rays
+ * (rtcOccluded1) for tracing; the results are identical, only the speed differs. */
+void tw_bake_set_packets(tw_bake *b, int on);
+
+/* Runs the tracing stage of vertex v alone: escaped counts per ray-grid texel into esc
+ * (tw_bake_grid_texels entries); returns the rays traced.  Thread-safe. */
+uint64_t tw_bake_trace_vertex(const tw_bake *b, uint32_t v, uint16_t *esc);
+
+/* Returns the number of texels of the ray grid (faces · 4^L_g). */
+uint64_t tw_bake_grid_texels(const tw_bake *b);
+
 /* Returns the Embree scene (RTCScene) the bake traces against. */
 void *tw_bake_embree_scene(const tw_bake *b);
 
