@@ -532,6 +532,53 @@ static void test_writers(void)
     CHECK(count_temporaries() == 0, "no temporaries left");
 }
 
+/* Radiance .hdr written by stb_image_write (RLE) reads back to RGBE precision; every
+ * truncation is refused and damaged bytes never crash the reader. */
+static void test_hdr_damage(uint64_t *rng)
+{
+    extern int stbi_write_hdr(const char *, int, int, int, const float *);
+    int w = 48, h = 24;
+    float *px = malloc(sizeof(float) * 3 * w * h);
+    for (int i = 0; i < 3 * w * h; i++) px[i] = (float)(0.01 + 50 * th_rand_unit(rng));
+    CHECK(stbi_write_hdr(tmp_path("s.hdr"), w, h, 3, px) == 1, "fixture hdr");
+    tw_image img;
+    tw_error err;
+    CHECK(tw_envmap_read(tmp_path("s.hdr"), NULL, &img, &err) == TW_OK && img.width == w &&
+              img.height == h && img.layout == TW_ENVMAP_LATLONG,
+          "hdr read: %s", err.message);
+    double worst = 0;
+    for (int i = 0; img.rgb && i < 3 * w * h; i++) { /* RGBE: 8 bits below the pixel's max */
+        const float *q = px + 3 * (i / 3);
+        double mx = fmax(q[0], fmax(q[1], q[2]));
+        worst = fmax(worst, fabs(img.rgb[i] - px[i]) / mx);
+    }
+    CHECK(worst < 1.0 / 128, "RGBE precision (%.3g of the pixel's largest channel)", worst);
+    tw_image_free(&img);
+    size_t n;
+    unsigned char *b = read_all(tmp_path("s.hdr"), &n);
+    int refused = 0;
+    for (size_t len = 1; len < n; len += 1 + len / 16) {
+        write_bytes(tmp_path("st.hdr"), b, len);
+        if (tw_image_read(tmp_path("st.hdr"), NULL, &img, &err) != TW_OK) refused++;
+        else tw_image_free(&img);
+    }
+    int tried = 0;
+    for (size_t len = 1; len < n; len += 1 + len / 16) tried++;
+    CHECK(refused == tried, "every truncated .hdr refused (%d of %d)", refused, tried);
+    for (int k = 0; k < 60; k++) {
+        unsigned char *copy = malloc(n);
+        memcpy(copy, b, n);
+        for (int q = 0; q < 4; q++) copy[th_rand_u64(rng) % n] = (unsigned char)th_rand_u64(rng);
+        write_bytes(tmp_path("sd.hdr"), copy, n);
+        tw_image_read_options opt = {1};
+        if (tw_image_read(tmp_path("sd.hdr"), &opt, &img, &err) == TW_OK) tw_image_free(&img);
+        free(copy);
+    }
+    CHECK(1, "damaged .hdr files survived");
+    free(b);
+    free(px);
+}
+
 /* ---- geometry and resampling ---------------------------------------------------------- */
 
 /* Returns the lat-long pixel solid angle written out independently of io/envmap.c. */
@@ -1020,6 +1067,7 @@ int main(void)
     test_exr_tiled();
     test_exr_writer_and_corruption(&rng);
     test_writers();
+    test_hdr_damage(&rng);
     test_latlong_geometry();
     test_resample(&rng);
     test_cube_roundtrip(&rng);
