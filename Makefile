@@ -59,7 +59,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-run demo bench asan fuzz install uninstall clean
+.PHONY: all deps check check-examples check-run demo bench asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -145,6 +145,19 @@ $(B)/bench/%: $(B)/bench/%.o $(ALL_ARCHIVES)
 
 check: all $(TEST_BIN)
 	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)
+	@$(MAKE) --no-print-directory check-examples
+
+# docs/examples/ compiled the way a user would: against a staged `make install` through
+# pkg-config, then run on the golden Haar tensor (exact answer known).
+STAGE := $(abspath $(B))/stage
+check-examples: all
+	@rm -rf $(STAGE)
+	@$(MAKE) --no-print-directory install DESTDIR=$(STAGE) >/dev/null
+	@PKG_CONFIG_SYSROOT_DIR=$(STAGE) PKG_CONFIG_LIBDIR=$(STAGE)$(PKGCONFIGDIR) \
+	  sh -c '$(CC) -std=c11 -Wall -Wextra -Werror $(EXTRA_CFLAGS) docs/examples/triple_integral.c \
+	  $$(pkg-config --cflags --libs triwave) -lm $(EXTRA_LDFLAGS) -o $(B)/examples_triple_integral'
+	@LD_LIBRARY_PATH=$(STAGE)$(LIBDIR) $(B)/examples_triple_integral tests/data/golden/haar_L2.tw --check \
+	  && echo "ok   docs/examples/triple_integral.c (pkg-config build against the staged install)"
 
 demo: all
 	@B=$(B) sh scripts/demo.sh

@@ -426,7 +426,7 @@ static void *get_main(void *p)
     return NULL;
 }
 
-/* A 2.5 M-entry block (3 chunks, L = 6, f32), a wide-key block (L = 7), the counter. */
+/* A 2.5 M-entry block (10 chunks, L = 6, f32), a wide-key block (L = 7), the counter. */
 static void test_big(uint64_t *rng)
 {
     tw_family *h = fam("coif2");
@@ -475,7 +475,7 @@ static void test_big(uint64_t *rng)
         tw_tensor_block_info bi;
         size_t b;
         CHECK(tw_tensor_find_block(t, &k1, &b) == TW_OK && tw_tensor_block_info_at(t, b, &bi) == TW_OK &&
-                  bi.chunks == (n + (1u << 20) - 1) / (1u << 20) && bi.entries == n, "chunks");
+                  bi.chunks == (n + (1u << 18) - 1) / (1u << 18) && bi.entries == n, "chunks");
         double bpe = (double)bi.stored_bytes / (double)n;
         printf("big block: %zu entries, %u chunks, %.3f stored bytes/entry (f32)\n", n, bi.chunks, bpe);
         CHECK(bpe < 5.0, "stored bytes per entry %.3f < 5", bpe);

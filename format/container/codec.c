@@ -2,6 +2,9 @@
  * byte-shuffle / delta filters applied before zstd (docs/FORMAT.md §Checksum, §Filters). */
 #include <stdint.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "format/container/container_internal.h"
 
@@ -133,9 +136,93 @@ static inline uint32_t tw_gather4(const uint8_t *src, size_t n, size_t i)
            ((uint32_t)src[3 * n + i] << 24);
 }
 
+#if defined(__SSE2__)
+/* SSE2 kernels: 16 elements per step; interleaving byte planes with unpack instructions
+ * (bytes, then 16-bit, then 32-bit pairs) yields 16 little-endian elements.  With `delta`
+ * the running sum is taken in-register.  Return the number of elements done (multiple of 16). */
+static size_t tw_unshuffle4_sse2(uint8_t *dst, const uint8_t *src, size_t n, int delta)
+{
+    const uint8_t *p0 = src, *p1 = src + n, *p2 = src + 2 * n, *p3 = src + 3 * n;
+    __m128i carry = _mm_setzero_si128();
+    size_t i = 0;
+    for (; i + 16 <= n; i += 16) {
+        __m128i a = _mm_loadu_si128((const __m128i *)(const void *)(p0 + i));
+        __m128i b = _mm_loadu_si128((const __m128i *)(const void *)(p1 + i));
+        __m128i c = _mm_loadu_si128((const __m128i *)(const void *)(p2 + i));
+        __m128i d = _mm_loadu_si128((const __m128i *)(const void *)(p3 + i));
+        __m128i ab0 = _mm_unpacklo_epi8(a, b), ab1 = _mm_unpackhi_epi8(a, b);
+        __m128i cd0 = _mm_unpacklo_epi8(c, d), cd1 = _mm_unpackhi_epi8(c, d);
+        __m128i o[4] = {_mm_unpacklo_epi16(ab0, cd0), _mm_unpackhi_epi16(ab0, cd0),
+                        _mm_unpacklo_epi16(ab1, cd1), _mm_unpackhi_epi16(ab1, cd1)};
+        for (int q = 0; q < 4; q++) {
+            __m128i x = o[q];
+            if (delta) {
+                x = _mm_add_epi32(x, _mm_slli_si128(x, 4));
+                x = _mm_add_epi32(x, _mm_slli_si128(x, 8));
+                x = _mm_add_epi32(x, carry);
+                carry = _mm_shuffle_epi32(x, 0xFF);
+            }
+            _mm_storeu_si128((__m128i *)(void *)(dst + 4 * i + 16 * q), x);
+        }
+    }
+    return i;
+}
+
+/* The 8-byte counterpart of tw_unshuffle4_sse2. */
+static size_t tw_unshuffle8_sse2(uint8_t *dst, const uint8_t *src, size_t n, int delta)
+{
+    __m128i carry = _mm_setzero_si128();
+    size_t i = 0;
+    for (; i + 16 <= n; i += 16) {
+        __m128i v[8];
+        for (int b = 0; b < 8; b++)
+            v[b] = _mm_loadu_si128((const __m128i *)(const void *)(src + (size_t)b * n + i));
+        __m128i p[8], w[8];
+        for (int b = 0; b < 4; b++) {
+            p[2 * b] = _mm_unpacklo_epi8(v[2 * b], v[2 * b + 1]);
+            p[2 * b + 1] = _mm_unpackhi_epi8(v[2 * b], v[2 * b + 1]);
+        }
+        /* w[0..3]: bytes 0-3 of elements 0-3, 4-7, 8-11, 12-15; w[4..7]: bytes 4-7 */
+        w[0] = _mm_unpacklo_epi16(p[0], p[2]), w[1] = _mm_unpackhi_epi16(p[0], p[2]);
+        w[2] = _mm_unpacklo_epi16(p[1], p[3]), w[3] = _mm_unpackhi_epi16(p[1], p[3]);
+        w[4] = _mm_unpacklo_epi16(p[4], p[6]), w[5] = _mm_unpackhi_epi16(p[4], p[6]);
+        w[6] = _mm_unpacklo_epi16(p[5], p[7]), w[7] = _mm_unpackhi_epi16(p[5], p[7]);
+        for (int q = 0; q < 4; q++) {
+            __m128i x[2] = {_mm_unpacklo_epi32(w[q], w[4 + q]), _mm_unpackhi_epi32(w[q], w[4 + q])};
+            for (int r = 0; r < 2; r++) {
+                __m128i y = x[r];
+                if (delta) {
+                    y = _mm_add_epi64(y, _mm_slli_si128(y, 8));
+                    y = _mm_add_epi64(y, carry);
+                    carry = _mm_unpackhi_epi64(y, y);
+                }
+                _mm_storeu_si128((__m128i *)(void *)(dst + 8 * i + 32 * q + 16 * r), y);
+            }
+        }
+    }
+    return i;
+}
+#endif
+
 /* Inverse of tw_shuffle; the 4- and 8-byte cases assemble little-endian words. */
 void tw_unshuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
 {
+#if defined(__SSE2__)
+    if ((size == 4 || size == 8) && tw_host_little_endian()) {
+        size_t done = size == 4 ? tw_unshuffle4_sse2(dst, src, n, 0)
+                                : tw_unshuffle8_sse2(dst, src, n, 0);
+        for (size_t i = done; i < n; i++) {
+            if (size == 4) {
+                uint32_t v = tw_gather4(src, n, i);
+                memcpy(dst + 4 * i, &v, 4);
+            } else {
+                uint64_t v = tw_gather8(src, n, i);
+                memcpy(dst + 8 * i, &v, 8);
+            }
+        }
+        return;
+    }
+#endif
     if (size == 8 && tw_host_little_endian()) {
         for (size_t i = 0; i < n; i++) {
             uint64_t v = tw_gather8(src, n, i);
@@ -183,7 +270,12 @@ void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t siz
 {
     if (size == 4 && tw_host_little_endian()) {
         uint32_t acc = 0;
-        for (size_t i = 0; i < n; i++) {
+        size_t i = 0;
+#if defined(__SSE2__)
+        i = tw_unshuffle4_sse2(dst, src, n, 1);
+        if (i) memcpy(&acc, dst + 4 * (i - 1), 4);
+#endif
+        for (; i < n; i++) {
             acc += tw_gather4(src, n, i);
             memcpy(dst + 4 * i, &acc, 4);
         }
@@ -191,7 +283,12 @@ void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t siz
     }
     if (size == 8 && tw_host_little_endian()) {
         uint64_t acc = 0;
-        for (size_t i = 0; i < n; i++) {
+        size_t i = 0;
+#if defined(__SSE2__)
+        i = tw_unshuffle8_sse2(dst, src, n, 1);
+        if (i) memcpy(&acc, dst + 8 * (i - 1), 8);
+#endif
+        for (; i < n; i++) {
             acc += tw_gather8(src, n, i);
             memcpy(dst + 8 * i, &acc, 8);
         }

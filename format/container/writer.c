@@ -540,7 +540,7 @@ static int tw_ct_toc_cmp(const void *a, const void *b)
 /* Returns the serialized metadata section (malloc'd) and its size in *size, or NULL. */
 static uint8_t *tw_ct_meta_serialize(tw_container_writer *w, size_t *size)
 {
-    qsort(w->meta, w->nmeta, sizeof *w->meta, tw_ct_meta_cmp);
+    if (w->nmeta > 1) qsort(w->meta, w->nmeta, sizeof *w->meta, tw_ct_meta_cmp);
     size_t total = 8;
     for (size_t i = 0; i < w->nmeta; i++)
         total += TW_CT_META_ENTRY_HEAD + ((strlen(w->meta[i].key) + 1 + 7) & ~(size_t)7) +
@@ -583,7 +583,7 @@ tw_result tw_container_writer_finish(tw_container_writer *w, tw_error *err)
     }
     tw_result rc = w->nworkers ? tw_ct_drain(w, 1, err) : TW_OK;
     if (rc != TW_OK) return rc;
-    qsort(w->toc, w->ntoc, sizeof *w->toc, tw_ct_toc_cmp);
+    if (w->ntoc > 1) qsort(w->toc, w->ntoc, sizeof *w->toc, tw_ct_toc_cmp);
     for (size_t i = 1; i < w->ntoc; i++)
         if (tw_ct_toc_cmp(&w->toc[i - 1], &w->toc[i]) == 0) {
             char msg[160];

@@ -5,9 +5,9 @@
  *   1. Block kind TW_TK_INDEX (key 0) holds one 64-byte record per tensor block, in strictly
  *      increasing tw_tensor_block_key_pack order.
  *   2. Tensor block number b (its position in the index) with e entries has
- *      ceil(e / TW_TENSOR_CHUNK) chunks; chunk c is the pair of container blocks
+ *      ceil(e / chunk) chunks (chunk = metadata tensor.chunk_entries, a power of two); chunk c is the pair of container blocks
  *      (TW_TK_KEYS, b<<32|c) and (TW_TK_VALUES, b<<32|c) with equal counts, all but the last
- *      holding exactly TW_TENSOR_CHUNK entries.
+ *      holding exactly `chunk` entries.
  *   3. KEYS holds strictly increasing local keys (u32 when the block's local range fits in
  *      32 bits, else u64): local = (x0·n1 + x1)·n2 + x2 with x_s the slot's local position
  *      and n_s the slot's position count (dims 1: translate, n = 2^level; dims 2: position in
@@ -26,7 +26,9 @@
 #define TW_TK_KEYS 0x0102        /* u32/u64: local keys of one chunk, delta-coded */
 #define TW_TK_VALUES 0x0103      /* f32/f64: values of one chunk, shuffled */
 #define TW_TK_CHUNK_FIRST 0x0104 /* u64: first local key of every chunk */
-#define TW_TENSOR_CHUNK (1u << 20) /* entries per chunk */
+#define TW_TENSOR_CHUNK (1u << 18) /* entries per chunk written (1 MiB u32 keys: fits L2) */
+#define TW_TENSOR_CHUNK_MIN (1u << 10) /* smallest chunk size a reader accepts */
+#define TW_TENSOR_CHUNK_MAX (1u << 24) /* largest chunk size a reader accepts */
 #define TW_TENSOR_MAX_LEVELS 10u /* 4^10 face indices: local keys stay below 2^64 */
 #define TW_TENSOR_RECORD 64u     /* bytes per index record */
 
@@ -69,6 +71,7 @@ struct tw_tensor {
     tw_tensor_form form;      /* storage form */
     tw_precision precision;   /* value type */
     unsigned L;               /* levels */
+    uint64_t chunk;           /* entries per chunk (tensor.chunk_entries) */
     double eps;               /* prune threshold */
     tw_family *family[3];     /* rebuilt families */
     unsigned sym;             /* TW_SYM_* mask (0, 1, 2, 4 or 7) */

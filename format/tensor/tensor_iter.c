@@ -177,7 +177,7 @@ static tw_result tw_ti_expanded(tw_tensor *t, const unsigned ty[3], const unsign
             }
         }
         if (rc == TW_OK) {
-            qsort(pairs, np, sizeof *pairs, tw_ti_pair_cmp);
+            if (np > 1) qsort(pairs, np, sizeof *pairs, tw_ti_pair_cmp);
             size_t w = 0;
             for (size_t e = 0; e < np; e++)
                 if (w == 0 || pairs[w - 1].key != pairs[e].key) pairs[w++] = pairs[e];

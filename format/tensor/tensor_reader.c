@@ -110,7 +110,7 @@ static tw_result tw_tr_record(tw_tensor *t, size_t b, const uint8_t *r, tw_tbloc
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: index record %zu: %llu entries exceed the "
                             "block's %llu positions", p, b, (unsigned long long)blk->entries,
                             (unsigned long long)blk->range);
-    uint64_t want_chunks = (blk->entries + TW_TENSOR_CHUNK - 1) / TW_TENSOR_CHUNK;
+    uint64_t want_chunks = (blk->entries + t->chunk - 1) / t->chunk;
     if (blk->chunks != want_chunks)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: index record %zu: %u chunks for %llu "
                             "entries (want %llu)", p, b, blk->chunks,
@@ -152,8 +152,7 @@ static tw_result tw_tr_chunks(tw_tensor *t, tw_error *err)
         for (uint32_t ch = 0; ch < blk->chunks; ch++) {
             uint64_t g = blk->first_chunk + ch;
             uint64_t ckey = (uint64_t)b << 32 | ch;
-            uint64_t want = ch + 1 < blk->chunks ? TW_TENSOR_CHUNK
-                                                 : blk->entries - (uint64_t)ch * TW_TENSOR_CHUNK;
+            uint64_t want = ch + 1 < blk->chunks ? t->chunk : blk->entries - (uint64_t)ch * t->chunk;
             tw_container_block_info kb, vb;
             if (tw_container_find(c, TW_TK_KEYS, ckey, &t->chunk_keys[g]) != TW_OK ||
                 tw_container_find(c, TW_TK_VALUES, ckey, &t->chunk_vals[g]) != TW_OK)
@@ -196,8 +195,12 @@ static tw_result tw_tr_load(tw_tensor *t, tw_error *err)
     t->precision = (tw_precision)v;
     if ((rc = tw_tr_i64(c, "tensor.levels", 1, TW_TENSOR_MAX_LEVELS, &v, err)) != TW_OK) return rc;
     t->L = (unsigned)v;
-    if ((rc = tw_tr_i64(c, "tensor.chunk_entries", TW_TENSOR_CHUNK, TW_TENSOR_CHUNK, &v, err)))
+    if ((rc = tw_tr_i64(c, "tensor.chunk_entries", TW_TENSOR_CHUNK_MIN, TW_TENSOR_CHUNK_MAX, &v, err)))
         return rc;
+    if (v & (v - 1))
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: tensor.chunk_entries = %lld is not a power "
+                            "of two", p, (long long)v);
+    t->chunk = (uint64_t)v;
     if ((rc = tw_tr_i64(c, "tensor.shard_count", 1, UINT32_MAX, &v, err)) != TW_OK) return rc;
     t->shard_count = (uint32_t)v;
     if ((rc = tw_tr_i64(c, "tensor.shard_index", 0, t->shard_count - 1, &v, err)) != TW_OK)

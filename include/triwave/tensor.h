@@ -167,7 +167,7 @@ typedef struct tw_tensor_block_info {
     tw_tensor_block_key key; /* block key */
     tw_prune_stats stats;    /* the generator's prune report for the block */
     uint64_t entries;        /* stored (canonical) entries */
-    uint32_t chunks;         /* stored chunks (a block is split in chunks of <= 2^20 entries) */
+    uint32_t chunks;         /* stored chunks (chunk size: the file's tensor.chunk_entries) */
     uint64_t stored_bytes;   /* bytes in the file (index + value streams) */
     uint64_t decoded_bytes;  /* bytes of the decoded streams */
 } tw_tensor_block_info;

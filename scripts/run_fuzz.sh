@@ -1,0 +1,32 @@
+#!/bin/sh
+# run_fuzz.sh — build each libFuzzer harness with clang over the format/ sources and run it.
+#
+# Usage: scripts/run_fuzz.sh fuzz/fuzz_X.c ...   (`make fuzz FUZZ_SECONDS=N` calls it)
+# Build: clang -fsanitize=fuzzer,address,undefined into $B/fuzz/ (B defaults to build).
+# Each harness runs FUZZ_SECONDS (default 60) on a working copy of fuzz/corpus/ (the
+# checked-in seeds stay untouched); new crashes land in $B/fuzz/ as crash-* files and make
+# this script exit 1.
+set -eu
+B=${B:-build}
+secs=${FUZZ_SECONDS:-60}
+out="$B/fuzz"
+mkdir -p "$out"
+srcs=$(ls format/*.c format/*/*.c | grep -v '_main\.c$')
+status=0
+for h in "$@"; do
+  name=$(basename "$h" .c)
+  echo "run_fuzz: building $name" >&2
+  clang -std=c11 -D_XOPEN_SOURCE=700 -g -O1 -fno-omit-frame-pointer \
+    -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+    -Iinclude -I. $srcs "$h" -o "$out/$name" -lzstd -lpthread -lm
+  work="$out/corpus_$name"
+  mkdir -p "$work"
+  cp fuzz/corpus/* "$work"/ 2>/dev/null || true
+  echo "run_fuzz: running $name for ${secs}s" >&2
+  if ! (cd "$out" && "./$name" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=10 \
+        "corpus_$name"); then
+    echo "run_fuzz: $name found a problem (see $out/crash-* / leak-* / timeout-*)" >&2
+    status=1
+  fi
+done
+exit $status
