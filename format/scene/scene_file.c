@@ -246,7 +246,7 @@ tw_result tw_scene_writer_add_chunk(tw_scene_writer *w, const tw_scene_coeffs *v
                                           (uint64_t)n + 1, sig[s]->offsets, TW_HINT_SORTED, err);
         if (r == TW_OK)
             r = tw_container_writer_add_block(w->cw, SCENE_BLK_INDEX, key, TW_ELEM_U32, nnz,
-                                              sig[s]->index, TW_HINT_NONE, err);
+                                              sig[s]->index, TW_HINT_SORTED, err);
         if (r == TW_OK)
             r = tw_container_writer_add_block(w->cw, SCENE_BLK_VALUE, key, TW_ELEM_F32, nnz,
                                               sig[s]->value, TW_HINT_FLOAT, err);
