@@ -1,0 +1,101 @@
+/* render_internal.h — the forward-rendering core of twsolve (private to the tree).
+ *
+ * Every path evaluates, per vertex, B = ∫_S² V·L·ρ̃ over the domain's faces, where the
+ * BRDF factor ρ̃ carries max(cos θ, 0) and the solid-angle Jacobian (docs/SOLVER.md):
+ *   - light:     an environment map resampled to the domain (per-texel RGB averages),
+ *                projected per face into the light family and optionally cut to a budget;
+ *   - haar:      Ng et al. 2004's closed-form Haar triple product (parent sums), no tensor;
+ *   - tensor:    C_ijk from a tensor file, contracted with the light once (M_ik) and then a
+ *                sparse bilinear form per vertex (render_tensor.c);
+ *   - reference: Σ_texels V·L·ρ·cos⁺·Ω at the reference level, no wavelets (ground truth).
+ *
+ * Layout invariants shared by all paths:
+ *   1. A domain-wide index is face·N² + b, b = row·N + col in the PyWavelets 2D layout.
+ *   2. Light coefficients are RGB interleaved doubles: coef[3·index + channel].
+ *   3. Sparse per-vertex sets are (idx u32, val f32) arrays with unique indices, any order.
+ *   4. All accumulation is in double; a vertex's result never depends on the thread count
+ *      (each vertex is summed by one thread in a fixed order). */
+#ifndef TW_SOLVER_RENDER_INTERNAL_H
+#define TW_SOLVER_RENDER_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "triwave/common.h"
+#include "triwave/family.h"
+#include "triwave/sphere.h"
+
+/* ---- light ------------------------------------------------------------------------- */
+
+/* Light coefficients of one environment map on a domain. */
+typedef struct tw_light {
+    tw_domain dom;   /* domain kind and level L */
+    unsigned faces;  /* 6 (cube) or 1 (octa) */
+    unsigned side;   /* N = 2^L */
+    size_t count;    /* faces·N² coefficients per channel */
+    double *coef;    /* 3·count, RGB interleaved, domain-wide index order (owned) */
+    size_t kept;     /* coefficients with a nonzero channel after the budget */
+} tw_light;
+
+/* Projects per-texel RGB radiance (texels[3·t + c], t domain-wide texel index, finite)
+ * into family `fam` per face (tw_dwt2_project); fills *out (free with tw_light_free).
+ * Returns TW_ERR_INVALID_ARGUMENT naming the texel for a non-finite value. */
+tw_result tw_light_project(tw_light *out, const tw_domain *dom, const tw_family *fam,
+                           const float *texels, tw_error *err);
+
+/* Keeps the n coefficients of largest RGB norm — over the whole domain, or per face when
+ * per_face != 0 — and zeroes the rest; n = 0 keeps everything.  Ties break by lower index,
+ * so the result is deterministic.  Returns TW_ERR_OUT_OF_MEMORY on allocation failure. */
+tw_result tw_light_budget(tw_light *l, size_t n, int per_face, tw_error *err);
+
+/* Frees the coefficients; NULL or a zeroed light is fine. */
+void tw_light_free(tw_light *l);
+
+/* ---- sparse per-vertex sets ---------------------------------------------------------- */
+
+/* CSR sets of many vertices: vertex v owns entries [off[v], off[v+1]). */
+typedef struct tw_csr {
+    size_t rows;      /* vertices */
+    uint64_t *off;    /* rows + 1 offsets (owned) */
+    uint32_t *idx;    /* domain-wide basis indices (owned) */
+    float *val;       /* values (owned) */
+} tw_csr;
+
+/* Copies `src` keeping per row the n entries of largest |value| (ties: lower index), rows
+ * then sorted by index; n = 0 copies all (sorted).  Returns TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *err);
+
+/* Frees the arrays of a tw_csr built by this module; NULL or zeroed is fine. */
+void tw_csr_free(tw_csr *c);
+
+/* ---- Haar closed form (Ng et al. 2004) ----------------------------------------------- */
+
+/* The light prepared for the Haar tree path: coefficients plus parent sums per node. */
+typedef struct tw_haar_light {
+    unsigned faces;   /* 6 or 1 */
+    unsigned level;   /* L */
+    unsigned side;    /* N */
+    size_t count;     /* faces·N² */
+    const double *coef; /* borrowed light coefficients (3·count), valid while the light lives */
+    double *parent;   /* per face (N²−1)/3 nodes × 3: light's value on the node's square
+                         from all coarser levels (owned) */
+} tw_haar_light;
+
+/* Prepares `light` (which must be Haar coefficients) for tw_haar_eval; borrows its
+ * coefficients.  Returns TW_ERR_OUT_OF_MEMORY on allocation failure. */
+tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *err);
+
+/* Frees what tw_haar_prepare allocated; NULL or zeroed is fine. */
+void tw_haar_free(tw_haar_light *h);
+
+/* Returns the doubles of per-thread scratch tw_haar_eval needs (2·count, zeroed once). */
+size_t tw_haar_scratch_size(const tw_haar_light *h);
+
+/* Computes out[c] = Σ_ijk V_i L_j ρ_k C_ijk for the Haar basis in closed form for one
+ * vertex (V: nv entries, ρ: nr entries, unique domain-wide indices < count).  `scratch`
+ * holds tw_haar_scratch_size doubles, all zero on entry; they are zero again on return. */
+void tw_haar_eval(const tw_haar_light *h, const uint32_t *vi, const float *vv, size_t nv,
+                  const uint32_t *ri, const float *rv, size_t nr, double *scratch,
+                  double out[3]);
+
+#endif
