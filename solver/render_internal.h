@@ -98,4 +98,30 @@ void tw_haar_eval(const tw_haar_light *h, const uint32_t *vi, const float *vv, s
                   const uint32_t *ri, const float *rv, size_t nr, double *scratch,
                   double out[3]);
 
+/* ---- reference (no wavelets) ------------------------------------------------------- */
+
+/* Geometry of the reference domain, computed once: per texel the centre direction and the
+ * exact solid angle (sub × sub sub-texels per texel, midpoint rule inside each). */
+typedef struct tw_ref_grid {
+    tw_domain dom;   /* reference domain (level L_ref) */
+    size_t texels;   /* faces·N_ref² */
+    unsigned sub;    /* sub-texels per texel side (1 = texel centres) */
+    float *dir;      /* texels·sub²·3 unit directions (owned) */
+    float *omega;    /* texels·sub² exact solid angles (owned) */
+} tw_ref_grid;
+
+/* Builds the grid of `dom` with sub × sub sub-texels per texel (1 ≤ sub ≤ 8). */
+tw_result tw_ref_grid_create(const tw_domain *dom, unsigned sub, tw_ref_grid *out,
+                             tw_error *err);
+
+/* Frees the grid's arrays; NULL or zeroed is fine. */
+void tw_ref_grid_free(tw_ref_grid *g);
+
+/* Computes out[c] = Σ_t V_t · L_t,c · Σ_s ρ(ω_o, ω_s) max(n·ω_s, 0) Ω_s over the grid's
+ * texels t and sub-texels s, in double: V_t = escaped[t]/255 (escaped NULL: V = 1), light
+ * = per-texel RGB averages at the grid's level (3·texels floats), n and wo unit vectors. */
+void tw_reference_eval(const tw_ref_grid *g, const float *light, const uint8_t *escaped,
+                       const struct tw_brdf *brdf, const double n[3], const double wo[3],
+                       double out[3]);
+
 #endif
