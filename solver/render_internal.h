@@ -23,6 +23,7 @@
 
 #include "triwave/common.h"
 #include "triwave/family.h"
+#include "triwave/scene.h"
 #include "triwave/sphere.h"
 
 /* ---- light ------------------------------------------------------------------------- */
@@ -121,7 +122,46 @@ void tw_ref_grid_free(tw_ref_grid *g);
  * texels t and sub-texels s, in double: V_t = escaped[t]/255 (escaped NULL: V = 1), light
  * = per-texel RGB averages at the grid's level (3·texels floats), n and wo unit vectors. */
 void tw_reference_eval(const tw_ref_grid *g, const float *light, const uint8_t *escaped,
-                       const struct tw_brdf *brdf, const double n[3], const double wo[3],
+                       const tw_brdf *brdf, const double n[3], const double wo[3],
                        double out[3]);
+
+/* ---- tensor file path ---------------------------------------------------------------- */
+
+struct tw_tensor;
+
+/* The light contracted with a tensor, restricted to the basis indices the scene uses:
+ * M_f[r][c] = Σ_j C(i_r, j, k_c) L_{f,j} for each face f, row r over the V indices and column
+ * c over the ρ̃ indices that occur in any vertex.  Built by one pass over the selected
+ * tensor blocks per group of faces that fits the memory cap. */
+typedef struct tw_contracted {
+    unsigned faces;       /* faces of the domain */
+    unsigned level;       /* L */
+    size_t n2;            /* N² basis functions per face */
+    int32_t *row_of;      /* n2: row of face index b in M, or −1 (owned) */
+    int32_t *col_of;      /* n2: column of face index b in M, or −1 (owned) */
+    size_t rows, cols;    /* |U_V|, |U_ρ| */
+    double *m;            /* faces·rows·cols·3, M_f[(r·cols + c)·3 + ch] (owned) */
+    uint64_t visited;     /* tensor entries visited while contracting */
+    uint64_t used;        /* entries that contributed */
+    unsigned passes;      /* passes over the tensor (face groups) */
+    double seconds;       /* contraction wall time */
+} tw_contracted;
+
+/* Contracts `light` (coefficients in the tensor's F2) with tensor t for the index sets used
+ * by the V rows `v` and ρ̃ rows `rho` (domain-wide indices); memory of M is capped at
+ * cap_bytes per pass (faces are grouped to fit; a single face larger than the cap fails with
+ * TW_ERR_OUT_OF_MEMORY naming the size).  Only blocks whose (level, type) per slot can meet
+ * the used sets are decompressed.  Fills *out (free with tw_contracted_free). */
+tw_result tw_contract_light(struct tw_tensor *t, const tw_light *light, const tw_csr *v,
+                            const tw_csr *rho, size_t cap_bytes, tw_contracted *out,
+                            tw_error *err);
+
+/* Frees the contraction; NULL or zeroed is fine. */
+void tw_contracted_free(tw_contracted *m);
+
+/* Computes out[c] = Σ_{i∈V, k∈ρ̃, same face} V_i ρ̃_k M_f[i][k] for one vertex whose indices
+ * were all part of the contraction (others are ignored). */
+void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
+                        const uint32_t *ri, const float *rv, size_t nr, double out[3]);
 
 #endif
