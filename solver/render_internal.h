@@ -164,4 +164,61 @@ void tw_contracted_free(tw_contracted *m);
 void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
                         const uint32_t *ri, const float *rv, size_t nr, double out[3]);
 
+/* ---- per-vertex drivers (render.c) ----------------------------------------------------- */
+
+/* Loads every chunk of one signal of scene s into one CSR (rows = vertices). */
+tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err);
+
+/* Returns 1 when families a and b have the same filter (length and rec_lo to 1e-12). */
+int tw_family_same(const tw_family *a, const tw_family *b);
+
+/* How a wavelet-domain render evaluates each vertex. */
+typedef struct tw_eval_plan {
+    const tw_haar_light *haar;     /* Haar closed form, or NULL */
+    const tw_contracted *tensor;   /* tensor contraction, or NULL (exactly one is set) */
+} tw_eval_plan;
+
+/* Evaluates rows [0, v->rows) with step `stride` (1 = all) of V and ρ̃ with `threads`
+ * OpenMP threads into rgb[3·vertex]; other rows are left untouched.  Returns the wall
+ * seconds of the loop.  Results do not depend on the thread count. */
+double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr *rho,
+                         size_t stride, unsigned threads, double *rgb);
+
+/* Evaluates the reference path for scene s: per vertex (step `stride`) Σ_texels V·L·ρ·cos⁺·Ω
+ * at the scene's reference level from its reference visibility (streamed chunk by chunk)
+ * and the light texels at that level (3·texels floats), into rgb[3·vertex].  *seconds gets
+ * the wall time.  TW_ERR_NOT_FOUND when the scene has no reference visibility. */
+tw_result tw_render_reference(tw_scene *s, const tw_ref_grid *grid, const float *light_ref,
+                              size_t stride, unsigned threads, double *rgb, double *seconds,
+                              tw_error *err);
+
+/* Returns the relative RMS error sqrt(Σ|B − R|²/Σ|R|²) over RGB of the rows with step
+ * stride (0 when both are zero). */
+double tw_relative_rms(const double *b, const double *ref, size_t rows, size_t stride);
+
+/* ---- outputs (raster.c) ---------------------------------------------------------------- */
+
+/* A pinhole camera looking from eye at target. */
+typedef struct tw_camera {
+    double eye[3];    /* position */
+    double target[3]; /* look-at point */
+    double up[3];     /* approximate up vector */
+    double fov_deg;   /* vertical field of view, degrees (0 < fov < 180) */
+} tw_camera;
+
+/* Rasterizes triangles with per-vertex RGB colours (Gouraud, perspective-correct) through a
+ * z-buffer into rgb[3·(y·width + x)] (row 0 at the top); pixels no triangle covers get
+ * `background`; coverage[y·width + x] (may be NULL) gets 1 where covered.  Pixel centres are
+ * sampled; triangles crossing the near plane are skipped.  TW_ERR_INVALID_ARGUMENT for a
+ * degenerate camera, TW_ERR_OUT_OF_MEMORY for the z-buffer. */
+tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height,
+                           const float *positions, const double *colors, size_t vertices,
+                           const uint32_t *triangles, size_t ntri, const float background[3],
+                           float *rgb, uint8_t *coverage, tw_error *err);
+
+/* Writes an ASCII PLY with float vertex properties x y z red green blue and the faces
+ * (vertex_indices) atomically to path; colours are the linear radiance, not clamped. */
+tw_result tw_ply_write(const char *path, const float *positions, const double *colors,
+                       size_t vertices, const uint32_t *triangles, size_t ntri, tw_error *err);
+
 #endif
