@@ -151,10 +151,11 @@ typedef struct tw_contracted {
  * by the V rows `v` and ρ̃ rows `rho` (domain-wide indices); memory of M is capped at
  * cap_bytes per pass (faces are grouped to fit; a single face larger than the cap fails with
  * TW_ERR_OUT_OF_MEMORY naming the size).  Only blocks whose (level, type) per slot can meet
- * the used sets are decompressed.  Fills *out (free with tw_contracted_free). */
+ * the used sets are decompressed.  Entries with |C| <= eps are ignored (eps 0: all that the
+ * file holds).  Fills *out (free with tw_contracted_free). */
 tw_result tw_contract_light(struct tw_tensor *t, const tw_light *light, const tw_csr *v,
-                            const tw_csr *rho, size_t cap_bytes, tw_contracted *out,
-                            tw_error *err);
+                            const tw_csr *rho, double eps, size_t cap_bytes,
+                            tw_contracted *out, tw_error *err);
 
 /* Frees the contraction; NULL or zeroed is fine. */
 void tw_contracted_free(tw_contracted *m);
@@ -220,5 +221,46 @@ tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height
  * (vertex_indices) atomically to path; colours are the linear radiance, not clamped. */
 tw_result tw_ply_write(const char *path, const float *positions, const double *colors,
                        size_t vertices, const uint32_t *triangles, size_t ntri, tw_error *err);
+
+/* ---- one render job (job.c) ------------------------------------------------------------- */
+
+enum { TW_PATH_TENSOR = 1, TW_PATH_HAAR = 2, TW_PATH_REFERENCE = 3 };
+
+/* Everything one wavelet-domain render needs; rows already cut to their budgets. */
+typedef struct tw_render_request {
+    int path;                     /* TW_PATH_TENSOR or TW_PATH_HAAR */
+    const tw_scene_info *info;    /* the scene's settings (domain, families) */
+    const tw_csr *v;              /* V rows, one per vertex */
+    const tw_csr *rho;            /* ρ̃ rows, one per vertex */
+    struct tw_tensor *tensor;     /* tensor path: the tensor file */
+    const float *texels;          /* light, per-texel RGB at the scene's domain and level */
+    size_t budget_l;              /* light coefficients kept (0 = all) */
+    int budget_per_face;          /* 1: budget_l per face, 0: over the whole domain */
+    double eps;                   /* tensor path: extra |C| threshold (0 = the file's) */
+    size_t cap_bytes;             /* tensor path: memory cap of the contraction per pass */
+    size_t stride;                /* evaluate every stride-th vertex (1 = all) */
+    unsigned threads;             /* OpenMP threads of the vertex loop */
+} tw_render_request;
+
+/* What a render measured. */
+typedef struct tw_render_stats {
+    double setup_seconds;         /* light projection + Haar prep or tensor contraction */
+    double eval_seconds;          /* the per-vertex loop */
+    size_t evaluated;             /* vertices evaluated */
+    size_t light_kept;            /* light coefficients after the budget */
+    uint64_t nnz_v, nnz_rho;      /* coefficients in the evaluated rows */
+    uint64_t tensor_visited;      /* tensor entries visited by the contraction */
+    uint64_t tensor_used;         /* of which contributed */
+    size_t m_rows, m_cols;        /* size of the contracted M per face */
+    unsigned passes;              /* passes over the tensor */
+} tw_render_stats;
+
+/* Checks that a tensor fits a scene: same L, F1 = V family, F3 = ρ̃ family (filters compared);
+ * TW_ERR_INVALID_ARGUMENT naming both sides otherwise. */
+tw_result tw_render_check_tensor(struct tw_tensor *t, const tw_scene_info *info, tw_error *err);
+
+/* Runs one wavelet-domain render into rgb[3·vertex] (rows not evaluated are untouched). */
+tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats *st,
+                        tw_error *err);
 
 #endif

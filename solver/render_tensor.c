@@ -25,6 +25,7 @@ typedef struct contract_ctx {
     double *block;        /* M of the group: (f1−f0)·rows·cols·3 */
     uint64_t visited;     /* entries seen */
     uint64_t used;        /* entries that contributed */
+    double eps;           /* ignore |C| <= eps */
 } contract_ctx;
 
 /* Accumulates one tensor entry into the group's M. */
@@ -33,7 +34,7 @@ static int contract_visit(void *user, uint32_t i, uint32_t j, uint32_t k, double
     contract_ctx *c = user;
     c->visited++;
     int32_t r = c->m->row_of[i], q = c->m->col_of[k];
-    if (r < 0 || q < 0 || !c->lnz[j]) return 0;
+    if (r < 0 || q < 0 || !c->lnz[j] || !(value > c->eps || value < -c->eps)) return 0;
     c->used++;
     size_t n2 = c->m->n2, cell = ((size_t)r * c->m->cols + (size_t)q) * 3;
     size_t stride = c->m->rows * c->m->cols * 3;
@@ -75,8 +76,8 @@ static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, 
 }
 
 tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v,
-                            const tw_csr *rho, size_t cap_bytes, tw_contracted *out,
-                            tw_error *err)
+                            const tw_csr *rho, double eps, size_t cap_bytes,
+                            tw_contracted *out, tw_error *err)
 {
     memset(out, 0, sizeof *out);
     double t0 = tw_now_seconds();
@@ -134,7 +135,7 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
         narrow_slot(&sel, 1, ul, n2, L);
         narrow_slot(&sel, 2, ur, n2, L);
         contract_ctx ctx = {out, light->coef, ul, f0, f1,
-                            out->m + (size_t)f0 * out->rows * out->cols * 3, 0, 0};
+                            out->m + (size_t)f0 * out->rows * out->cols * 3, 0, 0, eps};
         if (sel.type_mask[0] && sel.type_mask[1] && sel.type_mask[2]) {
             r = tw_tensor_foreach(t, &sel, TW_FOREACH_ALL, contract_visit, &ctx, err);
             if (r != TW_OK) goto done;

@@ -1,0 +1,129 @@
+/* job.c — one wavelet-domain render: check that the inputs fit together, project the light
+ * into the path's family, cut it to its budget, prepare the Haar parent sums or contract the
+ * tensor, and run the vertex loop; the measurements go into tw_render_stats. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/cli_internal.h"
+#include "format/common/error_internal.h"
+#include "solver/render_internal.h"
+#include "triwave/tensor.h"
+
+/* Creates family `name` for a scene field, with a message naming the field. */
+static tw_result scene_family(const char *name, const char *field, tw_family **out,
+                              tw_error *err)
+{
+    tw_error e;
+    tw_result r = tw_family_create(name, out, &e);
+    if (r != TW_OK)
+        return tw_error_set(err, r, "scene %s '%s': %s", field, name, e.message);
+    return TW_OK;
+}
+
+tw_result tw_render_check_tensor(tw_tensor *t, const tw_scene_info *info, tw_error *err)
+{
+    if (tw_tensor_levels(t) != info->domain.level)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "tensor level L = %u does not match the scene's level L = %u",
+                            tw_tensor_levels(t), info->domain.level);
+    const char *field[2] = {"family_v", "family_rho"};
+    const char *name[2] = {info->family_v, info->family_rho};
+    unsigned slot[2] = {0, 2};
+    for (int s = 0; s < 2; s++) {
+        tw_family *f = NULL;
+        tw_result r = scene_family(name[s], field[s], &f, err);
+        if (r != TW_OK) return r;
+        const tw_family *tf = tw_tensor_family(t, slot[s]);
+        int same = tf && tw_family_same(f, tf);
+        tw_family_destroy(f);
+        if (!same)
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                                "tensor family of slot %u is '%s' but the scene's %s is '%s'",
+                                slot[s], tf ? tw_family_name(tf) : "?", field[s], name[s]);
+    }
+    return TW_OK;
+}
+
+tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats *st,
+                        tw_error *err)
+{
+    memset(st, 0, sizeof *st);
+    double t0 = tw_now_seconds();
+    tw_result r;
+    tw_family *lf = NULL;
+    const tw_family *light_family = NULL;
+    if (q->path == TW_PATH_HAAR) {
+        const char *field[2] = {"family_v", "family_rho"};
+        const char *name[2] = {q->info->family_v, q->info->family_rho};
+        r = tw_family_create("haar", &lf, err);
+        if (r != TW_OK) return r;
+        for (int s = 0; s < 2; s++) {
+            tw_family *f = NULL;
+            r = scene_family(name[s], field[s], &f, err);
+            if (r != TW_OK) goto fail_family;
+            int same = tw_family_same(f, lf);
+            tw_family_destroy(f);
+            if (!same) {
+                r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                                 "the haar path needs a scene baked in haar, but its %s is '%s'",
+                                 field[s], name[s]);
+                goto fail_family;
+            }
+        }
+        light_family = lf;
+    } else if (q->path == TW_PATH_TENSOR) {
+        if (!q->tensor)
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "the tensor path needs --tensor");
+        r = tw_render_check_tensor(q->tensor, q->info, err);
+        if (r != TW_OK) return r;
+        light_family = tw_tensor_family(q->tensor, 1);
+    } else {
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "render: unknown path %d", q->path);
+    }
+    if (q->v->rows != q->info->vertex_count || q->rho->rows != q->info->vertex_count) {
+        r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "render: %zu V rows, %zu rho rows, "
+                         "%llu vertices", q->v->rows, q->rho->rows,
+                         (unsigned long long)q->info->vertex_count);
+        goto fail_family;
+    }
+    tw_light light;
+    r = tw_light_project(&light, &q->info->domain, light_family, q->texels, err);
+    if (r != TW_OK) goto fail_family;
+    r = tw_light_budget(&light, q->budget_l, q->budget_per_face, err);
+    if (r != TW_OK) goto fail_light;
+    st->light_kept = light.kept;
+    tw_eval_plan plan = {NULL, NULL};
+    tw_haar_light haar;
+    tw_contracted con;
+    memset(&haar, 0, sizeof haar);
+    memset(&con, 0, sizeof con);
+    if (q->path == TW_PATH_HAAR) {
+        r = tw_haar_prepare(&light, &haar, err);
+        plan.haar = &haar;
+    } else {
+        r = tw_contract_light(q->tensor, &light, q->v, q->rho, q->eps, q->cap_bytes, &con, err);
+        plan.tensor = &con;
+        st->tensor_visited = con.visited;
+        st->tensor_used = con.used;
+        st->m_rows = con.rows;
+        st->m_cols = con.cols;
+        st->passes = con.passes;
+    }
+    if (r != TW_OK) goto fail_plan;
+    st->setup_seconds = tw_now_seconds() - t0;
+    size_t stride = q->stride ? q->stride : 1;
+    st->eval_seconds = tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb);
+    for (size_t v = 0; v < q->v->rows; v += stride) {
+        st->evaluated++;
+        st->nnz_v += q->v->off[v + 1] - q->v->off[v];
+        st->nnz_rho += q->rho->off[v + 1] - q->rho->off[v];
+    }
+fail_plan:
+    tw_haar_free(&haar);
+    tw_contracted_free(&con);
+fail_light:
+    tw_light_free(&light);
+fail_family:
+    tw_family_destroy(lf);
+    return r;
+}
