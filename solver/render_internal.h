@@ -263,4 +263,17 @@ tw_result tw_render_check_tensor(struct tw_tensor *t, const tw_scene_info *info,
 tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats *st,
                         tw_error *err);
 
+/* ---- light input and image output (light_io.c, on io/envmap.h) --------------------------- */
+
+/* Reads an environment map (EXR, HDR, PFM; lat-long or cube) and resamples it area-weighted
+ * to domain `dom`, returning per-texel RGB in *texels (3·texels floats, malloc'd; caller
+ * frees).  NaN/Inf pixels fail naming the pixel; negatives fail unless clamp_negative. */
+tw_result tw_light_load_texels(const char *path, const tw_domain *dom, int clamp_negative,
+                               float **texels, tw_error *err);
+
+/* Writes rgb (width × height, row 0 at the top) as a float EXR at exr_path (if not NULL)
+ * and a tone-mapped PNG at png_path (if not NULL) with the given exposure; atomic. */
+tw_result tw_image_save(const char *exr_path, const char *png_path, const float *rgb,
+                        unsigned width, unsigned height, double exposure, tw_error *err);
+
 #endif
