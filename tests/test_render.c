@@ -122,10 +122,160 @@ static void test_truncate(void)
     tw_csr_free(&dst);
 }
 
+
+/* Projects a scalar per-texel array (count texels) into family fam and returns the nonzero
+ * coefficients as a sorted sparse row (malloc'd arrays; *n entries). */
+static void project_row(const tw_domain *dom, const tw_family *fam, const double *tex,
+                        uint32_t **idx, float **val, size_t *n)
+{
+    unsigned faces = tw_domain_faces(dom), N = tw_domain_side(dom);
+    size_t n2 = (size_t)N * N, count = faces * n2;
+    double *a = malloc(count * sizeof *a), *work = malloc(tw_dwt_work_size(dom->level) * 8);
+    memcpy(a, tex, count * sizeof *a);
+    for (unsigned f = 0; f < faces; f++) tw_dwt2_project(fam, a + f * n2, dom->level, work);
+    *idx = malloc(count * sizeof **idx);
+    *val = malloc(count * sizeof **val);
+    *n = 0;
+    for (size_t i = 0; i < count; i++)
+        if (a[i] != 0) (*idx)[*n] = (uint32_t)i, (*val)[*n] = (float)a[i], (*n)++;
+    free(a);
+    free(work);
+}
+
+/* Light projection (haar) + Haar closed form equal the texel sum Σ V L ρ / N² of texel
+ * arrays given directly; the budget keeps the largest coefficients. */
+static void test_haar_projected(uint64_t *st)
+{
+    tw_family *haar = NULL;
+    CHECK(tw_family_create("haar", &haar, NULL) == TW_OK, "haar family");
+    tw_domain dom = {TW_DOMAIN_CUBE, 4};
+    size_t n2 = 256, count = 6 * n2;
+    float *lt = malloc(3 * count * sizeof *lt);
+    double *vt = malloc(count * sizeof *vt), *rt = malloc(count * sizeof *rt);
+    for (size_t t = 0; t < count; t++) {
+        for (int c = 0; c < 3; c++) lt[3 * t + c] = (float)(th_rand_unit(st) * (1 + c));
+        vt[t] = th_rand_unit(st) < 0.6 ? 1.0 : 0.0;
+        rt[t] = th_rand_unit(st);
+    }
+    /* values as float (the scene stores f32): use the float-rounded texels in the reference */
+    uint32_t *vi, *ri;
+    float *vv, *rv;
+    size_t nv, nr;
+    project_row(&dom, haar, vt, &vi, &vv, &nv);
+    project_row(&dom, haar, rt, &ri, &rv, &nr);
+    tw_light light;
+    CHECK(tw_light_project(&light, &dom, haar, lt, NULL) == TW_OK, "project light");
+    tw_haar_light h;
+    tw_haar_prepare(&light, &h, NULL);
+    double *scratch = calloc(tw_haar_scratch_size(&h), sizeof(double));
+    double got[3], want[3] = {0, 0, 0};
+    tw_haar_eval(&h, vi, vv, nv, ri, rv, nr, scratch, got);
+    for (size_t t = 0; t < count; t++)
+        for (int c = 0; c < 3; c++) want[c] += vt[t] * lt[3 * t + c] * rt[t] / (double)n2;
+    for (int c = 0; c < 3; c++)
+        CHECK_NEAR(got[c], want[c], 2e-6, "projected haar vs texel sum ch %d", c);
+    /* budget: top 40 overall keeps 40, all others zero, and kept ones are the largest */
+    double smallest_kept = INFINITY, largest_dropped = 0;
+    tw_light cut;
+    tw_light_project(&cut, &dom, haar, lt, NULL);
+    tw_light_budget(&cut, 40, 0, NULL);
+    CHECK(cut.kept == 40, "budget keeps 40 (got %zu)", cut.kept);
+    for (size_t i = 0; i < count; i++) {
+        const double *a = light.coef + 3 * i, *b = cut.coef + 3 * i;
+        double m = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
+        if (b[0] != 0 || b[1] != 0 || b[2] != 0) {
+            if (m < smallest_kept) smallest_kept = m;
+            CHECK(b[0] == a[0] && b[1] == a[1] && b[2] == a[2], "kept unchanged");
+        } else if (m > largest_dropped) largest_dropped = m;
+    }
+    CHECK(smallest_kept >= largest_dropped, "budget kept the largest (%g < %g)", smallest_kept,
+          largest_dropped);
+    tw_light_budget(&cut, 10, 1, NULL);
+    CHECK(cut.kept <= 60, "per-face budget 10 keeps <= 60 (got %zu)", cut.kept);
+    /* NaN texel: clear message */
+    lt[3 * 300 + 1] = NAN;
+    tw_error err;
+    tw_light bad;
+    CHECK(tw_light_project(&bad, &dom, haar, lt, &err) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(err.message, "texel 300") != NULL,
+          "NaN texel named: %s", err.message);
+    tw_light_free(&cut);
+    free(scratch);
+    tw_haar_free(&h);
+    tw_light_free(&light);
+    free(vi), free(vv), free(ri), free(rv), free(lt), free(vt), free(rt);
+    tw_family_destroy(haar);
+}
+
+/* Fills rt[t] with the Lambertian ρ̃ = (albedo/π) cos⁺ Ω N² of normal n, supersampled s × s
+ * per texel with exact sub-texel solid angles (the bake's definition, scene.h §2). */
+static void lambert_rho(const tw_domain *dom, const double n[3], double albedo, unsigned s,
+                        double *rt)
+{
+    unsigned faces = tw_domain_faces(dom), N = tw_domain_side(dom);
+    double h = 1.0 / ((double)N * s);
+    for (unsigned f = 0; f < faces; f++)
+        for (unsigned row = 0; row < N; row++)
+            for (unsigned col = 0; col < N; col++) {
+                double acc = 0;
+                for (unsigned a = 0; a < s; a++)
+                    for (unsigned b = 0; b < s; b++) {
+                        double v0 = (row * (double)s + a) * h, u0 = (col * (double)s + b) * h, d[3];
+                        tw_domain_to_dir(dom, f, u0 + h / 2, v0 + h / 2, d);
+                        double c = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
+                        if (c > 0)
+                            acc += albedo / M_PI * c *
+                                   tw_domain_rect_solid_angle(dom, f, u0, v0, u0 + h, v0 + h);
+                    }
+                rt[((size_t)f * N + row) * N + col] = acc * N * N;
+            }
+}
+
+/* White furnace on the Haar path: albedo 1, V ≡ 1, L ≡ 1 gives B = Σ ρ̃/N² = 1 up to the
+ * quadrature of cos⁺ (midpoint, 4×4 per texel): |B − 1| < 2e-3 at L = 4, both domains. */
+static void test_furnace_haar(void)
+{
+    tw_family *haar = NULL;
+    tw_family_create("haar", &haar, NULL);
+    for (int kind = TW_DOMAIN_CUBE; kind <= TW_DOMAIN_OCTA; kind++) {
+        tw_domain dom = {(tw_domain_kind)kind, 4};
+        size_t count = tw_domain_texels(&dom);
+        double *vt = malloc(count * sizeof *vt), *rt = malloc(count * sizeof *rt);
+        float *lt = malloc(3 * count * sizeof *lt);
+        for (size_t t = 0; t < count; t++) vt[t] = 1, lt[3 * t] = lt[3 * t + 1] = lt[3 * t + 2] = 1;
+        const double normals[3][3] = {{0, 1, 0}, {0.6, 0, 0.8}, {-0.48, -0.6, 0.64}};
+        tw_light light;
+        tw_light_project(&light, &dom, haar, lt, NULL);
+        tw_haar_light h;
+        tw_haar_prepare(&light, &h, NULL);
+        double *scratch = calloc(tw_haar_scratch_size(&h), sizeof(double));
+        for (int k = 0; k < 3; k++) {
+            lambert_rho(&dom, normals[k], 1.0, 4, rt);
+            uint32_t *vi, *ri;
+            float *vv, *rv;
+            size_t nv, nr;
+            project_row(&dom, haar, vt, &vi, &vv, &nv);
+            project_row(&dom, haar, rt, &ri, &rv, &nr);
+            double got[3];
+            tw_haar_eval(&h, vi, vv, nv, ri, rv, nr, scratch, got);
+            for (int c = 0; c < 3; c++)
+                CHECK_NEAR(got[c], 1.0, 2e-3, "furnace haar kind %d normal %d ch %d", kind, k, c);
+            free(vi), free(vv), free(ri), free(rv);
+        }
+        free(scratch);
+        tw_haar_free(&h);
+        tw_light_free(&light);
+        free(vt), free(rt), free(lt);
+    }
+    tw_family_destroy(haar);
+}
+
 int main(void)
 {
     uint64_t st = th_seed();
     test_truncate();
     test_haar_vs_pixels(&st);
+    test_haar_projected(&st);
+    test_furnace_haar();
     return th_finish("test_render");
 }
