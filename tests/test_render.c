@@ -270,6 +270,66 @@ static void test_furnace_haar(void)
     tw_family_destroy(haar);
 }
 
+
+/* Reference path vs closed-form irradiance of an unoccluded Lambertian surface (albedo a):
+ * constant light c gives B = a·c (white furnace at a = c = 1); a linear light c0 + g·ω
+ * gives B = a·(c0 + (2/3) g·n); blocking the half-space x < 0 with n = +Y halves B. */
+static void test_reference_analytic(void)
+{
+    tw_brdf brdf;
+    CHECK(tw_brdf_parse("lambert:0.7", NULL, &brdf, NULL) == TW_OK, "lambert brdf");
+    tw_brdf white;
+    tw_brdf_parse("lambert:1", NULL, &white, NULL);
+    for (int kind = TW_DOMAIN_CUBE; kind <= TW_DOMAIN_OCTA; kind++) {
+        tw_domain dom = {(tw_domain_kind)kind, 5};
+        tw_ref_grid g;
+        CHECK(tw_ref_grid_create(&dom, 2, &g, NULL) == TW_OK, "grid");
+        size_t T = g.texels;
+        float *one = malloc(3 * T * sizeof *one), *lin = malloc(3 * T * sizeof *lin);
+        uint8_t *half = malloc(T);
+        const double c0 = 1.5, grad[3] = {0.3, -0.5, 0.4};
+        unsigned faces = tw_domain_faces(&dom), N = tw_domain_side(&dom), S = 8;
+        for (unsigned f = 0; f < faces; f++)
+            for (unsigned row = 0; row < N; row++)
+                for (unsigned col = 0; col < N; col++) {
+                    size_t t = ((size_t)f * N + row) * N + col;
+                    double acc = 0, om = 0, h = 1.0 / (N * S), cd[3];
+                    for (unsigned a = 0; a < S; a++)
+                        for (unsigned b = 0; b < S; b++) { /* texel average of the linear light */
+                            double v0 = (row * (double)S + a) * h, u0 = (col * (double)S + b) * h, d[3];
+                            tw_domain_to_dir(&dom, f, u0 + h / 2, v0 + h / 2, d);
+                            double w = tw_domain_rect_solid_angle(&dom, f, u0, v0, u0 + h, v0 + h);
+                            acc += w * (c0 + grad[0] * d[0] + grad[1] * d[1] + grad[2] * d[2]);
+                            om += w;
+                        }
+                    tw_domain_to_dir(&dom, f, (col + 0.5) / N, (row + 0.5) / N, cd);
+                    for (int c = 0; c < 3; c++) one[3 * t + c] = 1.0f, lin[3 * t + c] = (float)(acc / om);
+                    half[t] = cd[0] >= 0 ? 255 : 0;
+                }
+        const double normals[3][3] = {{0, 1, 0}, {0.6, 0, 0.8}, {-0.48, -0.6, 0.64}};
+        double worst = 0;
+        for (int k = 0; k < 3; k++) {
+            const double *n = normals[k], wo[3] = {n[0], n[1], n[2]};
+            double got[3];
+            tw_reference_eval(&g, one, NULL, &white, n, wo, got);
+            worst = fmax(worst, fabs(got[0] - 1));
+            CHECK_NEAR(got[0], 1.0, 2e-3, "reference white furnace kind %d normal %d", kind, k);
+            tw_reference_eval(&g, lin, NULL, &brdf, n, wo, got);
+            double want = 0.7 * (c0 + 2.0 / 3.0 * (grad[0] * n[0] + grad[1] * n[1] + grad[2] * n[2]));
+            worst = fmax(worst, fabs(got[1] - want) / want);
+            CHECK_NEAR(got[1], want, 2e-3, "reference linear light kind %d normal %d", kind, k);
+        }
+        const double up[3] = {0, 1, 0};
+        double got[3];
+        tw_reference_eval(&g, one, half, &white, up, up, got);
+        CHECK_NEAR(got[2], 0.5, 2e-3, "reference half occluded kind %d", kind);
+        printf("reference analytic (%s L=5, 2x2 sub): worst relative error %.2e\n",
+               tw_domain_kind_name(dom.kind), worst);
+        free(one), free(lin), free(half);
+        tw_ref_grid_free(&g);
+    }
+}
+
 int main(void)
 {
     uint64_t st = th_seed();
@@ -277,5 +337,6 @@ int main(void)
     test_haar_vs_pixels(&st);
     test_haar_projected(&st);
     test_furnace_haar();
+    test_reference_analytic();
     return th_finish("test_render");
 }

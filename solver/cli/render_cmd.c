@@ -35,7 +35,7 @@ static void render_usage(FILE *fp)
         "  --mem-mb N          tensor path: memory cap of the light contraction (1024)\n"
         "  --ref-sub S         reference path: S x S sample points per texel (1)\n"
         "  --width W --height H  image size (512 x 512)\n"
-        "  --exposure E        PNG preview exposure multiplier (1)\n"
+        "  --exposure E        PNG preview exposure in stops: value·2^E (0)\n"
         "  --clamp-negative    clamp negative light pixels to 0 instead of failing\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  --json              print a JSON summary on stdout\n"
@@ -64,7 +64,7 @@ static int render_parse(int argc, char **argv, render_args *a)
 {
     static const char *prog = "twsolve render";
     memset(a, 0, sizeof *a);
-    a->mem_mb = 1024, a->ref_sub = 1, a->width = 512, a->height = 512, a->exposure = 1;
+    a->mem_mb = 1024, a->ref_sub = 1, a->width = 512, a->height = 512, a->exposure = 0;
     for (int i = 1; i < argc; i++) {
         const char *f = argv[i];
         const char *val = i + 1 < argc ? argv[i + 1] : NULL;
@@ -101,7 +101,7 @@ static int render_parse(int argc, char **argv, render_args *a)
         else if (!strcmp(f, "--ref-sub")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 1, 8, &a->ref_sub)) return -1; }
         else if (!strcmp(f, "--width")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 1, 16384, &a->width)) return -1; }
         else if (!strcmp(f, "--height")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 1, 16384, &a->height)) return -1; }
-        else if (!strcmp(f, "--exposure")) { NEED_VAL(); if (tw_cli_parse_double(prog, f, val, 0, 1e30, &a->exposure)) return -1; }
+        else if (!strcmp(f, "--exposure")) { NEED_VAL(); if (tw_cli_parse_double(prog, f, val, -64, 64, &a->exposure)) return -1; }
         else if (!strcmp(f, "--threads")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 0, 4096, &a->threads)) return -1; }
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
