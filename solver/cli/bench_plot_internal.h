@@ -1,0 +1,47 @@
+/* bench_plot_internal.h — the rows of `twsolve bench` and their reports: the Markdown
+ * summary table and the SVG error-against-time plot (bench_plot.c). */
+#ifndef TW_BENCH_PLOT_INTERNAL_H
+#define TW_BENCH_PLOT_INTERNAL_H
+
+#include <stdint.h>
+#include <stdio.h>
+
+#include "triwave/common.h"
+
+/* One measured configuration. */
+typedef struct bench_row {
+    char mesh[128];        /* mesh file the scene was baked from (base name) */
+    char light[128];       /* light file (base name) */
+    char label[200];       /* "family_v/family_l/family_rho", "(tree)" for the Haar path */
+    char path[16];         /* "tensor" or "haar" */
+    char fv[64], fl[64], fr[64]; /* families of V, L, ρ̃ */
+    unsigned level;        /* L */
+    long bv, br, bl;       /* budgets (0 = all) */
+    double eps;            /* ε of the tensor path */
+    size_t vertices;       /* vertices evaluated */
+    double nnz_v, nnz_rho; /* mean coefficients per vertex */
+    size_t light_kept;     /* light coefficients kept */
+    double setup_s;        /* light projection + contraction seconds */
+    double eval_s;         /* vertex loop seconds */
+    double us_per_vertex;  /* microseconds per vertex (wall, all threads) */
+    double err;            /* relative RMS error against the reference */
+    uint64_t bytes_dec;    /* tensor bytes decompressed by this configuration */
+    uint64_t tensor_bytes; /* tensor file size */
+    unsigned threads;      /* threads of the vertex loop */
+} bench_row;
+
+/* Returns the size of the file at path, or 0 when it cannot be stat'ed. */
+uint64_t bench_file_size(const char *path);
+
+/* Prints the summary table (per mesh and light, per label: smallest error, fastest within
+ * 1% and within 5%) to fp as Markdown. */
+void bench_print_table(FILE *fp, const bench_row *rows, size_t n);
+
+/* Writes the summary table to path (atomic); returns 0 or -1 with err filled. */
+int bench_write_table(const char *path, const bench_row *rows, size_t n, tw_error *err);
+
+/* Writes the SVG plot (one panel per mesh and light; log-log relative RMS error against µs
+ * per vertex; per label all points and the Pareto front) to path (atomic); 0 or -1. */
+int bench_write_svg(const char *path, const bench_row *rows, size_t n, tw_error *err);
+
+#endif
