@@ -1,11 +1,8 @@
 /* render.c — per-vertex drivers shared by `twsolve render` and `twsolve bench`: loading a
- * scene's coefficient rows, the OpenMP loops of the wavelet paths and of the reference path,
- * and the relative RMS error. */
+ * scene's coefficient rows and the (chunk-streamed, OpenMP) reference path. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-#include <omp.h>
 
 #include "format/common/cli_internal.h"
 #include "format/common/error_internal.h"
@@ -63,44 +60,6 @@ tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_
                             "%zu / %zu", v, o, rows, total);
     }
     return TW_OK;
-}
-
-int tw_family_same(const tw_family *a, const tw_family *b)
-{
-    size_t n = tw_family_length(a);
-    if (n != tw_family_length(b)) return 0;
-    const double *x = tw_family_rec_lo(a), *y = tw_family_rec_lo(b);
-    for (size_t i = 0; i < n; i++)
-        if (fabs(x[i] - y[i]) > 1e-12) return 0;
-    return 1;
-}
-
-double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr *rho,
-                         size_t stride, unsigned threads, double *rgb)
-{
-    if (stride == 0) stride = 1;
-    long rows = (long)v->rows, step = (long)stride;
-    double t0 = tw_now_seconds();
-#pragma omp parallel num_threads(threads ? threads : 1)
-    {
-        double *scratch = NULL;
-        if (plan->haar) scratch = calloc(tw_haar_scratch_size(plan->haar), sizeof *scratch);
-#pragma omp for schedule(dynamic, 16)
-        for (long r = 0; r < rows; r += step) {
-            size_t a = (size_t)v->off[r], na = (size_t)(v->off[r + 1] - v->off[r]);
-            size_t b = (size_t)rho->off[r], nb = (size_t)(rho->off[r + 1] - rho->off[r]);
-            if (plan->haar && scratch)
-                tw_haar_eval(plan->haar, v->idx + a, v->val + a, na, rho->idx + b,
-                             rho->val + b, nb, scratch, rgb + 3 * r);
-            else if (plan->tensor)
-                tw_contracted_eval(plan->tensor, v->idx + a, v->val + a, na, rho->idx + b,
-                                   rho->val + b, nb, rgb + 3 * r);
-            else
-                rgb[3 * r] = rgb[3 * r + 1] = rgb[3 * r + 2] = NAN; /* scratch alloc failed */
-        }
-        free(scratch);
-    }
-    return tw_now_seconds() - t0;
 }
 
 tw_result tw_render_reference(tw_scene *s, const tw_ref_grid *grid, const float *light_ref,
@@ -164,15 +123,3 @@ tw_result tw_render_reference(tw_scene *s, const tw_ref_grid *grid, const float 
     return TW_OK;
 }
 
-double tw_relative_rms(const double *b, const double *ref, size_t rows, size_t stride)
-{
-    if (stride == 0) stride = 1;
-    double num = 0, den = 0;
-    for (size_t r = 0; r < rows; r += stride)
-        for (int c = 0; c < 3; c++) {
-            double d = b[3 * r + c] - ref[3 * r + c];
-            num += d * d;
-            den += ref[3 * r + c] * ref[3 * r + c];
-        }
-    return den > 0 ? sqrt(num / den) : (num > 0 ? INFINITY : 0);
-}

@@ -71,19 +71,23 @@ void tw_csr_free(tw_csr *c);
 
 /* ---- Haar closed form (Ng et al. 2004) ----------------------------------------------- */
 
-/* The light prepared for the Haar tree path: coefficients plus parent sums per node. */
+/* The light prepared for the Haar tree path, in node-major order: within a face, slot 0 is
+ * φ0 and slot 1 + 3·node + (type − 1) the wavelet of `type` at `node`, so the three
+ * wavelets of a node (and the node's parent sum) share cache lines. */
 typedef struct tw_haar_light {
     unsigned faces;   /* 6 or 1 */
     unsigned level;   /* L */
     unsigned side;    /* N */
     size_t count;     /* faces·N² */
-    const double *coef; /* borrowed light coefficients (3·count), valid while the light lives */
-    double *parent;   /* per face (N²−1)/3 nodes × 3: light's value on the node's square
-                         from all coarser levels (owned) */
+    uint32_t *slot;   /* N²: face index b → node-major slot (owned) */
+    uint32_t *node;   /* (N²−1)/3 nodes: level | ty << 5 | tx << 18 (owned) */
+    double *coef;     /* faces·N² × 3: light coefficients by slot (owned) */
+    double *parent;   /* faces·nodes × 3: light's value on the node's square from φ0 and all
+                         coarser wavelets (owned) */
 } tw_haar_light;
 
-/* Prepares `light` (which must be Haar coefficients) for tw_haar_eval; borrows its
- * coefficients.  Returns TW_ERR_OUT_OF_MEMORY on allocation failure. */
+/* Prepares `light` (which must be Haar coefficients) for tw_haar_eval (copies what it
+ * needs).  Returns TW_ERR_OUT_OF_MEMORY on allocation failure. */
 tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *err);
 
 /* Frees what tw_haar_prepare allocated; NULL or zeroed is fine. */

@@ -162,38 +162,3 @@ void tw_contracted_free(tw_contracted *m)
     m->row_of = m->col_of = NULL;
     m->m = NULL;
 }
-
-void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
-                        const uint32_t *ri, const float *rv, size_t nr, double out[3])
-{
-    double a0 = 0, a1 = 0, a2 = 0;
-    size_t n2 = m->n2, stride = m->rows * m->cols * 3;
-    size_t ka = 0;
-    /* Rows are sorted by index (scene invariant 5), so faces come in order in both lists. */
-    for (size_t e = 0; e < nv;) {
-        size_t f = vi[e] / n2, e1 = e;
-        while (e1 < nv && vi[e1] / n2 == f) e1++;
-        while (ka < nr && ri[ka] / n2 < f) ka++;
-        size_t kb = ka;
-        while (kb < nr && ri[kb] / n2 == f) kb++;
-        const double *M = m->m + f * stride;
-        for (size_t a = e; a < e1; a++) {
-            int32_t row = m->row_of[vi[a] % n2];
-            if (row < 0) continue;
-            const double *Mr = M + (size_t)row * m->cols * 3;
-            double s0 = 0, s1 = 0, s2 = 0;
-            for (size_t b = ka; b < kb; b++) {
-                int32_t col = m->col_of[ri[b] % n2];
-                if (col < 0) continue;
-                const double *c = Mr + (size_t)col * 3;
-                double w = rv[b];
-                s0 += w * c[0], s1 += w * c[1], s2 += w * c[2];
-            }
-            double x = vv[a];
-            a0 += x * s0, a1 += x * s1, a2 += x * s2;
-        }
-        e = e1;
-        ka = kb;
-    }
-    out[0] = a0, out[1] = a1, out[2] = a2;
-}

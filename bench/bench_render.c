@@ -1,0 +1,166 @@
+/* bench_render.c — vertex-evaluation throughput of the forward-rendering kernels at 6×64×64
+ * (cube, L = 6) on synthetic per-vertex sets: the Haar closed form (tree, O((nV+nρ)·L)) and
+ * the contracted bilinear form of the tensor path (nV·nρ per face), against a baseline
+ * measured in the same run: the direct pixel-domain Haar product (reconstruct V and ρ on
+ * the 4096 texels of each face they touch, sum V·L·ρ), which is what the tree avoids.
+ * Error-versus-time on real scenes is `twsolve bench` (scripts/bench_render.sh). */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <omp.h>
+
+#include "format/common/cli_internal.h"
+#include "solver/render_internal.h"
+#include "triwave/dwt.h"
+
+/* splitmix64 step. */
+static uint64_t rng(uint64_t *s)
+{
+    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+/* Fills rows × n sparse entries biased to coarse levels (as real V and ρ̃ are): index =
+ * face·N² + b with b drawn so that level l is chosen with probability ∝ 2^-l. */
+static tw_csr synth(size_t rows, size_t n, unsigned L, uint64_t *s)
+{
+    tw_csr c;
+    size_t N = (size_t)1 << L, n2 = N * N;
+    c.rows = rows;
+    c.off = malloc((rows + 1) * sizeof *c.off);
+    c.idx = malloc(rows * n * sizeof *c.idx);
+    c.val = malloc(rows * n * sizeof *c.val);
+    uint8_t *used = calloc(6 * n2, 1);
+    for (size_t r = 0; r < rows; r++) {
+        c.off[r] = r * n;
+        size_t m = 0;
+        unsigned face = (unsigned)(rng(s) % 6);
+        while (m < n) {
+            unsigned l = 0;
+            while (l + 1 < L && (rng(s) & 1)) l++;
+            size_t sz = (size_t)1 << l;
+            size_t row = rng(s) % (2 * sz), col = rng(s) % (2 * sz);
+            if (row < sz && col < sz && !(row == 0 && col == 0 && m == 0)) continue;
+            if (m == 0) row = col = 0;
+            if (rng(s) % 4 == 0) face = (unsigned)(rng(s) % 6);
+            size_t idx = face * n2 + row * N + col;
+            if (used[idx]) continue;
+            used[idx] = 1;
+            c.idx[r * n + m] = (uint32_t)idx;
+            c.val[r * n + m] = (float)((double)(rng(s) >> 11) / 9007199254740992.0 - 0.5);
+            m++;
+        }
+        for (size_t e = 0; e < n; e++) used[c.idx[r * n + e]] = 0;
+        /* sort the row by index (scene invariant) */
+        for (size_t a = r * n + 1; a < (r + 1) * n; a++)
+            for (size_t b = a; b > r * n && c.idx[b - 1] > c.idx[b]; b--) {
+                uint32_t ti = c.idx[b]; c.idx[b] = c.idx[b - 1]; c.idx[b - 1] = ti;
+                float tv = c.val[b]; c.val[b] = c.val[b - 1]; c.val[b - 1] = tv;
+            }
+    }
+    c.off[rows] = rows * n;
+    free(used);
+    return c;
+}
+
+/* Baseline: per vertex reconstruct V and ρ̃ in the pixel domain of each face and sum. */
+static double baseline(const tw_family *haar, const tw_light *light, const float *ltex,
+                       const tw_csr *v, const tw_csr *rho, size_t rows, double *out)
+{
+    size_t n2 = (size_t)light->side * light->side;
+    double *a = calloc(6 * n2, sizeof *a), *b = calloc(6 * n2, sizeof *b);
+    double *work = malloc(tw_dwt_work_size(light->dom.level) * sizeof *work);
+    double t0 = tw_now_seconds();
+    for (size_t r = 0; r < rows; r++) {
+        memset(a, 0, 6 * n2 * sizeof *a);
+        memset(b, 0, 6 * n2 * sizeof *b);
+        for (uint64_t e = v->off[r]; e < v->off[r + 1]; e++) a[v->idx[e]] = v->val[e];
+        for (uint64_t e = rho->off[r]; e < rho->off[r + 1]; e++) b[rho->idx[e]] = rho->val[e];
+        double acc[3] = {0, 0, 0};
+        for (unsigned f = 0; f < 6; f++) {
+            tw_dwt2_reconstruct(haar, a + f * n2, light->dom.level, work);
+            tw_dwt2_reconstruct(haar, b + f * n2, light->dom.level, work);
+            for (size_t p = 0; p < n2; p++) {
+                double w = a[f * n2 + p] * b[f * n2 + p] / (double)n2;
+                for (int c = 0; c < 3; c++) acc[c] += w * ltex[3 * (f * n2 + p) + c];
+            }
+        }
+        for (int c = 0; c < 3; c++) out[3 * r + c] = acc[c];
+    }
+    double secs = tw_now_seconds() - t0;
+    free(a), free(b), free(work);
+    return secs;
+}
+
+int main(void)
+{
+    const unsigned L = 6;
+    const size_t rows = 20000;
+    uint64_t seed = 20261212;
+    tw_family *haar = NULL;
+    tw_family_create("haar", &haar, NULL);
+    tw_domain dom = {TW_DOMAIN_CUBE, L};
+    size_t count = tw_domain_texels(&dom);
+    float *ltex = malloc(3 * count * sizeof *ltex);
+    for (size_t t = 0; t < 3 * count; t++) ltex[t] = (float)((double)(rng(&seed) >> 11) / 9007199254740992.0);
+    tw_light light;
+    tw_light_project(&light, &dom, haar, ltex, NULL);
+    tw_haar_light h;
+    tw_haar_prepare(&light, &h, NULL);
+    unsigned cores = tw_cli_threads(0);
+    printf("forward-rendering kernels, cube 6x64x64, %zu synthetic vertices, 1 and %u threads\n",
+           rows, cores);
+    printf("%-6s %-6s | %12s %12s | %12s %12s | %14s | %10s\n", "nV", "nrho", "haar 1t M/s",
+           "haar Nt M/s", "bilin 1t M/s", "bilin Nt M/s", "baseline k/s", "haar=base");
+    const size_t ns[] = {16, 32, 64, 128, 256};
+    for (size_t k = 0; k < sizeof ns / sizeof *ns; k++) {
+        size_t n = ns[k];
+        tw_csr v = synth(rows, n, L, &seed), rho = synth(rows, n, L, &seed);
+        double *o1 = calloc(3 * rows, sizeof *o1), *o2 = calloc(3 * rows, sizeof *o2);
+        double *ob = calloc(3 * rows, sizeof *ob);
+        tw_eval_plan ph = {&h, NULL};
+        double th1 = tw_render_wavelet(&ph, &v, &rho, 1, 1, o1);
+        double thn = tw_render_wavelet(&ph, &v, &rho, 1, cores, o2);
+        /* the bilinear kernel on a dense synthetic M over all 4096 indices of one face
+         * group: only its cost matters here (values are random) */
+        tw_contracted m;
+        memset(&m, 0, sizeof m);
+        m.faces = 6, m.level = L, m.n2 = (size_t)1 << (2 * L);
+        size_t used = 1024; /* rows/cols actually used: the coarse 32×32 corner */
+        m.row_of = malloc(m.n2 * sizeof *m.row_of);
+        m.col_of = malloc(m.n2 * sizeof *m.col_of);
+        for (size_t b = 0; b < m.n2; b++) {
+            size_t row = b >> L, col = b & ((1u << L) - 1);
+            int32_t x = (row < 32 && col < 32) ? (int32_t)(row * 32 + col) : (int32_t)((row * 7 + col) % used);
+            m.row_of[b] = m.col_of[b] = x;
+        }
+        m.rows = m.cols = used;
+        m.m = malloc(6 * used * used * 3 * sizeof *m.m);
+        for (size_t e = 0; e < 6 * used * used * 3; e++) m.m[e] = 1e-3 * (double)(e % 97);
+        tw_eval_plan pt = {NULL, &m};
+        double tb1 = tw_render_wavelet(&pt, &v, &rho, 1, 1, o2);
+        double tbn = tw_render_wavelet(&pt, &v, &rho, 1, cores, o2);
+        size_t brows = n <= 64 ? 400 : 200;
+        double tbase = baseline(haar, &light, ltex, &v, &rho, brows, ob);
+        double maxdiff = 0;
+        for (size_t e = 0; e < 3 * brows; e++) maxdiff = fmax(maxdiff, fabs(ob[e] - o1[e]));
+        printf("%-6zu %-6zu | %12.3f %12.3f | %12.3f %12.3f | %14.2f | %10.1e\n", n, n,
+               rows / th1 * 1e-6, rows / thn * 1e-6, rows / tb1 * 1e-6, rows / tbn * 1e-6,
+               brows / tbase * 1e-3, maxdiff);
+        free(o1), free(o2), free(ob);
+        free(m.row_of), free(m.col_of), free(m.m);
+        tw_csr_free(&v);
+        tw_csr_free(&rho);
+    }
+    printf("(M/s = million vertex evaluations per second; haar=base: max |haar − baseline| "
+           "over the baseline's vertices, which must be ~1e-7 or less)\n");
+    tw_haar_free(&h);
+    tw_light_free(&light);
+    free(ltex);
+    tw_family_destroy(haar);
+    return 0;
+}

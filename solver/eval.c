@@ -1,0 +1,97 @@
+/* eval.c — the vertex loop of the wavelet-domain paths (OpenMP, one vertex per iteration,
+ * so results do not depend on the thread count), the relative RMS error, and the family
+ * comparison the input checks use, and the per-vertex bilinear form of the tensor path.
+ */
+#include <math.h>
+#include <stdlib.h>
+
+#include <omp.h>
+
+#include "format/common/cli_internal.h"
+#include "solver/render_internal.h"
+
+int tw_family_same(const tw_family *a, const tw_family *b)
+{
+    size_t n = tw_family_length(a);
+    if (n != tw_family_length(b)) return 0;
+    const double *x = tw_family_rec_lo(a), *y = tw_family_rec_lo(b);
+    for (size_t i = 0; i < n; i++)
+        if (fabs(x[i] - y[i]) > 1e-12) return 0;
+    return 1;
+}
+
+double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr *rho,
+                         size_t stride, unsigned threads, double *rgb)
+{
+    if (stride == 0) stride = 1;
+    long rows = (long)v->rows, step = (long)stride;
+    double t0 = tw_now_seconds();
+#pragma omp parallel num_threads(threads ? threads : 1)
+    {
+        double *scratch = NULL;
+        if (plan->haar) scratch = calloc(tw_haar_scratch_size(plan->haar), sizeof *scratch);
+#pragma omp for schedule(dynamic, 16)
+        for (long r = 0; r < rows; r += step) {
+            size_t a = (size_t)v->off[r], na = (size_t)(v->off[r + 1] - v->off[r]);
+            size_t b = (size_t)rho->off[r], nb = (size_t)(rho->off[r + 1] - rho->off[r]);
+            if (plan->haar && scratch)
+                tw_haar_eval(plan->haar, v->idx + a, v->val + a, na, rho->idx + b,
+                             rho->val + b, nb, scratch, rgb + 3 * r);
+            else if (plan->tensor)
+                tw_contracted_eval(plan->tensor, v->idx + a, v->val + a, na, rho->idx + b,
+                                   rho->val + b, nb, rgb + 3 * r);
+            else
+                rgb[3 * r] = rgb[3 * r + 1] = rgb[3 * r + 2] = NAN; /* scratch alloc failed */
+        }
+        free(scratch);
+    }
+    return tw_now_seconds() - t0;
+}
+
+double tw_relative_rms(const double *b, const double *ref, size_t rows, size_t stride)
+{
+    if (stride == 0) stride = 1;
+    double num = 0, den = 0;
+    for (size_t r = 0; r < rows; r += stride)
+        for (int c = 0; c < 3; c++) {
+            double d = b[3 * r + c] - ref[3 * r + c];
+            num += d * d;
+            den += ref[3 * r + c] * ref[3 * r + c];
+        }
+    return den > 0 ? sqrt(num / den) : (num > 0 ? INFINITY : 0);
+}
+
+void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
+                        const uint32_t *ri, const float *rv, size_t nr, double out[3])
+{
+    double a0 = 0, a1 = 0, a2 = 0;
+    size_t n2 = m->n2, stride = m->rows * m->cols * 3;
+    size_t ka = 0;
+    /* Rows are sorted by index (scene invariant 5), so faces come in order in both lists. */
+    for (size_t e = 0; e < nv;) {
+        size_t f = vi[e] / n2, e1 = e;
+        while (e1 < nv && vi[e1] / n2 == f) e1++;
+        while (ka < nr && ri[ka] / n2 < f) ka++;
+        size_t kb = ka;
+        while (kb < nr && ri[kb] / n2 == f) kb++;
+        const double *M = m->m + f * stride;
+        for (size_t a = e; a < e1; a++) {
+            int32_t row = m->row_of[vi[a] % n2];
+            if (row < 0) continue;
+            const double *Mr = M + (size_t)row * m->cols * 3;
+            double s0 = 0, s1 = 0, s2 = 0;
+            for (size_t b = ka; b < kb; b++) {
+                int32_t col = m->col_of[ri[b] % n2];
+                if (col < 0) continue;
+                const double *c = Mr + (size_t)col * 3;
+                double w = rv[b];
+                s0 += w * c[0], s1 += w * c[1], s2 += w * c[2];
+            }
+            double x = vv[a];
+            a0 += x * s0, a1 += x * s1, a2 += x * s2;
+        }
+        e = e1;
+        ka = kb;
+    }
+    out[0] = a0, out[1] = a1, out[2] = a2;
+}
