@@ -1,0 +1,213 @@
+/* test_render_cli.c — `twsolve render` end to end on a scene baked here (build/twgen scene on
+ * a unit sphere written by the test, a constant light written as PFM by hand): the white
+ * furnace on every path (haar, tensor, reference: B ≡ 1 on a convex Lambertian albedo-1
+ * surface under L ≡ 1), the tensor path equal to the Haar tree, identical output for 1 and
+ * 2 threads, the image outputs, and bad inputs (mismatched tensor, missing file, NaN pixel,
+ * bad flag) failing with a message, the right exit status and no output file. */
+#include "tests/harness.h"
+
+#include <unistd.h>
+
+static char dir[256], tw_gen[1024], tw_solve[1024];
+
+/* Runs a shell command, returning its exit status (or -1); stdout/stderr to log. */
+static int run(const char *cmd)
+{
+    char full[4096];
+    snprintf(full, sizeof full, "%s >>%s/log.txt 2>&1", cmd, dir);
+    int rc = system(full);
+    return rc == -1 ? -1 : WEXITSTATUS(rc);
+}
+
+/* Returns 1 when path exists. */
+static int exists(const char *path)
+{
+    return access(path, F_OK) == 0;
+}
+
+/* Writes a UV sphere of radius 1 (rings × segments) as OBJ. */
+static void write_sphere(const char *path, int rings, int segs)
+{
+    FILE *fp = fopen(path, "w");
+    fprintf(fp, "v 0 1 0\n");
+    for (int r = 1; r < rings; r++)
+        for (int s = 0; s < segs; s++) {
+            double th = M_PI * r / rings, ph = 2 * M_PI * s / segs;
+            fprintf(fp, "v %.9f %.9f %.9f\n", sin(th) * cos(ph), cos(th), sin(th) * sin(ph));
+        }
+    fprintf(fp, "v 0 -1 0\n");
+    int south = 2 + (rings - 1) * segs;
+    for (int s = 0; s < segs; s++) fprintf(fp, "f 1 %d %d\n", 2 + (s + 1) % segs, 2 + s);
+    for (int r = 0; r < rings - 2; r++)
+        for (int s = 0; s < segs; s++) {
+            int a = 2 + r * segs + s, b = 2 + r * segs + (s + 1) % segs;
+            fprintf(fp, "f %d %d %d %d\n", a, b, b + segs, a + segs);
+        }
+    for (int s = 0; s < segs; s++) {
+        int base = 2 + (rings - 2) * segs;
+        fprintf(fp, "f %d %d %d\n", base + s, base + (s + 1) % segs, south);
+    }
+    fclose(fp);
+}
+
+/* Writes a W × H colour PFM of constant value c (little-endian), one pixel set to bad. */
+static void write_pfm(const char *path, int w, int h, float c, int nan_at)
+{
+    FILE *fp = fopen(path, "wb");
+    fprintf(fp, "PF\n%d %d\n-1.0\n", w, h);
+    for (int i = 0; i < w * h * 3; i++) {
+        float v = i == nan_at ? NAN : c;
+        fwrite(&v, 4, 1, fp);
+    }
+    fclose(fp);
+}
+
+/* Reads the red/green/blue of a PLY written by twsolve render; returns the vertex count. */
+static size_t read_ply(const char *path, double **rgb)
+{
+    FILE *fp = fopen(path, "r");
+    char line[512];
+    size_t n = 0;
+    *rgb = NULL;
+    if (!fp) return 0;
+    while (fgets(line, sizeof line, fp)) {
+        sscanf(line, "element vertex %zu", &n);
+        if (!strncmp(line, "end_header", 10)) break;
+    }
+    *rgb = malloc(3 * (n ? n : 1) * sizeof **rgb);
+    for (size_t v = 0; v < n; v++) {
+        double x, y, z;
+        if (fscanf(fp, "%lf %lf %lf %lf %lf %lf", &x, &y, &z, &(*rgb)[3 * v], &(*rgb)[3 * v + 1],
+                   &(*rgb)[3 * v + 2]) != 6) {
+            n = v;
+            break;
+        }
+    }
+    fclose(fp);
+    return n;
+}
+
+/* Returns the whole file as a malloc'd string (or NULL). */
+static char *slurp(const char *path)
+{
+    FILE *fp = fopen(path, "rb");
+    if (!fp) return NULL;
+    fseek(fp, 0, SEEK_END);
+    long n = ftell(fp);
+    fseek(fp, 0, SEEK_SET);
+    char *s = malloc((size_t)n + 1);
+    size_t got = fread(s, 1, (size_t)n, fp);
+    s[got] = 0;
+    fclose(fp);
+    return s;
+}
+
+int main(void)
+{
+    const char *root = getenv("TW_REPO_ROOT"), *b = getenv("B");
+    snprintf(tw_gen, sizeof tw_gen, "%s/%s/twgen", root ? root : ".", b ? b : "build");
+    snprintf(tw_solve, sizeof tw_solve, "%s/%s/twsolve", root ? root : ".", b ? b : "build");
+    snprintf(dir, sizeof dir, "/tmp/tw_test_render_cli.%d", (int)getpid());
+    mkdir(dir, 0700);
+    char cmd[4096], p1[512], p2[512], p3[512];
+    snprintf(p1, sizeof p1, "%s/sphere.obj", dir);
+    write_sphere(p1, 12, 24);
+    snprintf(p2, sizeof p2, "%s/one.pfm", dir);
+    write_pfm(p2, 64, 32, 1.0f, -1);
+    snprintf(p3, sizeof p3, "%s/nan.pfm", dir);
+    write_pfm(p3, 64, 32, 1.0f, 3 * (5 * 64 + 7) + 1);
+    /* bake: haar V and ρ, L = 3 (8×8 faces), reference at L = 4 */
+    snprintf(cmd, sizeof cmd, "%s scene %s --domain cube --res 8 --family-v haar --family-rho haar "
+             "--brdf lambert:1 --camera 0,0,4:0,0,0 --rays-per-texel 4 --reference-level 4 -q "
+             "-o %s/s.tws", tw_gen, p1, dir);
+    int rc = run(cmd);
+    CHECK(rc == 0, "bake failed (%d): %s", rc, cmd);
+    snprintf(cmd, sizeof cmd, "%s tensor --family haar --levels 3 --precision f64 -q -o %s/h.twt",
+             tw_gen, dir);
+    CHECK(run(cmd) == 0, "tensor haar failed");
+    snprintf(cmd, sizeof cmd, "%s tensor --family db2 --levels 3 -q -o %s/d.twt", tw_gen, dir);
+    CHECK(run(cmd) == 0, "tensor db2 failed");
+
+    const char *paths[3] = {"haar", "tensor", "reference"};
+    double *res[3] = {NULL, NULL, NULL};
+    size_t nres[3] = {0, 0, 0};
+    for (int p = 0; p < 3; p++) {
+        snprintf(cmd, sizeof cmd, "%s render --path %s --scene %s/s.tws --light %s --tensor %s/h.twt "
+                 "--vertices %s/%s.ply -o %s/%s.exr --width 64 --height 48 --threads 2 -q",
+                 tw_solve, paths[p], dir, p2, dir, dir, paths[p], dir, paths[p]);
+        CHECK(run(cmd) == 0, "render --path %s failed: %s", paths[p], cmd);
+        char ply[600], png[600], exr[600];
+        snprintf(ply, sizeof ply, "%s/%s.ply", dir, paths[p]);
+        snprintf(exr, sizeof exr, "%s/%s.exr", dir, paths[p]);
+        snprintf(png, sizeof png, "%s/%s.png", dir, paths[p]);
+        CHECK(exists(exr) && exists(png), "%s: image outputs written", paths[p]);
+        nres[p] = read_ply(ply, &res[p]);
+        CHECK(nres[p] == 2 + 11 * 24, "%s: PLY has %zu vertices", paths[p], nres[p]);
+        double worst = 0;
+        for (size_t v = 0; v < nres[p]; v++)
+            for (int c = 0; c < 3; c++) worst = fmax(worst, fabs(res[p][3 * v + c] - 1));
+        CHECK(worst < 2e-2, "white furnace, %s path: max |B - 1| = %.3g", paths[p], worst);
+        printf("white furnace via twsolve render, %s path (cube L=3): max |B - 1| = %.2e\n",
+               paths[p], worst);
+    }
+    if (nres[0] && nres[0] == nres[1]) {
+        double d = 0;
+        for (size_t e = 0; e < 3 * nres[0]; e++) d = fmax(d, fabs(res[0][e] - res[1][e]));
+        CHECK(d < 1e-6, "tensor path = haar tree via the CLI (max diff %.3g)", d);
+    }
+    /* threads 1 vs 2: byte-identical PLY */
+    snprintf(cmd, sizeof cmd, "%s render --path tensor --scene %s/s.tws --light %s --tensor %s/h.twt "
+             "--vertices %s/t1.ply --threads 1 -q", tw_solve, dir, p2, dir, dir);
+    CHECK(run(cmd) == 0, "render threads 1");
+    char a[600], c2[600];
+    snprintf(a, sizeof a, "%s/t1.ply", dir);
+    snprintf(c2, sizeof c2, "%s/tensor.ply", dir);
+    char *s1 = slurp(a), *s2 = slurp(c2);
+    CHECK(s1 && s2 && !strcmp(s1, s2), "threads 1 and 2: identical PLY");
+    free(s1), free(s2);
+    /* JSON summary */
+    snprintf(cmd, sizeof cmd, "%s render --path tensor --scene %s/s.tws --light %s --tensor %s/h.twt "
+             "--json > %s/out.json", tw_solve, dir, p2, dir, dir);
+    CHECK(system(cmd) == 0, "render --json");
+    snprintf(a, sizeof a, "%s/out.json", dir);
+    s1 = slurp(a);
+    CHECK(s1 && strstr(s1, "\"bytes_decompressed\": ") && strstr(s1, "\"tensor_file_bytes\": "),
+          "json names bytes decompressed and file size: %s", s1 ? s1 : "(none)");
+    free(s1);
+    /* bad inputs: exit status, message, no output */
+    struct { const char *args; int want; const char *msg; } bad[] = {
+        {"--path tensor --tensor DIR/d.twt --scene DIR/s.tws --light DIR/one.pfm", 1, "family"},
+        {"--path haar --scene DIR/missing.tws --light DIR/one.pfm", 1, "missing.tws"},
+        {"--path haar --scene DIR/s.tws --light DIR/missing.exr", 1, "missing.exr"},
+        {"--path haar --scene DIR/s.tws --light DIR/nan.pfm", 1, "nan.pfm"},
+        {"--path tensor --tensor DIR/s.tws --scene DIR/s.tws --light DIR/one.pfm", 1, "s.tws"},
+        {"--path haar --scene DIR/s.tws --light DIR/one.pfm --budget-l -3", 2, "budget-l"},
+        {"--path warp --scene DIR/s.tws --light DIR/one.pfm", 2, "warp"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
+        char args[1024], *o = args;
+        for (const char *q = bad[i].args; *q; q++) {
+            if (!strncmp(q, "DIR", 3)) o += sprintf(o, "%s", dir), q += 2;
+            else *o++ = *q;
+        }
+        *o = 0;
+        snprintf(cmd, sizeof cmd, "%s render %s -o %s/bad.exr --vertices %s/bad.ply 2>%s/err.txt",
+                 tw_solve, args, dir, dir, dir);
+        int r = system(cmd);
+        r = r == -1 ? -1 : WEXITSTATUS(r);
+        snprintf(a, sizeof a, "%s/err.txt", dir);
+        char *msg = slurp(a);
+        CHECK(r == bad[i].want, "bad input %zu: exit %d, want %d (%s)", i, r, bad[i].want, args);
+        CHECK(msg && strstr(msg, bad[i].msg), "bad input %zu: message names '%s': %s", i,
+              bad[i].msg, msg ? msg : "");
+        snprintf(a, sizeof a, "%s/bad.ply", dir);
+        snprintf(c2, sizeof c2, "%s/bad.exr", dir);
+        CHECK(!exists(a) && !exists(c2), "bad input %zu: no output file", i);
+        free(msg);
+    }
+    for (int p = 0; p < 3; p++) free(res[p]);
+    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
+    if (!th_fail_count) system(cmd);
+    else printf("kept %s for inspection\n", dir);
+    return th_finish("test_render_cli");
+}

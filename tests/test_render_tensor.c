@@ -1,0 +1,378 @@
+/* test_render_tensor.c — the tensor-file path of twsolve render against independent
+ * references: the Haar closed form (a Haar tensor file must give the same numbers), a
+ * brute-force Σ_ijk V_i L_j ρ_k C_ijk through tw_tensor_get, and a quadrature of the
+ * reconstructed functions at a finer level (high-order and mixed families); separable and
+ * materialized forms agree; thread counts give identical bits; the white furnace; and
+ * mismatched tensors are refused.  Tensors are made by build/twgen (system()). */
+#include "tests/harness.h"
+
+#include <unistd.h>
+
+#include "solver/render_internal.h"
+#include "triwave/dwt.h"
+#include "triwave/tensor.h"
+
+static char tmpdir[256];
+
+/* Runs `twgen tensor ARGS -o DIR/NAME` quietly; returns the malloc'd output path or NULL. */
+static char *make_tensor(const char *name, const char *args)
+{
+    const char *root = getenv("TW_REPO_ROOT"), *b = getenv("B");
+    char cmd[2048], *out = malloc(512);
+    snprintf(out, 512, "%s/%s", tmpdir, name);
+    if (access(out, R_OK) == 0) return out;
+    snprintf(cmd, sizeof cmd, "%s/%s/twgen tensor %s -q -o %s", root ? root : ".", b ? b : "build",
+             args, out);
+    int rc = system(cmd);
+    CHECK(rc == 0, "twgen failed (%d): %s", rc, cmd);
+    if (rc) {
+        free(out);
+        return NULL;
+    }
+    return out;
+}
+
+/* A small synthetic "scene": rows of sparse V and ρ̃ over one domain. */
+typedef struct synth {
+    tw_domain dom;   /* domain */
+    size_t count;    /* faces·N² */
+    tw_csr v, rho;   /* rows */
+    float *tex;      /* light texels, 3·count */
+} synth;
+
+/* Draws `rows` rows of nv / nr distinct sorted indices with coarse-biased values. */
+static void synth_rows(tw_csr *c, size_t rows, size_t n, size_t count, unsigned L,
+                       uint64_t *st)
+{
+    size_t n2 = (size_t)1 << (2 * L);
+    c->rows = rows;
+    c->off = malloc((rows + 1) * sizeof *c->off);
+    c->idx = malloc(rows * n * sizeof *c->idx);
+    c->val = malloc(rows * n * sizeof *c->val);
+    for (size_t r = 0; r < rows; r++) {
+        c->off[r] = r * n;
+        uint32_t *ix = c->idx + r * n;
+        size_t m = 0;
+        while (m < n) {
+            uint32_t x = (uint32_t)(th_rand_u64(st) % count);
+            int dup = 0;
+            for (size_t e = 0; e < m; e++) dup |= ix[e] == x;
+            if (!dup) ix[m++] = x;
+        }
+        for (size_t a = 1; a < n; a++)
+            for (size_t b = a; b > 0 && ix[b - 1] > ix[b]; b--) {
+                uint32_t t = ix[b]; ix[b] = ix[b - 1]; ix[b - 1] = t;
+            }
+        for (size_t e = 0; e < n; e++) {
+            unsigned b = (unsigned)(ix[e] % n2), row = b >> L, col = b & ((1u << L) - 1);
+            unsigned lev = row > col ? row : col;
+            c->val[r * n + e] = (float)((2 * th_rand_unit(st) - 1) / (1.0 + lev));
+        }
+    }
+    c->off[rows] = rows * n;
+}
+
+/* Builds a synthetic set on `dom` with rows × n entries and a random positive light. */
+static synth synth_make(tw_domain_kind kind, unsigned L, size_t rows, size_t n, uint64_t *st)
+{
+    synth s;
+    tw_domain_init(&s.dom, kind, L);
+    s.count = tw_domain_texels(&s.dom);
+    if (n > s.count) n = s.count;
+    synth_rows(&s.v, rows, n, s.count, L, st);
+    synth_rows(&s.rho, rows, n, s.count, L, st);
+    s.tex = malloc(3 * s.count * sizeof *s.tex);
+    for (size_t t = 0; t < 3 * s.count; t++) s.tex[t] = (float)(0.2 + th_rand_unit(st));
+    return s;
+}
+
+/* Frees a synthetic set. */
+static void synth_free(synth *s)
+{
+    tw_csr_free(&s->v);
+    tw_csr_free(&s->rho);
+    free(s->tex);
+}
+
+/* Renders s through tensor t (light in the tensor's F2) into rgb with `threads`. */
+static tw_result tensor_render(tw_tensor *t, const synth *s, unsigned threads, double *rgb)
+{
+    tw_light light;
+    tw_result r = tw_light_project(&light, &s->dom, tw_tensor_family(t, 1), s->tex, NULL);
+    if (r != TW_OK) return r;
+    tw_contracted m;
+    tw_error err;
+    r = tw_contract_light(t, &light, &s->v, &s->rho, 0, (size_t)256 << 20, &m, &err);
+    CHECK(r == TW_OK, "contract: %s", err.message);
+    if (r == TW_OK) {
+        tw_eval_plan plan = {NULL, &m};
+        tw_render_wavelet(&plan, &s->v, &s->rho, 1, threads, rgb);
+        tw_contracted_free(&m);
+    }
+    tw_light_free(&light);
+    return r;
+}
+
+/* Haar tensor file (both forms) = Haar closed form, on the cube at L = 3. */
+static void test_haar_file_vs_tree(const char *sep, const char *mat, uint64_t *st)
+{
+    synth s = synth_make(TW_DOMAIN_CUBE, 3, 40, 24, st);
+    double *tree = calloc(3 * 40, sizeof *tree), *a = calloc(3 * 40, sizeof *a),
+           *b = calloc(3 * 40, sizeof *b);
+    tw_family *haar = NULL;
+    tw_family_create("haar", &haar, NULL);
+    tw_light light;
+    tw_light_project(&light, &s.dom, haar, s.tex, NULL);
+    tw_haar_light h;
+    tw_haar_prepare(&light, &h, NULL);
+    tw_eval_plan plan = {&h, NULL};
+    tw_render_wavelet(&plan, &s.v, &s.rho, 1, 1, tree);
+    tw_tensor *ts = NULL, *tm = NULL;
+    CHECK(tw_tensor_open(sep, NULL, &ts, NULL) == TW_OK, "open %s", sep);
+    CHECK(tw_tensor_open(mat, NULL, &tm, NULL) == TW_OK, "open %s", mat);
+    if (ts && tm) {
+        tensor_render(ts, &s, 1, a);
+        tensor_render(tm, &s, 2, b);
+        for (size_t e = 0; e < 3 * 40; e++) {
+            CHECK_NEAR(a[e], tree[e], 1e-10, "haar separable file vs tree, entry %zu", e);
+            CHECK_NEAR(b[e], tree[e], 1e-10, "haar materialized file vs tree, entry %zu", e);
+        }
+        CHECK(tw_tensor_bytes_decompressed(ts) > 0, "separable: bytes decompressed counted");
+    }
+    tw_tensor_release(ts);
+    tw_tensor_release(tm);
+    tw_haar_free(&h);
+    tw_light_free(&light);
+    tw_family_destroy(haar);
+    free(tree), free(a), free(b);
+    synth_free(&s);
+}
+
+/* Tensor path = brute-force Σ_ijk V_i L_j ρ_k C_ijk via tw_tensor_get (octa, L = 3);
+ * separable = materialized; 1 thread = 2 threads bit for bit. */
+static void test_brute_force(const char *sep, const char *mat, const char *what, uint64_t *st)
+{
+    tw_tensor *ts = NULL, *tm = NULL;
+    CHECK(tw_tensor_open(sep, NULL, &ts, NULL) == TW_OK, "open %s", sep);
+    CHECK(tw_tensor_open(mat, NULL, &tm, NULL) == TW_OK, "open %s", mat);
+    if (!ts || !tm) {
+        tw_tensor_release(ts);
+        tw_tensor_release(tm);
+        return;
+    }
+    size_t rows = 6;
+    synth s = synth_make(TW_DOMAIN_OCTA, 3, rows, 10, st);
+    double *a = calloc(3 * rows, sizeof *a), *b = calloc(3 * rows, sizeof *b),
+           *c = calloc(3 * rows, sizeof *c);
+    tensor_render(ts, &s, 1, a);
+    tensor_render(ts, &s, 2, c);
+    tensor_render(tm, &s, 1, b);
+    CHECK(memcmp(a, c, 3 * rows * sizeof *a) == 0, "%s: threads 1 and 2 give identical bits",
+          what);
+    tw_light light;
+    tw_light_project(&light, &s.dom, tw_tensor_family(ts, 1), s.tex, NULL);
+    for (size_t r = 0; r < rows; r++) {
+        double want[3] = {0, 0, 0};
+        for (uint64_t x = s.v.off[r]; x < s.v.off[r + 1]; x++)
+            for (uint64_t z = s.rho.off[r]; z < s.rho.off[r + 1]; z++)
+                for (uint32_t j = 0; j < 64; j++) {
+                    double cijk = 0;
+                    tw_tensor_get(tm, s.v.idx[x], j, s.rho.idx[z], &cijk, NULL);
+                    for (int ch = 0; ch < 3; ch++)
+                        want[ch] += s.v.val[x] * s.rho.val[z] * light.coef[3 * j + ch] * cijk;
+                }
+        for (int ch = 0; ch < 3; ch++) {
+            CHECK_NEAR(b[3 * r + ch], want[ch], 1e-10, "%s materialized vs brute force r%zu", what, r);
+            CHECK_NEAR(a[3 * r + ch], b[3 * r + ch], 1e-10, "%s separable vs materialized r%zu",
+                       what, r);
+        }
+    }
+    tw_light_free(&light);
+    free(a), free(b), free(c);
+    synth_free(&s);
+    tw_tensor_release(ts);
+    tw_tensor_release(tm);
+}
+
+/* Reconstructs sparse coefficients (one octa face, level L, family f) at level L + k:
+ * embeds the pyramid in the top-left block of a 2^(L+k) pyramid (whose basis functions are
+ * the same functions) and reconstructs to point values; returns a malloc'd array. */
+static double *fine_values(const tw_family *f, unsigned L, unsigned k, const uint32_t *idx,
+                           const float *val, size_t n, const double *dense)
+{
+    unsigned N = 1u << L, M = N << k;
+    double *a = calloc((size_t)M * M, sizeof *a), *work = malloc(tw_dwt_work_size(L + k) * 8);
+    if (dense)
+        for (size_t b = 0; b < (size_t)N * N; b++) a[(b / N) * M + b % N] = dense[b];
+    for (size_t e = 0; e < n; e++) a[(idx[e] / N) * M + idx[e] % N] = val[e];
+    tw_dwt2_reconstruct(f, a, L + k, work);
+    free(work);
+    return a;
+}
+
+/* Tensor path = ∫ V L ρ of the reconstructed functions by a fine pixel-domain quadrature
+ * (level L + 5), high-order and mixed families, one octa face at L = 3. */
+static void test_quadrature(const char *path, const char *what, double tol, uint64_t *st)
+{
+    tw_tensor *t = NULL;
+    CHECK(tw_tensor_open(path, NULL, &t, NULL) == TW_OK, "open %s", path);
+    if (!t) return;
+    const unsigned L = 3, k = 5, M = 1u << (L + k);
+    synth s = synth_make(TW_DOMAIN_OCTA, L, 4, 12, st);
+    /* a smooth light: low-order texel pattern, so the quadrature converges fast */
+    for (size_t b = 0; b < s.count; b++) {
+        double u = (b % 8 + 0.5) / 8, v = (b / 8 + 0.5) / 8;
+        for (int c = 0; c < 3; c++)
+            s.tex[3 * b + c] = (float)(1 + 0.5 * sin(2 * M_PI * u + c) * cos(2 * M_PI * v));
+    }
+    double *rgb = calloc(3 * 4, sizeof *rgb);
+    tensor_render(t, &s, 1, rgb);
+    tw_light light;
+    tw_light_project(&light, &s.dom, tw_tensor_family(t, 1), s.tex, NULL);
+    double worst = 0;
+    for (size_t r = 0; r < 4; r++) {
+        double *V = fine_values(tw_tensor_family(t, 0), L, k, s.v.idx + s.v.off[r],
+                                s.v.val + s.v.off[r], 12, NULL);
+        double *R = fine_values(tw_tensor_family(t, 2), L, k, s.rho.idx + s.rho.off[r],
+                                s.rho.val + s.rho.off[r], 12, NULL);
+        double dense[64];
+        for (int ch = 0; ch < 3; ch++) {
+            for (int b = 0; b < 64; b++) dense[b] = light.coef[3 * b + ch];
+            double *Lf = fine_values(tw_tensor_family(t, 1), L, k, NULL, NULL, 0, dense);
+            double q = 0, scale = 0;
+            for (size_t p = 0; p < (size_t)M * M; p++) {
+                q += V[p] * Lf[p] * R[p];
+                scale += fabs(V[p] * Lf[p] * R[p]);
+            }
+            q /= (double)M * M;
+            scale /= (double)M * M;
+            worst = fmax(worst, fabs(rgb[3 * r + ch] - q) / scale);
+            CHECK(fabs(rgb[3 * r + ch] - q) <= tol * scale,
+                  "%s: tensor %.9g vs quadrature %.9g (scale %.3g, tol %g) row %zu ch %d", what,
+                  rgb[3 * r + ch], q, scale, tol, r, ch);
+            free(Lf);
+        }
+        free(V), free(R);
+    }
+    printf("%s: tensor path vs level-%u quadrature: worst |diff| / ∫|VLρ| = %.2e\n", what,
+           L + k, worst);
+    tw_light_free(&light);
+    free(rgb);
+    synth_free(&s);
+    tw_tensor_release(t);
+}
+
+/* White furnace through a coif1 tensor: V ≡ 1, L ≡ 1, Lambertian ρ̃ (albedo 1) projected in
+ * coif1 on the cube at L = 3: B = 1 up to the cos⁺ quadrature (< 3e-3). */
+static void test_furnace(const char *path)
+{
+    tw_tensor *t = NULL;
+    CHECK(tw_tensor_open(path, NULL, &t, NULL) == TW_OK, "open %s", path);
+    if (!t) return;
+    tw_domain dom = {TW_DOMAIN_CUBE, 3};
+    unsigned N = 8;
+    size_t n2 = 64, count = 6 * n2;
+    const tw_family *f = tw_tensor_family(t, 2);
+    double *rt = malloc(count * sizeof *rt), *work = malloc(tw_dwt_work_size(3) * 8);
+    float *one = malloc(3 * count * sizeof *one);
+    for (size_t e = 0; e < 3 * count; e++) one[e] = 1;
+    const double nrm[2][3] = {{0, 0, 1}, {0.48, 0.6, -0.64}};
+    tw_csr v, rho;
+    uint64_t voff[2] = {0, 6}, roff[2] = {0, 0};
+    uint32_t vidx[6];
+    float vval[6];
+    for (int fc = 0; fc < 6; fc++) vidx[fc] = (uint32_t)(fc * n2), vval[fc] = 1; /* V ≡ 1 = φ0 */
+    v = (tw_csr){1, voff, vidx, vval};
+    for (int k = 0; k < 2; k++) {
+        const unsigned S = 8;
+        double h = 1.0 / (N * S);
+        for (unsigned fc = 0; fc < 6; fc++)
+            for (unsigned row = 0; row < N; row++)
+                for (unsigned col = 0; col < N; col++) {
+                    double acc = 0;
+                    for (unsigned a = 0; a < S; a++)
+                        for (unsigned b = 0; b < S; b++) {
+                            double v0 = (row * S + a) * h, u0 = (col * S + b) * h, d[3];
+                            tw_domain_to_dir(&dom, fc, u0 + h / 2, v0 + h / 2, d);
+                            double c = d[0] * nrm[k][0] + d[1] * nrm[k][1] + d[2] * nrm[k][2];
+                            if (c > 0) acc += c / M_PI * tw_domain_rect_solid_angle(&dom, fc, u0, v0, u0 + h, v0 + h);
+                        }
+                    rt[fc * n2 + row * N + col] = acc * n2;
+                }
+        for (unsigned fc = 0; fc < 6; fc++) tw_dwt2_project(f, rt + fc * n2, 3, work);
+        uint32_t ridx[384];
+        float rval[384];
+        size_t m = 0;
+        for (size_t i = 0; i < count; i++)
+            if (rt[i] != 0) ridx[m] = (uint32_t)i, rval[m] = (float)rt[i], m++;
+        roff[1] = m;
+        rho = (tw_csr){1, roff, ridx, rval};
+        tw_light light;
+        tw_light_project(&light, &dom, tw_tensor_family(t, 1), one, NULL);
+        tw_contracted mc;
+        double out[3] = {0, 0, 0};
+        if (tw_contract_light(t, &light, &v, &rho, 0, (size_t)64 << 20, &mc, NULL) == TW_OK) {
+            tw_contracted_eval(&mc, vidx, vval, 6, ridx, rval, m, out);
+            tw_contracted_free(&mc);
+        }
+        tw_light_free(&light);
+        for (int ch = 0; ch < 3; ch++)
+            CHECK_NEAR(out[ch], 1.0, 3e-3, "white furnace (tensor path) normal %d ch %d", k, ch);
+        printf("white furnace, tensor path, cube L=3, normal %d: B = %.6f\n", k, out[0]);
+    }
+    free(rt), free(work), free(one);
+    tw_tensor_release(t);
+}
+
+/* A tensor of the wrong level or families is refused with a message naming both sides. */
+static void test_mismatch(const char *path)
+{
+    tw_tensor *t = NULL;
+    if (tw_tensor_open(path, NULL, &t, NULL) != TW_OK) return;
+    tw_scene_info info;
+    memset(&info, 0, sizeof info);
+    tw_domain_init(&info.domain, TW_DOMAIN_CUBE, 4);
+    strcpy(info.family_v, "db2");
+    strcpy(info.family_rho, "db2");
+    tw_error err;
+    CHECK(tw_render_check_tensor(t, &info, &err) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(err.message, "L = 3") && strstr(err.message, "L = 4"),
+          "level mismatch named: %s", err.message);
+    info.domain.level = 3;
+    strcpy(info.family_rho, "coif1");
+    CHECK(tw_render_check_tensor(t, &info, &err) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(err.message, "coif1"),
+          "family mismatch named: %s", err.message);
+    strcpy(info.family_rho, "db2");
+    CHECK(tw_render_check_tensor(t, &info, &err) == TW_OK, "matching tensor accepted");
+    tw_tensor_release(t);
+}
+
+int main(void)
+{
+    uint64_t st = th_seed();
+    snprintf(tmpdir, sizeof tmpdir, "/tmp/tw_test_render_tensor.%d", (int)getpid());
+    mkdir(tmpdir, 0700);
+    char *hs = make_tensor("haar-s.twt", "--family haar --levels 3 --precision f64");
+    char *hm = make_tensor("haar-m.twt", "--family haar --levels 3 --precision f64 --materialize");
+    char *ds = make_tensor("db2-s.twt", "--family db2 --levels 3 --precision f64");
+    char *dm = make_tensor("db2-m.twt", "--family db2 --levels 3 --precision f64 --materialize");
+    char *xs = make_tensor("mix-s.twt", "--family haar,coif1,db2 --levels 3 --precision f64");
+    char *xm = make_tensor("mix-m.twt",
+                           "--family haar,coif1,db2 --levels 3 --precision f64 --materialize");
+    char *cs = make_tensor("coif1-s.twt", "--family coif1 --levels 3 --precision f64");
+    if (hs && hm) test_haar_file_vs_tree(hs, hm, &st);
+    if (ds && dm) test_brute_force(ds, dm, "db2", &st);
+    if (xs && xm) test_brute_force(xs, xm, "haar/coif1/db2", &st);
+    if (ds) test_quadrature(ds, "db2", 2e-2, &st);
+    if (xs) test_quadrature(xs, "haar/coif1/db2", 2e-2, &st);
+    if (cs) test_furnace(cs);
+    if (ds) test_mismatch(ds);
+    char *all[] = {hs, hm, ds, dm, xs, xm, cs};
+    for (size_t i = 0; i < sizeof all / sizeof *all; i++) {
+        if (all[i]) unlink(all[i]);
+        free(all[i]);
+    }
+    rmdir(tmpdir);
+    return th_finish("test_render_tensor");
+}
