@@ -13,8 +13,8 @@ static char dir[256], tw_gen[1024], tw_solve[1024];
 /* Runs a shell command, returning its exit status (or -1); stdout/stderr to log. */
 static int run(const char *cmd)
 {
-    char full[4096];
-    snprintf(full, sizeof full, "%s >>%s/log.txt 2>&1", cmd, dir);
+    char full[8192];
+    snprintf(full, sizeof full, "%.4096s >>%.256s/log.txt 2>&1", cmd, dir);
     int rc = system(full);
     return rc == -1 ? -1 : WEXITSTATUS(rc);
 }
