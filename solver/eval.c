@@ -64,6 +64,9 @@ double tw_relative_rms(const double *b, const double *ref, size_t rows, size_t s
 void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
                         const uint32_t *ri, const float *rv, size_t nr, double out[3])
 {
+    enum { CHUNK = 256 };
+    int32_t colbuf[CHUNK]; /* ρ̃ entries of the current face mapped to M columns (·3) */
+    double valbuf[CHUNK];
     double a0 = 0, a1 = 0, a2 = 0;
     size_t n2 = m->n2, stride = m->rows * m->cols * 3;
     size_t ka = 0;
@@ -75,20 +78,28 @@ void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float 
         size_t kb = ka;
         while (kb < nr && ri[kb] / n2 == f) kb++;
         const double *M = m->m + f * stride;
-        for (size_t a = e; a < e1; a++) {
-            int32_t row = m->row_of[vi[a] % n2];
-            if (row < 0) continue;
-            const double *Mr = M + (size_t)row * m->cols * 3;
-            double s0 = 0, s1 = 0, s2 = 0;
-            for (size_t b = ka; b < kb; b++) {
+        /* the face's ρ̃ entries, in chunks of CHUNK, mapped once */
+        for (size_t c0 = ka; c0 < kb; c0 += CHUNK) {
+            size_t c1 = c0 + CHUNK < kb ? c0 + CHUNK : kb, nc = 0;
+            for (size_t b = c0; b < c1; b++) {
                 int32_t col = m->col_of[ri[b] % n2];
                 if (col < 0) continue;
-                const double *c = Mr + (size_t)col * 3;
-                double w = rv[b];
-                s0 += w * c[0], s1 += w * c[1], s2 += w * c[2];
+                colbuf[nc] = 3 * col;
+                valbuf[nc++] = rv[b];
             }
-            double x = vv[a];
-            a0 += x * s0, a1 += x * s1, a2 += x * s2;
+            for (size_t a = e; a < e1; a++) {
+                int32_t row = m->row_of[vi[a] % n2];
+                if (row < 0) continue;
+                const double *Mr = M + (size_t)row * m->cols * 3;
+                double s0 = 0, s1 = 0, s2 = 0;
+                for (size_t b = 0; b < nc; b++) {
+                    const double *c = Mr + colbuf[b];
+                    double w = valbuf[b];
+                    s0 += w * c[0], s1 += w * c[1], s2 += w * c[2];
+                }
+                double x = vv[a];
+                a0 += x * s0, a1 += x * s1, a2 += x * s2;
+            }
         }
         e = e1;
         ka = kb;
