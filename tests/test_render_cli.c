@@ -1,12 +1,14 @@
 /* test_render_cli.c — `twsolve render` end to end on a scene baked here (build/twgen scene on
  * a unit sphere written by the test, a constant light written as PFM by hand): the white
  * furnace on every path (haar, tensor, reference: B ≡ 1 on a convex Lambertian albedo-1
- * surface under L ≡ 1), the tensor path equal to the Haar tree, identical output for 1 and
- * 2 threads, the image outputs, and bad inputs (mismatched tensor, missing file, NaN pixel,
+ * surface under L ≡ 1; tensors from the generator library), the tensor path equal to the
+ * Haar tree, identical output for 1 and 2 threads, the image outputs, and bad inputs (mismatched tensor, missing file, NaN pixel,
  * bad flag) failing with a message, the right exit status and no output file. */
 #include "tests/harness.h"
 
 #include <unistd.h>
+
+#include "tests/render_tensor_util.h"
 
 static char dir[256], tw_gen[1024], tw_solve[1024];
 
@@ -25,27 +27,33 @@ static int exists(const char *path)
     return access(path, F_OK) == 0;
 }
 
-/* Writes a UV sphere of radius 1 (rings × segments) as OBJ. */
+/* Writes a UV sphere of radius 1 (rings × segments) as OBJ with exact outward normals
+ * (vn = position) on every corner, quads and triangles. */
 static void write_sphere(const char *path, int rings, int segs)
 {
     FILE *fp = fopen(path, "w");
-    fprintf(fp, "v 0 1 0\n");
+    fprintf(fp, "v 0 1 0\nvn 0 1 0\n");
     for (int r = 1; r < rings; r++)
         for (int s = 0; s < segs; s++) {
             double th = M_PI * r / rings, ph = 2 * M_PI * s / segs;
-            fprintf(fp, "v %.9f %.9f %.9f\n", sin(th) * cos(ph), cos(th), sin(th) * sin(ph));
+            double x = sin(th) * cos(ph), y = cos(th), z = sin(th) * sin(ph);
+            fprintf(fp, "v %.9f %.9f %.9f\nvn %.9f %.9f %.9f\n", x, y, z, x, y, z);
         }
-    fprintf(fp, "v 0 -1 0\n");
+    fprintf(fp, "v 0 -1 0\nvn 0 -1 0\n");
     int south = 2 + (rings - 1) * segs;
-    for (int s = 0; s < segs; s++) fprintf(fp, "f 1 %d %d\n", 2 + (s + 1) % segs, 2 + s);
+    for (int s = 0; s < segs; s++) {
+        int p = 2 + (s + 1) % segs, q = 2 + s;
+        fprintf(fp, "f 1//1 %d//%d %d//%d\n", p, p, q, q);
+    }
     for (int r = 0; r < rings - 2; r++)
         for (int s = 0; s < segs; s++) {
             int a = 2 + r * segs + s, b = 2 + r * segs + (s + 1) % segs;
-            fprintf(fp, "f %d %d %d %d\n", a, b, b + segs, a + segs);
+            fprintf(fp, "f %d//%d %d//%d %d//%d %d//%d\n", a, a, b, b, b + segs, b + segs,
+                    a + segs, a + segs);
         }
     for (int s = 0; s < segs; s++) {
-        int base = 2 + (rings - 2) * segs;
-        fprintf(fp, "f %d %d %d\n", base + s, base + (s + 1) % segs, south);
+        int base = 2 + (rings - 2) * segs, p = base + s, q = base + (s + 1) % segs;
+        fprintf(fp, "f %d//%d %d//%d %d//%d\n", p, p, q, q, south, south);
     }
     fclose(fp);
 }
@@ -62,8 +70,9 @@ static void write_pfm(const char *path, int w, int h, float c, int nan_at)
     fclose(fp);
 }
 
-/* Reads the red/green/blue of a PLY written by twsolve render; returns the vertex count. */
-static size_t read_ply(const char *path, double **rgb)
+/* Reads the red/green/blue (and positions, if pos is not NULL) of a PLY written by twsolve
+ * render; returns the vertex count. */
+static size_t read_ply(const char *path, double **rgb, double **pos)
 {
     FILE *fp = fopen(path, "r");
     char line[512];
@@ -75,6 +84,7 @@ static size_t read_ply(const char *path, double **rgb)
         if (!strncmp(line, "end_header", 10)) break;
     }
     *rgb = malloc(3 * (n ? n : 1) * sizeof **rgb);
+    if (pos) *pos = malloc(3 * (n ? n : 1) * sizeof **pos);
     for (size_t v = 0; v < n; v++) {
         double x, y, z;
         if (fscanf(fp, "%lf %lf %lf %lf %lf %lf", &x, &y, &z, &(*rgb)[3 * v], &(*rgb)[3 * v + 1],
@@ -82,6 +92,7 @@ static size_t read_ply(const char *path, double **rgb)
             n = v;
             break;
         }
+        if (pos) (*pos)[3 * v] = x, (*pos)[3 * v + 1] = y, (*pos)[3 * v + 2] = z;
     }
     fclose(fp);
     return n;
@@ -122,11 +133,8 @@ int main(void)
              "-o %s/s.tws", tw_gen, p1, dir);
     int rc = run(cmd);
     CHECK(rc == 0, "bake failed (%d): %s", rc, cmd);
-    snprintf(cmd, sizeof cmd, "%s tensor --family haar --levels 3 --precision f64 -q -o %s/h.twt",
-             tw_gen, dir);
-    CHECK(run(cmd) == 0, "tensor haar failed");
-    snprintf(cmd, sizeof cmd, "%s tensor --family db2 --levels 3 -q -o %s/d.twt", tw_gen, dir);
-    CHECK(run(cmd) == 0, "tensor db2 failed");
+    free(make_tensor(dir, "h.twt", "haar", 3, TW_TENSOR_SEPARABLE));
+    free(make_tensor(dir, "d.twt", "db2", 3, TW_TENSOR_SEPARABLE));
 
     const char *paths[3] = {"haar", "tensor", "reference"};
     double *res[3] = {NULL, NULL, NULL};
@@ -141,14 +149,29 @@ int main(void)
         snprintf(exr, sizeof exr, "%s/%s.exr", dir, paths[p]);
         snprintf(png, sizeof png, "%s/%s.png", dir, paths[p]);
         CHECK(exists(exr) && exists(png), "%s: image outputs written", paths[p]);
-        nres[p] = read_ply(ply, &res[p]);
+        double *pos = NULL;
+        nres[p] = read_ply(ply, &res[p], &pos);
         CHECK(nres[p] == 2 + 11 * 24, "%s: PLY has %zu vertices", paths[p], nres[p]);
-        double worst = 0;
-        for (size_t v = 0; v < nres[p]; v++)
-            for (int c = 0; c < 3; c++) worst = fmax(worst, fabs(res[p][3 * v + c] - 1));
+        /* front-facing vertices (n·ω_o > 0.1, n = p on the unit sphere, eye (0,0,4)) see
+         * B = 1; back-facing ones B = 0 (the BRDF is 0 with the viewer below the horizon) */
+        double worst = 0, back = 0;
+        size_t front = 0;
+        for (size_t v = 0; v < nres[p]; v++) {
+            const double *x = pos + 3 * v;
+            double wo[3] = {-x[0], -x[1], 4 - x[2]}, len = sqrt(wo[0] * wo[0] + wo[1] * wo[1] + wo[2] * wo[2]);
+            double c = (x[0] * wo[0] + x[1] * wo[1] + x[2] * wo[2]) / len;
+            for (int ch = 0; ch < 3; ch++) {
+                if (c > 0.1) worst = fmax(worst, fabs(res[p][3 * v + ch] - 1));
+                else if (c < -0.1) back = fmax(back, fabs(res[p][3 * v + ch]));
+            }
+            front += c > 0.1;
+        }
+        CHECK(front > 50, "%s: %zu front-facing vertices", paths[p], front);
         CHECK(worst < 2e-2, "white furnace, %s path: max |B - 1| = %.3g", paths[p], worst);
-        printf("white furnace via twsolve render, %s path (cube L=3): max |B - 1| = %.2e\n",
-               paths[p], worst);
+        CHECK(back == 0, "%s: back-facing vertices are black (max %.3g)", paths[p], back);
+        printf("white furnace via twsolve render, %s path (cube L=3): max |B - 1| = %.2e over "
+               "%zu front-facing vertices\n", paths[p], worst, front);
+        free(pos);
     }
     if (nres[0] && nres[0] == nres[1]) {
         double d = 0;

@@ -9,80 +9,10 @@
 
 #include <unistd.h>
 
-#include "precompute/tensor/generate_internal.h"
+#include "tests/render_tensor_util.h"
 #include "solver/render_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/tensor.h"
-
-static char tmpdir[256];
-
-/* The generator's sink: hands each block to the tensor writer. */
-static tw_result writer_sink(void *user, const tw_tensor_block_key *key, size_t n,
-                             const uint32_t *idx, const double *value,
-                             const tw_prune_stats *stats, tw_error *err)
-{
-    return tw_tensor_writer_add_block(user, key, n, idx, value, stats, err);
-}
-
-/* Writes the exact (ε = 0, float64) tensor of families "F1,F2,F3" (or one name) at level L
- * in the given form to DIR/NAME with the generator library; returns the malloc'd path. */
-static char *make_tensor(const char *name, const char *families, unsigned L,
-                         tw_tensor_form form)
-{
-    char *out = malloc(512), buf[128];
-    snprintf(out, 512, "%s/%s", tmpdir, name);
-    snprintf(buf, sizeof buf, "%s", families);
-    const char *names[3];
-    char *save = NULL, *tok = strtok_r(buf, ",", &save);
-    for (int s = 0; s < 3; s++) {
-        names[s] = tok;
-        char *nx = strtok_r(NULL, ",", &save);
-        if (nx) tok = nx;
-    }
-    tw_family *fam[3] = {NULL, NULL, NULL};
-    tw_mask mask[3];
-    for (int s = 0; s < 3; s++) {
-        CHECK(tw_family_create(names[s], &fam[s], NULL) == TW_OK, "family %s", names[s]);
-        mask[s].h = tw_family_rec_lo(fam[s]);
-        mask[s].n = tw_family_length(fam[s]);
-    }
-    tw_tensor_write_options opt;
-    memset(&opt, 0, sizeof opt);
-    opt.size = sizeof opt;
-    for (int s = 0; s < 3; s++) opt.family[s] = fam[s];
-    opt.levels = L;
-    opt.eps = 0;
-    opt.form = form;
-    opt.precision = TW_PRECISION_F64;
-    opt.threads = 1;
-    opt.shard_count = 1;
-    tw_tensor_writer *w = NULL;
-    tw_error err;
-    tw_result r = tw_tensor_writer_create(out, &opt, &w, &err);
-    if (r == TW_OK) {
-        tw_gen_job job;
-        memset(&job, 0, sizeof job);
-        for (int s = 0; s < 3; s++) job.mask[s] = mask[s];
-        job.levels = L;
-        job.eps = 0;
-        job.form = form;
-        job.threads = 1;
-        job.shard_index = 0;
-        job.shard_count = 1;
-        job.sink = writer_sink;
-        job.sink_user = w;
-        r = tw_gen_run(&job, NULL, &err);
-        if (r == TW_OK) r = tw_tensor_writer_finish(w, &err);
-    }
-    tw_tensor_writer_destroy(w);
-    for (int s = 0; s < 3; s++) tw_family_destroy(fam[s]);
-    CHECK(r == TW_OK, "generate %s: %s", name, err.message);
-    if (r != TW_OK) {
-        free(out);
-        return NULL;
-    }
-    return out;
-}
 
 /* A small synthetic "scene": rows of sparse V and ρ̃ over one domain. */
 typedef struct synth {
@@ -403,16 +333,17 @@ static void test_mismatch(const char *path)
 int main(void)
 {
     uint64_t st = th_seed();
+    char tmpdir[256];
     snprintf(tmpdir, sizeof tmpdir, "/tmp/tw_test_render_tensor.%d", (int)getpid());
     mkdir(tmpdir, 0700);
     const tw_tensor_form S = TW_TENSOR_SEPARABLE, Mz = TW_TENSOR_MATERIALIZED;
-    char *hs = make_tensor("haar-s.twt", "haar", 3, S);
-    char *hm = make_tensor("haar-m.twt", "haar", 3, Mz);
-    char *ds = make_tensor("db2-s.twt", "db2", 3, S);
-    char *dm = make_tensor("db2-m.twt", "db2", 3, Mz);
-    char *xs = make_tensor("mix-s.twt", "haar,coif1,db2", 3, S);
-    char *xm = make_tensor("mix-m.twt", "haar,coif1,db2", 3, Mz);
-    char *cs = make_tensor("coif1-s.twt", "coif1", 3, S);
+    char *hs = make_tensor(tmpdir, "haar-s.twt", "haar", 3, S);
+    char *hm = make_tensor(tmpdir, "haar-m.twt", "haar", 3, Mz);
+    char *ds = make_tensor(tmpdir, "db2-s.twt", "db2", 3, S);
+    char *dm = make_tensor(tmpdir, "db2-m.twt", "db2", 3, Mz);
+    char *xs = make_tensor(tmpdir, "mix-s.twt", "haar,coif1,db2", 3, S);
+    char *xm = make_tensor(tmpdir, "mix-m.twt", "haar,coif1,db2", 3, Mz);
+    char *cs = make_tensor(tmpdir, "coif1-s.twt", "coif1", 3, S);
     if (hs && hm) test_haar_file_vs_tree(hs, hm, &st);
     if (ds && dm) test_brute_force(ds, dm, "db2", &st);
     if (xs && xm) test_brute_force(xs, xm, "haar/coif1/db2", &st);
