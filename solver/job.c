@@ -112,7 +112,16 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
     if (r != TW_OK) goto fail_plan;
     st->setup_seconds = tw_now_seconds() - t0;
     size_t stride = q->stride ? q->stride : 1;
+    if (q->min_seconds > 0) /* warm-up pass: page faults, thread start, caches */
+        tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb);
     st->eval_seconds = tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb);
+    st->passes_timed = 1;
+    for (double spent = st->eval_seconds; spent < q->min_seconds && st->passes_timed < 1000;) {
+        double s = tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb);
+        spent += s;
+        st->passes_timed++;
+        if (s < st->eval_seconds) st->eval_seconds = s;
+    }
     for (size_t v = 0; v < q->v->rows; v += stride) {
         st->evaluated++;
         st->nnz_v += q->v->off[v + 1] - q->v->off[v];

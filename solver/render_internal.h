@@ -244,12 +244,15 @@ typedef struct tw_render_request {
     size_t cap_bytes;             /* tensor path: memory cap of the contraction per pass */
     size_t stride;                /* evaluate every stride-th vertex (1 = all) */
     unsigned threads;             /* OpenMP threads of the vertex loop */
+    double min_seconds;           /* repeat the vertex loop until this much time has passed
+                                     and report the fastest pass (0 = one pass) */
 } tw_render_request;
 
 /* What a render measured. */
 typedef struct tw_render_stats {
     double setup_seconds;         /* light projection + Haar prep or tensor contraction */
-    double eval_seconds;          /* the per-vertex loop */
+    double eval_seconds;          /* the per-vertex loop (fastest pass) */
+    unsigned passes_timed;        /* passes of the vertex loop that were timed */
     size_t evaluated;             /* vertices evaluated */
     size_t light_kept;            /* light coefficients after the budget */
     uint64_t nnz_v, nnz_rho;      /* coefficients in the evaluated rows */

@@ -38,6 +38,8 @@ static void bench_usage(FILE *fp)
         "  --stride K          reference and error on every K-th vertex (1)\n"
         "  --ref-sub S         reference sample points per texel side (1)\n"
         "  --mem-mb N          tensor contraction memory cap (1024)\n"
+        "  --min-seconds S     repeat each vertex loop for at least S seconds and report\n"
+        "                      the fastest pass (0.2)\n"
         "  --csv FILE --table FILE.md --svg FILE   outputs (atomic)\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  -q, -v              quiet / verbose\n"
@@ -61,6 +63,7 @@ typedef struct bench_args {
     double eps[BENCH_MAX_LIST];          /* ε list */
     size_t neps;
     long stride, ref_sub, mem_mb, threads;
+    double min_seconds;                  /* --min-seconds: timing repetitions */
     const char *csv, *table, *svg;       /* outputs */
     int quiet, verbose;
 } bench_args;
@@ -102,7 +105,7 @@ static int bench_parse(int argc, char **argv, bench_args *a)
 {
     static const char *prog = "twsolve bench";
     memset(a, 0, sizeof *a);
-    a->stride = 1, a->ref_sub = 1, a->mem_mb = 1024;
+    a->stride = 1, a->ref_sub = 1, a->mem_mb = 1024, a->min_seconds = 0.2;
     int n;
     for (int i = 1; i < argc; i++) {
         const char *f = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
@@ -143,6 +146,8 @@ static int bench_parse(int argc, char **argv, bench_args *a)
             a->neps = (size_t)n;
         } else if (!strcmp(f, "--stride")) {
             if (tw_cli_parse_long(prog, f, val, 1, 1L << 30, &a->stride)) return -1;
+        } else if (!strcmp(f, "--min-seconds")) {
+            if (tw_cli_parse_double(prog, f, val, 0, 3600, &a->min_seconds)) return -1;
         } else if (!strcmp(f, "--ref-sub")) {
             if (tw_cli_parse_long(prog, f, val, 1, 8, &a->ref_sub)) return -1;
         } else if (!strcmp(f, "--mem-mb")) {
@@ -310,7 +315,8 @@ int twsolve_cmd_bench(int argc, char **argv)
                             tw_render_request q = {tensor ? TW_PATH_TENSOR : TW_PATH_HAAR,
                                                    &info, &v, &rho, tensor, tex,
                                                    (size_t)a.bl[il], 0, tensor ? a.eps[ie] : 0,
-                                                   (size_t)a.mem_mb << 20, 1, threads};
+                                                   (size_t)a.mem_mb << 20, 1, threads,
+                                                   a.min_seconds};
                             tw_render_stats st;
                             uint64_t dec0 = tensor ? tw_tensor_bytes_decompressed(tensor) : 0;
                             tw_error e2;
