@@ -176,19 +176,47 @@ static void test_brute_force(const char *sep, const char *mat, const char *what,
     tw_tensor_release(tm);
 }
 
-/* Reconstructs sparse coefficients (one octa face, level L, family f) at level L + k:
- * embeds the pyramid in the top-left block of a 2^(L+k) pyramid (whose basis functions are
- * the same functions) and reconstructs to point values; returns a malloc'd array. */
+/* One refinement step along one axis of a periodic 2D array of scaling coefficients:
+ * φ_{j,x} = Σ_n h_n φ_{j+1, 2x+n} (the convention's φ_{L,x}(u) = 2^{L/2} φ(2^L u − x), no
+ * PyWavelets phase), so out[y] = Σ_x in[x] h[y − 2x] mod 2n.  `rows` × `cols` row-major;
+ * axis 0 doubles the rows, axis 1 the columns.  Returns a new malloc'd array. */
+static double *refine_axis(const double *in, size_t rows, size_t cols, int axis,
+                           const double *h, size_t nh)
+{
+    size_t R = axis == 0 ? 2 * rows : rows, C = axis == 1 ? 2 * cols : cols;
+    double *out = calloc(R * C, sizeof *out);
+    for (size_t r = 0; r < rows; r++)
+        for (size_t c = 0; c < cols; c++) {
+            double x = in[r * cols + c];
+            if (x == 0) continue;
+            for (size_t n = 0; n < nh; n++) {
+                if (axis == 0) out[((2 * r + n) % R) * C + c] += x * h[n];
+                else out[r * C + (2 * c + n) % C] += x * h[n];
+            }
+        }
+    return out;
+}
+
+/* Point values at level L + k of the function with sparse (or dense) level-L coefficients
+ * in family f on one face: inverse transform to the level-L scaling coefficients (the
+ * definition of the basis), k refinement steps per the convention, times 2^(L+k). */
 static double *fine_values(const tw_family *f, unsigned L, unsigned k, const uint32_t *idx,
                            const float *val, size_t n, const double *dense)
 {
-    unsigned N = 1u << L, M = N << k;
-    double *a = calloc((size_t)M * M, sizeof *a), *work = malloc(tw_dwt_work_size(L + k) * 8);
-    if (dense)
-        for (size_t b = 0; b < (size_t)N * N; b++) a[(b / N) * M + b % N] = dense[b];
-    for (size_t e = 0; e < n; e++) a[(idx[e] / N) * M + idx[e] % N] = val[e];
-    tw_dwt2_reconstruct(f, a, L + k, work);
+    size_t N = (size_t)1 << L;
+    double *a = calloc(N * N, sizeof *a), *work = malloc(tw_dwt_work_size(L) * 8);
+    if (dense) memcpy(a, dense, N * N * sizeof *a);
+    for (size_t e = 0; e < n; e++) a[idx[e]] = val[e];
+    tw_dwt2_inverse(f, a, L, work);
     free(work);
+    size_t side = N;
+    for (unsigned s = 0; s < k; s++, side *= 2) {
+        double *b = refine_axis(a, side, side, 0, tw_family_rec_lo(f), tw_family_length(f));
+        free(a);
+        a = refine_axis(b, 2 * side, side, 1, tw_family_rec_lo(f), tw_family_length(f));
+        free(b);
+    }
+    for (size_t p = 0; p < side * side; p++) a[p] *= (double)side;
     return a;
 }
 
@@ -347,7 +375,7 @@ int main(void)
     if (hs && hm) test_haar_file_vs_tree(hs, hm, &st);
     if (ds && dm) test_brute_force(ds, dm, "db2", &st);
     if (xs && xm) test_brute_force(xs, xm, "haar/coif1/db2", &st);
-    if (ds) test_quadrature(ds, "db2", 2e-2, &st);
+    if (ds) test_quadrature(ds, "db2", 1e-4, &st);
     if (xs) test_quadrature(xs, "haar/coif1/db2", 2e-2, &st);
     if (cs) test_furnace(cs);
     if (ds) test_mismatch(ds);
