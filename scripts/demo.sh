@@ -1,7 +1,57 @@
 #!/bin/sh
-# demo.sh — the main job on the bundled default scene (`make demo`).
-# Interim (issue 2): energy compaction of the built-in test image per wavelet family; the
-# full pipeline replaces this once the tensor and solver commands land.
+# demo.sh — the main job on the bundled default scene (`make demo`): bake the torus-knot scene
+# of data/demo/ three ways (Haar; coif2; Haar visibility with coif2 BRDF and light), generate
+# the matching tensors, relight under the bundled CC0 courtyard map by the Haar closed form,
+# the tensor files and the wavelet-free reference, and print an error/time table.  Needs
+# nothing outside the repository; outputs stay in $B/demo/.  About a minute on 2 cores.
 set -eu
 B=${B:-build}
-exec "$B/twgen" compaction
+OUT=$B/demo
+MESH=data/demo/demo.obj
+LIGHT=data/demo/courtyard.exr
+CAM=0,1.4,6.5:0,1.1,0
+RES=16              # 6 × 16 × 16 texels, L = 4; reference visibility at L = 5
+L=4
+BRDF=ggx:0.3
+KEEP=128
+mkdir -p "$OUT"
+[ -f "$MESH" ] || { echo "demo.sh: $MESH missing (the bundled scene)" >&2; exit 1; }
+[ -f "$LIGHT" ] || { echo "demo.sh: $LIGHT missing (the bundled light)" >&2; exit 1; }
+
+say() { printf '== %s\n' "$*"; }
+start=$(date +%s)
+
+say "tensors (twgen tensor, L = $L)"
+"$B/twgen" tensor --family haar --levels $L -q -o "$OUT/haar.twt"
+"$B/twgen" tensor --family coif2 --levels $L --eps 1e-5 -q -o "$OUT/coif2.twt"
+"$B/twgen" tensor --family haar,coif2,coif2 --levels $L --eps 1e-5 -q -o "$OUT/haar-coif2.twt"
+
+for pair in haar:haar coif2:coif2 haar:coif2; do
+  fv=${pair%%:*}; fr=${pair##*:}
+  say "bake $fv V, $fr rho (twgen scene, $BRDF, keep $KEEP)"
+  "$B/twgen" scene "$MESH" --domain cube --res $RES --family-v "$fv" --family-rho "$fr" \
+    --brdf $BRDF --camera "$CAM" --rays-per-texel 4 --keep $KEEP -q -o "$OUT/scene-$fv-$fr.tws"
+done
+
+say "render (twsolve render; images and PLYs in $OUT)"
+R="$B/twsolve render --light $LIGHT --clamp-negative --width 480 --height 360 --exposure 1"
+$R --path reference --scene "$OUT/scene-haar-haar.tws" -o "$OUT/reference.exr" \
+   --vertices "$OUT/reference.ply"
+$R --path haar --scene "$OUT/scene-haar-haar.tws" -o "$OUT/haar-tree.exr" \
+   --vertices "$OUT/haar-tree.ply"
+$R --path tensor --tensor "$OUT/coif2.twt" --scene "$OUT/scene-coif2-coif2.tws" \
+   -o "$OUT/coif2.exr" --vertices "$OUT/coif2.ply"
+$R --path tensor --tensor "$OUT/haar-coif2.twt" --scene "$OUT/scene-haar-coif2.tws" \
+   -o "$OUT/haar-coif2.exr" --vertices "$OUT/haar-coif2.ply"
+
+say "error against the reference and time per vertex (twsolve bench)"
+"$B/twsolve" bench -q --light "$LIGHT" --clamp-negative --min-seconds 0.1 \
+  --run "$OUT/scene-haar-haar.tws:haar" \
+  --run "$OUT/scene-haar-haar.tws:$OUT/haar.twt" \
+  --run "$OUT/scene-coif2-coif2.tws:$OUT/coif2.twt" \
+  --run "$OUT/scene-haar-coif2.tws:$OUT/haar-coif2.twt" \
+  --budget-v 16,64,0 --budget-rho 16,64,0 --budget-l 64,256,0 \
+  --csv "$OUT/bench.csv" --table "$OUT/bench.md" --svg "$OUT/bench.svg"
+echo
+echo "demo: done in $(( $(date +%s) - start )) s; outputs in $OUT (reference.png, haar-tree.png,"
+echo "      coif2.png, haar-coif2.png, bench.csv, bench.md, bench.svg)"

@@ -41,6 +41,7 @@ static void bench_usage(FILE *fp)
         "  --min-seconds S     repeat each vertex loop for at least S seconds and report\n"
         "                      the fastest pass (0.2)\n"
         "  --csv FILE --table FILE.md --svg FILE   outputs (atomic)\n"
+        "  --clamp-negative    clamp negative light pixels to 0 instead of failing\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  -q, -v              quiet / verbose\n"
         "Exit status: 0 ok, 1 failure, 2 usage.\n", BENCH_MAX_LIGHTS, BENCH_MAX_RUNS);
@@ -66,6 +67,7 @@ typedef struct bench_args {
     double min_seconds;                  /* --min-seconds: timing repetitions */
     const char *csv, *table, *svg;       /* outputs */
     int quiet, verbose;
+    int clamp;                           /* --clamp-negative */
 } bench_args;
 
 /* Parses a comma list of integers in [0, 2^30] into out; returns the count or -1. */
@@ -109,7 +111,8 @@ static int bench_parse(int argc, char **argv, bench_args *a)
     int n;
     for (int i = 1; i < argc; i++) {
         const char *f = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
-        int takes = strcmp(f, "-q") && strcmp(f, "-v") && strcmp(f, "--help") && strcmp(f, "-h");
+        int takes = strcmp(f, "-q") && strcmp(f, "-v") && strcmp(f, "--help") && strcmp(f, "-h") &&
+                    strcmp(f, "--clamp-negative");
         if (takes && !val) {
             fprintf(stderr, "%s: %s needs a value\n", prog, f);
             return -1;
@@ -117,6 +120,7 @@ static int bench_parse(int argc, char **argv, bench_args *a)
         if (!strcmp(f, "--help") || !strcmp(f, "-h")) return 1;
         else if (!strcmp(f, "-q")) { a->quiet = 1; continue; }
         else if (!strcmp(f, "-v")) { a->verbose = 1; continue; }
+        else if (!strcmp(f, "--clamp-negative")) { a->clamp = 1; continue; }
         i++;
         if (!strcmp(f, "--light")) {
             if (a->nlight == BENCH_MAX_LIGHTS) { fprintf(stderr, "%s: too many --light\n", prog); return -1; }
@@ -271,7 +275,7 @@ int twsolve_cmd_bench(int argc, char **argv)
                 ref = calloc(3 * (nv ? nv : 1), sizeof *ref);
                 if (!ref) goto run_fail;
                 tw_domain_init(&rd, info.domain.kind, info.reference_level ? info.reference_level : 1);
-                if (tw_light_load_texels(a.light[li], &rd, 0, &tex_ref, &err) != TW_OK ||
+                if (tw_light_load_texels(a.light[li], &rd, a.clamp, &tex_ref, &err) != TW_OK ||
                     tw_ref_grid_create(&rd, (unsigned)a.ref_sub, &grid, &err) != TW_OK) {
                     free(ref), free(tex_ref);
                     goto run_fail;
@@ -294,7 +298,7 @@ int twsolve_cmd_bench(int argc, char **argv)
                 nrefs++;
             }
             float *tex = NULL;
-            if (tw_light_load_texels(a.light[li], &info.domain, 0, &tex, &err) != TW_OK)
+            if (tw_light_load_texels(a.light[li], &info.domain, a.clamp, &tex, &err) != TW_OK)
                 goto run_fail;
             double *rgb = calloc(3 * (nv ? nv : 1), sizeof *rgb);
             if (!rgb) {
