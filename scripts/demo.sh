@@ -1,14 +1,14 @@
 #!/bin/sh
 # demo.sh — the main job on the bundled default scene (`make demo`): bake the torus-knot scene
 # of data/demo/ three ways (Haar; coif2; Haar visibility with coif2 BRDF and light), generate
-# the matching tensors, relight under the bundled CC0 courtyard map by the Haar closed form,
+# the matching tensors, relight under the bundled CC0 studio map (Poly Haven) by the Haar closed form,
 # the tensor files and the wavelet-free reference, and print an error/time table.  Needs
 # nothing outside the repository; outputs stay in $B/demo/.  About a minute on 2 cores.
 set -eu
 B=${B:-build}
 OUT=$B/demo
 MESH=data/demo/demo.obj
-LIGHT=data/demo/courtyard.exr
+LIGHT=data/demo/studio_small_03_256.hdr
 CAM=0,1.4,6.5:0,1.1,0
 RES=16              # 6 × 16 × 16 texels, L = 4; reference visibility at L = 5
 L=4
@@ -34,7 +34,7 @@ for pair in haar:haar coif2:coif2 haar:coif2; do
 done
 
 say "render (twsolve render; images and PLYs in $OUT)"
-R="$B/twsolve render --light $LIGHT --clamp-negative --width 480 --height 360 --exposure 1"
+R="$B/twsolve render --light $LIGHT --width 480 --height 360 --exposure 1"
 $R --path reference --scene "$OUT/scene-haar-haar.tws" -o "$OUT/reference.exr" \
    --vertices "$OUT/reference.ply"
 $R --path haar --scene "$OUT/scene-haar-haar.tws" -o "$OUT/haar-tree.exr" \
@@ -45,7 +45,7 @@ $R --path tensor --tensor "$OUT/haar-coif2.twt" --scene "$OUT/scene-haar-coif2.t
    -o "$OUT/haar-coif2.exr" --vertices "$OUT/haar-coif2.ply"
 
 say "error against the reference and time per vertex (twsolve bench)"
-"$B/twsolve" bench -q --light "$LIGHT" --clamp-negative --min-seconds 0.1 \
+"$B/twsolve" bench -q --light "$LIGHT" --min-seconds 0.1 \
   --run "$OUT/scene-haar-haar.tws:haar" \
   --run "$OUT/scene-haar-haar.tws:$OUT/haar.twt" \
   --run "$OUT/scene-coif2-coif2.tws:$OUT/coif2.twt" \
