@@ -153,9 +153,11 @@ void tw_haar_eval(const tw_haar_light *h, const uint32_t *vi, const float *vv, s
             const double *P = h->parent + 3 * (f * nodes + nd);
             acc0 += v * r * P[0], acc1 += v * r * P[1], acc2 += v * r * P[2];
         }
-        /* case 2 with ρ coarser: V_w L_w P_ρ(w) */
-        double pr = haar_parent_sum(rf, l, ty, tx);
-        if (pr != 0) acc0 += v * pr * Lw[0], acc1 += v * pr * Lw[1], acc2 += v * pr * Lw[2];
+        /* case 2 with ρ coarser: V_w L_w P_ρ(w) (no walk when the light has no w) */
+        if (Lw[0] != 0 || Lw[1] != 0 || Lw[2] != 0) {
+            double pr = haar_parent_sum(rf, l, ty, tx);
+            acc0 += v * pr * Lw[0], acc1 += v * pr * Lw[1], acc2 += v * pr * Lw[2];
+        }
         /* case 3: the other two types of the node carried by L and ρ */
         size_t s0 = 1 + 3 * nd;
         unsigned t1 = type == 0 ? 1 : 0, t2 = type == 2 ? 1 : 2;
@@ -171,12 +173,12 @@ void tw_haar_eval(const tw_haar_light *h, const uint32_t *vi, const float *vv, s
     /* case 2 with V coarser: L_w ρ_w P_V(w) */
     for (size_t e = 0; e < nr; e++) {
         size_t w = ri[e], base = w >> shift << shift, s = h->slot[w & mask];
-        if (s == 0) continue;
+        const double *Lw = h->coef + 3 * (base + s);
+        if (s == 0 || (Lw[0] == 0 && Lw[1] == 0 && Lw[2] == 0)) continue;
         uint32_t code = h->node[(s - 1) / 3];
         double pv = haar_parent_sum(dv + base, code & 31, (code >> 5) & 8191, code >> 18);
         if (pv == 0) continue;
         double r = rv[e];
-        const double *Lw = h->coef + 3 * (base + s);
         acc0 += r * pv * Lw[0], acc1 += r * pv * Lw[1], acc2 += r * pv * Lw[2];
     }
     for (size_t e = 0; e < nv; e++) {

@@ -58,6 +58,10 @@ static void test_haar_vs_pixels(uint64_t *st)
             size_t n2 = (size_t)N * N, count = faces * n2;
             tw_light light = {dom, faces, N, count, malloc(3 * count * sizeof(double)), count};
             for (size_t e = 0; e < 3 * count; e++) light.coef[e] = 2 * th_rand_unit(st) - 1;
+            if (kind == TW_DOMAIN_OCTA) /* a sparse (budgeted) light: the walks get skipped */
+                for (size_t e = 0; e < count; e++)
+                    if (th_rand_unit(st) < 0.6)
+                        light.coef[3 * e] = light.coef[3 * e + 1] = light.coef[3 * e + 2] = 0;
             tw_haar_light h;
             CHECK(tw_haar_prepare(&light, &h, NULL) == TW_OK, "haar prepare L=%u", L);
             double *scratch = calloc(tw_haar_scratch_size(&h), sizeof(double));

@@ -372,14 +372,19 @@ int main(void)
     char *xs = make_tensor(tmpdir, "mix-s.twt", "haar,coif1,db2", 3, S);
     char *xm = make_tensor(tmpdir, "mix-m.twt", "haar,coif1,db2", 3, Mz);
     char *cs = make_tensor(tmpdir, "coif1-s.twt", "coif1", 3, S);
+    char *ys = make_tensor(tmpdir, "mixjk-s.twt", "haar,db2,db2", 3, S);
+    char *ym = make_tensor(tmpdir, "mixjk-m.twt", "haar,db2,db2", 3, Mz);
     if (hs && hm) test_haar_file_vs_tree(hs, hm, &st);
     if (ds && dm) test_brute_force(ds, dm, "db2", &st);
     if (xs && xm) test_brute_force(xs, xm, "haar/coif1/db2", &st);
+    if (ys && ym) test_brute_force(ys, ym, "haar/db2/db2", &st);
     if (ds) test_quadrature(ds, "db2", 1e-4, &st);
+    if (ys) test_quadrature(ys, "haar/db2/db2 separable", 2e-2, &st);
+    if (ym) test_quadrature(ym, "haar/db2/db2 materialized", 2e-2, &st);
     if (xs) test_quadrature(xs, "haar/coif1/db2", 2e-2, &st);
     if (cs) test_furnace(cs);
     if (ds) test_mismatch(ds);
-    char *all[] = {hs, hm, ds, dm, xs, xm, cs};
+    char *all[] = {hs, hm, ds, dm, xs, xm, cs, ys, ym};
     for (size_t i = 0; i < sizeof all / sizeof *all; i++) {
         if (all[i] && !th_fail_count) unlink(all[i]);
         free(all[i]);
