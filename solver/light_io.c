@@ -1,22 +1,50 @@
 /* light_io.c — environment-map input and image output of twsolve, on the io/ readers and
- * writers (io/envmap.h).  Until io/envmap.h lands these report that clearly. */
+ * writers (io/envmap.h): read + validate + area-weighted resampling to a domain, and the
+ * float EXR + tone-mapped PNG of a rendered image. */
+#include <stdlib.h>
+
 #include "format/common/error_internal.h"
+#include "io/envmap.h"
 #include "solver/render_internal.h"
 
 tw_result tw_light_load_texels(const char *path, const tw_domain *dom, int clamp_negative,
                                float **texels, tw_error *err)
 {
-    (void)dom;
-    (void)clamp_negative;
     *texels = NULL;
-    return tw_error_set(err, TW_ERR_UNSUPPORTED,
-                        "%s: environment-map input is not linked into this build yet", path);
+    tw_image img;
+    tw_image_read_options opt = {clamp_negative};
+    tw_result r = tw_envmap_read(path, &opt, &img, err);
+    if (r != TW_OK) return r;
+    size_t n = tw_domain_texels(dom);
+    double *rgb = malloc(3 * n * sizeof *rgb);
+    float *out = malloc(3 * n * sizeof *out);
+    if (!rgb || !out) {
+        free(rgb), free(out);
+        tw_image_free(&img);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory resampling to %zu "
+                            "texels", path, n);
+    }
+    r = tw_envmap_resample(&img, dom, rgb, NULL, err);
+    tw_image_free(&img);
+    if (r == TW_OK)
+        for (size_t i = 0; i < 3 * n; i++) out[i] = (float)rgb[i];
+    free(rgb);
+    if (r != TW_OK) {
+        free(out);
+        return r;
+    }
+    *texels = out;
+    return TW_OK;
 }
 
 tw_result tw_image_save(const char *exr_path, const char *png_path, const float *rgb,
                         unsigned width, unsigned height, double exposure, tw_error *err)
 {
-    (void)png_path, (void)rgb, (void)width, (void)height, (void)exposure;
-    return tw_error_set(err, TW_ERR_UNSUPPORTED,
-                        "%s: image output is not linked into this build yet", exr_path);
+    tw_result r = TW_OK;
+    if (exr_path)
+        r = tw_image_write_exr(exr_path, rgb, (int)width, (int)height, TW_EXR_FLOAT,
+                               TW_ENVMAP_UNKNOWN, err);
+    if (r == TW_OK && png_path)
+        r = tw_image_write_png(png_path, rgb, (int)width, (int)height, exposure, err);
+    return r;
 }
