@@ -80,6 +80,42 @@ static void gen_msort(gen_ent *v, gen_ent *tmp, size_t n)
     memcpy(v, tmp, n * sizeof *v);
 }
 
+/* Returns translate q (0..2) of packed tp. */
+static inline uint32_t gen_t(uint32_t tp, int q)
+{
+    return (tp >> (8 * q)) & 0xffu;
+}
+
+/* Canonical orientation of descriptors so under the families' symmetry: sc = the
+ * lexicographically smallest permuted image, with sc[q] = so[perm[q]]. */
+static void gen_canon(const gen_ctx *g, const unsigned so[3], unsigned sc[3], int perm[3])
+{
+    static const int all[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+    int best = 0;
+    for (int p = 1; p < 6; p++) {
+        const int *q = all[p];
+        /* allowed: each slot moved only among slots with identical families */
+        int ok = 1;
+        for (int r = 0; r < 3 && ok; r++) {
+            int a = r, b = q[r];
+            if (a == b) continue;
+            int lo = a < b ? a : b, hi = a < b ? b : a;
+            unsigned bit = (lo == 0 && hi == 1) ? TW_SYM_IJ : (lo == 1 ? TW_SYM_JK : TW_SYM_IK);
+            if (!(g->sym & bit)) ok = 0;
+        }
+        if (!ok) continue;
+        const int *bq = all[best];
+        for (int r = 0; r < 3; r++) {
+            if (so[q[r]] < so[bq[r]]) {
+                best = p;
+                break;
+            }
+            if (so[q[r]] > so[bq[r]]) break;
+        }
+    }
+    for (int r = 0; r < 3; r++) perm[r] = all[best][r], sc[r] = so[all[best][r]];
+}
+
 /* Builds every oriented list; returns TW_OK or TW_ERR_OUT_OF_MEMORY. */
 static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
 {
@@ -90,9 +126,16 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
     g->lists = calloc(nl, sizeof *g->lists);
     if (!g->lists) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
     int fail = 0;
+    /* pass 1: lists of the orientations that are their own canonical form */
 #pragma omp parallel for schedule(dynamic, 4) num_threads(g->job->threads) reduction(| : fail)
     for (size_t o = 0; o < nl; o++) {
         unsigned s0 = (unsigned)(o / (D * D)), s1 = (unsigned)(o / D % D), s2 = (unsigned)(o % D);
+        {
+            unsigned so[3] = {s0, s1, s2}, sc[3];
+            int perm[3];
+            gen_canon(g, so, sc, perm);
+            if (sc[0] != s0 || sc[1] != s1 || sc[2] != s2) continue;
+        }
         size_t n0 = (size_t)1 << (s0 / 2), n1 = (size_t)1 << (s1 / 2), n2 = (size_t)1 << (s2 / 2);
         size_t b0 = gen_base(s0), b1 = gen_base(s1), b2 = gen_base(s2);
         size_t cnt = 0;
@@ -127,6 +170,32 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
         L->n = cnt;
         L->max_abs = fabs(L->e[0].v);
     }
+    /* pass 2: other orientations are permuted copies (the families of permuted slots are
+     * identical, so C is invariant under the permutation) */
+#pragma omp parallel for schedule(dynamic, 4) num_threads(g->job->threads) reduction(| : fail)
+    for (size_t o = 0; o < nl; o++) {
+        unsigned so[3] = {(unsigned)(o / (D * D)), (unsigned)(o / D % D), (unsigned)(o % D)}, sc[3];
+        int perm[3];
+        gen_canon(g, so, sc, perm);
+        if (sc[0] == so[0] && sc[1] == so[1] && sc[2] == so[2]) continue;
+        const gen_list *src = &g->lists[((size_t)sc[0] * D + sc[1]) * D + sc[2]];
+        gen_list *L = &g->lists[o];
+        if (!src->n) continue;
+        L->e = malloc(src->n * sizeof *L->e);
+        if (!L->e) {
+            fail = 1;
+            continue;
+        }
+        for (size_t i = 0; i < src->n; i++) {
+            uint32_t t[3];
+            for (int q = 0; q < 3; q++) t[perm[q]] = gen_t(src->e[i].tp, q);
+            L->e[i].v = src->e[i].v;
+            L->e[i].tp = t[0] | t[1] << 8 | t[2] << 16;
+            L->e[i].pad = 0;
+        }
+        L->n = src->n;
+        L->max_abs = src->max_abs;
+    }
     if (fail) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory (lists)");
     return TW_OK;
 }
@@ -135,12 +204,6 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
 static const gen_list *gen_list_of(const gen_ctx *g, const unsigned s[3])
 {
     return &g->lists[((size_t)s[0] * g->D + s[1]) * g->D + s[2]];
-}
-
-/* Returns translate q (0..2) of packed tp. */
-static inline uint32_t gen_t(uint32_t tp, int q)
-{
-    return (tp >> (8 * q)) & 0xffu;
 }
 
 /* ==== prune statistics ================================================================= */
@@ -224,6 +287,41 @@ static int gen_split_make(const gen_ctx *g, const gen_key2 *k, gen_split *sp)
     memset(sp, 0, sizeof *sp);
     const gen_list *vl = gen_list_of(g, k->vs), *ul = gen_list_of(g, k->us);
     if (!vl->n || !ul->n) return 0;
+    /* fast path: when the row order of every canonical pair is the same for all entries of
+     * the block (disjoint or single-row ranges) and the column order it needs is too, the
+     * lists are used as they are (no copy) or the key has no canonical entry at all */
+    {
+        unsigned m = 0;
+        int uniform = 1;
+        for (int p = 0; p < g->npairs && uniform; p++) {
+            int a = g->pair[p][0], b = g->pair[p][1];
+            uint32_t ra0 = k->roff[a], ra1 = ra0 + (1u << k->key.level[a]) - 1;
+            uint32_t rb0 = k->roff[b], rb1 = rb0 + (1u << k->key.level[b]) - 1;
+            if (k->key.type[a] == TW_BLOCK_AA) ra1 = ra0;
+            if (k->key.type[b] == TW_BLOCK_AA) rb1 = rb0;
+            if (ra1 < rb0) continue;                 /* always below: class bit 0 */
+            if (ra0 > rb1) return 0;                 /* never canonical */
+            if (ra0 == ra1 && rb0 == rb1 && ra0 == rb0) { /* always the same row */
+                uint32_t ca0 = k->coff[a], ca1 = ca0 + (1u << k->key.level[a]) - 1;
+                uint32_t cb0 = k->coff[b], cb1 = cb0 + (1u << k->key.level[b]) - 1;
+                if (k->key.type[a] == TW_BLOCK_AA) ca1 = ca0;
+                if (k->key.type[b] == TW_BLOCK_AA) cb1 = cb0;
+                if (ca0 > cb1) return 0;
+                if (ca1 <= cb0) {
+                    m |= 1u << p;
+                    continue;
+                }
+            }
+            uniform = 0;
+        }
+        if (uniform) {
+            sp->v[m] = vl->e;
+            sp->nv[m] = vl->n;
+            sp->u[m] = ul->e;
+            sp->nu[m] = ul->n;
+            return 0;
+        }
+    }
     uint8_t *cls = malloc(vl->n > ul->n ? vl->n : ul->n);
     sp->mem = malloc((vl->n + 4 * ul->n) * sizeof *sp->mem);
     if (!sp->mem || !cls) {
@@ -463,7 +561,8 @@ static uint64_t gen_key1_collect(const gen_ctx *g, const unsigned lv[3], const u
     size_t F = g->fac.F, b0 = gen_base(s[0]), b1 = gen_base(s[1]), b2 = gen_base(s[2]);
     size_t n0 = (size_t)1 << lv[0], n1 = (size_t)1 << lv[1], n2 = (size_t)1 << lv[2];
     double pm = gen_partner_max(g, lv, ty);
-    double thr = eps > 0.0 ? (pm > 0.0 ? eps / pm : INFINITY) : 0.0;
+    /* a factor whose partner blocks are all zero can never be part of a nonzero 2D entry */
+    double thr = pm > 0.0 ? eps / pm : INFINITY;
     int eq[2] = {0, 0};
     for (int p = 0; p < g->npairs; p++) eq[p] = s[g->pair[p][0]] == s[g->pair[p][1]];
     memset(st, 0, sizeof *st);
