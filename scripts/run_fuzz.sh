@@ -2,7 +2,9 @@
 # run_fuzz.sh — build each libFuzzer harness with clang over the format/ sources and run it.
 #
 # Usage: scripts/run_fuzz.sh fuzz/fuzz_X.c ...   (`make fuzz FUZZ_SECONDS=N` calls it)
-# Build: clang -fsanitize=fuzzer,address,undefined into $B/fuzz/ (B defaults to build).
+# Build: clang -fsanitize=fuzzer,address,undefined into $B/fuzz/ (B defaults to build), with
+# FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION so checksum mismatches do not stop the fuzzer at
+# the door (the structural checks behind them are what it should reach).
 # Each harness runs FUZZ_SECONDS (default 60) on a working copy of fuzz/corpus/ (the
 # checked-in seeds stay untouched); new crashes land in $B/fuzz/ as crash-* files and make
 # this script exit 1.
@@ -18,6 +20,7 @@ for h in "$@"; do
   echo "run_fuzz: building $name" >&2
   clang -std=c11 -D_XOPEN_SOURCE=700 -g -O1 -fno-omit-frame-pointer \
     -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+    -DFUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION \
     -Iinclude -I. $srcs "$h" -o "$out/$name" -lzstd -lpthread -lm
   work="$out/corpus_$name"
   mkdir -p "$work"

@@ -222,7 +222,7 @@ static void check_matrix(const char *path, size_t n)
                 CHECK(rc == TW_OK && memcmp(want, got, n * es) == 0,
                       "round trip type %s hint %d pattern %d: %s", tw_elem_type_name(info.elem), h,
                       p, rc ? e.message : "bytes differ");
-                CHECK(((uint8_t *)got)[n * es] == 0xAB || es == 8, "no write past the block");
+                CHECK(es == 8 || ((uint8_t *)got)[n * es] == 0xAB, "no write past the block");
                 expect_counter += n * es;
                 CHECK(info.offset % 64 == 0, "aligned offset");
                 CHECK(info.count == n && info.decoded_size == n * es, "count");

@@ -766,6 +766,55 @@ static void test_corrupt_tensor(void)
     }
 }
 
+
+/* ---- cross-check with the generator ------------------------------------------------- */
+
+/* When this build's twgen makes tensors: a separable file expanded by this reader must equal
+ * the materialized file the generator writes for the same families (two independent code
+ * paths: the generator multiplies factors itself), entry by entry through tw_tensor_get. */
+static void test_twgen_cross(const char *families, unsigned L)
+{
+    const char *b = getenv("B") ? getenv("B") : "build";
+    char twgen[600], sep[300], mat[300], cmd[2000];
+    snprintf(twgen, sizeof twgen, "%s", rpath(b));
+    strncat(twgen, "/twgen", sizeof twgen - strlen(twgen) - 1);
+    snprintf(sep, sizeof sep, "%s", tpath("cross_sep.tw"));
+    snprintf(mat, sizeof mat, "%s", tpath("cross_mat.tw"));
+    snprintf(cmd, sizeof cmd, "%s tensor --family %s --levels %u -q --threads 1 -o %s 2>/dev/null && "
+             "%s tensor --family %s --levels %u --materialize -q --threads 1 -o %s 2>/dev/null",
+             twgen, families, L, sep, twgen, families, L, mat);
+    if (system(cmd) != 0) {
+        printf("SKIP: %s tensor cannot make tensors yet (cross-check with the generator)\n", twgen);
+        return;
+    }
+    tw_tensor *ts, *tm;
+    tw_error e;
+    CHECK(tw_tensor_open(sep, NULL, &ts, &e) == TW_OK, "open twgen separable: %s", e.message);
+    CHECK(tw_tensor_open(mat, NULL, &tm, &e) == TW_OK, "open twgen materialized: %s", e.message);
+    CHECK(tw_tensor_verify(ts, &e) == TW_OK, "verify twgen separable: %s", e.message);
+    CHECK(tw_tensor_verify(tm, &e) == TW_OK, "verify twgen materialized: %s", e.message);
+    uint32_t nf = 1u << (2 * L);
+    int bad = 0, nonzero = 0;
+    double worst = 0;
+    for (uint32_t i = 0; i < nf; i++)
+        for (uint32_t j = 0; j < nf; j++)
+            for (uint32_t k = 0; k < nf; k++) {
+                double a, c;
+                tw_tensor_get(ts, i, j, k, &a, &e);
+                tw_tensor_get(tm, i, j, k, &c, &e);
+                nonzero += c != 0;
+                double d = fabs(a - c);
+                if (d > worst) worst = d;
+                if (d > 1e-12 || (a == 0) != (c == 0)) bad++;
+            }
+    CHECK(bad == 0 && nonzero > 0, "%s L=%u: separable vs materialized twgen files differ at %d of "
+          "%u^3 (max |diff| %.3g, %d nonzero)", families, L, bad, nf, worst, nonzero);
+    printf("cross-check %s L=%u with twgen: %d nonzero, max |separable - materialized| = %.3g\n",
+           families, L, nonzero, worst);
+    tw_tensor_release(ts);
+    tw_tensor_release(tm);
+}
+
 int main(void)
 {
     uint64_t rng = th_seed();
@@ -802,6 +851,9 @@ int main(void)
     test_golden();
     test_corrupt_tensor();
     test_big(&rng);
+    test_twgen_cross("db2", 3);
+    test_twgen_cross("haar,coif1,coif1", 2);
+    test_twgen_cross("sym3,db2,sym3", 2);
     char cmd[128];
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
     if (system(cmd) != 0) printf("note: could not remove %s\n", tmpdir);

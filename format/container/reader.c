@@ -20,6 +20,14 @@
 #include "format/common/error_internal.h"
 #include "format/container/container_internal.h"
 
+/* Fuzzing builds (scripts/run_fuzz.sh) ignore checksum mismatches so the fuzzer reaches the
+ * structural checks behind them; never defined in a normal build. */
+#ifdef FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION
+#define TW_CT_SUMS 0
+#else
+#define TW_CT_SUMS 1
+#endif
+
 #define TW_CT_POOL_MAX 16             /* decoder contexts kept for reuse */
 #define TW_CT_SCRATCH_KEEP (64u << 20) /* scratch buffers larger than this are not kept */
 
@@ -258,7 +266,7 @@ static tw_result tw_ct_check_header(tw_container *c, tw_error *err)
                             "supports major version %u only", p, c->major, c->minor,
                             TW_CONTAINER_VERSION_MAJOR);
     uint64_t hh = tw_hash64(h, TW_CT_H_HEADER_HASH);
-    if (hh != tw_get64(h + TW_CT_H_HEADER_HASH))
+    if (TW_CT_SUMS && hh != tw_get64(h + TW_CT_H_HEADER_HASH))
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: header checksum %016llx does not match the "
                             "stored %016llx", p, (unsigned long long)hh,
                             (unsigned long long)tw_get64(h + TW_CT_H_HEADER_HASH));
@@ -306,12 +314,12 @@ static tw_result tw_ct_check_header(tw_container *c, tw_error *err)
                             (unsigned long long)c->meta_size, (unsigned long long)c->toc_off);
     c->toc = c->map + c->toc_off;
     uint64_t th = tw_hash64(c->toc, (size_t)toc_bytes);
-    if (th != tw_get64(h + TW_CT_H_TOC_HASH))
+    if (TW_CT_SUMS && th != tw_get64(h + TW_CT_H_TOC_HASH))
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: table checksum %016llx does not match the "
                             "stored %016llx", p, (unsigned long long)th,
                             (unsigned long long)tw_get64(h + TW_CT_H_TOC_HASH));
     uint64_t mh = tw_hash64(c->map + c->meta_off, (size_t)c->meta_size);
-    if (mh != tw_get64(h + TW_CT_H_META_HASH))
+    if (TW_CT_SUMS && mh != tw_get64(h + TW_CT_H_META_HASH))
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: metadata checksum %016llx does not match "
                             "the stored %016llx", p, (unsigned long long)mh,
                             (unsigned long long)tw_get64(h + TW_CT_H_META_HASH));
@@ -499,7 +507,7 @@ static tw_result tw_ct_decode(tw_container *c, size_t index, const tw_container_
     const uint8_t *src = c->map + b->offset;
     if (check_hash) {
         uint64_t h = tw_hash64(src, (size_t)b->stored_size);
-        if (h != b->hash)
+        if (TW_CT_SUMS && h != b->hash)
             return tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu (kind %u, key %llu): checksum "
                                 "%016llx does not match the stored %016llx", c->path, index,
                                 (unsigned)b->kind, (unsigned long long)b->key,
@@ -582,7 +590,7 @@ tw_result tw_container_block_view(tw_container *c, size_t index, const void **da
                             "compressed; it cannot be borrowed", c->path, index, (unsigned)b.kind,
                             (unsigned long long)b.key);
     const uint8_t *src = c->map + b.offset;
-    if (!c->skip_hash && tw_hash64(src, (size_t)b.stored_size) != b.hash)
+    if (TW_CT_SUMS && !c->skip_hash && tw_hash64(src, (size_t)b.stored_size) != b.hash)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu (kind %u, key %llu): checksum "
                             "mismatch", c->path, index, (unsigned)b.kind,
                             (unsigned long long)b.key);
