@@ -207,6 +207,7 @@ static void bench_decode(const char *path, const char *label)
     printf("| stream | filter | decoded MB | ratio | plain ZSTD | ours | ours, no hash | ours/plain |\n");
     printf("|---|---|---|---|---|---|---|---|\n");
     double tot_plain = 0, tot_ours = 0, tot_nh = 0, tot_bytes = 0;
+    int shown = 0, streams = 0;
     for (size_t i = 0; i < n; i++) {
         tw_container_block_info b;
         tw_container_block_info_at(c, i, &b);
@@ -224,17 +225,19 @@ static void bench_decode(const char *path, const char *label)
             bp = fmin(bp, t1 - t0), bo = fmin(bo, t2 - t1), bn = fmin(bn, t3 - t2);
         }
         double mb = (double)b.decoded_size / 1e6;
-        if (b.kind == 0x0102 || b.kind == 0x0103)
+        if ((b.kind == 0x0102 || b.kind == 0x0103) && shown++ < 6)
             printf("| %s %s | %s | %.2f | %.2f | %.0f | %.0f | %.0f | %.0f%% |\n",
                    b.kind == 0x0102 ? "keys" : "values", tw_elem_type_name(b.elem),
                    b.filter == TW_FILTER_SHUFFLE ? "shuffle" : b.filter == TW_FILTER_DELTA_SHUFFLE ? "delta+shuffle" : "none",
                    mb, (double)b.decoded_size / (double)b.stored_size, mb / bp, mb / bo, mb / bn,
                    100 * bp / bo);
         tot_plain += bp, tot_ours += bo, tot_nh += bn, tot_bytes += mb;
+        streams++;
     }
+    if (shown < streams) printf("| ... %d more streams | | | | | | | |\n", streams - shown);
     if (tot_bytes > 0)
-        printf("all streams: plain %.0f MB/s, ours %.0f MB/s (%.0f%%), ours without hash %.0f MB/s (%.0f%%)\n",
-               tot_bytes / tot_plain, tot_bytes / tot_ours, 100 * tot_plain / tot_ours,
+        printf("all %d streams (%.1f MB): plain %.0f MB/s, ours %.0f MB/s (%.0f%%), ours without hash %.0f MB/s (%.0f%%)\n",
+               streams, tot_bytes, tot_bytes / tot_plain, tot_bytes / tot_ours, 100 * tot_plain / tot_ours,
                tot_bytes / tot_nh, 100 * tot_plain / tot_nh);
     free(dst), free(raw), free(file);
     ZSTD_freeDCtx(dctx);

@@ -232,7 +232,9 @@ enum {
 TW_API tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                    tw_tensor_visit_fn fn, void *user, tw_error *err);
 
-/* Returns the decoded bytes delivered so far by this tensor's container (thread-safe). */
+/* Returns the decoded bytes delivered so far by this tensor's container (thread-safe).  It
+ * starts at the size of the block index and chunk table read by tw_tensor_open; every block
+ * load, lookup that misses the chunk cache, and iteration adds what it decoded. */
 TW_API uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t);
 
 /* Checks the container (tw_container_verify) and the tensor invariants of every block:
