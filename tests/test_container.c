@@ -649,6 +649,8 @@ static void test_truncate_and_flip(const uint8_t *good, size_t size)
         blocks++;
     }
     CHECK(missed == 0, "%d of %d block byte changes not caught", missed, blocks);
+    printf("hostile input: %zu truncated prefixes, %d header/metadata/table byte changes, %d "
+           "block byte changes, all refused\n", size, flips, blocks);
     free(img);
 }
 
