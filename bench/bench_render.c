@@ -123,8 +123,8 @@ int main(void)
         double *o1 = calloc(3 * rows, sizeof *o1), *o2 = calloc(3 * rows, sizeof *o2);
         double *ob = calloc(3 * rows, sizeof *ob);
         tw_eval_plan ph = {&h, NULL};
-        double th1 = tw_render_wavelet(&ph, &v, &rho, 1, 1, o1);
-        double thn = tw_render_wavelet(&ph, &v, &rho, 1, cores, o2);
+        double th1 = tw_render_wavelet(&ph, &v, &rho, 1, 1, o1, NULL);
+        double thn = tw_render_wavelet(&ph, &v, &rho, 1, cores, o2, NULL);
         /* the bilinear kernel on a dense synthetic M over all 4096 indices of one face
          * group: only its cost matters here (values are random) */
         tw_contracted m;
@@ -142,8 +142,8 @@ int main(void)
         m.m = malloc(6 * used * used * 3 * sizeof *m.m);
         for (size_t e = 0; e < 6 * used * used * 3; e++) m.m[e] = 1e-3 * (double)(e % 97);
         tw_eval_plan pt = {NULL, &m};
-        double tb1 = tw_render_wavelet(&pt, &v, &rho, 1, 1, o2);
-        double tbn = tw_render_wavelet(&pt, &v, &rho, 1, cores, o2);
+        double tb1 = tw_render_wavelet(&pt, &v, &rho, 1, 1, o2, NULL);
+        double tbn = tw_render_wavelet(&pt, &v, &rho, 1, cores, o2, NULL);
         size_t brows = n <= 64 ? 400 : 200;
         double tbase = baseline(haar, &light, ltex, &v, &rho, brows, ob);
         double maxdiff = 0;

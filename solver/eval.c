@@ -4,6 +4,7 @@
  */
 #include <math.h>
 #include <stdlib.h>
+#include <time.h>
 
 #include <omp.h>
 
@@ -20,17 +21,26 @@ int tw_family_same(const tw_family *a, const tw_family *b)
     return 1;
 }
 
+/* Returns the calling thread's CPU time in seconds. */
+static double thread_cpu_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr *rho,
-                         size_t stride, unsigned threads, double *rgb)
+                         size_t stride, unsigned threads, double *rgb, double *cpu_seconds)
 {
     if (stride == 0) stride = 1;
     long rows = (long)v->rows, step = (long)stride;
-    double t0 = tw_now_seconds();
-#pragma omp parallel num_threads(threads ? threads : 1)
+    double t0 = tw_now_seconds(), cpu = 0;
+#pragma omp parallel num_threads(threads ? threads : 1) reduction(+ : cpu)
     {
         double *scratch = NULL;
         if (plan->haar) scratch = calloc(tw_haar_scratch_size(plan->haar), sizeof *scratch);
-#pragma omp for schedule(dynamic, 16)
+        double c0 = thread_cpu_seconds();
+#pragma omp for schedule(dynamic, 16) nowait
         for (long r = 0; r < rows; r += step) {
             size_t a = (size_t)v->off[r], na = (size_t)(v->off[r + 1] - v->off[r]);
             size_t b = (size_t)rho->off[r], nb = (size_t)(rho->off[r + 1] - rho->off[r]);
@@ -43,8 +53,10 @@ double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr
             else
                 rgb[3 * r] = rgb[3 * r + 1] = rgb[3 * r + 2] = NAN; /* scratch alloc failed */
         }
+        cpu += thread_cpu_seconds() - c0;
         free(scratch);
     }
+    if (cpu_seconds) *cpu_seconds = cpu;
     return tw_now_seconds() - t0;
 }
 

@@ -113,14 +113,16 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
     st->setup_seconds = tw_now_seconds() - t0;
     size_t stride = q->stride ? q->stride : 1;
     if (q->min_seconds > 0) /* warm-up pass: page faults, thread start, caches */
-        tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb);
-    st->eval_seconds = tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb);
+        tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb, NULL);
+    st->eval_seconds = tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb,
+                                         &st->eval_cpu_seconds);
     st->passes_timed = 1;
     for (double spent = st->eval_seconds; spent < q->min_seconds && st->passes_timed < 1000;) {
-        double s = tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb);
+        double cpu, s = tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb, &cpu);
         spent += s;
         st->passes_timed++;
         if (s < st->eval_seconds) st->eval_seconds = s;
+        if (cpu < st->eval_cpu_seconds) st->eval_cpu_seconds = cpu;
     }
     for (size_t v = 0; v < q->v->rows; v += stride) {
         st->evaluated++;

@@ -185,9 +185,11 @@ typedef struct tw_eval_plan {
 
 /* Evaluates rows [0, v->rows) with step `stride` (1 = all) of V and ρ̃ with `threads`
  * OpenMP threads into rgb[3·vertex]; other rows are left untouched.  Returns the wall
- * seconds of the loop.  Results do not depend on the thread count. */
+ * seconds of the loop; *cpu_seconds (may be NULL) gets the CPU time the threads spent in
+ * their share of the loop (not waiting), which other processes on a loaded machine do not
+ * inflate.  Results do not depend on the thread count. */
 double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr *rho,
-                         size_t stride, unsigned threads, double *rgb);
+                         size_t stride, unsigned threads, double *rgb, double *cpu_seconds);
 
 /* Evaluates the reference path for scene s: per vertex (step `stride`) Σ_texels V·L·ρ·cos⁺·Ω
  * at the scene's reference level from its reference visibility (streamed chunk by chunk)
@@ -251,7 +253,8 @@ typedef struct tw_render_request {
 /* What a render measured. */
 typedef struct tw_render_stats {
     double setup_seconds;         /* light projection + Haar prep or tensor contraction */
-    double eval_seconds;          /* the per-vertex loop (fastest pass) */
+    double eval_seconds;          /* the per-vertex loop, wall (fastest pass) */
+    double eval_cpu_seconds;      /* the per-vertex loop, CPU time of all threads (fastest) */
     unsigned passes_timed;        /* passes of the vertex loop that were timed */
     size_t evaluated;             /* vertices evaluated */
     size_t light_kept;            /* light coefficients after the budget */

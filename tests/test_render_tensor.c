@@ -88,7 +88,7 @@ static tw_result tensor_render(tw_tensor *t, const synth *s, unsigned threads, d
     CHECK(r == TW_OK, "contract: %s", err.message);
     if (r == TW_OK) {
         tw_eval_plan plan = {NULL, &m};
-        tw_render_wavelet(&plan, &s->v, &s->rho, 1, threads, rgb);
+        tw_render_wavelet(&plan, &s->v, &s->rho, 1, threads, rgb, NULL);
         tw_contracted_free(&m);
     }
     tw_light_free(&light);
@@ -108,7 +108,7 @@ static void test_haar_file_vs_tree(const char *sep, const char *mat, uint64_t *s
     tw_haar_light h;
     tw_haar_prepare(&light, &h, NULL);
     tw_eval_plan plan = {&h, NULL};
-    tw_render_wavelet(&plan, &s.v, &s.rho, 1, 1, tree);
+    tw_render_wavelet(&plan, &s.v, &s.rho, 1, 1, tree, NULL);
     tw_tensor *ts = NULL, *tm = NULL;
     CHECK(tw_tensor_open(sep, NULL, &ts, NULL) == TW_OK, "open %s", sep);
     CHECK(tw_tensor_open(mat, NULL, &tm, NULL) == TW_OK, "open %s", mat);

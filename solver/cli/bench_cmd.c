@@ -198,15 +198,15 @@ static int write_csv(const char *path, const bench_row *rows, size_t n, tw_error
     if (tw_atomic_open(&af, path, err) != TW_OK) return -1;
     fprintf(af.fp, "mesh,light,label,path,family_v,family_l,family_rho,level,budget_v,"
                    "budget_rho,budget_l,eps,vertices,mean_nnz_v,mean_nnz_rho,light_kept,"
-                   "setup_s,eval_s,us_per_vertex,mevals_per_s,rel_rms,bytes_decompressed,"
-                   "tensor_bytes,threads\n");
+                   "setup_s,eval_s,us_per_vertex,cpu_us_per_vertex,mevals_per_s_per_core,rel_rms,"
+                   "bytes_decompressed,tensor_bytes,threads\n");
     for (size_t i = 0; i < n; i++) {
         const bench_row *r = &rows[i];
         fprintf(af.fp, "%s,%s,%s,%s,%s,%s,%s,%u,%ld,%ld,%ld,%g,%zu,%.2f,%.2f,%zu,%.6f,%.6f,"
-                "%.6g,%.6g,%.6g,%llu,%llu,%u\n", r->mesh, r->light, r->label, r->path,
+                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%u\n", r->mesh, r->light, r->label, r->path,
                 r->fv, r->fl, r->fr, r->level, r->bv, r->br, r->bl, r->eps, r->vertices,
-                r->nnz_v, r->nnz_rho, r->light_kept, r->setup_s, r->eval_s, r->us_per_vertex,
-                r->us_per_vertex > 0 ? 1.0 / r->us_per_vertex : 0.0, r->err,
+                r->nnz_v, r->nnz_rho, r->light_kept, r->setup_s, r->eval_s, r->us_per_vertex, r->cpu_us,
+                r->cpu_us > 0 ? 1.0 / r->cpu_us : 0.0, r->err,
                 (unsigned long long)r->bytes_dec, (unsigned long long)r->tensor_bytes,
                 r->threads);
     }
@@ -348,15 +348,16 @@ int twsolve_cmd_bench(int argc, char **argv)
                             row->setup_s = st.setup_seconds;
                             row->eval_s = st.eval_seconds;
                             row->us_per_vertex = st.evaluated ? 1e6 * st.eval_seconds / st.evaluated : 0;
+                            row->cpu_us = st.evaluated ? 1e6 * st.eval_cpu_seconds / st.evaluated : 0;
                             row->err = tw_relative_rms(rgb, ref, nv, (size_t)a.stride);
                             row->bytes_dec = tensor ? tw_tensor_bytes_decompressed(tensor) - dec0 : 0;
                             row->tensor_bytes = tensor ? bench_file_size(run->tensor) : 0;
                             row->threads = threads;
                             if (!a.quiet)
                                 fprintf(stderr, "  %-28s %-10s v %4ld rho %4ld l %5ld eps %-7g "
-                                        "err %.4f  %.3g us/vertex  setup %.2f s\n", label,
-                                        row->light, row->bv, row->br, row->bl, row->eps,
-                                        row->err, row->us_per_vertex, row->setup_s);
+                                        "err %.4f  %.3g CPU us/vertex (wall %.3g)  setup %.2f s\n",
+                                        label, row->light, row->bv, row->br, row->bl, row->eps,
+                                        row->err, row->cpu_us, row->us_per_vertex, row->setup_s);
                         }
                     tw_csr_free(&v);
                     tw_csr_free(&rho);

@@ -36,8 +36,9 @@ void bench_print_table(FILE *fp, const bench_row *rows, size_t n)
         if (!first) continue;
         fprintf(fp, "\n### %s under %s (L = %u, %zu vertices evaluated, %u threads)\n\n",
                 rows[p].mesh, rows[p].light, rows[p].level, rows[p].vertices, rows[p].threads);
-        fprintf(fp, "| family V/L/ρ | configs | smallest error (µs/vertex; budgets V/ρ/L) | "
-                    "fastest ≤ 1%% error: µs/vertex, M evals/s (budgets) | fastest ≤ 5%% |\n"
+        fprintf(fp, "| family V/L/ρ | configs | smallest error (CPU µs/vertex; budgets V/ρ/L) | "
+                    "fastest ≤ 1%% error: CPU µs/vertex, M evals/s per core (budgets) | "
+                    "fastest ≤ 5%% |\n"
                     "|---|---|---|---|---|\n");
         for (size_t a = p; a < n; a++) {
             if (!same_panel(&rows[a], &rows[p])) continue;
@@ -52,21 +53,21 @@ void bench_print_table(FILE *fp, const bench_row *rows, size_t n)
                 if (!same_panel(r, &rows[p]) || strcmp(r->label, rows[a].label)) continue;
                 count++;
                 if (!best || r->err < best->err) best = r;
-                if (r->err <= 0.01 && (!f1 || r->us_per_vertex < f1->us_per_vertex)) f1 = r;
-                if (r->err <= 0.05 && (!f5 || r->us_per_vertex < f5->us_per_vertex)) f5 = r;
+                if (r->err <= 0.01 && (!f1 || r->cpu_us < f1->cpu_us)) f1 = r;
+                if (r->err <= 0.05 && (!f5 || r->cpu_us < f5->cpu_us)) f5 = r;
             }
             fprintf(fp, "| %s | %zu | %.4f (%.3g; ", rows[a].label, count, best->err,
-                    best->us_per_vertex);
+                    best->cpu_us);
             print_budgets(fp, best);
             fprintf(fp, ") | ");
             if (f1) {
-                fprintf(fp, "%.3g, %.3g (", f1->us_per_vertex, 1.0 / f1->us_per_vertex);
+                fprintf(fp, "%.3g, %.3g (", f1->cpu_us, 1.0 / f1->cpu_us);
                 print_budgets(fp, f1);
                 fprintf(fp, ")");
             } else fprintf(fp, "not reached");
             fprintf(fp, " | ");
             if (f5) {
-                fprintf(fp, "%.3g (", f5->us_per_vertex);
+                fprintf(fp, "%.3g (", f5->cpu_us);
                 print_budgets(fp, f5);
                 fprintf(fp, ")");
             } else fprintf(fp, "not reached");
@@ -98,7 +99,7 @@ static void xml_text(FILE *fp, const char *s)
 static int row_time_cmp(const void *a, const void *b)
 {
     const bench_row *x = *(const bench_row *const *)a, *y = *(const bench_row *const *)b;
-    if (x->us_per_vertex != y->us_per_vertex) return x->us_per_vertex < y->us_per_vertex ? -1 : 1;
+    if (x->cpu_us != y->cpu_us) return x->cpu_us < y->cpu_us ? -1 : 1;
     return (x->err > y->err) - (x->err < y->err);
 }
 
@@ -134,8 +135,8 @@ int bench_write_svg(const char *path, const bench_row *rows, size_t n, tw_error 
         double ox = (pi % cols) * (pw + ml + mr) + ml, oy = (pi / cols) * (ph + mt + mb) + mt;
         double xmin = INFINITY, xmax = -INFINITY, ymin = INFINITY, ymax = -INFINITY;
         for (size_t i = 0; i < n; i++) {
-            if (!same_panel(&rows[i], P) || !(rows[i].us_per_vertex > 0) || !(rows[i].err > 0)) continue;
-            xmin = fmin(xmin, log10(rows[i].us_per_vertex)), xmax = fmax(xmax, log10(rows[i].us_per_vertex));
+            if (!same_panel(&rows[i], P) || !(rows[i].cpu_us > 0) || !(rows[i].err > 0)) continue;
+            xmin = fmin(xmin, log10(rows[i].cpu_us)), xmax = fmax(xmax, log10(rows[i].cpu_us));
             ymin = fmin(ymin, log10(rows[i].err)), ymax = fmax(ymax, log10(rows[i].err));
         }
         if (!(xmin <= xmax)) xmin = -1, xmax = 1, ymin = -3, ymax = 0;
@@ -164,8 +165,8 @@ int bench_write_svg(const char *path, const bench_row *rows, size_t n, tw_error 
             fprintf(fp, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#999\" "
                     "stroke-dasharray=\"4 3\"/><text x=\"%.1f\" y=\"%.1f\" fill=\"#666\">1%%</text>\n",
                     ox, SY(-2.0), ox + pw, SY(-2.0), ox + 4, SY(-2.0) - 4);
-        fprintf(fp, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">time per vertex (µs, "
-                "%u threads)</text>\n", ox + pw / 2, oy + ph + 38, P->threads);
+        fprintf(fp, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">CPU time per vertex (µs, "
+                "one core)</text>\n", ox + pw / 2, oy + ph + 38);
         fprintf(fp, "<text transform=\"translate(%.1f,%.1f) rotate(-90)\" text-anchor=\"middle\">"
                 "relative RMS error vs reference</text>\n", ox - 48, oy + ph / 2);
         size_t nl = 0;
@@ -178,18 +179,18 @@ int bench_write_svg(const char *path, const bench_row *rows, size_t n, tw_error 
             size_t m = 0;
             for (size_t b = 0; b < n; b++)
                 if (same_panel(&rows[b], P) && !strcmp(rows[b].label, rows[a].label) &&
-                    rows[b].us_per_vertex > 0 && rows[b].err > 0)
+                    rows[b].cpu_us > 0 && rows[b].err > 0)
                     sel[m++] = &rows[b];
             qsort(sel, m, sizeof *sel, row_time_cmp);
             for (size_t k = 0; k < m; k++)
                 fprintf(fp, "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"2.5\" fill=\"%s\" fill-opacity=\"0.45\"/>\n",
-                        SX(log10(sel[k]->us_per_vertex)), SY(log10(sel[k]->err)), col);
+                        SX(log10(sel[k]->cpu_us)), SY(log10(sel[k]->err)), col);
             fprintf(fp, "<polyline fill=\"none\" stroke=\"%s\" stroke-width=\"2\" points=\"", col);
             double best = INFINITY;
             for (size_t k = 0; k < m; k++)
                 if (sel[k]->err < best) {
                     best = sel[k]->err;
-                    fprintf(fp, "%.1f,%.1f ", SX(log10(sel[k]->us_per_vertex)), SY(log10(sel[k]->err)));
+                    fprintf(fp, "%.1f,%.1f ", SX(log10(sel[k]->cpu_us)), SY(log10(sel[k]->err)));
                 }
             fprintf(fp, "\"/>\n<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"%s\" "
                     "stroke-width=\"3\"/><text x=\"%.1f\" y=\"%.1f\">", ox + pw + 12,

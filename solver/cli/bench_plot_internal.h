@@ -23,7 +23,9 @@ typedef struct bench_row {
     size_t light_kept;     /* light coefficients kept */
     double setup_s;        /* light projection + contraction seconds */
     double eval_s;         /* vertex loop seconds */
-    double us_per_vertex;  /* microseconds per vertex (wall, all threads) */
+    double us_per_vertex;  /* microseconds per vertex, wall clock with all threads */
+    double cpu_us;         /* CPU microseconds per vertex (summed over threads): what one
+                              core spends; robust when other processes load the machine */
     double err;            /* relative RMS error against the reference */
     uint64_t bytes_dec;    /* tensor bytes decompressed by this configuration */
     uint64_t tensor_bytes; /* tensor file size */
@@ -34,14 +36,14 @@ typedef struct bench_row {
 uint64_t bench_file_size(const char *path);
 
 /* Prints the summary table (per mesh and light, per label: smallest error, fastest within
- * 1% and within 5%) to fp as Markdown. */
+ * 1% and within 5%, by CPU time per vertex) to fp as Markdown. */
 void bench_print_table(FILE *fp, const bench_row *rows, size_t n);
 
 /* Writes the summary table to path (atomic); returns 0 or -1 with err filled. */
 int bench_write_table(const char *path, const bench_row *rows, size_t n, tw_error *err);
 
 /* Writes the SVG plot (one panel per mesh and light; log-log relative RMS error against µs
- * per vertex; per label all points and the Pareto front) to path (atomic); 0 or -1. */
+ * per vertex (CPU time); per label all points and the Pareto front) to path (atomic). */
 int bench_write_svg(const char *path, const bench_row *rows, size_t n, tw_error *err);
 
 #endif
