@@ -5,7 +5,8 @@
 #
 # Usage: scripts/bench_render.sh [OUTDIR]      (default build/bench-render)
 # Environment: B (build dir), RES (texels per face side, 32 → L = 5), MESHES, LIGHTS,
-#   PAIRS ("V-family:rho-family" list), BV / BR / BL / EPS (comma lists), STRIDE, RAYS.
+#   PAIRS ("V-family:rho-family" list), BV / BR / BL / EPS (comma lists), STRIDE, RAYS,
+#   BRDF, TEPS (ε of the generated tensors), BENCH_FLAGS (extra twsolve bench flags).
 # Outputs: OUTDIR/render.csv, render.md (table), render.svg (plot), and the baked files.
 set -eu
 B=${B:-build}
@@ -52,6 +53,6 @@ done
 lights=""
 for l in $LIGHTS; do lights="$lights --light $l"; done
 # shellcheck disable=SC2086
-"$B/twsolve" bench $lights $runs --budget-v "$BV" --budget-rho "$BR" --budget-l "$BL" \
+"$B/twsolve" bench ${BENCH_FLAGS:-} $lights $runs --budget-v "$BV" --budget-rho "$BR" --budget-l "$BL" \
   --eps "$EPS" --stride "$STRIDE" --csv "$OUT/render.csv" --table "$OUT/render.md" \
   --svg "$OUT/render.svg"
