@@ -64,7 +64,7 @@ tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_
 
 tw_result tw_render_reference(tw_scene *s, const tw_ref_grid *grid, const float *light_ref,
                               size_t stride, unsigned threads, double *rgb, double *seconds,
-                              tw_error *err)
+                              tw_progress *progress, tw_error *err)
 {
     tw_scene_info info;
     memset(&info, 0, sizeof info);
@@ -118,6 +118,7 @@ tw_result tw_render_reference(tw_scene *s, const tw_ref_grid *grid, const float 
                               &info.brdf, n, wo, rgb + 3 * v);
         }
         tw_scene_reference_free(&ref);
+        if (progress) tw_progress_update(progress, last);
     }
     if (seconds) *seconds = tw_now_seconds() - t0;
     return TW_OK;

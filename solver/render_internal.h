@@ -21,6 +21,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "format/common/cli_internal.h"
 #include "triwave/common.h"
 #include "triwave/family.h"
 #include "triwave/scene.h"
@@ -194,10 +195,11 @@ double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr
 /* Evaluates the reference path for scene s: per vertex (step `stride`) Σ_texels V·L·ρ·cos⁺·Ω
  * at the scene's reference level from its reference visibility (streamed chunk by chunk)
  * and the light texels at that level (3·texels floats), into rgb[3·vertex].  *seconds gets
- * the wall time.  TW_ERR_NOT_FOUND when the scene has no reference visibility. */
+ * the wall time; progress (may be NULL) is advanced by the vertices of each chunk.
+ * TW_ERR_NOT_FOUND when the scene has no reference visibility. */
 tw_result tw_render_reference(tw_scene *s, const tw_ref_grid *grid, const float *light_ref,
                               size_t stride, unsigned threads, double *rgb, double *seconds,
-                              tw_error *err);
+                              tw_progress *progress, tw_error *err);
 
 /* Returns the relative RMS error sqrt(Σ|B − R|²/Σ|R|²) over RGB of the rows with step
  * stride (0 when both are zero). */

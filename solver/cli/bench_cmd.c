@@ -280,8 +280,11 @@ int twsolve_cmd_bench(int argc, char **argv)
                     free(ref), free(tex_ref);
                     goto run_fail;
                 }
+                tw_progress bar;
+                tw_progress_start(&bar, "reference", nv, a.quiet);
                 tw_result rr = tw_render_reference(scene, &grid, tex_ref, (size_t)a.stride,
-                                                   threads, ref, &secs, &err);
+                                                   threads, ref, &secs, &bar, &err);
+                tw_progress_finish(&bar);
                 tw_ref_grid_free(&grid);
                 free(tex_ref);
                 if (rr != TW_OK) {

@@ -221,8 +221,12 @@ int twsolve_cmd_render(int argc, char **argv)
         tw_domain_init(&rd, info.domain.kind, info.reference_level);
         if (tw_light_load_texels(a.light, &rd, a.clamp, &texels, &err) != TW_OK) goto out;
         if (tw_ref_grid_create(&rd, (unsigned)a.ref_sub, &grid, &err) != TW_OK) goto out;
-        if (tw_render_reference(scene, &grid, texels, 1, threads, rgb, &ref_seconds, &err))
-            goto out;
+        tw_progress bar;
+        tw_progress_start(&bar, "reference", nv, a.quiet || a.json);
+        tw_result rr = tw_render_reference(scene, &grid, texels, 1, threads, rgb, &ref_seconds,
+                                           &bar, &err);
+        tw_progress_finish(&bar);
+        if (rr != TW_OK) goto out;
         st.evaluated = nv;
         st.eval_seconds = ref_seconds;
     } else {
