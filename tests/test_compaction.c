@@ -180,6 +180,15 @@ static void test_cli(void)
         fwrite(px, sizeof px[0], 16, fp);
         fclose(fp);
         CHECK(run("--input /tmp/tw_test_compaction.pfm --family haar") == 0, "4x4 PFM");
+        CHECK(run("--input /tmp/tw_test_compaction.pfm --envmap x.exr") == 2, "both inputs");
+        fp = fopen("/tmp/tw_test_compaction.pfm", "wb");
+        fputs("PF\n8 4\n-1.0\n", fp); /* a 2:1 lat-long map */
+        float rgb[96];
+        for (int i = 0; i < 96; i++) rgb[i] = 0.5f + 0.1f * (float)(i % 5);
+        fwrite(rgb, sizeof rgb[0], 96, fp);
+        fclose(fp);
+        CHECK(run("--envmap /tmp/tw_test_compaction.pfm --level 3 --family db2 -q") == 0,
+              "lat-long envmap");
         remove("/tmp/tw_test_compaction.pfm");
     }
 }

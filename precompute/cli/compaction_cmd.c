@@ -2,9 +2,10 @@
  * an image (the interim demo of issue 2).  For each family the image is projected onto the
  * periodized orthonormal face basis (tw_dwt2_project) and the command reports how many
  * coefficients hold 99% / 99.9% / 99.99% of the energy and the L2 error of keeping only the
- * largest 1% / 5%.  Input: a PFM image (grey or RGB → Rec. 709 luminance), centre-cropped
- * to the largest power-of-two square (at most 2^--level), or the built-in test image.
- * The PFM reader here is local and minimal until the io/ readers land. */
+ * largest 1% / 5%.  Input: an image (EXR/HDR/PFM through io/, Rec. 709 luminance)
+ * centre-cropped to the largest power-of-two square of side <= 2^--level; an environment
+ * map resampled into the equal-area octahedral square of side 2^--level; or by default the
+ * built-in smooth-plus-edges test image. */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -12,13 +13,13 @@
 #include <string.h>
 
 #include "format/common/cli_internal.h"
+#include "io/envmap.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/cli/compaction_internal.h"
 #include "triwave/dwt.h"
 
 #define DEFAULT_FAMILIES "haar,db2,db4,db8,sym4,sym8,coif1,coif2,coif3,coif5"
 #define MAX_FAMILIES 64
-#define PFM_MAX_SIDE 65536 /* refuse PFM headers claiming more pixels per side */
 
 /* ---- measurement ---------------------------------------------------------------------- */
 
@@ -121,99 +122,79 @@ void tw_compaction_test_image(double *img, unsigned L)
     }
 }
 
-/* ---- a minimal PFM reader ----------------------------------------------------------- */
+/* ---- inputs: images and environment maps (io/envmap.h) ------------------------------ */
 
-/* Reads one whitespace-delimited header token of at most cap−1 chars; returns 0 or -1. */
-static int pfm_token(FILE *fp, char *tok, size_t cap)
+/* Returns the Rec. 709 luminance of linear RGB. */
+static double luminance(const float *rgb)
 {
-    int ch;
-    size_t k = 0;
-    do ch = fgetc(fp);
-    while (ch == ' ' || ch == '\t' || ch == '\n' || ch == '\r');
-    while (ch != EOF && ch != ' ' && ch != '\t' && ch != '\n' && ch != '\r') {
-        if (k + 1 >= cap) return -1;
-        tok[k++] = (char)ch;
-        ch = fgetc(fp);
-    }
-    tok[k] = '\0';
-    return k > 0 ? 0 : -1; /* the single whitespace after the scale token is consumed */
+    return 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2];
 }
 
-/* Loads a PFM as luminance, centre-cropped to the largest 2^L square with L <= max_level;
- * returns a malloc'd image and sets *L, or NULL after printing what was wrong. */
-static double *pfm_load(const char *path, unsigned max_level, unsigned *L)
+/* Loads an EXR/HDR/PFM image as luminance, centre-cropped to the largest 2^L square with
+ * L <= max_level; returns a malloc'd image and sets *L, or NULL after printing why. */
+static double *image_load(const char *path, unsigned max_level, unsigned *L)
 {
-    FILE *fp = fopen(path, "rb");
-    if (!fp) {
-        perror(path);
+    tw_image im;
+    tw_error err;
+    if (tw_image_read(path, NULL, &im, &err) != TW_OK) {
+        fprintf(stderr, "twgen compaction: %s\n", err.message);
         return NULL;
     }
-    char magic[8], ws[24], hs[24], ss[48];
-    double *img = NULL;
-    float *row = NULL;
-    if (pfm_token(fp, magic, sizeof magic) || pfm_token(fp, ws, sizeof ws) ||
-        pfm_token(fp, hs, sizeof hs) || pfm_token(fp, ss, sizeof ss)) {
-        fprintf(stderr, "twgen compaction: %s: not a PFM file (bad header)\n", path);
-        goto fail;
-    }
-    int ch3 = !strcmp(magic, "PF"), ch1 = !strcmp(magic, "Pf");
-    char *e1, *e2, *e3;
-    long w = strtol(ws, &e1, 10), h = strtol(hs, &e2, 10);
-    double scale = strtod(ss, &e3);
-    if (!(ch3 || ch1) || *e1 || *e2 || *e3 || w < 1 || h < 1 || w > PFM_MAX_SIDE ||
-        h > PFM_MAX_SIDE || scale == 0.0 || !isfinite(scale)) {
-        fprintf(stderr, "twgen compaction: %s: not a PFM file (magic '%s', width '%s', height "
-                "'%s', scale '%s')\n", path, magic, ws, hs, ss);
-        goto fail;
-    }
-    size_t chans = ch3 ? 3 : 1;
-    long side = w < h ? w : h;
+    int side = im.width < im.height ? im.width : im.height;
     unsigned l = 0;
     while (l < max_level && (2L << l) <= side) l++;
-    size_t n = (size_t)1 << l, x0 = (size_t)(w - (long)n) / 2, y0 = (size_t)(h - (long)n) / 2;
-    img = malloc(n * n * sizeof *img);
-    row = malloc((size_t)w * chans * sizeof *row);
-    if (!img || !row) {
+    size_t n = (size_t)1 << l;
+    size_t x0 = ((size_t)im.width - n) / 2, y0 = ((size_t)im.height - n) / 2;
+    double *img = malloc(n * n * sizeof *img);
+    if (!img) {
         fprintf(stderr, "twgen compaction: %s: out of memory\n", path);
-        goto fail;
+    } else {
+        for (size_t y = 0; y < n; y++)
+            for (size_t x = 0; x < n; x++)
+                img[y * n + x] = luminance(im.rgb + 3 * ((y0 + y) * (size_t)im.width + x0 + x));
+        *L = l;
     }
-    int little = scale < 0.0;
-    uint16_t probe = 1;
-    int host_little = *(uint8_t *)&probe == 1;
-    for (long y = 0; y < h; y++) { /* PFM rows run bottom to top */
-        if (fread(row, sizeof *row * chans, (size_t)w, fp) != (size_t)w) {
-            fprintf(stderr, "twgen compaction: %s: truncated pixel data (row %ld of %ld)\n",
-                    path, y, h);
-            goto fail;
-        }
-        size_t yy = (size_t)(h - 1 - y);
-        if (yy < y0 || yy >= y0 + n) continue;
-        for (size_t x = 0; x < n; x++) {
-            float px[3];
-            for (size_t c = 0; c < chans; c++) {
-                uint32_t bits;
-                memcpy(&bits, &row[(x0 + x) * chans + c], 4);
-                if (little != host_little) bits = __builtin_bswap32(bits);
-                memcpy(&px[c], &bits, 4);
-            }
-            double v = chans == 3 ? 0.2126 * px[0] + 0.7152 * px[1] + 0.0722 * px[2] : px[0];
-            if (!isfinite(v)) {
-                fprintf(stderr, "twgen compaction: %s: pixel (%zu, %zu) is not finite\n", path,
-                        x0 + x, yy);
-                goto fail;
-            }
-            img[(yy - y0) * n + x] = v;
-        }
-    }
-    fclose(fp);
-    free(row);
-    *L = l;
+    tw_image_free(&im);
     return img;
-fail:
-    fclose(fp);
-    free(row);
-    free(img);
-    return NULL;
+}
+
+/* Loads an environment map (lat-long or cube) resampled into the equal-area octahedral
+ * square of side 2^L (docs/CONVENTIONS.md), as luminance; NULL after printing why. */
+static double *envmap_load(const char *path, unsigned L)
+{
+    tw_image im;
+    tw_error err;
+    tw_domain d;
+    if (tw_envmap_read(path, NULL, &im, &err) != TW_OK) {
+        fprintf(stderr, "twgen compaction: %s\n", err.message);
+        return NULL;
+    }
+    double *img = NULL, *rgb = NULL;
+    if (tw_domain_init(&d, TW_DOMAIN_OCTA, L) != TW_OK) {
+        fprintf(stderr, "twgen compaction: --level %u: no octahedral domain\n", L);
+        goto done;
+    }
+    size_t n = tw_domain_texels(&d);
+    rgb = malloc(n * 3 * sizeof *rgb);
+    img = malloc(n * sizeof *img);
+    if (!rgb || !img) {
+        fprintf(stderr, "twgen compaction: %s: out of memory\n", path);
+        free(img);
+        img = NULL;
+        goto done;
+    }
+    if (tw_envmap_resample(&im, &d, rgb, NULL, &err) != TW_OK) {
+        fprintf(stderr, "twgen compaction: %s: %s\n", path, err.message);
+        free(img);
+        img = NULL;
+        goto done;
+    }
+    for (size_t i = 0; i < n; i++)
+        img[i] = 0.2126 * rgb[3 * i] + 0.7152 * rgb[3 * i + 1] + 0.0722 * rgb[3 * i + 2];
+done:
+    free(rgb);
+    tw_image_free(&im);
+    return img;
 }
 
 /* ---- command line --------------------------------------------------------------------- */
@@ -222,16 +203,18 @@ fail:
 static void usage(FILE *fp)
 {
     fprintf(fp,
-            "usage: twgen compaction [--input IMAGE.pfm] [--level L] [--family LIST] [--json]\n"
-            "                        [--threads N] [-q] [-v]\n\n"
+            "usage: twgen compaction [--input IMAGE | --envmap MAP] [--level L] [--family LIST]\n"
+            "                        [--json] [--threads N] [-q] [-v]\n\n"
             "Energy compaction per wavelet family: the image is projected onto the periodized\n"
             "orthonormal 2^L x 2^L face basis; for each family prints the number of detail\n"
             "coefficients holding 99%% / 99.9%% / 99.99%% of the energy (the mean excluded) and\n"
             "the relative L2 error ||f - f_K|| / ||f - mean|| when only the largest 1%% / 5%%\n"
             "of the coefficients are kept.\n\n"
-            "  --input FILE   PFM image (grey or RGB -> luminance), centre-cropped to the\n"
-            "                 largest power-of-two square of side <= 2^L; default: a built-in\n"
-            "                 smooth-plus-edges test image of side 2^L\n"
+            "  --input FILE   EXR, HDR or PFM image (luminance), centre-cropped to the\n"
+            "                 largest power-of-two square of side <= 2^L\n"
+            "  --envmap FILE  lat-long or cube environment map (EXR/HDR/PFM), resampled into\n"
+            "                 the equal-area octahedral square of side 2^L (luminance)\n"
+            "                 default input: a built-in smooth-plus-edges test image, 2^L side\n"
             "  --level L      1..12 (default 8: 256 x 256)\n"
             "  --family LIST  comma-separated names or filter files (default\n"
             "                 " DEFAULT_FAMILIES ")\n"
@@ -267,7 +250,7 @@ static void json_string(const char *s)
 
 int twgen_cmd_compaction(int argc, char **argv)
 {
-    const char *input = NULL;
+    const char *input = NULL, *envmap = NULL;
     char famlist[4096] = DEFAULT_FAMILIES;
     long level = 8, threads = 1;
     int json = 0, quiet = 0, verbose = 0;
@@ -285,6 +268,8 @@ int twgen_cmd_compaction(int argc, char **argv)
             verbose = 1;
         } else if (!strcmp(a, "--input") && has_val) {
             input = argv[++i];
+        } else if (!strcmp(a, "--envmap") && has_val) {
+            envmap = argv[++i];
         } else if (!strcmp(a, "--level") && has_val) {
             if (tw_cli_parse_long("twgen compaction", "--level", argv[++i], 1,
                                   TW_DWT_MAX_LEVEL, &level))
@@ -308,6 +293,10 @@ int twgen_cmd_compaction(int argc, char **argv)
             return TW_EXIT_USAGE;
         }
     }
+    if (input && envmap) {
+        fprintf(stderr, "twgen compaction: give --input or --envmap, not both\n");
+        return TW_EXIT_USAGE;
+    }
     char *names[MAX_FAMILIES];
     int nf = split_families(famlist, names);
     if (nf <= 0) {
@@ -326,7 +315,10 @@ int twgen_cmd_compaction(int argc, char **argv)
     }
     unsigned L = (unsigned)level;
     if (input) {
-        img = pfm_load(input, L, &L);
+        img = image_load(input, L, &L);
+        if (!img) goto done;
+    } else if (envmap) {
+        img = envmap_load(envmap, L);
         if (!img) goto done;
     } else {
         img = malloc(((size_t)1 << (2 * L)) * sizeof *img);
@@ -358,7 +350,11 @@ int twgen_cmd_compaction(int argc, char **argv)
         goto done;
     }
     size_t n = (size_t)1 << (2 * L);
-    const char *src = input ? input : "built-in test image";
+    char src[4200];
+    if (envmap)
+        snprintf(src, sizeof src, "%s (octahedral)", envmap);
+    else
+        snprintf(src, sizeof src, "%s", input ? input : "built-in test image");
     if (json) {
         printf("{\"image\": ");
         json_string(src);
