@@ -21,6 +21,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "format/common/cli_internal.h"
 #include "triwave/common.h"
 #include "triwave/family.h"
 #include "triwave/scene.h"
@@ -185,17 +186,20 @@ typedef struct tw_eval_plan {
 
 /* Evaluates rows [0, v->rows) with step `stride` (1 = all) of V and ρ̃ with `threads`
  * OpenMP threads into rgb[3·vertex]; other rows are left untouched.  Returns the wall
- * seconds of the loop.  Results do not depend on the thread count. */
+ * seconds of the loop; *cpu_seconds (may be NULL) gets the CPU time the threads spent in
+ * their share of the loop (not waiting), which other processes on a loaded machine do not
+ * inflate.  Results do not depend on the thread count. */
 double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr *rho,
-                         size_t stride, unsigned threads, double *rgb);
+                         size_t stride, unsigned threads, double *rgb, double *cpu_seconds);
 
 /* Evaluates the reference path for scene s: per vertex (step `stride`) Σ_texels V·L·ρ·cos⁺·Ω
  * at the scene's reference level from its reference visibility (streamed chunk by chunk)
  * and the light texels at that level (3·texels floats), into rgb[3·vertex].  *seconds gets
- * the wall time.  TW_ERR_NOT_FOUND when the scene has no reference visibility. */
+ * the wall time; progress (may be NULL) is advanced by the vertices of each chunk.
+ * TW_ERR_NOT_FOUND when the scene has no reference visibility. */
 tw_result tw_render_reference(tw_scene *s, const tw_ref_grid *grid, const float *light_ref,
                               size_t stride, unsigned threads, double *rgb, double *seconds,
-                              tw_error *err);
+                              tw_progress *progress, tw_error *err);
 
 /* Returns the relative RMS error sqrt(Σ|B − R|²/Σ|R|²) over RGB of the rows with step
  * stride (0 when both are zero). */
@@ -251,7 +255,8 @@ typedef struct tw_render_request {
 /* What a render measured. */
 typedef struct tw_render_stats {
     double setup_seconds;         /* light projection + Haar prep or tensor contraction */
-    double eval_seconds;          /* the per-vertex loop (fastest pass) */
+    double eval_seconds;          /* the per-vertex loop, wall (fastest pass) */
+    double eval_cpu_seconds;      /* the per-vertex loop, CPU time of all threads (fastest) */
     unsigned passes_timed;        /* passes of the vertex loop that were timed */
     size_t evaluated;             /* vertices evaluated */
     size_t light_kept;            /* light coefficients after the budget */
