@@ -194,7 +194,8 @@ static void tc_json(FILE *fp, const char *file, const tc_config *c, const tc_arg
             a->materialize ? "materialized" : "separable",
             a->precision == TW_PRECISION_F32 ? "f32" : "f64", (unsigned long long)o->entries,
             (unsigned long long)o->bytes, o->seconds, status, a->shard_index, a->shard_count);
-    tw_tensor_json_stats(fp, &o->gen.total_2d);
+    if (o->stored_prune[0]) fputs(o->stored_prune, fp);
+    else tw_tensor_json_stats(fp, &o->gen.total_2d);
     fputc('}', fp);
 }
 
@@ -250,8 +251,13 @@ static int tc_present_ok(const char *path, const tc_args *a, const tc_config *c,
             }
             o->entries = e;
             o->bytes = (uint64_t)st.st_size;
-            const char *pj = tw_tensor_params_json(t);
-            (void)pj;
+            const char *pj = tw_tensor_params_json(t), *q = pj ? strstr(pj, "\"prune_2d\": {") : NULL;
+            const char *end = q ? strchr(q, '}') : NULL;
+            if (q && end && (size_t)(end - q) < sizeof o->stored_prune - 16) {
+                q += strlen("\"prune_2d\": ");
+                memcpy(o->stored_prune, q, (size_t)(end - q) + 1);
+                o->stored_prune[end - q + 1] = 0;
+            }
         }
     } else if (!a->quiet) {
         fprintf(stderr, "twgen tensor: %s is present but does not verify (%s); regenerating\n",

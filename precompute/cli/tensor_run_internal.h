@@ -31,6 +31,7 @@ typedef struct tw_tensor_outcome {
     uint64_t bytes;          /* file size */
     double seconds;          /* wall time */
     char families[3][128];   /* family display names */
+    char stored_prune[512];  /* verified present file: its stored prune_2d JSON object, or "" */
 } tw_tensor_outcome;
 
 /* Generates one tensor file at path.  Returns TW_OK or an error with err filled (the file
