@@ -7,6 +7,7 @@
  * materialized runs. */
 #include <math.h>
 #include <stdio.h>
+#include <time.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -17,6 +18,14 @@
 #include "triwave/family.h"
 
 static char g_path[1024]; /* scratch file */
+
+/* Returns the CPU seconds used by this process so far (all threads). */
+static double cpu_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 /* Runs one configuration and prints a table row; returns seconds (or -1 on failure). */
 static double bench_one(const char *fam, unsigned L, double eps, tw_tensor_form form,
@@ -34,15 +43,18 @@ static double bench_one(const char *fam, unsigned L, double eps, tw_tensor_form 
     sp.quiet = 1;
     tw_tensor_outcome o;
     tw_error err;
-    if (tw_tensor_run(&sp, g_path, &o, &err) != TW_OK) {
+    double c0 = cpu_seconds();
+    tw_result rr = tw_tensor_run(&sp, g_path, &o, &err);
+    double cpu = cpu_seconds() - c0;
+    if (rr != TW_OK) {
         printf("| %s | %u | %g | %s | failed: %s |\n", fam, L, eps,
                form == TW_TENSOR_MATERIALIZED ? "mat" : "sep", err.message);
         return -1;
     }
     unlink(g_path);
-    printf("| %-5s | %u | %-6g | %s %s | %8.3f | %12llu | %12llu | %6.2f | %10.3g | %12llu | %.2e |\n",
+    printf("| %-5s | %u | %-6g | %s %s | %8.3f | %8.3f | %12llu | %12llu | %6.2f | %10.3g | %12llu | %.2e |\n",
            fam, L, eps, form == TW_TENSOR_MATERIALIZED ? "mat" : "sep",
-           prec == TW_PRECISION_F32 ? "f32" : "f64", o.seconds, (unsigned long long)o.entries,
+           prec == TW_PRECISION_F32 ? "f32" : "f64", o.seconds, cpu, (unsigned long long)o.entries,
            (unsigned long long)o.bytes, o.entries ? (double)o.bytes / (double)o.entries : 0.0,
            o.seconds > 0 ? (double)o.entries / o.seconds : 0.0,
            (unsigned long long)o.gen.total_2d.kept, o.gen.total_2d.dropped_energy);
@@ -112,14 +124,21 @@ int main(void)
     int quick = getenv("TW_BENCH_QUICK") != NULL;
     const char *fams[] = {"haar", "db2", "db4", "coif1", "coif2", "coif3", "sym4"};
     const int nf = 7;
-    printf("threads: %u\n\n", tw_cli_threads(0));
+    double la[1] = {0};
+    FILE *lf = fopen("/proc/loadavg", "r");
+    if (lf) {
+        if (fscanf(lf, "%lf", &la[0]) != 1) la[0] = 0;
+        fclose(lf);
+    }
+    printf("threads: %u, load average at start %.2f (CPU s = all threads; wall s depends on "
+           "what else runs)\n\n", tw_cli_threads(0), la[0]);
     printf("Decay of max |C_1D| (lone finest psi, d levels finer than the others), L = 7:\n\n");
     printf("| family | vm | d=1 | d=2 | d=3 | d=4 | d=5 | d=6 | rate/level |\n");
     printf("|---|---|---|---|---|---|---|---|---|\n");
     for (int i = 0; i < nf; i++) bench_decay(fams[i]);
     printf("\nSeparable form (1D factor blocks, f64):\n\n");
-    printf("| family | L | eps | form | seconds | entries | bytes | B/entry | entries/s | 2D kept "
-           "| dropped energy |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    printf("| family | L | eps | form | wall s | CPU s | entries | bytes | B/entry | entries/s | "
+           "2D kept | dropped energy |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     double worst_sep = 0.0;
     const double seps[] = {0.0, 1e-6, 1e-3};
     for (int i = 0; i < nf; i++)
@@ -131,16 +150,16 @@ int main(void)
     printf("\nslowest separable run: %.3f s (target < 1 s)\n", worst_sep);
     if (quick) return 0;
     printf("\nMaterialized form (2D blocks, f32):\n\n");
-    printf("| family | L | eps | form | seconds | entries | bytes | B/entry | entries/s | 2D kept "
-           "| dropped energy |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    printf("| family | L | eps | form | wall s | CPU s | entries | bytes | B/entry | entries/s | "
+           "2D kept | dropped energy |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     const double meps[] = {1e-2, 1e-3};
     for (int i = 0; i < nf; i++)
         for (unsigned L = 5; L <= 6; L++)
             for (int e = 0; e < 2; e++)
                 bench_one(fams[i], L, meps[e], TW_TENSOR_MATERIALIZED, TW_PRECISION_F32);
     printf("\nTarget: materialized coif2, L = 6, eps = 1e-6, float32 (< 60 s, <= 5 B/entry):\n\n");
-    printf("| family | L | eps | form | seconds | entries | bytes | B/entry | entries/s | 2D kept "
-           "| dropped energy |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    printf("| family | L | eps | form | wall s | CPU s | entries | bytes | B/entry | entries/s | "
+           "2D kept | dropped energy |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     bench_one("coif2", 6, 1e-6, TW_TENSOR_MATERIALIZED, TW_PRECISION_F32);
     bench_one("coif2", 6, 1e-6, TW_TENSOR_SEPARABLE, TW_PRECISION_F32);
     /* baseline: the same generation into a counting sink (no writer) */

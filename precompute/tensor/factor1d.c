@@ -142,15 +142,26 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     out->cc_residual = cc.residual;
     tw_cc3_free(&cc);
     if (threads < 1) threads = 1;
+    int fail = 0; /* a worker's scratch allocation failed */
     /* axis 1: R1[f][y][z] = Σ_x W1[f][x] Q[x][y][z], Q[x][y][z] = q2[(y−x)][(z−x)] */
 #pragma omp parallel num_threads(threads)
     {
         double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work),
                *o = malloc(F * sizeof *o);
+        int ok = vec && work && o;
+        if (!ok) {
+#pragma omp atomic write
+            fail = 1;
+        }
 #pragma omp for schedule(static)
         for (size_t yz = 0; yz < n * n; yz++) {
+            if (!ok) continue;
             size_t y = yz / n, z = yz % n, st;
-            for (size_t x = 0; x < n; x++) vec[x] = q2[((y + n - x) % n) * n + (z + n - x) % n];
+            for (size_t x = 0, dy = y, dz = z; x < n; x++) { /* dy = (y − x) mod n, dz likewise */
+                vec[x] = q2[dy * n + dz];
+                dy = dy ? dy - 1 : n - 1;
+                dz = dz ? dz - 1 : n - 1;
+            }
             size_t len = nonzero_range(vec, n, &st);
             if (len) frame_sparse(&m[0], L, vec, st, len, o, work);
             else memset(o, 0, F * sizeof *o);
@@ -162,15 +173,21 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     }
     free(q2);
     q2 = NULL;
-    R2 = malloc(F * F * n * sizeof *R2);
+    R2 = fail ? NULL : malloc(F * F * n * sizeof *R2);
     if (!R2) goto oom;
     /* axis 2: R2[f][g][z] = Σ_y W2[g][y] R1[f][y][z] */
 #pragma omp parallel num_threads(threads)
     {
         double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work),
                *o = malloc(F * sizeof *o);
+        int ok = vec && work && o;
+        if (!ok) {
+#pragma omp atomic write
+            fail = 1;
+        }
 #pragma omp for schedule(static)
         for (size_t fz = 0; fz < F * n; fz++) {
+            if (!ok) continue;
             size_t f = fz / n, z = fz % n, st;
             for (size_t y = 0; y < n; y++) vec[y] = R1[(f * n + y) * n + z];
             size_t len = nonzero_range(vec, n, &st);
@@ -184,14 +201,19 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     }
     free(R1);
     R1 = NULL;
-    C = malloc(F * F * F * sizeof *C);
+    C = fail ? NULL : malloc(F * F * F * sizeof *C);
     if (!C) goto oom;
     /* axis 3: C[f][g][h] = Σ_z W3[h][z] R2[f][g][z] (contiguous in and out) */
 #pragma omp parallel num_threads(threads)
     {
         double *work = malloc(n * sizeof *work);
+        if (!work) {
+#pragma omp atomic write
+            fail = 1;
+        }
 #pragma omp for schedule(dynamic, 64)
         for (size_t fg = 0; fg < F * F; fg++) {
+            if (!work) continue;
             const double *vec = R2 + fg * n;
             size_t st, len = nonzero_range(vec, n, &st);
             if (len) frame_sparse(&m[2], L, vec, st, len, C + fg * F, work);
@@ -201,12 +223,17 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     }
     free(R2);
     R2 = NULL;
+    if (fail) goto oom;
+    /* noise floor (two parallel passes; max and count are order-independent) */
+    const size_t total = F * F * F;
     double mx = 0.0;
-    for (size_t i = 0; i < F * F * F; i++)
+#pragma omp parallel for schedule(static) num_threads(threads) reduction(max : mx)
+    for (size_t i = 0; i < total; i++)
         if (fabs(C[i]) > mx) mx = fabs(C[i]);
     double fl = TW_FACTOR_FLOOR * mx, mfl = 0.0;
     uint64_t cnt = 0;
-    for (size_t i = 0; i < F * F * F; i++) {
+#pragma omp parallel for schedule(static) num_threads(threads) reduction(max : mfl) reduction(+ : cnt)
+    for (size_t i = 0; i < total; i++) {
         double a = fabs(C[i]);
         if (a <= fl) {
             if (a > 0.0) {

@@ -621,6 +621,19 @@ typedef struct gen_block {
     tw_prune_stats st;       /* exact prune stats */
 } gen_block;
 
+/* Emission window limits: blocks and kept entries generated before the sink drains them. */
+#define GEN_WINDOW_BLOCKS 256
+#define GEN_WINDOW_ENTRIES ((uint64_t)8 << 20)
+
+/* One generated block waiting for the sink. */
+typedef struct gen_out {
+    uint32_t *idx;   /* 3n indices (owned) */
+    double *val;     /* n values (owned) */
+    size_t n;        /* entries */
+    tw_result r;     /* generation result */
+    tw_error e;      /* its detail */
+} gen_out;
+
 /* Runs the job; see header. */
 tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *err)
 {
@@ -744,65 +757,78 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     free(cand2);
     sum.blocks = nb;
     if (job->ready) job->ready(job->ready_user, &sum);
-    /* emission: parallel generation, ordered hand-off */
-    volatile int stop = 0;
+    /* emission: windows of consecutive blocks (bounded by GEN_WINDOW_ENTRIES kept entries)
+     * are generated in parallel, then handed to the sink in key order by this thread.  (An
+     * `ordered` loop made waiting threads spin while the sink compressed: 50x the CPU time
+     * on a loaded machine.) */
     tw_error first_err;
     memset(&first_err, 0, sizeof first_err);
     tw_result first_r = TW_OK;
     uint64_t done_blocks = 0, mine = 0;
+    size_t *my = malloc((nb ? nb : 1) * sizeof *my);
+    gen_out *res = calloc(GEN_WINDOW_BLOCKS, sizeof *res);
+    if (!my || !res) {
+        free(my);
+        free(res);
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+        goto done;
+    }
     for (size_t i = 0; i < nb; i++)
-        if (i % job->shard_count == job->shard_index) mine++;
-#pragma omp parallel for ordered schedule(dynamic, 1) num_threads(job->threads)
-    for (size_t i = 0; i < nb; i++) {
-        if (i % job->shard_count != job->shard_index) continue;
-        uint32_t *idx = NULL;
-        double *val = NULL;
-        size_t n = 0;
-        tw_error e;
-        memset(&e, 0, sizeof e);
-        tw_result rr = TW_OK;
-        gen_block *B = &blocks[i];
-        if (!stop) {
+        if (i % job->shard_count == job->shard_index) my[mine++] = i;
+    for (size_t w0 = 0; w0 < mine && first_r == TW_OK;) {
+        size_t w1 = w0;
+        uint64_t budget = 0;
+        while (w1 < mine && w1 - w0 < GEN_WINDOW_BLOCKS &&
+               (w1 == w0 || budget + blocks[my[w1]].st.kept <= GEN_WINDOW_ENTRIES))
+            budget += blocks[my[w1++]].st.kept;
+        size_t wn = w1 - w0;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(job->threads)
+        for (size_t q = 0; q < wn; q++) {
+            gen_out *o = &res[q];
+            gen_block *B = &blocks[my[w0 + q]];
+            memset(o, 0, sizeof *o);
             if (job->form == TW_TENSOR_MATERIALIZED) {
                 gen_key2 k;
                 gen_key2_make(&k, B->lv, B->ty);
-                rr = gen_key2_enumerate(&g, &k, job->eps, B->st.kept, &idx, &val, &e);
-                n = (size_t)B->st.kept;
+                o->r = gen_key2_enumerate(&g, &k, job->eps, B->st.kept, &o->idx, &o->val, &o->e);
+                o->n = (size_t)B->st.kept;
             } else if (B->st.kept) {
-                n = (size_t)B->st.kept;
-                idx = malloc(3 * n * sizeof *idx);
-                val = malloc(n * sizeof *val);
+                o->n = (size_t)B->st.kept;
+                o->idx = malloc(3 * o->n * sizeof *o->idx);
+                o->val = malloc(o->n * sizeof *o->val);
                 tw_prune_stats st2;
-                if (!idx || !val)
-                    rr = tw_error_set(&e, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+                if (!o->idx || !o->val)
+                    o->r = tw_error_set(&o->e, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
                 else
-                    gen_key1_collect(&g, B->lv, B->ty, job->eps, idx, val, &st2);
+                    gen_key1_collect(&g, B->lv, B->ty, job->eps, o->idx, o->val, &st2);
             }
         }
-#pragma omp ordered
-        {
-            if (!stop && rr != TW_OK) {
-                stop = 1;
-                first_r = rr;
-                first_err = e;
-            }
-            if (!stop) {
-                rr = job->sink(job->sink_user, &B->key, n, idx, val, &B->st, &e);
+        for (size_t q = 0; q < wn; q++) {
+            gen_out *o = &res[q];
+            gen_block *B = &blocks[my[w0 + q]];
+            if (first_r == TW_OK && o->r != TW_OK) first_r = o->r, first_err = o->e;
+            if (first_r == TW_OK) {
+                tw_result rr = job->sink(job->sink_user, &B->key, o->n, o->idx, o->val, &B->st,
+                                         &o->e);
                 if (rr != TW_OK) {
-                    stop = 1;
                     first_r = rr;
-                    first_err = e;
+                    first_err = o->e;
                 } else {
                     sum.blocks_emitted++;
-                    sum.entries_emitted += n;
+                    sum.entries_emitted += o->n;
                     done_blocks++;
                     if (job->progress) job->progress(job->progress_user, done_blocks, mine);
                 }
             }
+            free(o->idx);
+            free(o->val);
+            o->idx = NULL;
+            o->val = NULL;
         }
-        free(idx);
-        free(val);
+        w0 = w1;
     }
+    free(my);
+    free(res);
     if (first_r != TW_OK) {
         r = first_r;
         if (err) *err = first_err;
