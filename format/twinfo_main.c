@@ -483,7 +483,20 @@ int main(int argc, char **argv)
     }
     int rc = TW_EXIT_OK;
     if (o.verify) {
-        tw_result r = t ? tw_tensor_verify(t, &err) : tw_container_verify(c, &err);
+        /* layout, then every container block, then every tensor block, with a progress bar */
+        size_t nc = tw_container_block_count(c), nt = t ? tw_tensor_block_count(t) : 0;
+        tw_progress bar;
+        tw_progress_start(&bar, "verify", nc + nt, o.quiet);
+        tw_result r = tw_container_verify_layout(c, &err);
+        for (size_t i = 0; r == TW_OK && i < nc; i++) {
+            r = tw_container_verify_block(c, i, &err);
+            tw_progress_update(&bar, i + 1);
+        }
+        for (size_t b = 0; r == TW_OK && b < nt; b++) {
+            r = tw_tensor_verify_block(t, b, &err);
+            tw_progress_update(&bar, nc + b + 1);
+        }
+        tw_progress_finish(&bar);
         if (r != TW_OK) {
             fprintf(stderr, "twinfo: %s\n", err.message);
             if (!o.quiet) printf("FAIL %s\n", o.path);

@@ -731,7 +731,8 @@ static tw_result open_broken(int which, tw_error *err)
     double energy = 0.3125, maxk = 0.5;
     memcpy(rec + 24, &energy, 8);
     memcpy(rec + 48, &maxk, 8);
-    uint32_t keys[2] = {which == 4 ? 9u : 1u, 5};
+    /* which == 7: local key 16 = positions (1, 0, 0) = faces (11, 10, 10), not canonical */
+    uint32_t keys[2] = {which == 4 ? 9u : 1u, which == 7 ? 16u : 5u};
     double vals[2] = {0.5, 0.25};
     uint64_t first = keys[0];
     if (which != 6) tw_container_writer_add_block(w, 0x0101, 0, TW_ELEM_U8, 64, rec, TW_HINT_RAW, err);
@@ -758,8 +759,8 @@ static void test_corrupt_tensor(void)
     tw_error e;
     CHECK(open_broken(-1, &e) == TW_OK, "control file opens: %s", e.message);
     const char *needle[] = {"tensor.form", "tensor.levels", "tensor.symmetry", "filter",
-                            "out of order", "streams", "index"};
-    for (int i = 0; i < 7; i++) {
+                            "out of order", "streams", "index", "not canonical"};
+    for (int i = 0; i < 8; i++) {
         tw_result rc = open_broken(i, &e);
         CHECK(rc == TW_ERR_CORRUPT && strstr(e.message, needle[i]), "broken tensor %d: %d '%s'",
               i, rc, e.message);

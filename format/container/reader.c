@@ -637,8 +637,8 @@ static int tw_ct_off_cmp(const void *a, const void *b)
     return x[0] < y[0] ? -1 : x[0] > y[0] ? 1 : (x[1] < y[1] ? -1 : x[1] > y[1]);
 }
 
-/* Checks every block and the no-holes layout; see container.h. */
-tw_result tw_container_verify(tw_container *c, tw_error *err)
+/* Checks the no-holes layout and zero padding; see container.h. */
+tw_result tw_container_verify_layout(tw_container *c, tw_error *err)
 {
     size_t n = (size_t)c->nblocks;
     uint64_t *ord = malloc((n ? n : 1) * 2 * sizeof *ord);
@@ -673,22 +673,34 @@ tw_result tw_container_verify(tw_container *c, tw_error *err)
                                         (size_t)(c->toc_off - c->meta_off - c->meta_size))))
         rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: padding around metadata is not zero", c->path);
     free(ord);
-    for (size_t i = 0; i < n && rc == TW_OK; i++) {
-        tw_container_block_info b;
-        tw_ct_entry(c, i, &b);
-        if (b.codec == TW_CODEC_ZSTD &&
-            ZSTD_getFrameContentSize(c->map + b.offset, (size_t)b.stored_size) != b.decoded_size) {
-            rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu (kind %u, key %llu): zstd frame "
-                              "header does not declare the table's %llu bytes", c->path, i,
-                              (unsigned)b.kind, (unsigned long long)b.key,
-                              (unsigned long long)b.decoded_size);
-            break;
-        }
-        void *buf = malloc(b.decoded_size ? (size_t)b.decoded_size : 1);
-        if (!buf) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", c->path);
-        rc = tw_ct_decode(c, i, &b, buf, 1, err);
-        free(buf);
-    }
+    return rc;
+}
+
+/* Checks one block's checksum and decoding; see container.h. */
+tw_result tw_container_verify_block(tw_container *c, size_t i, tw_error *err)
+{
+    tw_container_block_info b;
+    if (tw_container_block_info_at(c, i, &b) != TW_OK)
+        return tw_error_set(err, TW_ERR_RANGE, "%s: block index %zu >= block count %llu", c->path,
+                            i, (unsigned long long)c->nblocks);
+    if (b.codec == TW_CODEC_ZSTD &&
+        ZSTD_getFrameContentSize(c->map + b.offset, (size_t)b.stored_size) != b.decoded_size)
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu (kind %u, key %llu): zstd frame "
+                            "header does not declare the table's %llu bytes", c->path, i,
+                            (unsigned)b.kind, (unsigned long long)b.key,
+                            (unsigned long long)b.decoded_size);
+    void *buf = malloc(b.decoded_size ? (size_t)b.decoded_size : 1);
+    if (!buf) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", c->path);
+    tw_result rc = tw_ct_decode(c, i, &b, buf, 1, err);
+    free(buf);
+    return rc;
+}
+
+/* Checks every block and the no-holes layout; see container.h. */
+tw_result tw_container_verify(tw_container *c, tw_error *err)
+{
+    tw_result rc = tw_container_verify_layout(c, err);
+    for (size_t i = 0; i < c->nblocks && rc == TW_OK; i++) rc = tw_container_verify_block(c, i, err);
     return rc;
 }
 

@@ -666,58 +666,57 @@ tw_result tw_tensor_get(tw_tensor *t, uint32_t i, uint32_t j, uint32_t k, double
 
 /* ---- verify ------------------------------------------------------------------------- */
 
+/* Verifies the tensor invariants of one stored block; see tensor.h. */
+tw_result tw_tensor_verify_block(tw_tensor *t, size_t b, tw_error *err)
+{
+    const char *p = tw_container_path(t->c);
+    tw_tensor_block_data d;
+    tw_result rc = tw_tensor_block_load(t, b, &d, err);
+    if (rc != TW_OK) return rc;
+    const tw_tblock *blk = &t->blocks[b];
+    double energy = 0, maxv = 0;
+    for (size_t e = 0; e < d.n && rc == TW_OK; e++) {
+        const uint32_t *x = d.idx + 3 * e;
+        double v = d.value[e];
+        energy += v * v;
+        if (fabs(v) > maxv) maxv = fabs(v);
+        if (!isfinite(v) || v == 0) {
+            rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu entry %zu: value %g is not "
+                              "finite and nonzero", p, b, e, v);
+            break;
+        }
+        uint64_t a[3], ty[3], lv[3];
+        for (int s = 0; s < 3; s++) {
+            a[s] = x[s];
+            ty[s] = blk->key.type[s];
+            lv[s] = blk->key.level[s];
+        }
+        int perm[3];
+        if (blk->key.dims == 2) {
+            uint64_t z1[3] = {0, 0, 0}, z2[3] = {0, 0, 0};
+            tw_tensor_canon3(t->sym, a, z1, z2, perm);
+        } else {
+            tw_tensor_canon3(t->sym, lv, ty, a, perm);
+        }
+        /* canon3 swaps only strictly greater tuples, so any swap means non-canonical */
+        if (perm[0] != 0 || perm[1] != 1 || perm[2] != 2)
+            rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu entry %zu (%u %u %u) is not "
+                              "canonical under symmetry %u", p, b, e, x[0], x[1], x[2], t->sym);
+    }
+    if (rc == TW_OK && blk->entries &&
+        (fabs(maxv - blk->stats.max_kept) > 1e-6 * maxv ||
+         fabs(energy - blk->stats.kept_energy) > 1e-4 * energy + 1e-300))
+        rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu: stored values give max %g and "
+                          "energy %g, the index says %g and %g", p, b, maxv, energy,
+                          blk->stats.max_kept, blk->stats.kept_energy);
+    tw_tensor_block_data_free(&d);
+    return rc;
+}
+
 /* Verifies the container and every tensor invariant; see tensor.h. */
 tw_result tw_tensor_verify(tw_tensor *t, tw_error *err)
 {
     tw_result rc = tw_container_verify(t->c, err);
-    const char *p = tw_container_path(t->c);
-    for (size_t b = 0; b < t->nblocks && rc == TW_OK; b++) {
-        tw_tensor_block_data d;
-        rc = tw_tensor_block_load(t, b, &d, err);
-        if (rc != TW_OK) break;
-        const tw_tblock *blk = &t->blocks[b];
-        double energy = 0, maxv = 0;
-        for (size_t e = 0; e < d.n && rc == TW_OK; e++) {
-            const uint32_t *x = d.idx + 3 * e;
-            double v = d.value[e];
-            energy += v * v;
-            if (fabs(v) > maxv) maxv = fabs(v);
-            if (!isfinite(v) || v == 0) {
-                rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu entry %zu: value %g is not "
-                                  "finite and nonzero", p, b, e, v);
-                break;
-            }
-            uint64_t a[3], ty[3], lv[3];
-            for (int s = 0; s < 3; s++) {
-                a[s] = x[s];
-                ty[s] = blk->key.type[s];
-                lv[s] = blk->key.level[s];
-            }
-            int perm[3];
-            if (blk->key.dims == 2) {
-                uint64_t z1[3] = {0, 0, 0}, z2[3] = {0, 0, 0};
-                tw_tensor_canon3(t->sym, a, z1, z2, perm);
-            } else {
-                tw_tensor_canon3(t->sym, lv, ty, a, perm);
-            }
-            if (perm[0] != 0 || perm[1] != 1 || perm[2] != 2) {
-                for (int s = 0; s < 3; s++) /* equal tuples may swap harmlessly */
-                    if (x[perm[s]] != a[s] || blk->key.level[perm[s]] != blk->key.level[s] ||
-                        blk->key.type[perm[s]] != blk->key.type[s]) {
-                        rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu entry %zu (%u %u %u) "
-                                          "is not canonical under symmetry %u", p, b, e, x[0],
-                                          x[1], x[2], t->sym);
-                        break;
-                    }
-            }
-        }
-        if (rc == TW_OK && blk->entries &&
-            (fabs(maxv - blk->stats.max_kept) > 1e-6 * maxv ||
-             fabs(energy - blk->stats.kept_energy) > 1e-4 * energy + 1e-300))
-            rc = tw_error_set(err, TW_ERR_CORRUPT, "%s: block %zu: stored values give max %g and "
-                              "energy %g, the index says %g and %g", p, b, maxv, energy,
-                              blk->stats.max_kept, blk->stats.kept_energy);
-        tw_tensor_block_data_free(&d);
-    }
+    for (size_t b = 0; b < t->nblocks && rc == TW_OK; b++) rc = tw_tensor_verify_block(t, b, err);
     return rc;
 }

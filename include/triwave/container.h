@@ -234,6 +234,11 @@ TW_API uint64_t tw_container_bytes_decompressed(const tw_container *c);
  * Returns TW_OK or the first violation found.  Does not change the decompressed counter. */
 TW_API tw_result tw_container_verify(tw_container *c, tw_error *err);
 
+/* The two halves of tw_container_verify, for callers that report progress: the layout and
+ * padding invariants (cheap, no decoding), and one block's checksum and decoding. */
+TW_API tw_result tw_container_verify_layout(tw_container *c, tw_error *err);
+TW_API tw_result tw_container_verify_block(tw_container *c, size_t index, tw_error *err);
+
 /* Returns the number of metadata entries. */
 TW_API size_t tw_container_meta_count(const tw_container *c);
 

@@ -242,6 +242,10 @@ TW_API uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t);
  * nonzero; entry counts matching the index. */
 TW_API tw_result tw_tensor_verify(tw_tensor *t, tw_error *err);
 
+/* The tensor half of tw_tensor_verify for one stored block b (for progress reporting); does
+ * not check the container (tw_container_verify_layout / _block do). */
+TW_API tw_result tw_tensor_verify_block(tw_tensor *t, size_t b, tw_error *err);
+
 #ifdef __cplusplus
 }
 #endif
