@@ -61,6 +61,7 @@ typedef struct tw_texpanded {
     size_t n;                /* entries */
     uint32_t *x;             /* 3n translates */
     double *v;               /* n values */
+    uint32_t *order;         /* entry numbers by decreasing |v| (ε cut-off in products) */
 } tw_texpanded;
 
 #define TW_TENSOR_CACHE_CHUNKS 8 /* decoded chunks kept for tw_tensor_get */

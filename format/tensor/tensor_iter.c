@@ -113,6 +113,20 @@ static int tw_ti_pair_cmp(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
+/* One entry number with its magnitude, for the magnitude order. */
+typedef struct tw_ti_mag {
+    double mag;    /* |value| */
+    uint32_t idx;  /* entry number */
+} tw_ti_mag;
+
+/* Orders by decreasing magnitude, ties by entry number (deterministic). */
+static int tw_ti_mag_cmp(const void *a, const void *b)
+{
+    const tw_ti_mag *x = a, *y = b;
+    if (x->mag != y->mag) return x->mag > y->mag ? -1 : 1;
+    return x->idx < y->idx ? -1 : x->idx > y->idx;
+}
+
 /* Returns the expanded 1D block for per-slot (type, level), building it on first use. */
 static tw_result tw_ti_expanded(tw_tensor *t, const unsigned ty[3], const unsigned lv[3],
                                 const tw_texpanded **out, tw_error *err)
@@ -183,11 +197,14 @@ static tw_result tw_ti_expanded(tw_tensor *t, const unsigned ty[3], const unsign
                 if (w == 0 || pairs[w - 1].key != pairs[e].key) pairs[w++] = pairs[e];
             ex->x = malloc((w ? w : 1) * 3 * sizeof *ex->x);
             ex->v = malloc((w ? w : 1) * sizeof *ex->v);
-            if (!ex->x || !ex->v) {
+            ex->order = malloc((w ? w : 1) * sizeof *ex->order);
+            if (!ex->x || !ex->v || !ex->order) {
                 free(ex->x);
                 free(ex->v);
+                free(ex->order);
                 ex->x = NULL;
                 ex->v = NULL;
+                ex->order = NULL;
                 rc = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
             } else {
                 for (size_t e = 0; e < w; e++) {
@@ -197,9 +214,24 @@ static tw_result tw_ti_expanded(tw_tensor *t, const unsigned ty[3], const unsign
                     ex->x[3 * e + 1] = (uint32_t)(lk % n[1]);
                     ex->x[3 * e] = (uint32_t)(lk / n[1]);
                     ex->v[e] = pairs[e].value;
+                    ex->order[e] = (uint32_t)e;
                 }
-                ex->n = w;
-                ex->built = 1;
+                tw_ti_mag *mg = w > 1 ? malloc(w * sizeof *mg) : NULL;
+                if (mg) {
+                    for (size_t e = 0; e < w; e++) mg[e] = (tw_ti_mag){fabs(ex->v[e]), (uint32_t)e};
+                    qsort(mg, w, sizeof *mg, tw_ti_mag_cmp);
+                    for (size_t e = 0; e < w; e++) ex->order[e] = mg[e].idx;
+                    free(mg);
+                } else if (w > 1) {
+                    rc = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
+                }
+                if (rc == TW_OK) {
+                    ex->n = w;
+                    ex->built = 1;
+                } else {
+                    free(ex->x), free(ex->v), free(ex->order);
+                    ex->x = NULL, ex->v = NULL, ex->order = NULL;
+                }
             }
         }
         free(pairs);
@@ -234,10 +266,15 @@ static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int 
                     base_r[s] = vty[s] ? 1u << lv[s] : 0;
                     base_c[s] = uty[s] ? 1u << lv[s] : 0;
                 }
-                for (size_t a = 0; a < V->n; a++)
-                    for (size_t b = 0; b < U->n; b++) {
+                /* both factor lists by decreasing |value|: once a product is <= ε, every
+                 * later one in the row is too (rounding is monotone), so stop there */
+                for (size_t oa = 0; oa < V->n; oa++) {
+                    size_t a = V->order[oa];
+                    if (U->n == 0 || !(fabs(V->v[a] * U->v[U->order[0]]) > t->eps)) break;
+                    for (size_t ob = 0; ob < U->n; ob++) {
+                        size_t b = U->order[ob];
                         double v = V->v[a] * U->v[b];
-                        if (!(fabs(v) > t->eps)) continue;
+                        if (!(fabs(v) > t->eps)) break;
                         uint32_t x[3];
                         for (int s = 0; s < 3; s++)
                             x[s] = ((base_r[s] + V->x[3 * a + s]) << L) | (base_c[s] + U->x[3 * b + s]);
@@ -246,6 +283,7 @@ static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int 
                             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "iteration stopped "
                                                 "by the callback");
                     }
+                }
             }
     return TW_OK;
 }

@@ -289,6 +289,7 @@ void tw_tensor_release(tw_tensor *t)
         for (size_t i = 0; i < ne; i++) {
             free(t->expanded[i].x);
             free(t->expanded[i].v);
+            free(t->expanded[i].order);
         }
         free(t->expanded);
     }
