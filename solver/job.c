@@ -101,16 +101,21 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
         r = tw_haar_prepare(&light, &haar, err);
         plan.haar = &haar;
     } else {
-        r = tw_contract_light(q->tensor, &light, q->v, q->rho, q->eps, q->cap_bytes, &con, err);
-        plan.tensor = &con;
-        st->tensor_visited = con.visited;
-        st->tensor_used = con.used;
-        st->m_rows = con.rows;
-        st->m_cols = con.cols;
-        st->passes = con.passes;
+        tw_contracted *cp = q->reuse ? q->reuse : &con;
+        if (!cp->m)
+            r = tw_contract_light(q->tensor, &light, q->plan_v ? q->plan_v : q->v,
+                                  q->plan_rho ? q->plan_rho : q->rho, q->eps, q->cap_bytes, cp,
+                                  err);
+        plan.tensor = cp;
+        st->tensor_visited = cp->visited;
+        st->tensor_used = cp->used;
+        st->m_rows = cp->rows;
+        st->m_cols = cp->cols;
+        st->passes = cp->passes;
     }
     if (r != TW_OK) goto fail_plan;
     st->setup_seconds = tw_now_seconds() - t0;
+    if (plan.tensor && q->reuse) st->setup_seconds = q->reuse->seconds; /* the shared M */
     size_t stride = q->stride ? q->stride : 1;
     if (q->min_seconds > 0) /* warm-up pass: page faults, thread start, caches */
         tw_render_wavelet(&plan, q->v, q->rho, stride, q->threads, rgb, NULL);

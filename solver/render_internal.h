@@ -250,6 +250,12 @@ typedef struct tw_render_request {
     unsigned threads;             /* OpenMP threads of the vertex loop */
     double min_seconds;           /* repeat the vertex loop until this much time has passed
                                      and report the fastest pass (0 = one pass) */
+    tw_contracted *reuse;         /* tensor path, optional: an empty one (m NULL) receives the
+                                     contraction and is kept for the caller (who frees it);
+                                     a filled one is used as is (same light, budget_l, eps,
+                                     and rows that are subsets of the ones it was built for) */
+    const tw_csr *plan_v;         /* optional: rows whose index sets the contraction covers */
+    const tw_csr *plan_rho;       /*   (supersets of v, rho; NULL = v, rho) */
 } tw_render_request;
 
 /* What a render measured. */

@@ -308,22 +308,42 @@ int twsolve_cmd_bench(int argc, char **argv)
                 free(tex);
                 goto run_fail;
             }
-            for (size_t iv = 0; iv < a.nbv; iv++)
-                for (size_t ir = 0; ir < a.nbr; ir++) {
-                    tw_csr v = {0}, rho = {0};
-                    if (tw_csr_truncate(&v0, (size_t)a.bv[iv], &v, &err) != TW_OK ||
-                        tw_csr_truncate(&r0, (size_t)a.br[ir], &rho, &err) != TW_OK) {
-                        tw_csr_free(&v);
-                        free(rgb), free(tex);
-                        goto run_fail;
-                    }
-                    for (size_t il = 0; il < a.nbl; il++)
-                        for (size_t ie = 0; ie < (tensor ? a.neps : 1); ie++) {
+            /* M depends on the light, its budget and ε only: build it once per (l, ε) for
+             * the largest V and ρ budgets and reuse it for every smaller one (top-n sets
+             * are nested) */
+            long maxv = 1, maxr = 1; /* 0 (= all stored) beats every count */
+            for (size_t k = 0; k < a.nbv; k++)
+                if (maxv && (a.bv[k] == 0 || a.bv[k] > maxv)) maxv = a.bv[k];
+            for (size_t k = 0; k < a.nbr; k++)
+                if (maxr && (a.br[k] == 0 || a.br[k] > maxr)) maxr = a.br[k];
+            tw_csr vmax = {0}, rmax = {0};
+            if (tensor && (tw_csr_truncate(&v0, (size_t)maxv, &vmax, &err) != TW_OK ||
+                           tw_csr_truncate(&r0, (size_t)maxr, &rmax, &err) != TW_OK)) {
+                tw_csr_free(&vmax);
+                free(rgb), free(tex);
+                goto run_fail;
+            }
+            for (size_t il = 0; il < a.nbl; il++)
+                for (size_t ie = 0; ie < (tensor ? a.neps : 1); ie++) {
+                    tw_contracted shared;
+                    memset(&shared, 0, sizeof shared);
+                    for (size_t iv = 0; iv < a.nbv; iv++)
+                        for (size_t ir = 0; ir < a.nbr; ir++) {
+                            tw_csr v = {0}, rho = {0};
+                            if (tw_csr_truncate(&v0, (size_t)a.bv[iv], &v, &err) != TW_OK ||
+                                tw_csr_truncate(&r0, (size_t)a.br[ir], &rho, &err) != TW_OK) {
+                                tw_csr_free(&v);
+                                tw_contracted_free(&shared);
+                                tw_csr_free(&vmax), tw_csr_free(&rmax);
+                                free(rgb), free(tex);
+                                goto run_fail;
+                            }
                             tw_render_request q = {tensor ? TW_PATH_TENSOR : TW_PATH_HAAR,
                                                    &info, &v, &rho, tensor, tex,
                                                    (size_t)a.bl[il], 0, tensor ? a.eps[ie] : 0,
                                                    (size_t)a.mem_mb << 20, 1, threads,
-                                                   a.min_seconds};
+                                                   a.min_seconds, tensor ? &shared : NULL,
+                                                   tensor ? &vmax : NULL, tensor ? &rmax : NULL};
                             tw_render_stats st;
                             uint64_t dec0 = tensor ? tw_tensor_bytes_decompressed(tensor) : 0;
                             tw_error e2;
@@ -331,6 +351,8 @@ int twsolve_cmd_bench(int argc, char **argv)
                                 fprintf(stderr, "twsolve bench: %s budgets v %ld rho %ld l %ld: "
                                         "%s (skipped)\n", label, a.bv[iv], a.br[ir], a.bl[il],
                                         e2.message);
+                                tw_csr_free(&v);
+                                tw_csr_free(&rho);
                                 continue;
                             }
                             bench_row *row = &rows[nrows++];
@@ -361,10 +383,13 @@ int twsolve_cmd_bench(int argc, char **argv)
                                         "err %.4f  %.3g CPU us/vertex (wall %.3g)  setup %.2f s\n",
                                         label, row->light, row->bv, row->br, row->bl, row->eps,
                                         row->err, row->cpu_us, row->us_per_vertex, row->setup_s);
+                            tw_csr_free(&v);
+                            tw_csr_free(&rho);
                         }
-                    tw_csr_free(&v);
-                    tw_csr_free(&rho);
+                    tw_contracted_free(&shared);
                 }
+            tw_csr_free(&vmax);
+            tw_csr_free(&rmax);
             free(rgb);
             free(tex);
         }
