@@ -237,7 +237,8 @@ int twsolve_cmd_render(int argc, char **argv)
         if (tw_csr_truncate(&v0, (size_t)a.budget_v, &v, &err) != TW_OK) goto out;
         if (tw_csr_truncate(&r0, (size_t)a.budget_rho, &rho, &err) != TW_OK) goto out;
         tw_render_request q = {a.path, &info, &v, &rho, tensor, texels, (size_t)a.budget_l,
-                               a.per_face, a.eps, (size_t)a.mem_mb << 20, 1, threads, 0};
+                               a.per_face, a.eps, (size_t)a.mem_mb << 20, 1, threads, 0,
+                               NULL, NULL, NULL};
         if (tw_render_run(&q, rgb, &st, &err) != TW_OK) goto out;
     }
     if (a.ply && tw_ply_write(a.ply, tw_scene_positions(scene), rgb, nv,
