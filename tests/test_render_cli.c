@@ -197,6 +197,41 @@ int main(void)
     CHECK(s1 && strstr(s1, "\"bytes_decompressed\": ") && strstr(s1, "\"tensor_file_bytes\": "),
           "json names bytes decompressed and file size: %s", s1 ? s1 : "(none)");
     free(s1);
+    /* twsolve bench: 2 runs × 2 V budgets × 1 × 2 light budgets = 8 rows; the unbudgeted
+     * Haar rows match the furnace (error vs reference < 2e-2); CSV, table and SVG written */
+    snprintf(cmd, sizeof cmd, "%s bench -q --light %s --run %s/s.tws:haar --run %s/s.tws:%s/h.twt "
+             "--budget-v 4,0 --budget-l 8,0 --min-seconds 0 --csv %s/b.csv --table %s/b.md "
+             "--svg %s/b.svg", tw_solve, p2, dir, dir, dir, dir, dir, dir);
+    CHECK(run(cmd) == 0, "bench ran: %s", cmd);
+    snprintf(a, sizeof a, "%s/b.csv", dir);
+    s1 = slurp(a);
+    size_t lines = 0;
+    for (const char *q = s1 ? s1 : ""; *q; q++) lines += *q == '\n';
+    CHECK(lines == 1 + 8, "bench CSV has a header and 8 rows (%zu lines)", lines);
+    if (s1) {
+        /* field 21 is rel_rms; the budget-0 rows (v 0, l 0) are the furnace */
+        int furnace_rows = 0;
+        for (char *line = strtok(s1, "\n"); line; line = strtok(NULL, "\n")) {
+            char *f[32];
+            int nf = 0;
+            for (char *c = line; nf < 32;) {
+                f[nf++] = c;
+                c = strchr(c, ',');
+                if (!c) break;
+                *c++ = 0;
+            }
+            if (nf < 25 || strcmp(f[8], "0") || strcmp(f[10], "0")) continue;
+            furnace_rows++;
+            CHECK(atof(f[21]) < 2e-2, "bench furnace row error %s", f[21]);
+        }
+        CHECK(furnace_rows == 2, "bench: %d unbudgeted rows", furnace_rows);
+    }
+    free(s1);
+    snprintf(a, sizeof a, "%s/b.svg", dir);
+    s1 = slurp(a);
+    CHECK(s1 && !strncmp(s1, "<?xml", 5) && strstr(s1, "</svg>") && strstr(s1, "<polyline"),
+          "bench SVG is a complete document with curves");
+    free(s1);
     /* bad inputs: exit status, message, no output */
     struct { const char *args; int want; const char *msg; } bad[] = {
         {"--path tensor --tensor DIR/d.twt --scene DIR/s.tws --light DIR/one.pfm", 1, "family"},
