@@ -233,6 +233,84 @@ static void test_batch(void)
     tw_tensor_release(t);
 }
 
+/* Mixed families (partial symmetry j <= k, and none): both forms agree on every lookup of a
+ * dense sample, and the materialized file holds exactly the canonical entries. */
+static void test_mixed_forms(const char *fams)
+{
+    CHECK(run("%s tensor --family %s --levels 3 --eps 1e-4 --materialize -q -o %s/mm.twt", g_twgen,
+              fams, g_dir) == 0, "mixed materialized %s", fams);
+    CHECK(run("%s tensor --family %s --levels 3 --eps 1e-4 -q -o %s/ms.twt", g_twgen, fams, g_dir) == 0,
+          "mixed separable %s", fams);
+    char p[1100];
+    tw_tensor *m = NULL, *s = NULL;
+    tw_error err;
+    snprintf(p, sizeof p, "%s/mm.twt", g_dir);
+    CHECK(tw_tensor_open(p, NULL, &m, &err) == TW_OK, "%s", err.message);
+    snprintf(p, sizeof p, "%s/ms.twt", g_dir);
+    CHECK(tw_tensor_open(p, NULL, &s, &err) == TW_OK, "%s", err.message);
+    if (m && s) {
+        double worst = 0.0;
+        size_t nz = 0;
+        for (uint32_t i = 0; i < 64; i += 3)
+            for (uint32_t j = 0; j < 64; j++)
+                for (uint32_t k = 0; k < 64; k++) {
+                    double a = 0, b = 0;
+                    tw_tensor_get(m, i, j, k, &a, &err);
+                    tw_tensor_get(s, i, j, k, &b, &err);
+                    nz += a != 0;
+                    worst = fmax(worst, fabs(a - b));
+                }
+        printf("%s L=3: separable vs materialized over 22x64x64 lookups: %zu nonzero, max "
+               "difference %.2e\n", fams, nz, worst);
+        CHECK(worst < 1e-14 && nz > 1000, "%s: forms differ by %g (%zu nonzero)", fams, worst, nz);
+        CHECK(tw_tensor_verify(m, &err) == TW_OK, "%s verify: %s", fams, err.message);
+    }
+    tw_tensor_release(m);
+    tw_tensor_release(s);
+}
+
+/* A custom filter file (the db2 digits) gives the same tensor values as the built-in db2. */
+static void test_custom_filter(void)
+{
+    char p[1100];
+    snprintf(p, sizeof p, "%s/my.filter", g_dir);
+    FILE *fp = fopen(p, "w");
+    if (!fp) {
+        CHECK(0, "cannot write %s", p);
+        return;
+    }
+    fputs("# db2 rec_lo\n0.48296291314453416\n0.83651630373780794\n0.22414386804201339\n"
+          "-0.12940952255126037\n", fp);
+    fclose(fp);
+    CHECK(run("%s tensor --family %s,db2,db2 --levels 3 --materialize -q -o %s/custom.twt", g_twgen,
+              p, g_dir) == 0, "custom filter run");
+    CHECK(run("%s tensor --family db2 --levels 3 --materialize -q -o %s/builtin.twt", g_twgen, g_dir) == 0,
+          "built-in run");
+    tw_tensor *a = NULL, *b = NULL;
+    tw_error err;
+    char q[1100];
+    snprintf(q, sizeof q, "%s/custom.twt", g_dir);
+    CHECK(tw_tensor_open(q, NULL, &a, &err) == TW_OK, "%s", err.message);
+    snprintf(q, sizeof q, "%s/builtin.twt", g_dir);
+    CHECK(tw_tensor_open(q, NULL, &b, &err) == TW_OK, "%s", err.message);
+    if (a && b) {
+        double worst = 0.0;
+        uint64_t st = 7;
+        for (int n = 0; n < 5000; n++) {
+            uint32_t i = (uint32_t)(th_rand_u64(&st) % 64), j = (uint32_t)(th_rand_u64(&st) % 64),
+                     k = (uint32_t)(th_rand_u64(&st) % 64);
+            double x = 0, y = 0;
+            tw_tensor_get(a, i, j, k, &x, &err);
+            tw_tensor_get(b, i, j, k, &y, &err);
+            worst = fmax(worst, fabs(x - y));
+        }
+        CHECK(worst < 1e-12, "custom db2 filter differs from built-in db2 by %g", worst);
+        CHECK(tw_tensor_is_symmetric(a), "identical filters must give full symmetry");
+    }
+    tw_tensor_release(a);
+    tw_tensor_release(b);
+}
+
 /* Bad flags: a message naming the flag and exit status 2. */
 static void test_bad_flags(void)
 {
@@ -292,6 +370,10 @@ int main(void)
     test_threads();
     test_report_and_forms();
     test_batch();
+    test_custom_filter();
+    test_mixed_forms("haar,coif1,coif1");
+    test_mixed_forms("db2,coif1,sym4");
+    test_mixed_forms("coif1,db2,coif1");
     test_bad_flags();
     run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");

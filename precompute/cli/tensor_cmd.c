@@ -186,12 +186,17 @@ static void tc_print(const tc_args *a, const char *path, unsigned L, const tw_te
 static void tc_json(FILE *fp, const char *file, const tc_config *c, const tc_args *a,
                     const tw_tensor_outcome *o, const char *status)
 {
-    fprintf(fp, "{\"file\": \"%s\", \"families\": [\"%s\", \"%s\", \"%s\"], \"levels\": %u, "
-                "\"eps\": %.17g, \"form\": \"%s\", \"precision\": \"%s\", \"entries\": %llu, "
-                "\"bytes\": %llu, \"seconds\": %.3f, \"status\": \"%s\", \"shard\": [%u, %u], "
-                "\"prune_2d\": ",
-            file, o->families[0], o->families[1], o->families[2], c->levels, c->eps,
-            a->materialize ? "materialized" : "separable",
+    fputs("{\"file\": ", fp);
+    tw_tensor_json_str(fp, file);
+    fputs(", \"families\": [", fp);
+    for (int s = 0; s < 3; s++) {
+        if (s) fputs(", ", fp);
+        tw_tensor_json_str(fp, o->families[s][0] ? o->families[s] : c->family[s]);
+    }
+    fprintf(fp, "], \"levels\": %u, \"eps\": %.17g, \"form\": \"%s\", \"precision\": \"%s\", "
+                "\"entries\": %llu, \"bytes\": %llu, \"seconds\": %.3f, \"status\": \"%s\", "
+                "\"shard\": [%u, %u], \"prune_2d\": ",
+            c->levels, c->eps, a->materialize ? "materialized" : "separable",
             a->precision == TW_PRECISION_F32 ? "f32" : "f64", (unsigned long long)o->entries,
             (unsigned long long)o->bytes, o->seconds, status, a->shard_index, a->shard_count);
     if (o->stored_prune[0]) fputs(o->stored_prune, fp);

@@ -55,8 +55,8 @@ void tw_tensor_json_stats(FILE *fp, const tw_prune_stats *s)
     fprintf(fp, ", \"blocks_without_entries\": %u}", (unsigned)s->skipped);
 }
 
-/* Appends a JSON string (escaped) to fp. */
-static void json_str(FILE *fp, const char *s)
+/* Appends a JSON string (escaped) to fp; see header. */
+void tw_tensor_json_str(FILE *fp, const char *s)
 {
     fputc('"', fp);
     for (; *s; s++) {
@@ -80,7 +80,7 @@ static char *run_params(const tw_tensor_spec *sp, tw_family *const fam[3],
     fprintf(fp, "{\"generator\": \"twgen tensor %s\", \"families\": [", tw_version_string());
     for (int s = 0; s < 3; s++) {
         if (s) fputs(", ", fp);
-        json_str(fp, tw_family_name(fam[s]));
+        tw_tensor_json_str(fp, tw_family_name(fam[s]));
     }
     fprintf(fp, "], \"levels\": %u, \"eps\": ", sp->levels);
     json_num(fp, sp->eps);
