@@ -31,12 +31,16 @@ typedef struct tw_tensor_outcome {
     uint64_t bytes;          /* file size */
     double seconds;          /* wall time */
     char families[3][128];   /* family display names */
+    char stored_prune[512];  /* verified present file: its stored prune_2d JSON object, or "" */
 } tw_tensor_outcome;
 
 /* Generates one tensor file at path.  Returns TW_OK or an error with err filled (the file
  * is then not created). */
 tw_result tw_tensor_run(const tw_tensor_spec *spec, const char *path, tw_tensor_outcome *out,
                         tw_error *err);
+
+/* Writes s as a JSON string literal (quoted, escaped) to fp. */
+void tw_tensor_json_str(FILE *fp, const char *s);
 
 /* Writes the prune report as a JSON object (no trailing newline). */
 void tw_tensor_json_stats(FILE *fp, const tw_prune_stats *s);
