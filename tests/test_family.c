@@ -240,6 +240,20 @@ static void test_custom_files(void)
         expect_file_error("long.filter", many, TW_ERR_INVALID_ARGUMENT, "more than 256");
         free(many);
     }
+    /* More than 1 MiB is refused before parsing, from a file and from text. */
+    {
+        size_t big = (1u << 20) + 1;
+        char *blank = malloc(big + 1);
+        memset(blank, '\n', big);
+        blank[big] = '\0';
+        expect_file_error("big.filter", blank, TW_ERR_INVALID_ARGUMENT, "larger than 1048576");
+        tw_error e5;
+        tw_family *g = NULL;
+        CHECK(tw_family_from_text("bigtext", blank, big, &g, &e5) == TW_ERR_INVALID_ARGUMENT &&
+                  strstr(e5.message, "bigtext: filter text larger than 1048576"),
+              "big text: %s", e5.message);
+        free(blank);
+    }
     /* A binary file with NUL bytes is not a filter. */
     {
         char p3[512];
