@@ -232,13 +232,19 @@ enum {
 TW_API tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                    tw_tensor_visit_fn fn, void *user, tw_error *err);
 
-/* Returns the decoded bytes delivered so far by this tensor's container (thread-safe). */
+/* Returns the decoded bytes delivered so far by this tensor's container (thread-safe).  It
+ * starts at the size of the block index and chunk table read by tw_tensor_open; every block
+ * load, lookup that misses the chunk cache, and iteration adds what it decoded. */
 TW_API uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t);
 
 /* Checks the container (tw_container_verify) and the tensor invariants of every block:
  * indices in range, inside the key's blocks, sorted, unique, canonical; values finite and
  * nonzero; entry counts matching the index. */
 TW_API tw_result tw_tensor_verify(tw_tensor *t, tw_error *err);
+
+/* The tensor half of tw_tensor_verify for one stored block b (for progress reporting); does
+ * not check the container (tw_container_verify_layout / _block do). */
+TW_API tw_result tw_tensor_verify_block(tw_tensor *t, size_t b, tw_error *err);
 
 #ifdef __cplusplus
 }
