@@ -443,9 +443,32 @@ static void gen_radix(gen_entry *e, gen_entry *tmp, size_t n, unsigned bits)
 }
 
 /* Enumerates the kept entries of key k (expected count `want`) into idx/val (malloc'd). */
+/* Per-thread scratch of the enumeration, reused across blocks (fresh pages per block cost
+ * page faults and cgroup charges: ~15 % of the run). */
+typedef struct gen_scratch {
+    gen_entry *e;    /* entries as enumerated */
+    gen_entry *tmp;  /* radix sort buffer */
+    size_t cap;      /* capacity of both, entries */
+} gen_scratch;
+
+/* Grows sc to hold n entries; returns 0 or -1. */
+static int gen_scratch_reserve(gen_scratch *sc, size_t n)
+{
+    if (n <= sc->cap) return 0;
+    size_t cap = n + n / 4;
+    gen_entry *a = realloc(sc->e, cap * sizeof *a);
+    if (!a) return -1;
+    sc->e = a;
+    gen_entry *b = realloc(sc->tmp, cap * sizeof *b);
+    if (!b) return -1;
+    sc->tmp = b;
+    sc->cap = cap;
+    return 0;
+}
+
 static tw_result gen_key2_enumerate(const gen_ctx *g, const gen_key2 *k, double eps,
-                                    uint64_t want, uint32_t **idx_out, double **val_out,
-                                    tw_error *err)
+                                    uint64_t want, gen_scratch *sc, uint32_t **idx_out,
+                                    double **val_out, tw_error *err)
 {
     *idx_out = NULL;
     *val_out = NULL;
@@ -453,12 +476,11 @@ static tw_result gen_key2_enumerate(const gen_ctx *g, const gen_key2 *k, double 
     gen_split sp;
     if (gen_split_make(g, k, &sp))
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
-    gen_entry *e = malloc((size_t)want * sizeof *e), *tmp = malloc((size_t)want * sizeof *tmp);
+    int grown = gen_scratch_reserve(sc, (size_t)want);
+    gen_entry *e = grown ? NULL : sc->e, *tmp = grown ? NULL : sc->tmp;
     uint32_t *idx = malloc((size_t)want * 3 * sizeof *idx);
     double *val = malloc((size_t)want * sizeof *val);
     if (!e || !tmp || !idx || !val) {
-        free(e);
-        free(tmp);
         free(idx);
         free(val);
         free(sp.mem);
@@ -493,12 +515,9 @@ static tw_result gen_key2_enumerate(const gen_ctx *g, const gen_key2 *k, double 
     sp.mem = NULL;
     if (n != want) goto overflow;
     gen_radix(e, tmp, n, 6 * L);
-    free(tmp);
-    tmp = NULL;
     const uint64_t mask = ((uint64_t)1 << (2 * L)) - 1;
     for (size_t i = 0; i < n; i++) {
         if (i && e[i].key <= e[i - 1].key) {
-            free(e);
             free(idx);
             free(val);
             return tw_error_set(err, TW_ERR_INTERNAL, "generator: entries not unique after sort");
@@ -508,14 +527,11 @@ static tw_result gen_key2_enumerate(const gen_ctx *g, const gen_key2 *k, double 
         idx[3 * i + 2] = (uint32_t)(e[i].key & mask);
         val[i] = e[i].v;
     }
-    free(e);
     *idx_out = idx;
     *val_out = val;
     return TW_OK;
 overflow:
     free(sp.mem);
-    free(e);
-    free(tmp);
     free(idx);
     free(val);
     return tw_error_set(err, TW_ERR_INTERNAL,
@@ -775,6 +791,13 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     }
     for (size_t i = 0; i < nb; i++)
         if (i % job->shard_count == job->shard_index) my[mine++] = i;
+    gen_scratch *scr = calloc(job->threads, sizeof *scr);
+    if (!scr) {
+        free(my);
+        free(res);
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+        goto done;
+    }
     for (size_t w0 = 0; w0 < mine && first_r == TW_OK;) {
         size_t w1 = w0;
         uint64_t budget = 0;
@@ -790,7 +813,12 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
             if (job->form == TW_TENSOR_MATERIALIZED) {
                 gen_key2 k;
                 gen_key2_make(&k, B->lv, B->ty);
-                o->r = gen_key2_enumerate(&g, &k, job->eps, B->st.kept, &o->idx, &o->val, &o->e);
+                int tid = 0;
+#ifdef _OPENMP
+                tid = omp_get_thread_num();
+#endif
+                o->r = gen_key2_enumerate(&g, &k, job->eps, B->st.kept, &scr[tid], &o->idx,
+                                          &o->val, &o->e);
                 o->n = (size_t)B->st.kept;
             } else if (B->st.kept) {
                 o->n = (size_t)B->st.kept;
@@ -827,6 +855,8 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
         }
         w0 = w1;
     }
+    for (unsigned q = 0; q < job->threads; q++) free(scr[q].e), free(scr[q].tmp);
+    free(scr);
     free(my);
     free(res);
     if (first_r != TW_OK) {
