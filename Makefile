@@ -35,7 +35,7 @@ ALL_CFLAGS    = $(BASE_CFLAGS) $(CFLAGS) $(EXTRA_CFLAGS)
 ALL_LDFLAGS   = $(LDFLAGS) $(EXTRA_LDFLAGS)
 
 LIBS_FORMAT  := -lzstd -lpthread -lm
-LIBS_IO      := -lOpenEXRCore-3_1
+LIBS_IO      := -lOpenEXRCore-3_1 -lOpenEXR-3_1
 LIBS_LAPACK  := -llapacke -lopenblas
 LIBS_EMBREE  := -lembree3
 

@@ -66,8 +66,9 @@ typedef struct tw_resample_stats {
 /* Reads an EXR, HDR or PFM file into *img (zeroed first; caller frees with tw_image_free).
  * opt may be NULL.  On error returns TW_ERR_IO (cannot open), TW_ERR_CORRUPT (bad or
  * truncated bytes, NaN/Inf, negative values), TW_ERR_UNSUPPORTED (deep, subsampled or no
- * usable channels, unknown magic, a compression this OpenEXRCore cannot decode — DWAA/DWAB
- * before OpenEXR 3.2) or TW_ERR_OUT_OF_MEMORY, with *img left empty and err naming the file. */
+ * usable channels, unknown magic) or TW_ERR_OUT_OF_MEMORY, with *img left empty and err
+ * naming the file.  DWAA/DWAB pixels, which OpenEXRCore 3.1 cannot decode, are decoded
+ * through OpenEXR's C RGBA interface at half precision (io/image_exr_rgba.c). */
 tw_result tw_image_read(const char *path, const tw_image_read_options *opt, tw_image *img,
                         tw_error *err);
 

@@ -65,6 +65,12 @@ static const char *compression_name(int c)
     return c >= 0 && c < (int)(sizeof names / sizeof names[0]) ? names[c] : "unknown";
 }
 
+/* Returns 1 for the DWA compressions, which OpenEXRCore 3.1 cannot decode. */
+static int is_dwa(int c)
+{
+    return c == EXR_COMPRESSION_DWAA || c == EXR_COMPRESSION_DWAB;
+}
+
 /* Decodes one chunk covering image rect (x0, y0, w, h) (data-window relative). */
 static tw_result decode_chunk(exr_context_t ctxt, const char *path, tw_image *img,
                               exr_decode_pipeline_t *dec, int *dec_ready,
@@ -210,6 +216,7 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
             r = decode_chunk(ctxt, path, img, &dec, &dec_ready, &ci,
                              (int)((long long)ci.start_x - dw.min.x),
                              (int)((long long)ci.start_y - dw.min.y), grey, err);
+            if (r == TW_ERR_UNSUPPORTED && is_dwa(ci.compression)) goto dwa;
             if (r != TW_OK) goto done;
         }
     } else {
@@ -230,6 +237,7 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
                 }
                 r = decode_chunk(ctxt, path, img, &dec, &dec_ready, &ci, tx * tw, ty * th, grey,
                                  err);
+                if (r == TW_ERR_UNSUPPORTED && is_dwa(ci.compression)) goto dwa;
                 if (r != TW_OK) goto done;
             }
     }
@@ -250,6 +258,12 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
                 img->rgb[3 * i + (size_t)s] = (float)u;
             }
         }
+    }
+    if (0) {
+    dwa: /* OpenEXRCore 3.1 has no DWA decoder: decode through the C++ library's C API. */
+        tw_error_clear(err);
+        r = tw_exr_read_rgba(path, img, grey, err);
+        if (r != TW_OK) goto done;
     }
     if (grey) {
         size_t n = (size_t)img->width * (size_t)img->height;

@@ -20,6 +20,10 @@ tw_result tw_image_alloc(tw_image *img, const char *path, long long width, long 
 /* Decodes an OpenEXR file (no value validation). */
 tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err);
 
+/* Decodes the pixels of an EXR that OpenEXRCore cannot decode (DWAA/DWAB on 3.1) through
+ * OpenEXR's C RGBA interface into the already allocated img->rgb (image_exr_rgba.c). */
+tw_result tw_exr_read_rgba(const char *path, tw_image *img, int grey, tw_error *err);
+
 /* Decodes a Radiance .hdr file through stb_image (no value validation). */
 tw_result tw_hdr_read(const char *path, tw_image *img, tw_error *err);
 

@@ -6,6 +6,7 @@
  * the axis markers drawn in OpenEXR's OrientationLatLong.exr; and Ramamoorthi & Hanrahan's
  * published SH9 lighting coefficients of Grace Cathedral (reference/sh_irradiance). */
 #include <dirent.h>
+#include <ImfCRgbaFile.h>
 #include <openexr.h>
 #include <unistd.h>
 
@@ -866,10 +867,10 @@ static void test_shared_files(void)
         }
         free(p);
     }
+    /* The DWAB files (Blender studio lights, float32, lossy): read through the fallback when
+     * this OpenEXRCore has no DWA decoder; studio has tiny negatives (SOURCES.txt: min -3e-6)
+     * that must be refused unless clamped. */
     static const char *dwab[3] = {"courtyard", "forest", "studio"};
-    int major = 0, minor = 0, patch = 0;
-    exr_get_library_version(&major, &minor, &patch, NULL);
-    int core_has_dwa = major > 3 || (major == 3 && minor >= 2);
     for (int i = 0; i < 3; i++) {
         char rel[128];
         snprintf(rel, sizeof rel, "envmaps/blender_studiolights/%s.exr", dwab[i]);
@@ -879,19 +880,79 @@ static void test_shared_files(void)
         tw_error err;
         tw_image_read_options opt = {1};
         tw_result r = tw_envmap_read(p, &opt, &img, &err);
-        if (core_has_dwa) {
-            CHECK(r == TW_OK && img.width == 1024 && img.height == 512, "%s: %s", rel,
-                  err.message);
-        } else {
-            CHECK(r == TW_ERR_UNSUPPORTED && strstr(err.message, "dwab") &&
-                      strstr(err.message, "OpenEXRCore"),
-                  "%s with OpenEXRCore %d.%d.%d: %s", rel, major, minor, patch, err.message);
-            if (i == 0) printf("NOTE: OpenEXRCore %d.%d.%d cannot decode DWAB: %s\n", major, minor,
-                               patch, err.message);
+        CHECK(r == TW_OK && img.width == 1024 && img.height == 512 &&
+                  img.layout == TW_ENVMAP_LATLONG, "%s: %s", rel, err.message);
+        if (r == TW_OK) {
+            double mn = 1e300, sum = 0;
+            size_t n = 3 * (size_t)img.width * img.height;
+            for (size_t k = 0; k < n; k++) {
+                mn = fmin(mn, img.rgb[k]);
+                sum += img.rgb[k];
+            }
+            CHECK(mn >= 0 && sum / n > 0.01 && sum / n < 100, "%s: min %g mean %g", rel, mn,
+                  sum / n);
+            if (i == 2) CHECK(img.clamped > 0, "studio.exr: negatives clamped (%zu)", img.clamped);
+            tw_image_free(&img);
         }
-        if (r == TW_OK) tw_image_free(&img);
+        if (i == 2) {
+            r = tw_envmap_read(p, NULL, &img, &err);
+            CHECK(r != TW_OK && strstr(err.message, "negative"),
+                  "studio.exr without clamping must be refused: %s", err.message);
+        }
         free(p);
     }
+}
+
+/* A DWAB file written by OpenEXR's own C++ encoder (through its C RGBA interface) reads back
+ * through our reader within DWA's lossy tolerance: the encoder is independent of our code. */
+static void test_dwab_roundtrip(void)
+{
+    const int w = 96, h = 48;
+    ImfRgba *px = malloc((size_t)w * h * sizeof *px);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            float v[3] = {0.5f + 0.4f * sinf(0.13f * x) * cosf(0.21f * y), 1.0f + 0.002f * x * y,
+                          0.25f + 0.01f * y};
+            ImfFloatToHalf(v[0], &px[y * w + x].r);
+            ImfFloatToHalf(v[1], &px[y * w + x].g);
+            ImfFloatToHalf(v[2], &px[y * w + x].b);
+            ImfFloatToHalf(1.0f, &px[y * w + x].a);
+        }
+    ImfHeader *hdr = ImfNewHeader();
+    ImfHeaderSetDisplayWindow(hdr, 0, 0, w - 1, h - 1);
+    ImfHeaderSetDataWindow(hdr, 0, 0, w - 1, h - 1);
+    ImfHeaderSetCompression(hdr, IMF_DWAB_COMPRESSION);
+    const char *path = tmp_path("dwab.exr");
+    ImfOutputFile *out = ImfOpenOutputFile(path, hdr, IMF_WRITE_RGB);
+    CHECK(out != NULL, "DWAB writer: %s", ImfErrorMessage());
+    if (out) {
+        CHECK(ImfOutputSetFrameBuffer(out, px, 1, (size_t)w) && ImfOutputWritePixels(out, h),
+              "DWAB write: %s", ImfErrorMessage());
+        ImfCloseOutputFile(out);
+        tw_image img;
+        tw_error err;
+        tw_result r = tw_image_read(path, NULL, &img, &err);
+        CHECK(r == TW_OK && img.width == w && img.height == h, "DWAB read: %s", err.message);
+        if (r == TW_OK) {
+            /* DWA quantizes DCT coefficients perceptually: expect percent-level pointwise
+             * and sub-percent RMS relative error, never a gross mismatch. */
+            double worst = 0, sq = 0;
+            for (int k = 0; k < w * h; k++)
+                for (int c = 0; c < 3; c++) {
+                    const ImfHalf *hv = c == 0 ? &px[k].r : c == 1 ? &px[k].g : &px[k].b;
+                    double ref = ImfHalfToFloat(*hv);
+                    double rel = fabs(img.rgb[3 * k + c] - ref) / fmax(fabs(ref), 0.1);
+                    worst = fmax(worst, rel);
+                    sq += rel * rel;
+                }
+            double rms = sqrt(sq / (3.0 * w * h));
+            printf("DWAB round trip: worst relative error %.3g, RMS %.3g\n", worst, rms);
+            CHECK(worst < 0.05 && rms < 0.01, "DWAB round trip: worst %g rms %g", worst, rms);
+            tw_image_free(&img);
+        }
+    }
+    ImfDeleteHeader(hdr);
+    free(px);
 }
 
 /* Returns nonzero when pixel (x mod W, y) of img is dark (mean of RGB below 0.15). */
@@ -1072,6 +1133,7 @@ int main(void)
     test_resample(&rng);
     test_cube_roundtrip(&rng);
     test_shared_files();
+    test_dwab_roundtrip();
     test_orientation();
     test_grace_sh9();
     /* clean the scratch directory */
