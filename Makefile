@@ -143,9 +143,10 @@ $(B)/tests/%: $(B)/tests/%.o $(ALL_ARCHIVES)
 $(B)/bench/%: $(B)/bench/%.o $(ALL_ARCHIVES)
 	$(CC) -o $@ $< $(ALL_ARCHIVES) $(ALL_LDFLAGS) $(ALL_LIBS)
 
+# The examples run first so that the test tally is the last line of the output.
 check: all $(TEST_BIN)
-	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)
 	@$(MAKE) --no-print-directory check-examples
+	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)
 
 # docs/examples/ compiled the way a user would: against a staged `make install` through
 # pkg-config, then run on the golden Haar tensor (exact answer known).
