@@ -5,6 +5,10 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define TW_HAVE_AVX2_PATH 1
+#endif
 
 #include "format/container/container_internal.h"
 
@@ -168,6 +172,63 @@ static size_t tw_unshuffle4_sse2(uint8_t *dst, const uint8_t *src, size_t n, int
     return i;
 }
 
+#if defined(TW_HAVE_AVX2_PATH)
+/* AVX2 version of tw_unshuffle4_sse2 for 32 elements per step (runtime-dispatched): the
+ * unpacks work inside 128-bit lanes, so a final cross-lane permute restores the order, and
+ * the running sum adds lane 0's total to lane 1. */
+__attribute__((target("avx2"))) static size_t tw_unshuffle4_avx2(uint8_t *dst, const uint8_t *src,
+                                                                  size_t n, int delta)
+{
+    const uint8_t *p0 = src, *p1 = src + n, *p2 = src + 2 * n, *p3 = src + 3 * n;
+    __m256i carry = _mm256_setzero_si256();
+    const __m256i last = _mm256_set1_epi32(7);
+    size_t i = 0;
+    for (; i + 32 <= n; i += 32) {
+        __m256i a = _mm256_loadu_si256((const __m256i *)(const void *)(p0 + i));
+        __m256i b = _mm256_loadu_si256((const __m256i *)(const void *)(p1 + i));
+        __m256i c = _mm256_loadu_si256((const __m256i *)(const void *)(p2 + i));
+        __m256i d = _mm256_loadu_si256((const __m256i *)(const void *)(p3 + i));
+        __m256i ab0 = _mm256_unpacklo_epi8(a, b), ab1 = _mm256_unpackhi_epi8(a, b);
+        __m256i cd0 = _mm256_unpacklo_epi8(c, d), cd1 = _mm256_unpackhi_epi8(c, d);
+        __m256i o0 = _mm256_unpacklo_epi16(ab0, cd0), o1 = _mm256_unpackhi_epi16(ab0, cd0);
+        __m256i o2 = _mm256_unpacklo_epi16(ab1, cd1), o3 = _mm256_unpackhi_epi16(ab1, cd1);
+        __m256i r[4] = {_mm256_permute2x128_si256(o0, o1, 0x20), _mm256_permute2x128_si256(o2, o3, 0x20),
+                        _mm256_permute2x128_si256(o0, o1, 0x31), _mm256_permute2x128_si256(o2, o3, 0x31)};
+        for (int q = 0; q < 4; q++) {
+            __m256i x = r[q];
+            if (delta) {
+                x = _mm256_add_epi32(x, _mm256_slli_si256(x, 4));
+                x = _mm256_add_epi32(x, _mm256_slli_si256(x, 8));
+                __m256i lo = _mm256_permute2x128_si256(x, x, 0x08); /* lane1 = lane0, lane0 = 0 */
+                x = _mm256_add_epi32(x, _mm256_shuffle_epi32(lo, 0xFF));
+                x = _mm256_add_epi32(x, carry);
+                carry = _mm256_permutevar8x32_epi32(x, last);
+            }
+            _mm256_storeu_si256((__m256i *)(void *)(dst + 4 * i + 32 * q), x);
+        }
+    }
+    return i;
+}
+
+/* Returns 1 when the CPU runs AVX2 (checked once). */
+static int tw_have_avx2(void)
+{
+    static int cached = -1;
+    if (cached < 0) cached = __builtin_cpu_supports("avx2") ? 1 : 0;
+    return cached;
+}
+#endif
+
+/* Unshuffles (optionally with running sum) a prefix of the 4-byte elements with the widest
+ * available kernel; returns how many were done (the caller finishes the tail). */
+static size_t tw_unshuffle4_fast(uint8_t *dst, const uint8_t *src, size_t n, int delta)
+{
+#if defined(TW_HAVE_AVX2_PATH)
+    if (tw_have_avx2()) return tw_unshuffle4_avx2(dst, src, n, delta);
+#endif
+    return tw_unshuffle4_sse2(dst, src, n, delta);
+}
+
 /* The 8-byte counterpart of tw_unshuffle4_sse2. */
 static size_t tw_unshuffle8_sse2(uint8_t *dst, const uint8_t *src, size_t n, int delta)
 {
@@ -209,7 +270,7 @@ void tw_unshuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
 {
 #if defined(__SSE2__)
     if ((size == 4 || size == 8) && tw_host_little_endian()) {
-        size_t done = size == 4 ? tw_unshuffle4_sse2(dst, src, n, 0)
+        size_t done = size == 4 ? tw_unshuffle4_fast(dst, src, n, 0)
                                 : tw_unshuffle8_sse2(dst, src, n, 0);
         for (size_t i = done; i < n; i++) {
             if (size == 4) {
@@ -272,7 +333,7 @@ void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t siz
         uint32_t acc = 0;
         size_t i = 0;
 #if defined(__SSE2__)
-        i = tw_unshuffle4_sse2(dst, src, n, 1);
+        i = tw_unshuffle4_fast(dst, src, n, 1);
         if (i) memcpy(&acc, dst + 4 * (i - 1), 4);
 #endif
         for (; i < n; i++) {
