@@ -12,6 +12,8 @@
 #include <unistd.h>
 
 #include "tests/harness.h"
+#include "triwave/dwt.h"
+#include "triwave/family.h"
 #include "triwave/tensor.h"
 
 static char g_twgen[1024]; /* path of build/twgen */
@@ -269,6 +271,158 @@ static void test_mixed_forms(const char *fams)
     tw_tensor_release(s);
 }
 
+/* ---- end to end: Σ C f g h from a file against 2D cascade quadrature ------------- */
+
+/* Returns φ(i/2^J), i = 0..(N−1)2^J, by the cascade from the integer values (own code). */
+static double *e2e_cascade(const double *h, size_t N, unsigned J)
+{
+    double *a = calloc(N * N, sizeof *a), *v = calloc(N, sizeof *v);
+    for (size_t n = 0; n < N; n++)
+        for (size_t k = 0; k < N; k++) {
+            long col = 2 * (long)n - (long)k;
+            if (col >= 0 && col < (long)N) a[n * N + (size_t)col] += sqrt(2.0) * h[k];
+        }
+    for (size_t n = 0; n < N; n++) a[n * N + n] -= 1.0;
+    for (size_t k = 0; k < N; k++) a[k] = 1.0;
+    v[0] = 1.0;
+    for (size_t c = 0; c < N; c++) { /* Gaussian elimination, partial pivoting */
+        size_t p = c;
+        for (size_t r = c + 1; r < N; r++)
+            if (fabs(a[r * N + c]) > fabs(a[p * N + c])) p = r;
+        for (size_t k = 0; k < N; k++) {
+            double t = a[c * N + k];
+            a[c * N + k] = a[p * N + k];
+            a[p * N + k] = t;
+        }
+        double t = v[c];
+        v[c] = v[p];
+        v[p] = t;
+        for (size_t r = c + 1; r < N; r++) {
+            double f = a[r * N + c] / a[c * N + c];
+            for (size_t k = c; k < N; k++) a[r * N + k] -= f * a[c * N + k];
+            v[r] -= f * v[c];
+        }
+    }
+    for (size_t c = N; c-- > 0;) {
+        double t = v[c];
+        for (size_t k = c + 1; k < N; k++) t -= a[c * N + k] * v[k];
+        v[c] = t / a[c * N + c];
+    }
+    free(a);
+    size_t len = N;
+    for (unsigned j = 1; j <= J; j++) {
+        size_t nl = (N - 1) * ((size_t)1 << j) + 1, half = (size_t)1 << (j - 1);
+        double *nv = calloc(nl, sizeof *nv);
+        for (size_t i = 0; i < nl; i++) {
+            double t = 0.0;
+            for (size_t k = 0; k < N; k++) {
+                long o = (long)i - (long)(k * half);
+                if (o >= 0 && (size_t)o < len) t += h[k] * v[o];
+            }
+            nv[i] = sqrt(2.0) * t;
+        }
+        free(v);
+        v = nv;
+        len = nl;
+    }
+    return v;
+}
+
+/* Accumulates Σ C a0_i a1_j a2_k over every (i,j,k). */
+typedef struct e2e_acc {
+    const double *a[3]; /* basis coefficients per slot */
+    double sum;         /* running sum */
+} e2e_acc;
+
+/* foreach callback of the end-to-end check. */
+static int e2e_fn(void *user, uint32_t i, uint32_t j, uint32_t k, double v)
+{
+    e2e_acc *x = user;
+    x->sum += v * x->a[0][i] * x->a[1][j] * x->a[2][k];
+    return 0;
+}
+
+/* Random face functions in the span (finest coefficients), their basis coefficients by
+ * tw_dwt2_forward, Σ C f g h from the file (every permutation), against the 2D Riemann sum
+ * of the three functions sampled by the cascade (extrapolated over three grids). */
+static void test_end_to_end(const char *fams, const char *f0, const char *f1, const char *f2)
+{
+    const unsigned L = 3, n = 1u << L;
+    CHECK(run("%s tensor --family %s --levels 3 --materialize -q -o %s/e2e.twt", g_twgen, fams,
+              g_dir) == 0, "e2e %s", fams);
+    char p[1100];
+    snprintf(p, sizeof p, "%s/e2e.twt", g_dir);
+    tw_tensor *t = NULL;
+    tw_error err;
+    if (tw_tensor_open(p, NULL, &t, &err) != TW_OK) {
+        CHECK(0, "open %s: %s", p, err.message);
+        return;
+    }
+    const char *names[3] = {f0, f1, f2};
+    tw_family *f[3];
+    double *fin[3], *coef[3];
+    uint64_t st = th_seed() + 99;
+    for (int s = 0; s < 3; s++) {
+        tw_family_create(names[s], &f[s], &err);
+        fin[s] = malloc(n * n * sizeof(double));
+        coef[s] = malloc(n * n * sizeof(double));
+        for (unsigned q = 0; q < n * n; q++) fin[s][q] = 2 * th_rand_unit(&st) - 1;
+        memcpy(coef[s], fin[s], n * n * sizeof(double));
+        double *wk = malloc(tw_dwt_work_size(L) * sizeof *wk);
+        tw_dwt2_forward(f[s], coef[s], L, wk);
+        free(wk);
+    }
+    e2e_acc acc = {{coef[0], coef[1], coef[2]}, 0.0};
+    CHECK(tw_tensor_foreach(t, NULL, TW_FOREACH_ALL, e2e_fn, &acc, &err) == TW_OK, "foreach: %s",
+          err.message);
+    double q[3];
+    for (unsigned g = 0; g < 3; g++) {
+        unsigned J = 6 + g;
+        size_t M = (size_t)n << J, per = (size_t)1 << J;
+        double *img[3];
+        for (int s = 0; s < 3; s++) {
+            size_t N = tw_family_length(f[s]);
+            double *phi = e2e_cascade(tw_family_rec_lo(f[s]), N, J);
+            size_t len = (N - 1) * per + 1;
+            /* P[x][m] = 2^{L/2} φ(2^L m / M − x), periodized */
+            double *P = calloc((size_t)n * M, sizeof *P), amp = sqrt((double)n);
+            for (unsigned x = 0; x < n; x++)
+                for (size_t i = 0; i < len; i++) P[x * M + (x * per + i) % M] += amp * phi[i];
+            /* img[v][u] = Σ_{r,c} fin[r][c] P[r][v] P[c][u] */
+            double *tmp = calloc((size_t)n * M, sizeof *tmp); /* tmp[r][u] = Σ_c fin[r][c] P[c][u] */
+            for (unsigned r = 0; r < n; r++)
+                for (unsigned c = 0; c < n; c++)
+                    for (size_t u = 0; u < M; u++) tmp[r * M + u] += fin[s][r * n + c] * P[c * M + u];
+            img[s] = calloc(M * M, sizeof(double));
+            for (unsigned r = 0; r < n; r++)
+                for (size_t v = 0; v < M; v++) {
+                    double pv = P[r * M + v];
+                    if (pv == 0.0) continue;
+                    for (size_t u = 0; u < M; u++) img[s][v * M + u] += pv * tmp[r * M + u];
+                }
+            free(phi);
+            free(P);
+            free(tmp);
+        }
+        double acc2 = 0.0;
+        for (size_t i = 0; i < M * M; i++) acc2 += img[0][i] * img[1][i] * img[2][i];
+        q[g] = acc2 / ((double)M * (double)M);
+        for (int s = 0; s < 3; s++) free(img[s]);
+    }
+    double r = (q[1] != q[0]) ? fmin(fabs((q[2] - q[1]) / (q[1] - q[0])), 0.9) : 0.0;
+    double ref = q[2] + (q[2] - q[1]) * r / (1 - r);
+    printf("end to end %s L=3: sum C f g h (file, all permutations) = %.12f, 2D cascade "
+           "quadrature %.12f (grids 2^-9..2^-11, steps %.1e)\n", fams, acc.sum, ref, q[2] - q[1]);
+    CHECK(fabs(acc.sum - ref) < 1e-8 * fmax(1.0, fabs(ref)), "%s: sum C f g h %.15g vs %.15g",
+          fams, acc.sum, ref);
+    for (int s = 0; s < 3; s++) {
+        free(fin[s]);
+        free(coef[s]);
+        tw_family_destroy(f[s]);
+    }
+    tw_tensor_release(t);
+}
+
 /* A custom filter file (the db2 digits) gives the same tensor values as the built-in db2. */
 static void test_custom_filter(void)
 {
@@ -374,6 +528,8 @@ int main(void)
     test_mixed_forms("haar,coif1,coif1");
     test_mixed_forms("db2,coif1,sym4");
     test_mixed_forms("coif1,db2,coif1");
+    test_end_to_end("db4", "db4", "db4", "db4");
+    test_end_to_end("sym4,coif2,db4", "sym4", "coif2", "db4");
     test_bad_flags();
     run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");
