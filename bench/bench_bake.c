@@ -196,14 +196,16 @@ static uint32_t needed(const double *c, uint32_t n, double tol)
     return k;
 }
 
-/* Part 2: BRDF compaction per family. */
-static void bench_compaction(void)
+/* Part 2: BRDF compaction per family (MERL fits too when the table at merl is readable). */
+static void bench_compaction(const char *merl)
 {
     const char *fams[] = {"haar", "db2", "db4", "coif1", "coif2", "sym4"};
     const char *brdfs[] = {"phong:10", "phong:100", "blinn:20", "blinn:200", "ggx:0.1",
-                           "ggx:0.3", "ggx:0.6"};
+                           "ggx:0.3", "ggx:0.6", "merl:gold-metallic-paint",
+                           "merl:blue-acrylic", "merl:red-plastic"};
     const double views[] = {0.0, 45.0, 75.0};
-    const int nf = 6, nb = 7, nvw = 3;
+    const int nf = 6, nvw = 3;
+    const int nb = merl && access(merl, R_OK) == 0 ? 10 : 7;
     tw_mesh m;
     memset(&m, 0, sizeof m);
     m.vertex_count = 3;
@@ -233,7 +235,7 @@ static void bench_compaction(void)
                 s.brdf_samples = 4;
                 strcpy(s.family_v, "haar");
                 strcpy(s.family_rho, fams[f]);
-                tw_brdf_parse(brdfs[bi], NULL, &s.brdf, NULL);
+                tw_brdf_parse(brdfs[bi], merl, &s.brdf, NULL);
                 double th = views[vi] * PI / 180;
                 s.eye[0] = 10 * sin(th), s.eye[1] = 10 * cos(th), s.eye[2] = 0;
                 tw_bake *b;
@@ -275,10 +277,14 @@ int main(int argc, char **argv)
     char a[4096], b[4096];
     snprintf(a, sizeof a, "%s/../shared/data/meshes/stanford/stanford-bunny_35947v.obj", root ? root : ".");
     snprintf(b, sizeof b, "%s/data/demo/demo.obj", root ? root : ".");
+    char merl[4096];
+    snprintf(merl, sizeof merl, "%s/../shared/data/brdf/merl_fits_dj_brdf/merl_abc_fits.csv",
+             root ? root : ".");
+    const char *mt = getenv("TW_MERL_TABLE") ? getenv("TW_MERL_TABLE") : merl;
     const char *cands[] = {argc > 1 ? argv[1] : NULL, getenv("TW_BENCH_MESH"), a, b};
     const char *mesh = pick(cands, sizeof cands / sizeof cands[0]);
     if (mesh) bench_rays(mesh);
     else printf("SKIP ray benchmark: no mesh found\n");
-    bench_compaction();
+    bench_compaction(mt);
     return 0;
 }
