@@ -269,7 +269,7 @@ tw_result tw_brdf_parse(const char *spec, const char *merl_table, tw_brdf *out, 
         if (np == 4)
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "brdf '%s': too many fields", spec);
     }
-    double v[2] = {0, 0};
+    double v[3] = {0, 0, 0}; /* up to 3 numeric fields after the model name */
     const char *model = part[0];
     int isnum = strcmp(model, "merl") != 0;
     for (int k = 1; isnum && k < np; k++)
