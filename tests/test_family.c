@@ -240,6 +240,15 @@ static void test_custom_files(void)
         expect_file_error("long.filter", many, TW_ERR_INVALID_ARGUMENT, "more than 256");
         free(many);
     }
+    /* A directory is not a filter file. */
+    {
+        tw_error e6;
+        tw_family *g = NULL;
+        CHECK(tw_family_create(tmp_dir, &g, &e6) == TW_ERR_IO && !g, "directory: %s",
+              e6.message);
+        CHECK(strstr(e6.message, "cannot read the filter file: Is a directory") != NULL,
+              "directory message: %s", e6.message);
+    }
     /* More than 1 MiB is refused before parsing, from a file and from text. */
     {
         size_t big = (1u << 20) + 1;

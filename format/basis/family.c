@@ -171,12 +171,14 @@ static tw_result family_read_file(const char *path, char **text, tw_error *err)
         fclose(fp);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", path);
     }
+    errno = 0;
     size_t got = fread(buf, 1, FAMILY_FILE_MAX_BYTES + 1, fp);
-    int bad = ferror(fp);
+    int bad = ferror(fp), e = errno;
     fclose(fp);
     if (bad) {
         free(buf);
-        return tw_error_set(err, TW_ERR_IO, "%s: read error", path);
+        return tw_error_set(err, TW_ERR_IO, "%s: cannot read the filter file: %s", path,
+                            strerror(e ? e : EIO));
     }
     if (got > FAMILY_FILE_MAX_BYTES) {
         free(buf);
