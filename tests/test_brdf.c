@@ -207,11 +207,20 @@ static void test_merl(void)
     double F0 = pow((9.031934 - 1) / (9.031934 + 1), 2);
     double w[3] = {0.2126, 0.7152, 0.0722}, kd[3] = {0.009164, 0.005649, 0.000424},
            A[3] = {1.685630, 1.147257, 0.418757}, want = 0;
-    for (int c = 0; c < 3; c++) want += w[c] * (kd[c] / PI + A[c] * F0);
+    /* ω_i = ω_o = n: h = n, D = A, G = 1, F = F0: f = kD/π + F0·A/π per channel. */
+    for (int c = 0; c < 3; c++) want += w[c] * (kd[c] / PI + A[c] * F0 / PI);
     CHECK_NEAR(tw_brdf_eval(&b, N_UP, up, up), want, 1e-12, "merl at normal incidence");
     double a = albedo(&b, 0.5, 2000, 512);
     printf("merl gold-metallic-paint (lum) directional albedo at 0.5 rad: %.4f\n", a);
-    CHECK(a > 0.01 && a < 2.0, "merl albedo plausible: %g", a);
+    CHECK(a > 0.01 && a < 1.2, "merl albedo plausible: %g", a);
+    /* ω_o at 30°, ω_i mirror: h = n, D = A, G = min(1, 2 cos30·1/cos30) = 1,
+     * F = F_η(cos 30°) from the Cook–Torrance dielectric form computed here. */
+    double c30 = cos(PI / 6), s30 = sin(PI / 6), wo[3] = {s30, 0, c30}, wi[3] = {-s30, 0, c30};
+    double eta = 9.031934, gg = sqrt(eta * eta - 1 + c30 * c30);
+    double fa = (gg - c30) / (gg + c30), fb = (c30 * (gg + c30) - 1) / (c30 * (gg - c30) + 1);
+    double F30 = 0.5 * fa * fa * (1 + fb * fb), want30 = 0;
+    for (int c = 0; c < 3; c++) want30 += w[c] * (kd[c] / PI + F30 * A[c] / (PI * c30 * c30));
+    CHECK_NEAR(tw_brdf_eval(&b, N_UP, wo, wi), want30, 1e-12, "merl at the mirror direction");
     tw_brdf g;
     CHECK(tw_brdf_parse("merl:gold-metallic-paint:g", table, &g, &e) == TW_OK &&
               g.channel_weight[1] == 1 && g.channel_weight[0] == 0, "channel g");

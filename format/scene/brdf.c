@@ -9,10 +9,12 @@
  *   ggx      f = D·G·F / (4 (n·ω_i)(n·ω_o)),  D = α²/(π((n·h)²(α²−1)+1)²),
  *            G = G1(ω_i)G1(ω_o) (separable Smith), G1(v) = 2(n·v)/((n·v)+√(α²+(1−α²)(n·v)²)),
  *            F = f0 + (1−f0)(1−h·ω_i)^5 (Schlick)
- *   merl-abc f_c = kD_c/π + A_c·(1 + B·|P(ω_i+ω_o)|²)^(−C)·F_η(cos θ_d)   per channel c,
- *            P = projection on the tangent plane, cos θ_d = √(1 − ¼|P(ω_i−ω_o)|²),
- *            F_η the unpolarized dielectric Fresnel (Cook–Torrance form): Löw et al. 2012,
- *            "smooth surface" model, eq. 12, with the per-material fits of the table;
+ *   merl-abc f_c = kD_c/π + F_η(h·ω_i)·D_c(h)·G / (π (n·ω_i)(n·ω_o))   per channel c, the
+ *            "ABC distribution" microfacet model the fitted table was made for (Löw et al.
+ *            2012 ABC lobe as the NDF, parameters fitted to MERL by J. Kronander, as tabulated
+ *            in dj_brdf): D_c = A_c / (1 + B(1 − n·h))^C, G = Cook–Torrance V-cavity
+ *            min(1, 2(n·h)(n·ω_i)/(h·ω_i), 2(n·h)(n·ω_o)/(h·ω_o)), F_η the unpolarized
+ *            dielectric Fresnel reflectance of index η;
  *            the scalar f = Σ_c w_c f_c (default w = Rec. 709 luminance). */
 #include <errno.h>
 #include <math.h>
@@ -101,21 +103,19 @@ double tw_brdf_eval(const tw_brdf *b, const double n[3], const double wo[3], con
         return D * G * F / (4.0 * ci * co);
     }
     case TW_BRDF_MERL_ABC: {
-        double s[3], d[3];
-        for (int a = 0; a < 3; a++) {
-            s[a] = wi[a] + wo[a];
-            d[a] = wi[a] - wo[a];
-        }
-        double sn = dot3(s, n), dn = dot3(d, n);
-        double dp2 = dot3(s, s) - sn * sn;
-        double dm2 = dot3(d, d) - dn * dn;
-        double cd2 = 1.0 - 0.25 * dm2;
-        double cd = cd2 > 0.0 ? sqrt(cd2) : 0.0;
-        double S = pow(1.0 + b->abc_b * (dp2 > 0.0 ? dp2 : 0.0), -b->abc_c);
-        double F = fresnel_dielectric(cd, b->abc_ior);
+        double h[3] = {wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2]};
+        double hl = sqrt(dot3(h, h));
+        if (!(hl > 0.0)) return 0.0;
+        for (int a = 0; a < 3; a++) h[a] /= hl;
+        double nh = dot3(n, h), hi = dot3(h, wi), ho = dot3(h, wo);
+        if (nh <= 0.0 || hi <= 0.0 || ho <= 0.0) return 0.0;
+        double G = fmin(1.0, fmin(2.0 * nh * ci / hi, 2.0 * nh * co / ho));
+        double F = fresnel_dielectric(hi > 1.0 ? 1.0 : hi, b->abc_ior);
+        double shape = pow(1.0 + b->abc_b * (1.0 - nh), -b->abc_c);
         double f = 0.0;
         for (int c = 0; c < 3; c++)
-            f += b->channel_weight[c] * (b->abc_kd[c] / BRDF_PI + b->abc_a[c] * S * F);
+            f += b->channel_weight[c] *
+                 (b->abc_kd[c] / BRDF_PI + F * b->abc_a[c] * shape * G / (BRDF_PI * ci * co));
         return f;
     }
     }

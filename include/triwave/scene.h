@@ -53,7 +53,7 @@ typedef enum tw_brdf_model {
     TW_BRDF_PHONG = 2,   /* normalized Phong: albedo·(n+2)/(2π)·max(r·ω_i, 0)^n, r = mirror of ω_o */
     TW_BRDF_BLINN = 3,   /* normalized Blinn–Phong: albedo·k_n·max(n·h, 0)^n, k_n exact (brdf.c) */
     TW_BRDF_GGX = 4,     /* microfacet: D_GGX(α)·G_Smith(α)·F_Schlick(f0) / (4 cos θ_i cos θ_o) */
-    TW_BRDF_MERL_ABC = 5 /* ABC model fit (Löw et al. 2012) of a MERL material, RGB params */
+    TW_BRDF_MERL_ABC = 5 /* ABC-distribution microfacet fit of a MERL material (brdf.c), RGB params */
 } tw_brdf_model;
 
 #define TW_BRDF_NAME_MAX 64
