@@ -72,7 +72,7 @@ int main(int argc, char **argv)
         memcpy(co[s], px[s], n * sizeof(double));
         const tw_family *fam = tw_tensor_family(t, (unsigned)s);
         haar &= tw_family_length(fam) == 2;
-        /* pixels → orthonormal basis coefficients, then back: the projected function */
+        /* pixel values → coefficients in the orthonormal basis of this slot's family */
         tw_dwt2_project(fam, co[s], L, work);
     }
     sums s = {co[0], co[1], co[2], 0.0, 0};
