@@ -426,6 +426,14 @@ static void *get_main(void *p)
     return NULL;
 }
 
+/* foreach callback: counts entries. */
+static int count_cb(void *u, uint32_t i, uint32_t j, uint32_t k, double v)
+{
+    (void)i, (void)j, (void)k, (void)v;
+    ++*(size_t *)u;
+    return 0;
+}
+
 /* A 2.5 M-entry block (10 chunks, L = 6, f32), a wide-key block (L = 7), the counter. */
 static void test_big(uint64_t *rng)
 {
@@ -471,6 +479,19 @@ static void test_big(uint64_t *rng)
     rc = tw_tensor_open(tpath("big.tw"), NULL, &t, &err);
     CHECK(rc == TW_OK, "open big: %s", rc ? err.message : "");
     if (rc == TW_OK) {
+        /* a level-0 selection decodes the aa block only, never the 2.5 M-entry block */
+        uint64_t cs = tw_tensor_bytes_decompressed(t);
+        tw_tensor_select sel0;
+        tw_tensor_select_all(&sel0);
+        for (int s = 0; s < 3; s++) sel0.level_max[s] = 0;
+        size_t n0 = 0;
+        tw_tensor_block_info b0;
+        tw_tensor_block_info_at(t, 0, &b0);
+        CHECK(tw_tensor_foreach(t, &sel0, TW_FOREACH_ALL, count_cb, &n0, &err) == TW_OK && n0 == 1 &&
+                  tw_tensor_bytes_decompressed(t) - cs == b0.decoded_bytes && b0.decoded_bytes == 8,
+              "selective iteration decoded %llu bytes (want the aa block's %llu)",
+              (unsigned long long)(tw_tensor_bytes_decompressed(t) - cs),
+              (unsigned long long)b0.decoded_bytes);
         uint64_t c0 = tw_tensor_bytes_decompressed(t);
         tw_tensor_block_info bi;
         size_t b;
