@@ -34,7 +34,7 @@ for pair in haar:haar coif2:coif2 haar:coif2; do
 done
 
 say "render (twsolve render; images and PLYs in $OUT)"
-R="$B/twsolve render --light $LIGHT --width 480 --height 360 --exposure 1"
+R="$B/twsolve render --light $LIGHT --width 480 --height 360 --exposure -2"
 $R --path reference --scene "$OUT/scene-haar-haar.tws" -o "$OUT/reference.exr" \
    --vertices "$OUT/reference.ply"
 $R --path haar --scene "$OUT/scene-haar-haar.tws" -o "$OUT/haar-tree.exr" \
