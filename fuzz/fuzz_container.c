@@ -52,10 +52,19 @@ static void fuzz_tensor(void)
     tw_tensor_release(t);
 }
 
+/* Removes the private temporary file at exit. */
+static void fuzz_cleanup(void)
+{
+    if (fuzz_path[0]) unlink(fuzz_path);
+}
+
 /* Opens the input as a container and touches everything; see the file comment. */
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    if (!fuzz_path[0]) snprintf(fuzz_path, sizeof fuzz_path, "/tmp/tw_fuzz_%ld.tw", (long)getpid());
+    if (!fuzz_path[0]) {
+        snprintf(fuzz_path, sizeof fuzz_path, "/tmp/tw_fuzz_%ld.tw", (long)getpid());
+        atexit(fuzz_cleanup);
+    }
     FILE *f = fopen(fuzz_path, "wb");
     if (!f) return 0;
     fwrite(data, 1, size, f);
