@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "precompute/tensor/connection_internal.h"
+#include "precompute/tensor/factor_internal.h"
 #include "tests/harness.h"
 
 static const double f_db2[] = {0.48296291314453416, 0.83651630373780794, 0.22414386804201339,
@@ -23,6 +24,21 @@ static const double f_sym4[] = {0.032223100604042702, -0.012603967262037833,
                                 -0.099219543576847216, 0.29785779560527736,
                                 0.80373875180591614, 0.49761866763201545,
                                 -0.02963552764599851, -0.075765714789273325};
+static const double f_haar[] = {0.70710678118654752, 0.70710678118654752};
+static const double f_coif2[] = { /* pywt coif2 rec_lo (shared reference file × sqrt 2) */
+    0.01638733646320364,
+    -0.04146493678687178,
+    -0.0673725547237256,
+    0.3861100668227629,
+    0.8127236354494135,
+    0.4170051844232391,
+    -0.07648859907828076,
+    -0.05943441864643109,
+    0.02368017194684777,
+    0.005611434819368834,
+    -0.0018232088709110323,
+    -0.000720549445520347,
+};
 static const double f_coif1[] = {-0.07273261951252645, 0.33789766245748182, 0.85257202021160039,
                                  0.38486484686485778, -0.07273261951252645,
                                  -0.015655728135791993};
@@ -164,6 +180,119 @@ static void check_against_cascade(const filt *a, const filt *b, const filt *c, d
     tw_cc3_free(&cc);
 }
 
+/* Riemann sum of φ1(x) φ2(x − t2) φ3(x − t3) on the grid 2^-J, offsets t = k/2^R (J >= R). */
+static double riemann_frac(const double *v1, size_t N1, const double *v2, size_t N2,
+                           const double *v3, size_t N3, unsigned J, unsigned R, long k2, long k3)
+{
+    long s = 1L << J, len1 = (long)(N1 - 1) * s + 1, len2 = (long)(N2 - 1) * s + 1,
+         len3 = (long)(N3 - 1) * s + 1, f = 1L << (J - R);
+    double acc = 0.0;
+    for (long i = 0; i < len1; i++) {
+        long i2 = i - k2 * f, i3 = i - k3 * f;
+        if (i2 < 0 || i2 >= len2 || i3 < 0 || i3 >= len3) continue;
+        acc += v1[i] * v2[i2] * v3[i3];
+    }
+    return acc / (double)s;
+}
+
+/* Centroid ∫ x φ(x) dx by the Riemann sum of cascade samples on the grid 2^-J. */
+static double cascade_centroid(const double *v, size_t N, unsigned J)
+{
+    size_t len = (N - 1) * ((size_t)1 << J) + 1;
+    double acc = 0.0, st = ldexp(1.0, -(int)J);
+    for (size_t i = 0; i < len; i++) acc += (double)i * st * v[i];
+    return acc * st;
+}
+
+/* Λ at the centroid-placement offsets τ2 = c1 − c2, τ3 = c1 − c3 (tw_cc3_shift) against
+ * extrapolated cascade quadrature; the offsets come from tw_placement_tau and are checked
+ * against centroids measured here by quadrature. */
+static void check_shift_against_cascade(const filt *a, const filt *b, const filt *c, double tol)
+{
+    tw_cc3 cc, sh;
+    tw_error err;
+    tw_result r = tw_cc3_compute(a->h, a->n, b->h, b->n, c->h, c->n, &cc, &err);
+    CHECK(r == TW_OK, "cc3 %s,%s,%s: %s", a->name, b->name, c->name, err.message);
+    if (r != TW_OK) return;
+    tw_mask m[3] = {{a->h, a->n}, {b->h, b->n}, {c->h, c->n}};
+    long k2, k3;
+    double terr = tw_placement_tau(m, &k2, &k3);
+    const unsigned R = TW_PLACE_DEPTH, J = 16;
+    double *s[3][3]; /* [grid][slot] */
+    for (unsigned g = 0; g < 3; g++) {
+        s[g][0] = cascade(a->h, a->n, J - 2 + g);
+        s[g][1] = cascade(b->h, b->n, J - 2 + g);
+        s[g][2] = cascade(c->h, c->n, J - 2 + g);
+    }
+    /* the centroids by quadrature (slightly off at discontinuities; 1e-4 is plenty) */
+    double m1[3];
+    for (unsigned k = 0; k < 3; k++) m1[k] = cascade_centroid(s[2][k], m[k].n, J);
+    double t2 = m1[0] - m1[1], t3 = m1[0] - m1[2], g = ldexp(1.0, -(int)R);
+    CHECK(fabs(k2 * g - t2) <= 0.5 * g + 1e-4 && fabs(k3 * g - t3) <= 0.5 * g + 1e-4,
+          "%s,%s,%s: tau (%g, %g) vs centroid differences (%.6f, %.6f)", a->name, b->name,
+          c->name, k2 * g, k3 * g, t2, t3);
+    CHECK(terr <= 0.5 * g, "%s,%s,%s: tau rounding %g > 2^-11", a->name, b->name, c->name, terr);
+    r = tw_cc3_shift(a->h, a->n, b->h, b->n, c->h, c->n, &cc, k2, k3, R, &sh, &err);
+    CHECK(r == TW_OK, "shift %s,%s,%s: %s", a->name, b->name, c->name, err.message);
+    if (r != TW_OK) {
+        tw_cc3_free(&cc);
+        return;
+    }
+    long L = (long)(a->n + b->n + c->n), one = 1L << R;
+    size_t cnt = (size_t)(2 * L + 1) * (size_t)(2 * L + 1);
+    double *q[3];
+    for (unsigned gg = 0; gg < 3; gg++) q[gg] = calloc(cnt, sizeof(double));
+    double d1 = 0.0, d2 = 0.0;
+    for (long l = -L; l <= L; l++)
+        for (long mm = -L; mm <= L; mm++) {
+            size_t at = (size_t)(l + L) * (size_t)(2 * L + 1) + (size_t)(mm + L);
+            for (unsigned gg = 0; gg < 3; gg++)
+                q[gg][at] = riemann_frac(s[gg][0], a->n, s[gg][1], b->n, s[gg][2], c->n,
+                                         J - 2 + gg, R, l * one + k2, mm * one + k3);
+            d1 = fmax(d1, fabs(q[1][at] - q[0][at]));
+            d2 = fmax(d2, fabs(q[2][at] - q[1][at]));
+        }
+    double ratio = d1 > 0 ? fmin(d2 / d1, 0.9) : 0.0;
+    double worst = 0.0, sum = 0.0, outside = 0.0;
+    for (long l = -L; l <= L; l++)
+        for (long mm = -L; mm <= L; mm++) {
+            size_t at = (size_t)(l + L) * (size_t)(2 * L + 1) + (size_t)(mm + L);
+            double ref = q[2][at] + (q[2][at] - q[1][at]) * ratio / (1.0 - ratio);
+            double got = tw_cc3_get(&sh, l, mm);
+            sum += got;
+            worst = fmax(worst, fabs(got - ref));
+        }
+    /* nothing of the table lies outside the compared window */
+    for (long l = sh.lmin; l <= sh.lmax; l++)
+        for (long mm = sh.mmin; mm <= sh.mmax; mm++)
+            if (l < -L || l > L || mm < -L || mm > L) outside = fmax(outside, fabs(tw_cc3_get(&sh, l, mm)));
+    printf("cc3 shifted %s,%s,%s: tau = (%ld, %ld)/2^%u = (%.6f, %.6f) (centroids by "
+           "quadrature: %.6f, %.6f), max |Lambda - cascade| = %.2e, sum - 1 = %.1e\n",
+           a->name, b->name, c->name, k2, k3, R, sh.tau2, sh.tau3, t2, t3, worst, sum - 1.0);
+    CHECK(k2 != 0 || k3 != 0, "%s,%s,%s: offsets are zero, test is vacuous", a->name, b->name,
+          c->name);
+    CHECK(worst < tol, "%s,%s,%s shifted: max deviation from cascade quadrature %g >= %g",
+          a->name, b->name, c->name, worst, tol);
+    CHECK_NEAR(sum, 1.0, 1e-12, "%s,%s,%s shifted partition of unity", a->name, b->name, c->name);
+    CHECK(outside == 0.0, "%s,%s,%s: table value %g outside the window", a->name, b->name,
+          c->name, outside);
+    for (unsigned gg = 0; gg < 3; gg++) {
+        free(q[gg]);
+        for (unsigned k = 0; k < 3; k++) free(s[gg][k]);
+    }
+    tw_cc3_free(&sh);
+    /* zero offsets reproduce the integer table bit for bit */
+    if (tw_cc3_shift(a->h, a->n, b->h, b->n, c->h, c->n, &cc, 0, 0, R, &sh, &err) == TW_OK) {
+        double d = 0.0;
+        for (long l = -L; l <= L; l++)
+            for (long mm = -L; mm <= L; mm++)
+                d = fmax(d, fabs(tw_cc3_get(&sh, l, mm) - tw_cc3_get(&cc, l, mm)));
+        CHECK(d == 0.0, "%s,%s,%s: zero shift differs by %g", a->name, b->name, c->name, d);
+        tw_cc3_free(&sh);
+    }
+    tw_cc3_free(&cc);
+}
+
 /* One family: Λ(l,m) = Λ(m,l) = Λ(−l, m−l) (permuting the three factors). */
 static void check_symmetry(const filt *f)
 {
@@ -301,6 +430,10 @@ int main(void)
     check_against_cascade(&db4, &db4, &db4, 1e-9);
     check_against_cascade(&db2, &coif1, &sym4, 1e-9);
     check_against_cascade(&db4, &db2, &db2, 1e-9);
+    filt haar = {"haar", f_haar, 2}, coif2 = {"coif2", f_coif2, 12};
+    check_shift_against_cascade(&haar, &coif2, &coif2, 1e-9);
+    check_shift_against_cascade(&db2, &db4, &coif1, 1e-9);
+    check_shift_against_cascade(&coif2, &haar, &sym4, 1e-9);
     check_symmetry(&db2);
     check_symmetry(&sym4);
     check_hat_table();

@@ -323,16 +323,39 @@ static void factor_coeffs(const double *h, size_t N, unsigned L, int type, unsig
     free(a);
 }
 
-/* Samples u ↦ Σ_x coef[x] 2^{L/2} φ(2^L u − x) (periodized) at u = k/2^(L+J). */
-static double *sample(const double *phi, size_t N, unsigned L, unsigned J, const double *coef)
+/* Samples u ↦ Σ_x coef[x] 2^{L/2} φ(2^L u − x + c) (periodized) at u = k/2^(L+J), for the
+ * placement offset c = −k10/2^10 texel (J >= 10): the sample of φ(i/2^J) lands at
+ * k = x·2^J + i + k10·2^(J−10). */
+static double *sample(const double *phi, size_t N, unsigned L, unsigned J, const double *coef,
+                      long k10)
 {
     size_t M = (size_t)1 << (L + J), per = (size_t)1 << J, len = (N - 1) * per + 1;
     double *f = calloc(M, sizeof *f), amp = sqrt(ldexp(1.0, (int)L));
+    long off = k10 * (1L << (J - 10)), Ml = (long)M;
+    size_t o = (size_t)(((off % Ml) + Ml) % Ml);
     for (size_t x = 0; x < ((size_t)1 << L); x++) {
         if (coef[x] == 0.0) continue;
-        for (size_t i = 0; i < len; i++) f[(x * per + i) % M] += amp * coef[x] * phi[i];
+        for (size_t i = 0; i < len; i++) f[(x * per + i + o) % M] += amp * coef[x] * phi[i];
     }
     return f;
+}
+
+/* Placement offsets measured here: centroid M1 = ∫ x φ by a Riemann sum of cascade samples
+ * at 2^-16, c = M1 − ½ per slot; slot s is sampled shifted by τ_s = c1 − c_s (τ_1 = 0; a
+ * common shift cancels on the periodic face), rounded to 2^-10 texel as the generator
+ * documents.  k10[s] receives τ_s·2^10. */
+static void centroid_offsets(const tw_mask m[3], long k10[3])
+{
+    double c[3];
+    for (int s = 0; s < 3; s++) {
+        const unsigned J = 16;
+        double *phi = cascade(m[s].h, m[s].n, J), acc = 0.0, st = ldexp(1.0, -(int)J);
+        size_t len = (m[s].n - 1) * ((size_t)1 << J) + 1;
+        for (size_t i = 0; i < len; i++) acc += (double)i * st * phi[i];
+        c[s] = acc * st - 0.5;
+        free(phi);
+    }
+    for (int s = 0; s < 3; s++) k10[s] = lround((c[0] - c[s]) * 1024.0);
 }
 
 typedef struct fam3 {
@@ -356,6 +379,11 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
         CHECK(0, "factor tensor: %s", err.message);
         return;
     }
+    long k10[3];
+    centroid_offsets(m, k10);
+    CHECK(fabs(fac.tau[0] - k10[1] / 1024.0) < 1e-15 && fabs(fac.tau[1] - k10[2] / 1024.0) < 1e-15,
+          "%s,%s,%s: generator tau (%g, %g) vs measured (%g, %g)", t->name[0], t->name[1],
+          t->name[2], fac.tau[0], fac.tau[1], k10[1] / 1024.0, k10[2] / 1024.0);
     /* functions tested per slot: (type, level, translate) */
     int sel[][3] = {{0, 0, 0}, {1, 0, 0}, {0, 2, 3}, {1, 1, 1}, {1, 3, 0}, {1, 3, 7}};
     const int ns = (int)(sizeof sel / sizeof sel[0]);
@@ -368,7 +396,7 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
                           coef);
             for (unsigned g = 0; g < 3; g++) {
                 double *phi = cascade(m[s].h, m[s].n, J0 + g);
-                samp[g][s][q] = sample(phi, m[s].n, L, J0 + g, coef);
+                samp[g][s][q] = sample(phi, m[s].n, L, J0 + g, coef, k10[s]);
                 free(phi);
             }
         }
@@ -403,8 +431,9 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
                 double got = fac.c[(fi * fac.F + gi) * fac.F + hi];
                 worst = fmax(worst, fabs(got - ref));
             }
-    printf("quadrature %s,%s,%s L=%u: %d^3 entries, max |C - cascade| = %.2e (grid step %.1e)\n",
-           t->name[0], t->name[1], t->name[2], L, ns, worst, d2);
+    printf("quadrature %s,%s,%s L=%u (tau %.6f, %.6f): %d^3 entries, max |C - cascade| = %.2e "
+           "(grid step %.1e)\n",
+           t->name[0], t->name[1], t->name[2], L, k10[1] / 1024.0, k10[2] / 1024.0, ns, worst, d2);
     CHECK(worst < 1e-9, "%s,%s,%s: 1D entries differ from quadrature by %g", t->name[0],
           t->name[1], t->name[2], worst);
     /* Σ c a b c over the orthonormal full-depth subset vs quadrature of random products */
@@ -432,7 +461,7 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
         }
         for (unsigned g = 0; g < 3; g++) {
             double *phi = cascade(m[s].h, m[s].n, J0 + g);
-            rs[g][s] = sample(phi, m[s].n, L, J0 + g, fin);
+            rs[g][s] = sample(phi, m[s].n, L, J0 + g, fin, k10[s]);
             free(phi);
         }
         free(fin);
@@ -672,7 +701,7 @@ int main(void)
     test_quadrature(&t2, 4, 14);
     test_quadrature(&t3, 4, 10);
     test_quadrature(&t4, 4, 13);
-    test_quadrature(&t5, 4, 13);
+    test_quadrature(&t5, 4, 15);
     test_builtins();
     test_pruning("db2", 4, 1e-3);
     test_pruning("coif1", 3, 1e-4);

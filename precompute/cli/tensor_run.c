@@ -102,6 +102,22 @@ static char *run_params(const tw_tensor_spec *sp, tw_family *const fam[3],
     json_num(fp, g->max_1d);
     fputs(", \"connection_residual\": ", fp);
     json_num(fp, g->cc_residual);
+    /* placement of the finest scaling functions (docs/CONVENTIONS.md): recorded for mixed
+     * triples only, so that single-family files stay byte-identical; with one family the
+     * centroid offset is common to the three slots and cancels */
+    if ((g->symmetry & (TW_SYM_IJ | TW_SYM_JK)) != (TW_SYM_IJ | TW_SYM_JK)) {
+        fputs(", \"placement\": \"centroid\", \"centroid_offset\": [", fp);
+        for (int s = 0; s < 3; s++) {
+            if (s) fputs(", ", fp);
+            json_num(fp, g->centre[s]);
+        }
+        fputs("], \"tau\": [", fp);
+        json_num(fp, g->tau[0]);
+        fputs(", ", fp);
+        json_num(fp, g->tau[1]);
+        fprintf(fp, "], \"tau_grid\": %.17g, \"tau_rounding\": ", ldexp(1.0, -TW_PLACE_DEPTH));
+        json_num(fp, g->tau_error);
+    }
     fputc('}', fp);
     if (fclose(fp) != 0) {
         free(buf);

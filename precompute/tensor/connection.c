@@ -203,6 +203,102 @@ done:
     return r;
 }
 
+/* Computes Λ at the dyadic offsets (k2, k3)/2^R from the integer table; see header.
+ *
+ * Write τ = T + p/2^R with integer T and 0 <= p < 2^R.  Level r of the recursion holds
+ * G_r(A, B) = Λ(A + p_r/2^R, B + q_r/2^R) with p_r = 2^r p mod 2^R; one refinement step maps
+ * level r + 1 to level r through G_r(A, B) = Σ w(d1, d2) G_{r+1}(2A + d1 + ca, 2B + d2 + cb)
+ * (ca = 1 when 2 p_r >= 2^R, the integer part of 2 p_r / 2^R).  The first level whose pair is
+ * (0, 0) is the integer table, so at most R steps are taken.  Every level lives on the box
+ * A in [−(N2−1), N1−1], B in [−(N3−1), N1−1]: a + fraction overlaps [0, N1−1] with
+ * [a, a+N2−1] only for −(N2−1) <= A <= N1−2 at a nonzero fraction (one index more on the
+ * left than the integer range −(N2−2)..N1−2), so the box holds every nonzero with a margin. */
+tw_result tw_cc3_shift(const double *h1, size_t n1, const double *h2, size_t n2,
+                       const double *h3, size_t n3, const tw_cc3 *base, long k2, long k3,
+                       unsigned R, tw_cc3 *out, tw_error *err)
+{
+    tw_result r;
+    if (!out) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "connection shift: out is NULL");
+    memset(out, 0, sizeof *out);
+    if (!base || !base->value)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "connection shift: no integer table");
+    if (R > TW_CC3_MAX_DEPTH)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "connection shift: depth %u exceeds %d", R, TW_CC3_MAX_DEPTH);
+    if ((r = cc3_check_mask(h1, n1, 1, err)) || (r = cc3_check_mask(h2, n2, 2, err)) ||
+        (r = cc3_check_mask(h3, n3, 3, err)))
+        return r;
+    const long one = 1L << R, mask = one - 1;
+    if (k2 <= -(1L << 40) || k2 >= (1L << 40) || k3 <= -(1L << 40) || k3 >= (1L << 40))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "connection shift: offsets (%ld, %ld)/2^%u out of range", k2, k3, R);
+    long N1 = (long)n1, N2 = (long)n2, N3 = (long)n3;
+    long amin = -(N2 - 1), na = N1 + N2 - 1, bmin = -(N3 - 1), nb = N1 + N3 - 1;
+    long d1min = -(N1 - 1), d1n = N1 + N2 - 1, d2min = -(N1 - 1), d2n = N1 + N3 - 1;
+    long p0 = k2 & mask, q0 = k3 & mask; /* two's complement: k mod 2^R in [0, 2^R) */
+    long T2 = (k2 - p0) / one, T3 = (k3 - q0) / one;
+    long fp[TW_CC3_MAX_DEPTH + 1], fq[TW_CC3_MAX_DEPTH + 1];
+    unsigned rmax = 0;
+    fp[0] = p0, fq[0] = q0;
+    while (fp[rmax] || fq[rmax]) {
+        fp[rmax + 1] = (2 * fp[rmax]) & mask;
+        fq[rmax + 1] = (2 * fq[rmax]) & mask;
+        rmax++;
+    }
+    double *cur = malloc((size_t)(na * nb) * sizeof *cur);
+    double *nxt = malloc((size_t)(na * nb) * sizeof *nxt);
+    double *w = calloc((size_t)(d1n * d2n), sizeof *w);
+    if (!cur || !nxt || !w) {
+        free(cur), free(nxt), free(w);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "connection shift: out of memory");
+    }
+    const double s2 = sqrt(2.0);
+    for (long a = 0; a < N1; a++)
+        for (long b = 0; b < N2; b++)
+            for (long c = 0; c < N3; c++)
+                w[(b - a - d1min) * d2n + (c - a - d2min)] += s2 * h1[a] * h2[b] * h3[c];
+    for (long A = 0; A < na; A++)
+        for (long B = 0; B < nb; B++) cur[A * nb + B] = tw_cc3_get(base, A + amin, B + bmin);
+    for (unsigned lev = rmax; lev-- > 0;) {
+        long ca = (2 * fp[lev]) >= one, cb = (2 * fq[lev]) >= one;
+        for (long A = 0; A < na; A++)
+            for (long B = 0; B < nb; B++) {
+                double acc = 0.0;
+                for (long d1 = 0; d1 < d1n; d1++) {
+                    /* source index 2a + d1 + ca in box coordinates */
+                    long Ap = 2 * (A + amin) + d1 + d1min + ca - amin;
+                    if (Ap < 0 || Ap >= na) continue;
+                    const double *row = cur + Ap * nb, *wr = w + d1 * d2n;
+                    for (long d2 = 0; d2 < d2n; d2++) {
+                        long Bp = 2 * (B + bmin) + d2 + d2min + cb - bmin;
+                        if (Bp < 0 || Bp >= nb) continue;
+                        acc += wr[d2] * row[Bp];
+                    }
+                }
+                nxt[A * nb + B] = acc;
+            }
+        double *t = cur;
+        cur = nxt;
+        nxt = t;
+    }
+    free(nxt);
+    free(w);
+    double sum = 0.0;
+    for (long i = 0; i < na * nb; i++) sum += cur[i];
+    out->lmin = amin - T2;
+    out->lmax = amin + na - 1 - T2;
+    out->mmin = bmin - T3;
+    out->mmax = bmin + nb - 1 - T3;
+    out->nm = nb;
+    out->unknowns = base->unknowns;
+    out->rcond = base->rcond;
+    out->residual = fmax(base->residual, fabs(sum - 1.0));
+    out->tau2 = ldexp((double)k2, -(int)R);
+    out->tau3 = ldexp((double)k3, -(int)R);
+    out->value = cur;
+    return TW_OK;
+}
+
 /* Returns Λ(l, m) or 0 outside the box. */
 double tw_cc3_get(const tw_cc3 *c, long l, long m)
 {

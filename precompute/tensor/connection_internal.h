@@ -22,6 +22,7 @@ typedef struct tw_cc3 {
     double *value;       /* Λ(l, m) at [(l − lmin)·nm + (m − mmin)]; owned */
     double residual;     /* ‖TΛ − Λ‖∞ of the returned solution */
     double rcond;        /* LAPACK reciprocal condition estimate (1-norm) of the system */
+    double tau2, tau3;   /* offsets: value[(l,m)] is Λ(l + tau2, m + tau3); 0 from compute */
 } tw_cc3;
 
 /* Largest eigen-residual ‖TΛ − Λ‖∞ tw_cc3_compute accepts. */
@@ -36,6 +37,20 @@ typedef struct tw_cc3 {
  * success *out owns its values (tw_cc3_free); on error *out is zeroed. */
 tw_result tw_cc3_compute(const double *h1, size_t n1, const double *h2, size_t n2,
                          const double *h3, size_t n3, tw_cc3 *out, tw_error *err);
+
+/* Largest dyadic depth R accepted by tw_cc3_shift. */
+#define TW_CC3_MAX_DEPTH 30
+
+/* Computes the shifted table S(l, m) = Λ(l + τ2, m + τ3) for the dyadic offsets
+ * τ2 = k2/2^R, τ3 = k3/2^R (any sign, 0 <= R <= TW_CC3_MAX_DEPTH) from the integer table
+ * `base` of the same masks, exactly up to rounding, by R steps of the refinement relation
+ * Λ(a, b) = √2 Σ h1_i h2_j h3_k Λ(2a + j − i, 2b + k − i) (valid for every real a, b).
+ * *out gets a box holding every nonzero, tau2/tau3 set, residual = |Σ S − 1| (partition of
+ * unity, which holds at every offset) and rcond/unknowns copied from base.  Errors:
+ * TW_ERR_INVALID_ARGUMENT, TW_ERR_OUT_OF_MEMORY; on error *out is zeroed. */
+tw_result tw_cc3_shift(const double *h1, size_t n1, const double *h2, size_t n2,
+                       const double *h3, size_t n3, const tw_cc3 *base, long k2, long k3,
+                       unsigned R, tw_cc3 *out, tw_error *err);
 
 /* Returns Λ(l, m), 0 outside the box. */
 double tw_cc3_get(const tw_cc3 *c, long l, long m);

@@ -111,6 +111,26 @@ static size_t nonzero_range(const double *x, size_t n, size_t *start)
     return n - best;
 }
 
+/* Returns c_F; see header. */
+double tw_mask_centre(const tw_mask *m)
+{
+    double s = 0.0;
+    for (size_t k = 1; k < m->n; k++) s += (double)k * m->h[k];
+    return s / sqrt(2.0) - 0.5;
+}
+
+/* Rounds the placement offsets; see header. */
+double tw_placement_tau(const tw_mask m[3], long *k2, long *k3)
+{
+    double c[3], g = ldexp(1.0, TW_PLACE_DEPTH);
+    for (int s = 0; s < 3; s++) c[s] = tw_mask_centre(&m[s]);
+    /* identical masks give exactly equal c, so τ = 0 exactly for one family */
+    double t2 = c[0] - c[1], t3 = c[0] - c[2];
+    *k2 = lround(t2 * g);
+    *k3 = lround(t3 * g);
+    return fmax(fabs(t2 - (double)*k2 / g), fabs(t3 - (double)*k3 / g));
+}
+
 /* Computes the tensor; see header. */
 tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
                               tw_factor1d *out, tw_error *err)
@@ -123,6 +143,17 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     tw_cc3 cc;
     tw_result r = tw_cc3_compute(m[0].h, m[0].n, m[1].h, m[1].n, m[2].h, m[2].n, &cc, err);
     if (r != TW_OK) return r;
+    /* centroid placement: Λ at the offsets τ2, τ3 (integer table when both are 0) */
+    long k2, k3;
+    double tau_err = tw_placement_tau(m, &k2, &k3);
+    if (k2 || k3) {
+        tw_cc3 sh;
+        r = tw_cc3_shift(m[0].h, m[0].n, m[1].h, m[1].n, m[2].h, m[2].n, &cc, k2, k3,
+                         TW_PLACE_DEPTH, &sh, err);
+        tw_cc3_free(&cc);
+        if (r != TW_OK) return r;
+        cc = sh;
+    }
     const size_t n = (size_t)1 << L, F = 2 * n - 2;
     double *q2 = calloc(n * n, sizeof *q2);
     double *R1 = malloc(F * n * n * sizeof *R1);
@@ -140,6 +171,9 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
         }
     for (size_t i = 0; i < n * n; i++) q2[i] *= scale;
     out->cc_residual = cc.residual;
+    out->tau[0] = cc.tau2;
+    out->tau[1] = cc.tau3;
+    out->tau_error = tau_err;
     tw_cc3_free(&cc);
     if (threads < 1) threads = 1;
     int fail = 0; /* a worker's scratch allocation failed */
@@ -246,6 +280,7 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     out->L = L;
     out->F = F;
     out->c = C;
+    for (int s = 0; s < 3; s++) out->centre[s] = tw_mask_centre(&m[s]);
     out->max_abs = mx;
     out->floor = fl;
     out->floored = cnt;

@@ -11,7 +11,13 @@
  * computed exactly: Q_L(a,b,c) = ∫ φ1_{L,a} φ2_{L,b} φ3_{L,c} = 2^{L/2} Σ_{p,q} Λ(b−a+p2^L,
  * c−a+q2^L) from the connection coefficients, then the analysis is applied along each axis.
  * Values with |c| <= floor = TW_FACTOR_FLOOR · max|c| are rounding noise of exact zeros and
- * are set to 0 (Haar, φ_0 and disjoint supports give exact zeros). */
+ * are set to 0 (Haar, φ_0 and disjoint supports give exact zeros).
+ *
+ * Placement (docs/CONVENTIONS.md): each family's finest scaling functions are centred on
+ * their texels, φ_{L,x}(u) = 2^{L/2} φ(2^L u − x + c_F) with c_F = M1_F − ½ and
+ * M1_F = ∫ x φ = Σ_k k h_k / √2.  Then Q_L(a,b,c) = 2^{L/2} Σ_wraps Λ(b − a + τ2, c − a + τ3)
+ * with τ2 = c1 − c2, τ3 = c1 − c3, rounded to the grid 2^-TW_PLACE_DEPTH.  One family (or
+ * equal c_F) gives τ = 0 and the integer table: bit-identical to the plain placement. */
 #ifndef TW_FACTOR_INTERNAL_H
 #define TW_FACTOR_INTERNAL_H
 
@@ -23,6 +29,7 @@
 
 #define TW_FACTOR_MAX_LEVEL 7   /* dense F³ doubles: 131 MB at L = 7 */
 #define TW_FACTOR_FLOOR 1e-13   /* noise floor relative to the tensor's largest |c| */
+#define TW_PLACE_DEPTH 10       /* τ is rounded to multiples of 2^-10 texel */
 
 /* A mask (filter) for one slot: rec_lo coefficients, borrowed. */
 typedef struct tw_mask {
@@ -39,8 +46,19 @@ typedef struct tw_factor1d {
     double floor;         /* noise floor that was applied */
     uint64_t floored;     /* nonzero values at or below the floor set to 0 */
     double max_floored;   /* largest |c| set to 0 by the floor */
-    double cc_residual;   /* eigen-residual of the connection coefficients */
+    double cc_residual;   /* eigen-residual of the connection coefficients (shifted: also
+                             |Σ Λ − 1| of the shifted table) */
+    double centre[3];     /* c_F per slot, texels */
+    double tau[2];        /* τ2, τ3 as used (rounded to 2^-TW_PLACE_DEPTH) */
+    double tau_error;     /* max |τ exact − τ used|, texels (0 when τ is on the grid) */
 } tw_factor1d;
+
+/* Returns c_F = Σ_k k h_k / √2 − ½ of a mask: the offset that centres φ_{L,x} on texel x. */
+double tw_mask_centre(const tw_mask *m);
+
+/* Computes the placement offsets τ2 = c1 − c2, τ3 = c1 − c3 of three masks rounded to the
+ * grid 2^-TW_PLACE_DEPTH: *k2, *k3 are the numerators; returns max |exact − rounded|. */
+double tw_placement_tau(const tw_mask m[3], long *k2, long *k3);
 
 /* Returns the frame index of (level, type, translate). */
 static inline size_t tw_factor_index(unsigned level, unsigned type, size_t t)

@@ -690,6 +690,10 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     sum.floor = g.fac.floor;
     sum.cc_residual = g.fac.cc_residual;
     sum.max_1d = g.fac.max_abs;
+    for (int s = 0; s < 3; s++) sum.centre[s] = g.fac.centre[s];
+    sum.tau[0] = g.fac.tau[0];
+    sum.tau[1] = g.fac.tau[1];
+    sum.tau_error = g.fac.tau_error;
     gen_block *blocks = NULL;
     size_t nb = 0;
     const unsigned L = g.L;

@@ -63,6 +63,9 @@ typedef struct tw_gen_summary {
     double max_1d;            /* largest |C_1D| */
     uint64_t nonzero_1d;      /* nonzero values of the dense 1D tensor (all orientations) */
     double seconds_factor;    /* time for the exact 1D tensor */
+    double centre[3];         /* placement offset c_F per slot, texels (factor_internal.h) */
+    double tau[2];            /* τ2 = c1 − c2, τ3 = c1 − c3 as used (rounded to 2^-10) */
+    double tau_error;         /* max |τ exact − τ used|, texels */
 } tw_gen_summary;
 
 /* Returns the TW_SYM_* flags for three masks: slots with bitwise-identical filters. */
