@@ -7,7 +7,10 @@
  *     Σ c f g h for random f, g, h against the quadrature of the product;
  *   - orthonormality C[φ0][j][k] = δ_jk and symmetry for every built-in family;
  *   - pruned runs: kept/dropped counts and energies equal a brute-force split of the ε = 0
- *     entries; thread counts 1 and 2 give identical blocks. */
+ *     entries; thread counts 1 and 2 give identical blocks;
+ *   - mixed families (centroid placement): the cascade sampler places each slot at its own
+ *     measured centroid; haar/coif2/coif2 and db2/sym4/coif1 at L = 5, projected texel data:
+ *     Σ C f g h vs the texel sum of f g h (the plain placement is 30–50% off). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -496,6 +499,120 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
     tw_factor1d_free(&fac);
 }
 
+/* ---- physical check: Σ C f g h of projected texel data vs the texel sum of f g h -------- */
+
+/* Fraction of [x0, x1) covered by [lo, hi). */
+static double cover(double x0, double x1, double lo, double hi)
+{
+    double a = fmax(x0, lo), b = fmin(x1, hi);
+    return b > a ? (b - a) / (x1 - x0) : 0.0;
+}
+
+/* Σ_ijk C_ijk F_i G_j H_k with the 2D tensor C = c(v-factors)·c(u-factors) of the 1D tensor
+ * fac (same masks on both axes) and 2D coefficient arrays p[3] (PyWavelets layout). */
+static double tensor_contract(const tw_factor1d *fac, unsigned L, double *const p[3])
+{
+    size_t n = (size_t)1 << L, F = fac->F;
+    double *hat[3], *A = calloc(F * F * F, sizeof *A), *B = calloc(F * F * F, sizeof *B);
+    for (int s = 0; s < 3; s++) {
+        hat[s] = calloc(F * F, sizeof(double));
+        for (uint32_t b = 0; b < n * n; b++) {
+            int lev, typ;
+            uint32_t tv, tu;
+            haar_decode(L, b, &lev, &typ, &tv, &tu);
+            int vt = (typ == 2 || typ == 3), ut = (typ == 1 || typ == 3);
+            size_t fv = tw_factor_index((unsigned)lev, (unsigned)vt, tv);
+            size_t fu = tw_factor_index((unsigned)lev, (unsigned)ut, tu);
+            hat[s][fv * F + fu] = p[s][b];
+        }
+    }
+    const double *c = fac->c;
+    /* A[fv][gu][hu] = Σ_fu hat0[fv][fu] c[fu][gu][hu] */
+    for (size_t fv = 0; fv < F; fv++)
+        for (size_t fu = 0; fu < F; fu++) {
+            double w = hat[0][fv * F + fu];
+            if (w == 0.0) continue;
+            for (size_t gh = 0; gh < F * F; gh++) A[fv * F * F + gh] += w * c[fu * F * F + gh];
+        }
+    /* B[fv][gv][hu] = Σ_gu hat1[gv][gu] A[fv][gu][hu] */
+    for (size_t fv = 0; fv < F; fv++)
+        for (size_t gv = 0; gv < F; gv++)
+            for (size_t gu = 0; gu < F; gu++) {
+                double w = hat[1][gv * F + gu];
+                if (w == 0.0) continue;
+                for (size_t hu = 0; hu < F; hu++)
+                    B[(fv * F + gv) * F + hu] += w * A[(fv * F + gu) * F + hu];
+            }
+    /* Σ c[fv][gv][hv] Σ_hu hat2[hv][hu] B[fv][gv][hu] */
+    double sum = 0.0;
+    for (size_t fg = 0; fg < F * F; fg++)
+        for (size_t hv = 0; hv < F; hv++) {
+            double t = 0.0;
+            for (size_t hu = 0; hu < F; hu++) t += hat[2][hv * F + hu] * B[fg * F + hu];
+            sum += c[fg * F + hv] * t;
+        }
+    for (int s = 0; s < 3; s++) free(hat[s]);
+    free(A);
+    free(B);
+    return sum;
+}
+
+/* A box occluder (texel coverage) in slot 1, Gaussian bumps (texel-centre samples) in slots
+ * 2 and 3, all well inside one face at L = 5: the tensor's Σ C f g h of the projections must
+ * match the texel sum (1/N²) Σ f g h to `tol` relative; the plain placement (every family
+ * at φ(2^L u − x)) is computed too and must be worse by more than 10×. */
+static void test_physical(const char *fa, const char *fb, const char *fc, double tol)
+{
+    const unsigned L = 5;
+    const size_t n = (size_t)1 << L;
+    const char *nm[3] = {fa, fb, fc};
+    tw_family *f[3];
+    tw_error err;
+    tw_mask m[3];
+    for (int s = 0; s < 3; s++) {
+        if (tw_family_create(nm[s], &f[s], &err) != TW_OK) {
+            CHECK(0, "family %s", nm[s]);
+            return;
+        }
+        m[s].h = tw_family_rec_lo(f[s]), m[s].n = tw_family_length(f[s]);
+    }
+    double *p[3], *wk = malloc(tw_dwt_work_size(L) * sizeof *wk), ref = 0.0;
+    for (int s = 0; s < 3; s++) p[s] = malloc(n * n * sizeof(double));
+    for (size_t y = 0; y < n; y++)
+        for (size_t x = 0; x < n; x++) {
+            double u0 = (double)x / n, u1 = (double)(x + 1) / n, v0 = (double)y / n,
+                   v1 = (double)(y + 1) / n, u = (x + 0.5) / n, v = (y + 0.5) / n;
+            double box = cover(u0, u1, 0.305, 0.617) * cover(v0, v1, 0.352, 0.708);
+            double du = u - 0.46, dv = v - 0.53, eu = u - 0.56, ev = v - 0.44;
+            double g = exp(-(du * du + dv * dv) / (2 * 0.09 * 0.09));
+            double h = 0.3 + exp(-(eu * eu + 0.5 * ev * ev) / (2 * 0.1 * 0.1)) *
+                                 (1.0 + 0.5 * sin(9.0 * u + 4.0 * v));
+            h *= exp(-(pow(u - 0.5, 8) + pow(v - 0.5, 8)) * 2000.0); /* fades out before the edges */
+            p[0][y * n + x] = box, p[1][y * n + x] = g, p[2][y * n + x] = h;
+            ref += box * g * h;
+        }
+    ref /= (double)(n * n);
+    for (int s = 0; s < 3; s++) tw_dwt2_project(f[s], p[s], L, wk);
+    tw_factor1d cen, old;
+    if (tw_factor1d_compute(m, L, 2, &cen, &err) != TW_OK ||
+        tw_factor1d_compute_placed(m, L, 2, 0, 0, &old, &err) != TW_OK) {
+        CHECK(0, "factor tensor %s,%s,%s: %s", fa, fb, fc, err.message);
+        return;
+    }
+    double got = tensor_contract(&cen, L, p), got_old = tensor_contract(&old, L, p);
+    double e = fabs(got - ref) / fabs(ref), e_old = fabs(got_old - ref) / fabs(ref);
+    printf("physical %s,%s,%s L=%u: texel sum %.9f, centroid placement %.9f (rel. error %.2e, "
+           "tau %.4f %.4f), plain placement %.9f (rel. error %.2e)\n",
+           fa, fb, fc, L, ref, got, e, cen.tau[0], cen.tau[1], got_old, e_old);
+    CHECK(e < tol, "%s,%s,%s: centroid placement off by %.3g (tolerance %.1g)", fa, fb, fc, e, tol);
+    CHECK(e_old > 10.0 * e, "%s,%s,%s: plain placement %.3g not worse than centroid %.3g", fa,
+          fb, fc, e_old, e);
+    tw_factor1d_free(&cen);
+    tw_factor1d_free(&old);
+    for (int s = 0; s < 3; s++) free(p[s]), tw_family_destroy(f[s]);
+    free(wk);
+}
+
 /* ---- the frame transform agrees with tw_dwt1_forward (PyWavelets layout) at every depth -- */
 
 static void test_frame_vs_dwt(void)
@@ -702,6 +819,8 @@ int main(void)
     test_quadrature(&t3, 4, 10);
     test_quadrature(&t4, 4, 13);
     test_quadrature(&t5, 4, 15);
+    test_physical("haar", "coif2", "coif2", 5e-3);
+    test_physical("db2", "sym4", "coif1", 5e-3);
     test_builtins();
     test_pruning("db2", 4, 1e-3);
     test_pruning("coif1", 3, 1e-4);

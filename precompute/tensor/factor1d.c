@@ -131,9 +131,21 @@ double tw_placement_tau(const tw_mask m[3], long *k2, long *k3)
     return fmax(fabs(t2 - (double)*k2 / g), fabs(t3 - (double)*k3 / g));
 }
 
-/* Computes the tensor; see header. */
+/* Computes the tensor at the centroid placement; see header. */
 tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
                               tw_factor1d *out, tw_error *err)
+{
+    if (!out || !m) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "factor tensor: NULL argument");
+    long k2, k3;
+    double tau_err = tw_placement_tau(m, &k2, &k3);
+    tw_result r = tw_factor1d_compute_placed(m, L, threads, k2, k3, out, err);
+    if (r == TW_OK) out->tau_error = tau_err;
+    return r;
+}
+
+/* Computes the tensor at the given offsets; see header. */
+tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned threads, long k2,
+                                     long k3, tw_factor1d *out, tw_error *err)
 {
     if (!out || !m) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "factor tensor: NULL argument");
     memset(out, 0, sizeof *out);
@@ -143,9 +155,7 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     tw_cc3 cc;
     tw_result r = tw_cc3_compute(m[0].h, m[0].n, m[1].h, m[1].n, m[2].h, m[2].n, &cc, err);
     if (r != TW_OK) return r;
-    /* centroid placement: Λ at the offsets τ2, τ3 (integer table when both are 0) */
-    long k2, k3;
-    double tau_err = tw_placement_tau(m, &k2, &k3);
+    /* placement: Λ at the offsets τ2, τ3 (the integer table when both are 0) */
     if (k2 || k3) {
         tw_cc3 sh;
         r = tw_cc3_shift(m[0].h, m[0].n, m[1].h, m[1].n, m[2].h, m[2].n, &cc, k2, k3,
@@ -173,7 +183,6 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     out->cc_residual = cc.residual;
     out->tau[0] = cc.tau2;
     out->tau[1] = cc.tau3;
-    out->tau_error = tau_err;
     tw_cc3_free(&cc);
     if (threads < 1) threads = 1;
     int fail = 0; /* a worker's scratch allocation failed */

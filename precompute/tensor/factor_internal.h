@@ -71,11 +71,17 @@ static inline size_t tw_factor_index(unsigned level, unsigned type, size_t t)
  * work needs 2^L doubles. */
 void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out, double *work);
 
-/* Computes the factor tensor for masks m[0..2] at 1 <= L <= TW_FACTOR_MAX_LEVEL with up to
- * `threads` OpenMP threads (result independent of the count).  Errors: connection
+/* Computes the factor tensor (centroid placement, τ from tw_placement_tau) for masks m[0..2]
+ * at 1 <= L <= TW_FACTOR_MAX_LEVEL with up to `threads` OpenMP threads (result independent of the count).  Errors: connection
  * coefficient failures (TW_ERR_NUMERICAL), TW_ERR_OUT_OF_MEMORY, TW_ERR_INVALID_ARGUMENT. */
 tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
                               tw_factor1d *out, tw_error *err);
+
+/* Like tw_factor1d_compute but with the offsets τ2 = k2/2^TW_PLACE_DEPTH, τ3 = k3/2^… given
+ * (k2 = k3 = 0: every family at the plain placement φ(2^L u − x), for comparisons); the
+ * tau_error field is left 0. */
+tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned threads, long k2,
+                                     long k3, tw_factor1d *out, tw_error *err);
 
 /* Frees the values and zeroes *t; NULL ok. */
 void tw_factor1d_free(tw_factor1d *t);
