@@ -224,6 +224,17 @@ static void test_merl(void)
     tw_brdf g;
     CHECK(tw_brdf_parse("merl:gold-metallic-paint:g", table, &g, &e) == TW_OK &&
               g.channel_weight[1] == 1 && g.channel_weight[0] == 0, "channel g");
+    /* Reciprocity of the fitted model on random pairs. */
+    uint64_t st = 99;
+    double worst = 0;
+    for (int t = 0; t < 2000; t++) {
+        double a1[3], a2[3];
+        rand_dir(&st, a1);
+        rand_dir(&st, a2);
+        double f1 = tw_brdf_eval(&b, N_UP, a1, a2), f2 = tw_brdf_eval(&b, N_UP, a2, a1);
+        if (f1 != 0) worst = fmax(worst, fabs(f1 - f2) / f1);
+    }
+    CHECK(worst < 1e-12, "merl reciprocity: worst relative gap %g", worst);
     CHECK(tw_brdf_parse("merl:no-such-paint", table, &g, &e) == TW_ERR_NOT_FOUND &&
               strstr(e.message, "no-such-paint"), "unknown material: %s", e.message);
     CHECK(tw_brdf_parse("merl:gold-paint", "/nonexistent.csv", &g, &e) == TW_ERR_IO,

@@ -1,4 +1,4 @@
-/* scene_internal.h — the scene file layout on the container (docs/FORMAT.md, "Scene
+/* scene_internal.h — the scene file layout on the container (docs/FORMAT.md §8, "Scene
  * blocks"): block kinds and metadata keys shared by the writer and the reader.  Private.
  *
  * Invariants of a scene file (checked by the reader, kept by the writer):

@@ -1,7 +1,7 @@
 /* triwave/scene.h — baked scenes: a mesh with per-vertex visibility V and BRDF slices ρ̃ in
  * wavelets, the BRDF models those slices came from, and the writer the bake uses.
  *
- * What a scene file holds (layout on the container: docs/FORMAT.md, "Scene blocks"):
+ * What a scene file holds (layout on the container: docs/FORMAT.md §8, "Scene files"):
  *   - the mesh: float32 positions and unit normals (3 per vertex), uint32 triangles (3 each);
  *   - the bake settings (tw_scene_info): domain kind and level L, the families of V and ρ̃,
  *     the BRDF (tw_brdf, fully numeric: the solver needs no external table), the camera,
