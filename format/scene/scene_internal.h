@@ -1,5 +1,5 @@
 /* scene_internal.h — the scene file layout on the container (docs/FORMAT.md §8, "Scene
- * blocks"): block kinds and metadata keys shared by the writer and the reader.  Private.
+ * files"): block kinds and metadata keys shared by the writer and the reader.  Private.
  *
  * Invariants of a scene file (checked by the reader, kept by the writer):
  *   1. Container file kind TW_FILE_SCENE; metadata "scene.format" = TW_SCENE_FORMAT.
