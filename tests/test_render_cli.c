@@ -1,9 +1,10 @@
-/* test_render_cli.c — `twsolve render` end to end on a scene baked here (build/twgen scene on
- * a unit sphere written by the test, a constant light written as PFM by hand): the white
- * furnace on every path (haar, tensor, reference: B ≡ 1 on a convex Lambertian albedo-1
- * surface under L ≡ 1; tensors from the generator library), the tensor path equal to the
- * Haar tree, identical output for 1 and 2 threads, the image outputs, and bad inputs (mismatched tensor, missing file, NaN pixel,
- * bad flag) failing with a message, the right exit status and no output file. */
+/* test_render_cli.c — `twsolve render` and `twsolve bench` end to end on a scene baked here
+ * (build/twgen scene on a unit sphere written by the test, a constant light written as PFM
+ * by hand): the white furnace on every path (haar, tensor, reference: B ≡ 1 on a convex
+ * Lambertian albedo-1 surface under L ≡ 1; tensors from the generator library), the tensor
+ * path equal to the Haar tree, identical output for 1 and 2 threads, the image outputs, the
+ * bench outputs, and bad inputs (mismatched tensor, missing file, NaN pixel, bad flag)
+ * failing with a message, the right exit status and no output file. */
 #include "tests/harness.h"
 
 #include <unistd.h>
@@ -158,7 +159,8 @@ int main(void)
         size_t front = 0;
         for (size_t v = 0; v < nres[p]; v++) {
             const double *x = pos + 3 * v;
-            double wo[3] = {-x[0], -x[1], 4 - x[2]}, len = sqrt(wo[0] * wo[0] + wo[1] * wo[1] + wo[2] * wo[2]);
+            double wo[3] = {-x[0], -x[1], 4 - x[2]};
+            double len = sqrt(wo[0] * wo[0] + wo[1] * wo[1] + wo[2] * wo[2]);
             double c = (x[0] * wo[0] + x[1] * wo[1] + x[2] * wo[2]) / len;
             for (int ch = 0; ch < 3; ch++) {
                 if (c > 0.1) worst = fmax(worst, fabs(res[p][3 * v + ch] - 1));

@@ -92,17 +92,47 @@ static int render_parse(int argc, char **argv, render_args *a)
                 return -1;
             }
         }
-        else if (!strcmp(f, "--budget-l")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_l)) return -1; }
-        else if (!strcmp(f, "--budget-v")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_v)) return -1; }
-        else if (!strcmp(f, "--budget-rho")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_rho)) return -1; }
+        else if (!strcmp(f, "--budget-l")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_l)) return -1;
+        }
+        else if (!strcmp(f, "--budget-v")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_v)) return -1;
+        }
+        else if (!strcmp(f, "--budget-rho")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_rho)) return -1;
+        }
         else if (!strcmp(f, "--budget-per-face")) a->per_face = 1;
-        else if (!strcmp(f, "--eps")) { NEED_VAL(); if (tw_cli_parse_double(prog, f, val, 0, 1e30, &a->eps)) return -1; }
-        else if (!strcmp(f, "--mem-mb")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 1, 1L << 20, &a->mem_mb)) return -1; }
-        else if (!strcmp(f, "--ref-sub")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 1, 8, &a->ref_sub)) return -1; }
-        else if (!strcmp(f, "--width")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 1, 16384, &a->width)) return -1; }
-        else if (!strcmp(f, "--height")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 1, 16384, &a->height)) return -1; }
-        else if (!strcmp(f, "--exposure")) { NEED_VAL(); if (tw_cli_parse_double(prog, f, val, -64, 64, &a->exposure)) return -1; }
-        else if (!strcmp(f, "--threads")) { NEED_VAL(); if (tw_cli_parse_long(prog, f, val, 0, 4096, &a->threads)) return -1; }
+        else if (!strcmp(f, "--eps")) {
+            NEED_VAL();
+            if (tw_cli_parse_double(prog, f, val, 0, 1e30, &a->eps)) return -1;
+        }
+        else if (!strcmp(f, "--mem-mb")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 1, 1L << 20, &a->mem_mb)) return -1;
+        }
+        else if (!strcmp(f, "--ref-sub")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 1, 8, &a->ref_sub)) return -1;
+        }
+        else if (!strcmp(f, "--width")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 1, 16384, &a->width)) return -1;
+        }
+        else if (!strcmp(f, "--height")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 1, 16384, &a->height)) return -1;
+        }
+        else if (!strcmp(f, "--exposure")) {
+            NEED_VAL();
+            if (tw_cli_parse_double(prog, f, val, -64, 64, &a->exposure)) return -1;
+        }
+        else if (!strcmp(f, "--threads")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 0, 4096, &a->threads)) return -1;
+        }
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
         else if (!strcmp(f, "-q") || !strcmp(f, "--quiet")) a->quiet = 1;
@@ -288,8 +318,8 @@ int twsolve_cmd_render(int argc, char **argv)
                nv, threads,
                tw_domain_kind_name(info.domain.kind), info.domain.level, info.family_v,
                info.family_rho, st.light_kept, (unsigned long long)st.nnz_v,
-               (unsigned long long)st.nnz_rho, st.setup_seconds, st.eval_seconds, st.eval_cpu_seconds,
-               per_vertex,
+               (unsigned long long)st.nnz_rho, st.setup_seconds, st.eval_seconds,
+               st.eval_cpu_seconds, per_vertex,
                per_vertex > 0 ? 1.0 / per_vertex : 0, (unsigned long long)st.tensor_visited,
                (unsigned long long)st.tensor_used, (unsigned long long)dec,
                (unsigned long long)fsz, total);
