@@ -177,7 +177,7 @@ static void test_brute_force(const char *sep, const char *mat, const char *what,
 }
 
 /* One refinement step along one axis of a periodic 2D array of scaling coefficients:
- * φ_{j,x} = Σ_n h_n φ_{j+1, 2x+n} (the convention's φ_{L,x}(u) = 2^{L/2} φ(2^L u − x), no
+ * φ_{j,x} = Σ_n h_n φ_{j+1, 2x+n} (plain refinement of φ_{L,x}(u) = 2^{L/2} φ(2^L u − x), no
  * PyWavelets phase), so out[y] = Σ_x in[x] h[y − 2x] mod 2n.  `rows` × `cols` row-major;
  * axis 0 doubles the rows, axis 1 the columns.  Returns a new malloc'd array. */
 static double *refine_axis(const double *in, size_t rows, size_t cols, int axis,
@@ -217,7 +217,21 @@ static double *fine_values(const tw_family *f, unsigned L, unsigned k, const uin
         free(b);
     }
     for (size_t p = 0; p < side * side; p++) a[p] *= (double)side;
-    return a;
+    /* centroid placement (docs/CONVENTIONS.md): the level-L functions are φ(2^L u − x + c),
+     * c = Σ n h_n / √2 − ½, i.e. the plain ones moved by −c texels; after k plain refinement
+     * steps the mass of fine coefficient y sits at (y + ½ − (2^k − 1)c)/2^(L+k), so the value
+     * at fine texel p is coefficient y = p + (2^k − 1)c (rounded: residual ≤ ½ fine texel,
+     * where the plain reading was c fine texels off) */
+    const double *h = tw_family_rec_lo(f);
+    double m1 = 0.0;
+    for (size_t q = 0; q < tw_family_length(f); q++) m1 += (double)q * h[q];
+    long sh = lround((double)((1L << k) - 1) * (m1 / sqrt(2.0) - 0.5)), sd = (long)side;
+    double *b = malloc(side * side * sizeof *b);
+    for (long r = 0; r < sd; r++)
+        for (long c = 0; c < sd; c++)
+            b[r * sd + c] = a[(((r + sh) % sd + sd) % sd) * sd + (((c + sh) % sd + sd) % sd)];
+    free(a);
+    return b;
 }
 
 /* Tensor path = ∫ V L ρ of the reconstructed functions by a fine pixel-domain quadrature

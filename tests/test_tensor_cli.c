@@ -343,8 +343,9 @@ static int e2e_fn(void *user, uint32_t i, uint32_t j, uint32_t k, double v)
 }
 
 /* Random face functions in the span (finest coefficients), their basis coefficients by
- * tw_dwt2_forward, Σ C f g h from the file (every permutation), against the 2D Riemann sum
- * of the three functions sampled by the cascade (extrapolated over three grids). */
+ * tw_dwt2_forward, Σ C f g h from the file (every permutation), against the integral of the
+ * three functions built from cascade samples, each slot placed at its own centroid offset
+ * (separable: 1D Riemann sums, extrapolated over three grids). */
 static void test_end_to_end(const char *fams, const char *f0, const char *f1, const char *f2)
 {
     const unsigned L = 3, n = 1u << L;
@@ -372,47 +373,73 @@ static void test_end_to_end(const char *fams, const char *f0, const char *f1, co
         tw_dwt2_forward(f[s], coef[s], L, wk);
         free(wk);
     }
+    /* centroid placement offsets, own formula: c = Σ k h_k / √2 − ½; slot s is shifted by
+     * τ_s = c_0 − c_s rounded to 2^-10 texel */
+    long k10[3];
+    double cen[3];
+    for (int s = 0; s < 3; s++) {
+        const double *h = tw_family_rec_lo(f[s]);
+        double m1 = 0.0;
+        for (size_t k = 0; k < tw_family_length(f[s]); k++) m1 += (double)k * h[k];
+        cen[s] = m1 / sqrt(2.0) - 0.5;
+    }
+    for (int s = 0; s < 3; s++) k10[s] = lround((cen[0] - cen[s]) * 1024.0);
     e2e_acc acc = {{coef[0], coef[1], coef[2]}, 0.0};
     CHECK(tw_tensor_foreach(t, NULL, TW_FOREACH_ALL, e2e_fn, &acc, &err) == TW_OK, "foreach: %s",
           err.message);
+    /* the functions are products along the axes, so ∫∫ f0 f1 f2 = Σ fin0[r1][c1] fin1[r2][c2]
+     * fin2[r3][c3] I(r1,r2,r3) I(c1,c2,c3) with the 1D integrals I(a,b,c) = ∫ P0[a] P1[b]
+     * P2[c] du of the placed, periodized scaling functions: 1D Riemann sums on fine grids */
     double q[3];
     for (unsigned g = 0; g < 3; g++) {
-        unsigned J = 6 + g;
+        unsigned J = 12 + g;
         size_t M = (size_t)n << J, per = (size_t)1 << J;
-        double *img[3];
+        double *P[3];
         for (int s = 0; s < 3; s++) {
             size_t N = tw_family_length(f[s]);
             double *phi = e2e_cascade(tw_family_rec_lo(f[s]), N, J);
             size_t len = (N - 1) * per + 1;
-            /* P[x][m] = 2^{L/2} φ(2^L m / M − x), periodized */
-            double *P = calloc((size_t)n * M, sizeof *P), amp = sqrt((double)n);
+            /* P[x][m] = 2^{L/2} φ(2^L m / M − x + c_s − c_0), periodized (centroid placement:
+             * only the offsets between the slots matter on the periodic face); the offset
+             * −τ_s = −k10/2^10 texel is k10·2^(J−10) samples */
+            long off = k10[s] * (1L << (J - 10)), Ml = (long)M;
+            size_t o = (size_t)(((off % Ml) + Ml) % Ml);
+            P[s] = calloc((size_t)n * M, sizeof(double));
+            double amp = sqrt((double)n);
             for (unsigned x = 0; x < n; x++)
-                for (size_t i = 0; i < len; i++) P[x * M + (x * per + i) % M] += amp * phi[i];
-            /* img[v][u] = Σ_{r,c} fin[r][c] P[r][v] P[c][u] */
-            double *tmp = calloc((size_t)n * M, sizeof *tmp); /* tmp[r][u] = Σ_c fin[r][c] P[c][u] */
-            for (unsigned r = 0; r < n; r++)
-                for (unsigned c = 0; c < n; c++)
-                    for (size_t u = 0; u < M; u++) tmp[r * M + u] += fin[s][r * n + c] * P[c * M + u];
-            img[s] = calloc(M * M, sizeof(double));
-            for (unsigned r = 0; r < n; r++)
-                for (size_t v = 0; v < M; v++) {
-                    double pv = P[r * M + v];
-                    if (pv == 0.0) continue;
-                    for (size_t u = 0; u < M; u++) img[s][v * M + u] += pv * tmp[r * M + u];
-                }
+                for (size_t i = 0; i < len; i++) P[s][x * M + (x * per + i + o) % M] += amp * phi[i];
             free(phi);
-            free(P);
-            free(tmp);
         }
+        double *I = calloc((size_t)n * n * n, sizeof *I);
+        for (unsigned a = 0; a < n; a++)
+            for (unsigned b = 0; b < n; b++)
+                for (unsigned c = 0; c < n; c++) {
+                    const double *x = P[0] + a * M, *y = P[1] + b * M, *z = P[2] + c * M;
+                    double acc2 = 0.0;
+                    for (size_t m = 0; m < M; m++) acc2 += x[m] * y[m] * z[m];
+                    I[(a * n + b) * n + c] = acc2 / (double)M;
+                }
         double acc2 = 0.0;
-        for (size_t i = 0; i < M * M; i++) acc2 += img[0][i] * img[1][i] * img[2][i];
-        q[g] = acc2 / ((double)M * (double)M);
-        for (int s = 0; s < 3; s++) free(img[s]);
+        for (unsigned r1 = 0; r1 < n; r1++)
+            for (unsigned r2 = 0; r2 < n; r2++)
+                for (unsigned r3 = 0; r3 < n; r3++) {
+                    double iv = I[(r1 * n + r2) * n + r3];
+                    if (iv == 0.0) continue;
+                    for (unsigned c1 = 0; c1 < n; c1++)
+                        for (unsigned c2 = 0; c2 < n; c2++) {
+                            double w = iv * fin[0][r1 * n + c1] * fin[1][r2 * n + c2];
+                            for (unsigned c3 = 0; c3 < n; c3++)
+                                acc2 += w * fin[2][r3 * n + c3] * I[(c1 * n + c2) * n + c3];
+                        }
+                }
+        q[g] = acc2;
+        free(I);
+        for (int s = 0; s < 3; s++) free(P[s]);
     }
     double r = (q[1] != q[0]) ? fmin(fabs((q[2] - q[1]) / (q[1] - q[0])), 0.9) : 0.0;
     double ref = q[2] + (q[2] - q[1]) * r / (1 - r);
     printf("end to end %s L=3: sum C f g h (file, all permutations) = %.12f, 2D cascade "
-           "quadrature %.12f (grids 2^-9..2^-11, steps %.1e)\n", fams, acc.sum, ref, q[2] - q[1]);
+           "quadrature %.12f (separable, grids 2^-15..2^-17, steps %.1e)\n", fams, acc.sum, ref, q[2] - q[1]);
     CHECK(fabs(acc.sum - ref) < 1e-8 * fmax(1.0, fabs(ref)), "%s: sum C f g h %.15g vs %.15g",
           fams, acc.sum, ref);
     for (int s = 0; s < 3; s++) {
