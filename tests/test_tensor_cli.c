@@ -266,9 +266,75 @@ static void test_mixed_forms(const char *fams)
                "difference %.2e\n", fams, nz, worst);
         CHECK(worst < 1e-14 && nz > 1000, "%s: forms differ by %g (%zu nonzero)", fams, worst, nz);
         CHECK(tw_tensor_verify(m, &err) == TW_OK, "%s verify: %s", fams, err.message);
+        /* the placement is recorded for mixed triples (docs/CONVENTIONS.md) */
+        const char *pj = tw_tensor_params_json(m);
+        CHECK(pj && strstr(pj, "\"placement\": \"centroid\"") && strstr(pj, "\"tau\": [") &&
+                  strstr(pj, "\"centroid_offset\": ["),
+              "%s: params JSON lacks the placement: %s", fams, pj ? pj : "(none)");
     }
     tw_tensor_release(m);
     tw_tensor_release(s);
+}
+
+/* Reads a whole file (malloc'd, *n bytes) or returns NULL. */
+static unsigned char *slurp(const char *path, size_t *n)
+{
+    FILE *fp = fopen(path, "rb");
+    if (!fp) return NULL;
+    fseek(fp, 0, SEEK_END);
+    long len = ftell(fp);
+    fseek(fp, 0, SEEK_SET);
+    unsigned char *buf = len > 0 ? malloc((size_t)len) : NULL;
+    if (buf && fread(buf, 1, (size_t)len, fp) != (size_t)len) {
+        free(buf);
+        buf = NULL;
+    }
+    fclose(fp);
+    *n = buf ? (size_t)len : 0;
+    return buf;
+}
+
+/* Single-family tensors are unchanged by the centroid placement (τ = 0): every value equals
+ * (to 1e-15) the golden made by twgen 0.1.0 before the placement existed (tests/data/golden/
+ * tensor_*_before_placement.twt, L = 3, ε = 0, OpenBLAS on one thread as in `make check`),
+ * and on the machine that made them the files are byte-identical (printed, not asserted:
+ * LAPACK's last bits may differ between CPUs). */
+static void test_single_family_unchanged(const char *args, const char *golden)
+{
+    const char *root = getenv("TW_REPO_ROOT");
+    char gp[2048], np[1100];
+    snprintf(gp, sizeof gp, "%s/tests/data/golden/%s", root ? root : ".", golden);
+    snprintf(np, sizeof np, "%s/single.twt", g_dir);
+    CHECK(run("%s tensor %s --threads 1 -q -o %s", g_twgen, args, np) == 0, "twgen %s", args);
+    size_t na = 0, nb = 0;
+    unsigned char *a = slurp(gp, &na), *b = slurp(np, &nb);
+    CHECK(a != NULL, "golden %s missing", gp);
+    int same = a && b && na == nb && !memcmp(a, b, na);
+    tw_tensor *tg = NULL, *tn = NULL;
+    tw_error err;
+    double worst = 0.0;
+    size_t nz = 0;
+    if (tw_tensor_open(gp, NULL, &tg, &err) == TW_OK && tw_tensor_open(np, NULL, &tn, &err) == TW_OK) {
+        for (uint32_t i = 0; i < 64; i++)
+            for (uint32_t j = 0; j < 64; j++)
+                for (uint32_t k = 0; k < 64; k++) {
+                    double x = 0, y = 0;
+                    tw_tensor_get(tg, i, j, k, &x, &err);
+                    tw_tensor_get(tn, i, j, k, &y, &err);
+                    nz += x != 0;
+                    worst = fmax(worst, fabs(x - y));
+                }
+    } else {
+        CHECK(0, "open %s / %s: %s", gp, np, err.message);
+    }
+    tw_tensor_release(tg);
+    tw_tensor_release(tn);
+    printf("single family %s: %zu nonzero lookups, max |new - pre-placement| = %.1e, file "
+           "byte-identical: %s\n", args, nz, worst, same ? "yes" : "no");
+    CHECK(nz > 1000 && worst <= 1e-15, "%s: values differ from the pre-placement golden %s by %g",
+          args, golden, worst);
+    free(a);
+    free(b);
 }
 
 /* ---- end to end: Σ C f g h from a file against 2D cascade quadrature ------------- */
@@ -360,6 +426,12 @@ static void test_end_to_end(const char *fams, const char *f0, const char *f1, co
         return;
     }
     const char *names[3] = {f0, f1, f2};
+    /* single-family files carry no placement key (they are byte-identical to the files made
+     * before centroid placement); mixed ones do */
+    const char *pj = tw_tensor_params_json(t);
+    int mixed = strcmp(f0, f1) || strcmp(f1, f2);
+    CHECK(pj && (strstr(pj, "\"placement\": \"centroid\"") != NULL) == mixed,
+          "%s: placement key %s expected: %s", fams, mixed ? "" : "not", pj ? pj : "(none)");
     tw_family *f[3];
     double *fin[3], *coef[3];
     uint64_t st = th_seed() + 99;
@@ -557,6 +629,10 @@ int main(void)
     test_mixed_forms("coif1,db2,coif1");
     test_end_to_end("db4", "db4", "db4", "db4");
     test_end_to_end("sym4,coif2,db4", "sym4", "coif2", "db4");
+    test_single_family_unchanged("--family db2 --levels 3", "tensor_db2_L3_before_placement.twt");
+    test_single_family_unchanged("--family coif2 --levels 3", "tensor_coif2_L3_before_placement.twt");
+    test_single_family_unchanged("--family haar --levels 3 --materialize",
+                                 "tensor_haar_L3_m_before_placement.twt");
     test_bad_flags();
     run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");
