@@ -14,6 +14,7 @@
 #include "precompute/tensor/connection_internal.h"
 #include "precompute/tensor/factor_internal.h"
 #include "tests/harness.h"
+#include "tests/ref_cascade.h"
 
 static const double f_db2[] = {0.48296291314453416, 0.83651630373780794, 0.22414386804201339,
                                -0.12940952255126037};
@@ -49,69 +50,6 @@ typedef struct filt {
     size_t n;
 } filt;
 
-/* Solves the dense n×n system a x = b in place by partial-pivot Gaussian elimination. */
-static void gauss_solve(double *a, double *b, size_t n)
-{
-    for (size_t c = 0; c < n; c++) {
-        size_t p = c;
-        for (size_t r = c + 1; r < n; r++)
-            if (fabs(a[r * n + c]) > fabs(a[p * n + c])) p = r;
-        for (size_t k = 0; k < n; k++) {
-            double t = a[c * n + k];
-            a[c * n + k] = a[p * n + k];
-            a[p * n + k] = t;
-        }
-        double t = b[c];
-        b[c] = b[p];
-        b[p] = t;
-        for (size_t r = c + 1; r < n; r++) {
-            double f = a[r * n + c] / a[c * n + c];
-            for (size_t k = c; k < n; k++) a[r * n + k] -= f * a[c * n + k];
-            b[r] -= f * b[c];
-        }
-    }
-    for (size_t c = n; c-- > 0;) {
-        double s = b[c];
-        for (size_t k = c + 1; k < n; k++) s -= a[c * n + k] * b[k];
-        b[c] = s / a[c * n + c];
-    }
-}
-
-/* Returns malloc'd samples φ(i/2^J), i = 0..(N−1)2^J, by the cascade from integer values. */
-static double *cascade(const double *h, size_t N, unsigned J)
-{
-    double *a = calloc(N * N, sizeof *a), *b = calloc(N, sizeof *b);
-    for (size_t n = 0; n < N; n++)
-        for (size_t k = 0; k < N; k++) {
-            long col = 2 * (long)n - (long)k;
-            if (col >= 0 && col < (long)N) a[n * N + (size_t)col] += sqrt(2.0) * h[k];
-        }
-    for (size_t n = 0; n < N; n++) a[n * N + n] -= 1.0;
-    for (size_t k = 0; k < N; k++) a[k] = 1.0; /* Σ φ(n) = 1 replaces one equation */
-    b[0] = 1.0;
-    gauss_solve(a, b, N);
-    free(a);
-    double *v = b;
-    size_t len = N;
-    for (unsigned j = 1; j <= J; j++) {
-        size_t nl = (N - 1) * ((size_t)1 << j) + 1, half = (size_t)1 << (j - 1);
-        double *nv = calloc(nl, sizeof *nv);
-        for (size_t i = 0; i < nl; i++) {
-            double s = 0.0;
-            for (size_t k = 0; k < N; k++) {
-                /* φ(i/2^j) = √2 Σ h_k φ(2i/2^j − k); old grid index i − k·2^(j−1) */
-                long o = (long)i - (long)(k * half);
-                if (o >= 0 && (size_t)o < len) s += h[k] * v[o];
-            }
-            nv[i] = sqrt(2.0) * s;
-        }
-        free(v);
-        v = nv;
-        len = nl;
-    }
-    return v;
-}
-
 /* Returns the Riemann sum of φ1(x)φ2(x−l)φ3(x−m) on the grid 2^-J from cascade samples. */
 static double riemann(const double *v1, size_t N1, const double *v2, size_t N2,
                       const double *v3, size_t N3, unsigned J, long l, long m)
@@ -139,9 +77,9 @@ static void check_against_cascade(const filt *a, const filt *b, const filt *c, d
     const unsigned J = 16;
     double *s[3][3]; /* [grid][slot] */
     for (unsigned g = 0; g < 3; g++) {
-        s[g][0] = cascade(a->h, a->n, J - 2 + g);
-        s[g][1] = cascade(b->h, b->n, J - 2 + g);
-        s[g][2] = cascade(c->h, c->n, J - 2 + g);
+        s[g][0] = ref_cascade(a->h, a->n, J - 2 + g);
+        s[g][1] = ref_cascade(b->h, b->n, J - 2 + g);
+        s[g][2] = ref_cascade(c->h, c->n, J - 2 + g);
     }
     long L = (long)(a->n + b->n + c->n);
     size_t cnt = (size_t)(2 * L + 1) * (size_t)(2 * L + 1);
@@ -220,9 +158,9 @@ static void check_shift_against_cascade(const filt *a, const filt *b, const filt
     const unsigned R = TW_PLACE_DEPTH, J = 16;
     double *s[3][3]; /* [grid][slot] */
     for (unsigned g = 0; g < 3; g++) {
-        s[g][0] = cascade(a->h, a->n, J - 2 + g);
-        s[g][1] = cascade(b->h, b->n, J - 2 + g);
-        s[g][2] = cascade(c->h, c->n, J - 2 + g);
+        s[g][0] = ref_cascade(a->h, a->n, J - 2 + g);
+        s[g][1] = ref_cascade(b->h, b->n, J - 2 + g);
+        s[g][2] = ref_cascade(c->h, c->n, J - 2 + g);
     }
     /* the centroids by quadrature (slightly off at discontinuities; 1e-4 is plenty) */
     double m1[3];

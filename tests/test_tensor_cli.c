@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "tests/harness.h"
+#include "tests/ref_cascade.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 #include "triwave/tensor.h"
@@ -339,61 +340,6 @@ static void test_single_family_unchanged(const char *args, const char *golden)
 
 /* ---- end to end: Σ C f g h from a file against 2D cascade quadrature ------------- */
 
-/* Returns φ(i/2^J), i = 0..(N−1)2^J, by the cascade from the integer values (own code). */
-static double *e2e_cascade(const double *h, size_t N, unsigned J)
-{
-    double *a = calloc(N * N, sizeof *a), *v = calloc(N, sizeof *v);
-    for (size_t n = 0; n < N; n++)
-        for (size_t k = 0; k < N; k++) {
-            long col = 2 * (long)n - (long)k;
-            if (col >= 0 && col < (long)N) a[n * N + (size_t)col] += sqrt(2.0) * h[k];
-        }
-    for (size_t n = 0; n < N; n++) a[n * N + n] -= 1.0;
-    for (size_t k = 0; k < N; k++) a[k] = 1.0;
-    v[0] = 1.0;
-    for (size_t c = 0; c < N; c++) { /* Gaussian elimination, partial pivoting */
-        size_t p = c;
-        for (size_t r = c + 1; r < N; r++)
-            if (fabs(a[r * N + c]) > fabs(a[p * N + c])) p = r;
-        for (size_t k = 0; k < N; k++) {
-            double t = a[c * N + k];
-            a[c * N + k] = a[p * N + k];
-            a[p * N + k] = t;
-        }
-        double t = v[c];
-        v[c] = v[p];
-        v[p] = t;
-        for (size_t r = c + 1; r < N; r++) {
-            double f = a[r * N + c] / a[c * N + c];
-            for (size_t k = c; k < N; k++) a[r * N + k] -= f * a[c * N + k];
-            v[r] -= f * v[c];
-        }
-    }
-    for (size_t c = N; c-- > 0;) {
-        double t = v[c];
-        for (size_t k = c + 1; k < N; k++) t -= a[c * N + k] * v[k];
-        v[c] = t / a[c * N + c];
-    }
-    free(a);
-    size_t len = N;
-    for (unsigned j = 1; j <= J; j++) {
-        size_t nl = (N - 1) * ((size_t)1 << j) + 1, half = (size_t)1 << (j - 1);
-        double *nv = calloc(nl, sizeof *nv);
-        for (size_t i = 0; i < nl; i++) {
-            double t = 0.0;
-            for (size_t k = 0; k < N; k++) {
-                long o = (long)i - (long)(k * half);
-                if (o >= 0 && (size_t)o < len) t += h[k] * v[o];
-            }
-            nv[i] = sqrt(2.0) * t;
-        }
-        free(v);
-        v = nv;
-        len = nl;
-    }
-    return v;
-}
-
 /* Accumulates Σ C a0_i a1_j a2_k over every (i,j,k). */
 typedef struct e2e_acc {
     const double *a[3]; /* basis coefficients per slot */
@@ -469,7 +415,7 @@ static void test_end_to_end(const char *fams, const char *f0, const char *f1, co
         double *P[3];
         for (int s = 0; s < 3; s++) {
             size_t N = tw_family_length(f[s]);
-            double *phi = e2e_cascade(tw_family_rec_lo(f[s]), N, J);
+            double *phi = ref_cascade(tw_family_rec_lo(f[s]), N, J);
             size_t len = (N - 1) * per + 1;
             /* P[x][m] = 2^{L/2} φ(2^L m / M − x + c_s − c_0), periodized (centroid placement:
              * only the offsets between the slots matter on the periodic face); the offset

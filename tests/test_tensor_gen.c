@@ -18,6 +18,7 @@
 
 #include "precompute/tensor/generate_internal.h"
 #include "tests/harness.h"
+#include "tests/ref_cascade.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 
@@ -230,68 +231,6 @@ static void test_haar(void)
 
 /* ---- cascade sampling and synthesis (independent of precompute/) -------------------- */
 
-/* Solves a x = b (n×n, partial pivoting) in place; b receives x. */
-static void gauss_solve(double *a, double *b, size_t n)
-{
-    for (size_t c = 0; c < n; c++) {
-        size_t p = c;
-        for (size_t r = c + 1; r < n; r++)
-            if (fabs(a[r * n + c]) > fabs(a[p * n + c])) p = r;
-        for (size_t k = 0; k < n; k++) {
-            double t = a[c * n + k];
-            a[c * n + k] = a[p * n + k];
-            a[p * n + k] = t;
-        }
-        double t = b[c];
-        b[c] = b[p];
-        b[p] = t;
-        for (size_t r = c + 1; r < n; r++) {
-            double f = a[r * n + c] / a[c * n + c];
-            for (size_t k = c; k < n; k++) a[r * n + k] -= f * a[c * n + k];
-            b[r] -= f * b[c];
-        }
-    }
-    for (size_t c = n; c-- > 0;) {
-        double s = b[c];
-        for (size_t k = c + 1; k < n; k++) s -= a[c * n + k] * b[k];
-        b[c] = s / a[c * n + c];
-    }
-}
-
-/* Returns φ(i/2^J), i = 0..(N−1)2^J (malloc'd), by the cascade from the integer values. */
-static double *cascade(const double *h, size_t N, unsigned J)
-{
-    double *a = calloc(N * N, sizeof *a), *b = calloc(N, sizeof *b);
-    for (size_t n = 0; n < N; n++)
-        for (size_t k = 0; k < N; k++) {
-            long col = 2 * (long)n - (long)k;
-            if (col >= 0 && col < (long)N) a[n * N + (size_t)col] += sqrt(2.0) * h[k];
-        }
-    for (size_t n = 0; n < N; n++) a[n * N + n] -= 1.0;
-    for (size_t k = 0; k < N; k++) a[k] = 1.0;
-    b[0] = 1.0;
-    gauss_solve(a, b, N);
-    free(a);
-    double *v = b;
-    size_t len = N;
-    for (unsigned j = 1; j <= J; j++) {
-        size_t nl = (N - 1) * ((size_t)1 << j) + 1, half = (size_t)1 << (j - 1);
-        double *nv = calloc(nl, sizeof *nv);
-        for (size_t i = 0; i < nl; i++) {
-            double s = 0.0;
-            for (size_t k = 0; k < N; k++) {
-                long o = (long)i - (long)(k * half);
-                if (o >= 0 && (size_t)o < len) s += h[k] * v[o];
-            }
-            nv[i] = sqrt(2.0) * s;
-        }
-        free(v);
-        v = nv;
-        len = nl;
-    }
-    return v;
-}
-
 /* One synthesis step (adjoint of PyWavelets' periodized analysis): lo, hi (n/2) → a (n). */
 static void synth_step(const double *h, size_t N, const double *lo, const double *hi, size_t n,
                        double *a)
@@ -352,7 +291,7 @@ static void centroid_offsets(const tw_mask m[3], long k10[3])
     double c[3];
     for (int s = 0; s < 3; s++) {
         const unsigned J = 16;
-        double *phi = cascade(m[s].h, m[s].n, J), acc = 0.0, st = ldexp(1.0, -(int)J);
+        double *phi = ref_cascade(m[s].h, m[s].n, J), acc = 0.0, st = ldexp(1.0, -(int)J);
         size_t len = (m[s].n - 1) * ((size_t)1 << J) + 1;
         for (size_t i = 0; i < len; i++) acc += (double)i * st * phi[i];
         c[s] = acc * st - 0.5;
@@ -398,7 +337,7 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
             factor_coeffs(m[s].h, m[s].n, L, sel[q][0], (unsigned)sel[q][1], (uint32_t)sel[q][2],
                           coef);
             for (unsigned g = 0; g < 3; g++) {
-                double *phi = cascade(m[s].h, m[s].n, J0 + g);
+                double *phi = ref_cascade(m[s].h, m[s].n, J0 + g);
                 samp[g][s][q] = sample(phi, m[s].n, L, J0 + g, coef, k10[s]);
                 free(phi);
             }
@@ -463,7 +402,7 @@ static void test_quadrature(const fam3 *t, unsigned L, unsigned J0)
             for (size_t x = 0; x < n; x++) fin[x] += rc[s][b] * tmp[x];
         }
         for (unsigned g = 0; g < 3; g++) {
-            double *phi = cascade(m[s].h, m[s].n, J0 + g);
+            double *phi = ref_cascade(m[s].h, m[s].n, J0 + g);
             rs[g][s] = sample(phi, m[s].n, L, J0 + g, fin, k10[s]);
             free(phi);
         }
