@@ -132,7 +132,7 @@ static int bench_parse(int argc, char **argv, bench_args *a)
                 return -1;
             }
             if (a->nrun == BENCH_MAX_RUNS) { fprintf(stderr, "%s: too many --run\n", prog); return -1; }
-            char *scene = strndup(val, (size_t)(colon - val)); /* lives until exit */
+            char *scene = strndup(val, (size_t)(colon - val)); /* freed by bench_args_free */
             a->run[a->nrun].scene = scene;
             a->run[a->nrun].tensor = strcmp(colon + 1, "haar") ? colon + 1 : NULL;
             a->nrun++;
@@ -213,18 +213,38 @@ static int write_csv(const char *path, const bench_row *rows, size_t n, tw_error
     return tw_atomic_commit(&af, err) == TW_OK ? 0 : -1;
 }
 
+static int bench_execute(const bench_args *args);
+
+/* Frees the scene paths bench_parse duplicated. */
+static void bench_args_free(bench_args *a)
+{
+    for (size_t i = 0; i < a->nrun; i++) free((char *)a->run[i].scene);
+    a->nrun = 0;
+}
+
+/* twsolve bench: parses the flags, runs the sweep, frees what parsing allocated; returns the
+ * exit status (0 ok, 1 failure, 2 usage). */
 int twsolve_cmd_bench(int argc, char **argv)
 {
     bench_args a;
-    int pr = bench_parse(argc, argv, &a);
+    int pr = bench_parse(argc, argv, &a), rc;
     if (pr == 1) {
         bench_usage(stdout);
-        return TW_EXIT_OK;
-    }
-    if (pr < 0) {
+        rc = TW_EXIT_OK;
+    } else if (pr < 0) {
         bench_usage(stderr);
-        return TW_EXIT_USAGE;
+        rc = TW_EXIT_USAGE;
+    } else {
+        rc = bench_execute(&a);
     }
+    bench_args_free(&a);
+    return rc;
+}
+
+/* Runs the sweep described by *args; returns the exit status. */
+static int bench_execute(const bench_args *args)
+{
+    bench_args a = *args;
     unsigned threads = tw_cli_threads(a.threads);
     tw_error err;
     memset(&err, 0, sizeof err);
