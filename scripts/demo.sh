@@ -13,7 +13,8 @@ CAM=0,1.4,6.5:0,1.1,0
 RES=16              # 6 × 16 × 16 texels, L = 4; reference visibility at L = 5
 L=4
 BRDF=ggx:0.3
-KEEP=128
+KEEP=512            # of 1,536 coefficients per vertex: keeps the bake's own truncation (12% at 128)
+                    # below the L = 4 vs L = 5 discretization floor (~4%), so budgets show
 mkdir -p "$OUT"
 [ -f "$MESH" ] || { echo "demo.sh: $MESH missing (the bundled scene)" >&2; exit 1; }
 [ -f "$LIGHT" ] || { echo "demo.sh: $LIGHT missing (the bundled light)" >&2; exit 1; }
