@@ -94,6 +94,35 @@ static inline char *th_data(const char *rel)
     return path;
 }
 
+/* The test's scratch directory, made by th_tmp_init (empty until then). */
+static char th_tmp_dir[256];
+
+/* Creates a fresh scratch directory /tmp/PREFIX_XXXXXX; returns its path or NULL. */
+static inline const char *th_tmp_init(const char *prefix)
+{
+    snprintf(th_tmp_dir, sizeof th_tmp_dir, "/tmp/%s_XXXXXX", prefix);
+    return mkdtemp(th_tmp_dir);
+}
+
+/* Returns th_tmp_dir/NAME in one of 8 rotating static buffers (valid for 8 more calls). */
+static inline const char *th_tmp(const char *name)
+{
+    static char buf[8][512];
+    static int slot;
+    char *p = buf[slot++ & 7];
+    snprintf(p, sizeof buf[0], "%s/%s", th_tmp_dir, name);
+    return p;
+}
+
+/* Returns REL below the repository root ($TW_REPO_ROOT, else ".") in a static buffer. */
+static inline const char *th_repo(const char *rel)
+{
+    static char buf[1024];
+    const char *root = getenv("TW_REPO_ROOT");
+    snprintf(buf, sizeof buf, "%s/%s", root ? root : ".", rel);
+    return buf;
+}
+
 /* Prints the closing tally line and returns the process exit status. */
 static inline int th_finish(const char *name)
 {

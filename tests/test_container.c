@@ -20,26 +20,6 @@
 #include "harness.h"
 #include "triwave/container.h"
 
-static char tmpdir[64];
-
-/* Returns a path inside the test's temporary directory (static buffer per call slot). */
-static const char *tpath(const char *name)
-{
-    static char buf[8][256];
-    static int slot;
-    char *p = buf[slot++ & 7];
-    snprintf(p, 256, "%s/%s", tmpdir, name);
-    return p;
-}
-
-/* Returns a repo-relative path (TW_REPO_ROOT or "."). */
-static const char *rpath(const char *rel)
-{
-    static char buf[512];
-    const char *root = getenv("TW_REPO_ROOT");
-    snprintf(buf, sizeof buf, "%s/%s", root ? root : ".", rel);
-    return buf;
-}
 
 /* Reads a whole file into a malloc'd buffer; returns NULL on failure. */
 static uint8_t *slurp(const char *path, size_t *n)
@@ -73,7 +53,7 @@ static int spit(const char *path, const uint8_t *b, size_t n)
 /* Compares tw_hash64 with the libxxhash digits in tests/data/hash/xxh64.txt. */
 static void test_hash(void)
 {
-    FILE *f = fopen(rpath("tests/data/hash/xxh64.txt"), "r");
+    FILE *f = fopen(th_repo("tests/data/hash/xxh64.txt"), "r");
     CHECK(f != NULL, "reference file tests/data/hash/xxh64.txt");
     if (!f) return;
     char line[256];
@@ -286,13 +266,13 @@ static void check_matrix(const char *path, size_t n)
 static void test_round_trip(void)
 {
     size_t n = 3000;
-    CHECK(write_matrix(tpath("m1.tw"), 1, n) == 0, "write threads 1");
-    CHECK(write_matrix(tpath("m4.tw"), 4, n) == 0, "write threads 4");
-    CHECK(write_matrix(tpath("m0.tw"), 0, n) == 0, "write threads 0");
-    check_matrix(tpath("m1.tw"), n);
-    check_matrix(tpath("m4.tw"), n);
+    CHECK(write_matrix(th_tmp("m1.tw"), 1, n) == 0, "write threads 1");
+    CHECK(write_matrix(th_tmp("m4.tw"), 4, n) == 0, "write threads 4");
+    CHECK(write_matrix(th_tmp("m0.tw"), 0, n) == 0, "write threads 0");
+    check_matrix(th_tmp("m1.tw"), n);
+    check_matrix(th_tmp("m4.tw"), n);
     size_t a, b, z;
-    uint8_t *x = slurp(tpath("m1.tw"), &a), *y = slurp(tpath("m4.tw"), &b), *q = slurp(tpath("m0.tw"), &z);
+    uint8_t *x = slurp(th_tmp("m1.tw"), &a), *y = slurp(th_tmp("m4.tw"), &b), *q = slurp(th_tmp("m0.tw"), &z);
     CHECK(x && y && q && a == b && a == z && memcmp(x, y, a) == 0 && memcmp(x, q, a) == 0,
           "byte-identical output for 0, 1 and 4 threads");
     free(x), free(y), free(q);
@@ -300,10 +280,10 @@ static void test_round_trip(void)
 
 /* ---- writer errors and atomicity ---------------------------------------------------- */
 
-/* Returns the number of entries in tmpdir whose name starts with prefix. */
+/* Returns the number of entries in th_tmp_dir whose name starts with prefix. */
 static int count_prefix(const char *prefix)
 {
-    DIR *d = opendir(tmpdir);
+    DIR *d = opendir(th_tmp_dir);
     int n = 0;
     struct dirent *de;
     while (d && (de = readdir(d)))
@@ -319,11 +299,11 @@ static void test_writer_errors(void)
     tw_container_writer *w;
     tw_error e;
     uint32_t data[4] = {1, 2, 3, 4};
-    CHECK(tw_container_writer_create(tpath("abort.tw"), &o, &w, &e) == TW_OK, "create");
+    CHECK(tw_container_writer_create(th_tmp("abort.tw"), &o, &w, &e) == TW_OK, "create");
     CHECK(tw_container_writer_add_block(w, 1, 1, TW_ELEM_U32, 4, data, TW_HINT_NONE, &e) == TW_OK, "add");
     tw_container_writer_destroy(w);
     CHECK(count_prefix("abort.tw") == 0, "destroyed writer leaves no file or temporary");
-    CHECK(tw_container_writer_create(tpath("dup.tw"), &o, &w, &e) == TW_OK, "create");
+    CHECK(tw_container_writer_create(th_tmp("dup.tw"), &o, &w, &e) == TW_OK, "create");
     tw_container_writer_add_block(w, 1, 1, TW_ELEM_U32, 4, data, TW_HINT_NONE, &e);
     tw_container_writer_add_block(w, 1, 1, TW_ELEM_U32, 4, data, TW_HINT_NONE, &e);
     CHECK(tw_container_writer_set_i64(w, "k", 1, &e) == TW_OK, "meta");
@@ -335,7 +315,7 @@ static void test_writer_errors(void)
               strstr(e.message, "added twice"), "duplicate block: %s", e.message);
     tw_container_writer_destroy(w);
     CHECK(count_prefix("dup.tw") == 0, "failed finish leaves nothing");
-    CHECK(tw_container_writer_create(tpath("x.tw"), &o, &w, &e) == TW_OK, "create");
+    CHECK(tw_container_writer_create(th_tmp("x.tw"), &o, &w, &e) == TW_OK, "create");
     CHECK(tw_container_writer_add_block(w, 1, 1, (tw_elem_type)9, 4, data, TW_HINT_NONE, &e) ==
               TW_ERR_INVALID_ARGUMENT, "bad elem type");
     CHECK(tw_container_writer_add_block(w, 1, 2, TW_ELEM_U64, (uint64_t)1 << 61, data,
@@ -343,7 +323,7 @@ static void test_writer_errors(void)
     tw_container_writer_destroy(w);
     tw_container_write_options bad = o;
     bad.flags_required = 1;
-    CHECK(tw_container_writer_create(tpath("y.tw"), &bad, &w, &e) == TW_ERR_UNSUPPORTED, "req flag");
+    CHECK(tw_container_writer_create(th_tmp("y.tw"), &bad, &w, &e) == TW_ERR_UNSUPPORTED, "req flag");
     CHECK(tw_container_writer_create("/nonexistent-dir/z.tw", &o, &w, &e) == TW_ERR_IO &&
               strstr(e.message, "/nonexistent-dir"), "io error names the path: %s", e.message);
 }
@@ -389,7 +369,7 @@ static void test_concurrency(void)
     tw_container_writer *w;
     tw_error e;
     double *buf = malloc(n * 8);
-    CHECK(tw_container_writer_create(tpath("conc.tw"), &o, &w, &e) == TW_OK, "create");
+    CHECK(tw_container_writer_create(th_tmp("conc.tw"), &o, &w, &e) == TW_OK, "create");
     for (uint64_t k = 0; k < 32; k++) {
         for (size_t i = 0; i < n; i++) buf[i] = (double)(k * 1000003 + i) * 0.5;
         tw_container_writer_add_block(w, 7, k, TW_ELEM_F64, n, buf, TW_HINT_FLOAT, &e);
@@ -398,7 +378,7 @@ static void test_concurrency(void)
     CHECK(tw_container_writer_finish(w, &e) == TW_OK, "finish: %s", e.message);
     tw_container_writer_destroy(w);
     tw_container *c;
-    CHECK(tw_container_open(tpath("conc.tw"), NULL, &c, &e) == TW_OK, "open");
+    CHECK(tw_container_open(th_tmp("conc.tw"), NULL, &c, &e) == TW_OK, "open");
     pthread_t th[4];
     reader_arg args[4];
     for (int i = 0; i < 4; i++) {
@@ -467,7 +447,7 @@ static void golden_write(const char *path)
 /* The checked-in golden file must open, verify and decode to the formulas. */
 static void test_golden(void)
 {
-    const char *path = rpath("tests/data/golden/container_v1.tw");
+    const char *path = th_repo("tests/data/golden/container_v1.tw");
     if (getenv("TW_WRITE_GOLDEN")) golden_write(path);
     tw_container *c;
     tw_error e;
@@ -514,7 +494,7 @@ static void rehash(uint8_t *img, size_t size)
 /* Writes img to a file and opens it; returns the open result (handle released). */
 static tw_result try_open(const uint8_t *img, size_t n, tw_error *e)
 {
-    const char *p = tpath("corrupt.tw");
+    const char *p = th_tmp("corrupt.tw");
     spit(p, img, n);
     tw_container *c = NULL;
     memset(e, 0, sizeof *e);
@@ -673,7 +653,7 @@ static void test_bounded_allocation(const uint8_t *good, size_t size)
     tw_put64(ent + TW_CT_T_HASH, tw_hash64(img + tw_get64(ent + TW_CT_T_OFFSET),
                                            (size_t)tw_get64(ent + TW_CT_T_STORED)));
     rehash(img, size);
-    spit(tpath("huge.tw"), img, size);
+    spit(th_tmp("huge.tw"), img, size);
     free(img);
     fflush(NULL);
     pid_t pid = fork();
@@ -691,7 +671,7 @@ static void test_bounded_allocation(const uint8_t *good, size_t size)
         tw_container *c;
         tw_error e;
         int code = 10;
-        if (tw_container_open(tpath("huge.tw"), NULL, &c, &e) != TW_OK) {
+        if (tw_container_open(th_tmp("huge.tw"), NULL, &c, &e) != TW_OK) {
             fprintf(stderr, "child open: %s\n", e.message);
         } else {
             const void *d;
@@ -716,7 +696,7 @@ static uint8_t *small_file(size_t *size)
     tw_container_write_options o = {sizeof o, TW_FILE_TENSOR, 1, 0, 0, 0};
     tw_container_writer *w;
     tw_error e;
-    tw_container_writer_create(tpath("small.tw"), &o, &w, &e);
+    tw_container_writer_create(th_tmp("small.tw"), &o, &w, &e);
     uint32_t sorted[300];
     double smooth[300];
     for (int i = 0; i < 300; i++) {
@@ -730,14 +710,13 @@ static uint8_t *small_file(size_t *size)
     tw_container_writer_set_f64(w, "b.eps", 1e-6, &e);
     tw_container_writer_finish(w, &e);
     tw_container_writer_destroy(w);
-    return slurp(tpath("small.tw"), size);
+    return slurp(th_tmp("small.tw"), size);
 }
 
 int main(void)
 {
     uint64_t rng = th_seed();
-    snprintf(tmpdir, sizeof tmpdir, "/tmp/tw_container_XXXXXX");
-    if (!mkdtemp(tmpdir)) return 1;
+    if (!th_tmp_init("tw_container")) return 1;
     test_hash();
     test_filters(&rng);
     test_round_trip();
@@ -755,8 +734,8 @@ int main(void)
         test_bounded_allocation(good, size);
     }
     free(good);
-    char cmd[128];
-    snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
-    if (system(cmd) != 0) printf("note: could not remove %s\n", tmpdir);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf %s", th_tmp_dir);
+    if (system(cmd) != 0) printf("note: could not remove %s\n", th_tmp_dir);
     return th_finish("test_container");
 }

@@ -19,26 +19,6 @@
 #include "triwave/container.h"
 #include "triwave/tensor.h"
 
-static char tmpdir[64];
-
-/* Returns a path in the temporary directory (rotating static buffers). */
-static const char *tpath(const char *name)
-{
-    static char buf[8][256];
-    static int slot;
-    char *p = buf[slot++ & 7];
-    snprintf(p, 256, "%s/%s", tmpdir, name);
-    return p;
-}
-
-/* Returns a repo-relative path. */
-static const char *rpath(const char *rel)
-{
-    static char buf[512];
-    const char *root = getenv("TW_REPO_ROOT");
-    snprintf(buf, sizeof buf, "%s/%s", root ? root : ".", rel);
-    return buf;
-}
 
 /* Returns a family handle (aborts the test on failure). */
 static tw_family *fam(const char *name)
@@ -220,11 +200,11 @@ static void test_materialized(const char *fa, const char *fb, const char *fc, un
     char name[64];
     snprintf(name, sizeof name, "mat_%s_%s_%s_%d_%u.tw", fa, fb, fc, (int)prec, threads);
     tw_error err;
-    tw_result rc = write_entries(tpath(name), &o, e, n, &err);
+    tw_result rc = write_entries(th_tmp(name), &o, e, n, &err);
     CHECK(rc == TW_OK, "write %s: %s", name, rc ? err.message : "");
     free(e);
     tw_tensor *t;
-    rc = tw_tensor_open(tpath(name), NULL, &t, &err);
+    rc = tw_tensor_open(th_tmp(name), NULL, &t, &err);
     CHECK(rc == TW_OK, "open %s: %s", name, rc ? err.message : "");
     for (int s = 0; s < 3; s++) tw_family_destroy(f[s]);
     if (rc) return;
@@ -334,12 +314,12 @@ static void test_separable(const char *fa, const char *fb, const char *fc, unsig
     char name[64];
     snprintf(name, sizeof name, "sep_%s_%s_%s.tw", fa, fb, fc);
     tw_error err;
-    tw_result rc = write_entries(tpath(name), &o, e, n, &err);
+    tw_result rc = write_entries(th_tmp(name), &o, e, n, &err);
     CHECK(rc == TW_OK, "write %s: %s", name, rc ? err.message : "");
     free(e);
     for (int s = 0; s < 3; s++) tw_family_destroy(f[s]);
     tw_tensor *t;
-    rc = tw_tensor_open(tpath(name), NULL, &t, &err);
+    rc = tw_tensor_open(th_tmp(name), NULL, &t, &err);
     CHECK(rc == TW_OK, "open %s: %s", name, rc ? err.message : "");
     if (rc) return;
     uint32_t si, sc;
@@ -468,7 +448,7 @@ static void test_big(uint64_t *rng)
     uint32_t z[3] = {0, 0, 0};
     double one = 1.0;
     tw_prune_stats sk = {0, 1000, 0, 2e-9, 1e-6, 0, 1};
-    CHECK(tw_tensor_writer_create(tpath("big.tw"), &o, &w, &err) == TW_OK, "create big");
+    CHECK(tw_tensor_writer_create(th_tmp("big.tw"), &o, &w, &err) == TW_OK, "create big");
     CHECK(tw_tensor_writer_add_block(w, &k0, 1, z, &one, NULL, &err) == TW_OK, "aa block");
     CHECK(tw_tensor_writer_add_block(w, &k2, 0, NULL, NULL, &sk, &err) == TW_OK, "skipped block: %s", err.message);
     tw_result rc = tw_tensor_writer_add_block(w, &k1, n, idx, val, NULL, &err);
@@ -476,7 +456,7 @@ static void test_big(uint64_t *rng)
     CHECK(tw_tensor_writer_finish(w, &err) == TW_OK, "finish big: %s", err.message);
     tw_tensor_writer_destroy(w);
     tw_tensor *t;
-    rc = tw_tensor_open(tpath("big.tw"), NULL, &t, &err);
+    rc = tw_tensor_open(th_tmp("big.tw"), NULL, &t, &err);
     CHECK(rc == TW_OK, "open big: %s", rc ? err.message : "");
     if (rc == TW_OK) {
         /* a level-0 selection decodes the aa block only, never the 2.5 M-entry block */
@@ -534,14 +514,14 @@ static void test_big(uint64_t *rng)
     }
     /* determinism: threads 1 vs 2 give identical bytes */
     o.threads = 1;
-    CHECK(tw_tensor_writer_create(tpath("big1.tw"), &o, &w, &err) == TW_OK, "create big1");
+    CHECK(tw_tensor_writer_create(th_tmp("big1.tw"), &o, &w, &err) == TW_OK, "create big1");
     tw_tensor_writer_add_block(w, &k0, 1, z, &one, NULL, &err);
     tw_tensor_writer_add_block(w, &k2, 0, NULL, NULL, &sk, &err);
     tw_tensor_writer_add_block(w, &k1, n, idx, val, NULL, &err);
     CHECK(tw_tensor_writer_finish(w, &err) == TW_OK, "finish big1");
     tw_tensor_writer_destroy(w);
     char cmd[512];
-    snprintf(cmd, sizeof cmd, "cmp -s %s %s", tpath("big.tw"), tpath("big1.tw"));
+    snprintf(cmd, sizeof cmd, "cmp -s %s %s", th_tmp("big.tw"), th_tmp("big1.tw"));
     CHECK(system(cmd) == 0, "tensor bytes identical for 1 and 2 threads");
     free(idx);
     free(val);
@@ -552,11 +532,11 @@ static void test_big(uint64_t *rng)
     uint32_t wi[6] = {(32 + 1) * 128 + 32 + 2, (64 + 3) * 128 + 64 + 4, (64 + 63) * 128 + 64 + 63,
                       (32 + 31) * 128 + 32 + 31, (64 + 63) * 128 + 64 + 62, (64 + 63) * 128 + 64 + 63};
     double wv[2] = {0.25, -1e-300};
-    CHECK(tw_tensor_writer_create(tpath("wide.tw"), &o7, &w, &err) == TW_OK, "create wide");
+    CHECK(tw_tensor_writer_create(th_tmp("wide.tw"), &o7, &w, &err) == TW_OK, "create wide");
     CHECK(tw_tensor_writer_add_block(w, &kw, 2, wi, wv, NULL, &err) == TW_OK, "wide block: %s", err.message);
     CHECK(tw_tensor_writer_finish(w, &err) == TW_OK, "finish wide");
     tw_tensor_writer_destroy(w);
-    CHECK(tw_tensor_open(tpath("wide.tw"), NULL, &t, &err) == TW_OK, "open wide: %s", err.message);
+    CHECK(tw_tensor_open(th_tmp("wide.tw"), NULL, &t, &err) == TW_OK, "open wide: %s", err.message);
     double v1, v2, v3;
     tw_tensor_get(t, wi[0], wi[1], wi[2], &v1, &err);
     tw_tensor_get(t, wi[5], wi[3], wi[4], &v2, &err);
@@ -587,12 +567,12 @@ static void test_writer_errors(void)
     tw_error e;
     tw_tensor_write_options bad = o;
     bad.levels = 0;
-    CHECK(tw_tensor_writer_create(tpath("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "L 0");
+    CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "L 0");
     bad = o, bad.shard_index = 3, bad.shard_count = 2;
-    CHECK(tw_tensor_writer_create(tpath("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "shard");
+    CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "shard");
     bad = o, bad.eps = NAN;
-    CHECK(tw_tensor_writer_create(tpath("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "eps");
-    CHECK(tw_tensor_writer_create(tpath("e.tw"), &o, &w, &e) == TW_OK, "create");
+    CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "eps");
+    CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &o, &w, &e) == TW_OK, "create");
     tw_tensor_block_key kdd = {2, {3, 3, 3}, {1, 1, 1}}, k1d = {1, {0, 0, 0}, {0, 0, 0}};
     tw_tensor_block_key kaa1 = {2, {0, 0, 0}, {1, 0, 0}}, klv = {2, {3, 3, 3}, {2, 1, 1}};
     /* dd at level 1 in a 4x4 face: rows/cols 2..3 -> b = 10, 11, 14, 15 */
@@ -624,11 +604,11 @@ static void test_writer_errors(void)
     CHECK(tw_tensor_writer_add_block(w, &kdd, 1, ok, v2, NULL, &e) == TW_ERR_INVALID_ARGUMENT &&
               strstr(e.message, "increasing"), "repeated key: %s", e.message);
     tw_tensor_writer_destroy(w);
-    CHECK(access(tpath("e.tw"), F_OK) != 0, "destroyed writer leaves no file");
+    CHECK(access(th_tmp("e.tw"), F_OK) != 0, "destroyed writer leaves no file");
     /* separable with equal families: 1D keys must be canonical */
     tw_tensor_write_options os = o;
     os.form = TW_TENSOR_SEPARABLE;
-    CHECK(tw_tensor_writer_create(tpath("s.tw"), &os, &w, &e) == TW_OK, "create sep");
+    CHECK(tw_tensor_writer_create(th_tmp("s.tw"), &os, &w, &e) == TW_OK, "create sep");
     tw_tensor_block_key knc = {1, {1, 0, 0}, {0, 0, 0}};
     uint32_t x0[3] = {0, 0, 0};
     CHECK(tw_tensor_writer_add_block(w, &knc, 1, x0, v2, NULL, &e) == TW_ERR_INVALID_ARGUMENT &&
@@ -637,11 +617,11 @@ static void test_writer_errors(void)
     /* mixed families: haar, db2, db2 -> only j <-> k; (11, 10, 15) is fine, (10, 15, 11) not */
     tw_tensor_write_options om = o;
     om.family[0] = g;
-    CHECK(tw_tensor_writer_create(tpath("m.tw"), &om, &w, &e) == TW_OK, "create mixed");
+    CHECK(tw_tensor_writer_create(th_tmp("m.tw"), &om, &w, &e) == TW_OK, "create mixed");
     uint32_t jk_bad[3] = {10, 15, 11};
     CHECK(tw_tensor_writer_add_block(w, &kdd, 1, noncanon, v2, NULL, &e) == TW_OK, "i > j allowed");
     tw_tensor_writer_destroy(w);
-    CHECK(tw_tensor_writer_create(tpath("m.tw"), &om, &w, &e) == TW_OK, "create mixed");
+    CHECK(tw_tensor_writer_create(th_tmp("m.tw"), &om, &w, &e) == TW_OK, "create mixed");
     CHECK(tw_tensor_writer_add_block(w, &kdd, 1, jk_bad, v2, NULL, &e) == TW_ERR_INVALID_ARGUMENT,
           "j > k refused");
     tw_tensor_writer_destroy(w);
@@ -654,7 +634,7 @@ static void test_writer_errors(void)
 /* The checked-in Haar L=2 file must expand to PyWavelets' full tensor. */
 static void test_golden(void)
 {
-    FILE *f = fopen(rpath("tests/data/golden/haar_L2.txt"), "r");
+    FILE *f = fopen(th_repo("tests/data/golden/haar_L2.txt"), "r");
     CHECK(f != NULL, "golden reference haar_L2.txt");
     if (!f) return;
     double *ref = calloc(4096, sizeof *ref);
@@ -670,7 +650,7 @@ static void test_golden(void)
         }
     }
     fclose(f);
-    const char *path = rpath("tests/data/golden/haar_L2.tw");
+    const char *path = th_repo("tests/data/golden/haar_L2.tw");
     if (getenv("TW_WRITE_GOLDEN")) {
         tw_family *h = fam("haar");
         tw_tensor_write_options o = {sizeof o, {h, h, h}, 2, 1e-12, TW_TENSOR_MATERIALIZED,
@@ -722,7 +702,7 @@ static void test_golden(void)
 static tw_result open_broken(int which, tw_error *err)
 {
     tw_family *h = fam("haar");
-    const char *p = tpath("broken.tw");
+    const char *p = th_tmp("broken.tw");
     tw_container_write_options co = {sizeof co, TW_FILE_TENSOR, 1, 0, 0, 0};
     tw_container_writer *w;
     tw_container_writer_create(p, &co, &w, err);
@@ -798,10 +778,10 @@ static void test_twgen_cross(const char *families, unsigned L)
 {
     const char *b = getenv("B") ? getenv("B") : "build";
     char twgen[600], sep[300], mat[300], cmd[2000];
-    snprintf(twgen, sizeof twgen, "%s", rpath(b));
+    snprintf(twgen, sizeof twgen, "%s", th_repo(b));
     strncat(twgen, "/twgen", sizeof twgen - strlen(twgen) - 1);
-    snprintf(sep, sizeof sep, "%s", tpath("cross_sep.tw"));
-    snprintf(mat, sizeof mat, "%s", tpath("cross_mat.tw"));
+    snprintf(sep, sizeof sep, "%s", th_tmp("cross_sep.tw"));
+    snprintf(mat, sizeof mat, "%s", th_tmp("cross_mat.tw"));
     snprintf(cmd, sizeof cmd, "%s tensor --family %s --levels %u -q --threads 1 -o %s 2>/dev/null && "
              "%s tensor --family %s --levels %u --materialize -q --threads 1 -o %s 2>/dev/null",
              twgen, families, L, sep, twgen, families, L, mat);
@@ -840,8 +820,7 @@ static void test_twgen_cross(const char *families, unsigned L)
 int main(void)
 {
     uint64_t rng = th_seed();
-    snprintf(tmpdir, sizeof tmpdir, "/tmp/tw_tensor_XXXXXX");
-    if (!mkdtemp(tmpdir)) return 1;
+    if (!th_tmp_init("tw_tensor")) return 1;
     /* key packing and face-index splitting against the wavelet module's decoder */
     tw_tensor_block_key k = {2, {1, 2, 3}, {4, 5, 6}}, u;
     CHECK(tw_tensor_block_key_pack(&k) == 0x0002040506010203ull, "pack");
@@ -876,8 +855,8 @@ int main(void)
     test_twgen_cross("db2", 3);
     test_twgen_cross("haar,coif1,coif1", 2);
     test_twgen_cross("sym3,db2,sym3", 2);
-    char cmd[128];
-    snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
-    if (system(cmd) != 0) printf("note: could not remove %s\n", tmpdir);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf %s", th_tmp_dir);
+    if (system(cmd) != 0) printf("note: could not remove %s\n", th_tmp_dir);
     return th_finish("test_tensor_io");
 }
