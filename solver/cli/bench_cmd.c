@@ -70,33 +70,19 @@ typedef struct bench_args {
     int clamp;                           /* --clamp-negative */
 } bench_args;
 
-/* Parses a comma list of integers in [0, 2^30] into out; returns the count or -1. */
-static int parse_long_list(const char *flag, const char *s, long *out)
+/* Parses a comma list into longs (dbl NULL: integers in [0, 2^30]) or doubles (lng NULL:
+ * numbers in [0, 1e30]); returns the count, or -1 after tw_cli_parse_* reported the bad item. */
+static int parse_list(const char *flag, const char *s, long *lng, double *dbl)
 {
     int n = 0;
     char buf[1024];
     if (strlen(s) >= sizeof buf) return -1;
     strcpy(buf, s);
     for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
-        if (n == BENCH_MAX_LIST ||
-            tw_cli_parse_long("twsolve bench", flag, tok, 0, 1L << 30, &out[n]))
-            return -1;
-        n++;
-    }
-    return n ? n : -1;
-}
-
-/* Parses a comma list of doubles in [0, 1e30] into out; returns the count or -1. */
-static int parse_double_list(const char *flag, const char *s, double *out)
-{
-    int n = 0;
-    char buf[1024];
-    if (strlen(s) >= sizeof buf) return -1;
-    strcpy(buf, s);
-    for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
-        if (n == BENCH_MAX_LIST ||
-            tw_cli_parse_double("twsolve bench", flag, tok, 0, 1e30, &out[n]))
-            return -1;
+        if (n == BENCH_MAX_LIST) return -1;
+        int bad = lng ? tw_cli_parse_long("twsolve bench", flag, tok, 0, 1L << 30, &lng[n])
+                      : tw_cli_parse_double("twsolve bench", flag, tok, 0, 1e30, &dbl[n]);
+        if (bad) return -1;
         n++;
     }
     return n ? n : -1;
@@ -137,16 +123,16 @@ static int bench_parse(int argc, char **argv, bench_args *a)
             a->run[a->nrun].tensor = strcmp(colon + 1, "haar") ? colon + 1 : NULL;
             a->nrun++;
         } else if (!strcmp(f, "--budget-v")) {
-            if ((n = parse_long_list(f, val, a->bv)) < 0) return -1;
+            if ((n = parse_list(f, val, a->bv, NULL)) < 0) return -1;
             a->nbv = (size_t)n;
         } else if (!strcmp(f, "--budget-rho")) {
-            if ((n = parse_long_list(f, val, a->br)) < 0) return -1;
+            if ((n = parse_list(f, val, a->br, NULL)) < 0) return -1;
             a->nbr = (size_t)n;
         } else if (!strcmp(f, "--budget-l")) {
-            if ((n = parse_long_list(f, val, a->bl)) < 0) return -1;
+            if ((n = parse_list(f, val, a->bl, NULL)) < 0) return -1;
             a->nbl = (size_t)n;
         } else if (!strcmp(f, "--eps")) {
-            if ((n = parse_double_list(f, val, a->eps)) < 0) return -1;
+            if ((n = parse_list(f, val, NULL, a->eps)) < 0) return -1;
             a->neps = (size_t)n;
         } else if (!strcmp(f, "--stride")) {
             if (tw_cli_parse_long(prog, f, val, 1, 1L << 30, &a->stride)) return -1;
