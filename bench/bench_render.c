@@ -122,7 +122,10 @@ int main(void)
         tw_csr v = synth(rows, n, L, &seed), rho = synth(rows, n, L, &seed);
         double *o1 = calloc(3 * rows, sizeof *o1), *o2 = calloc(3 * rows, sizeof *o2);
         double *ob = calloc(3 * rows, sizeof *ob);
-        tw_eval_plan ph = {&h, NULL};
+        tw_haar_rows hv, hr;
+        tw_haar_pack(&h, &v, 1, &hv, NULL);
+        tw_haar_pack(&h, &rho, 1, &hr, NULL);
+        tw_eval_plan ph = {.haar = &h, .haar_v = &hv, .haar_rho = &hr};
         double th1 = tw_render_wavelet(&ph, &v, &rho, 1, 1, o1, NULL);
         double thn = tw_render_wavelet(&ph, &v, &rho, 1, cores, o2, NULL);
         /* the bilinear kernel on a dense synthetic M over all 4096 indices of one face
@@ -141,7 +144,7 @@ int main(void)
         m.rows = m.cols = used;
         m.m = malloc(6 * used * used * 3 * sizeof *m.m);
         for (size_t e = 0; e < 6 * used * used * 3; e++) m.m[e] = 1e-3 * (double)(e % 97);
-        tw_eval_plan pt = {NULL, &m};
+        tw_eval_plan pt = {.tensor = &m};
         double tb1 = tw_render_wavelet(&pt, &v, &rho, 1, 1, o2, NULL);
         double tbn = tw_render_wavelet(&pt, &v, &rho, 1, cores, o2, NULL);
         size_t brows = n <= 64 ? 400 : 200;
@@ -153,6 +156,8 @@ int main(void)
                brows / tbase * 1e-3, maxdiff);
         free(o1), free(o2), free(ob);
         free(m.row_of), free(m.col_of), free(m.m);
+        tw_haar_rows_free(&hv);
+        tw_haar_rows_free(&hr);
         tw_csr_free(&v);
         tw_csr_free(&rho);
     }

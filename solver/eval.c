@@ -37,24 +37,18 @@ double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr
     double t0 = tw_now_seconds(), cpu = 0;
 #pragma omp parallel num_threads(threads ? threads : 1) reduction(+ : cpu)
     {
-        double *scratch = NULL;
-        if (plan->haar) scratch = calloc(tw_haar_scratch_size(plan->haar), sizeof *scratch);
         double c0 = thread_cpu_seconds();
 #pragma omp for schedule(dynamic, 16) nowait
         for (long r = 0; r < rows; r += step) {
             size_t a = (size_t)v->off[r], na = (size_t)(v->off[r + 1] - v->off[r]);
             size_t b = (size_t)rho->off[r], nb = (size_t)(rho->off[r + 1] - rho->off[r]);
-            if (plan->haar && scratch)
-                tw_haar_eval(plan->haar, v->idx + a, v->val + a, na, rho->idx + b,
-                             rho->val + b, nb, scratch, rgb + 3 * r);
-            else if (plan->tensor)
+            if (plan->haar)
+                tw_haar_eval(plan->haar, plan->haar_v, plan->haar_rho, (size_t)r, rgb + 3 * r);
+            else
                 tw_contracted_eval(plan->tensor, v->idx + a, v->val + a, na, rho->idx + b,
                                    rho->val + b, nb, rgb + 3 * r);
-            else
-                rgb[3 * r] = rgb[3 * r + 1] = rgb[3 * r + 2] = NAN; /* scratch alloc failed */
         }
         cpu += thread_cpu_seconds() - c0;
-        free(scratch);
     }
     if (cpu_seconds) *cpu_seconds = cpu;
     return tw_now_seconds() - t0;

@@ -10,91 +10,134 @@
  * So per vertex B = V0 L0 ρ0 + Σ_w [V_w ρ_w P_L(w) + V_w L_w P_ρ(w) + L_w ρ_w P_V(w)]
  *                 + Σ_nodes 2^l Σ_{perm (a,b,c) of types} V_a L_b ρ_c,
  * where P_f(w) is f's value on w's square from φ0 and all coarser wavelets (its "parent
- * sum").  The light's parent sums are computed once for all nodes; the vertex's V and ρ are
- * scattered into dense scratch arrays and their parent sums walk the ≤ L ancestors, so a
- * vertex costs O((nV + nρ)·L).
+ * sum"; the same for the three wavelets of a node).  Grouped per node n with V's and ρ's
+ * coefficients v_t, r_t (t = ad, da, dd) this is
+ *     B_n = s·P_L(n) + Σ_t u_t L_t(n),   s = Σ_t v_t r_t,
+ *     u_t = v_t P_ρ(n) + r_t P_V(n) + 2^l (v_t' r_t'' + v_t'' r_t')   ({t', t''} the others),
+ * plus V0 ρ0 L0 per face.
  *
- * Layout: node (l, ty, tx) ↦ (4^l − 1)/3 + ty·2^l + tx within its face; the wavelets of a
- * node in PyWavelets' layout (block size s = 2^l) are ad = ty·N + s + tx,
- * da = (s+ty)·N + tx, dd = (s+ty)·N + s + tx, and all arrays here are in node-major slot
- * order (render_internal.h) so a walk touches one cache line per ancestor.  ψ (PyWavelets'
- * haar) is + on the first half, − on the second. */
+ * Evaluation (one vertex): the light's parent sums are tabulated once (tw_haar_prepare);
+ * V and ρ̃ are stored per node in depth-first key order (tw_haar_pack, render_internal.h
+ * invariants 1–4), so one merge pass over the two sorted node lists of a face visits the
+ * union of their nodes with every node after its ancestors.  A stack holds the visited
+ * ancestors of the current node (the face's φ0 at the bottom) with their subtree end and
+ * the parent sums of V and ρ̃ on each of their four child quadrants; popping the entries
+ * whose subtree ended leaves the deepest present ancestor on top, whose quadrant value is
+ * P_V(n) and P_ρ(n) (a node in neither list adds nothing to any parent sum).  So a vertex
+ * costs O(|nodes of V ∪ ρ̃|) with no scratch arrays, and the light table is read in key
+ * order within each level.
+ *
+ * ψ (PyWavelets' haar) is + on the first half, − on the second; ad = φ(v)ψ(u) changes sign
+ * with u (quadrant bit 0), da = ψ(v)φ(u) with v (bit 1), dd with both. */
 #include <stdlib.h>
 #include <string.h>
 
 #include "format/common/error_internal.h"
 #include "solver/render_internal.h"
 
-/* Returns node (l, ty, tx)'s number within its face. */
-static inline size_t haar_node_number(unsigned l, unsigned ty, unsigned tx)
+/* ---- layout ---------------------------------------------------------------------------- */
+
+/* Returns the Morton code of translate (ty, tx) at level l (ty bit above the tx bit). */
+static uint32_t haar_morton(unsigned l, unsigned ty, unsigned tx)
 {
-    return (((size_t)1 << (2 * l)) - 1) / 3 + ((size_t)ty << l) + tx;
+    uint32_t m = 0;
+    for (unsigned k = 0; k < l; k++)
+        m |= (uint32_t)((ty >> k) & 1) << (2 * k + 1) | (uint32_t)((tx >> k) & 1) << (2 * k);
+    return m;
 }
 
-/* Returns the parent sum of the scalar face array d (slot order) at node (l, ty, tx): φ0
- * plus every strictly coarser wavelet's value on the node's square. */
-static inline double haar_parent_sum(const double *d, unsigned l, unsigned ty, unsigned tx)
+/* Returns the key of node (l, ty, tx) within its face (invariant 1 with f = 0). */
+static uint32_t haar_node_key(unsigned L, unsigned l, unsigned ty, unsigned tx)
 {
-    double p = d[0];
-    for (unsigned lp = 0; lp < l; lp++) {
-        unsigned sh = l - lp;
-        const double *w = d + 1 + 3 * haar_node_number(lp, ty >> sh, tx >> sh);
-        if (w[0] == 0 && w[1] == 0 && w[2] == 0) continue;
-        double sy = ((ty >> (sh - 1)) & 1) ? -1.0 : 1.0;
-        double sx = ((tx >> (sh - 1)) & 1) ? -1.0 : 1.0;
-        p += (double)(1u << lp) * (sx * w[0] + sy * w[1] + sx * sy * w[2]);
+    return haar_morton(l, ty, tx) << (2 * (L - l)) << 4 | (l + 1);
+}
+
+/* Fills the per-level constants of a domain of level L with `faces` faces. */
+static void haar_levels(unsigned L, unsigned faces, tw_haar_level *lev)
+{
+    memset(lev, 0, (L + 1) * sizeof *lev);
+    lev[0].shift = 4 + 2 * L;
+    lev[0].qshift = 0; /* all four quadrants of φ0 hold the same value */
+    lev[0].lbase = 0;
+    lev[0].amp = 0;
+    for (int q = 0; q < 4; q++) lev[0].inc[0][q] = 1;
+    size_t base = faces;
+    for (unsigned l = 0; l < L; l++) {
+        tw_haar_level *v = lev + l + 1;
+        v->shift = 4 + 2 * (L - l);
+        v->qshift = v->shift - 2;
+        v->lbase = base;
+        v->amp = (double)(1u << l);
+        for (int q = 0; q < 4; q++) {
+            double sx = (q & 1) ? -1.0 : 1.0, sy = (q & 2) ? -1.0 : 1.0;
+            v->inc[0][q] = v->amp * sx;
+            v->inc[1][q] = v->amp * sy;
+            v->inc[2][q] = v->amp * sx * sy;
+        }
+        base += (size_t)faces << (2 * l);
     }
-    return p;
 }
 
 tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *err)
 {
     memset(out, 0, sizeof *out);
-    unsigned L = light->dom.level, N = light->side;
-    size_t n2 = (size_t)N * N, nodes = (n2 - 1) / 3;
-    out->faces = light->faces;
+    unsigned L = light->dom.level, N = light->side, F = light->faces;
+    size_t n2 = (size_t)N * N;
+    out->faces = F;
     out->level = L;
-    out->side = N;
-    out->count = light->count;
-    out->slot = malloc(n2 * sizeof *out->slot);
-    out->node = malloc((nodes ? nodes : 1) * sizeof *out->node);
-    out->coef = malloc(3 * light->count * sizeof *out->coef);
-    out->parent = calloc(3 * (nodes ? nodes : 1) * light->faces, sizeof *out->parent);
-    if (!out->slot || !out->node || !out->coef || !out->parent) {
+    haar_levels(L, F, out->lev);
+    out->entries = (size_t)F * (1 + (n2 - 1) / 3);
+    size_t bytes = out->entries * 12 * sizeof *out->table;
+    out->table = aligned_alloc(64, (bytes + 63) / 64 * 64);
+    out->skey = malloc(n2 * sizeof *out->skey);
+    if (!out->table || !out->skey) {
         tw_haar_free(out);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "haar: out of memory for the light");
     }
-    out->slot[0] = 0;
+    memset(out->table, 0, bytes);
+    out->skey[0] = 0;
     for (unsigned l = 0; l < L; l++) {
         unsigned s = 1u << l;
         for (unsigned ty = 0; ty < s; ty++)
             for (unsigned tx = 0; tx < s; tx++) {
-                size_t nd = haar_node_number(l, ty, tx);
-                out->node[nd] = l | ty << 5 | tx << 18;
-                out->slot[ty * N + s + tx] = (uint32_t)(1 + 3 * nd);
-                out->slot[(s + ty) * N + tx] = (uint32_t)(1 + 3 * nd + 1);
-                out->slot[(s + ty) * N + s + tx] = (uint32_t)(1 + 3 * nd + 2);
+                uint32_t k = haar_node_key(L, l, ty, tx) << 2;
+                out->skey[(size_t)ty * N + s + tx] = k | 0;
+                out->skey[(size_t)(s + ty) * N + tx] = k | 1;
+                out->skey[(size_t)(s + ty) * N + s + tx] = k | 2;
             }
     }
-    for (unsigned f = 0; f < light->faces; f++) {
-        double *c = out->coef + 3 * f * n2;
-        for (size_t b = 0; b < n2; b++)
-            for (int ch = 0; ch < 3; ch++)
-                c[3 * out->slot[b] + ch] = light->coef[3 * (f * n2 + b) + ch];
-        if (L == 0) continue;
-        double *P = out->parent + 3 * f * nodes;
-        for (int ch = 0; ch < 3; ch++) P[ch] = c[ch]; /* node (0,0,0): φ0 only */
-        for (unsigned l = 1; l < L; l++) {
+    for (unsigned f = 0; f < F; f++) {
+        const double *c = light->coef + 3 * (size_t)f * n2;
+        double *e0 = out->table + 12 * (size_t)f;
+        for (int ch = 0; ch < 3; ch++) e0[4 * ch] = c[ch];
+        for (unsigned l = 0; l < L; l++) {
+            const tw_haar_level *v = out->lev + l + 1;
             unsigned s = 1u << l;
             for (unsigned ty = 0; ty < s; ty++)
                 for (unsigned tx = 0; tx < s; tx++) {
-                    size_t pn = haar_node_number(l - 1, ty >> 1, tx >> 1);
-                    double sy = (ty & 1) ? -1.0 : 1.0, sx = (tx & 1) ? -1.0 : 1.0;
-                    double amp = (double)(1u << (l - 1));
-                    const double *w = c + 3 * (1 + 3 * pn), *pp = P + 3 * pn;
-                    double *q = P + 3 * haar_node_number(l, ty, tx);
-                    for (int ch = 0; ch < 3; ch++)
-                        q[ch] = pp[ch] + amp * (sx * w[ch] + sy * w[3 + ch] + sx * sy * w[6 + ch]);
+                    uint32_t m = haar_morton(l, ty, tx);
+                    double *e = out->table + 12 * (v->lbase + ((size_t)f << (2 * l)) + m);
+                    size_t b[3] = {(size_t)ty * N + s + tx, (size_t)(s + ty) * N + tx,
+                                   (size_t)(s + ty) * N + s + tx};
+                    for (int t = 0; t < 3; t++)
+                        for (int ch = 0; ch < 3; ch++) e[4 * ch + 1 + t] = c[3 * b[t] + ch];
+                    /* parent sum: the parent's plus its wavelets on this quadrant */
+                    const double *pe = e0;
+                    const double (*inc)[4] = NULL;
+                    unsigned q = 0;
+                    if (l > 0) {
+                        const tw_haar_level *pv = out->lev + l;
+                        pe = out->table +
+                             12 * (pv->lbase + ((size_t)f << (2 * (l - 1))) + (m >> 2));
+                        inc = pv->inc;
+                        q = m & 3;
+                    }
+                    for (int ch = 0; ch < 3; ch++) {
+                        const double *pc = pe + 4 * ch;
+                        double p = pc[0];
+                        if (inc) p += inc[0][q] * pc[1] + inc[1][q] * pc[2] + inc[2][q] * pc[3];
+                        e[4 * ch] = p;
+                    }
                 }
         }
     }
@@ -104,90 +147,213 @@ tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *e
 void tw_haar_free(tw_haar_light *h)
 {
     if (!h) return;
-    free(h->slot);
-    free(h->node);
-    free(h->coef);
-    free(h->parent);
-    h->slot = h->node = NULL;
-    h->coef = h->parent = NULL;
+    free(h->table);
+    free(h->skey);
+    h->table = NULL;
+    h->skey = NULL;
 }
 
-size_t tw_haar_scratch_size(const tw_haar_light *h)
+/* ---- packing --------------------------------------------------------------------------- */
+
+/* One coefficient while packing a row. */
+typedef struct haar_entry {
+    uint64_t key; /* face << 32 | key within the face << 2 | type slot */
+    float val;    /* value */
+} haar_entry;
+
+/* qsort order: ascending key. */
+static int haar_entry_cmp(const void *a, const void *b)
 {
-    return 2 * h->count;
+    uint64_t x = ((const haar_entry *)a)->key, y = ((const haar_entry *)b)->key;
+    return x < y ? -1 : x > y;
 }
 
-void tw_haar_eval(const tw_haar_light *h, const uint32_t *vi, const float *vv, size_t nv,
-                  const uint32_t *ri, const float *rv, size_t nr, double *scratch,
-                  double out[3])
+tw_result tw_haar_pack(const tw_haar_light *h, const tw_csr *src, size_t stride,
+                       tw_haar_rows *out, tw_error *err)
 {
-    size_t n2 = (size_t)h->side * h->side, nodes = (n2 - 1) / 3;
-    unsigned shift = 2 * h->level;
-    size_t mask = n2 - 1;
-    double *dv = scratch, *dr = scratch + h->count;
-    /* scatter into slot order: position = face·N² + slot(b) */
-    for (size_t e = 0; e < nv; e++) {
-        size_t w = vi[e];
-        dv[(w >> shift << shift) + h->slot[w & mask]] = vv[e];
+    memset(out, 0, sizeof *out);
+    if (stride == 0) stride = 1;
+    unsigned L = h->level, F = h->faces;
+    size_t rows = src->rows, count = (size_t)F << (2 * L), maxn = 0;
+    out->rows = rows;
+    out->faces = F;
+    out->off = malloc((rows + 1) * sizeof *out->off);
+    out->face = calloc(rows * (F + 1) + 1, sizeof *out->face);
+    /* provisional offsets: one node per coefficient plus the sentinel (an upper bound) */
+    uint64_t total = 0;
+    for (size_t r = 0; out->off && r < rows; r++) {
+        size_t n = r % stride ? 0 : (size_t)(src->off[r + 1] - src->off[r]);
+        out->off[r] = total;
+        total += n + 1;
+        if (n > maxn) maxn = n;
     }
-    for (size_t e = 0; e < nr; e++) {
-        size_t w = ri[e];
-        dr[(w >> shift << shift) + h->slot[w & mask]] = rv[e];
+    if (out->off) out->node = malloc((total ? total : 1) * sizeof *out->node);
+    if (!out->off || !out->face || !out->node) {
+        tw_haar_rows_free(out);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "haar: out of memory packing %zu rows",
+                            rows);
     }
-    double acc0 = 0, acc1 = 0, acc2 = 0;
-    for (size_t e = 0; e < nv; e++) {
-        size_t w = vi[e], f = w >> shift, base = f << shift, s = h->slot[w & mask];
-        double v = vv[e], r = dr[base + s];
-        const double *Lw = h->coef + 3 * (base + s);
-        if (s == 0) { /* case 1 */
-            acc0 += v * r * Lw[0], acc1 += v * r * Lw[1], acc2 += v * r * Lw[2];
-            continue;
+    out->off[rows] = total;
+    long bad_row = -1;
+    uint32_t bad_idx = 0;
+    int oom = 0;
+    unsigned fshift = 2 * L;
+    uint32_t bmask = (uint32_t)((1u << fshift) - 1);
+    long nrows = (long)rows;
+#pragma omp parallel
+    {
+        haar_entry *buf = malloc((maxn ? maxn : 1) * sizeof *buf);
+#pragma omp for schedule(dynamic, 64)
+        for (long r = 0; r < nrows; r++) {
+            tw_haar_node *dst = out->node + out->off[r];
+            uint32_t *fo = out->face + (size_t)r * (F + 1);
+            size_t n = 0, a = (size_t)src->off[r];
+            if (r % (long)stride == 0) n = (size_t)(src->off[r + 1] - src->off[r]);
+            int ok = 1;
+            if (!buf && n) {
+#pragma omp atomic write
+                oom = 1;
+                ok = 0;
+            }
+            for (size_t e = 0; ok && e < n; e++) {
+                uint32_t idx = src->idx[a + e];
+                if (idx >= count) {
+#pragma omp critical(haar_pack_bad)
+                    if (bad_row < 0 || r < bad_row) bad_row = r, bad_idx = idx;
+                    ok = 0;
+                    break;
+                }
+                buf[e].key = (uint64_t)(idx >> fshift) << 32 | h->skey[idx & bmask];
+                buf[e].val = src->val[a + e];
+            }
+            if (!ok) n = 0;
+            if (n > 1) qsort(buf, n, sizeof *buf, haar_entry_cmp);
+            size_t m = 0;
+            unsigned f = 0;
+            for (size_t e = 0; e < n; e++) {
+                unsigned fe = (unsigned)(buf[e].key >> 32);
+                uint32_t k = (uint32_t)fe << (fshift + 4) | (uint32_t)buf[e].key >> 2;
+                while (f <= fe) fo[f++] = (uint32_t)m;
+                if (m == 0 || dst[m - 1].key != k) {
+                    dst[m].key = k;
+                    dst[m].w[0] = dst[m].w[1] = dst[m].w[2] = 0;
+                    m++;
+                }
+                dst[m - 1].w[buf[e].key & 3] = buf[e].val;
+            }
+            while (f <= F) fo[f++] = (uint32_t)m;
+            dst[m].key = TW_HAAR_KEY_END;
+            dst[m].w[0] = dst[m].w[1] = dst[m].w[2] = 0;
         }
-        size_t nd = (s - 1) / 3;
-        unsigned type = (unsigned)((s - 1) % 3); /* 0 ad, 1 da, 2 dd */
-        uint32_t code = h->node[nd];
-        unsigned l = code & 31, ty = (code >> 5) & 8191, tx = code >> 18;
-        const double *rf = dr + base;
-        /* case 2 with the light coarser: V_w ρ_w P_L(w) */
-        if (r != 0) {
-            const double *P = h->parent + 3 * (f * nodes + nd);
-            acc0 += v * r * P[0], acc1 += v * r * P[1], acc2 += v * r * P[2];
+        free(buf);
+    }
+    if (oom || bad_row >= 0) {
+        tw_haar_rows_free(out);
+        if (bad_row < 0)
+            return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "haar: out of memory packing");
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "haar: row %ld has index %u, beyond the domain's %zu", bad_row,
+                            (unsigned)bad_idx, count);
+    }
+    /* compact: move every row down to the end of the previous one */
+    uint64_t w = 0;
+    for (size_t r = 0; r < rows; r++) {
+        uint64_t n = (uint64_t)out->face[r * (F + 1) + F] + 1;
+        if (w != out->off[r])
+            memmove(out->node + w, out->node + out->off[r], n * sizeof *out->node);
+        out->off[r] = w;
+        w += n;
+    }
+    out->off[rows] = w;
+    tw_haar_node *shrunk = realloc(out->node, (w ? w : 1) * sizeof *out->node);
+    if (shrunk) out->node = shrunk;
+    return TW_OK;
+}
+
+void tw_haar_rows_free(tw_haar_rows *r)
+{
+    if (!r) return;
+    free(r->off);
+    free(r->face);
+    free(r->node);
+    r->off = NULL;
+    r->face = NULL;
+    r->node = NULL;
+}
+
+/* ---- evaluation ------------------------------------------------------------------------ */
+
+/* The ancestors of the current node during one face's merge; entry 0 is the face's φ0. */
+typedef struct haar_stack {
+    uint32_t end[TW_DOMAIN_MAX_LEVEL + 2];    /* key where the entry's subtree ends */
+    uint32_t qshift[TW_DOMAIN_MAX_LEVEL + 2]; /* its child-quadrant shift */
+    double q[TW_DOMAIN_MAX_LEVEL + 2][8];     /* P_V on its 4 child quadrants, then P_ρ */
+} haar_stack;
+
+/* Evaluates one vertex, portable C (the reference order of operations). */
+static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
+                               const uint32_t *fv, const tw_haar_node *R, const uint32_t *fr,
+                               double out[3])
+{
+    haar_stack st;
+    st.end[0] = TW_HAAR_KEY_END;
+    st.qshift[0] = 0;
+    double acc[3] = {0, 0, 0};
+    for (unsigned f = 0; f < h->faces; f++) {
+        size_t i = fv[f], ie = fv[f + 1], j = fr[f], je = fr[f + 1];
+        if (i == ie || j == je) continue; /* V or ρ̃ is zero on the whole face */
+        /* φ0 (case 1) starts the stack: the parent sum of every level-0 wavelet */
+        double v0 = 0, r0 = 0;
+        if ((V[i].key & 15) == 0) v0 = V[i++].w[0];
+        if ((R[j].key & 15) == 0) r0 = R[j++].w[0];
+        const double *T0 = h->table + 12 * (size_t)f;
+        for (int c = 0; c < 3; c++) acc[c] += v0 * r0 * T0[4 * c];
+        for (int q = 0; q < 4; q++) st.q[0][q] = v0, st.q[0][4 + q] = r0;
+        unsigned sp = 1;
+        while (i < ie || j < je) {
+            const tw_haar_node *a = V + i, *b = R + j;
+            uint32_t kv = a->key, kr = b->key, k = kv < kr ? kv : kr;
+            double mv = kv == k, mr = kr == k;
+            double v1 = mv * a->w[0], v2 = mv * a->w[1], v3 = mv * a->w[2];
+            double r1 = mr * b->w[0], r2 = mr * b->w[1], r3 = mr * b->w[2];
+            i += kv == k;
+            j += kr == k;
+            while (k >= st.end[sp - 1]) sp--;
+            unsigned qd = (k >> st.qshift[sp - 1]) & 3;
+            double pv = st.q[sp - 1][qd], pr = st.q[sp - 1][4 + qd];
+            const tw_haar_level *lv = h->lev + (k & 15);
+            const double *T = h->table + 12 * (lv->lbase + (k >> lv->shift));
+            double amp = lv->amp;
+            double s = v1 * r1 + v2 * r2 + v3 * r3;
+            double u1 = v1 * pr + r1 * pv + amp * (v2 * r3 + v3 * r2);
+            double u2 = v2 * pr + r2 * pv + amp * (v1 * r3 + v3 * r1);
+            double u3 = v3 * pr + r3 * pv + amp * (v1 * r2 + v2 * r1);
+            for (int c = 0; c < 3; c++) {
+                const double *Tc = T + 4 * c;
+                acc[c] += s * Tc[0] + u1 * Tc[1] + u2 * Tc[2] + u3 * Tc[3];
+            }
+            st.end[sp] = (k & ~15u) + (1u << lv->shift);
+            st.qshift[sp] = lv->qshift;
+            for (int q = 0; q < 4; q++) {
+                st.q[sp][q] = pv + (lv->inc[0][q] * v1 + lv->inc[1][q] * v2 + lv->inc[2][q] * v3);
+                st.q[sp][4 + q] =
+                    pr + (lv->inc[0][q] * r1 + lv->inc[1][q] * r2 + lv->inc[2][q] * r3);
+            }
+            sp++;
         }
-        /* case 2 with ρ coarser: V_w L_w P_ρ(w) (no walk when the light has no w) */
-        if (Lw[0] != 0 || Lw[1] != 0 || Lw[2] != 0) {
-            double pr = haar_parent_sum(rf, l, ty, tx);
-            acc0 += v * pr * Lw[0], acc1 += v * pr * Lw[1], acc2 += v * pr * Lw[2];
-        }
-        /* case 3: the other two types of the node carried by L and ρ */
-        size_t s0 = 1 + 3 * nd;
-        unsigned t1 = type == 0 ? 1 : 0, t2 = type == 2 ? 1 : 2;
-        double r1 = rf[s0 + t1], r2 = rf[s0 + t2];
-        if (r1 != 0 || r2 != 0) {
-            double amp = v * (double)(1u << l);
-            const double *L1 = h->coef + 3 * (base + s0 + t1), *L2 = h->coef + 3 * (base + s0 + t2);
-            acc0 += amp * (L1[0] * r2 + L2[0] * r1);
-            acc1 += amp * (L1[1] * r2 + L2[1] * r1);
-            acc2 += amp * (L1[2] * r2 + L2[2] * r1);
-        }
     }
-    /* case 2 with V coarser: L_w ρ_w P_V(w) */
-    for (size_t e = 0; e < nr; e++) {
-        size_t w = ri[e], base = w >> shift << shift, s = h->slot[w & mask];
-        const double *Lw = h->coef + 3 * (base + s);
-        if (s == 0 || (Lw[0] == 0 && Lw[1] == 0 && Lw[2] == 0)) continue;
-        uint32_t code = h->node[(s - 1) / 3];
-        double pv = haar_parent_sum(dv + base, code & 31, (code >> 5) & 8191, code >> 18);
-        if (pv == 0) continue;
-        double r = rv[e];
-        acc0 += r * pv * Lw[0], acc1 += r * pv * Lw[1], acc2 += r * pv * Lw[2];
-    }
-    for (size_t e = 0; e < nv; e++) {
-        size_t w = vi[e];
-        dv[(w >> shift << shift) + h->slot[w & mask]] = 0;
-    }
-    for (size_t e = 0; e < nr; e++) {
-        size_t w = ri[e];
-        dr[(w >> shift << shift) + h->slot[w & mask]] = 0;
-    }
-    out[0] = acc0, out[1] = acc1, out[2] = acc2;
+    out[0] = acc[0], out[1] = acc[1], out[2] = acc[2];
+}
+
+const char *tw_haar_kernel(void)
+{
+    return "portable";
+}
+
+void tw_haar_eval(const tw_haar_light *h, const tw_haar_rows *v, const tw_haar_rows *rho,
+                  size_t row, double out[3])
+{
+    unsigned F1 = h->faces + 1;
+    haar_eval_portable(h, v->node + v->off[row], v->face + row * F1, rho->node + rho->off[row],
+                       rho->face + row * F1, out);
 }

@@ -92,14 +92,21 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
     r = tw_light_budget(&light, q->budget_l, q->budget_per_face, err);
     if (r != TW_OK) goto fail_light;
     st->light_kept = light.kept;
-    tw_eval_plan plan = {NULL, NULL};
+    tw_eval_plan plan = {.haar = NULL};
     tw_haar_light haar;
+    tw_haar_rows hv, hrho;
     tw_contracted con;
     memset(&haar, 0, sizeof haar);
+    memset(&hv, 0, sizeof hv);
+    memset(&hrho, 0, sizeof hrho);
     memset(&con, 0, sizeof con);
     if (q->path == TW_PATH_HAAR) {
         r = tw_haar_prepare(&light, &haar, err);
+        if (r == TW_OK) r = tw_haar_pack(&haar, q->v, q->stride, &hv, err);
+        if (r == TW_OK) r = tw_haar_pack(&haar, q->rho, q->stride, &hrho, err);
         plan.haar = &haar;
+        plan.haar_v = &hv;
+        plan.haar_rho = &hrho;
     } else {
         tw_contracted *cp = q->reuse ? q->reuse : &con;
         if (!cp->m)
@@ -135,6 +142,8 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
         st->nnz_rho += q->rho->off[v + 1] - q->rho->off[v];
     }
 fail_plan:
+    tw_haar_rows_free(&hv);
+    tw_haar_rows_free(&hrho);
     tw_haar_free(&haar);
     tw_contracted_free(&con);
 fail_light:

@@ -70,39 +70,88 @@ tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *er
 /* Frees the arrays of a tw_csr built by this module; NULL or zeroed is fine. */
 void tw_csr_free(tw_csr *c);
 
-/* ---- Haar closed form (Ng et al. 2004) ----------------------------------------------- */
+/* ---- Haar closed form (Ng et al. 2004), as a depth-first merge (haar.c) ---------------- */
 
-/* The light prepared for the Haar tree path, in node-major order: within a face, slot 0 is
- * φ0 and slot 1 + 3·node + (type − 1) the wavelet of `type` at `node`, so the three
- * wavelets of a node (and the node's parent sum) share cache lines. */
+/* Depth-first keys, the storage order of the Haar path (kept by tw_haar_prepare and
+ * tw_haar_pack; haar.c's header derives the evaluation from them):
+ *   1. The φ0 of face f has key f << (2L + 4).  Node (l, ty, tx) of face f (its wavelets ad,
+ *      da, dd) has key ((f << 2L) | m << 2(L − l)) << 4 | (l + 1), m the Morton code of
+ *      (ty, tx) (two bits per level, coarsest first, the ty bit the higher one).  The low
+ *      four bits, lev = key & 15, are 0 for φ0 and l + 1 for a node.
+ *   2. Ascending keys are the depth-first pre-order of each face's quadtree, faces in order,
+ *      every node after its ancestors (and after its face's φ0).
+ *   3. The keys of a node's subtree (it and its descendants) are exactly those in
+ *      [key & ~15, (key & ~15) + (1 << shift(lev))); a descendant with key k lies in the
+ *      child quadrant q = (k >> qshift(lev)) & 3 (bit 0: second half in u, bit 1: in v).
+ *   4. All keys are below TW_HAAR_KEY_END (= INT32_MAX), which ends every packed row. */
+#define TW_HAAR_KEY_END 0x7fffffffu
+
+/* Constants of one key level lev (0 = φ0, l + 1 = node level l). */
+typedef struct tw_haar_level {
+    uint32_t shift;     /* subtree span 1 << shift; key >> shift = face·4^l + m (φ0: face) */
+    uint32_t qshift;    /* child quadrant of a descendant key k: (k >> qshift) & 3 */
+    size_t lbase;       /* first light-table entry of this level */
+    double amp;         /* 2^l, the value C of the three distinct wavelets of a node (φ0: 0) */
+    double inc[3][4];   /* what a unit ad, da, dd coefficient adds on each child quadrant
+                           (2^l·sign); φ0: 1 on every quadrant for slot 0, nothing else */
+} tw_haar_level;
+
+/* The light prepared for the Haar path: one table entry of 16 doubles per φ0 and per node,
+ * level-major (entry lbase(lev) + (key >> shift(lev))): P[4] the light's parent sum on the
+ * node's square (φ0 and every coarser wavelet; for a φ0 entry the φ0 coefficient itself),
+ * then ad[4], da[4], dd[4]; RGB in lanes 0..2, lane 3 zero. */
 typedef struct tw_haar_light {
-    unsigned faces;   /* 6 or 1 */
-    unsigned level;   /* L */
-    unsigned side;    /* N */
-    size_t count;     /* faces·N² */
-    uint32_t *slot;   /* N²: face index b → node-major slot (owned) */
-    uint32_t *node;   /* (N²−1)/3 nodes: level | ty << 5 | tx << 18 (owned) */
-    double *coef;     /* faces·N² × 3: light coefficients by slot (owned) */
-    double *parent;   /* faces·nodes × 3: light's value on the node's square from φ0 and all
-                         coarser wavelets (owned) */
+    unsigned faces;     /* 6 or 1 */
+    unsigned level;     /* L */
+    size_t entries;     /* table entries: faces·(1 + (4^L − 1)/3) */
+    double *table;      /* entries × 16 doubles, 64-byte aligned (owned) */
+    uint32_t *skey;     /* N²: face index b → key within the face << 2 | type slot (owned) */
+    tw_haar_level lev[TW_DOMAIN_MAX_LEVEL + 1]; /* per lev = key & 15 */
 } tw_haar_light;
 
-/* Prepares `light` (which must be Haar coefficients) for tw_haar_eval (copies what it
- * needs).  Returns TW_ERR_OUT_OF_MEMORY on allocation failure. */
+/* One node of a packed V or ρ̃ row: the coefficients of its three wavelets. */
+typedef struct tw_haar_node {
+    uint32_t key;       /* depth-first key (invariant 1) or TW_HAAR_KEY_END */
+    float w[3];         /* ad, da, dd coefficients; a φ0 node holds φ0 in w[0], zeros */
+} tw_haar_node;
+
+/* Per-vertex sets repacked for the Haar path: each row's coefficients grouped per node, in
+ * ascending key order, closed by one TW_HAAR_KEY_END node.  A storage order of one signal
+ * only: V and ρ̃ are packed independently and meet only in tw_haar_eval. */
+typedef struct tw_haar_rows {
+    size_t rows;        /* vertices */
+    unsigned faces;     /* faces of the domain */
+    uint64_t *off;      /* rows + 1: row r owns nodes [off[r], off[r+1]) (owned) */
+    uint32_t *face;     /* rows·(faces + 1): start of face f in row r, relative to off[r];
+                           entry `faces` is the sentinel's position (owned) */
+    tw_haar_node *node; /* the nodes (owned) */
+} tw_haar_rows;
+
+/* Prepares `light` (which must be Haar coefficients) for tw_haar_eval: the table of parent
+ * sums and coefficients in key order (copies what it needs).  Returns
+ * TW_ERR_OUT_OF_MEMORY on allocation failure. */
 tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *err);
 
 /* Frees what tw_haar_prepare allocated; NULL or zeroed is fine. */
 void tw_haar_free(tw_haar_light *h);
 
-/* Returns the doubles of per-thread scratch tw_haar_eval needs (2·count, zeroed once). */
-size_t tw_haar_scratch_size(const tw_haar_light *h);
+/* Packs the rows r ≡ 0 (mod stride; 0 = 1) of `src` (any order within a row, unique
+ * indices) for h's domain; other rows are packed empty.  TW_ERR_INVALID_ARGUMENT names a
+ * row and index ≥ faces·N²; TW_ERR_OUT_OF_MEMORY.  Fills *out (free with
+ * tw_haar_rows_free). */
+tw_result tw_haar_pack(const tw_haar_light *h, const tw_csr *src, size_t stride,
+                       tw_haar_rows *out, tw_error *err);
 
-/* Computes out[c] = Σ_ijk V_i L_j ρ_k C_ijk for the Haar basis in closed form for one
- * vertex (V: nv entries, ρ: nr entries, unique domain-wide indices < count).  `scratch`
- * holds tw_haar_scratch_size doubles, all zero on entry; they are zero again on return. */
-void tw_haar_eval(const tw_haar_light *h, const uint32_t *vi, const float *vv, size_t nv,
-                  const uint32_t *ri, const float *rv, size_t nr, double *scratch,
-                  double out[3]);
+/* Frees what tw_haar_pack allocated; NULL or zeroed is fine. */
+void tw_haar_rows_free(tw_haar_rows *r);
+
+/* Computes out[c] = Σ_ijk V_i L_j ρ̃_k C_ijk for the Haar basis in closed form for row `row`
+ * of the packed V rows v and ρ̃ rows rho (packed for h), in one merge pass per face. */
+void tw_haar_eval(const tw_haar_light *h, const tw_haar_rows *v, const tw_haar_rows *rho,
+                  size_t row, double out[3]);
+
+/* Returns the name of the tw_haar_eval kernel this CPU runs ("avx2" or "portable"). */
+const char *tw_haar_kernel(void);
 
 /* ---- reference (no wavelets) ------------------------------------------------------- */
 
@@ -181,6 +230,8 @@ int tw_family_same(const tw_family *a, const tw_family *b);
 /* How a wavelet-domain render evaluates each vertex. */
 typedef struct tw_eval_plan {
     const tw_haar_light *haar;     /* Haar closed form, or NULL */
+    const tw_haar_rows *haar_v;    /*   with haar: the V rows packed by tw_haar_pack */
+    const tw_haar_rows *haar_rho;  /*   with haar: the ρ̃ rows packed by tw_haar_pack */
     const tw_contracted *tensor;   /* tensor contraction, or NULL (exactly one is set) */
 } tw_eval_plan;
 

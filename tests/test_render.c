@@ -48,6 +48,25 @@ static size_t random_row(uint64_t *st, size_t count, size_t n, uint32_t *idx, fl
     return m;
 }
 
+/* Evaluates one vertex on the Haar path the way a render does: packs the two rows into
+ * depth-first node order (tw_haar_pack) and merges them (tw_haar_eval). */
+static void haar_eval_row(const tw_haar_light *h, const uint32_t *vi, const float *vv,
+                          size_t nv, const uint32_t *ri, const float *rv, size_t nr,
+                          double out[3])
+{
+    uint64_t voff[2] = {0, nv}, roff[2] = {0, nr};
+    tw_csr v = {1, voff, (uint32_t *)vi, (float *)vv}, r = {1, roff, (uint32_t *)ri, (float *)rv};
+    tw_haar_rows pv, pr;
+    tw_error err;
+    int ok = tw_haar_pack(h, &v, 1, &pv, &err) == TW_OK;
+    ok = ok && tw_haar_pack(h, &r, 1, &pr, &err) == TW_OK;
+    CHECK(ok, "haar pack: %s", ok ? "" : err.message);
+    out[0] = out[1] = out[2] = NAN;
+    if (ok) tw_haar_eval(h, &pv, &pr, 0, out);
+    tw_haar_rows_free(&pv);
+    tw_haar_rows_free(&pr);
+}
+
 /* Haar closed form vs Σ_pixels V L ρ / N² (exact for the piecewise-constant Haar span). */
 static void test_haar_vs_pixels(uint64_t *st)
 {
@@ -64,7 +83,6 @@ static void test_haar_vs_pixels(uint64_t *st)
                         light.coef[3 * e] = light.coef[3 * e + 1] = light.coef[3 * e + 2] = 0;
             tw_haar_light h;
             CHECK(tw_haar_prepare(&light, &h, NULL) == TW_OK, "haar prepare L=%u", L);
-            double *scratch = calloc(tw_haar_scratch_size(&h), sizeof(double));
             uint32_t vi[64], ri[64];
             float vv[64], rv[64];
             for (int trial = 0; trial < 6; trial++) {
@@ -79,7 +97,7 @@ static void test_haar_vs_pixels(uint64_t *st)
                     }
                 }
                 double got[3];
-                tw_haar_eval(&h, vi, vv, nv, ri, rv, nr, scratch, got);
+                haar_eval_row(&h, vi, vv, nv, ri, rv, nr, got);
                 double want[3] = {0, 0, 0};
                 for (unsigned f = 0; f < faces; f++)
                     for (unsigned p = 0; p < N; p++)
@@ -101,14 +119,186 @@ static void test_haar_vs_pixels(uint64_t *st)
                 for (int c = 0; c < 3; c++)
                     CHECK_NEAR(got[c], want[c], 1e-10, "haar L=%u kind=%d trial %d ch %d", L,
                                kind, trial, c);
-                int clean = 1;
-                for (size_t e = 0; e < tw_haar_scratch_size(&h); e++) clean &= scratch[e] == 0;
-                CHECK(clean, "haar scratch left zero (L=%u)", L);
             }
-            free(scratch);
             tw_haar_free(&h);
             free(light.coef);
         }
+}
+
+/* ---- the depth-first merge at L = 6 against pixel sums ----------------------------------- */
+
+/* Adds c·Ψ_b (haar_basis_at) to the N×N pixel image img of one face, over Ψ_b's square. */
+static void haar_splat(unsigned L, unsigned b, double c, double *img)
+{
+    unsigned N = 1u << L, p0 = 0, q0 = 0, side = N;
+    if (b != 0) {
+        unsigned row = b / N, col = b % N, l = 0;
+        while ((2u << l) <= row || (2u << l) <= col) l++;
+        unsigned s = 1u << l;
+        p0 = (row >= s ? row - s : row) << (L - l);
+        q0 = (col >= s ? col - s : col) << (L - l);
+        side = N >> l;
+    }
+    for (unsigned p = p0; p < p0 + side; p++)
+        for (unsigned q = q0; q < q0 + side; q++) img[p * N + q] += c * haar_basis_at(L, b, p, q);
+}
+
+/* Returns the face index of a random wavelet at level l (type 1..3) or φ0 (l = −1). */
+static unsigned haar_pick(uint64_t *st, unsigned L, int l)
+{
+    if (l < 0) return 0;
+    unsigned N = 1u << L, s = 1u << l, ty = (unsigned)(th_rand_u64(st) % s),
+             tx = (unsigned)(th_rand_u64(st) % s), type = 1 + (unsigned)(th_rand_u64(st) % 3);
+    return type == 1 ? ty * N + s + tx : type == 2 ? (s + ty) * N + tx : (s + ty) * N + s + tx;
+}
+
+/* Appends index face·N² + b with value x to a row unless it is there already. */
+static void haar_add(uint32_t *idx, float *val, size_t *n, uint32_t i, float x)
+{
+    for (size_t e = 0; e < *n; e++)
+        if (idx[e] == i) return;
+    idx[*n] = i, val[*n] = x, (*n)++;
+}
+
+/* The merge path (tw_haar_pack + tw_haar_eval) equals Σ_faces Σ_pixels V·L·ρ̃ / N² of the
+ * pixel images built from the basis definition, at L = 6 on the cube, for: random sparse
+ * sets biased to coarse levels, sets where V and ρ̃ share nodes (same and other wavelets),
+ * a full ancestor chain against the deepest level, φ0 only, one side empty, faces only one
+ * side touches, and rows in shuffled order; with a dense light and a budgeted one. */
+static void test_haar_merge_l6(uint64_t *st)
+{
+    const unsigned L = 6, N = 64, F = 6;
+    const size_t n2 = (size_t)N * N, count = F * n2, cap = 1200;
+    tw_domain dom = {TW_DOMAIN_CUBE, L};
+    tw_light light = {dom, F, N, count, malloc(3 * count * sizeof(double)), count};
+    double *limg = malloc(3 * count * sizeof *limg), *vimg = malloc(n2 * sizeof *vimg),
+           *rimg = malloc(n2 * sizeof *rimg);
+    uint32_t *vi = malloc(cap * sizeof *vi), *ri = malloc(cap * sizeof *ri);
+    float *vv = malloc(cap * sizeof *vv), *rv = malloc(cap * sizeof *rv);
+    for (int sparse = 0; sparse < 2; sparse++) {
+        for (size_t e = 0; e < 3 * count; e++) light.coef[e] = 2 * th_rand_unit(st) - 1;
+        if (sparse) /* a budgeted light: most coefficients zero, φ0 kept on some faces */
+            for (size_t e = 0; e < count; e++)
+                if (th_rand_unit(st) < 0.9)
+                    light.coef[3 * e] = light.coef[3 * e + 1] = light.coef[3 * e + 2] = 0;
+        memset(limg, 0, 3 * count * sizeof *limg);
+        for (unsigned f = 0; f < F; f++)
+            for (int c = 0; c < 3; c++) {
+                double *img = vimg; /* per channel, then interleave */
+                memset(img, 0, n2 * sizeof *img);
+                for (size_t b = 0; b < n2; b++)
+                    if (light.coef[3 * (f * n2 + b) + c] != 0)
+                        haar_splat(L, (unsigned)b, light.coef[3 * (f * n2 + b) + c], img);
+                for (size_t p = 0; p < n2; p++) limg[3 * (f * n2 + p) + c] = img[p];
+            }
+        tw_haar_light h;
+        CHECK(tw_haar_prepare(&light, &h, NULL) == TW_OK, "haar prepare L=6");
+        for (int kind = 0; kind < 9; kind++) {
+            size_t nv = 0, nr = 0;
+            unsigned fa = (unsigned)(th_rand_u64(st) % F), fb = (fa + 1) % F;
+            if (kind == 0 || kind == 1) { /* random, coarse-biased, over all faces */
+                size_t want = kind == 0 ? 300 : 40;
+                while (nv < want || nr < want) {
+                    int l = -1;
+                    while (l + 1 < (int)L && (th_rand_u64(st) & 1)) l++;
+                    uint32_t i = (uint32_t)((th_rand_u64(st) % F) * n2 + haar_pick(st, L, l));
+                    if (nv < want) haar_add(vi, vv, &nv, i, (float)(2 * th_rand_unit(st) - 1));
+                    l = -1;
+                    while (l + 1 < (int)L && (th_rand_u64(st) & 1)) l++;
+                    i = (uint32_t)((th_rand_u64(st) % F) * n2 + haar_pick(st, L, l));
+                    if (nr < want) haar_add(ri, rv, &nr, i, (float)(2 * th_rand_unit(st) - 1));
+                }
+            } else if (kind == 2) { /* shared nodes: all 3×3 type pairs on the same nodes */
+                for (int k = 0; k < 60; k++) {
+                    unsigned l = (unsigned)(th_rand_u64(st) % L), s = 1u << l;
+                    unsigned ty = (unsigned)(th_rand_u64(st) % s), tx = (unsigned)(th_rand_u64(st) % s);
+                    uint32_t base = (uint32_t)(fa * n2);
+                    uint32_t b[3] = {ty * N + s + tx, (s + ty) * N + tx, (s + ty) * N + s + tx};
+                    for (int t = 0; t < 3; t++) {
+                        if (th_rand_u64(st) & 1) haar_add(vi, vv, &nv, base + b[t], (float)(2 * th_rand_unit(st) - 1));
+                        if (th_rand_u64(st) & 1) haar_add(ri, rv, &nr, base + b[t], (float)(2 * th_rand_unit(st) - 1));
+                    }
+                }
+                haar_add(vi, vv, &nv, (uint32_t)(fa * n2), 0.75f);
+                haar_add(ri, rv, &nr, (uint32_t)(fa * n2), -0.5f);
+            } else if (kind == 3 || kind == 4) { /* a full chain of ancestors vs the finest */
+                unsigned py = (unsigned)(th_rand_u64(st) % N), px = (unsigned)(th_rand_u64(st) % N);
+                uint32_t *ci = kind == 3 ? vi : ri, *di = kind == 3 ? ri : vi;
+                float *cv = kind == 3 ? vv : rv, *dv = kind == 3 ? rv : vv;
+                size_t *cn = kind == 3 ? &nv : &nr, *dn = kind == 3 ? &nr : &nv;
+                haar_add(ci, cv, cn, (uint32_t)(fa * n2), 1.0f);
+                for (unsigned l = 0; l < L; l++) {
+                    unsigned s = 1u << l, ty = py >> (L - l), tx = px >> (L - l);
+                    haar_add(ci, cv, cn, (uint32_t)(fa * n2 + ty * N + s + tx), 0.5f);
+                    haar_add(ci, cv, cn, (uint32_t)(fa * n2 + (s + ty) * N + tx), -0.25f);
+                    haar_add(ci, cv, cn, (uint32_t)(fa * n2 + (s + ty) * N + s + tx), 0.125f);
+                }
+                for (int k = 0; k < 12; k++) { /* finest wavelets near the pixel */
+                    unsigned s = N / 2, ty = ((py >> 1) + (unsigned)(k % 3)) % s,
+                             tx = ((px >> 1) + (unsigned)(k / 3)) % s;
+                    haar_add(di, dv, dn, (uint32_t)(fa * n2 + (s + ty) * N + s + tx - (k & 1) * s), (float)(k - 5));
+                }
+            } else if (kind == 5) { /* φ0 only, on two faces, one of them shared */
+                haar_add(vi, vv, &nv, (uint32_t)(fa * n2), 0.8f);
+                haar_add(vi, vv, &nv, (uint32_t)(fb * n2), -0.3f);
+                haar_add(ri, rv, &nr, (uint32_t)(fa * n2), 0.6f);
+            } else if (kind == 6) { /* φ0 of V against wavelets of ρ̃ and vice versa */
+                haar_add(vi, vv, &nv, (uint32_t)(fa * n2), 0.9f);
+                haar_add(ri, rv, &nr, (uint32_t)(fb * n2), 0.4f);
+                for (int k = 0; k < 40; k++) {
+                    haar_add(ri, rv, &nr, (uint32_t)(fa * n2 + haar_pick(st, L, (int)(th_rand_u64(st) % L))), (float)(2 * th_rand_unit(st) - 1));
+                    haar_add(vi, vv, &nv, (uint32_t)(fb * n2 + haar_pick(st, L, (int)(th_rand_u64(st) % L))), (float)(2 * th_rand_unit(st) - 1));
+                }
+            } else if (kind == 7) { /* V empty; then ρ̃ empty (both give 0) */
+                for (int k = 0; k < 30; k++)
+                    haar_add(ri, rv, &nr, (uint32_t)(fa * n2 + haar_pick(st, L, (int)(th_rand_u64(st) % L) - 1)), 1.0f);
+            } else { /* disjoint faces: V on fa, ρ̃ on fb */
+                for (int k = 0; k < 30; k++) {
+                    haar_add(vi, vv, &nv, (uint32_t)(fa * n2 + haar_pick(st, L, (int)(th_rand_u64(st) % L) - 1)), 1.0f);
+                    haar_add(ri, rv, &nr, (uint32_t)(fb * n2 + haar_pick(st, L, (int)(th_rand_u64(st) % L) - 1)), 1.0f);
+                }
+            }
+            /* rows in any order: shuffle (the pack sorts) */
+            for (size_t e = nv; e > 1; e--) {
+                size_t o = th_rand_u64(st) % e;
+                uint32_t ti = vi[e - 1]; vi[e - 1] = vi[o]; vi[o] = ti;
+                float tv = vv[e - 1]; vv[e - 1] = vv[o]; vv[o] = tv;
+            }
+            double got[3], want[3] = {0, 0, 0};
+            for (int swap = 0; swap < (kind == 7 ? 2 : 1); swap++) {
+                const uint32_t *ai = swap ? ri : vi, *bi = swap ? vi : ri;
+                const float *av = swap ? rv : vv, *bv = swap ? vv : rv;
+                size_t na = swap ? nr : nv, nb = swap ? nv : nr;
+                haar_eval_row(&h, ai, av, na, bi, bv, nb, got);
+                want[0] = want[1] = want[2] = 0;
+                double scale = 0;
+                for (unsigned f = 0; f < F; f++) {
+                    memset(vimg, 0, n2 * sizeof *vimg);
+                    memset(rimg, 0, n2 * sizeof *rimg);
+                    for (size_t e = 0; e < na; e++)
+                        if (ai[e] / n2 == f) haar_splat(L, (unsigned)(ai[e] % n2), av[e], vimg);
+                    for (size_t e = 0; e < nb; e++)
+                        if (bi[e] / n2 == f) haar_splat(L, (unsigned)(bi[e] % n2), bv[e], rimg);
+                    for (size_t p = 0; p < n2; p++)
+                        for (int c = 0; c < 3; c++) {
+                            double t = vimg[p] * limg[3 * (f * n2 + p) + c] * rimg[p] / (double)n2;
+                            want[c] += t;
+                            scale += fabs(t);
+                        }
+                }
+                for (int c = 0; c < 3; c++)
+                    CHECK_NEAR(got[c], want[c], 1e-12 * (1 + scale),
+                               "merge L=6 light %s kind %d swap %d ch %d (nV %zu nρ %zu)",
+                               sparse ? "sparse" : "dense", kind, swap, c, na, nb);
+                if (kind >= 7)
+                    CHECK(got[0] == 0 && got[1] == 0 && got[2] == 0, "kind %d gives exactly 0", kind);
+                if (kind == 5) /* φ0 only: V0 ρ0 L0 on the shared face */
+                    CHECK_NEAR(got[0], (double)0.8f * (double)0.6f * light.coef[3 * fa * n2], 1e-15, "φ0 only");
+            }
+        }
+        tw_haar_free(&h);
+    }
+    free(light.coef), free(limg), free(vimg), free(rimg), free(vi), free(ri), free(vv), free(rv);
 }
 
 /* CSR truncation keeps the n largest magnitudes, sorted by index. */
@@ -171,9 +361,8 @@ static void test_haar_projected(uint64_t *st)
     CHECK(tw_light_project(&light, &dom, haar, lt, NULL) == TW_OK, "project light");
     tw_haar_light h;
     tw_haar_prepare(&light, &h, NULL);
-    double *scratch = calloc(tw_haar_scratch_size(&h), sizeof(double));
     double got[3], want[3] = {0, 0, 0};
-    tw_haar_eval(&h, vi, vv, nv, ri, rv, nr, scratch, got);
+    haar_eval_row(&h, vi, vv, nv, ri, rv, nr, got);
     for (size_t t = 0; t < count; t++)
         for (int c = 0; c < 3; c++) want[c] += vt[t] * lt[3 * t + c] * rt[t] / (double)n2;
     for (int c = 0; c < 3; c++)
@@ -204,7 +393,6 @@ static void test_haar_projected(uint64_t *st)
               strstr(err.message, "texel 300") != NULL,
           "NaN texel named: %s", err.message);
     tw_light_free(&cut);
-    free(scratch);
     tw_haar_free(&h);
     tw_light_free(&light);
     free(vi), free(vv), free(ri), free(rv), free(lt), free(vt), free(rt);
@@ -252,7 +440,6 @@ static void test_furnace_haar(void)
         tw_light_project(&light, &dom, haar, lt, NULL);
         tw_haar_light h;
         tw_haar_prepare(&light, &h, NULL);
-        double *scratch = calloc(tw_haar_scratch_size(&h), sizeof(double));
         for (int k = 0; k < 3; k++) {
             lambert_rho(&dom, normals[k], 1.0, 4, rt);
             uint32_t *vi, *ri;
@@ -261,12 +448,11 @@ static void test_furnace_haar(void)
             project_row(&dom, haar, vt, &vi, &vv, &nv);
             project_row(&dom, haar, rt, &ri, &rv, &nr);
             double got[3];
-            tw_haar_eval(&h, vi, vv, nv, ri, rv, nr, scratch, got);
+            haar_eval_row(&h, vi, vv, nv, ri, rv, nr, got);
             for (int c = 0; c < 3; c++)
                 CHECK_NEAR(got[c], 1.0, 2e-3, "furnace haar kind %d normal %d ch %d", kind, k, c);
             free(vi), free(vv), free(ri), free(rv);
         }
-        free(scratch);
         tw_haar_free(&h);
         tw_light_free(&light);
         free(vt), free(rt), free(lt);
@@ -339,6 +525,7 @@ int main(void)
     uint64_t st = th_seed();
     test_truncate();
     test_haar_vs_pixels(&st);
+    test_haar_merge_l6(&st);
     test_haar_projected(&st);
     test_furnace_haar();
     test_reference_analytic();

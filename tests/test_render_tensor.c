@@ -87,7 +87,7 @@ static tw_result tensor_render(tw_tensor *t, const synth *s, unsigned threads, d
     r = tw_contract_light(t, &light, &s->v, &s->rho, 0, (size_t)256 << 20, &m, &err);
     CHECK(r == TW_OK, "contract: %s", err.message);
     if (r == TW_OK) {
-        tw_eval_plan plan = {NULL, &m};
+        tw_eval_plan plan = {.tensor = &m};
         tw_render_wavelet(&plan, &s->v, &s->rho, 1, threads, rgb, NULL);
         tw_contracted_free(&m);
     }
@@ -107,7 +107,11 @@ static void test_haar_file_vs_tree(const char *sep, const char *mat, uint64_t *s
     tw_light_project(&light, &s.dom, haar, s.tex, NULL);
     tw_haar_light h;
     tw_haar_prepare(&light, &h, NULL);
-    tw_eval_plan plan = {&h, NULL};
+    tw_haar_rows hv, hr;
+    CHECK(tw_haar_pack(&h, &s.v, 1, &hv, NULL) == TW_OK &&
+              tw_haar_pack(&h, &s.rho, 1, &hr, NULL) == TW_OK,
+          "haar pack");
+    tw_eval_plan plan = {.haar = &h, .haar_v = &hv, .haar_rho = &hr};
     tw_render_wavelet(&plan, &s.v, &s.rho, 1, 1, tree, NULL);
     tw_tensor *ts = NULL, *tm = NULL;
     CHECK(tw_tensor_open(sep, NULL, &ts, NULL) == TW_OK, "open %s", sep);
@@ -123,6 +127,8 @@ static void test_haar_file_vs_tree(const char *sep, const char *mat, uint64_t *s
     }
     tw_tensor_release(ts);
     tw_tensor_release(tm);
+    tw_haar_rows_free(&hv);
+    tw_haar_rows_free(&hr);
     tw_haar_free(&h);
     tw_light_free(&light);
     tw_family_destroy(haar);
