@@ -345,15 +345,121 @@ static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
     out[0] = acc[0], out[1] = acc[1], out[2] = acc[2];
 }
 
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#define HAAR_AVX2 1
+
+/* Evaluates one vertex with AVX2 + FMA: the same sums as haar_eval_portable, with a node's
+ * three wavelets (and its s = Σ v_t r_t) as lanes 1..3 (0) of one vector, the three colour
+ * channels as three accumulators (horizontal sums at the end), and the four child-quadrant
+ * parent sums of a pushed node as a 4-point Walsh–Hadamard transform of (P, 2^l·w). */
+__attribute__((target("avx2,fma"))) static void
+haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
+               const tw_haar_node *R, const uint32_t *fr, double out[3])
+{
+    uint32_t end[TW_DOMAIN_MAX_LEVEL + 2], qsh[TW_DOMAIN_MAX_LEVEL + 2];
+    double q[TW_DOMAIN_MAX_LEVEL + 2][8] __attribute__((aligned(32)));
+    end[0] = TW_HAAR_KEY_END;
+    qsh[0] = 0;
+    const __m256d sg1 = _mm256_setr_pd(1, -1, 1, -1), sg2 = _mm256_setr_pd(1, 1, -1, -1);
+    const __m128 lanes123 = _mm_castsi128_ps(_mm_setr_epi32(0, -1, -1, -1));
+    __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0;
+    for (unsigned f = 0; f < h->faces; f++) {
+        size_t i = fv[f], ie = fv[f + 1], j = fr[f], je = fr[f + 1];
+        if (i == ie || j == je) continue;
+        double v0 = 0, r0 = 0;
+        if ((V[i].key & 15) == 0) v0 = V[i++].w[0];
+        if ((R[j].key & 15) == 0) r0 = R[j++].w[0];
+        const double *T0 = h->table + 12 * (size_t)f;
+        __m256d u0 = _mm256_setr_pd(v0 * r0, 0, 0, 0);
+        acc0 = _mm256_fmadd_pd(u0, _mm256_load_pd(T0), acc0);
+        acc1 = _mm256_fmadd_pd(u0, _mm256_load_pd(T0 + 4), acc1);
+        acc2 = _mm256_fmadd_pd(u0, _mm256_load_pd(T0 + 8), acc2);
+        _mm256_store_pd(q[0], _mm256_set1_pd(v0));
+        _mm256_store_pd(q[0] + 4, _mm256_set1_pd(r0));
+        unsigned sp = 1;
+        while (i < ie || j < je) {
+            uint32_t kv = V[i].key, kr = R[j].key, k = kv < kr ? kv : kr;
+            __m128 mv = _mm_and_ps(lanes123, _mm_castsi128_ps(_mm_set1_epi32(-(int)(kv == k))));
+            __m128 mr = _mm_and_ps(lanes123, _mm_castsi128_ps(_mm_set1_epi32(-(int)(kr == k))));
+            __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)(V + i)), mv));
+            __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)(R + j)), mr));
+            i += kv == k;
+            j += kr == k;
+            while (k >= end[sp - 1]) sp--;
+            unsigned qd = (k >> qsh[sp - 1]) & 3;
+            __m256d pv = _mm256_broadcast_sd(q[sp - 1] + qd);
+            __m256d pr = _mm256_broadcast_sd(q[sp - 1] + 4 + qd);
+            const tw_haar_level *lv = h->lev + (k & 15);
+            const double *T = h->table + 12 * (lv->lbase + (k >> lv->shift));
+            __m256d amp = _mm256_broadcast_sd(&lv->amp);
+            /* s = Σ v_t r_t into lane 0 (lane 0 of vw, rw is zero) */
+            __m256d vr = _mm256_mul_pd(vw, rw);
+            __m256d t = _mm256_add_pd(vr, _mm256_permute_pd(vr, 0x5));
+            __m256d s4 = _mm256_add_pd(t, _mm256_permute4x64_pd(t, 0x4e));
+            /* cross terms: lane 1 v2 r3 + v3 r2, lane 2 v1 r3 + v3 r1, lane 3 v1 r2 + v2 r1 */
+            __m256d va = _mm256_permute4x64_pd(vw, 0x58), rb = _mm256_permute4x64_pd(rw, 0xbc);
+            __m256d vb = _mm256_permute4x64_pd(vw, 0xbc), ra = _mm256_permute4x64_pd(rw, 0x58);
+            __m256d x = _mm256_fmadd_pd(vb, ra, _mm256_mul_pd(va, rb));
+            __m256d u = _mm256_fmadd_pd(amp, x, _mm256_fmadd_pd(vw, pr, _mm256_mul_pd(rw, pv)));
+            u = _mm256_blend_pd(u, s4, 0x1);
+            acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(T), acc0);
+            acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 4), acc1);
+            acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 8), acc2);
+            /* push: quadrant parent sums = WHT of (P, 2^l ad, 2^l da, 2^l dd) */
+            end[sp] = (k & ~15u) + (1u << lv->shift);
+            qsh[sp] = lv->qshift;
+            __m256d yv = _mm256_blend_pd(_mm256_mul_pd(vw, amp), pv, 0x1);
+            __m256d yr = _mm256_blend_pd(_mm256_mul_pd(rw, amp), pr, 0x1);
+            __m256d zv = _mm256_fmadd_pd(yv, sg1, _mm256_permute_pd(yv, 0x5));
+            __m256d zr = _mm256_fmadd_pd(yr, sg1, _mm256_permute_pd(yr, 0x5));
+            _mm256_store_pd(q[sp], _mm256_fmadd_pd(zv, sg2, _mm256_permute4x64_pd(zv, 0x4e)));
+            _mm256_store_pd(q[sp] + 4, _mm256_fmadd_pd(zr, sg2, _mm256_permute4x64_pd(zr, 0x4e)));
+            sp++;
+        }
+    }
+    __m256d a01 = _mm256_hadd_pd(acc0, acc1); /* (a0_0+a0_1, a1_0+a1_1, a0_2+a0_3, a1_2+a1_3) */
+    __m128d s01 = _mm_add_pd(_mm256_castpd256_pd128(a01), _mm256_extractf128_pd(a01, 1));
+    __m128d a2 = _mm_add_pd(_mm256_castpd256_pd128(acc2), _mm256_extractf128_pd(acc2, 1));
+    out[0] = _mm_cvtsd_f64(s01);
+    out[1] = _mm_cvtsd_f64(_mm_unpackhi_pd(s01, s01));
+    out[2] = _mm_cvtsd_f64(_mm_add_sd(a2, _mm_unpackhi_pd(a2, a2)));
+}
+#endif
+
+/* Returns 1 when this CPU runs the AVX2 kernel. */
+static int haar_use_avx2(void)
+{
+#ifdef HAAR_AVX2
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+    return 0;
+#endif
+}
+
 const char *tw_haar_kernel(void)
 {
-    return "portable";
+    return haar_use_avx2() ? "avx2" : "portable";
+}
+
+void tw_haar_eval_with(int kernel, const tw_haar_light *h, const tw_haar_rows *v,
+                       const tw_haar_rows *rho, size_t row, double out[3])
+{
+    unsigned F1 = h->faces + 1;
+    const tw_haar_node *V = v->node + v->off[row], *R = rho->node + rho->off[row];
+    const uint32_t *fv = v->face + row * F1, *fr = rho->face + row * F1;
+#ifdef HAAR_AVX2
+    if (kernel != TW_HAAR_PORTABLE && haar_use_avx2()) {
+        haar_eval_avx2(h, V, fv, R, fr, out);
+        return;
+    }
+#endif
+    (void)kernel;
+    haar_eval_portable(h, V, fv, R, fr, out);
 }
 
 void tw_haar_eval(const tw_haar_light *h, const tw_haar_rows *v, const tw_haar_rows *rho,
                   size_t row, double out[3])
 {
-    unsigned F1 = h->faces + 1;
-    haar_eval_portable(h, v->node + v->off[row], v->face + row * F1, rho->node + rho->off[row],
-                       rho->face + row * F1, out);
+    tw_haar_eval_with(TW_HAAR_AUTO, h, v, rho, row, out);
 }
