@@ -349,20 +349,22 @@ static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
 #include <immintrin.h>
 #define HAAR_AVX2 1
 
-/* Evaluates one vertex with AVX2 + FMA: the same sums as haar_eval_portable, with a node's
- * three wavelets (and its s = Σ v_t r_t) as lanes 1..3 (0) of one vector, the three colour
- * channels as three accumulators (horizontal sums at the end), and the four child-quadrant
- * parent sums of a pushed node as a 4-point Walsh–Hadamard transform of (P, 2^l·w). */
+/* Evaluates one vertex with AVX2 + FMA (L ≤ 7): the same sums as haar_eval_portable, with
+ * a node's three wavelets (and its s = Σ v_t r_t) as lanes 1..3 (0) of one vector, the
+ * three colour channels as three accumulators (horizontal sums at the end), the four
+ * child-quadrant parent sums of a node as a 4-point Walsh–Hadamard transform of
+ * (P, 2^l·w), and the stack kept by level: lane lev of `ends` holds the subtree end of the
+ * last node visited at that level, so the present ancestors of key k are the lanes whose
+ * end exceeds k (every other lane ended at or before an earlier key) and the deepest of
+ * them is the top — found without a loop or a branch. */
 __attribute__((target("avx2,fma"))) static void
 haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
                const tw_haar_node *R, const uint32_t *fr, double out[3])
 {
-    uint32_t end[TW_DOMAIN_MAX_LEVEL + 2], qsh[TW_DOMAIN_MAX_LEVEL + 2];
-    double q[TW_DOMAIN_MAX_LEVEL + 2][8] __attribute__((aligned(32)));
-    end[0] = TW_HAAR_KEY_END;
-    qsh[0] = 0;
+    double q[8][8] __attribute__((aligned(32)));
     const __m256d sg1 = _mm256_setr_pd(1, -1, 1, -1), sg2 = _mm256_setr_pd(1, 1, -1, -1);
     const __m128 lanes123 = _mm_castsi128_ps(_mm_setr_epi32(0, -1, -1, -1));
+    const __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0;
     for (unsigned f = 0; f < h->faces; f++) {
         size_t i = fv[f], ie = fv[f + 1], j = fr[f], je = fr[f + 1];
@@ -377,7 +379,7 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
         acc2 = _mm256_fmadd_pd(u0, _mm256_load_pd(T0 + 8), acc2);
         _mm256_store_pd(q[0], _mm256_set1_pd(v0));
         _mm256_store_pd(q[0] + 4, _mm256_set1_pd(r0));
-        unsigned sp = 1;
+        __m256i ends = _mm256_setr_epi32((int)TW_HAAR_KEY_END, 0, 0, 0, 0, 0, 0, 0);
         while (i < ie || j < je) {
             uint32_t kv = V[i].key, kr = R[j].key, k = kv < kr ? kv : kr;
             __m128 mv = _mm_and_ps(lanes123, _mm_castsi128_ps(_mm_set1_epi32(-(int)(kv == k))));
@@ -386,11 +388,14 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)(R + j)), mr));
             i += kv == k;
             j += kr == k;
-            while (k >= end[sp - 1]) sp--;
-            unsigned qd = (k >> qsh[sp - 1]) & 3;
-            __m256d pv = _mm256_broadcast_sd(q[sp - 1] + qd);
-            __m256d pr = _mm256_broadcast_sd(q[sp - 1] + 4 + qd);
-            const tw_haar_level *lv = h->lev + (k & 15);
+            unsigned lev = k & 15;
+            const tw_haar_level *lv = h->lev + lev;
+            __m256i kk = _mm256_set1_epi32((int)k);
+            unsigned live = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
+            unsigned top = 31 - (unsigned)__builtin_clz(live);
+            unsigned qd = (k >> h->lev[top].qshift) & 3;
+            __m256d pv = _mm256_broadcast_sd(q[top] + qd);
+            __m256d pr = _mm256_broadcast_sd(q[top] + 4 + qd);
             const double *T = h->table + 12 * (lv->lbase + (k >> lv->shift));
             __m256d amp = _mm256_broadcast_sd(&lv->amp);
             /* s = Σ v_t r_t into lane 0 (lane 0 of vw, rw is zero) */
@@ -406,16 +411,16 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(T), acc0);
             acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 4), acc1);
             acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 8), acc2);
-            /* push: quadrant parent sums = WHT of (P, 2^l ad, 2^l da, 2^l dd) */
-            end[sp] = (k & ~15u) + (1u << lv->shift);
-            qsh[sp] = lv->qshift;
-            __m256d yv = _mm256_blend_pd(_mm256_mul_pd(vw, amp), pv, 0x1);
-            __m256d yr = _mm256_blend_pd(_mm256_mul_pd(rw, amp), pr, 0x1);
+            /* push at lane lev: quadrant parent sums = P + WHT(0, 2^l ad, 2^l da, 2^l dd) */
+            __m256i e = _mm256_set1_epi32((int)((k & ~15u) + (1u << lv->shift)));
+            ends = _mm256_blendv_epi8(ends, e, _mm256_cmpeq_epi32(iota, _mm256_set1_epi32((int)lev)));
+            __m256d yv = _mm256_mul_pd(vw, amp), yr = _mm256_mul_pd(rw, amp);
             __m256d zv = _mm256_fmadd_pd(yv, sg1, _mm256_permute_pd(yv, 0x5));
             __m256d zr = _mm256_fmadd_pd(yr, sg1, _mm256_permute_pd(yr, 0x5));
-            _mm256_store_pd(q[sp], _mm256_fmadd_pd(zv, sg2, _mm256_permute4x64_pd(zv, 0x4e)));
-            _mm256_store_pd(q[sp] + 4, _mm256_fmadd_pd(zr, sg2, _mm256_permute4x64_pd(zr, 0x4e)));
-            sp++;
+            zv = _mm256_fmadd_pd(zv, sg2, _mm256_permute4x64_pd(zv, 0x4e));
+            zr = _mm256_fmadd_pd(zr, sg2, _mm256_permute4x64_pd(zr, 0x4e));
+            _mm256_store_pd(q[lev], _mm256_add_pd(pv, zv));
+            _mm256_store_pd(q[lev] + 4, _mm256_add_pd(pr, zr));
         }
     }
     __m256d a01 = _mm256_hadd_pd(acc0, acc1); /* (a0_0+a0_1, a1_0+a1_1, a0_2+a0_3, a1_2+a1_3) */
@@ -449,7 +454,7 @@ void tw_haar_eval_with(int kernel, const tw_haar_light *h, const tw_haar_rows *v
     const tw_haar_node *V = v->node + v->off[row], *R = rho->node + rho->off[row];
     const uint32_t *fv = v->face + row * F1, *fr = rho->face + row * F1;
 #ifdef HAAR_AVX2
-    if (kernel != TW_HAAR_PORTABLE && haar_use_avx2()) {
+    if (kernel != TW_HAAR_PORTABLE && h->level <= 7 && haar_use_avx2()) {
         haar_eval_avx2(h, V, fv, R, fr, out);
         return;
     }
