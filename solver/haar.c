@@ -86,6 +86,12 @@ tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *e
     out->faces = F;
     out->level = L;
     haar_levels(L, F, out->lev);
+    for (unsigned v = 0; v <= L; v++) {
+        out->kp[v].shift = out->lev[v].shift;
+        out->kp[v].qshift = out->lev[v].qshift;
+        out->kp[v].lbase12 = 12 * out->lev[v].lbase;
+        out->kp[v].amp = out->lev[v].amp;
+    }
     out->entries = (size_t)F * (1 + (n2 - 1) / 3);
     size_t bytes = out->entries * 12 * sizeof *out->table;
     out->table = aligned_alloc(64, (bytes + 63) / 64 * 64);
@@ -349,30 +355,44 @@ static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
 #include <immintrin.h>
 #define HAAR_AVX2 1
 
+/* Quadrant parent sums of a node with parent sum p and coefficients w (lanes 1..3, lane 0
+ * zero): p + 2^l·WHT(0, ad, da, dd), a 4-point Walsh–Hadamard transform by two butterflies
+ * (lane q = quadrant q of render_internal.h invariant 3). */
+__attribute__((target("avx2,fma"))) static inline __m256d haar_quadrants(__m256d w, __m256d amp,
+                                                                       __m256d p)
+{
+    const __m256d sg1 = _mm256_setr_pd(1, -1, 1, -1), sg2 = _mm256_setr_pd(1, 1, -1, -1);
+    __m256d z = _mm256_fmadd_pd(w, sg1, _mm256_permute_pd(w, 0x5));
+    z = _mm256_fmadd_pd(z, sg2, _mm256_permute4x64_pd(z, 0x4e));
+    return _mm256_fmadd_pd(amp, z, p);
+}
+
 /* Evaluates one vertex with AVX2 + FMA (L ≤ 7): the same sums as haar_eval_portable, with
  * a node's three wavelets (and its s = Σ v_t r_t) as lanes 1..3 (0) of one vector, the
  * three colour channels as three accumulators (horizontal sums at the end), the four
- * child-quadrant parent sums of a node as a 4-point Walsh–Hadamard transform of
- * (P, 2^l·w), and the stack kept by level: lane lev of `ends` holds the subtree end of the
- * last node visited at that level, so the present ancestors of key k are the lanes whose
- * end exceeds k (every other lane ended at or before an earlier key) and the deepest of
- * them is the top — found without a loop or a branch. */
+ * child-quadrant parent sums of a node by haar_quadrants, and the stack kept by level:
+ * lane lev of `ends` holds the subtree end of the last node visited at that level, so the
+ * present ancestors of key k are the lanes whose end exceeds k (every other lane ended at
+ * or before an earlier key) and the deepest of them is the top — found without a loop.
+ * Nodes of only V or only ρ̃ (most of them) take a shorter branch: there s and the cross
+ * terms vanish and the other signal's parent sum passes to the children unchanged. */
 __attribute__((target("avx2,fma"))) static void
 haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
                const tw_haar_node *R, const uint32_t *fr, double out[3])
 {
     double q[8][8] __attribute__((aligned(32)));
-    const __m256d sg1 = _mm256_setr_pd(1, -1, 1, -1), sg2 = _mm256_setr_pd(1, 1, -1, -1);
     const __m128 lanes123 = _mm_castsi128_ps(_mm_setr_epi32(0, -1, -1, -1));
     const __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const tw_haar_kparam *kp = h->kp;
+    const double *table = h->table;
     __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0;
     for (unsigned f = 0; f < h->faces; f++) {
-        size_t i = fv[f], ie = fv[f + 1], j = fr[f], je = fr[f + 1];
-        if (i == ie || j == je) continue;
+        const tw_haar_node *a = V + fv[f], *b = R + fr[f];
+        if (a == V + fv[f + 1] || b == R + fr[f + 1]) continue;
         double v0 = 0, r0 = 0;
-        if ((V[i].key & 15) == 0) v0 = V[i++].w[0];
-        if ((R[j].key & 15) == 0) r0 = R[j++].w[0];
-        const double *T0 = h->table + 12 * (size_t)f;
+        if ((a->key & 15) == 0) v0 = (a++)->w[0];
+        if ((b->key & 15) == 0) r0 = (b++)->w[0];
+        const double *T0 = table + 12 * (size_t)f;
         __m256d u0 = _mm256_setr_pd(v0 * r0, 0, 0, 0);
         acc0 = _mm256_fmadd_pd(u0, _mm256_load_pd(T0), acc0);
         acc1 = _mm256_fmadd_pd(u0, _mm256_load_pd(T0 + 4), acc1);
@@ -380,47 +400,57 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
         _mm256_store_pd(q[0], _mm256_set1_pd(v0));
         _mm256_store_pd(q[0] + 4, _mm256_set1_pd(r0));
         __m256i ends = _mm256_setr_epi32((int)TW_HAAR_KEY_END, 0, 0, 0, 0, 0, 0, 0);
-        while (i < ie || j < je) {
-            uint32_t kv = V[i].key, kr = R[j].key, k = kv < kr ? kv : kr;
-            __m128 mv = _mm_and_ps(lanes123, _mm_castsi128_ps(_mm_set1_epi32(-(int)(kv == k))));
-            __m128 mr = _mm_and_ps(lanes123, _mm_castsi128_ps(_mm_set1_epi32(-(int)(kr == k))));
-            __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)(V + i)), mv));
-            __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)(R + j)), mr));
-            i += kv == k;
-            j += kr == k;
+        const uint32_t fend = (uint32_t)(f + 1) << kp[0].shift; /* keys of the next face */
+        for (;;) {
+            uint32_t kv = a->key, kr = b->key, k = kv < kr ? kv : kr;
+            if (k >= fend) break;
             unsigned lev = k & 15;
-            const tw_haar_level *lv = h->lev + lev;
+            const tw_haar_kparam *lp = kp + lev;
             __m256i kk = _mm256_set1_epi32((int)k);
-            unsigned live = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
+            unsigned live = (unsigned)_mm256_movemask_ps(
+                _mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
             unsigned top = 31 - (unsigned)__builtin_clz(live);
-            unsigned qd = (k >> h->lev[top].qshift) & 3;
-            __m256d pv = _mm256_broadcast_sd(q[top] + qd);
-            __m256d pr = _mm256_broadcast_sd(q[top] + 4 + qd);
-            const double *T = h->table + 12 * (lv->lbase + (k >> lv->shift));
-            __m256d amp = _mm256_broadcast_sd(&lv->amp);
-            /* s = Σ v_t r_t into lane 0 (lane 0 of vw, rw is zero) */
-            __m256d vr = _mm256_mul_pd(vw, rw);
-            __m256d t = _mm256_add_pd(vr, _mm256_permute_pd(vr, 0x5));
-            __m256d s4 = _mm256_add_pd(t, _mm256_permute4x64_pd(t, 0x4e));
-            /* cross terms: lane 1 v2 r3 + v3 r2, lane 2 v1 r3 + v3 r1, lane 3 v1 r2 + v2 r1 */
-            __m256d va = _mm256_permute4x64_pd(vw, 0x58), rb = _mm256_permute4x64_pd(rw, 0xbc);
-            __m256d vb = _mm256_permute4x64_pd(vw, 0xbc), ra = _mm256_permute4x64_pd(rw, 0x58);
-            __m256d x = _mm256_fmadd_pd(vb, ra, _mm256_mul_pd(va, rb));
-            __m256d u = _mm256_fmadd_pd(amp, x, _mm256_fmadd_pd(vw, pr, _mm256_mul_pd(rw, pv)));
-            u = _mm256_blend_pd(u, s4, 0x1);
+            const double *qt = q[top] + ((k >> kp[top].qshift) & 3);
+            const double *T = table + lp->lbase12 + 12 * (size_t)(k >> lp->shift);
+            __m256d amp = _mm256_broadcast_sd(&lp->amp);
+            __m256i e = _mm256_set1_epi32((int)((k & ~15u) + (1u << lp->shift)));
+            ends = _mm256_blendv_epi8(ends, e, _mm256_cmpeq_epi32(iota, _mm256_set1_epi32((int)lev)));
+            __m256d pv = _mm256_broadcast_sd(qt), pr = _mm256_broadcast_sd(qt + 4);
+            __m256d u, qv, qr;
+            if (kv < kr) { /* V only: u = v·P_ρ, P_ρ passes through */
+                __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
+                a++;
+                u = _mm256_mul_pd(vw, pr);
+                qv = haar_quadrants(vw, amp, pv);
+                qr = pr;
+            } else if (kr < kv) { /* ρ̃ only: u = r·P_V, P_V passes through */
+                __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
+                b++;
+                u = _mm256_mul_pd(rw, pv);
+                qv = pv;
+                qr = haar_quadrants(rw, amp, pr);
+            } else { /* both */
+                __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
+                __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
+                a++, b++;
+                /* s = Σ v_t r_t into lane 0 (lane 0 of vw, rw is zero) */
+                __m256d vr = _mm256_mul_pd(vw, rw);
+                __m256d t = _mm256_add_pd(vr, _mm256_permute_pd(vr, 0x5));
+                __m256d s4 = _mm256_add_pd(t, _mm256_permute4x64_pd(t, 0x4e));
+                /* cross terms: lane 1 v2 r3 + v3 r2, lane 2 v1 r3 + v3 r1, lane 3 v1 r2 + v2 r1 */
+                __m256d va = _mm256_permute4x64_pd(vw, 0x58), rb = _mm256_permute4x64_pd(rw, 0xbc);
+                __m256d vb = _mm256_permute4x64_pd(vw, 0xbc), ra = _mm256_permute4x64_pd(rw, 0x58);
+                __m256d x = _mm256_fmadd_pd(vb, ra, _mm256_mul_pd(va, rb));
+                u = _mm256_fmadd_pd(amp, x, _mm256_fmadd_pd(vw, pr, _mm256_mul_pd(rw, pv)));
+                u = _mm256_blend_pd(u, s4, 0x1);
+                qv = haar_quadrants(vw, amp, pv);
+                qr = haar_quadrants(rw, amp, pr);
+            }
             acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(T), acc0);
             acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 4), acc1);
             acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 8), acc2);
-            /* push at lane lev: quadrant parent sums = P + WHT(0, 2^l ad, 2^l da, 2^l dd) */
-            __m256i e = _mm256_set1_epi32((int)((k & ~15u) + (1u << lv->shift)));
-            ends = _mm256_blendv_epi8(ends, e, _mm256_cmpeq_epi32(iota, _mm256_set1_epi32((int)lev)));
-            __m256d yv = _mm256_mul_pd(vw, amp), yr = _mm256_mul_pd(rw, amp);
-            __m256d zv = _mm256_fmadd_pd(yv, sg1, _mm256_permute_pd(yv, 0x5));
-            __m256d zr = _mm256_fmadd_pd(yr, sg1, _mm256_permute_pd(yr, 0x5));
-            zv = _mm256_fmadd_pd(zv, sg2, _mm256_permute4x64_pd(zv, 0x4e));
-            zr = _mm256_fmadd_pd(zr, sg2, _mm256_permute4x64_pd(zr, 0x4e));
-            _mm256_store_pd(q[lev], _mm256_add_pd(pv, zv));
-            _mm256_store_pd(q[lev] + 4, _mm256_add_pd(pr, zr));
+            _mm256_store_pd(q[lev], qv);
+            _mm256_store_pd(q[lev] + 4, qr);
         }
     }
     __m256d a01 = _mm256_hadd_pd(acc0, acc1); /* (a0_0+a0_1, a1_0+a1_1, a0_2+a0_3, a1_2+a1_3) */

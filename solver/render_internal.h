@@ -96,6 +96,15 @@ typedef struct tw_haar_level {
                            (2^l·sign); φ0: 1 on every quadrant for slot 0, nothing else */
 } tw_haar_level;
 
+/* The per-level constants the vector kernel reads, packed into 32 bytes. */
+typedef struct tw_haar_kparam {
+    uint32_t shift;     /* = tw_haar_level.shift */
+    uint32_t qshift;    /* = tw_haar_level.qshift */
+    uint64_t lbase12;   /* 12·lbase: the level's first table double */
+    double amp;         /* = tw_haar_level.amp */
+    double pad;         /* (alignment) */
+} tw_haar_kparam;
+
 /* The light prepared for the Haar path: one table entry of 16 doubles per φ0 and per node,
  * level-major (entry lbase(lev) + (key >> shift(lev))): P[4] the light's parent sum on the
  * node's square (φ0 and every coarser wavelet; for a φ0 entry the φ0 coefficient itself),
@@ -107,6 +116,7 @@ typedef struct tw_haar_light {
     double *table;      /* entries × 16 doubles, 64-byte aligned (owned) */
     uint32_t *skey;     /* N²: face index b → key within the face << 2 | type slot (owned) */
     tw_haar_level lev[TW_DOMAIN_MAX_LEVEL + 1]; /* per lev = key & 15 */
+    tw_haar_kparam kp[16];                      /* the same, compact, per lev (0..L used) */
 } tw_haar_light;
 
 /* One node of a packed V or ρ̃ row: the coefficients of its three wavelets. */
