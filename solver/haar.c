@@ -91,6 +91,7 @@ tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *e
         out->kp[v].qshift = out->lev[v].qshift;
         out->kp[v].lbase12 = 12 * out->lev[v].lbase;
         out->kp[v].amp = out->lev[v].amp;
+        out->kp[v].span = 1u << out->lev[v].shift;
     }
     out->entries = (size_t)F * (1 + (n2 - 1) / 3);
     size_t bytes = out->entries * 12 * sizeof *out->table;
@@ -358,7 +359,7 @@ static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
 /* Quadrant parent sums of a node with parent sum p and coefficients w (lanes 1..3, lane 0
  * zero): p + 2^l·WHT(0, ad, da, dd), a 4-point Walsh–Hadamard transform by two butterflies
  * (lane q = quadrant q of render_internal.h invariant 3). */
-__attribute__((target("avx2,fma"))) static inline __m256d haar_quadrants(__m256d w, __m256d amp,
+__attribute__((target("avx2,fma,bmi2"))) static inline __m256d haar_quadrants(__m256d w, __m256d amp,
                                                                        __m256d p)
 {
     const __m256d sg1 = _mm256_setr_pd(1, -1, 1, -1), sg2 = _mm256_setr_pd(1, 1, -1, -1);
@@ -376,13 +377,16 @@ __attribute__((target("avx2,fma"))) static inline __m256d haar_quadrants(__m256d
  * or before an earlier key) and the deepest of them is the top — found without a loop.
  * Nodes of only V or only ρ̃ (most of them) take a shorter branch: there s and the cross
  * terms vanish and the other signal's parent sum passes to the children unchanged. */
-__attribute__((target("avx2,fma"))) static void
+__attribute__((target("avx2,fma,bmi2"))) static void
 haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
                const tw_haar_node *R, const uint32_t *fr, double out[3])
 {
     double q[8][8] __attribute__((aligned(32)));
     const __m128 lanes123 = _mm_castsi128_ps(_mm_setr_epi32(0, -1, -1, -1));
-    const __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    static const int32_t onehot[8][8] __attribute__((aligned(32))) = {
+        {-1, 0, 0, 0, 0, 0, 0, 0}, {0, -1, 0, 0, 0, 0, 0, 0}, {0, 0, -1, 0, 0, 0, 0, 0},
+        {0, 0, 0, -1, 0, 0, 0, 0}, {0, 0, 0, 0, -1, 0, 0, 0}, {0, 0, 0, 0, 0, -1, 0, 0},
+        {0, 0, 0, 0, 0, 0, -1, 0}, {0, 0, 0, 0, 0, 0, 0, -1}};
     const tw_haar_kparam *kp = h->kp;
     const double *table = h->table;
     __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0;
@@ -406,15 +410,16 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             if (k >= fend) break;
             unsigned lev = k & 15;
             const tw_haar_kparam *lp = kp + lev;
-            __m256i kk = _mm256_set1_epi32((int)k);
+            const tw_haar_node *kn = kv < kr ? a : b; /* the node holding k */
+            __m256i kk = _mm256_broadcastd_epi32(_mm_loadu_si32(&kn->key));
             unsigned live = (unsigned)_mm256_movemask_ps(
                 _mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
             unsigned top = 31 - (unsigned)__builtin_clz(live);
             const double *qt = q[top] + ((k >> kp[top].qshift) & 3);
             const double *T = table + lp->lbase12 + 12 * (size_t)(k >> lp->shift);
             __m256d amp = _mm256_broadcast_sd(&lp->amp);
-            __m256i e = _mm256_set1_epi32((int)((k & ~15u) + (1u << lp->shift)));
-            ends = _mm256_blendv_epi8(ends, e, _mm256_cmpeq_epi32(iota, _mm256_set1_epi32((int)lev)));
+            __m256i e = _mm256_set1_epi32((int)((k & ~15u) + lp->span));
+            ends = _mm256_blendv_epi8(ends, e, _mm256_load_si256((const __m256i *)onehot[lev]));
             __m256d pv = _mm256_broadcast_sd(qt), pr = _mm256_broadcast_sd(qt + 4);
             __m256d u, qv, qr;
             if (kv < kr) { /* V only: u = v·P_ρ, P_ρ passes through */
@@ -466,7 +471,8 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
 static int haar_use_avx2(void)
 {
 #ifdef HAAR_AVX2
-    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+           __builtin_cpu_supports("bmi2");
 #else
     return 0;
 #endif

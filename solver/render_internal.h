@@ -102,7 +102,8 @@ typedef struct tw_haar_kparam {
     uint32_t qshift;    /* = tw_haar_level.qshift */
     uint64_t lbase12;   /* 12·lbase: the level's first table double */
     double amp;         /* = tw_haar_level.amp */
-    double pad;         /* (alignment) */
+    uint32_t span;      /* 1 << shift: a subtree's extent in keys */
+    uint32_t pad;       /* (alignment) */
 } tw_haar_kparam;
 
 /* The light prepared for the Haar path: one table entry of 16 doubles per φ0 and per node,
