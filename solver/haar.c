@@ -86,13 +86,6 @@ tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *e
     out->faces = F;
     out->level = L;
     haar_levels(L, F, out->lev);
-    for (unsigned v = 0; v <= L; v++) {
-        out->kp[v].shift = out->lev[v].shift;
-        out->kp[v].qshift = out->lev[v].qshift;
-        out->kp[v].lbase12 = 12 * out->lev[v].lbase;
-        out->kp[v].amp = out->lev[v].amp;
-        out->kp[v].span = 1u << out->lev[v].shift;
-    }
     out->entries = (size_t)F * (1 + (n2 - 1) / 3);
     size_t bytes = out->entries * 12 * sizeof *out->table;
     out->table = aligned_alloc(64, (bytes + 63) / 64 * 64);
@@ -102,6 +95,14 @@ tw_result tw_haar_prepare(const tw_light *light, tw_haar_light *out, tw_error *e
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "haar: out of memory for the light");
     }
     memset(out->table, 0, bytes);
+    for (unsigned v = 0; v <= L; v++) {
+        out->kp[v].shift = out->lev[v].shift;
+        out->kp[v].qshift = out->lev[v].qshift;
+        out->kp[v].lbase12 = 12 * out->lev[v].lbase;
+        out->kp[v].amp = out->lev[v].amp;
+        out->kp[v].span = 1u << out->lev[v].shift;
+        out->kp[v].tbase = out->table + out->kp[v].lbase12;
+    }
     out->skey[0] = 0;
     for (unsigned l = 0; l < L; l++) {
         unsigned s = 1u << l;
@@ -410,13 +411,12 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             if (k >= fend) break;
             unsigned lev = k & 15;
             const tw_haar_kparam *lp = kp + lev;
-            const tw_haar_node *kn = kv < kr ? a : b; /* the node holding k */
-            __m256i kk = _mm256_broadcastd_epi32(_mm_loadu_si32(&kn->key));
+            __m256i kk = _mm256_set1_epi32((int)k);
             unsigned live = (unsigned)_mm256_movemask_ps(
                 _mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
-            unsigned top = 31 - (unsigned)__builtin_clz(live);
+            unsigned top = (unsigned)_bit_scan_reverse((int)live);
             const double *qt = q[top] + ((k >> kp[top].qshift) & 3);
-            const double *T = table + lp->lbase12 + 12 * (size_t)(k >> lp->shift);
+            const double *T = lp->tbase + 12 * (size_t)(k >> lp->shift);
             __m256d amp = _mm256_broadcast_sd(&lp->amp);
             __m256i e = _mm256_set1_epi32((int)((k & ~15u) + lp->span));
             ends = _mm256_blendv_epi8(ends, e, _mm256_load_si256((const __m256i *)onehot[lev]));

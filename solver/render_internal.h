@@ -96,7 +96,7 @@ typedef struct tw_haar_level {
                            (2^l·sign); φ0: 1 on every quadrant for slot 0, nothing else */
 } tw_haar_level;
 
-/* The per-level constants the vector kernel reads, packed into 32 bytes. */
+/* The per-level constants the vector kernel reads, packed together. */
 typedef struct tw_haar_kparam {
     uint32_t shift;     /* = tw_haar_level.shift */
     uint32_t qshift;    /* = tw_haar_level.qshift */
@@ -104,6 +104,7 @@ typedef struct tw_haar_kparam {
     double amp;         /* = tw_haar_level.amp */
     uint32_t span;      /* 1 << shift: a subtree's extent in keys */
     uint32_t pad;       /* (alignment) */
+    const double *tbase; /* table + lbase12: the level's first entry */
 } tw_haar_kparam;
 
 /* The light prepared for the Haar path: one table entry of 16 doubles per φ0 and per node,
