@@ -49,10 +49,10 @@ static size_t random_row(uint64_t *st, size_t count, size_t n, uint32_t *idx, fl
 }
 
 /* Evaluates one vertex on the Haar path the way a render does: packs the two rows into
- * depth-first node order (tw_haar_pack) and merges them (tw_haar_eval). */
-static void haar_eval_row(const tw_haar_light *h, const uint32_t *vi, const float *vv,
-                          size_t nv, const uint32_t *ri, const float *rv, size_t nr,
-                          double out[3])
+ * depth-first node order (tw_haar_pack) and merges them with `kernel` (tw_haar_eval_with). */
+static void haar_eval_kernel(int kernel, const tw_haar_light *h, const uint32_t *vi,
+                             const float *vv, size_t nv, const uint32_t *ri, const float *rv,
+                             size_t nr, double out[3])
 {
     uint64_t voff[2] = {0, nv}, roff[2] = {0, nr};
     tw_csr v = {1, voff, (uint32_t *)vi, (float *)vv}, r = {1, roff, (uint32_t *)ri, (float *)rv};
@@ -62,9 +62,17 @@ static void haar_eval_row(const tw_haar_light *h, const uint32_t *vi, const floa
     ok = ok && tw_haar_pack(h, &r, 1, &pr, &err) == TW_OK;
     CHECK(ok, "haar pack: %s", ok ? "" : err.message);
     out[0] = out[1] = out[2] = NAN;
-    if (ok) tw_haar_eval(h, &pv, &pr, 0, out);
+    if (ok) tw_haar_eval_with(kernel, h, &pv, &pr, 0, out);
     tw_haar_rows_free(&pv);
     tw_haar_rows_free(&pr);
+}
+
+/* haar_eval_kernel with the kernel a render uses on this CPU. */
+static void haar_eval_row(const tw_haar_light *h, const uint32_t *vi, const float *vv,
+                          size_t nv, const uint32_t *ri, const float *rv, size_t nr,
+                          double out[3])
+{
+    haar_eval_kernel(TW_HAAR_AUTO, h, vi, vv, nv, ri, rv, nr, out);
 }
 
 /* Haar closed form vs Σ_pixels V L ρ / N² (exact for the piecewise-constant Haar span). */
@@ -125,7 +133,7 @@ static void test_haar_vs_pixels(uint64_t *st)
         }
 }
 
-/* ---- the depth-first merge at L = 6 against pixel sums ----------------------------------- */
+/* ---- the depth-first merge at L = 6..8 against pixel sums ----------------------------------- */
 
 /* Adds c·Ψ_b (haar_basis_at) to the N×N pixel image img of one face, over Ψ_b's square. */
 static void haar_splat(unsigned L, unsigned b, double c, double *img)
@@ -160,14 +168,15 @@ static void haar_add(uint32_t *idx, float *val, size_t *n, uint32_t i, float x)
     idx[*n] = i, val[*n] = x, (*n)++;
 }
 
-/* The merge path (tw_haar_pack + tw_haar_eval) equals Σ_faces Σ_pixels V·L·ρ̃ / N² of the
- * pixel images built from the basis definition, at L = 6 on the cube, for: random sparse
+/* The merge path (tw_haar_pack + tw_haar_eval, each kernel) equals Σ_faces Σ_pixels V·L·ρ̃ / N²
+ * of the pixel images built from the basis definition, at level L on the cube, for the
+ * first `kinds` of these sets: random sparse
  * sets biased to coarse levels, sets where V and ρ̃ share nodes (same and other wavelets),
  * a full ancestor chain against the deepest level, φ0 only, one side empty, faces only one
  * side touches, and rows in shuffled order; with a dense light and a budgeted one. */
-static void test_haar_merge_l6(uint64_t *st)
+static void test_haar_merge(uint64_t *st, unsigned L, int kinds)
 {
-    const unsigned L = 6, N = 64, F = 6;
+    const unsigned N = 1u << L, F = 6;
     const size_t n2 = (size_t)N * N, count = F * n2, cap = 1200;
     tw_domain dom = {TW_DOMAIN_CUBE, L};
     tw_light light = {dom, F, N, count, malloc(3 * count * sizeof(double)), count};
@@ -192,8 +201,8 @@ static void test_haar_merge_l6(uint64_t *st)
                 for (size_t p = 0; p < n2; p++) limg[3 * (f * n2 + p) + c] = img[p];
             }
         tw_haar_light h;
-        CHECK(tw_haar_prepare(&light, &h, NULL) == TW_OK, "haar prepare L=6");
-        for (int kind = 0; kind < 9; kind++) {
+        CHECK(tw_haar_prepare(&light, &h, NULL) == TW_OK, "haar prepare L=%u", L);
+        for (int kind = 0; kind < kinds; kind++) {
             size_t nv = 0, nr = 0;
             unsigned fa = (unsigned)(th_rand_u64(st) % F), fb = (fa + 1) % F;
             if (kind == 0 || kind == 1) { /* random, coarse-biased, over all faces */
@@ -269,6 +278,9 @@ static void test_haar_merge_l6(uint64_t *st)
                 const uint32_t *ai = swap ? ri : vi, *bi = swap ? vi : ri;
                 const float *av = swap ? rv : vv, *bv = swap ? vv : rv;
                 size_t na = swap ? nr : nv, nb = swap ? nv : nr;
+                double gk[2][3];
+                haar_eval_kernel(TW_HAAR_PORTABLE, &h, ai, av, na, bi, bv, nb, gk[0]);
+                haar_eval_kernel(TW_HAAR_AVX2, &h, ai, av, na, bi, bv, nb, gk[1]);
                 haar_eval_row(&h, ai, av, na, bi, bv, nb, got);
                 want[0] = want[1] = want[2] = 0;
                 double scale = 0;
@@ -286,10 +298,16 @@ static void test_haar_merge_l6(uint64_t *st)
                             scale += fabs(t);
                         }
                 }
-                for (int c = 0; c < 3; c++)
+                for (int c = 0; c < 3; c++) {
                     CHECK_NEAR(got[c], want[c], 1e-12 * (1 + scale),
-                               "merge L=6 light %s kind %d swap %d ch %d (nV %zu nρ %zu)",
+                               "merge L=%u light %s kind %d swap %d ch %d (nV %zu nρ %zu)", L,
                                sparse ? "sparse" : "dense", kind, swap, c, na, nb);
+                    for (int kn = 0; kn < 2; kn++)
+                        CHECK_NEAR(gk[kn][c], want[c], 1e-12 * (1 + scale),
+                                   "merge L=%u %s kernel, light %s kind %d swap %d ch %d", L,
+                                   kn ? "avx2" : "portable", sparse ? "sparse" : "dense", kind,
+                                   swap, c);
+                }
                 if (kind >= 7)
                     CHECK(got[0] == 0 && got[1] == 0 && got[2] == 0, "kind %d gives exactly 0", kind);
                 if (kind == 5) /* φ0 only: V0 ρ0 L0 on the shared face */
@@ -525,7 +543,9 @@ int main(void)
     uint64_t st = th_seed();
     test_truncate();
     test_haar_vs_pixels(&st);
-    test_haar_merge_l6(&st);
+    test_haar_merge(&st, 6, 9);
+    test_haar_merge(&st, 7, 2); /* the last level the AVX2 kernel takes */
+    test_haar_merge(&st, 8, 1); /* beyond it: the portable kernel */
     test_haar_projected(&st);
     test_furnace_haar();
     test_reference_analytic();
