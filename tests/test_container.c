@@ -109,6 +109,50 @@ static void test_filters(uint64_t *rng)
     }
 }
 
+/* The unshuffle and unshuffle+running-sum kernels (scalar, SSE2/AVX2, AVX-512) against a
+ * byte-by-byte reference written here, at lengths around every vector width and tail, on
+ * random bytes (so the running sums wrap modulo 2^bits). */
+static void test_kernels(uint64_t *rng)
+{
+    static const size_t lens[] = {0, 1, 2, 15, 16, 17, 31, 32, 33, 63, 64, 65, 127, 128, 129,
+                                  191, 255, 256, 257, 1000, 4103, 65549, 300007};
+    static const char *names[] = {"widest", "scalar", "sse2/avx2"};
+    const int caps[] = {1, 2, 0};
+    printf("note: AVX-512 VBMI kernel %s on this CPU\n",
+           tw_have_avx512vbmi() ? "available" : "not available");
+    for (size_t li = 0; li < sizeof lens / sizeof lens[0]; li++)
+        for (size_t es = 4; es <= 8; es *= 2) {
+            size_t n = lens[li];
+            uint8_t *src = malloc(n * es + 1), *want = malloc(n * es + 1),
+                    *wsum = malloc(n * es + 1), *got = malloc(n * es + 1);
+            for (size_t i = 0; i < n * es; i++) src[i] = (uint8_t)th_rand_u64(rng);
+            uint64_t acc = 0, mask = es == 8 ? UINT64_MAX : 0xffffffffu;
+            for (size_t i = 0; i < n; i++) {
+                uint64_t v = 0;
+                for (size_t b = 0; b < es; b++) {
+                    want[i * es + b] = src[b * n + i];
+                    v |= (uint64_t)src[b * n + i] << (8 * b);
+                }
+                acc = (acc + v) & mask;
+                for (size_t b = 0; b < es; b++) wsum[i * es + b] = (uint8_t)(acc >> (8 * b));
+            }
+            for (int k = 0; k < 3; k++) {
+                tw_shuffle_set_kernel(caps[k]);
+                memset(got, 0xA5, n * es + 1);
+                tw_unshuffle(got, src, n, es);
+                CHECK(memcmp(got, want, n * es) == 0 && got[n * es] == 0xA5,
+                      "unshuffle %s kernel, %zu elements of %zu bytes", names[caps[k]], n, es);
+                memset(got, 0xA5, n * es + 1);
+                tw_unshuffle_undelta(got, src, n, es);
+                CHECK(memcmp(got, wsum, n * es) == 0 && got[n * es] == 0xA5,
+                      "unshuffle+sum %s kernel, %zu elements of %zu bytes", names[caps[k]], n,
+                      es);
+            }
+            free(src), free(want), free(wsum), free(got);
+        }
+    tw_shuffle_set_kernel(0);
+}
+
 /* ---- round trips -------------------------------------------------------------------- */
 
 enum { PAT_RANDOM, PAT_SMOOTH, PAT_SORTED, PAT_ZERO, PAT_COUNT };
@@ -719,6 +763,7 @@ int main(void)
     if (!th_tmp_init("tw_container")) return 1;
     test_hash();
     test_filters(&rng);
+    test_kernels(&rng);
     test_round_trip();
     test_writer_errors();
     test_concurrency();

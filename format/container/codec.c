@@ -140,6 +140,13 @@ static inline uint32_t tw_gather4(const uint8_t *src, size_t n, size_t i)
            ((uint32_t)src[3 * n + i] << 24);
 }
 
+/* Which unshuffle kernels may run: 0 the widest available, 1 scalar only, 2 up to AVX2.  Set
+ * by tests and benchmarks before any decoding starts (not synchronised). */
+static int tw_kernel_cap;
+
+/* Caps the kernels; see container_internal.h. */
+void tw_shuffle_set_kernel(int which) { tw_kernel_cap = which; }
+
 #if defined(__SSE2__)
 /* SSE2 kernels: 16 elements per step; interleaving byte planes with unpack instructions
  * (bytes, then 16-bit, then 32-bit pairs) yields 16 little-endian elements.  With `delta`
@@ -220,9 +227,12 @@ static int tw_have_avx2(void)
 #endif
 
 /* Unshuffles (optionally with running sum) a prefix of the 4-byte elements with the widest
- * available kernel; returns how many were done (the caller finishes the tail). */
+ * available kernel; returns how many were done (the caller finishes the tail, carrying the
+ * running sum from the last element written). */
 static size_t tw_unshuffle4_fast(uint8_t *dst, const uint8_t *src, size_t n, int delta)
 {
+    if (tw_kernel_cap == 1) return 0;
+    if (tw_kernel_cap == 0 && tw_have_avx512vbmi()) return tw_unshuffle4_avx512(dst, src, n, delta);
 #if defined(TW_HAVE_AVX2_PATH)
     if (tw_have_avx2()) return tw_unshuffle4_avx2(dst, src, n, delta);
 #endif
@@ -271,7 +281,7 @@ void tw_unshuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
 #if defined(__SSE2__)
     if ((size == 4 || size == 8) && tw_host_little_endian()) {
         size_t done = size == 4 ? tw_unshuffle4_fast(dst, src, n, 0)
-                                : tw_unshuffle8_sse2(dst, src, n, 0);
+                                : (tw_kernel_cap == 1 ? 0 : tw_unshuffle8_sse2(dst, src, n, 0));
         for (size_t i = done; i < n; i++) {
             if (size == 4) {
                 uint32_t v = tw_gather4(src, n, i);
@@ -346,7 +356,7 @@ void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t siz
         uint64_t acc = 0;
         size_t i = 0;
 #if defined(__SSE2__)
-        i = tw_unshuffle8_sse2(dst, src, n, 1);
+        i = tw_kernel_cap == 1 ? 0 : tw_unshuffle8_sse2(dst, src, n, 1);
         if (i) memcpy(&acc, dst + 8 * (i - 1), 8);
 #endif
         for (; i < n; i++) {

@@ -121,6 +121,18 @@ void tw_delta_shuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size);
 /* Inverse of tw_delta_shuffle (unshuffle fused with the prefix sum). */
 void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t size);
 
+/* AVX-512 VBMI kernel (shuffle_avx512.c): unshuffles (with delta: and running-sums) the first
+ * multiple of 64 of n 4-byte elements; returns how many it did (0 without the instructions:
+ * call only when tw_have_avx512vbmi() says 1). */
+size_t tw_unshuffle4_avx512(uint8_t *dst, const uint8_t *src, size_t n, int delta);
+
+/* Returns 1 when this CPU and build can run tw_unshuffle4_avx512. */
+int tw_have_avx512vbmi(void);
+
+/* Forces the unshuffle kernels to the portable scalar path (1), the SSE2/AVX2 path (2) or
+ * the widest available (0, the default); for tests and benchmarks that compare kernels. */
+void tw_shuffle_set_kernel(int which);
+
 /* Like tw_container_writer_add_block but takes ownership of `data` (malloc'd; freed by the
  * writer on success and on error), so large blocks are not copied. */
 tw_result tw_container_writer_add_owned(tw_container_writer *w, uint16_t kind, uint64_t key,
