@@ -207,7 +207,8 @@ static void bench_decode(const char *path, const char *label)
     printf("| stream | filter | decoded MB | ratio | plain ZSTD | ours | ours, no hash | ours/plain |\n");
     printf("|---|---|---|---|---|---|---|---|\n");
     double tot_plain = 0, tot_ours = 0, tot_nh = 0, tot_bytes = 0;
-    int shown = 0, streams = 0;
+    double fp_plain[3] = {0}, fp_ours[3] = {0}, fp_bytes[3] = {0};
+    int shown = 0, streams = 0, fp_n[3] = {0};
     for (size_t i = 0; i < n; i++) {
         tw_container_block_info b;
         tw_container_block_info_at(c, i, &b);
@@ -232,6 +233,8 @@ static void bench_decode(const char *path, const char *label)
                    mb, (double)b.decoded_size / (double)b.stored_size, mb / bp, mb / bo, mb / bn,
                    100 * bp / bo);
         tot_plain += bp, tot_ours += bo, tot_nh += bn, tot_bytes += mb;
+        unsigned f = b.filter < 3 ? (unsigned)b.filter : 0;
+        fp_plain[f] += bp, fp_ours[f] += bo, fp_bytes[f] += mb, fp_n[f]++;
         streams++;
     }
     if (shown < streams) printf("| ... %d more streams | | | | | | | |\n", streams - shown);
@@ -239,6 +242,12 @@ static void bench_decode(const char *path, const char *label)
         printf("all %d streams (%.1f MB): plain %.0f MB/s, ours %.0f MB/s (%.0f%%), ours without hash %.0f MB/s (%.0f%%)\n",
                streams, tot_bytes, tot_bytes / tot_plain, tot_bytes / tot_ours, 100 * tot_plain / tot_ours,
                tot_bytes / tot_nh, 100 * tot_plain / tot_nh);
+    static const char *fname[3] = {"none", "shuffle", "delta+shuffle"};
+    for (int f = 0; f < 3; f++)
+        if (fp_n[f])
+            printf("  filter %s: %d streams, %.1f MB, plain %.0f MB/s, ours %.0f MB/s (%.0f%%)\n",
+                   fname[f], fp_n[f], fp_bytes[f], fp_bytes[f] / fp_plain[f],
+                   fp_bytes[f] / fp_ours[f], 100 * fp_plain[f] / fp_ours[f]);
     free(dst), free(raw), free(file);
     ZSTD_freeDCtx(dctx);
     tw_container_release(c);
@@ -317,6 +326,42 @@ static void bench_ratio(const char *path, const char *label)
     tw_tensor_release(t);
 }
 
+/* Benchmark 4: the unshuffle kernels alone (scalar, SSE2/AVX2, AVX-512) on one 4-byte stream
+ * of n elements in L2, GB/s of output; the same-run baseline is memcpy of the same bytes. */
+static void bench_kernels(size_t n)
+{
+    uint8_t *src = malloc(4 * n), *dst = malloc(4 * n);
+    for (size_t i = 0; i < 4 * n; i++) src[i] = (uint8_t)(i * 2654435761u >> 13);
+    memset(dst, 0, 4 * n);
+    int reps = (int)(4e8 / (4.0 * (double)n)) + 1;
+    printf("\n## unshuffle kernels alone, %zu u32 elements (%.0f KiB), best of 7, GB/s of output\n",
+           n, 4.0 * (double)n / 1024);
+    printf("| kernel | unshuffle | unshuffle + running sum | memcpy (same run) |\n|---|---|---|---|\n");
+    static const char *names[] = {"widest (AVX-512 VBMI if the CPU has it)", "scalar", "SSE2/AVX2"};
+    const int order[] = {1, 2, 0};
+    for (int k = 0; k < 3; k++) {
+        if (order[k] == 0 && !tw_have_avx512vbmi()) continue;
+        tw_shuffle_set_kernel(order[k]);
+        double best[3] = {1e9, 1e9, 1e9};
+        for (int r = 0; r < 7; r++) {
+            double t0 = now();
+            for (int j = 0; j < reps; j++) tw_unshuffle(dst, src, n, 4);
+            double t1 = now();
+            for (int j = 0; j < reps; j++) tw_unshuffle_undelta(dst, src, n, 4);
+            double t2 = now();
+            for (int j = 0; j < reps; j++) memcpy(dst + (j & 1), src, 4 * n - 1);
+            double t3 = now();
+            best[0] = fmin(best[0], t1 - t0), best[1] = fmin(best[1], t2 - t1);
+            best[2] = fmin(best[2], t3 - t2);
+        }
+        double gb = 4.0 * (double)n * reps / 1e9;
+        printf("| %s | %.1f | %.1f | %.1f |\n", names[order[k]], gb / best[0], gb / best[1],
+               gb / best[2]);
+    }
+    tw_shuffle_set_kernel(0);
+    free(src), free(dst);
+}
+
 int main(void)
 {
     const char *dir = getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp";
@@ -325,6 +370,7 @@ int main(void)
     if (!mkdtemp(tdir)) return 1;
     printf("# bench_container (zstd %s)\n", ZSTD_versionString());
     bench_open(tdir);
+    bench_kernels(1u << 17);
     char f32[600], f64[600];
     snprintf(f32, sizeof f32, "%s/synth_f32.tw", tdir);
     snprintf(f64, sizeof f64, "%s/synth_f64.tw", tdir);
