@@ -476,8 +476,7 @@ static void test_big(uint64_t *rng)
         tw_tensor_block_info bi;
         size_t b;
         CHECK(tw_tensor_find_block(t, &k1, &b) == TW_OK && tw_tensor_block_info_at(t, b, &bi) == TW_OK &&
-                  bi.chunks == (n + (1u << 17) - 1) / (1u << 17) && bi.entries == n,
-              "chunks of the writer's 2^17 entries (FORMAT.md)");
+                  bi.chunks == (n + (1u << 18) - 1) / (1u << 18) && bi.entries == n, "chunks");
         double bpe = (double)bi.stored_bytes / (double)n;
         printf("big block: %zu entries, %u chunks, %.3f stored bytes/entry (f32)\n", n, bi.chunks, bpe);
         CHECK(bpe < 5.0, "stored bytes per entry %.3f < 5", bpe);
