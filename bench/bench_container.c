@@ -414,6 +414,13 @@ int main(void)
         bench_decode(keep, jobs[1][2]);
         unlink(keep);
     }
+    /* the tensor issue's headline tensor (226 M entries, 175 MB): decode only */
+    char big[700], cmd[2000];
+    snprintf(big, sizeof big, "%s/real_big.tw", tdir);
+    snprintf(cmd, sizeof cmd, "%s/%s/twgen tensor --family coif2 --levels 6 --eps 1e-6 "
+             "--materialize --precision f32 --threads 2 -q -o %s 2>/dev/null", root, b, big);
+    if (system(cmd) == 0) bench_decode(big, "coif2 L6 ε1e-6 materialized");
+    unlink(big);
     unlink(f32);
     unlink(f64);
     rmdir(tdir);

@@ -26,7 +26,8 @@
 #define TW_TK_KEYS 0x0102        /* u32/u64: local keys of one chunk, delta-coded */
 #define TW_TK_VALUES 0x0103      /* f32/f64: values of one chunk, shuffled */
 #define TW_TK_CHUNK_FIRST 0x0104 /* u64: first local key of every chunk */
-#define TW_TENSOR_CHUNK (1u << 18) /* entries per chunk written (1 MiB u32 keys: fits L2) */
+#define TW_TENSOR_CHUNK (1u << 18) /* entries per chunk written (1 MiB streams; 2^17 decodes
+                                      * ~1% faster relative to zstd but files grow up to 34%) */
 #define TW_TENSOR_CHUNK_MIN (1u << 10) /* smallest chunk size a reader accepts */
 #define TW_TENSOR_CHUNK_MAX (1u << 24) /* largest chunk size a reader accepts */
 #define TW_TENSOR_MAX_LEVELS 10u /* 4^10 face indices: local keys stay below 2^64 */
