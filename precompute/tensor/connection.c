@@ -15,6 +15,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* OpenBLAS (linked explicitly, Makefile LIBS_LAPACK): its threaded LU rounds differently
+ * from its serial one, so the factorization below pins it to one thread. */
+extern void openblas_set_num_threads(int num_threads);
+
 #include "format/common/error_internal.h"
 #include "precompute/tensor/connection_internal.h"
 
@@ -130,6 +134,9 @@ tw_result tw_cc3_compute(const double *h1, size_t n1, const double *h2, size_t n
     x[0] = 1.0;
     double anorm = LAPACKE_dlange(LAPACK_ROW_MAJOR, '1', (lapack_int)n, (lapack_int)n, A,
                                   (lapack_int)n);
+    /* one BLAS thread: the tensor must not depend on the machine's core count or on
+     * OPENBLAS_NUM_THREADS (measured: coif2 L3 values moved by 4e-15 with 2 threads) */
+    openblas_set_num_threads(1);
     lapack_int info = LAPACKE_dgetrf(LAPACK_ROW_MAJOR, (lapack_int)n, (lapack_int)n, A,
                                      (lapack_int)n, piv);
     if (info < 0) {
