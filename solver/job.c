@@ -41,6 +41,19 @@ tw_result tw_render_check_tensor(tw_tensor *t, const tw_scene_info *info, tw_err
                                 "tensor family of slot %u is '%s' but the scene's %s is '%s'",
                                 slot[s], tf ? tw_family_name(tf) : "?", field[s], name[s]);
     }
+    /* mixed families are only meaningful at a recorded placement (CONVENTIONS.md); a mixed
+     * file without one predates the convention and is misaligned by up to 3.5 texels */
+    const char *pl = tw_tensor_placement(t);
+    if (!tw_tensor_is_symmetric(t) && (!pl || strcmp(pl, "centroid") != 0))
+        return tw_error_set(err, TW_ERR_UNSUPPORTED,
+                            "mixed-family tensor (%s, %s, %s) records %s%s%s instead of "
+                            "tensor.placement = \"centroid\": it was written before the "
+                            "placement convention (docs/CONVENTIONS.md) and would give misaligned "
+                            "results; regenerate it with twgen tensor",
+                            tw_family_name(tw_tensor_family(t, 0)),
+                            tw_family_name(tw_tensor_family(t, 1)),
+                            tw_family_name(tw_tensor_family(t, 2)), pl ? "placement \"" : "no placement",
+                            pl ? pl : "", pl ? "\"" : "");
     return TW_OK;
 }
 

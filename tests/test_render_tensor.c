@@ -372,6 +372,64 @@ static void test_mismatch(const char *path)
     tw_tensor_release(t);
 }
 
+/* Writes an empty haar,db2,db2 L = 3 tensor with the given placement (NULL = none) to path. */
+static int write_mixed_stub(const char *path, const char *placement)
+{
+    tw_family *f[2] = {NULL, NULL};
+    if (tw_family_create("haar", &f[0], NULL) != TW_OK || tw_family_create("db2", &f[1], NULL) != TW_OK)
+        return -1;
+    tw_tensor_write_options o;
+    memset(&o, 0, sizeof o);
+    o.size = sizeof o;
+    o.family[0] = f[0], o.family[1] = o.family[2] = f[1];
+    o.levels = 3;
+    o.form = TW_TENSOR_SEPARABLE;
+    o.precision = TW_PRECISION_F64;
+    o.threads = 1;
+    o.shard_count = 1;
+    o.placement = placement;
+    tw_tensor_writer *w = NULL;
+    tw_error err;
+    int ok = tw_tensor_writer_create(path, &o, &w, &err) == TW_OK &&
+             tw_tensor_writer_finish(w, &err) == TW_OK;
+    tw_tensor_writer_destroy(w);
+    tw_family_destroy(f[0]), tw_family_destroy(f[1]);
+    return ok ? 0 : -1;
+}
+
+/* A mixed-family tensor is accepted only with tensor.placement = "centroid": a file without
+ * it predates the convention and would render misaligned (SOLVER.md). */
+static void test_placement_guard(const char *dir)
+{
+    char path[600];
+    snprintf(path, sizeof path, "%s/mix-noplace.twt", dir);
+    tw_scene_info info;
+    memset(&info, 0, sizeof info);
+    tw_domain_init(&info.domain, TW_DOMAIN_CUBE, 3);
+    strcpy(info.family_v, "haar");
+    strcpy(info.family_rho, "db2");
+    for (int k = 0; k < 2; k++) {
+        CHECK(write_mixed_stub(path, k ? "centroid" : NULL) == 0, "stub tensor written");
+        tw_tensor *t = NULL;
+        tw_error err;
+        if (tw_tensor_open(path, NULL, &t, &err) != TW_OK) {
+            CHECK(0, "stub opens: %s", err.message);
+            continue;
+        }
+        const char *pl = tw_tensor_placement(t);
+        tw_result r = tw_render_check_tensor(t, &info, &err);
+        if (k == 0)
+            CHECK(!pl && r == TW_ERR_UNSUPPORTED && strstr(err.message, "placement") &&
+                      strstr(err.message, "haar") && strstr(err.message, "regenerate"),
+                  "mixed tensor without placement refused: %s", r ? err.message : "(accepted)");
+        else
+            CHECK(pl && !strcmp(pl, "centroid") && r == TW_OK,
+                  "mixed tensor with the centroid placement accepted: %s", r ? err.message : "");
+        tw_tensor_release(t);
+    }
+    unlink(path);
+}
+
 int main(void)
 {
     uint64_t st = th_seed();
@@ -398,6 +456,7 @@ int main(void)
     if (xs) test_quadrature(xs, "haar/coif1/db2", 2e-2, &st);
     if (cs) test_furnace(cs);
     if (ds) test_mismatch(ds);
+    test_placement_guard(tmpdir);
     char *all[] = {hs, hm, ds, dm, xs, xm, cs, ys, ym};
     for (size_t i = 0; i < sizeof all / sizeof *all; i++) {
         if (all[i] && !th_fail_count) unlink(all[i]);

@@ -272,6 +272,8 @@ static void test_mixed_forms(const char *fams)
         CHECK(pj && strstr(pj, "\"placement\": \"centroid\"") && strstr(pj, "\"tau\": [") &&
                   strstr(pj, "\"centroid_offset\": ["),
               "%s: params JSON lacks the placement: %s", fams, pj ? pj : "(none)");
+        const char *pl = tw_tensor_placement(m);
+        CHECK(pl && !strcmp(pl, "centroid"), "%s: tensor.placement is %s", fams, pl ? pl : "absent");
     }
     tw_tensor_release(m);
     tw_tensor_release(s);
@@ -378,6 +380,9 @@ static void test_end_to_end(const char *fams, const char *f0, const char *f1, co
     int mixed = strcmp(f0, f1) || strcmp(f1, f2);
     CHECK(pj && (strstr(pj, "\"placement\": \"centroid\"") != NULL) == mixed,
           "%s: placement key %s expected: %s", fams, mixed ? "" : "not", pj ? pj : "(none)");
+    const char *pl = tw_tensor_placement(t);
+    CHECK(mixed ? (pl && !strcmp(pl, "centroid")) : !pl, "%s: tensor.placement %s", fams,
+          pl ? pl : "absent");
     tw_family *f[3];
     double *fin[3], *coef[3];
     uint64_t st = th_seed() + 99;

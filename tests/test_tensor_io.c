@@ -572,6 +572,28 @@ static void test_writer_errors(void)
     CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "shard");
     bad = o, bad.eps = NAN;
     CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT, "eps");
+    bad = o, bad.placement = "plain";
+    CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &bad, &w, &e) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(e.message, "placement 'plain'"), "unknown placement refused: %s", e.message);
+    /* a caller built against the options before `placement` existed: the field is not read */
+    bad = o, bad.size = offsetof(tw_tensor_write_options, placement), bad.placement = "junk";
+    CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &bad, &w, &e) == TW_OK, "old options size");
+    tw_tensor_writer_destroy(w);
+    for (int k = 0; k < 2; k++) {
+        tw_tensor_write_options op = o;
+        op.placement = k ? "centroid" : NULL;
+        tw_tensor *tp = NULL;
+        CHECK(tw_tensor_writer_create(th_tmp("p.tw"), &op, &w, &e) == TW_OK &&
+                  tw_tensor_writer_finish(w, &e) == TW_OK &&
+                  tw_tensor_open(th_tmp("p.tw"), NULL, &tp, &e) == TW_OK,
+              "placement file %d: %s", k, e.message);
+        tw_tensor_writer_destroy(w);
+        const char *pl = tp ? tw_tensor_placement(tp) : NULL;
+        CHECK(tp && (k ? pl && !strcmp(pl, "centroid") : !pl), "placement read back: %s",
+              pl ? pl : "absent");
+        tw_tensor_release(tp);
+        unlink(th_tmp("p.tw"));
+    }
     CHECK(tw_tensor_writer_create(th_tmp("e.tw"), &o, &w, &e) == TW_OK, "create");
     tw_tensor_block_key kdd = {2, {3, 3, 3}, {1, 1, 1}}, k1d = {1, {0, 0, 0}, {0, 0, 0}};
     tw_tensor_block_key kaa1 = {2, {0, 0, 0}, {1, 0, 0}}, klv = {2, {3, 3, 3}, {2, 1, 1}};

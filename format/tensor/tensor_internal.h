@@ -79,6 +79,7 @@ struct tw_tensor {
     unsigned sym;             /* TW_SYM_* mask (0, 1, 2, 4 or 7) */
     uint32_t shard_index, shard_count; /* shard info */
     const char *params;       /* borrowed params JSON or NULL */
+    const char *placement;    /* borrowed tensor.placement or NULL */
     const char *writer;       /* borrowed writer version */
     size_t nblocks;           /* stored blocks */
     tw_tblock *blocks;        /* stored blocks, key order */

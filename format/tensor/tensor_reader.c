@@ -214,6 +214,8 @@ static tw_result tw_tr_load(tw_tensor *t, tw_error *err)
         t->writer = "unknown";
     if (tw_container_meta_string(c, "tensor.params_json", &t->params, NULL) != TW_OK)
         t->params = NULL;
+    if (tw_container_meta_string(c, "tensor.placement", &t->placement, NULL) != TW_OK)
+        t->placement = NULL;
     for (unsigned s = 0; s < 3; s++)
         if ((rc = tw_tr_family(t, s, err)) != TW_OK) return rc;
     t->sym = tw_tensor_sym_of((const tw_family *const *)t->family);
@@ -313,6 +315,8 @@ double tw_tensor_eps(const tw_tensor *t) { return t->eps; }
 unsigned tw_tensor_symmetry(const tw_tensor *t) { return t->sym; }
 int tw_tensor_is_symmetric(const tw_tensor *t) { return t->sym == 7; }
 const char *tw_tensor_params_json(const tw_tensor *t) { return t->params; }
+
+const char *tw_tensor_placement(const tw_tensor *t) { return t->placement; }
 const char *tw_tensor_writer_version(const tw_tensor *t) { return t->writer; }
 size_t tw_tensor_block_count(const tw_tensor *t) { return t->nblocks; }
 uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t) { return tw_container_bytes_decompressed(t->c); }

@@ -106,6 +106,11 @@ tw_result tw_tensor_writer_create(const char *path, const tw_tensor_write_option
                             "their size field is not sizeof(tw_tensor_write_options)");
     if (!opt->family[0] || !opt->family[1] || !opt->family[2])
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "tensor writer: family[0..2] must be set");
+    const char *placement = opt->size >= offsetof(tw_tensor_write_options, placement) +
+                                             sizeof(const char *) ? opt->placement : NULL;
+    if (placement && strcmp(placement, "centroid") != 0)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "tensor writer: placement '%s' is not "
+                            "defined (the only one is \"centroid\", docs/CONVENTIONS.md)", placement);
     if (opt->levels < 1 || opt->levels > TW_TENSOR_MAX_LEVELS)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "tensor writer: levels %u not in 1..%u",
                             opt->levels, TW_TENSOR_MAX_LEVELS);
@@ -153,6 +158,8 @@ tw_result tw_tensor_writer_create(const char *path, const tw_tensor_write_option
     if (rc == TW_OK) rc = tw_container_writer_set_string(cw, "tensor.writer", "triwave " TW_VERSION_STRING, err);
     if (rc == TW_OK && opt->params_json)
         rc = tw_container_writer_set_string(cw, "tensor.params_json", opt->params_json, err);
+    if (rc == TW_OK && placement)
+        rc = tw_container_writer_set_string(cw, "tensor.placement", placement, err);
     for (unsigned s = 0; s < 3 && rc == TW_OK; s++) rc = tw_tw_put_family(w, s, opt->family[s], err);
     if (rc != TW_OK) {
         tw_tensor_writer_destroy(w);

@@ -96,6 +96,11 @@ typedef struct tw_tensor_write_options {
     const char *params_json;    /* creation parameters stored verbatim (NULL = none) */
     uint32_t shard_index;       /* this file is shard shard_index of shard_count; 0 of 1 = whole */
     uint32_t shard_count;
+    const char *placement;      /* where the finest scaling functions sit (CONVENTIONS.md):
+                                   "centroid", or NULL = not recorded; mixed-family tensors
+                                   need it (twsolve refuses them without), single-family ones
+                                   do not (the placements coincide).  Field added in 0.1;
+                                   callers whose size predates it write none. */
 } tw_tensor_write_options;
 
 /* Starts a tensor file at `path` (atomic: nothing appears there before finish).  Checks the
@@ -159,6 +164,11 @@ TW_API void tw_tensor_prune_totals(const tw_tensor *t, tw_prune_stats *total);
 TW_API void tw_tensor_shard(const tw_tensor *t, uint32_t *index, uint32_t *count);
 /* Returns the stored creation parameters (JSON text, borrowed) or NULL. */
 TW_API const char *tw_tensor_params_json(const tw_tensor *t);
+/* Returns the recorded placement of the finest scaling functions (metadata tensor.placement,
+ * borrowed: "centroid" for every tensor triwave writes with mixed families), or NULL when the
+ * file records none.  Single-family tensors need none; a mixed-family tensor without
+ * "centroid" was written before the placement convention and is misaligned. */
+TW_API const char *tw_tensor_placement(const tw_tensor *t);
 /* Returns the generator/library version string stored at write time (borrowed). */
 TW_API const char *tw_tensor_writer_version(const tw_tensor *t);
 

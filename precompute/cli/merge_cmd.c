@@ -125,7 +125,8 @@ int twgen_cmd_merge(int argc, char **argv)
         uint32_t idx, cnt;
         tw_tensor_shard(t[p], &idx, &cnt);
         const char *pa = tw_tensor_params_json(t[0]), *pb = tw_tensor_params_json(t[p]);
-        int same = cnt == count0 && tw_tensor_levels(t[p]) == tw_tensor_levels(t[0]) &&
+        const char *qa = tw_tensor_placement(t[0]), *qb = tw_tensor_placement(t[p]);
+        int same = ((!qa && !qb) || (qa && qb && !strcmp(qa, qb))) && cnt == count0 && tw_tensor_levels(t[p]) == tw_tensor_levels(t[0]) &&
                    tw_tensor_eps(t[p]) == tw_tensor_eps(t[0]) &&
                    tw_tensor_get_form(t[p]) == tw_tensor_get_form(t[0]) &&
                    tw_tensor_get_precision(t[p]) == tw_tensor_get_precision(t[0]) &&
@@ -177,6 +178,7 @@ int twgen_cmd_merge(int argc, char **argv)
     o.precision = tw_tensor_get_precision(t[0]);
     o.threads = tw_cli_threads(threads);
     o.params_json = tw_tensor_params_json(t[0]);
+    o.placement = tw_tensor_placement(t[0]);
     o.shard_index = 0;
     o.shard_count = 1;
     if (tw_tensor_writer_create(out, &o, &w, &err) != TW_OK) {

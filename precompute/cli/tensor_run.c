@@ -153,6 +153,10 @@ static tw_result lazy_open(lazy_sink *ls, tw_error *err)
     o.precision = ls->spec->precision;
     o.threads = ls->spec->threads;
     o.params_json = ls->params;
+    /* mixed triples are computed at the centroid placement (factor1d.c); recorded as format
+     * metadata so readers can tell (single-family files stay byte-identical) */
+    if ((ls->pre->symmetry & (TW_SYM_IJ | TW_SYM_JK)) != (TW_SYM_IJ | TW_SYM_JK))
+        o.placement = "centroid";
     o.shard_index = ls->spec->shard_index;
     o.shard_count = ls->spec->shard_count;
     return tw_tensor_writer_create(ls->path, &o, &ls->rs.w, err);
