@@ -5,6 +5,7 @@
 #define TW_TESTS_RENDER_TENSOR_UTIL_H
 
 #include "precompute/tensor/generate_internal.h"
+#include "solver/render_internal.h" /* tw_family_same */
 #include "triwave/family.h"
 #include "triwave/tensor.h"
 
