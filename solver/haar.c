@@ -369,6 +369,39 @@ __attribute__((target("avx2,fma,bmi2"))) static inline __m256d haar_quadrants(__
     return _mm256_fmadd_pd(amp, z, p);
 }
 
+/* What the AVX2 kernel needs of node key k: its level's constants, its light entry, and the
+ * parent sums of V and ρ̃ on its square (from its deepest present ancestor). */
+typedef struct haar_visit {
+    const double *T;  /* the node's light entry (12 doubles) */
+    const double *qt; /* P_V; qt[4] is P_ρ */
+    __m256d amp;      /* 2^l in every lane */
+    unsigned lev;     /* k & 15 */
+} haar_visit;
+
+/* Looks up node k (see haar_eval_avx2) and records it in `ends` as the present node of its
+ * level: its subtree ends at (k & ~15) + span. */
+__attribute__((target("avx2,fma,bmi2"), always_inline)) static inline haar_visit
+haar_visit_node(uint32_t k, __m256i *ends, const tw_haar_kparam *kp, double (*q)[8])
+{
+    static const int32_t onehot[8][8] __attribute__((aligned(32))) = {
+        {-1, 0, 0, 0, 0, 0, 0, 0}, {0, -1, 0, 0, 0, 0, 0, 0}, {0, 0, -1, 0, 0, 0, 0, 0},
+        {0, 0, 0, -1, 0, 0, 0, 0}, {0, 0, 0, 0, -1, 0, 0, 0}, {0, 0, 0, 0, 0, -1, 0, 0},
+        {0, 0, 0, 0, 0, 0, -1, 0}, {0, 0, 0, 0, 0, 0, 0, -1}};
+    haar_visit v;
+    v.lev = k & 15;
+    const tw_haar_kparam *lp = kp + v.lev;
+    __m256i kk = _mm256_set1_epi32((int)k);
+    unsigned live = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(*ends, kk)));
+    unsigned top = (unsigned)_bit_scan_reverse((int)live);
+    v.qt = q[top] + ((k >> kp[top].qshift) & 3);
+    v.T = lp->tbase + 12 * (size_t)(k >> lp->shift);
+    v.amp = _mm256_broadcast_sd(&lp->amp);
+    __m256i e = _mm256_add_epi32(_mm256_and_si256(kk, _mm256_set1_epi32(~15)),
+                                 _mm256_broadcastd_epi32(_mm_loadu_si32(&lp->span)));
+    *ends = _mm256_blendv_epi8(*ends, e, _mm256_load_si256((const __m256i *)onehot[v.lev]));
+    return v;
+}
+
 /* Evaluates one vertex with AVX2 + FMA (L ≤ 7): the same sums as haar_eval_portable, with
  * a node's three wavelets (and its s = Σ v_t r_t) as lanes 1..3 (0) of one vector, the
  * three colour channels as three accumulators (horizontal sums at the end), the four
@@ -376,18 +409,15 @@ __attribute__((target("avx2,fma,bmi2"))) static inline __m256d haar_quadrants(__
  * lane lev of `ends` holds the subtree end of the last node visited at that level, so the
  * present ancestors of key k are the lanes whose end exceeds k (every other lane ended at
  * or before an earlier key) and the deepest of them is the top — found without a loop.
- * Nodes of only V or only ρ̃ (most of them) take a shorter branch: there s and the cross
- * terms vanish and the other signal's parent sum passes to the children unchanged. */
+ * The merge runs as alternating runs of nodes of only V or only ρ̃ (most nodes), each a
+ * tight loop whose bound is the other list's next key: there s and the cross terms vanish
+ * and the other signal's parent sum passes to the children unchanged. */
 __attribute__((target("avx2,fma,bmi2"))) static void
 haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
                const tw_haar_node *R, const uint32_t *fr, double out[3])
 {
     double q[8][8] __attribute__((aligned(32)));
     const __m128 lanes123 = _mm_castsi128_ps(_mm_setr_epi32(0, -1, -1, -1));
-    static const int32_t onehot[8][8] __attribute__((aligned(32))) = {
-        {-1, 0, 0, 0, 0, 0, 0, 0}, {0, -1, 0, 0, 0, 0, 0, 0}, {0, 0, -1, 0, 0, 0, 0, 0},
-        {0, 0, 0, -1, 0, 0, 0, 0}, {0, 0, 0, 0, -1, 0, 0, 0}, {0, 0, 0, 0, 0, -1, 0, 0},
-        {0, 0, 0, 0, 0, 0, -1, 0}, {0, 0, 0, 0, 0, 0, 0, -1}};
     const tw_haar_kparam *kp = h->kp;
     const double *table = h->table;
     __m256d acc0 = _mm256_setzero_pd(), acc1 = acc0, acc2 = acc0;
@@ -407,34 +437,41 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
         __m256i ends = _mm256_setr_epi32((int)TW_HAAR_KEY_END, 0, 0, 0, 0, 0, 0, 0);
         const uint32_t fend = (uint32_t)(f + 1) << kp[0].shift; /* keys of the next face */
         for (;;) {
-            uint32_t kv = a->key, kr = b->key, k = kv < kr ? kv : kr;
-            if (k >= fend) break;
-            unsigned lev = k & 15;
-            const tw_haar_kparam *lp = kp + lev;
-            __m256i kk = _mm256_set1_epi32((int)k);
-            unsigned live = (unsigned)_mm256_movemask_ps(
-                _mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
-            unsigned top = (unsigned)_bit_scan_reverse((int)live);
-            const double *qt = q[top] + ((k >> kp[top].qshift) & 3);
-            const double *T = lp->tbase + 12 * (size_t)(k >> lp->shift);
-            __m256d amp = _mm256_broadcast_sd(&lp->amp);
-            __m256i e = _mm256_set1_epi32((int)((k & ~15u) + lp->span));
-            ends = _mm256_blendv_epi8(ends, e, _mm256_load_si256((const __m256i *)onehot[lev]));
-            __m256d pv = _mm256_broadcast_sd(qt), pr = _mm256_broadcast_sd(qt + 4);
-            __m256d u, qv, qr;
-            if (kv < kr) { /* V only: u = v·P_ρ, P_ρ passes through */
-                __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
-                a++;
-                u = _mm256_mul_pd(vw, pr);
-                qv = haar_quadrants(vw, amp, pv);
-                qr = pr;
-            } else if (kr < kv) { /* ρ̃ only: u = r·P_V, P_V passes through */
-                __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
-                b++;
-                u = _mm256_mul_pd(rw, pv);
-                qv = pv;
-                qr = haar_quadrants(rw, amp, pr);
-            } else { /* both */
+            uint32_t kv = a->key, kr = b->key;
+            if (kv < kr) { /* a run of V only: u = v·P_ρ, P_ρ passes through */
+                uint32_t lim = kr < fend ? kr : fend;
+                if (kv >= lim) break;
+                do {
+                    haar_visit n = haar_visit_node(kv, &ends, kp, q);
+                    __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
+                    __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
+                    __m256d u = _mm256_mul_pd(vw, pr);
+                    acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
+                    acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
+                    acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
+                    _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, pv));
+                    _mm256_store_pd(q[n.lev] + 4, pr);
+                    kv = (++a)->key;
+                } while (kv < lim);
+            } else if (kr < kv) { /* a run of ρ̃ only: u = r·P_V, P_V passes through */
+                uint32_t lim = kv < fend ? kv : fend;
+                if (kr >= lim) break;
+                do {
+                    haar_visit n = haar_visit_node(kr, &ends, kp, q);
+                    __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
+                    __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
+                    __m256d u = _mm256_mul_pd(rw, pv);
+                    acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
+                    acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
+                    acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
+                    _mm256_store_pd(q[n.lev], pv);
+                    _mm256_store_pd(q[n.lev] + 4, haar_quadrants(rw, n.amp, pr));
+                    kr = (++b)->key;
+                } while (kr < lim);
+            } else { /* a node of both */
+                if (kv >= fend) break;
+                haar_visit n = haar_visit_node(kv, &ends, kp, q);
+                __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
                 __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
                 __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
                 a++, b++;
@@ -446,16 +483,14 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
                 __m256d va = _mm256_permute4x64_pd(vw, 0x58), rb = _mm256_permute4x64_pd(rw, 0xbc);
                 __m256d vb = _mm256_permute4x64_pd(vw, 0xbc), ra = _mm256_permute4x64_pd(rw, 0x58);
                 __m256d x = _mm256_fmadd_pd(vb, ra, _mm256_mul_pd(va, rb));
-                u = _mm256_fmadd_pd(amp, x, _mm256_fmadd_pd(vw, pr, _mm256_mul_pd(rw, pv)));
+                __m256d u = _mm256_fmadd_pd(n.amp, x, _mm256_fmadd_pd(vw, pr, _mm256_mul_pd(rw, pv)));
                 u = _mm256_blend_pd(u, s4, 0x1);
-                qv = haar_quadrants(vw, amp, pv);
-                qr = haar_quadrants(rw, amp, pr);
+                acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
+                acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
+                acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
+                _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, pv));
+                _mm256_store_pd(q[n.lev] + 4, haar_quadrants(rw, n.amp, pr));
             }
-            acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(T), acc0);
-            acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 4), acc1);
-            acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(T + 8), acc2);
-            _mm256_store_pd(q[lev], qv);
-            _mm256_store_pd(q[lev] + 4, qr);
         }
     }
     __m256d a01 = _mm256_hadd_pd(acc0, acc1); /* (a0_0+a0_1, a1_0+a1_1, a0_2+a0_3, a1_2+a1_3) */
