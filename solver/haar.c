@@ -436,62 +436,79 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
         _mm256_store_pd(q[0] + 4, _mm256_set1_pd(r0));
         __m256i ends = _mm256_setr_epi32((int)TW_HAAR_KEY_END, 0, 0, 0, 0, 0, 0, 0);
         const uint32_t fend = (uint32_t)(f + 1) << kp[0].shift; /* keys of the next face */
-        for (;;) {
-            uint32_t kv = a->key, kr = b->key;
-            if (kv < kr) { /* a run of V only: u = v·P_ρ, P_ρ passes through */
-                uint32_t lim = kr < fend ? kr : fend;
-                if (kv >= lim) break;
-                do {
-                    haar_visit n = haar_visit_node(kv, &ends, kp, q);
-                    __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
-                    __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
-                    __m256d u = _mm256_mul_pd(vw, pr);
-                    acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
-                    acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
-                    acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
-                    _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, pv));
-                    _mm256_store_pd(q[n.lev] + 4, pr);
-                    kv = (++a)->key;
-                } while (kv < lim);
-            } else if (kr < kv) { /* a run of ρ̃ only: u = r·P_V, P_V passes through */
-                uint32_t lim = kv < fend ? kv : fend;
-                if (kr >= lim) break;
-                do {
-                    haar_visit n = haar_visit_node(kr, &ends, kp, q);
-                    __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
-                    __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
-                    __m256d u = _mm256_mul_pd(rw, pv);
-                    acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
-                    acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
-                    acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
-                    _mm256_store_pd(q[n.lev], pv);
-                    _mm256_store_pd(q[n.lev] + 4, haar_quadrants(rw, n.amp, pr));
-                    kr = (++b)->key;
-                } while (kr < lim);
-            } else { /* a node of both */
-                if (kv >= fend) break;
+        /* a state machine: each run ends in its own branch to the next state, which the
+         * branch predictor learns better than one shared dispatch */
+        uint32_t kv = a->key, kr = b->key;
+        if (kv < kr) goto v_run;
+        if (kr < kv) goto r_run;
+        goto both;
+    v_run: /* a run of V only: u = v·P_ρ, P_ρ passes through */
+        {
+            uint32_t lim = kr < fend ? kr : fend;
+            if (kv >= lim) goto face_done;
+            do {
                 haar_visit n = haar_visit_node(kv, &ends, kp, q);
                 __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
                 __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
-                __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
-                a++, b++;
-                /* s = Σ v_t r_t into lane 0 (lane 0 of vw, rw is zero) */
-                __m256d vr = _mm256_mul_pd(vw, rw);
-                __m256d t = _mm256_add_pd(vr, _mm256_permute_pd(vr, 0x5));
-                __m256d s4 = _mm256_add_pd(t, _mm256_permute4x64_pd(t, 0x4e));
-                /* cross terms: lane 1 v2 r3 + v3 r2, lane 2 v1 r3 + v3 r1, lane 3 v1 r2 + v2 r1 */
-                __m256d va = _mm256_permute4x64_pd(vw, 0x58), rb = _mm256_permute4x64_pd(rw, 0xbc);
-                __m256d vb = _mm256_permute4x64_pd(vw, 0xbc), ra = _mm256_permute4x64_pd(rw, 0x58);
-                __m256d x = _mm256_fmadd_pd(vb, ra, _mm256_mul_pd(va, rb));
-                __m256d u = _mm256_fmadd_pd(n.amp, x, _mm256_fmadd_pd(vw, pr, _mm256_mul_pd(rw, pv)));
-                u = _mm256_blend_pd(u, s4, 0x1);
+                __m256d u = _mm256_mul_pd(vw, pr);
                 acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
                 acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
                 acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
                 _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, pv));
-                _mm256_store_pd(q[n.lev] + 4, haar_quadrants(rw, n.amp, pr));
-            }
+                _mm256_store_pd(q[n.lev] + 4, pr);
+                kv = (++a)->key;
+            } while (kv < lim);
+            if (kr < kv) goto r_run;
+            goto both;
         }
+    r_run: /* a run of ρ̃ only: u = r·P_V, P_V passes through */
+        {
+            uint32_t lim = kv < fend ? kv : fend;
+            if (kr >= lim) goto face_done;
+            do {
+                haar_visit n = haar_visit_node(kr, &ends, kp, q);
+                __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
+                __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
+                __m256d u = _mm256_mul_pd(rw, pv);
+                acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
+                acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
+                acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
+                _mm256_store_pd(q[n.lev], pv);
+                _mm256_store_pd(q[n.lev] + 4, haar_quadrants(rw, n.amp, pr));
+                kr = (++b)->key;
+            } while (kr < lim);
+            if (kv < kr) goto v_run;
+            goto both;
+        }
+    both: /* a node of both (kv == kr), or the face's end */
+        {
+            if (kv >= fend) goto face_done;
+            haar_visit n = haar_visit_node(kv, &ends, kp, q);
+            __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
+            __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
+            __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
+            kv = (++a)->key;
+            kr = (++b)->key;
+            /* s = Σ v_t r_t into lane 0 (lane 0 of vw, rw is zero) */
+            __m256d vr = _mm256_mul_pd(vw, rw);
+            __m256d t = _mm256_add_pd(vr, _mm256_permute_pd(vr, 0x5));
+            __m256d s4 = _mm256_add_pd(t, _mm256_permute4x64_pd(t, 0x4e));
+            /* cross terms: lane 1 v2 r3 + v3 r2, lane 2 v1 r3 + v3 r1, lane 3 v1 r2 + v2 r1 */
+            __m256d va = _mm256_permute4x64_pd(vw, 0x58), rb = _mm256_permute4x64_pd(rw, 0xbc);
+            __m256d vb = _mm256_permute4x64_pd(vw, 0xbc), ra = _mm256_permute4x64_pd(rw, 0x58);
+            __m256d x = _mm256_fmadd_pd(vb, ra, _mm256_mul_pd(va, rb));
+            __m256d u = _mm256_fmadd_pd(n.amp, x, _mm256_fmadd_pd(vw, pr, _mm256_mul_pd(rw, pv)));
+            u = _mm256_blend_pd(u, s4, 0x1);
+            acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
+            acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
+            acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
+            _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, pv));
+            _mm256_store_pd(q[n.lev] + 4, haar_quadrants(rw, n.amp, pr));
+            if (kv < kr) goto v_run;
+            if (kr < kv) goto r_run;
+            goto both;
+        }
+    face_done:;
     }
     __m256d a01 = _mm256_hadd_pd(acc0, acc1); /* (a0_0+a0_1, a1_0+a1_1, a0_2+a0_3, a1_2+a1_3) */
     __m128d s01 = _mm_add_pd(_mm256_castpd256_pd128(a01), _mm256_extractf128_pd(a01, 1));
