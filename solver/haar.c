@@ -378,28 +378,34 @@ typedef struct haar_visit {
     unsigned lev;     /* k & 15 */
 } haar_visit;
 
-/* Looks up node k (see haar_eval_avx2) and records it in `ends` as the present node of its
- * level: its subtree ends at (k & ~15) + span. */
+/* Looks up node k (see haar_eval_avx2): its level's constants, light entry and the parent
+ * sums on its square from its deepest pushed ancestor. */
 __attribute__((target("avx2,fma,bmi2"), always_inline)) static inline haar_visit
-haar_visit_node(uint32_t k, __m256i *ends, const tw_haar_kparam *kp, double (*q)[8])
+haar_visit_node(uint32_t k, __m256i ends, const tw_haar_kparam *kp, double (*q)[8])
+{
+    haar_visit v;
+    v.lev = k & 15;
+    const tw_haar_kparam *lp = kp + v.lev;
+    __m256i kk = _mm256_set1_epi32((int)k);
+    unsigned live = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
+    unsigned top = (unsigned)_bit_scan_reverse((int)live);
+    v.qt = q[top] + ((k >> kp[top].qshift) & 3);
+    v.T = lp->tbase + 12 * (size_t)(k >> lp->shift);
+    v.amp = _mm256_broadcast_sd(&lp->amp);
+    return v;
+}
+
+/* Pushes node k with subtree end `end`: lane lev of ends (the node's quadrant parent sums
+ * go to q[lev] by the caller). */
+__attribute__((target("avx2,fma,bmi2"), always_inline)) static inline __m256i
+haar_push_end(__m256i ends, uint32_t end, unsigned lev)
 {
     static const int32_t onehot[8][8] __attribute__((aligned(32))) = {
         {-1, 0, 0, 0, 0, 0, 0, 0}, {0, -1, 0, 0, 0, 0, 0, 0}, {0, 0, -1, 0, 0, 0, 0, 0},
         {0, 0, 0, -1, 0, 0, 0, 0}, {0, 0, 0, 0, -1, 0, 0, 0}, {0, 0, 0, 0, 0, -1, 0, 0},
         {0, 0, 0, 0, 0, 0, -1, 0}, {0, 0, 0, 0, 0, 0, 0, -1}};
-    haar_visit v;
-    v.lev = k & 15;
-    const tw_haar_kparam *lp = kp + v.lev;
-    __m256i kk = _mm256_set1_epi32((int)k);
-    unsigned live = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(*ends, kk)));
-    unsigned top = (unsigned)_bit_scan_reverse((int)live);
-    v.qt = q[top] + ((k >> kp[top].qshift) & 3);
-    v.T = lp->tbase + 12 * (size_t)(k >> lp->shift);
-    v.amp = _mm256_broadcast_sd(&lp->amp);
-    __m256i e = _mm256_add_epi32(_mm256_and_si256(kk, _mm256_set1_epi32(~15)),
-                                 _mm256_broadcastd_epi32(_mm_loadu_si32(&lp->span)));
-    *ends = _mm256_blendv_epi8(*ends, e, _mm256_load_si256((const __m256i *)onehot[v.lev]));
-    return v;
+    return _mm256_blendv_epi8(ends, _mm256_set1_epi32((int)end),
+                              _mm256_load_si256((const __m256i *)onehot[lev]));
 }
 
 /* Evaluates one vertex with AVX2 + FMA (L ≤ 7): the same sums as haar_eval_portable, with
@@ -410,8 +416,13 @@ haar_visit_node(uint32_t k, __m256i *ends, const tw_haar_kparam *kp, double (*q)
  * present ancestors of key k are the lanes whose end exceeds k (every other lane ended at
  * or before an earlier key) and the deepest of them is the top — found without a loop.
  * The merge runs as alternating runs of nodes of only V or only ρ̃ (most nodes), each a
- * tight loop whose bound is the other list's next key: there s and the cross terms vanish
- * and the other signal's parent sum passes to the children unchanged. */
+ * tight loop whose bound `lim` is the other list's next key: there s and the cross terms
+ * vanish and the other signal's parent sum passes to the children unchanged.  Such a node
+ * is pushed (its lane and quadrant sums) only when its subtree reaches past lim, i.e. when
+ * a later node of the other list (or of both) may lie below it: its own list's later nodes
+ * need only the other signal's parent sums, which it does not change.  So `ends` holds
+ * the pushed nodes, and the deepest pushed ancestor of any node carries the right parent
+ * sums of both signals for it. */
 __attribute__((target("avx2,fma,bmi2"))) static void
 haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
                const tw_haar_node *R, const uint32_t *fr, double out[3])
@@ -447,15 +458,19 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             uint32_t lim = kr < fend ? kr : fend;
             if (kv >= lim) goto face_done;
             do {
-                haar_visit n = haar_visit_node(kv, &ends, kp, q);
-                __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
+                haar_visit n = haar_visit_node(kv, ends, kp, q);
+                __m256d pr = _mm256_broadcast_sd(n.qt + 4);
                 __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
                 __m256d u = _mm256_mul_pd(vw, pr);
                 acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
                 acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
                 acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
-                _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, pv));
-                _mm256_store_pd(q[n.lev] + 4, pr);
+                uint32_t end = (kv & ~15u) + kp[n.lev].span;
+                if (end > lim) { /* an ancestor of a later ρ̃ node: push it */
+                    ends = haar_push_end(ends, end, n.lev);
+                    _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, _mm256_broadcast_sd(n.qt)));
+                    _mm256_store_pd(q[n.lev] + 4, pr);
+                }
                 kv = (++a)->key;
             } while (kv < lim);
             if (kr < kv) goto r_run;
@@ -466,15 +481,20 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             uint32_t lim = kv < fend ? kv : fend;
             if (kr >= lim) goto face_done;
             do {
-                haar_visit n = haar_visit_node(kr, &ends, kp, q);
-                __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
+                haar_visit n = haar_visit_node(kr, ends, kp, q);
+                __m256d pv = _mm256_broadcast_sd(n.qt);
                 __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
                 __m256d u = _mm256_mul_pd(rw, pv);
                 acc0 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T), acc0);
                 acc1 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 4), acc1);
                 acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
-                _mm256_store_pd(q[n.lev], pv);
-                _mm256_store_pd(q[n.lev] + 4, haar_quadrants(rw, n.amp, pr));
+                uint32_t end = (kr & ~15u) + kp[n.lev].span;
+                if (end > lim) { /* an ancestor of a later V node: push it */
+                    ends = haar_push_end(ends, end, n.lev);
+                    _mm256_store_pd(q[n.lev], pv);
+                    _mm256_store_pd(q[n.lev] + 4,
+                                    haar_quadrants(rw, n.amp, _mm256_broadcast_sd(n.qt + 4)));
+                }
                 kr = (++b)->key;
             } while (kr < lim);
             if (kv < kr) goto v_run;
@@ -483,7 +503,8 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
     both: /* a node of both (kv == kr), or the face's end */
         {
             if (kv >= fend) goto face_done;
-            haar_visit n = haar_visit_node(kv, &ends, kp, q);
+            haar_visit n = haar_visit_node(kv, ends, kp, q);
+            ends = haar_push_end(ends, (kv & ~15u) + kp[n.lev].span, n.lev);
             __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
             __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
             __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
