@@ -1,13 +1,17 @@
 /* bench_render.c — vertex-evaluation throughput of the forward-rendering kernels at 6×64×64
- * (cube, L = 6) on synthetic per-vertex sets: the Haar closed form (tree, O((nV+nρ)·L)) and
- * the contracted bilinear form of the tensor path (nV·nρ per face), against a baseline
- * measured in the same run: the direct pixel-domain Haar product (reconstruct V and ρ on
- * the 4096 texels of each face they touch, sum V·L·ρ), which is what the tree avoids.
- * Error-versus-time on real scenes is `twsolve bench` (scripts/bench_render.sh). */
+ * (cube, L = 6) on synthetic per-vertex sets: the Haar closed form (one depth-first merge of
+ * the V and ρ node lists per face; its portable and its vector kernel) and the contracted
+ * bilinear form of the tensor path (nV·nρ per face), against a baseline measured in the same
+ * run: the direct pixel-domain Haar product (reconstruct V and ρ on the 4096 texels of each
+ * face they touch, sum V·L·ρ), which is what the closed form avoids.  Single-thread rates
+ * are from thread CPU time (robust on a shared machine), the N-thread ones from wall time;
+ * each is the best of three passes.  Error-versus-time on real scenes is `twsolve bench`
+ * (scripts/bench_render.sh). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include <omp.h>
 
@@ -67,6 +71,28 @@ static tw_csr synth(size_t rows, size_t n, unsigned L, uint64_t *s)
     return c;
 }
 
+/* Returns the calling thread's CPU time in seconds. */
+static double cpu_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Returns vertices per second of the best of three passes of plan over the rows: CPU time
+ * of one thread when threads == 1, wall time otherwise. */
+static double rate(const tw_eval_plan *plan, const tw_csr *v, const tw_csr *rho,
+                   unsigned threads, double *out)
+{
+    double best = INFINITY;
+    for (int pass = 0; pass < 3; pass++) {
+        double cpu, wall = tw_render_wavelet(plan, v, rho, 1, threads, out, &cpu);
+        double t = threads == 1 ? cpu : wall;
+        if (t < best) best = t;
+    }
+    return (double)v->rows / best;
+}
+
 /* Baseline: per vertex reconstruct V and ρ̃ in the pixel domain of each face and sum. */
 static double baseline(const tw_family *haar, const tw_light *light, const float *ltex,
                        const tw_csr *v, const tw_csr *rho, size_t rows, double *out)
@@ -74,7 +100,7 @@ static double baseline(const tw_family *haar, const tw_light *light, const float
     size_t n2 = (size_t)light->side * light->side;
     double *a = calloc(6 * n2, sizeof *a), *b = calloc(6 * n2, sizeof *b);
     double *work = malloc(tw_dwt_work_size(light->dom.level) * sizeof *work);
-    double t0 = tw_now_seconds();
+    double t0 = cpu_now();
     for (size_t r = 0; r < rows; r++) {
         memset(a, 0, 6 * n2 * sizeof *a);
         memset(b, 0, 6 * n2 * sizeof *b);
@@ -91,7 +117,7 @@ static double baseline(const tw_family *haar, const tw_light *light, const float
         }
         for (int c = 0; c < 3; c++) out[3 * r + c] = acc[c];
     }
-    double secs = tw_now_seconds() - t0;
+    double secs = cpu_now() - t0;
     free(a), free(b), free(work);
     return secs;
 }
@@ -112,22 +138,26 @@ int main(void)
     tw_haar_light h;
     tw_haar_prepare(&light, &h, NULL);
     unsigned cores = tw_cli_threads(0);
-    printf("forward-rendering kernels, cube 6x64x64, %zu synthetic vertices, 1 and %u threads\n",
-           rows, cores);
-    printf("%-6s %-6s | %12s %12s | %12s %12s | %14s | %10s\n", "nV", "nrho", "haar 1t M/s",
-           "haar Nt M/s", "bilin 1t M/s", "bilin Nt M/s", "baseline k/s", "haar=base");
+    printf("forward-rendering kernels, cube 6x64x64, %zu synthetic vertices, 1 and %u threads; "
+           "haar kernel on this CPU: %s\n", rows, cores, tw_haar_kernel());
+    printf("%-5s %-5s | %11s %11s %11s | %11s %11s | %12s | %9s\n", "nV", "nrho", "port 1t M/s",
+           "haar 1t M/s", "haar Nt M/s", "bili 1t M/s", "bili Nt M/s", "baseline k/s",
+           "haar=base");
     const size_t ns[] = {16, 32, 64, 128, 256};
     for (size_t k = 0; k < sizeof ns / sizeof *ns; k++) {
         size_t n = ns[k];
         tw_csr v = synth(rows, n, L, &seed), rho = synth(rows, n, L, &seed);
         double *o1 = calloc(3 * rows, sizeof *o1), *o2 = calloc(3 * rows, sizeof *o2);
-        double *ob = calloc(3 * rows, sizeof *ob);
+        double *op = calloc(3 * rows, sizeof *op), *ob = calloc(3 * rows, sizeof *ob);
         tw_haar_rows hv, hr;
         tw_haar_pack(&h, &v, 1, &hv, NULL);
         tw_haar_pack(&h, &rho, 1, &hr, NULL);
+        tw_eval_plan pp = {.haar = &h, .haar_v = &hv, .haar_rho = &hr,
+                           .haar_kernel = TW_HAAR_PORTABLE};
         tw_eval_plan ph = {.haar = &h, .haar_v = &hv, .haar_rho = &hr};
-        double th1 = tw_render_wavelet(&ph, &v, &rho, 1, 1, o1, NULL);
-        double thn = tw_render_wavelet(&ph, &v, &rho, 1, cores, o2, NULL);
+        double rp1 = rate(&pp, &v, &rho, 1, op);
+        double rh1 = rate(&ph, &v, &rho, 1, o1);
+        double rhn = rate(&ph, &v, &rho, cores, o2);
         /* the bilinear kernel on a dense synthetic M over all 4096 indices of one face
          * group: only its cost matters here (values are random) */
         tw_contracted m;
@@ -145,24 +175,25 @@ int main(void)
         m.m = malloc(6 * used * used * 3 * sizeof *m.m);
         for (size_t e = 0; e < 6 * used * used * 3; e++) m.m[e] = 1e-3 * (double)(e % 97);
         tw_eval_plan pt = {.tensor = &m};
-        double tb1 = tw_render_wavelet(&pt, &v, &rho, 1, 1, o2, NULL);
-        double tbn = tw_render_wavelet(&pt, &v, &rho, 1, cores, o2, NULL);
+        double rb1 = rate(&pt, &v, &rho, 1, o2), rbn = rate(&pt, &v, &rho, cores, o2);
         size_t brows = n <= 64 ? 400 : 200;
         double tbase = baseline(haar, &light, ltex, &v, &rho, brows, ob);
         double maxdiff = 0;
-        for (size_t e = 0; e < 3 * brows; e++) maxdiff = fmax(maxdiff, fabs(ob[e] - o1[e]));
-        printf("%-6zu %-6zu | %12.3f %12.3f | %12.3f %12.3f | %14.2f | %10.1e\n", n, n,
-               rows / th1 * 1e-6, rows / thn * 1e-6, rows / tb1 * 1e-6, rows / tbn * 1e-6,
+        for (size_t e = 0; e < 3 * brows; e++)
+            maxdiff = fmax(maxdiff, fmax(fabs(ob[e] - o1[e]), fabs(ob[e] - op[e])));
+        printf("%-5zu %-5zu | %11.3f %11.3f %11.3f | %11.3f %11.3f | %12.2f | %9.1e\n", n, n,
+               rp1 * 1e-6, rh1 * 1e-6, rhn * 1e-6, rb1 * 1e-6, rbn * 1e-6,
                brows / tbase * 1e-3, maxdiff);
-        free(o1), free(o2), free(ob);
+        free(o1), free(o2), free(op), free(ob);
         free(m.row_of), free(m.col_of), free(m.m);
         tw_haar_rows_free(&hv);
         tw_haar_rows_free(&hr);
         tw_csr_free(&v);
         tw_csr_free(&rho);
     }
-    printf("(M/s = million vertex evaluations per second; haar=base: max |haar − baseline| "
-           "over the baseline's vertices, which must be ~1e-7 or less)\n");
+    printf("(M/s = million vertex evaluations per second; port = the portable Haar kernel, "
+           "haar = the one this CPU runs;\n haar=base: max |haar − baseline| over the "
+           "baseline's vertices and both kernels, which must be ~1e-7 or less)\n");
     tw_haar_free(&h);
     tw_light_free(&light);
     free(ltex);

@@ -43,7 +43,8 @@ double tw_render_wavelet(const tw_eval_plan *plan, const tw_csr *v, const tw_csr
             size_t a = (size_t)v->off[r], na = (size_t)(v->off[r + 1] - v->off[r]);
             size_t b = (size_t)rho->off[r], nb = (size_t)(rho->off[r + 1] - rho->off[r]);
             if (plan->haar)
-                tw_haar_eval(plan->haar, plan->haar_v, plan->haar_rho, (size_t)r, rgb + 3 * r);
+                tw_haar_eval_with(plan->haar_kernel, plan->haar, plan->haar_v, plan->haar_rho,
+                                  (size_t)r, rgb + 3 * r);
             else
                 tw_contracted_eval(plan->tensor, v->idx + a, v->val + a, na, rho->idx + b,
                                    rho->val + b, nb, rgb + 3 * r);

@@ -253,6 +253,7 @@ typedef struct tw_eval_plan {
     const tw_haar_rows *haar_v;    /*   with haar: the V rows packed by tw_haar_pack */
     const tw_haar_rows *haar_rho;  /*   with haar: the ρ̃ rows packed by tw_haar_pack */
     const tw_contracted *tensor;   /* tensor contraction, or NULL (exactly one is set) */
+    int haar_kernel;               /* with haar: TW_HAAR_AUTO (0) or a forced kernel */
 } tw_eval_plan;
 
 /* Evaluates rows [0, v->rows) with step `stride` (1 = all) of V and ρ̃ with `threads`
