@@ -165,15 +165,31 @@ void tw_haar_free(tw_haar_light *h)
 
 /* One coefficient while packing a row. */
 typedef struct haar_entry {
-    uint64_t key; /* face << 32 | key within the face << 2 | type slot */
+    uint64_t key; /* face << (2L + 6) | key within the face << 2 | type slot */
     float val;    /* value */
 } haar_entry;
 
-/* qsort order: ascending key. */
-static int haar_entry_cmp(const void *a, const void *b)
+/* Sorts buf[0..n) by key (stable LSD radix sort, 8-bit digits over the low `bits` bits of
+ * the keys; digits on which all keys agree are skipped), using tmp[0..n) as scratch. */
+static void haar_sort(haar_entry *buf, haar_entry *tmp, size_t n, unsigned bits)
 {
-    uint64_t x = ((const haar_entry *)a)->key, y = ((const haar_entry *)b)->key;
-    return x < y ? -1 : x > y;
+    haar_entry *src = buf, *dst = tmp;
+    for (unsigned sh = 0; sh < bits; sh += 8) {
+        size_t count[256] = {0};
+        for (size_t e = 0; e < n; e++) count[(src[e].key >> sh) & 255]++;
+        if (count[(src[0].key >> sh) & 255] == n) continue; /* one digit value: in order */
+        size_t at = 0;
+        for (int d = 0; d < 256; d++) {
+            size_t c = count[d];
+            count[d] = at;
+            at += c;
+        }
+        for (size_t e = 0; e < n; e++) dst[count[(src[e].key >> sh) & 255]++] = src[e];
+        haar_entry *t = src;
+        src = dst;
+        dst = t;
+    }
+    if (src != buf) memcpy(buf, src, n * sizeof *buf);
 }
 
 tw_result tw_haar_pack(const tw_haar_light *h, const tw_csr *src, size_t stride,
@@ -210,7 +226,7 @@ tw_result tw_haar_pack(const tw_haar_light *h, const tw_csr *src, size_t stride,
     long nrows = (long)rows;
 #pragma omp parallel
     {
-        haar_entry *buf = malloc((maxn ? maxn : 1) * sizeof *buf);
+        haar_entry *buf = malloc(2 * (maxn ? maxn : 1) * sizeof *buf);
 #pragma omp for schedule(dynamic, 64)
         for (long r = 0; r < nrows; r++) {
             tw_haar_node *dst = out->node + out->off[r];
@@ -231,16 +247,16 @@ tw_result tw_haar_pack(const tw_haar_light *h, const tw_csr *src, size_t stride,
                     ok = 0;
                     break;
                 }
-                buf[e].key = (uint64_t)(idx >> fshift) << 32 | h->skey[idx & bmask];
+                buf[e].key = (uint64_t)(idx >> fshift) << (fshift + 6) | h->skey[idx & bmask];
                 buf[e].val = src->val[a + e];
             }
             if (!ok) n = 0;
-            if (n > 1) qsort(buf, n, sizeof *buf, haar_entry_cmp);
+            if (n > 1) haar_sort(buf, buf + maxn, n, fshift + 6 + 3); /* face < 8 on top */
             size_t m = 0;
             unsigned f = 0;
             for (size_t e = 0; e < n; e++) {
-                unsigned fe = (unsigned)(buf[e].key >> 32);
-                uint32_t k = (uint32_t)fe << (fshift + 4) | (uint32_t)buf[e].key >> 2;
+                unsigned fe = (unsigned)(buf[e].key >> (fshift + 6));
+                uint32_t k = (uint32_t)(buf[e].key >> 2); /* = fe << (2L + 4) | key in face */
                 while (f <= fe) fo[f++] = (uint32_t)m;
                 if (m == 0 || dst[m - 1].key != k) {
                     dst[m].key = k;
