@@ -190,6 +190,15 @@ int main(void)
     char *s1 = slurp(a), *s2 = slurp(c2);
     CHECK(s1 && s2 && !strcmp(s1, s2), "threads 1 and 2: identical PLY");
     free(s1), free(s2);
+    /* the same for the Haar path (its node merge per vertex) */
+    snprintf(cmd, sizeof cmd, "%s render --path haar --scene %s/s.tws --light %s "
+             "--vertices %s/h1.ply --threads 1 -q", tw_solve, dir, p2, dir);
+    CHECK(run(cmd) == 0, "render haar threads 1");
+    snprintf(a, sizeof a, "%s/h1.ply", dir);
+    snprintf(c2, sizeof c2, "%s/haar.ply", dir);
+    s1 = slurp(a), s2 = slurp(c2);
+    CHECK(s1 && s2 && !strcmp(s1, s2), "haar path, threads 1 and 2: identical PLY");
+    free(s1), free(s2);
     /* JSON summary */
     snprintf(cmd, sizeof cmd, "%s render --path tensor --scene %s/s.tws --light %s --tensor %s/h.twt "
              "--json > %s/out.json", tw_solve, dir, p2, dir, dir);
