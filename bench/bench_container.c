@@ -157,7 +157,7 @@ static size_t write_synth(const char *path, tw_precision prec, size_t n)
     tw_error e;
     tw_family_create("coif2", &f, &e);
     tw_tensor_write_options o = {sizeof o, {f, f, f}, 6, 1e-6, TW_TENSOR_MATERIALIZED, prec, 2,
-                                 NULL, 0, 1};
+                                 NULL, 0, 1, NULL};
     uint32_t *idx = malloc(n * 12);
     double *val = malloc(n * 8);
     n = synth_block(idx, val, n, 12345);

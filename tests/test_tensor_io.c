@@ -178,7 +178,7 @@ static void test_materialized(const char *fa, const char *fb, const char *fc, un
     uint64_t salt = 77 + want_sym;
     tw_family *f[3] = {fam(fa), fam(fb), fam(fc)};
     tw_tensor_write_options o = {sizeof o, {f[0], f[1], f[2]}, L, 1e-9, TW_TENSOR_MATERIALIZED,
-                                 prec, threads, "{\"test\":1}", 0, 1};
+                                 prec, threads, "{\"test\":1}", 0, 1, NULL};
     went *e = malloc(nf * nf * nf * sizeof *e);
     size_t n = 0;
     for (uint32_t i = 0; i < nf; i++)
@@ -283,7 +283,7 @@ static void test_separable(const char *fa, const char *fb, const char *fc, unsig
     uint64_t salt = 991 + sym;
     tw_family *f[3] = {fam(fa), fam(fb), fam(fc)};
     tw_tensor_write_options o = {sizeof o, {f[0], f[1], f[2]}, L, eps, TW_TENSOR_SEPARABLE,
-                                 TW_PRECISION_F64, 2, NULL, 1, 3};
+                                 TW_PRECISION_F64, 2, NULL, 1, 3, NULL};
     /* all 1D functions (level, type, translate) for L = 2 */
     uint64_t fn1[6][3], nfn = 0;
     for (uint64_t l = 0; l < L; l++)
@@ -420,7 +420,7 @@ static void test_big(uint64_t *rng)
     tw_family *h = fam("coif2");
     const unsigned L = 6;
     tw_tensor_write_options o = {sizeof o, {h, h, h}, L, 1e-6, TW_TENSOR_MATERIALIZED,
-                                 TW_PRECISION_F32, 2, NULL, 0, 1};
+                                 TW_PRECISION_F32, 2, NULL, 0, 1, NULL};
     /* block (dd5, dd5, dd5): face index = (32 + r) * 64 + 32 + c; canonical i <= j <= k */
     size_t n = 2500000;
     uint32_t *idx = malloc(n * 3 * sizeof *idx);
@@ -527,7 +527,7 @@ static void test_big(uint64_t *rng)
     free(val);
     /* wide keys: L = 7, block (dd6, dd6, dd5) has 4^17 > 2^32 local positions */
     tw_tensor_write_options o7 = {sizeof o7, {h, h, h}, 7, 0, TW_TENSOR_MATERIALIZED,
-                                  TW_PRECISION_F64, 1, NULL, 0, 1};
+                                  TW_PRECISION_F64, 1, NULL, 0, 1, NULL};
     tw_tensor_block_key kw = {2, {TW_BLOCK_DD, TW_BLOCK_DD, TW_BLOCK_DD}, {5, 6, 6}};
     uint32_t wi[6] = {(32 + 1) * 128 + 32 + 2, (64 + 3) * 128 + 64 + 4, (64 + 63) * 128 + 64 + 63,
                       (32 + 31) * 128 + 32 + 31, (64 + 63) * 128 + 64 + 62, (64 + 63) * 128 + 64 + 63};
@@ -562,7 +562,7 @@ static void test_writer_errors(void)
 {
     tw_family *h = fam("db2"), *g = fam("haar");
     tw_tensor_write_options o = {sizeof o, {h, h, h}, 2, 0, TW_TENSOR_MATERIALIZED,
-                                 TW_PRECISION_F32, 1, NULL, 0, 1};
+                                 TW_PRECISION_F32, 1, NULL, 0, 1, NULL};
     tw_tensor_writer *w;
     tw_error e;
     tw_tensor_write_options bad = o;
@@ -676,7 +676,7 @@ static void test_golden(void)
     if (getenv("TW_WRITE_GOLDEN")) {
         tw_family *h = fam("haar");
         tw_tensor_write_options o = {sizeof o, {h, h, h}, 2, 1e-12, TW_TENSOR_MATERIALIZED,
-                                     TW_PRECISION_F64, 1, "{\"source\":\"scripts/gen_golden_tensor.py\"}", 0, 1};
+                                     TW_PRECISION_F64, 1, "{\"source\":\"scripts/gen_golden_tensor.py\"}", 0, 1, NULL};
         went *e = malloc(4096 * sizeof *e);
         size_t n = 0;
         for (uint32_t p = 0; p < 4096; p++) {
