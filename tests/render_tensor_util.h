@@ -50,11 +50,7 @@ static char *make_tensor(const char *dir, const char *name, const char *families
     opt.threads = 1;
     opt.shard_count = 1;
     /* the generator computes mixed triples at the centroid placement, as twgen records */
-    for (int s = 1; s < 3; s++)
-        if (tw_family_length(fam[s]) != tw_family_length(fam[0]) ||
-            memcmp(tw_family_rec_lo(fam[s]), tw_family_rec_lo(fam[0]),
-                   tw_family_length(fam[0]) * sizeof(double)) != 0)
-            opt.placement = "centroid";
+    if (!tw_family_same(fam[0], fam[1]) || !tw_family_same(fam[1], fam[2])) opt.placement = "centroid";
     tw_tensor_writer *w = NULL;
     tw_error err;
     tw_result r = tw_tensor_writer_create(out, &opt, &w, &err);
