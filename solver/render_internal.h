@@ -100,22 +100,23 @@ typedef struct tw_haar_level {
 typedef struct tw_haar_kparam {
     uint32_t shift;     /* = tw_haar_level.shift */
     uint32_t qshift;    /* = tw_haar_level.qshift */
-    uint64_t lbase12;   /* 12·lbase: the level's first table double */
+    uint64_t lbase12;   /* 12·lbase: offset of the level's first entry, in doubles */
     double amp;         /* = tw_haar_level.amp */
     uint32_t span;      /* 1 << shift: a subtree's extent in keys */
     uint32_t pad;       /* (alignment) */
     const double *tbase; /* table + lbase12: the level's first entry */
 } tw_haar_kparam;
 
-/* The light prepared for the Haar path: one table entry of 16 doubles per φ0 and per node,
- * level-major (entry lbase(lev) + (key >> shift(lev))): P[4] the light's parent sum on the
- * node's square (φ0 and every coarser wavelet; for a φ0 entry the φ0 coefficient itself),
- * then ad[4], da[4], dd[4]; RGB in lanes 0..2, lane 3 zero. */
+/* The light prepared for the Haar path: one table entry of 12 doubles per φ0 and per node,
+ * level-major (entry lbase(lev) + (key >> shift(lev))), 96 bytes so that every group of four
+ * is 32-byte aligned: for each channel c = R, G, B the four values (P, ad, da, dd), P the
+ * light's parent sum on the node's square (φ0 and every coarser wavelet; for a φ0 entry the
+ * φ0 coefficient itself, and ad = da = dd = 0). */
 typedef struct tw_haar_light {
     unsigned faces;     /* 6 or 1 */
     unsigned level;     /* L */
     size_t entries;     /* table entries: faces·(1 + (4^L − 1)/3) */
-    double *table;      /* entries × 16 doubles, 64-byte aligned (owned) */
+    double *table;      /* entries × 12 doubles, 64-byte aligned (owned) */
     uint32_t *skey;     /* N²: face index b → key within the face << 2 | type slot (owned) */
     tw_haar_level lev[TW_DOMAIN_MAX_LEVEL + 1]; /* per lev = key & 15 */
     tw_haar_kparam kp[16];                      /* the same, compact, per lev (0..L used) */

@@ -319,6 +319,60 @@ static void test_haar_merge(uint64_t *st, unsigned L, int kinds)
     free(light.coef), free(limg), free(vimg), free(rimg), free(vi), free(ri), free(vv), free(rv);
 }
 
+/* tw_haar_pack: keys follow render_internal.h invariant 1 (checked against the formula for
+ * a hand-picked row), rows are in ascending key order with faces delimited, rows off the
+ * stride are empty (and evaluate to 0), and an index beyond the domain is an error naming
+ * the row and the index. */
+static void test_haar_pack(void)
+{
+    const unsigned L = 3, N = 8, F = 6;
+    size_t n2 = (size_t)N * N, count = F * n2;
+    tw_domain dom = {TW_DOMAIN_CUBE, L};
+    tw_light light = {dom, F, N, count, calloc(3 * count, sizeof(double)), count};
+    tw_haar_light h;
+    CHECK(tw_haar_prepare(&light, &h, NULL) == TW_OK, "prepare L=3");
+    /* row 0 (face 2): dd of node (2, 3, 1), φ0, da of node (1, 1, 0), ad of (1, 1, 0);
+     * row 1 (off the stride 2): anything; row 2: φ0 of face 5 */
+    uint32_t f2 = (uint32_t)(2 * n2), f5 = (uint32_t)(5 * n2);
+    uint32_t idx[7] = {f2 + (4 + 3) * N + 4 + 1, f2, f2 + (2 + 1) * N + 0, f2 + 1 * N + 2 + 0,
+                       7, 8, f5};
+    float val[7] = {1, 2, 3, 4, 5, 6, 7};
+    uint64_t off[4] = {0, 4, 6, 7};
+    tw_csr c = {3, off, idx, val};
+    tw_haar_rows r;
+    CHECK(tw_haar_pack(&h, &c, 2, &r, NULL) == TW_OK, "pack");
+    /* expected keys: ((f << 2L) | m << 2(L − l)) << 4 | (l + 1), m = Morton(ty, tx) */
+    uint32_t k_phi0 = 2u << (2 * L + 4);
+    uint32_t k_n1 = (2u << (2 * L) | (2u << 2 * (L - 1))) << 4 | 2;    /* (1, ty 1, tx 0) */
+    uint32_t k_n2 = (2u << (2 * L) | (0xBu << 2 * (L - 2))) << 4 | 3;  /* (2, 3, 1): m = 1011 */
+    const tw_haar_node *n = r.node + r.off[0];
+    CHECK(r.off[1] - r.off[0] == 4, "row 0: 3 nodes + sentinel (got %llu)",
+          (unsigned long long)(r.off[1] - r.off[0]));
+    CHECK(n[0].key == k_phi0 && n[0].w[0] == 2, "row 0 node 0 = φ0 (key %#x)", n[0].key);
+    CHECK(n[1].key == k_n1 && n[1].w[0] == 4 && n[1].w[1] == 3 && n[1].w[2] == 0,
+          "row 0 node 1 = (1,1,0) with ad 4, da 3 (key %#x want %#x)", n[1].key, k_n1);
+    CHECK(n[2].key == k_n2 && n[2].w[2] == 1 && n[2].w[0] == 0, "row 0 node 2 = (2,3,1) dd 1");
+    CHECK(n[3].key == TW_HAAR_KEY_END, "row 0 sentinel");
+    const uint32_t *fo = r.face;
+    CHECK(fo[0] == 0 && fo[2] == 0 && fo[3] == 3 && fo[6] == 3, "row 0 face offsets");
+    CHECK(r.off[2] - r.off[1] == 1 && r.face[7 + 6] == 0, "row 1 (off the stride) empty");
+    CHECK(r.off[3] - r.off[2] == 2 && r.node[r.off[2]].key == 5u << (2 * L + 4) &&
+              r.face[14 + 5] == 0 && r.face[14 + 6] == 1,
+          "row 2: φ0 of face 5");
+    double out[3] = {1, 1, 1};
+    tw_haar_eval(&h, &r, &r, 1, out);
+    CHECK(out[0] == 0 && out[1] == 0 && out[2] == 0, "empty row evaluates to 0");
+    tw_haar_rows_free(&r);
+    idx[6] = (uint32_t)count; /* beyond the domain */
+    tw_error err;
+    CHECK(tw_haar_pack(&h, &c, 1, &r, &err) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(err.message, "row 2") && strstr(err.message, "index 384"),
+          "bad index named: %s", err.message);
+    CHECK(r.off == NULL && r.node == NULL, "nothing left allocated after the error");
+    tw_haar_free(&h);
+    free(light.coef);
+}
+
 /* CSR truncation keeps the n largest magnitudes, sorted by index. */
 static void test_truncate(void)
 {
@@ -543,6 +597,7 @@ int main(void)
     uint64_t st = th_seed();
     test_truncate();
     test_haar_vs_pixels(&st);
+    test_haar_pack();
     test_haar_merge(&st, 6, 9);
     test_haar_merge(&st, 7, 2); /* the last level the AVX2 kernel takes */
     test_haar_merge(&st, 8, 1); /* beyond it: the portable kernel */
