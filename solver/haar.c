@@ -314,7 +314,9 @@ typedef struct haar_stack {
     double q[TW_DOMAIN_MAX_LEVEL + 2][8];     /* P_V on its 4 child quadrants, then P_ρ */
 } haar_stack;
 
-/* Evaluates one vertex, portable C (the reference order of operations). */
+/* Evaluates one vertex in portable C: the merge with a stack of pushed ancestors by depth
+ * (popped while the next key lies past their subtree), three cases per node (V only, ρ̃
+ * only, both) and the push rule of haar_eval_avx2. */
 static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
                                const uint32_t *fv, const tw_haar_node *R, const uint32_t *fr,
                                double out[3])
@@ -337,26 +339,45 @@ static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
         while (i < ie || j < je) {
             const tw_haar_node *a = V + i, *b = R + j;
             uint32_t kv = a->key, kr = b->key, k = kv < kr ? kv : kr;
-            double mv = kv == k, mr = kr == k;
-            double v1 = mv * a->w[0], v2 = mv * a->w[1], v3 = mv * a->w[2];
-            double r1 = mr * b->w[0], r2 = mr * b->w[1], r3 = mr * b->w[2];
-            i += kv == k;
-            j += kr == k;
             while (k >= st.end[sp - 1]) sp--;
             unsigned qd = (k >> st.qshift[sp - 1]) & 3;
             double pv = st.q[sp - 1][qd], pr = st.q[sp - 1][4 + qd];
             const tw_haar_level *lv = h->lev + (k & 15);
             const double *T = h->table + 12 * (lv->lbase + (k >> lv->shift));
-            double amp = lv->amp;
-            double s = v1 * r1 + v2 * r2 + v3 * r3;
-            double u1 = v1 * pr + r1 * pv + amp * (v2 * r3 + v3 * r2);
-            double u2 = v2 * pr + r2 * pv + amp * (v1 * r3 + v3 * r1);
-            double u3 = v3 * pr + r3 * pv + amp * (v1 * r2 + v2 * r1);
-            for (int c = 0; c < 3; c++) {
-                const double *Tc = T + 4 * c;
-                acc[c] += s * Tc[0] + u1 * Tc[1] + u2 * Tc[2] + u3 * Tc[3];
+            uint32_t end = (k & ~15u) + (1u << lv->shift);
+            double v1 = 0, v2 = 0, v3 = 0, r1 = 0, r2 = 0, r3 = 0;
+            if (kv < kr) { /* V only: s and the cross terms vanish, u = v·P_ρ */
+                v1 = a->w[0], v2 = a->w[1], v3 = a->w[2];
+                i++;
+                for (int c = 0; c < 3; c++) {
+                    const double *Tc = T + 4 * c;
+                    acc[c] += pr * (v1 * Tc[1] + v2 * Tc[2] + v3 * Tc[3]);
+                }
+                /* push only if a later ρ̃ node may lie below (see haar_eval_avx2) */
+                if (end <= kr) continue;
+            } else if (kr < kv) { /* ρ̃ only: u = r·P_V */
+                r1 = b->w[0], r2 = b->w[1], r3 = b->w[2];
+                j++;
+                for (int c = 0; c < 3; c++) {
+                    const double *Tc = T + 4 * c;
+                    acc[c] += pv * (r1 * Tc[1] + r2 * Tc[2] + r3 * Tc[3]);
+                }
+                if (end <= kv) continue;
+            } else { /* both */
+                v1 = a->w[0], v2 = a->w[1], v3 = a->w[2];
+                r1 = b->w[0], r2 = b->w[1], r3 = b->w[2];
+                i++, j++;
+                double amp = lv->amp;
+                double s = v1 * r1 + v2 * r2 + v3 * r3;
+                double u1 = v1 * pr + r1 * pv + amp * (v2 * r3 + v3 * r2);
+                double u2 = v2 * pr + r2 * pv + amp * (v1 * r3 + v3 * r1);
+                double u3 = v3 * pr + r3 * pv + amp * (v1 * r2 + v2 * r1);
+                for (int c = 0; c < 3; c++) {
+                    const double *Tc = T + 4 * c;
+                    acc[c] += s * Tc[0] + u1 * Tc[1] + u2 * Tc[2] + u3 * Tc[3];
+                }
             }
-            st.end[sp] = (k & ~15u) + (1u << lv->shift);
+            st.end[sp] = end;
             st.qshift[sp] = lv->qshift;
             for (int q = 0; q < 4; q++) {
                 st.q[sp][q] = pv + (lv->inc[0][q] * v1 + lv->inc[1][q] * v2 + lv->inc[2][q] * v3);
