@@ -163,15 +163,17 @@ void tw_haar_rows_free(tw_haar_rows *r);
 void tw_haar_eval(const tw_haar_light *h, const tw_haar_rows *v, const tw_haar_rows *rho,
                   size_t row, double out[3]);
 
-/* Kernels of tw_haar_eval: the CPU's best (auto), portable C, AVX2 + FMA (x86-64). */
+/* Kernels of tw_haar_eval: the CPU's best (auto), portable C, AVX2 + FMA + BMI2 (x86-64). */
 enum { TW_HAAR_AUTO = 0, TW_HAAR_PORTABLE = 1, TW_HAAR_AVX2 = 2 };
 
 /* tw_haar_eval with a chosen kernel; TW_HAAR_AVX2 (and AUTO) run the portable kernel on a
- * CPU without AVX2 and FMA.  The kernels agree to rounding (about 1e-16 relative). */
+ * CPU without AVX2, FMA and BMI2, and for L > 7.  The kernels agree to rounding (about 1e-16
+ * relative); a given kernel always sums a vertex in the same order. */
 void tw_haar_eval_with(int kernel, const tw_haar_light *h, const tw_haar_rows *v,
                        const tw_haar_rows *rho, size_t row, double out[3]);
 
-/* Returns the name of the kernel tw_haar_eval runs on this CPU ("avx2" or "portable"). */
+/* Returns the name of the kernel tw_haar_eval runs on this CPU up to L = 7 ("avx2" or
+ * "portable"). */
 const char *tw_haar_kernel(void);
 
 /* ---- reference (no wavelets) ------------------------------------------------------- */
