@@ -19,13 +19,16 @@
  * Evaluation (one vertex): the light's parent sums are tabulated once (tw_haar_prepare);
  * V and ρ̃ are stored per node in depth-first key order (tw_haar_pack, render_internal.h
  * invariants 1–4), so one merge pass over the two sorted node lists of a face visits the
- * union of their nodes with every node after its ancestors.  A stack holds the visited
- * ancestors of the current node (the face's φ0 at the bottom) with their subtree end and
- * the parent sums of V and ρ̃ on each of their four child quadrants; popping the entries
- * whose subtree ended leaves the deepest present ancestor on top, whose quadrant value is
- * P_V(n) and P_ρ(n) (a node in neither list adds nothing to any parent sum).  So a vertex
+ * union of their nodes with every node after its ancestors.  A stack holds ancestors of
+ * the current node (the face's φ0 at the bottom) with their subtree end and the parent sums
+ * of V and ρ̃ on each of their four child quadrants; once the entries whose subtree ended
+ * are popped, the top is the deepest ancestor on the stack, whose quadrant value is P_V(n)
+ * and P_ρ(n) (a node in neither list adds nothing to any parent sum).  A node of one list
+ * changes only its own signal's parent sums, which only nodes of the other list use,
+ * so it is pushed only when the other list's next key lies inside its subtree.  So a vertex
  * costs O(|nodes of V ∪ ρ̃|) with no scratch arrays, and the light table is read in key
- * order within each level.
+ * order within each level.  Two kernels: portable C and AVX2 + FMA (x86-64, L ≤ 7), chosen
+ * at run time (tw_haar_eval_with).
  *
  * ψ (PyWavelets' haar) is + on the first half, − on the second; ad = φ(v)ψ(u) changes sign
  * with u (quadrant bit 0), da = ψ(v)φ(u) with v (bit 1), dd with both. */
@@ -59,8 +62,7 @@ static void haar_levels(unsigned L, unsigned faces, tw_haar_level *lev)
     lev[0].shift = 4 + 2 * L;
     lev[0].qshift = 0; /* all four quadrants of φ0 hold the same value */
     lev[0].lbase = 0;
-    lev[0].amp = 0;
-    for (int q = 0; q < 4; q++) lev[0].inc[0][q] = 1;
+    lev[0].amp = 0; /* φ0's parent sums are set directly, inc stays zero */
     size_t base = faces;
     for (unsigned l = 0; l < L; l++) {
         tw_haar_level *v = lev + l + 1;

@@ -93,7 +93,7 @@ typedef struct tw_haar_level {
     size_t lbase;       /* first light-table entry of this level */
     double amp;         /* 2^l, the value C of the three distinct wavelets of a node (φ0: 0) */
     double inc[3][4];   /* what a unit ad, da, dd coefficient adds on each child quadrant
-                           (2^l·sign); φ0: 1 on every quadrant for slot 0, nothing else */
+                           (2^l·sign); φ0: zero */
 } tw_haar_level;
 
 /* The per-level constants the vector kernel reads, packed together. */
