@@ -139,7 +139,8 @@ int main(void)
     tw_haar_prepare(&light, &h, NULL);
     unsigned cores = tw_cli_threads(0);
     printf("forward-rendering kernels, cube 6x64x64, %zu synthetic vertices, 1 and %u threads; "
-           "haar kernel on this CPU: %s\n", rows, cores, tw_haar_kernel());
+           "haar kernel on this CPU: %s, bilinear kernel: %s\n", rows, cores, tw_haar_kernel(),
+           tw_bilinear_kernel());
     printf("%-5s %-5s | %11s %11s %11s | %11s %11s | %12s | %9s\n", "nV", "nrho", "port 1t M/s",
            "haar 1t M/s", "haar Nt M/s", "bili 1t M/s", "bili Nt M/s", "baseline k/s",
            "haar=base");
@@ -172,8 +173,11 @@ int main(void)
             m.row_of[b] = m.col_of[b] = x;
         }
         m.rows = m.cols = used;
-        m.m = malloc(6 * used * used * 3 * sizeof *m.m);
-        for (size_t e = 0; e < 6 * used * used * 3; e++) m.m[e] = 1e-3 * (double)(e % 97);
+        void *mem = NULL;
+        if (posix_memalign(&mem, 64, 6 * used * used * TW_M_CELL * sizeof *m.m) != 0) return 1;
+        m.m = mem;
+        for (size_t e = 0; e < 6 * used * used * TW_M_CELL; e++)
+            m.m[e] = e % TW_M_CELL == 3 ? 0 : 1e-3 * (double)(e % 97);
         tw_eval_plan pt = {.tensor = &m};
         double rb1 = rate(&pt, &v, &rho, 1, o2), rbn = rate(&pt, &v, &rho, cores, o2);
         size_t brows = n <= 64 ? 400 : 200;

@@ -1,6 +1,6 @@
 /* eval.c — the vertex loop of the wavelet-domain paths (OpenMP, one vertex per iteration,
  * so results do not depend on the thread count), the relative RMS error, and the family
- * comparison the input checks use, and the per-vertex bilinear form of the tensor path.
+ * comparison the input checks use (the tensor path's per-vertex bilinear form: bilinear.c).
  */
 #include <math.h>
 #include <stdlib.h>
@@ -66,50 +66,4 @@ double tw_relative_rms(const double *b, const double *ref, size_t rows, size_t s
             den += ref[3 * r + c] * ref[3 * r + c];
         }
     return den > 0 ? sqrt(num / den) : (num > 0 ? INFINITY : 0);
-}
-
-void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
-                        const uint32_t *ri, const float *rv, size_t nr, double out[3])
-{
-    enum { CHUNK = 256 };
-    int32_t colbuf[CHUNK]; /* ρ̃ entries of the current face mapped to M columns (·3) */
-    double valbuf[CHUNK];
-    double a0 = 0, a1 = 0, a2 = 0;
-    size_t n2 = m->n2, stride = m->rows * m->cols * 3;
-    size_t ka = 0;
-    /* Rows are sorted by index (scene invariant 5), so faces come in order in both lists. */
-    for (size_t e = 0; e < nv;) {
-        size_t f = vi[e] / n2, e1 = e;
-        while (e1 < nv && vi[e1] / n2 == f) e1++;
-        while (ka < nr && ri[ka] / n2 < f) ka++;
-        size_t kb = ka;
-        while (kb < nr && ri[kb] / n2 == f) kb++;
-        const double *M = m->m + f * stride;
-        /* the face's ρ̃ entries, in chunks of CHUNK, mapped once */
-        for (size_t c0 = ka; c0 < kb; c0 += CHUNK) {
-            size_t c1 = c0 + CHUNK < kb ? c0 + CHUNK : kb, nc = 0;
-            for (size_t b = c0; b < c1; b++) {
-                int32_t col = m->col_of[ri[b] % n2];
-                if (col < 0) continue;
-                colbuf[nc] = 3 * col;
-                valbuf[nc++] = rv[b];
-            }
-            for (size_t a = e; a < e1; a++) {
-                int32_t row = m->row_of[vi[a] % n2];
-                if (row < 0) continue;
-                const double *Mr = M + (size_t)row * m->cols * 3;
-                double s0 = 0, s1 = 0, s2 = 0;
-                for (size_t b = 0; b < nc; b++) {
-                    const double *c = Mr + colbuf[b];
-                    double w = valbuf[b];
-                    s0 += w * c[0], s1 += w * c[1], s2 += w * c[2];
-                }
-                double x = vv[a];
-                a0 += x * s0, a1 += x * s1, a2 += x * s2;
-            }
-        }
-        e = e1;
-        ka = kb;
-    }
-    out[0] = a0, out[1] = a1, out[2] = a2;
 }

@@ -210,6 +210,10 @@ struct tw_tensor;
  * M_f[r][c] = Σ_j C(i_r, j, k_c) L_{f,j} for each face f, row r over the V indices and column
  * c over the ρ̃ indices that occur in any vertex.  Built by one pass over the selected
  * tensor blocks per group of faces that fits the memory cap. */
+/* Doubles per cell of the contracted light: RGB and a zero pad, so a cell is one aligned
+ * 32-byte load for the vector kernel. */
+#define TW_M_CELL 4
+
 typedef struct tw_contracted {
     unsigned faces;       /* faces of the domain */
     unsigned level;       /* L */
@@ -217,7 +221,8 @@ typedef struct tw_contracted {
     int32_t *row_of;      /* n2: row of face index b in M, or −1 (owned) */
     int32_t *col_of;      /* n2: column of face index b in M, or −1 (owned) */
     size_t rows, cols;    /* |U_V|, |U_ρ| */
-    double *m;            /* faces·rows·cols·3, M_f[(r·cols + c)·3 + ch] (owned) */
+    double *m;            /* faces·rows·cols·TW_M_CELL, M_f[(r·cols + c)·TW_M_CELL + ch],
+                             ch < 3; the fourth double of a cell is 0 (owned, 64-B aligned) */
     uint64_t visited;     /* tensor entries visited while contracting */
     uint64_t used;        /* entries that contributed */
     unsigned passes;      /* passes over the tensor (face groups) */
@@ -241,6 +246,18 @@ void tw_contracted_free(tw_contracted *m);
  * were all part of the contraction (others are ignored). */
 void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
                         const uint32_t *ri, const float *rv, size_t nr, double out[3]);
+
+/* Kernels of tw_contracted_eval: the CPU's best (auto), portable C, AVX2 + FMA (x86-64). */
+enum { TW_BILINEAR_AUTO = 0, TW_BILINEAR_PORTABLE = 1, TW_BILINEAR_AVX2 = 2 };
+
+/* tw_contracted_eval with a chosen kernel (AVX2 falls back to portable on a CPU without it);
+ * the kernels agree to rounding, each sums a vertex in one fixed order. */
+void tw_contracted_eval_with(int kernel, const tw_contracted *m, const uint32_t *vi,
+                             const float *vv, size_t nv, const uint32_t *ri, const float *rv,
+                             size_t nr, double out[3]);
+
+/* Returns the name of the kernel tw_contracted_eval runs on this CPU ("avx2" or "portable"). */
+const char *tw_bilinear_kernel(void);
 
 /* ---- per-vertex drivers (render.c) ----------------------------------------------------- */
 

@@ -36,8 +36,8 @@ static int contract_visit(void *user, uint32_t i, uint32_t j, uint32_t k, double
     int32_t r = c->m->row_of[i], q = c->m->col_of[k];
     if (r < 0 || q < 0 || !c->lnz[j] || !(value > c->eps || value < -c->eps)) return 0;
     c->used++;
-    size_t n2 = c->m->n2, cell = ((size_t)r * c->m->cols + (size_t)q) * 3;
-    size_t stride = c->m->rows * c->m->cols * 3;
+    size_t n2 = c->m->n2, cell = ((size_t)r * c->m->cols + (size_t)q) * TW_M_CELL;
+    size_t stride = c->m->rows * c->m->cols * TW_M_CELL;
     for (unsigned f = c->f0; f < c->f1; f++) {
         const double *L = c->light + 3 * ((size_t)f * n2 + j);
         double *d = c->block + (size_t)(f - c->f0) * stride + cell;
@@ -104,15 +104,19 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
         out->row_of[b] = uv[b] ? (int32_t)out->rows++ : -1;
         out->col_of[b] = ur[b] ? (int32_t)out->cols++ : -1;
     }
-    size_t per_face = out->rows * out->cols * 3 * sizeof(double);
+    size_t per_face = out->rows * out->cols * TW_M_CELL * sizeof(double);
     if (per_face > cap_bytes) {
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
-                         "contract: M for one face needs %zu bytes (%zu × %zu × RGB) over the "
+                         "contract: M for one face needs %zu bytes (%zu × %zu × RGB+pad) over the "
                          "cap of %zu; lower the V/ρ budgets", per_face, out->rows, out->cols,
                          cap_bytes);
         goto done;
     }
-    out->m = calloc(per_face ? faces * per_face / sizeof(double) : 1, sizeof(double));
+    /* 64-byte aligned, so no 32-byte cell straddles a cache line */
+    size_t mbytes = per_face ? faces * per_face : sizeof(double);
+    void *mem = NULL;
+    if (posix_memalign(&mem, 64, mbytes) == 0) memset(mem, 0, mbytes);
+    out->m = mem;
     if (!out->m) {
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory for M (%zu bytes)",
                          faces * per_face);
@@ -135,7 +139,7 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
         narrow_slot(&sel, 1, ul, n2, L);
         narrow_slot(&sel, 2, ur, n2, L);
         contract_ctx ctx = {out, light->coef, ul, f0, f1,
-                            out->m + (size_t)f0 * out->rows * out->cols * 3, 0, 0, eps};
+                            out->m + (size_t)f0 * out->rows * out->cols * TW_M_CELL, 0, 0, eps};
         if (sel.type_mask[0] && sel.type_mask[1] && sel.type_mask[2]) {
             r = tw_tensor_foreach(t, &sel, TW_FOREACH_ALL, contract_visit, &ctx, err);
             if (r != TW_OK) goto done;

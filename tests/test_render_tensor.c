@@ -159,8 +159,20 @@ static void test_brute_force(const char *sep, const char *mat, const char *what,
           what);
     tw_light light;
     tw_light_project(&light, &s.dom, tw_tensor_family(ts, 1), s.tex, NULL);
+    /* both kernels of the bilinear form, called directly on the same contraction */
+    tw_contracted mc;
+    int have_mc = tw_contract_light(tm, &light, &s.v, &s.rho, 0, (size_t)64 << 20, &mc, NULL) == TW_OK;
+    CHECK(have_mc, "%s: contraction", what);
     for (size_t r = 0; r < rows; r++) {
-        double want[3] = {0, 0, 0};
+        double want[3] = {0, 0, 0}, kp[3] = {0, 0, 0}, kv[3] = {0, 0, 0};
+        if (have_mc) {
+            size_t a0 = s.v.off[r], na = s.v.off[r + 1] - a0, b0 = s.rho.off[r],
+                   nb = s.rho.off[r + 1] - b0;
+            tw_contracted_eval_with(TW_BILINEAR_PORTABLE, &mc, s.v.idx + a0, s.v.val + a0, na,
+                                    s.rho.idx + b0, s.rho.val + b0, nb, kp);
+            tw_contracted_eval_with(TW_BILINEAR_AVX2, &mc, s.v.idx + a0, s.v.val + a0, na,
+                                    s.rho.idx + b0, s.rho.val + b0, nb, kv);
+        }
         for (uint64_t x = s.v.off[r]; x < s.v.off[r + 1]; x++)
             for (uint64_t z = s.rho.off[r]; z < s.rho.off[r + 1]; z++)
                 for (uint32_t j = 0; j < 64; j++) {
@@ -173,8 +185,13 @@ static void test_brute_force(const char *sep, const char *mat, const char *what,
             CHECK_NEAR(b[3 * r + ch], want[ch], 1e-10, "%s materialized vs brute force r%zu", what, r);
             CHECK_NEAR(a[3 * r + ch], b[3 * r + ch], 1e-10, "%s separable vs materialized r%zu",
                        what, r);
+            CHECK_NEAR(kp[ch], want[ch], 1e-10, "%s portable bilinear kernel vs brute force r%zu",
+                       what, r);
+            CHECK_NEAR(kv[ch], want[ch], 1e-10, "%s %s bilinear kernel vs brute force r%zu", what,
+                       tw_bilinear_kernel(), r);
         }
     }
+    if (have_mc) tw_contracted_free(&mc);
     tw_light_free(&light);
     free(a), free(b), free(c);
     synth_free(&s);

@@ -1,0 +1,167 @@
+/* bilinear.c — the tensor path's per-vertex work: B = Σ_{i∈V, k∈ρ̃, same face} V_i ρ̃_k M_f[i][k]
+ * over the light contracted once per frame (render_tensor.c builds M).
+ *
+ * Why two kernels: the loop is nV·nρ multiply-adds per face on cells of M scattered over a
+ * matrix far larger than the caches, so it is bound by loading cells.  A cell is RGB plus a
+ * zero pad (TW_M_CELL = 4 doubles, 64-byte aligned matrix), so the AVX2 kernel loads each
+ * cell with one 32-byte load and accumulates all three channels with one FMA; the portable
+ * kernel does the same sums channel by channel.  Both sum every vertex in one fixed order
+ * (faces, then V entries, then ρ̃ entries in chunks), so results do not depend on threads. */
+#include <stdint.h>
+#include <string.h>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define TW_BILINEAR_HAVE_AVX2 1
+#endif
+
+#include "solver/render_internal.h"
+
+enum { TW_BL_CHUNK = 256 }; /* ρ̃ entries of one face mapped to columns at a time */
+
+/* Maps the ρ̃ entries [c0, c1) of one face to cell offsets in a row of M and their values;
+ * entries outside the contraction are skipped.  Returns how many were mapped. */
+static size_t tw_bl_map(const tw_contracted *m, const uint32_t *ri, const float *rv, size_t c0,
+                        size_t c1, int32_t *col, double *val)
+{
+    size_t nc = 0;
+    for (size_t b = c0; b < c1; b++) {
+        int32_t q = m->col_of[ri[b] % m->n2];
+        if (q < 0) continue;
+        col[nc] = TW_M_CELL * q;
+        val[nc++] = rv[b];
+    }
+    return nc;
+}
+
+/* Portable row sum: s[ch] = Σ_b val[b]·Mr[col[b] + ch]. */
+static inline void tw_bl_row_portable(const double *Mr, const int32_t *col, const double *val,
+                                      size_t nc, double s[3])
+{
+    double s0 = 0, s1 = 0, s2 = 0;
+    for (size_t b = 0; b < nc; b++) {
+        const double *c = Mr + col[b];
+        double w = val[b];
+        s0 += w * c[0], s1 += w * c[1], s2 += w * c[2];
+    }
+    s[0] = s0, s[1] = s1, s[2] = s2;
+}
+
+/* Portable kernel; see render_internal.h. */
+static void tw_bl_eval_portable(const tw_contracted *m, const uint32_t *vi, const float *vv,
+                                size_t nv, const uint32_t *ri, const float *rv, size_t nr,
+                                double out[3])
+{
+    int32_t col[TW_BL_CHUNK];
+    double val[TW_BL_CHUNK];
+    double a0 = 0, a1 = 0, a2 = 0;
+    size_t n2 = m->n2, stride = m->rows * m->cols * TW_M_CELL, ka = 0;
+    /* rows are sorted by index (scene invariant 5), so faces come in order in both lists */
+    for (size_t e = 0; e < nv;) {
+        size_t f = vi[e] / n2, e1 = e;
+        while (e1 < nv && vi[e1] / n2 == f) e1++;
+        while (ka < nr && ri[ka] / n2 < f) ka++;
+        size_t kb = ka;
+        while (kb < nr && ri[kb] / n2 == f) kb++;
+        const double *M = m->m + f * stride;
+        for (size_t c0 = ka; c0 < kb; c0 += TW_BL_CHUNK) {
+            size_t c1 = c0 + TW_BL_CHUNK < kb ? c0 + TW_BL_CHUNK : kb;
+            size_t nc = tw_bl_map(m, ri, rv, c0, c1, col, val);
+            for (size_t a = e; a < e1; a++) {
+                int32_t row = m->row_of[vi[a] % n2];
+                if (row < 0) continue;
+                double s[3];
+                tw_bl_row_portable(M + (size_t)row * m->cols * TW_M_CELL, col, val, nc, s);
+                double x = vv[a];
+                a0 += x * s[0], a1 += x * s[1], a2 += x * s[2];
+            }
+        }
+        e = e1;
+        ka = kb;
+    }
+    out[0] = a0, out[1] = a1, out[2] = a2;
+}
+
+#if defined(TW_BILINEAR_HAVE_AVX2)
+/* AVX2 + FMA kernel: the same walk, one 32-byte load and one FMA per cell, two accumulators
+ * per row so consecutive cells do not wait on each other. */
+__attribute__((target("avx2,fma"))) static void
+tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
+                const uint32_t *ri, const float *rv, size_t nr, double out[3])
+{
+    int32_t col[TW_BL_CHUNK];
+    double val[TW_BL_CHUNK];
+    __m256d acc = _mm256_setzero_pd();
+    size_t n2 = m->n2, stride = m->rows * m->cols * TW_M_CELL, ka = 0;
+    for (size_t e = 0; e < nv;) {
+        size_t f = vi[e] / n2, e1 = e;
+        while (e1 < nv && vi[e1] / n2 == f) e1++;
+        while (ka < nr && ri[ka] / n2 < f) ka++;
+        size_t kb = ka;
+        while (kb < nr && ri[kb] / n2 == f) kb++;
+        const double *M = m->m + f * stride;
+        for (size_t c0 = ka; c0 < kb; c0 += TW_BL_CHUNK) {
+            size_t c1 = c0 + TW_BL_CHUNK < kb ? c0 + TW_BL_CHUNK : kb;
+            size_t nc = tw_bl_map(m, ri, rv, c0, c1, col, val);
+            for (size_t a = e; a < e1; a++) {
+                int32_t row = m->row_of[vi[a] % n2];
+                if (row < 0) continue;
+                const double *Mr = M + (size_t)row * m->cols * TW_M_CELL;
+                __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd();
+                size_t b = 0;
+                for (; b + 2 <= nc; b += 2) {
+                    s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
+                    s1 = _mm256_fmadd_pd(_mm256_set1_pd(val[b + 1]),
+                                         _mm256_load_pd(Mr + col[b + 1]), s1);
+                }
+                if (b < nc)
+                    s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
+                acc = _mm256_fmadd_pd(_mm256_set1_pd((double)vv[a]), _mm256_add_pd(s0, s1), acc);
+            }
+        }
+        e = e1;
+        ka = kb;
+    }
+    double r[4];
+    _mm256_storeu_pd(r, acc);
+    out[0] = r[0], out[1] = r[1], out[2] = r[2];
+}
+
+/* Returns 1 when the CPU runs AVX2 and FMA (checked once). */
+static int tw_bl_have_avx2(void)
+{
+    static int cached = -1;
+    if (cached < 0)
+        cached = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 1 : 0;
+    return cached;
+}
+#endif
+
+void tw_contracted_eval_with(int kernel, const tw_contracted *m, const uint32_t *vi,
+                             const float *vv, size_t nv, const uint32_t *ri, const float *rv,
+                             size_t nr, double out[3])
+{
+#if defined(TW_BILINEAR_HAVE_AVX2)
+    if (kernel != TW_BILINEAR_PORTABLE && tw_bl_have_avx2()) {
+        tw_bl_eval_avx2(m, vi, vv, nv, ri, rv, nr, out);
+        return;
+    }
+#else
+    (void)kernel;
+#endif
+    tw_bl_eval_portable(m, vi, vv, nv, ri, rv, nr, out);
+}
+
+void tw_contracted_eval(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
+                        const uint32_t *ri, const float *rv, size_t nr, double out[3])
+{
+    tw_contracted_eval_with(TW_BILINEAR_AUTO, m, vi, vv, nv, ri, rv, nr, out);
+}
+
+const char *tw_bilinear_kernel(void)
+{
+#if defined(TW_BILINEAR_HAVE_AVX2)
+    if (tw_bl_have_avx2()) return "avx2";
+#endif
+    return "portable";
+}
