@@ -17,7 +17,8 @@
 
 #include "solver/render_internal.h"
 
-enum { TW_BL_CHUNK = 256 }; /* ρ̃ entries of one face mapped to columns at a time */
+enum { TW_BL_CHUNK = 256 };   /* ρ̃ entries of one face mapped to columns at a time */
+enum { TW_BL_MAX_FACES = 6 }; /* faces of the largest domain (cube) */
 
 /* Maps the ρ̃ entries [c0, c1) of one face to cell offsets in a row of M and their values;
  * entries outside the contraction are skipped.  Returns how many were mapped. */
@@ -32,6 +33,31 @@ static size_t tw_bl_map(const tw_contracted *m, const uint32_t *ri, const float 
         val[nc++] = rv[b];
     }
     return nc;
+}
+
+/* One face's share of a vertex: V entries [e0, e1) and ρ̃ entries [k0, k1) on face f. */
+typedef struct tw_bl_seg {
+    size_t f, e0, e1, k0, k1;
+} tw_bl_seg;
+
+/* Splits a vertex's sorted V and ρ̃ lists into per-face segments (faces present in V, in
+ * order); returns how many were written (at most m->faces, and never more than `cap`). */
+static size_t tw_bl_segments(const tw_contracted *m, const uint32_t *vi, size_t nv,
+                             const uint32_t *ri, size_t nr, tw_bl_seg *seg, size_t cap)
+{
+    size_t n2 = m->n2, ka = 0, ns = 0;
+    /* rows are sorted by index (scene invariant 5), so faces come in order in both lists */
+    for (size_t e = 0; e < nv && ns < cap;) {
+        size_t f = vi[e] / n2, e1 = e;
+        while (e1 < nv && vi[e1] / n2 == f) e1++;
+        while (ka < nr && ri[ka] / n2 < f) ka++;
+        size_t kb = ka;
+        while (kb < nr && ri[kb] / n2 == f) kb++;
+        seg[ns++] = (tw_bl_seg){f, e, e1, ka, kb};
+        e = e1;
+        ka = kb;
+    }
+    return ns;
 }
 
 /* Portable row sum: s[ch] = Σ_b val[b]·Mr[col[b] + ch]. */
@@ -54,30 +80,24 @@ static void tw_bl_eval_portable(const tw_contracted *m, const uint32_t *vi, cons
 {
     int32_t col[TW_BL_CHUNK];
     double val[TW_BL_CHUNK];
+    tw_bl_seg seg[TW_BL_MAX_FACES];
     double a0 = 0, a1 = 0, a2 = 0;
-    size_t n2 = m->n2, stride = m->rows * m->cols * TW_M_CELL, ka = 0;
-    /* rows are sorted by index (scene invariant 5), so faces come in order in both lists */
-    for (size_t e = 0; e < nv;) {
-        size_t f = vi[e] / n2, e1 = e;
-        while (e1 < nv && vi[e1] / n2 == f) e1++;
-        while (ka < nr && ri[ka] / n2 < f) ka++;
-        size_t kb = ka;
-        while (kb < nr && ri[kb] / n2 == f) kb++;
-        const double *M = m->m + f * stride;
-        for (size_t c0 = ka; c0 < kb; c0 += TW_BL_CHUNK) {
-            size_t c1 = c0 + TW_BL_CHUNK < kb ? c0 + TW_BL_CHUNK : kb;
+    size_t n2 = m->n2, stride = m->rows * m->cols * TW_M_CELL;
+    size_t ns = tw_bl_segments(m, vi, nv, ri, nr, seg, TW_BL_MAX_FACES);
+    for (size_t g = 0; g < ns; g++) {
+        const double *M = m->m + seg[g].f * stride;
+        for (size_t c0 = seg[g].k0; c0 < seg[g].k1; c0 += TW_BL_CHUNK) {
+            size_t c1 = c0 + TW_BL_CHUNK < seg[g].k1 ? c0 + TW_BL_CHUNK : seg[g].k1;
             size_t nc = tw_bl_map(m, ri, rv, c0, c1, col, val);
-            for (size_t a = e; a < e1; a++) {
+            for (size_t a = seg[g].e0; a < seg[g].e1; a++) {
                 int32_t row = m->row_of[vi[a] % n2];
                 if (row < 0) continue;
-                double s[3];
-                tw_bl_row_portable(M + (size_t)row * m->cols * TW_M_CELL, col, val, nc, s);
+                double sum[3];
+                tw_bl_row_portable(M + (size_t)row * m->cols * TW_M_CELL, col, val, nc, sum);
                 double x = vv[a];
-                a0 += x * s[0], a1 += x * s[1], a2 += x * s[2];
+                a0 += x * sum[0], a1 += x * sum[1], a2 += x * sum[2];
             }
         }
-        e = e1;
-        ka = kb;
     }
     out[0] = a0, out[1] = a1, out[2] = a2;
 }
@@ -91,19 +111,16 @@ tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, siz
 {
     int32_t col[TW_BL_CHUNK];
     double val[TW_BL_CHUNK];
+    tw_bl_seg seg[TW_BL_MAX_FACES];
     __m256d acc = _mm256_setzero_pd();
-    size_t n2 = m->n2, stride = m->rows * m->cols * TW_M_CELL, ka = 0;
-    for (size_t e = 0; e < nv;) {
-        size_t f = vi[e] / n2, e1 = e;
-        while (e1 < nv && vi[e1] / n2 == f) e1++;
-        while (ka < nr && ri[ka] / n2 < f) ka++;
-        size_t kb = ka;
-        while (kb < nr && ri[kb] / n2 == f) kb++;
-        const double *M = m->m + f * stride;
-        for (size_t c0 = ka; c0 < kb; c0 += TW_BL_CHUNK) {
-            size_t c1 = c0 + TW_BL_CHUNK < kb ? c0 + TW_BL_CHUNK : kb;
+    size_t n2 = m->n2, stride = m->rows * m->cols * TW_M_CELL;
+    size_t ns = tw_bl_segments(m, vi, nv, ri, nr, seg, TW_BL_MAX_FACES);
+    for (size_t g = 0; g < ns; g++) {
+        const double *M = m->m + seg[g].f * stride;
+        for (size_t c0 = seg[g].k0; c0 < seg[g].k1; c0 += TW_BL_CHUNK) {
+            size_t c1 = c0 + TW_BL_CHUNK < seg[g].k1 ? c0 + TW_BL_CHUNK : seg[g].k1;
             size_t nc = tw_bl_map(m, ri, rv, c0, c1, col, val);
-            for (size_t a = e; a < e1; a++) {
+            for (size_t a = seg[g].e0; a < seg[g].e1; a++) {
                 int32_t row = m->row_of[vi[a] % n2];
                 if (row < 0) continue;
                 const double *Mr = M + (size_t)row * m->cols * TW_M_CELL;
@@ -119,8 +136,6 @@ tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, siz
                 acc = _mm256_fmadd_pd(_mm256_set1_pd((double)vv[a]), _mm256_add_pd(s0, s1), acc);
             }
         }
-        e = e1;
-        ka = kb;
     }
     double r[4];
     _mm256_storeu_pd(r, acc);
