@@ -414,6 +414,13 @@ int main(void)
         bench_decode(keep, jobs[1][2]);
         unlink(keep);
     }
+    /* the same tensor in float64 (8-byte value streams, 2 MiB per chunk): decode only */
+    char f64big[700], cmd64[2000];
+    snprintf(f64big, sizeof f64big, "%s/real_f64.tw", tdir);
+    snprintf(cmd64, sizeof cmd64, "%s/%s/twgen tensor --family coif2 --levels 6 --eps 1e-3 "
+             "--materialize --precision f64 --threads 2 -q -o %s 2>/dev/null", root, b, f64big);
+    if (system(cmd64) == 0) bench_decode(f64big, "coif2 L6 ε1e-3 materialized f64");
+    unlink(f64big);
     /* the tensor issue's headline tensor (226 M entries, 175 MB): decode only */
     char big[700], cmd[2000];
     snprintf(big, sizeof big, "%s/real_big.tw", tdir);

@@ -275,13 +275,29 @@ static size_t tw_unshuffle8_sse2(uint8_t *dst, const uint8_t *src, size_t n, int
 }
 #endif
 
+#if defined(__SSE2__)
+/* Unshuffles a prefix of the 8-byte elements with the widest kernel the cap allows; returns
+ * how many were done (the caller finishes the tail). */
+static size_t tw_unshuffle8_fast(uint8_t *dst, const uint8_t *src, size_t n)
+{
+    if (tw_kernel_cap == 1) return 0;
+    if (tw_kernel_cap == 0 && tw_have_avx512vbmi()) {
+        size_t done = tw_unshuffle8_avx512(dst, src, n);
+        /* the 16-element kernel cannot start mid-way (its planes have stride n), so a tail
+         * under 64 elements is left to the caller's scalar loop */
+        return done ? done : tw_unshuffle8_sse2(dst, src, n, 0);
+    }
+    return tw_unshuffle8_sse2(dst, src, n, 0);
+}
+#endif
+
 /* Inverse of tw_shuffle; the 4- and 8-byte cases assemble little-endian words. */
 void tw_unshuffle(uint8_t *dst, const uint8_t *src, size_t n, size_t size)
 {
 #if defined(__SSE2__)
     if ((size == 4 || size == 8) && tw_host_little_endian()) {
         size_t done = size == 4 ? tw_unshuffle4_fast(dst, src, n, 0)
-                                : (tw_kernel_cap == 1 ? 0 : tw_unshuffle8_sse2(dst, src, n, 0));
+                                : tw_unshuffle8_fast(dst, src, n);
         for (size_t i = done; i < n; i++) {
             if (size == 4) {
                 uint32_t v = tw_gather4(src, n, i);

@@ -126,7 +126,11 @@ void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t siz
  * call only when tw_have_avx512vbmi() says 1). */
 size_t tw_unshuffle4_avx512(uint8_t *dst, const uint8_t *src, size_t n, int delta);
 
-/* Returns 1 when this CPU and build can run tw_unshuffle4_avx512. */
+/* AVX-512 kernel (shuffle_avx512.c): unshuffles the first multiple of 64 of n 8-byte
+ * elements; returns how many it did (call only when tw_have_avx512vbmi() says 1). */
+size_t tw_unshuffle8_avx512(uint8_t *dst, const uint8_t *src, size_t n);
+
+/* Returns 1 when this CPU and build can run tw_unshuffle4_avx512 / tw_unshuffle8_avx512. */
 int tw_have_avx512vbmi(void);
 
 /* Forces the unshuffle kernels to the portable scalar path (1), the SSE2/AVX2 path (2) or

@@ -140,6 +140,42 @@ TW_AVX512_TARGET size_t tw_unshuffle4_avx512(uint8_t *dst, const uint8_t *src, s
     return i;
 }
 
+/* Unshuffles the first multiple-of-64 elements of n 8-byte elements (planes of stride n at
+ * src) into dst; returns the count done.  The SSE2 kernel's three unpack stages (bytes,
+ * 16-bit words, 32-bit words) run on all four 128-bit lanes at once: lane L of each result
+ * is the 16-byte piece the 16-element kernel would store for elements 16L..16L+15, so it is
+ * stored there (24 shuffles and 32 narrow stores per 64 elements). */
+TW_AVX512_TARGET size_t tw_unshuffle8_avx512(uint8_t *dst, const uint8_t *src, size_t n)
+{
+    size_t i = 0;
+    for (; i + 64 <= n; i += 64) {
+        __m512i v[8], p[8], w[8];
+        for (int b = 0; b < 8; b++) v[b] = _mm512_loadu_si512(src + (size_t)b * n + i);
+        for (int b = 0; b < 4; b++) {
+            p[2 * b] = _mm512_unpacklo_epi8(v[2 * b], v[2 * b + 1]);
+            p[2 * b + 1] = _mm512_unpackhi_epi8(v[2 * b], v[2 * b + 1]);
+        }
+        /* w[0..3]: bytes 0-3 of elements 4q..4q+3 of each lane; w[4..7]: bytes 4-7 */
+        w[0] = _mm512_unpacklo_epi16(p[0], p[2]), w[1] = _mm512_unpackhi_epi16(p[0], p[2]);
+        w[2] = _mm512_unpacklo_epi16(p[1], p[3]), w[3] = _mm512_unpackhi_epi16(p[1], p[3]);
+        w[4] = _mm512_unpacklo_epi16(p[4], p[6]), w[5] = _mm512_unpackhi_epi16(p[4], p[6]);
+        w[6] = _mm512_unpacklo_epi16(p[5], p[7]), w[7] = _mm512_unpackhi_epi16(p[5], p[7]);
+        uint8_t *out = dst + 8 * i;
+        for (int q = 0; q < 4; q++) {
+            __m512i x[2] = {_mm512_unpacklo_epi32(w[q], w[4 + q]),
+                            _mm512_unpackhi_epi32(w[q], w[4 + q])};
+            for (int r = 0; r < 2; r++) {
+                uint8_t *o = out + 32 * q + 16 * r;
+                _mm_storeu_si128((__m128i *)(void *)o, _mm512_castsi512_si128(x[r]));
+                _mm_storeu_si128((__m128i *)(void *)(o + 128), _mm512_extracti32x4_epi32(x[r], 1));
+                _mm_storeu_si128((__m128i *)(void *)(o + 256), _mm512_extracti32x4_epi32(x[r], 2));
+                _mm_storeu_si128((__m128i *)(void *)(o + 384), _mm512_extracti32x4_epi32(x[r], 3));
+            }
+        }
+    }
+    return i;
+}
+
 /* Returns 1 when the CPU runs the AVX-512 F/BW/VBMI instructions used here (checked once). */
 int tw_have_avx512vbmi(void)
 {
@@ -154,6 +190,13 @@ int tw_have_avx512vbmi(void)
 size_t tw_unshuffle4_avx512(uint8_t *dst, const uint8_t *src, size_t n, int delta)
 {
     (void)dst, (void)src, (void)n, (void)delta;
+    return 0;
+}
+
+/* Portable stand-in: never called (tw_have_avx512vbmi is 0 here). */
+size_t tw_unshuffle8_avx512(uint8_t *dst, const uint8_t *src, size_t n)
+{
+    (void)dst, (void)src, (void)n;
     return 0;
 }
 
