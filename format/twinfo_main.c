@@ -380,6 +380,29 @@ static int twinfo_print_entry(void *user, uint32_t i, uint32_t j, uint32_t k, do
     return printf("%u %u %u %.17g\n", i, j, k, v) < 0;
 }
 
+/* Progress callback of the dumps: moves the stderr bar (its total is known from the first
+ * call on). */
+static void twinfo_dump_progress(void *user, uint64_t done, uint64_t total)
+{
+    tw_progress *bar = user;
+    bar->total = total ? total : 1;
+    tw_progress_update(bar, done);
+}
+
+/* Runs one dump iteration with the progress bar; returns what the iteration returned. */
+static tw_result twinfo_foreach(tw_tensor *t, const tw_tensor_select *sel, const twinfo_opts *o,
+                                tw_error *err)
+{
+    tw_progress bar;
+    tw_progress_start(&bar, "dump", 1, o->quiet);
+    tw_result rc = tw_tensor_foreach_progress(t, sel, o->canonical ? TW_FOREACH_CANONICAL
+                                                                   : TW_FOREACH_ALL,
+                                              twinfo_print_entry, NULL, twinfo_dump_progress,
+                                              &bar, err);
+    tw_progress_finish(&bar);
+    return rc;
+}
+
 /* Dumps tensor entries per the selection; returns an exit status. */
 static int twinfo_dump(tw_tensor *t, const twinfo_opts *o)
 {
@@ -403,8 +426,7 @@ static int twinfo_dump(tw_tensor *t, const twinfo_opts *o)
             sel.level_min[s] = sel.level_max[s] = bi.key.level[s];
             sel.type_mask[s] = (uint8_t)(1u << bi.key.type[s]);
         }
-        if (tw_tensor_foreach(t, &sel, o->canonical ? TW_FOREACH_CANONICAL : TW_FOREACH_ALL,
-                              twinfo_print_entry, NULL, &err) != TW_OK) {
+        if (twinfo_foreach(t, &sel, o, &err) != TW_OK) {
             fprintf(stderr, "twinfo: %s\n", err.message);
             return TW_EXIT_FAILURE;
         }
@@ -417,8 +439,7 @@ static int twinfo_dump(tw_tensor *t, const twinfo_opts *o)
         sel.level_max[s] = (uint8_t)o->level_max;
         sel.type_mask[s] = (uint8_t)o->type_mask;
     }
-    if (tw_tensor_foreach(t, &sel, o->canonical ? TW_FOREACH_CANONICAL : TW_FOREACH_ALL,
-                          twinfo_print_entry, NULL, &err) != TW_OK) {
+    if (twinfo_foreach(t, &sel, o, &err) != TW_OK) {
         fprintf(stderr, "twinfo: %s\n", err.message);
         return TW_EXIT_FAILURE;
     }

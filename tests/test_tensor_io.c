@@ -796,6 +796,57 @@ static void test_corrupt_tensor(void)
 /* When this build's twgen makes tensors: a separable file expanded by this reader must equal
  * the materialized file the generator writes for the same families (two independent code
  * paths: the generator multiplies factors itself), entry by entry through tw_tensor_get. */
+/* Progress recorder for tw_tensor_foreach_progress: calls, last values, monotonicity. */
+typedef struct prog_rec {
+    uint64_t calls, done, total, first_total;
+    int ok; /* 0 once done decreased or total changed */
+} prog_rec;
+
+/* Records one progress report. */
+static void prog_cb(void *u, uint64_t done, uint64_t total)
+{
+    prog_rec *r = u;
+    if (r->calls == 0) r->first_total = total;
+    if (done < r->done || total != r->first_total || done > total) r->ok = 0;
+    r->calls++, r->done = done, r->total = total;
+}
+
+/* Progress of both iteration forms: monotone, ends at its total, visits what plain foreach
+ * visits; for the materialized form the total is the stored entries of the selected blocks. */
+static void test_progress(tw_tensor *t, const char *what)
+{
+    for (int mode = 0; mode < 2; mode++)
+        for (int lvl = 0; lvl < 2; lvl++) {
+            tw_tensor_select sel;
+            tw_tensor_select_all(&sel);
+            if (lvl)
+                for (int s = 0; s < 3; s++) sel.level_max[s] = 0;
+            size_t n_plain = 0, n_prog = 0;
+            prog_rec r = {0, 0, 0, 0, 1};
+            tw_error e;
+            CHECK(tw_tensor_foreach(t, &sel, mode, count_cb, &n_plain, &e) == TW_OK &&
+                      tw_tensor_foreach_progress(t, &sel, mode, count_cb, &n_prog, prog_cb, &r,
+                                                 &e) == TW_OK,
+                  "%s: iterations run", what);
+            CHECK(n_plain == n_prog && n_plain > 0, "%s mode %d: progress iteration visits %zu, "
+                  "plain %zu", what, mode, n_prog, n_plain);
+            CHECK(r.ok && r.calls > 0 && r.done == r.total && r.total > 0,
+                  "%s mode %d sel %d: progress monotone and complete (%llu calls, %llu of %llu)",
+                  what, mode, lvl, (unsigned long long)r.calls, (unsigned long long)r.done,
+                  (unsigned long long)r.total);
+            if (tw_tensor_get_form(t) == TW_TENSOR_MATERIALIZED && !lvl) {
+                uint64_t stored = 0;
+                for (size_t b = 0; b < tw_tensor_block_count(t); b++) {
+                    tw_tensor_block_info bi;
+                    tw_tensor_block_info_at(t, b, &bi);
+                    stored += bi.entries;
+                }
+                CHECK(r.total == stored, "%s: progress total %llu = stored entries %llu", what,
+                      (unsigned long long)r.total, (unsigned long long)stored);
+            }
+        }
+}
+
 static void test_twgen_cross(const char *families, unsigned L)
 {
     const char *b = getenv("B") ? getenv("B") : "build";
@@ -835,6 +886,8 @@ static void test_twgen_cross(const char *families, unsigned L)
           "%u^3 (max |diff| %.3g, %d nonzero)", families, L, bad, nf, worst, nonzero);
     printf("cross-check %s L=%u with twgen: %d nonzero, max |separable - materialized| = %.3g\n",
            families, L, nonzero, worst);
+    test_progress(ts, "separable");
+    test_progress(tm, "materialized");
     tw_tensor_release(ts);
     tw_tensor_release(tm);
 }

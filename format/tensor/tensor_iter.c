@@ -55,24 +55,38 @@ static int tw_ti_canonical(unsigned sym, const uint32_t x[3])
 }
 
 /* Materialized form: visits stored entries (and their permutations in TW_FOREACH_ALL). */
-static tw_result tw_ti_materialized(tw_tensor *t, const tw_tensor_select *sel, int mode,
-                                    tw_tensor_visit_fn fn, void *user, tw_error *err)
+/* Marks in use[g] which of the ng permutations grp[] of stored block blk the selection
+ * takes; returns 1 when any does. */
+static int tw_ti_block_use(const tw_tblock *blk, const tw_tensor_select *sel, int ng,
+                           const int *grp, int use[6])
 {
-    int grp[6];
+    int any = 0;
+    for (int g = 0; g < ng; g++) {
+        const int *p = tw_ti_perm[grp[g]];
+        unsigned ty[3], lv[3];
+        for (int s = 0; s < 3; s++) {
+            ty[s] = blk->key.type[p[s]];
+            lv[s] = blk->key.level[p[s]];
+        }
+        use[g] = tw_ti_selected(sel, ty, lv);
+        any |= use[g];
+    }
+    return any;
+}
+
+static tw_result tw_ti_materialized(tw_tensor *t, const tw_tensor_select *sel, int mode,
+                                    tw_tensor_visit_fn fn, void *user,
+                                    tw_tensor_progress_fn progress, void *puser, tw_error *err)
+{
+    int grp[6], use[6];
     int ng = mode == TW_FOREACH_ALL ? tw_ti_group(t->sym, grp) : (grp[0] = 0, 1);
+    uint64_t total = 0, done = 0;
+    if (progress)
+        for (size_t b = 0; b < t->nblocks; b++)
+            if (tw_ti_block_use(&t->blocks[b], sel, ng, grp, use)) total += t->blocks[b].entries;
     for (size_t b = 0; b < t->nblocks; b++) {
         const tw_tblock *blk = &t->blocks[b];
-        int use[6], any = 0;
-        for (int g = 0; g < ng; g++) {
-            const int *p = tw_ti_perm[grp[g]];
-            unsigned ty[3], lv[3];
-            for (int s = 0; s < 3; s++) {
-                ty[s] = blk->key.type[p[s]];
-                lv[s] = blk->key.level[p[s]];
-            }
-            use[g] = tw_ti_selected(sel, ty, lv);
-            any |= use[g];
-        }
+        int any = tw_ti_block_use(blk, sel, ng, grp, use);
         if (!any || blk->entries == 0) continue;
         tw_tensor_block_data d;
         tw_result rc = tw_tensor_block_load(t, b, &d, err);
@@ -96,6 +110,8 @@ static tw_result tw_ti_materialized(tw_tensor *t, const tw_tensor_select *sel, i
             }
         }
         tw_tensor_block_data_free(&d);
+        done += blk->entries;
+        if (progress) progress(puser, done, total);
     }
     return TW_OK;
 }
@@ -242,20 +258,54 @@ static tw_result tw_ti_expanded(tw_tensor *t, const unsigned ty[3], const unsign
 }
 
 /* Separable form: visits products of expanded factor blocks of every selected 2D block. */
+/* Fills the slot types, levels and factor types of 2D combination cc (0 = aa, then ad, da,
+ * dd per level). */
+static void tw_ti_combo(const unsigned cc[3], unsigned ty[3], unsigned lv[3], unsigned vty[3],
+                        unsigned uty[3])
+{
+    for (int s = 0; s < 3; s++) {
+        ty[s] = cc[s] == 0 ? TW_BLOCK_AA : 1 + (cc[s] - 1) % 3;
+        lv[s] = cc[s] == 0 ? 0 : (cc[s] - 1) / 3;
+        vty[s] = ty[s] == TW_BLOCK_DA || ty[s] == TW_BLOCK_DD;
+        uty[s] = ty[s] == TW_BLOCK_AD || ty[s] == TW_BLOCK_DD;
+    }
+}
+
+/* Adds to *total the factor pairs of every selected 2D combination (expanding, and so
+ * caching, their factor lists). */
+static tw_result tw_ti_separable_total(tw_tensor *t, const tw_tensor_select *sel,
+                                       uint64_t *total, tw_error *err)
+{
+    unsigned ncombo = 1 + 3 * t->L;
+    for (unsigned c = 0; c < ncombo * ncombo * ncombo; c++) {
+        unsigned cc[3] = {c / (ncombo * ncombo), c / ncombo % ncombo, c % ncombo};
+        unsigned ty[3], lv[3], vty[3], uty[3];
+        tw_ti_combo(cc, ty, lv, vty, uty);
+        if (!tw_ti_selected(sel, ty, lv)) continue;
+        const tw_texpanded *V, *U;
+        tw_result rc = tw_ti_expanded(t, vty, lv, &V, err);
+        if (rc == TW_OK) rc = tw_ti_expanded(t, uty, lv, &U, err);
+        if (rc != TW_OK) return rc;
+        *total += (uint64_t)V->n * U->n;
+    }
+    return TW_OK;
+}
+
 static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int mode,
-                                 tw_tensor_visit_fn fn, void *user, tw_error *err)
+                                 tw_tensor_visit_fn fn, void *user,
+                                 tw_tensor_progress_fn progress, void *puser, tw_error *err)
 {
     unsigned L = t->L, ncombo = 1 + 3 * L;
+    uint64_t total = 0, done = 0;
+    if (progress) {
+        tw_result rc = tw_ti_separable_total(t, sel, &total, err);
+        if (rc != TW_OK) return rc;
+    }
     for (unsigned c0 = 0; c0 < ncombo; c0++)
         for (unsigned c1 = 0; c1 < ncombo; c1++)
             for (unsigned c2 = 0; c2 < ncombo; c2++) {
                 unsigned cc[3] = {c0, c1, c2}, ty[3], lv[3], vty[3], uty[3];
-                for (int s = 0; s < 3; s++) {
-                    ty[s] = cc[s] == 0 ? TW_BLOCK_AA : 1 + (cc[s] - 1) % 3;
-                    lv[s] = cc[s] == 0 ? 0 : (cc[s] - 1) / 3;
-                    vty[s] = ty[s] == TW_BLOCK_DA || ty[s] == TW_BLOCK_DD;
-                    uty[s] = ty[s] == TW_BLOCK_AD || ty[s] == TW_BLOCK_DD;
-                }
+                tw_ti_combo(cc, ty, lv, vty, uty);
                 if (!tw_ti_selected(sel, ty, lv)) continue;
                 const tw_texpanded *V, *U;
                 tw_result rc = tw_ti_expanded(t, vty, lv, &V, err);
@@ -284,13 +334,17 @@ static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int 
                                                 "by the callback");
                     }
                 }
+                done += (uint64_t)V->n * U->n;
+                if (progress) progress(puser, done, total);
             }
     return TW_OK;
 }
 
-/* Visits 2D entries of selected blocks; see tensor.h. */
-tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
-                            tw_tensor_visit_fn fn, void *user, tw_error *err)
+/* Visits 2D entries of selected blocks, reporting progress; see tensor.h. */
+tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select *sel, int mode,
+                                     tw_tensor_visit_fn fn, void *user,
+                                     tw_tensor_progress_fn progress, void *progress_user,
+                                     tw_error *err)
 {
     tw_tensor_select all;
     if (!sel) {
@@ -298,6 +352,14 @@ tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
         sel = &all;
     }
     if (!fn) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "NULL callback");
-    if (t->form == TW_TENSOR_MATERIALIZED) return tw_ti_materialized(t, sel, mode, fn, user, err);
-    return tw_ti_separable(t, sel, mode, fn, user, err);
+    if (t->form == TW_TENSOR_MATERIALIZED)
+        return tw_ti_materialized(t, sel, mode, fn, user, progress, progress_user, err);
+    return tw_ti_separable(t, sel, mode, fn, user, progress, progress_user, err);
+}
+
+/* Visits 2D entries of selected blocks; see tensor.h. */
+tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
+                            tw_tensor_visit_fn fn, void *user, tw_error *err)
+{
+    return tw_tensor_foreach_progress(t, sel, mode, fn, user, NULL, NULL, err);
 }

@@ -242,6 +242,19 @@ enum {
 TW_API tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                    tw_tensor_visit_fn fn, void *user, tw_error *err);
 
+/* Progress of an iteration: `done` of `total` units of work.  A unit is one stored entry of a
+ * materialized block, or one factor pair of a separable 2D block (an upper bound of the
+ * products visited); total is fixed before the first call, done only grows and ends equal to
+ * total.  Called from the iterating thread after each block. */
+typedef void (*tw_tensor_progress_fn)(void *user, uint64_t done, uint64_t total);
+
+/* tw_tensor_foreach with a progress callback (progress NULL: none), for tools that report
+ * progress on long dumps. */
+TW_API tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select *sel, int mode,
+                                            tw_tensor_visit_fn fn, void *user,
+                                            tw_tensor_progress_fn progress, void *progress_user,
+                                            tw_error *err);
+
 /* Returns the decoded bytes delivered so far by this tensor's container (thread-safe).  It
  * starts at the size of the block index and chunk table read by tw_tensor_open; every block
  * load, lookup that misses the chunk cache, and iteration adds what it decoded. */
