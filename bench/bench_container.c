@@ -326,6 +326,19 @@ static void bench_ratio(const char *path, const char *label)
     tw_tensor_release(t);
 }
 
+/* Generates a coif2 tensor with twgen `args` in tdir, runs the decode benchmark on it under
+ * `label`, and deletes it; prints nothing when twgen cannot make it. */
+static void decode_generated(const char *tdir, const char *root, const char *b,
+                             const char *args, const char *label)
+{
+    char path[700], cmd[2000];
+    snprintf(path, sizeof path, "%s/generated.tw", tdir);
+    snprintf(cmd, sizeof cmd, "%s/%s/twgen tensor --family coif2 %s --threads 2 -q -o %s "
+             "2>/dev/null", root, b, args, path);
+    if (system(cmd) == 0) bench_decode(path, label);
+    unlink(path);
+}
+
 /* Benchmark 4: the unshuffle kernels alone (scalar, SSE2/AVX2, AVX-512) on one 4-byte stream
  * of n elements in L2, GB/s of output; the same-run baseline is memcpy of the same bytes. */
 static void bench_kernels(size_t n)
@@ -414,20 +427,12 @@ int main(void)
         bench_decode(keep, jobs[1][2]);
         unlink(keep);
     }
-    /* the same tensor in float64 (8-byte value streams, 2 MiB per chunk): decode only */
-    char f64big[700], cmd64[2000];
-    snprintf(f64big, sizeof f64big, "%s/real_f64.tw", tdir);
-    snprintf(cmd64, sizeof cmd64, "%s/%s/twgen tensor --family coif2 --levels 6 --eps 1e-3 "
-             "--materialize --precision f64 --threads 2 -q -o %s 2>/dev/null", root, b, f64big);
-    if (system(cmd64) == 0) bench_decode(f64big, "coif2 L6 ε1e-3 materialized f64");
-    unlink(f64big);
-    /* the tensor issue's headline tensor (226 M entries, 175 MB): decode only */
-    char big[700], cmd[2000];
-    snprintf(big, sizeof big, "%s/real_big.tw", tdir);
-    snprintf(cmd, sizeof cmd, "%s/%s/twgen tensor --family coif2 --levels 6 --eps 1e-6 "
-             "--materialize --precision f32 --threads 2 -q -o %s 2>/dev/null", root, b, big);
-    if (system(cmd) == 0) bench_decode(big, "coif2 L6 ε1e-6 materialized");
-    unlink(big);
+    /* the same tensor in float64 (8-byte value streams, 2 MiB per chunk), and the tensor
+     * issue's headline tensor (226 M entries, 175 MB): decode only */
+    decode_generated(tdir, root, b, "--levels 6 --eps 1e-3 --materialize --precision f64",
+                     "coif2 L6 ε1e-3 materialized f64");
+    decode_generated(tdir, root, b, "--levels 6 --eps 1e-6 --materialize --precision f32",
+                     "coif2 L6 ε1e-6 materialized");
     unlink(f32);
     unlink(f64);
     rmdir(tdir);

@@ -271,6 +271,22 @@ static void tw_ti_combo(const unsigned cc[3], unsigned ty[3], unsigned lv[3], un
     }
 }
 
+/* For 2D combination cc: *use = whether the selection takes it, and when it does, the slot
+ * types/levels and the expanded row (V) and column (U) factor lists. */
+static tw_result tw_ti_combo_factors(tw_tensor *t, const tw_tensor_select *sel,
+                                     const unsigned cc[3], unsigned ty[3], unsigned lv[3],
+                                     unsigned vty[3], unsigned uty[3], int *use,
+                                     const tw_texpanded **V, const tw_texpanded **U,
+                                     tw_error *err)
+{
+    tw_ti_combo(cc, ty, lv, vty, uty);
+    *use = tw_ti_selected(sel, ty, lv);
+    if (!*use) return TW_OK;
+    tw_result rc = tw_ti_expanded(t, vty, lv, V, err);
+    if (rc == TW_OK) rc = tw_ti_expanded(t, uty, lv, U, err);
+    return rc;
+}
+
 /* Adds to *total the factor pairs of every selected 2D combination (expanding, and so
  * caching, their factor lists). */
 static tw_result tw_ti_separable_total(tw_tensor *t, const tw_tensor_select *sel,
@@ -280,13 +296,11 @@ static tw_result tw_ti_separable_total(tw_tensor *t, const tw_tensor_select *sel
     for (unsigned c = 0; c < ncombo * ncombo * ncombo; c++) {
         unsigned cc[3] = {c / (ncombo * ncombo), c / ncombo % ncombo, c % ncombo};
         unsigned ty[3], lv[3], vty[3], uty[3];
-        tw_ti_combo(cc, ty, lv, vty, uty);
-        if (!tw_ti_selected(sel, ty, lv)) continue;
         const tw_texpanded *V, *U;
-        tw_result rc = tw_ti_expanded(t, vty, lv, &V, err);
-        if (rc == TW_OK) rc = tw_ti_expanded(t, uty, lv, &U, err);
+        int use;
+        tw_result rc = tw_ti_combo_factors(t, sel, cc, ty, lv, vty, uty, &use, &V, &U, err);
         if (rc != TW_OK) return rc;
-        *total += (uint64_t)V->n * U->n;
+        if (use) *total += (uint64_t)V->n * U->n;
     }
     return TW_OK;
 }
@@ -305,12 +319,11 @@ static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int 
         for (unsigned c1 = 0; c1 < ncombo; c1++)
             for (unsigned c2 = 0; c2 < ncombo; c2++) {
                 unsigned cc[3] = {c0, c1, c2}, ty[3], lv[3], vty[3], uty[3];
-                tw_ti_combo(cc, ty, lv, vty, uty);
-                if (!tw_ti_selected(sel, ty, lv)) continue;
                 const tw_texpanded *V, *U;
-                tw_result rc = tw_ti_expanded(t, vty, lv, &V, err);
-                if (rc == TW_OK) rc = tw_ti_expanded(t, uty, lv, &U, err);
+                int use;
+                tw_result rc = tw_ti_combo_factors(t, sel, cc, ty, lv, vty, uty, &use, &V, &U, err);
                 if (rc != TW_OK) return rc;
+                if (!use) continue;
                 uint32_t base_r[3], base_c[3];
                 for (int s = 0; s < 3; s++) {
                     base_r[s] = vty[s] ? 1u << lv[s] : 0;
