@@ -138,20 +138,6 @@ static int twinfo_parse(int argc, char **argv, twinfo_opts *o)
 
 /* ---- printing helpers --------------------------------------------------------------- */
 
-/* Prints s as a JSON string literal. */
-static void twinfo_json_str(const char *s, size_t n)
-{
-    putchar('"');
-    for (size_t i = 0; i < n; i++) {
-        unsigned char c = (unsigned char)s[i];
-        if (c == '"' || c == '\\') printf("\\%c", c);
-        else if (c == '\n') fputs("\\n", stdout);
-        else if (c < 0x20 || c >= 0x7f) printf("\\u%04x", c);
-        else putchar(c);
-    }
-    putchar('"');
-}
-
 /* Prints a double so JSON and humans can read it back exactly. */
 static void twinfo_num(double v)
 {
@@ -170,7 +156,7 @@ static void twinfo_meta_value(const tw_meta_entry *m, int json, int verbose)
 {
     switch (m->type) {
     case TW_META_STRING:
-        if (json) twinfo_json_str(m->value, m->n);
+        if (json) tw_cli_json_bytes(stdout, m->value, m->n, 1);
         else if (m->n > 200 && !verbose) printf("\"%.200s...\" (%zu bytes)", (const char *)m->value, m->n);
         else printf("\"%s\"", (const char *)m->value);
         break;
@@ -300,7 +286,7 @@ static void twinfo_json(tw_container *c, tw_tensor *t, const twinfo_opts *o)
     unsigned major, minor;
     tw_container_version(c, &major, &minor);
     printf("{\n  \"file\": ");
-    twinfo_json_str(o->path, strlen(o->path));
+    tw_cli_json_string(stdout, o->path, 1);
     printf(",\n  \"version\": [%u, %u],\n  \"kind\": \"%s\",\n  \"file_size\": %" PRIu64
            ",\n  \"metadata\": {", major, minor, twinfo_kind(tw_container_file_kind(c)),
            tw_container_file_size(c));
@@ -308,7 +294,7 @@ static void twinfo_json(tw_container *c, tw_tensor *t, const twinfo_opts *o)
         tw_meta_entry m;
         tw_container_meta_at(c, i, &m);
         printf("%s\n    ", i ? "," : "");
-        twinfo_json_str(m.key, strlen(m.key));
+        tw_cli_json_string(stdout, m.key, 1);
         printf(": ");
         twinfo_meta_value(&m, 1, 1);
     }
@@ -336,7 +322,7 @@ static void twinfo_json(tw_container *c, tw_tensor *t, const twinfo_opts *o)
         for (unsigned s = 0; s < 3; s++) {
             const char *n = tw_family_name(tw_tensor_family(t, s));
             printf("%s", s ? ", " : "");
-            twinfo_json_str(n, strlen(n));
+            tw_cli_json_string(stdout, n, 1);
         }
         printf("],\n    \"prune\": {\"kept\": %" PRIu64 ", \"dropped\": %" PRIu64 ", \"kept_energy\": ",
                p.kept, p.dropped);

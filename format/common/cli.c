@@ -3,6 +3,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -95,4 +96,24 @@ void tw_progress_finish(tw_progress *p)
         fflush(stderr);
     }
     p->drawn = 0;
+}
+
+/* Writes a JSON string literal; see cli_internal.h. */
+void tw_cli_json_bytes(FILE *fp, const char *s, size_t n, int ascii)
+{
+    fputc('"', fp);
+    for (size_t i = 0; i < n; i++) {
+        unsigned char c = (unsigned char)s[i];
+        if (c == '"' || c == '\\') fprintf(fp, "\\%c", c);
+        else if (c == '\n') fputs("\\n", fp);
+        else if (c < 0x20 || (ascii && c >= 0x7f)) fprintf(fp, "\\u%04x", c);
+        else fputc(c, fp);
+    }
+    fputc('"', fp);
+}
+
+/* Writes a C string as a JSON string literal; see cli_internal.h. */
+void tw_cli_json_string(FILE *fp, const char *s, int ascii)
+{
+    tw_cli_json_bytes(fp, s, strlen(s), ascii);
 }

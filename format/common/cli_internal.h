@@ -1,11 +1,14 @@
 /* cli_internal.h — what the three tools (twgen, twsolve, twinfo) share: strict number
- * parsing for flags, the --threads rule, and the stderr progress bar.  Private.
+ * parsing for flags, the --threads rule, the stderr progress bar and JSON string output.
+ * Private.
  *
  * Exit statuses of every tool: 0 ok, 1 failure, 2 usage error (TW_EXIT_*). */
 #ifndef TW_CLI_INTERNAL_H
 #define TW_CLI_INTERNAL_H
 
+#include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
 
 #include "triwave/common.h"
 
@@ -43,6 +46,14 @@ void tw_progress_update(tw_progress *p, uint64_t done);
 
 /* Clears the bar line if one was drawn. */
 void tw_progress_finish(tw_progress *p);
+
+/* Writes the n bytes at s to fp as a JSON string literal: quotes, backslashes, newlines and
+ * control bytes escaped; with ascii != 0 bytes >= 0x7f too (\u00XX), so that arbitrary
+ * bytes from a file still give valid ASCII JSON; otherwise they pass through (UTF-8). */
+void tw_cli_json_bytes(FILE *fp, const char *s, size_t n, int ascii);
+
+/* tw_cli_json_bytes of the NUL-terminated string s. */
+void tw_cli_json_string(FILE *fp, const char *s, int ascii);
 
 /* Returns monotonic seconds (CLOCK_MONOTONIC). */
 double tw_now_seconds(void);

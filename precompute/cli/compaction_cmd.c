@@ -235,19 +235,6 @@ static int split_families(char *list, char **names)
     return count;
 }
 
-/* Prints s as a JSON string literal. */
-static void json_string(const char *s)
-{
-    putchar('"');
-    for (; *s; s++) {
-        unsigned char ch = (unsigned char)*s;
-        if (ch == '"' || ch == '\\') printf("\\%c", ch);
-        else if (ch < 0x20) printf("\\u%04x", ch);
-        else putchar(ch);
-    }
-    putchar('"');
-}
-
 int twgen_cmd_compaction(int argc, char **argv)
 {
     const char *input = NULL, *envmap = NULL;
@@ -357,12 +344,12 @@ int twgen_cmd_compaction(int argc, char **argv)
         snprintf(src, sizeof src, "%s", input ? input : "built-in test image");
     if (json) {
         printf("{\"image\": ");
-        json_string(src);
+        tw_cli_json_string(stdout, src, 0);
         printf(", \"side\": %zu, \"level\": %u, \"coefficients\": %zu, \"families\": [", n >> L,
                L, n);
         for (int k = 0; k < nf; k++) {
             printf("%s\n  {\"family\": ", k ? "," : "");
-            json_string(tw_family_name(fams[k]));
+            tw_cli_json_string(stdout, tw_family_name(fams[k]), 0);
             printf(", \"filter_length\": %zu, \"vanishing_moments\": %u, \"energy\": %.17g, "
                    "\"need_99\": %zu, \"need_99_9\": %zu, \"need_99_99\": %zu, "
                    "\"rel_l2_top_1pct\": %.6g, \"rel_l2_top_5pct\": %.6g, \"seconds\": %.6f}",

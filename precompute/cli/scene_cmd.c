@@ -143,19 +143,6 @@ static const char *flag_value(int argc, char **argv, int *i)
     return argv[++*i];
 }
 
-/* Prints a JSON string literal of s (escaping quotes, backslashes and controls). */
-static void json_str(const char *s)
-{
-    putchar('"');
-    for (; *s; s++) {
-        unsigned char ch = (unsigned char)*s;
-        if (ch == '"' || ch == '\\') printf("\\%c", ch);
-        else if (ch < 0x20) printf("\\u%04x", ch);
-        else putchar(ch);
-    }
-    putchar('"');
-}
-
 /* Runs twgen scene; returns the exit status. */
 int twgen_cmd_scene(int argc, char **argv)
 {
@@ -331,17 +318,17 @@ int twgen_cmd_scene(int argc, char **argv)
     double rps = st.seconds_trace > 0 ? st.rays_cast / st.seconds_trace : 0;
     if (json) {
         printf("{\"output\": ");
-        json_str(out);
+        tw_cli_json_string(stdout, out, 0);
         printf(", \"mesh\": ");
-        json_str(mesh_path);
+        tw_cli_json_string(stdout, mesh_path, 0);
         printf(", \"vertices\": %u, \"triangles\": %u, \"domain\": \"%s\", \"res\": %u, "
                "\"family_v\": ", mesh.vertex_count, mesh.triangle_count,
                tw_domain_kind_name(ei->domain.kind), 1u << ei->domain.level);
-        json_str(ei->family_v);
+        tw_cli_json_string(stdout, ei->family_v, 0);
         printf(", \"family_rho\": ");
-        json_str(ei->family_rho);
+        tw_cli_json_string(stdout, ei->family_rho, 0);
         printf(", \"brdf\": ");
-        json_str(ei->brdf.spec);
+        tw_cli_json_string(stdout, ei->brdf.spec, 0);
         printf(", \"rays_per_texel\": %u, \"reference_level\": %u, \"ray_offset\": %.9g, "
                "\"threads\": %u, \"rays_cast\": %llu, \"rays_escaped\": %llu, "
                "\"rays_below_horizon\": %llu, \"trace_seconds\": %.6f, \"rays_per_second\": %.6g, "

@@ -187,11 +187,11 @@ static void tc_json(FILE *fp, const char *file, const tc_config *c, const tc_arg
                     const tw_tensor_outcome *o, const char *status)
 {
     fputs("{\"file\": ", fp);
-    tw_tensor_json_str(fp, file);
+    tw_cli_json_string(fp, file, 0);
     fputs(", \"families\": [", fp);
     for (int s = 0; s < 3; s++) {
         if (s) fputs(", ", fp);
-        tw_tensor_json_str(fp, o->families[s][0] ? o->families[s] : c->family[s]);
+        tw_cli_json_string(fp, o->families[s][0] ? o->families[s] : c->family[s], 0);
     }
     fprintf(fp, "], \"levels\": %u, \"eps\": %.17g, \"form\": \"%s\", \"precision\": \"%s\", "
                 "\"entries\": %llu, \"bytes\": %llu, \"seconds\": %.3f, \"status\": \"%s\", "

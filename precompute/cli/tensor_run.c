@@ -55,19 +55,6 @@ void tw_tensor_json_stats(FILE *fp, const tw_prune_stats *s)
     fprintf(fp, ", \"blocks_without_entries\": %u}", (unsigned)s->skipped);
 }
 
-/* Appends a JSON string (escaped) to fp; see header. */
-void tw_tensor_json_str(FILE *fp, const char *s)
-{
-    fputc('"', fp);
-    for (; *s; s++) {
-        unsigned char c = (unsigned char)*s;
-        if (c == '"' || c == '\\') fprintf(fp, "\\%c", c);
-        else if (c < 0x20) fprintf(fp, "\\u%04x", c);
-        else fputc(c, fp);
-    }
-    fputc('"', fp);
-}
-
 /* Builds the creation-parameter JSON stored in the file: job description and the exact 2D
  * prune report (identical for every shard and thread count).  Returns malloc'd text. */
 static char *run_params(const tw_tensor_spec *sp, tw_family *const fam[3],
@@ -80,7 +67,7 @@ static char *run_params(const tw_tensor_spec *sp, tw_family *const fam[3],
     fprintf(fp, "{\"generator\": \"twgen tensor %s\", \"families\": [", tw_version_string());
     for (int s = 0; s < 3; s++) {
         if (s) fputs(", ", fp);
-        tw_tensor_json_str(fp, tw_family_name(fam[s]));
+        tw_cli_json_string(fp, tw_family_name(fam[s]), 0);
     }
     fprintf(fp, "], \"levels\": %u, \"eps\": ", sp->levels);
     json_num(fp, sp->eps);

@@ -39,9 +39,6 @@ typedef struct tw_tensor_outcome {
 tw_result tw_tensor_run(const tw_tensor_spec *spec, const char *path, tw_tensor_outcome *out,
                         tw_error *err);
 
-/* Writes s as a JSON string literal (quoted, escaped) to fp. */
-void tw_tensor_json_str(FILE *fp, const char *s);
-
 /* Writes the prune report as a JSON object (no trailing newline). */
 void tw_tensor_json_stats(FILE *fp, const tw_prune_stats *s);
 

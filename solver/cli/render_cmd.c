@@ -170,19 +170,6 @@ static uint64_t file_size(const char *path)
     return stat(path, &st) == 0 ? (uint64_t)st.st_size : 0;
 }
 
-/* Prints s to stdout as a JSON string literal (quotes, backslashes, control bytes escaped). */
-static void json_string(const char *s)
-{
-    putchar('"');
-    for (; *s; s++) {
-        unsigned char c = (unsigned char)*s;
-        if (c == '"' || c == '\\') printf("\\%c", c);
-        else if (c < 0x20) printf("\\u%04x", c);
-        else putchar(c);
-    }
-    putchar('"');
-}
-
 /* Prints err's message as "twsolve render: MESSAGE" and returns TW_EXIT_FAILURE. */
 static int render_fail(const tw_error *err)
 {
@@ -302,11 +289,11 @@ int twsolve_cmd_render(int argc, char **argv)
     static const char *pname[] = {"", "tensor", "haar", "reference"};
     if (a.json) {
         printf("{\"path\": \"%s\", \"scene\": ", pname[a.path]);
-        json_string(a.scene);
+        tw_cli_json_string(stdout, a.scene, 0);
         printf(", \"light\": ");
-        json_string(a.light);
+        tw_cli_json_string(stdout, a.light, 0);
         printf(", \"tensor\": ");
-        if (a.tensor) json_string(a.tensor);
+        if (a.tensor) tw_cli_json_string(stdout, a.tensor, 0);
         else printf("null");
         printf(", \"vertices\": %zu, \"threads\": %u, \"domain\": \"%s\", \"level\": %u, "
                "\"family_v\": \"%s\", \"family_rho\": \"%s\", \"light_kept\": %zu, "
