@@ -11,11 +11,13 @@
 #define TW_TESTS_HARNESS_H
 
 #include <math.h>
+#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 
 static long th_pass_count, th_fail_count;
 
@@ -121,6 +123,38 @@ static inline const char *th_repo(const char *rel)
     const char *root = getenv("TW_REPO_ROOT");
     snprintf(buf, sizeof buf, "%s/%s", root ? root : ".", rel);
     return buf;
+}
+
+/* Reads a whole file into a malloc'd buffer with a NUL after its *n bytes (so text files
+ * can be used as strings; n may be NULL); returns NULL when it cannot be read whole. */
+static inline unsigned char *th_slurp(const char *path, size_t *n)
+{
+    FILE *fp = fopen(path, "rb");
+    if (!fp) return NULL;
+    long len = fseek(fp, 0, SEEK_END) == 0 ? ftell(fp) : -1;
+    unsigned char *buf = len >= 0 && fseek(fp, 0, SEEK_SET) == 0 ? malloc((size_t)len + 1) : NULL;
+    if (buf && fread(buf, 1, (size_t)len, fp) != (size_t)len) {
+        free(buf);
+        buf = NULL;
+    }
+    fclose(fp);
+    if (buf) buf[len] = 0;
+    if (n) *n = buf ? (size_t)len : 0;
+    return buf;
+}
+
+/* Runs a printf-formatted shell command; returns its exit status, or -1 when it did not
+ * exit normally. */
+static inline int th_run(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static inline int th_run(const char *fmt, ...)
+{
+    char cmd[8192];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(cmd, sizeof cmd, fmt, ap);
+    va_end(ap);
+    int st = system(cmd);
+    return st != -1 && WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
 /* Prints the closing tally line and returns the process exit status. */

@@ -429,20 +429,6 @@ static void test_keep(uint64_t seed)
 
 /* ---- scene file round trip ----------------------------------------------------------- */
 
-/* Returns the bytes of a file (malloc'd) and its size in *n, or NULL. */
-static unsigned char *slurp(const char *path, size_t *n)
-{
-    FILE *fp = fopen(path, "rb");
-    if (!fp) return NULL;
-    fseek(fp, 0, SEEK_END);
-    long len = ftell(fp);
-    fseek(fp, 0, SEEK_SET);
-    unsigned char *buf = malloc((size_t)len + 1);
-    *n = fread(buf, 1, (size_t)len, fp);
-    fclose(fp);
-    return buf;
-}
-
 /* A sphere standing on a plane, baked to a file with small chunks: the reader returns the
  * same info, mesh, coefficients (= dense bake + keep policy) and reference; 1 and 2 threads
  * give identical bytes; bad inputs fail cleanly. */
@@ -479,7 +465,7 @@ static void test_round_trip(void)
     r = tw_bake_run(b, p2, 2, 1, &st2, &e);
     CHECK(r == TW_OK, "run 2 threads: %s", e.message);
     size_t n1 = 0, n2 = 0;
-    unsigned char *f1 = slurp(p1, &n1), *f2 = slurp(p2, &n2);
+    unsigned char *f1 = th_slurp(p1, &n1), *f2 = th_slurp(p2, &n2);
     CHECK(f1 && f2 && n1 == n2 && !memcmp(f1, f2, n1), "1 and 2 threads: identical files (%zu, %zu bytes)", n1, n2);
     CHECK(st1.rays_cast == st2.rays_cast && st1.rays_cast > 0, "same rays traced");
     CHECK(st1.rays_cast + st1.rays_blocked_horizon ==

@@ -112,10 +112,7 @@ static void test_parseval(void)
 static int run(const char *args)
 {
     const char *b = getenv("B");
-    char cmd[1024];
-    snprintf(cmd, sizeof cmd, "%s/twgen compaction %s >/dev/null 2>&1", b ? b : "build", args);
-    int st = system(cmd);
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+    return th_run("%s/twgen compaction %s >/dev/null 2>&1", b ? b : "build", args);
 }
 
 /* The built-in image at L = 6 against PyWavelets' coefficients of the same formula

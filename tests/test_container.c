@@ -21,24 +21,6 @@
 #include "triwave/container.h"
 
 
-/* Reads a whole file into a malloc'd buffer; returns NULL on failure. */
-static uint8_t *slurp(const char *path, size_t *n)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long sz = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    uint8_t *b = malloc(sz > 0 ? (size_t)sz : 1);
-    if (b && fread(b, 1, (size_t)sz, f) != (size_t)sz) {
-        free(b);
-        b = NULL;
-    }
-    fclose(f);
-    *n = (size_t)sz;
-    return b;
-}
-
 /* Writes n bytes to path; returns 0 on success. */
 static int spit(const char *path, const uint8_t *b, size_t n)
 {
@@ -316,7 +298,7 @@ static void test_round_trip(void)
     check_matrix(th_tmp("m1.tw"), n);
     check_matrix(th_tmp("m4.tw"), n);
     size_t a, b, z;
-    uint8_t *x = slurp(th_tmp("m1.tw"), &a), *y = slurp(th_tmp("m4.tw"), &b), *q = slurp(th_tmp("m0.tw"), &z);
+    uint8_t *x = th_slurp(th_tmp("m1.tw"), &a), *y = th_slurp(th_tmp("m4.tw"), &b), *q = th_slurp(th_tmp("m0.tw"), &z);
     CHECK(x && y && q && a == b && a == z && memcmp(x, y, a) == 0 && memcmp(x, q, a) == 0,
           "byte-identical output for 0, 1 and 4 threads");
     free(x), free(y), free(q);
@@ -754,7 +736,7 @@ static uint8_t *small_file(size_t *size)
     tw_container_writer_set_f64(w, "b.eps", 1e-6, &e);
     tw_container_writer_finish(w, &e);
     tw_container_writer_destroy(w);
-    return slurp(th_tmp("small.tw"), size);
+    return th_slurp(th_tmp("small.tw"), size);
 }
 
 int main(void)

@@ -58,20 +58,6 @@ static void write_pfm(const char *path, const char *magic, int w, int h, const c
     free(buf);
 }
 
-/* Reads a whole small file into a malloc'd buffer (test helper). */
-static unsigned char *read_all(const char *path, size_t *n)
-{
-    FILE *fp = fopen(path, "rb");
-    if (!fp) return NULL;
-    fseek(fp, 0, SEEK_END);
-    long len = ftell(fp);
-    fseek(fp, 0, SEEK_SET);
-    unsigned char *b = malloc((size_t)len + 1);
-    *n = fread(b, 1, (size_t)len, fp);
-    fclose(fp);
-    return b;
-}
-
 /* Returns the number of leftover temporaries ("*.tmp.*") in the scratch directory. */
 static int count_temporaries(void)
 {
@@ -468,7 +454,7 @@ static void test_exr_writer_and_corruption(uint64_t *rng)
                              TW_ENVMAP_UNKNOWN, &err) == TW_ERR_IO, "unwritable path fails");
     /* Truncations at many lengths and byte damage: never a crash, truncation always an error. */
     size_t n;
-    unsigned char *bytes = read_all(tmp_path("f.exr"), &n);
+    unsigned char *bytes = th_slurp(tmp_path("f.exr"), &n);
     int trunc_ok = 1, damage_runs = 0;
     for (int k = 1; k < 20; k++) {
         size_t len = n * (size_t)k / 20;
@@ -501,7 +487,7 @@ static void test_writers(void)
     CHECK(tw_image_write_png(tmp_path("o.png"), px, 2, 2, 0.0, &err) == TW_OK, "png: %s",
           err.message);
     size_t n;
-    unsigned char *b = read_all(tmp_path("o.png"), &n);
+    unsigned char *b = th_slurp(tmp_path("o.png"), &n);
     CHECK(b && n > 8 && b[1] == 'P' && b[2] == 'N' && b[3] == 'G', "PNG signature");
     free(b);
     /* Decode it back through stb_image (linked from libtwio). */
@@ -556,7 +542,7 @@ static void test_hdr_damage(uint64_t *rng)
     CHECK(worst < 1.0 / 128, "RGBE precision (%.3g of the pixel's largest channel)", worst);
     tw_image_free(&img);
     size_t n;
-    unsigned char *b = read_all(tmp_path("s.hdr"), &n);
+    unsigned char *b = th_slurp(tmp_path("s.hdr"), &n);
     int refused = 0;
     for (size_t len = 1; len < n; len += 1 + len / 16) {
         write_bytes(tmp_path("st.hdr"), b, len);
@@ -858,7 +844,7 @@ static void test_shared_files(void)
             tw_image_free(&img);
             /* truncated copy fails cleanly */
             size_t len;
-            unsigned char *b = read_all(p, &len);
+            unsigned char *b = th_slurp(p, &len);
             write_bytes(tmp_path("t.hdr"), b, len * 2 / 3);
             CHECK(tw_image_read(tmp_path("t.hdr"), NULL, &img, &err) == TW_ERR_CORRUPT &&
                       strstr(err.message, "truncated"),

@@ -16,10 +16,7 @@ static char dir[256], tw_gen[1024], tw_solve[1024];
 /* Runs a shell command, returning its exit status (or -1); stdout/stderr to log. */
 static int run(const char *cmd)
 {
-    char full[8192];
-    snprintf(full, sizeof full, "%.4096s >>%.256s/log.txt 2>&1", cmd, dir);
-    int rc = system(full);
-    return rc == -1 ? -1 : WEXITSTATUS(rc);
+    return th_run("%.4096s >>%.256s/log.txt 2>&1", cmd, dir);
 }
 
 /* Returns 1 when path exists. */
@@ -99,21 +96,6 @@ static size_t read_ply(const char *path, double **rgb, double **pos)
     return n;
 }
 
-/* Returns the whole file as a malloc'd string (or NULL). */
-static char *slurp(const char *path)
-{
-    FILE *fp = fopen(path, "rb");
-    if (!fp) return NULL;
-    fseek(fp, 0, SEEK_END);
-    long n = ftell(fp);
-    fseek(fp, 0, SEEK_SET);
-    char *s = malloc((size_t)n + 1);
-    size_t got = fread(s, 1, (size_t)n, fp);
-    s[got] = 0;
-    fclose(fp);
-    return s;
-}
-
 int main(void)
 {
     const char *root = getenv("TW_REPO_ROOT"), *b = getenv("B");
@@ -187,7 +169,7 @@ int main(void)
     char a[600], c2[600];
     snprintf(a, sizeof a, "%s/t1.ply", dir);
     snprintf(c2, sizeof c2, "%s/tensor.ply", dir);
-    char *s1 = slurp(a), *s2 = slurp(c2);
+    char *s1 = (char *)th_slurp(a, NULL), *s2 = (char *)th_slurp(c2, NULL);
     CHECK(s1 && s2 && !strcmp(s1, s2), "threads 1 and 2: identical PLY");
     free(s1), free(s2);
     /* the same for the Haar path (its node merge per vertex) */
@@ -196,7 +178,7 @@ int main(void)
     CHECK(run(cmd) == 0, "render haar threads 1");
     snprintf(a, sizeof a, "%s/h1.ply", dir);
     snprintf(c2, sizeof c2, "%s/haar.ply", dir);
-    s1 = slurp(a), s2 = slurp(c2);
+    s1 = (char *)th_slurp(a, NULL), s2 = (char *)th_slurp(c2, NULL);
     CHECK(s1 && s2 && !strcmp(s1, s2), "haar path, threads 1 and 2: identical PLY");
     free(s1), free(s2);
     /* JSON summary */
@@ -204,7 +186,7 @@ int main(void)
              "--json > %s/out.json", tw_solve, dir, p2, dir, dir);
     CHECK(system(cmd) == 0, "render --json");
     snprintf(a, sizeof a, "%s/out.json", dir);
-    s1 = slurp(a);
+    s1 = (char *)th_slurp(a, NULL);
     CHECK(s1 && strstr(s1, "\"bytes_decompressed\": ") && strstr(s1, "\"tensor_file_bytes\": "),
           "json names bytes decompressed and file size: %s", s1 ? s1 : "(none)");
     free(s1);
@@ -215,7 +197,7 @@ int main(void)
              "--svg %s/b.svg", tw_solve, p2, dir, dir, dir, dir, dir, dir);
     CHECK(run(cmd) == 0, "bench ran: %s", cmd);
     snprintf(a, sizeof a, "%s/b.csv", dir);
-    s1 = slurp(a);
+    s1 = (char *)th_slurp(a, NULL);
     size_t lines = 0;
     for (const char *q = s1 ? s1 : ""; *q; q++) lines += *q == '\n';
     CHECK(lines == 1 + 8, "bench CSV has a header and 8 rows (%zu lines)", lines);
@@ -239,7 +221,7 @@ int main(void)
     }
     free(s1);
     snprintf(a, sizeof a, "%s/b.svg", dir);
-    s1 = slurp(a);
+    s1 = (char *)th_slurp(a, NULL);
     CHECK(s1 && !strncmp(s1, "<?xml", 5) && strstr(s1, "</svg>") && strstr(s1, "<polyline"),
           "bench SVG is a complete document with curves");
     free(s1);
@@ -265,7 +247,7 @@ int main(void)
         int r = system(cmd);
         r = r == -1 ? -1 : WEXITSTATUS(r);
         snprintf(a, sizeof a, "%s/err.txt", dir);
-        char *msg = slurp(a);
+        char *msg = (char *)th_slurp(a, NULL);
         CHECK(r == bad[i].want, "bad input %zu: exit %d, want %d (%s)", i, r, bad[i].want, args);
         CHECK(msg && strstr(msg, bad[i].msg), "bad input %zu: message names '%s': %s", i,
               bad[i].msg, msg ? msg : "");

@@ -20,20 +20,6 @@
 static char g_twgen[1024]; /* path of build/twgen */
 static char g_dir[1024];   /* scratch directory */
 
-/* Runs a shell command; returns its exit status (or -1). */
-static int run(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-static int run(const char *fmt, ...)
-{
-    char cmd[8192];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(cmd, sizeof cmd, fmt, ap);
-    va_end(ap);
-    int st = system(cmd);
-    if (st == -1 || !WIFEXITED(st)) return -1;
-    return WEXITSTATUS(st);
-}
-
 /* Returns 1 when two files have identical bytes (and both exist). */
 static int same_bytes(const char *a, const char *b)
 {
@@ -52,30 +38,30 @@ static int same_bytes(const char *a, const char *b)
 /* Shards as separate processes, merged, equal the unsharded file byte for byte. */
 static void test_shards(const char *form, const char *prec)
 {
-    CHECK(run("%s tensor --family db2 --levels 4 --eps 1e-5 %s --precision %s -q -o %s/full.twt",
+    CHECK(th_run("%s tensor --family db2 --levels 4 --eps 1e-5 %s --precision %s -q -o %s/full.twt",
               g_twgen, form, prec, g_dir) == 0, "unsharded run (%s %s)", form, prec);
     char parts[2048] = "";
     for (int i = 0; i < 3; i++) {
-        CHECK(run("%s tensor --family db2 --levels 4 --eps 1e-5 %s --precision %s -q --threads 1 "
+        CHECK(th_run("%s tensor --family db2 --levels 4 --eps 1e-5 %s --precision %s -q --threads 1 "
                   "--shard %d/3 -o %s/part%d.twt", g_twgen, form, prec, i, g_dir, i) == 0,
               "shard %d", i);
         char p[1100];
         snprintf(p, sizeof p, " %s/part%d.twt", g_dir, 2 - i); /* any order */
         strcat(parts, p);
     }
-    CHECK(run("%s merge -q -o %s/merged.twt%s", g_twgen, g_dir, parts) == 0, "merge");
+    CHECK(th_run("%s merge -q -o %s/merged.twt%s", g_twgen, g_dir, parts) == 0, "merge");
     char a[1100], b[1100];
     snprintf(a, sizeof a, "%s/full.twt", g_dir);
     snprintf(b, sizeof b, "%s/merged.twt", g_dir);
     CHECK(same_bytes(a, b), "%s %s: merged shards differ from the unsharded file", form, prec);
     /* missing, duplicated, foreign parts */
-    CHECK(run("%s merge -q -o %s/bad.twt %s/part0.twt %s/part1.twt 2>/dev/null", g_twgen, g_dir,
+    CHECK(th_run("%s merge -q -o %s/bad.twt %s/part0.twt %s/part1.twt 2>/dev/null", g_twgen, g_dir,
               g_dir, g_dir) == 1, "merge with a missing part must fail");
-    CHECK(run("%s merge -q -o %s/bad.twt %s/part0.twt %s/part0.twt %s/part1.twt 2>/dev/null",
+    CHECK(th_run("%s merge -q -o %s/bad.twt %s/part0.twt %s/part0.twt %s/part1.twt 2>/dev/null",
               g_twgen, g_dir, g_dir, g_dir, g_dir) == 1, "merge with a duplicated part must fail");
-    CHECK(run("%s tensor --family db2 --levels 4 --eps 1e-4 %s --precision %s -q --shard 1/3 -o "
+    CHECK(th_run("%s tensor --family db2 --levels 4 --eps 1e-4 %s --precision %s -q --shard 1/3 -o "
               "%s/other1.twt", g_twgen, form, prec, g_dir) == 0, "foreign shard");
-    CHECK(run("%s merge -q -o %s/bad.twt %s/part0.twt %s/other1.twt %s/part2.twt 2>/dev/null",
+    CHECK(th_run("%s merge -q -o %s/bad.twt %s/part0.twt %s/other1.twt %s/part2.twt 2>/dev/null",
               g_twgen, g_dir, g_dir, g_dir, g_dir) == 1, "merge of different jobs must fail");
     struct stat st;
     snprintf(a, sizeof a, "%s/bad.twt", g_dir);
@@ -85,9 +71,9 @@ static void test_shards(const char *form, const char *prec)
 /* Thread counts give identical bytes. */
 static void test_threads(void)
 {
-    CHECK(run("%s tensor --family coif1,db2,db2 --levels 4 --eps 1e-6 --materialize -q --threads 1 "
+    CHECK(th_run("%s tensor --family coif1,db2,db2 --levels 4 --eps 1e-6 --materialize -q --threads 1 "
               "-o %s/t1.twt", g_twgen, g_dir) == 0, "threads 1");
-    CHECK(run("%s tensor --family coif1,db2,db2 --levels 4 --eps 1e-6 --materialize -q --threads 2 "
+    CHECK(th_run("%s tensor --family coif1,db2,db2 --levels 4 --eps 1e-6 --materialize -q --threads 2 "
               "-o %s/t2.twt", g_twgen, g_dir) == 0, "threads 2");
     char a[1100], b[1100];
     snprintf(a, sizeof a, "%s/t1.twt", g_dir);
@@ -124,11 +110,11 @@ static int vis_fn(void *user, uint32_t i, uint32_t j, uint32_t k, double v)
 static void test_report_and_forms(void)
 {
     const double eps = 1e-3;
-    CHECK(run("%s tensor --family sym4 --levels 4 --materialize -q -o %s/all.twt", g_twgen, g_dir) == 0,
+    CHECK(th_run("%s tensor --family sym4 --levels 4 --materialize -q -o %s/all.twt", g_twgen, g_dir) == 0,
           "eps 0 file");
-    CHECK(run("%s tensor --family sym4 --levels 4 --eps 1e-3 --materialize -q -o %s/mat.twt", g_twgen,
+    CHECK(th_run("%s tensor --family sym4 --levels 4 --eps 1e-3 --materialize -q -o %s/mat.twt", g_twgen,
               g_dir) == 0, "materialized file");
-    CHECK(run("%s tensor --family sym4 --levels 4 --eps 1e-3 -q -o %s/sep.twt", g_twgen, g_dir) == 0,
+    CHECK(th_run("%s tensor --family sym4 --levels 4 --eps 1e-3 -q -o %s/sep.twt", g_twgen, g_dir) == 0,
           "separable file");
     char p[1100];
     tw_tensor *all = NULL, *mat = NULL, *sep = NULL;
@@ -184,7 +170,7 @@ out:
 /* Batch mode: ranges, one file per configuration, manifest, verified reruns. */
 static void test_batch(void)
 {
-    CHECK(run("%s tensor --family db1:db2,haar+coif1+coif1 --levels 2:3 --eps 1e-6 -q --outdir "
+    CHECK(th_run("%s tensor --family db1:db2,haar+coif1+coif1 --levels 2:3 --eps 1e-6 -q --outdir "
               "%s/batch", g_twgen, g_dir) == 0, "batch");
     const char *want[] = {"db1-L2-eps1e-06-sep-f64.twt", "db2-L3-eps1e-06-sep-f64.twt",
                           "haar+coif1+coif1-L3-eps1e-06-sep-f64.twt", "manifest.json"};
@@ -218,7 +204,7 @@ static void test_batch(void)
         fputc(0x5a, d);
         fclose(d);
     }
-    CHECK(run("%s tensor --family db1:db2,haar+coif1+coif1 --levels 2:3 --eps 1e-6 --outdir %s/batch "
+    CHECK(th_run("%s tensor --family db1:db2,haar+coif1+coif1 --levels 2:3 --eps 1e-6 --outdir %s/batch "
               "2>%s/rerun.log", g_twgen, g_dir, g_dir) == 0, "rerun");
     stat(p, &s2);
     CHECK(s1.st_mtime == s2.st_mtime && s1.st_ino == s2.st_ino, "a verified file was rewritten");
@@ -240,9 +226,9 @@ static void test_batch(void)
  * dense sample, and the materialized file holds exactly the canonical entries. */
 static void test_mixed_forms(const char *fams)
 {
-    CHECK(run("%s tensor --family %s --levels 3 --eps 1e-4 --materialize -q -o %s/mm.twt", g_twgen,
+    CHECK(th_run("%s tensor --family %s --levels 3 --eps 1e-4 --materialize -q -o %s/mm.twt", g_twgen,
               fams, g_dir) == 0, "mixed materialized %s", fams);
-    CHECK(run("%s tensor --family %s --levels 3 --eps 1e-4 -q -o %s/ms.twt", g_twgen, fams, g_dir) == 0,
+    CHECK(th_run("%s tensor --family %s --levels 3 --eps 1e-4 -q -o %s/ms.twt", g_twgen, fams, g_dir) == 0,
           "mixed separable %s", fams);
     char p[1100];
     tw_tensor *m = NULL, *s = NULL;
@@ -279,24 +265,6 @@ static void test_mixed_forms(const char *fams)
     tw_tensor_release(s);
 }
 
-/* Reads a whole file (malloc'd, *n bytes) or returns NULL. */
-static unsigned char *slurp(const char *path, size_t *n)
-{
-    FILE *fp = fopen(path, "rb");
-    if (!fp) return NULL;
-    fseek(fp, 0, SEEK_END);
-    long len = ftell(fp);
-    fseek(fp, 0, SEEK_SET);
-    unsigned char *buf = len > 0 ? malloc((size_t)len) : NULL;
-    if (buf && fread(buf, 1, (size_t)len, fp) != (size_t)len) {
-        free(buf);
-        buf = NULL;
-    }
-    fclose(fp);
-    *n = buf ? (size_t)len : 0;
-    return buf;
-}
-
 /* Single-family tensors are unchanged by the centroid placement (τ = 0): every value equals
  * (to 1e-15) the golden made by twgen 0.1.0 before the placement existed (tests/data/golden/
  * tensor_*_before_placement.twt, L = 3, ε = 0, OpenBLAS on one thread as in `make check`),
@@ -308,9 +276,9 @@ static void test_single_family_unchanged(const char *args, const char *golden)
     char gp[2048], np[1100];
     snprintf(gp, sizeof gp, "%s/tests/data/golden/%s", root ? root : ".", golden);
     snprintf(np, sizeof np, "%s/single.twt", g_dir);
-    CHECK(run("%s tensor %s --threads 1 -q -o %s", g_twgen, args, np) == 0, "twgen %s", args);
+    CHECK(th_run("%s tensor %s --threads 1 -q -o %s", g_twgen, args, np) == 0, "twgen %s", args);
     size_t na = 0, nb = 0;
-    unsigned char *a = slurp(gp, &na), *b = slurp(np, &nb);
+    unsigned char *a = th_slurp(gp, &na), *b = th_slurp(np, &nb);
     CHECK(a != NULL, "golden %s missing", gp);
     int same = a && b && na == nb && !memcmp(a, b, na);
     tw_tensor *tg = NULL, *tn = NULL;
@@ -363,7 +331,7 @@ static int e2e_fn(void *user, uint32_t i, uint32_t j, uint32_t k, double v)
 static void test_end_to_end(const char *fams, const char *f0, const char *f1, const char *f2)
 {
     const unsigned L = 3, n = 1u << L;
-    CHECK(run("%s tensor --family %s --levels 3 --materialize -q -o %s/e2e.twt", g_twgen, fams,
+    CHECK(th_run("%s tensor --family %s --levels 3 --materialize -q -o %s/e2e.twt", g_twgen, fams,
               g_dir) == 0, "e2e %s", fams);
     char p[1100];
     snprintf(p, sizeof p, "%s/e2e.twt", g_dir);
@@ -486,9 +454,9 @@ static void test_custom_filter(void)
     fputs("# db2 rec_lo\n0.48296291314453416\n0.83651630373780794\n0.22414386804201339\n"
           "-0.12940952255126037\n", fp);
     fclose(fp);
-    CHECK(run("%s tensor --family %s,db2,db2 --levels 3 --materialize -q -o %s/custom.twt", g_twgen,
+    CHECK(th_run("%s tensor --family %s,db2,db2 --levels 3 --materialize -q -o %s/custom.twt", g_twgen,
               p, g_dir) == 0, "custom filter run");
-    CHECK(run("%s tensor --family db2 --levels 3 --materialize -q -o %s/builtin.twt", g_twgen, g_dir) == 0,
+    CHECK(th_run("%s tensor --family db2 --levels 3 --materialize -q -o %s/builtin.twt", g_twgen, g_dir) == 0,
           "built-in run");
     tw_tensor *a = NULL, *b = NULL;
     tw_error err;
@@ -537,7 +505,7 @@ static void test_bad_flags(void)
                          "merge -o",
                          "merge -o out.twt --frob a.twt"};
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
-        int rc = run("cd %s && %s %s >/dev/null 2>%s/err.txt", g_dir, g_twgen, bad[i], g_dir);
+        int rc = th_run("cd %s && %s %s >/dev/null 2>%s/err.txt", g_dir, g_twgen, bad[i], g_dir);
         char p[1100], msg[1024] = "";
         snprintf(p, sizeof p, "%s/err.txt", g_dir);
         FILE *fp = fopen(p, "r");
@@ -548,14 +516,14 @@ static void test_bad_flags(void)
         }
         CHECK(rc == 2 && strlen(msg) > 10, "'twgen %s' gave exit %d, message '%s'", bad[i], rc, msg);
     }
-    CHECK(run("%s tensor --family nosuchfamily --levels 3 -o %s/x.twt 2>/dev/null", g_twgen, g_dir) == 1,
+    CHECK(th_run("%s tensor --family nosuchfamily --levels 3 -o %s/x.twt 2>/dev/null", g_twgen, g_dir) == 1,
           "unknown family must fail with 1");
     char p[1100];
     struct stat st;
     snprintf(p, sizeof p, "%s/x.twt", g_dir);
     CHECK(stat(p, &st) != 0, "failed run left %s", p);
-    CHECK(run("%s tensor --help >/dev/null", g_twgen) == 0, "tensor --help");
-    CHECK(run("%s merge --help >/dev/null", g_twgen) == 0, "merge --help");
+    CHECK(th_run("%s tensor --help >/dev/null", g_twgen) == 0, "tensor --help");
+    CHECK(th_run("%s merge --help >/dev/null", g_twgen) == 0, "merge --help");
 }
 
 int main(void)
@@ -568,7 +536,7 @@ int main(void)
         CHECK(0, "%s not built", g_twgen);
         return th_finish("test_tensor_cli");
     }
-    run("rm -rf %s && mkdir -p %s", g_dir, g_dir);
+    th_run("rm -rf %s && mkdir -p %s", g_dir, g_dir);
     test_shards("--materialize", "f32");
     test_shards("", "f64");
     test_threads();
@@ -585,6 +553,6 @@ int main(void)
     test_single_family_unchanged("--family haar --levels 3 --materialize",
                                  "tensor_haar_L3_m_before_placement.twt");
     test_bad_flags();
-    run("rm -rf %s", g_dir);
+    th_run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");
 }

@@ -13,19 +13,6 @@
 
 static char twinfo[512], root[512], tmpdir[64];
 
-/* Runs a printf-formatted shell command; returns its exit status (or -1). */
-static int run(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-static int run(const char *fmt, ...)
-{
-    char cmd[2048];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(cmd, sizeof cmd, fmt, ap);
-    va_end(ap);
-    int st = system(cmd);
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-}
-
 /* Returns the number of lines in a file, or -1. */
 static long lines(const char *path)
 {
@@ -94,15 +81,15 @@ int main(void)
     snprintf(cmd, sizeof cmd, "%s --dump-raw --block 0 %s > %s", twinfo, golden, out);
     CHECK(system(cmd) == 0 && lines(out) == 2, "--dump-raw --block 0: %ld lines", lines(out));
     /* --verify on sound and damaged files */
-    CHECK(run("%s --verify -q %s", twinfo, golden) == 0, "--verify golden exits 0");
+    CHECK(th_run("%s --verify -q %s", twinfo, golden) == 0, "--verify golden exits 0");
     char bad_path[128];
     snprintf(bad_path, sizeof bad_path, "%s/bad.tw", tmpdir);
     snprintf(cmd, sizeof cmd, "cp %s %s && printf '\\377' | dd of=%s bs=1 seek=200 conv=notrunc 2>/dev/null",
              golden, bad_path, bad_path);
     CHECK(system(cmd) == 0, "made a damaged copy");
-    CHECK(run("%s --verify -q %s 2>/dev/null", twinfo, bad_path) == 1, "--verify damaged exits 1");
+    CHECK(th_run("%s --verify -q %s 2>/dev/null", twinfo, bad_path) == 1, "--verify damaged exits 1");
     snprintf(cmd, sizeof cmd, "head -c 1000 %s > %s", golden, bad_path);
-    CHECK(system(cmd) == 0 && run("%s %s 2>/dev/null", twinfo, bad_path) == 1, "truncated exits 1");
+    CHECK(system(cmd) == 0 && th_run("%s %s 2>/dev/null", twinfo, bad_path) == 1, "truncated exits 1");
     /* --json */
     snprintf(cmd, sizeof cmd, "%s --json %s > %s", twinfo, golden, out);
     CHECK(system(cmd) == 0, "--json ran");
@@ -114,12 +101,12 @@ int main(void)
     CHECK(strstr(buf, "\"prune\": {\"kept\": 57") && strstr(buf, "\"form\": \"materialized\"") &&
               strstr(buf, "\"families\": [\"haar\", \"haar\", \"haar\"]"), "--json fields");
     /* usage errors and help */
-    CHECK(run("%s --no-such-flag %s 2>/dev/null", twinfo, golden) == 2, "unknown flag exits 2");
-    CHECK(run("%s --level 3:1 %s 2>/dev/null", twinfo, golden) == 2, "bad range exits 2");
-    CHECK(run("%s --type xx %s 2>/dev/null", twinfo, golden) == 2, "bad type exits 2");
-    CHECK(run("%s 2>/dev/null", twinfo) == 2, "no file exits 2");
-    CHECK(run("%s --help >/dev/null", twinfo) == 0, "--help exits 0");
-    CHECK(run("%s /nonexistent/file.tw 2>/dev/null", twinfo) == 1, "missing file exits 1");
+    CHECK(th_run("%s --no-such-flag %s 2>/dev/null", twinfo, golden) == 2, "unknown flag exits 2");
+    CHECK(th_run("%s --level 3:1 %s 2>/dev/null", twinfo, golden) == 2, "bad range exits 2");
+    CHECK(th_run("%s --type xx %s 2>/dev/null", twinfo, golden) == 2, "bad type exits 2");
+    CHECK(th_run("%s 2>/dev/null", twinfo) == 2, "no file exits 2");
+    CHECK(th_run("%s --help >/dev/null", twinfo) == 0, "--help exits 0");
+    CHECK(th_run("%s /nonexistent/file.tw 2>/dev/null", twinfo) == 1, "missing file exits 1");
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
     if (system(cmd) != 0) printf("note: could not remove %s\n", tmpdir);
     return th_finish("test_twinfo");
