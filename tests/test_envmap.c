@@ -170,17 +170,14 @@ static void test_validation(void)
 
 /* ---- EXR ------------------------------------------------------------------------------ */
 
-/* Writes an EXR directly with OpenEXRCore (independent of io/): data window origin (ox, oy),
- * the given channel names, pixel type and compression; channel c of pixel (x, y) holds
- * value(x, y, c) = (x + 3y + 7c) mod 23 (+0.5 for floats) scaled by `scale`. */
-static int write_test_exr(const char *path, int w, int h, int ox, int oy, const char **names,
-                          int nch, exr_pixel_type_t type, exr_compression_t comp, double scale)
+/* Starts an EXR file at path with one part (scanline or tiled) whose data and display windows
+ * are w × h at (ox, oy); fills *ctxt and *part.  Returns 0 when OpenEXRCore refuses. */
+static int start_exr(const char *path, exr_storage_t storage, int w, int h, int ox, int oy,
+                     exr_compression_t comp, exr_context_t *ctxt, int *part)
 {
-    exr_context_t ctxt;
     exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    int part;
-    if (exr_start_write(&ctxt, path, EXR_WRITE_FILE_DIRECTLY, &init)) return 0;
-    exr_add_part(ctxt, "p", EXR_STORAGE_SCANLINE, &part);
+    if (exr_start_write(ctxt, path, EXR_WRITE_FILE_DIRECTLY, &init)) return 0;
+    exr_add_part(*ctxt, storage == EXR_STORAGE_TILED ? "t" : "p", storage, part);
     exr_attr_box2i_t dw;
     memset(&dw, 0, sizeof dw);
     dw.min.x = ox;
@@ -189,8 +186,20 @@ static int write_test_exr(const char *path, int w, int h, int ox, int oy, const 
     dw.max.y = oy + h - 1;
     exr_attr_v2f_t swc;
     memset(&swc, 0, sizeof swc);
-    exr_initialize_required_attr(ctxt, part, &dw, &dw, 1.0f, &swc, 1.0f, EXR_LINEORDER_INCREASING_Y,
-                                 comp);
+    exr_initialize_required_attr(*ctxt, *part, &dw, &dw, 1.0f, &swc, 1.0f,
+                                 EXR_LINEORDER_INCREASING_Y, comp);
+    return 1;
+}
+
+/* Writes an EXR directly with OpenEXRCore (independent of io/): data window origin (ox, oy),
+ * the given channel names, pixel type and compression; channel c of pixel (x, y) holds
+ * value(x, y, c) = (x + 3y + 7c) mod 23 (+0.5 for floats) scaled by `scale`. */
+static int write_test_exr(const char *path, int w, int h, int ox, int oy, const char **names,
+                          int nch, exr_pixel_type_t type, exr_compression_t comp, double scale)
+{
+    exr_context_t ctxt;
+    int part;
+    if (!start_exr(path, EXR_STORAGE_SCANLINE, w, h, ox, oy, comp, &ctxt, &part)) return 0;
     for (int c = 0; c < nch; c++)
         exr_add_channel(ctxt, part, names[c], type, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
     if (exr_write_header(ctxt)) return 0;
@@ -253,20 +262,9 @@ static int write_tiled_exr(const char *path, int w, int h, int ox, int oy, int t
                            int mip)
 {
     exr_context_t ctxt;
-    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
     int part;
-    if (exr_start_write(&ctxt, path, EXR_WRITE_FILE_DIRECTLY, &init)) return 0;
-    exr_add_part(ctxt, "t", EXR_STORAGE_TILED, &part);
-    exr_attr_box2i_t dw;
-    memset(&dw, 0, sizeof dw);
-    dw.min.x = ox;
-    dw.min.y = oy;
-    dw.max.x = ox + w - 1;
-    dw.max.y = oy + h - 1;
-    exr_attr_v2f_t swc;
-    memset(&swc, 0, sizeof swc);
-    exr_initialize_required_attr(ctxt, part, &dw, &dw, 1.0f, &swc, 1.0f,
-                                 EXR_LINEORDER_INCREASING_Y, EXR_COMPRESSION_ZIP);
+    if (!start_exr(path, EXR_STORAGE_TILED, w, h, ox, oy, EXR_COMPRESSION_ZIP, &ctxt, &part))
+        return 0;
     static const char *names[3] = {"B", "G", "R"};
     for (int c = 0; c < 3; c++)
         exr_add_channel(ctxt, part, names[c], EXR_PIXEL_FLOAT, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
