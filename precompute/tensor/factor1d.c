@@ -111,6 +111,15 @@ static size_t nonzero_range(const double *x, size_t n, size_t *start)
     return n - best;
 }
 
+/* Frames the n = 2^L samples x with mask m into out[0..2n−2): only the cyclic range that holds
+ * x's nonzeros is transformed, and an all-zero x gives zeros. */
+static void frame_vector(const tw_mask *m, unsigned L, const double *x, double *out, double *work)
+{
+    size_t n = (size_t)1 << L, st, len = nonzero_range(x, n, &st);
+    if (len) frame_sparse(m, L, x, st, len, out, work);
+    else memset(out, 0, (2 * n - 2) * sizeof *out);
+}
+
 /* Returns c_F; see header. */
 double tw_mask_centre(const tw_mask *m)
 {
@@ -199,15 +208,13 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
 #pragma omp for schedule(static)
         for (size_t yz = 0; yz < n * n; yz++) {
             if (!ok) continue;
-            size_t y = yz / n, z = yz % n, st;
+            size_t y = yz / n, z = yz % n;
             for (size_t x = 0, dy = y, dz = z; x < n; x++) { /* dy = (y − x) mod n, dz likewise */
                 vec[x] = q2[dy * n + dz];
                 dy = dy ? dy - 1 : n - 1;
                 dz = dz ? dz - 1 : n - 1;
             }
-            size_t len = nonzero_range(vec, n, &st);
-            if (len) frame_sparse(&m[0], L, vec, st, len, o, work);
-            else memset(o, 0, F * sizeof *o);
+            frame_vector(&m[0], L, vec, o, work);
             for (size_t f = 0; f < F; f++) R1[(f * n + y) * n + z] = o[f];
         }
         free(vec);
@@ -231,11 +238,9 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
 #pragma omp for schedule(static)
         for (size_t fz = 0; fz < F * n; fz++) {
             if (!ok) continue;
-            size_t f = fz / n, z = fz % n, st;
+            size_t f = fz / n, z = fz % n;
             for (size_t y = 0; y < n; y++) vec[y] = R1[(f * n + y) * n + z];
-            size_t len = nonzero_range(vec, n, &st);
-            if (len) frame_sparse(&m[1], L, vec, st, len, o, work);
-            else memset(o, 0, F * sizeof *o);
+            frame_vector(&m[1], L, vec, o, work);
             for (size_t g = 0; g < F; g++) R2[(f * F + g) * n + z] = o[g];
         }
         free(vec);
@@ -257,10 +262,7 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
 #pragma omp for schedule(dynamic, 64)
         for (size_t fg = 0; fg < F * F; fg++) {
             if (!work) continue;
-            const double *vec = R2 + fg * n;
-            size_t st, len = nonzero_range(vec, n, &st);
-            if (len) frame_sparse(&m[2], L, vec, st, len, C + fg * F, work);
-            else memset(C + fg * F, 0, F * sizeof *C);
+            frame_vector(&m[2], L, R2 + fg * n, C + fg * F, work);
         }
         free(work);
     }
