@@ -5,8 +5,11 @@
  * run: the direct pixel-domain Haar product (reconstruct V and ρ on the 4096 texels of each
  * face they touch, sum V·L·ρ), which is what the closed form avoids.  Single-thread rates
  * are from thread CPU time (robust on a shared machine), the N-thread ones from wall time;
- * each is the best of three passes.  Error-versus-time on real scenes is `twsolve bench`
- * (scripts/bench_render.sh). */
+ * each is the best of three passes.  A second table gives the cost per unit of work: the
+ * merge's per node, the bilinear form's per cell of M with M sized for L1, for L2 and far
+ * beyond the caches — the L1 figure is a floor for any layout of M, used in docs/RESULTS.md
+ * to bound what the tensor path can reach.  Error-versus-time on real scenes is
+ * `twsolve bench` (scripts/bench_render.sh). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -122,6 +125,50 @@ static double baseline(const tw_family *haar, const tw_light *light, const float
     return secs;
 }
 
+/* Fills a synthetic contraction at level L whose M has `used` rows and columns per face
+ * (random values, zero pads): index b maps to row/column b mod used, so every index of
+ * every face has a cell and the kernel's work is the same as on a real M of that size.
+ * Returns 0, or -1 when out of memory. */
+static int synth_m(tw_contracted *m, unsigned L, size_t used)
+{
+    memset(m, 0, sizeof *m);
+    m->faces = 6, m->level = L, m->n2 = (size_t)1 << (2 * L);
+    m->row_of = malloc(m->n2 * sizeof *m->row_of);
+    m->col_of = malloc(m->n2 * sizeof *m->col_of);
+    void *mem = NULL;
+    if (!m->row_of || !m->col_of ||
+        posix_memalign(&mem, 64, 6 * used * used * TW_M_CELL * sizeof *m->m) != 0)
+        return -1;
+    for (size_t b = 0; b < m->n2; b++) m->row_of[b] = m->col_of[b] = (int32_t)(b % used);
+    m->rows = m->cols = used;
+    m->m = mem;
+    for (size_t e = 0; e < 6 * used * used * TW_M_CELL; e++)
+        m->m[e] = e % TW_M_CELL == 3 ? 0 : 1e-3 * (double)(e % 97);
+    return 0;
+}
+
+/* Returns the CPU nanoseconds per cell of M of the bilinear kernel on one thread over the
+ * rows, with an M of `used` rows and columns per face (its size decides which cache holds
+ * it), best of three passes; *cells receives the mean cells per vertex. */
+static double ns_per_cell(const tw_csr *v, const tw_csr *rho, unsigned L, size_t used,
+                          double *out, double *cells)
+{
+    tw_contracted m;
+    if (synth_m(&m, L, used) != 0) {
+        tw_contracted_free(&m);
+        return NAN;
+    }
+    uint64_t total = 0;
+    for (size_t r = 0; r < v->rows; r++)
+        total += tw_contracted_cells(&m, v->idx + v->off[r], v->off[r + 1] - v->off[r],
+                                     rho->idx + rho->off[r], rho->off[r + 1] - rho->off[r]);
+    tw_eval_plan pt = {.tensor = &m};
+    double per_vertex = 1.0 / rate(&pt, v, rho, 1, out);
+    tw_contracted_free(&m);
+    *cells = (double)total / (double)v->rows;
+    return 1e9 * per_vertex / *cells;
+}
+
 int main(void)
 {
     const unsigned L = 6;
@@ -159,25 +206,10 @@ int main(void)
         double rp1 = rate(&pp, &v, &rho, 1, op);
         double rh1 = rate(&ph, &v, &rho, 1, o1);
         double rhn = rate(&ph, &v, &rho, cores, o2);
-        /* the bilinear kernel on a dense synthetic M over all 4096 indices of one face
-         * group: only its cost matters here (values are random) */
+        /* the bilinear kernel on a dense synthetic M over the coarse 32×32 corner of each
+         * face: only its cost matters here (values are random) */
         tw_contracted m;
-        memset(&m, 0, sizeof m);
-        m.faces = 6, m.level = L, m.n2 = (size_t)1 << (2 * L);
-        size_t used = 1024; /* rows/cols actually used: the coarse 32×32 corner */
-        m.row_of = malloc(m.n2 * sizeof *m.row_of);
-        m.col_of = malloc(m.n2 * sizeof *m.col_of);
-        for (size_t b = 0; b < m.n2; b++) {
-            size_t row = b >> L, col = b & ((1u << L) - 1);
-            int32_t x = (row < 32 && col < 32) ? (int32_t)(row * 32 + col) : (int32_t)((row * 7 + col) % used);
-            m.row_of[b] = m.col_of[b] = x;
-        }
-        m.rows = m.cols = used;
-        void *mem = NULL;
-        if (posix_memalign(&mem, 64, 6 * used * used * TW_M_CELL * sizeof *m.m) != 0) return 1;
-        m.m = mem;
-        for (size_t e = 0; e < 6 * used * used * TW_M_CELL; e++)
-            m.m[e] = e % TW_M_CELL == 3 ? 0 : 1e-3 * (double)(e % 97);
+        if (synth_m(&m, L, 1024) != 0) return 1;
         tw_eval_plan pt = {.tensor = &m};
         double rb1 = rate(&pt, &v, &rho, 1, o2), rbn = rate(&pt, &v, &rho, cores, o2);
         size_t brows = n <= 64 ? 400 : 200;
@@ -189,7 +221,7 @@ int main(void)
                rp1 * 1e-6, rh1 * 1e-6, rhn * 1e-6, rb1 * 1e-6, rbn * 1e-6,
                brows / tbase * 1e-3, maxdiff);
         free(o1), free(o2), free(op), free(ob);
-        free(m.row_of), free(m.col_of), free(m.m);
+        tw_contracted_free(&m);
         tw_haar_rows_free(&hv);
         tw_haar_rows_free(&hr);
         tw_csr_free(&v);
@@ -198,6 +230,34 @@ int main(void)
     printf("(M/s = million vertex evaluations per second; port = the portable Haar kernel, "
            "haar = the one this CPU runs;\n haar=base: max |haar − baseline| over the "
            "baseline's vertices and both kernels, which must be ~1e-7 or less)\n");
+    /* Cost per unit of work: the Haar merge's per node of V ∪ ρ̃, the bilinear form's per
+     * cell of M — the latter with M small enough for L1, for L2, and far beyond the caches.
+     * The L1 figure is the kernel's floor: no layout of M makes a cell cheaper. */
+    printf("\ncost per unit of work, 1 thread (CPU ns): haar per node (nV + nrho), bilinear "
+           "per cell of M (nV x nrho per face) with M of 6 x u x u cells\n");
+    printf("%-5s | %11s | %10s | %11s %11s %11s\n", "n", "haar ns/nd", "cells/vtx",
+           "u=16 (L1)", "u=128 (L2)", "u=1024 (mem)");
+    for (size_t k = 0; k < sizeof ns / sizeof *ns; k++) {
+        size_t n = ns[k], r2 = n <= 64 ? rows : rows / 4;
+        tw_csr v = synth(r2, n, L, &seed), rho = synth(r2, n, L, &seed);
+        double *o = calloc(3 * r2, sizeof *o), cells = 0;
+        tw_haar_rows hv, hr;
+        tw_haar_pack(&h, &v, 1, &hv, NULL);
+        tw_haar_pack(&h, &rho, 1, &hr, NULL);
+        tw_eval_plan ph = {.haar = &h, .haar_v = &hv, .haar_rho = &hr};
+        double haar_ns = 1e9 / rate(&ph, &v, &rho, 1, o) / (double)(2 * n);
+        double c16 = ns_per_cell(&v, &rho, L, 16, o, &cells);
+        double c128 = ns_per_cell(&v, &rho, L, 128, o, &cells);
+        double c1024 = ns_per_cell(&v, &rho, L, 1024, o, &cells);
+        printf("%-5zu | %11.2f | %10.0f | %11.3f %11.3f %11.3f\n", n, haar_ns, cells, c16, c128,
+               c1024);
+        free(o);
+        tw_haar_rows_free(&hv);
+        tw_haar_rows_free(&hr);
+        tw_csr_free(&v);
+        tw_csr_free(&rho);
+    }
+    printf("(the same synthetic sets as above; cells/vtx = mean cells of M per vertex)\n");
     tw_haar_free(&h);
     tw_light_free(&light);
     free(ltex);

@@ -153,6 +153,11 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
         st->evaluated++;
         st->nnz_v += q->v->off[v + 1] - q->v->off[v];
         st->nnz_rho += q->rho->off[v + 1] - q->rho->off[v];
+        if (plan.tensor)
+            st->cells += tw_contracted_cells(plan.tensor, q->v->idx + q->v->off[v],
+                                             q->v->off[v + 1] - q->v->off[v],
+                                             q->rho->idx + q->rho->off[v],
+                                             q->rho->off[v + 1] - q->rho->off[v]);
     }
 fail_plan:
     tw_haar_rows_free(&hv);

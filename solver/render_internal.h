@@ -217,7 +217,8 @@ struct tw_tensor;
 typedef struct tw_contracted {
     unsigned faces;       /* faces of the domain */
     unsigned level;       /* L */
-    size_t n2;            /* N² basis functions per face */
+    size_t n2;            /* N² = 4^L basis functions per face (a power of two: the kernels
+                             split indices with a shift and a mask) */
     int32_t *row_of;      /* n2: row of face index b in M, or −1 (owned) */
     int32_t *col_of;      /* n2: column of face index b in M, or −1 (owned) */
     size_t rows, cols;    /* |U_V|, |U_ρ| */
@@ -255,6 +256,12 @@ enum { TW_BILINEAR_AUTO = 0, TW_BILINEAR_PORTABLE = 1, TW_BILINEAR_AVX2 = 2 };
 void tw_contracted_eval_with(int kernel, const tw_contracted *m, const uint32_t *vi,
                              const float *vv, size_t nv, const uint32_t *ri, const float *rv,
                              size_t nr, double out[3]);
+
+/* Returns the number of cells of M that tw_contracted_eval multiplies for one vertex: per
+ * face, the V entries with a row times the ρ̃ entries with a column.  The work measure of
+ * the bilinear form (the Haar merge's is the nodes, nv + nr). */
+uint64_t tw_contracted_cells(const tw_contracted *m, const uint32_t *vi, size_t nv,
+                             const uint32_t *ri, size_t nr);
 
 /* Returns the name of the kernel tw_contracted_eval runs on this CPU ("avx2" or "portable"). */
 const char *tw_bilinear_kernel(void);
@@ -359,6 +366,8 @@ typedef struct tw_render_stats {
     size_t evaluated;             /* vertices evaluated */
     size_t light_kept;            /* light coefficients after the budget */
     uint64_t nnz_v, nnz_rho;      /* coefficients in the evaluated rows */
+    uint64_t cells;               /* tensor path: cells of M multiplied (tw_contracted_cells);
+                                     Haar path: 0 */
     uint64_t tensor_visited;      /* tensor entries visited by the contraction */
     uint64_t tensor_used;         /* of which contributed */
     size_t m_rows, m_cols;        /* size of the contracted M per face */

@@ -189,6 +189,9 @@ int main(void)
     s1 = (char *)th_slurp(a, NULL);
     CHECK(s1 && strstr(s1, "\"bytes_decompressed\": ") && strstr(s1, "\"tensor_file_bytes\": "),
           "json names bytes decompressed and file size: %s", s1 ? s1 : "(none)");
+    const char *cj = s1 ? strstr(s1, "\"cells\": ") : NULL;
+    CHECK(cj && strtoull(cj + 9, NULL, 10) > 0, "json: the tensor path counts cells of M: %s",
+          s1 ? s1 : "(none)");
     free(s1);
     /* twsolve bench: 2 runs × 2 V budgets × 1 × 2 light budgets = 8 rows; the unbudgeted
      * Haar rows match the furnace (error vs reference < 2e-2); CSV, table and SVG written */

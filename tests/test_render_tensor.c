@@ -95,6 +95,46 @@ static tw_result tensor_render(tw_tensor *t, const synth *s, unsigned threads, d
     return r;
 }
 
+/* tw_contracted_cells = a pairwise count: pairs (V entry, ρ̃ entry) on the same face whose
+ * face indices both occur in the rows the contraction was built from.  The contraction
+ * covers only the first two rows, so later rows also have entries without a row or
+ * column of M. */
+static void test_cells(tw_tensor *t, const synth *s)
+{
+    tw_light light;
+    tw_light_project(&light, &s->dom, tw_tensor_family(t, 1), s->tex, NULL);
+    size_t half = 2, n2 = s->count / 6; /* two rows cannot cover all 64 indices of a face */
+    tw_csr hv = s->v, hr = s->rho;
+    hv.rows = hr.rows = half;
+    tw_contracted m;
+    int ok = tw_contract_light(t, &light, &hv, &hr, 0, (size_t)64 << 20, &m, NULL) == TW_OK;
+    CHECK(ok, "cells: contraction of the first %zu rows", half);
+    uint8_t *inv = calloc(n2, 1), *inr = calloc(n2, 1);
+    for (uint64_t e = 0; e < s->v.off[half]; e++) inv[s->v.idx[e] % n2] = 1;
+    for (uint64_t e = 0; e < s->rho.off[half]; e++) inr[s->rho.idx[e] % n2] = 1;
+    size_t partial = 0;
+    for (size_t r = 0; ok && r < s->v.rows; r++) {
+        uint64_t want = 0, all = 0;
+        for (uint64_t a = s->v.off[r]; a < s->v.off[r + 1]; a++)
+            for (uint64_t b = s->rho.off[r]; b < s->rho.off[r + 1]; b++) {
+                if (s->v.idx[a] / n2 != s->rho.idx[b] / n2) continue;
+                all++;
+                want += inv[s->v.idx[a] % n2] && inr[s->rho.idx[b] % n2];
+            }
+        partial += want < all;
+        uint64_t got = tw_contracted_cells(&m, s->v.idx + s->v.off[r],
+                                           s->v.off[r + 1] - s->v.off[r],
+                                           s->rho.idx + s->rho.off[r],
+                                           s->rho.off[r + 1] - s->rho.off[r]);
+        CHECK(got == want, "cells of row %zu: %llu, pairwise count %llu", r,
+              (unsigned long long)got, (unsigned long long)want);
+    }
+    CHECK(partial > 0, "cells: some rows have entries outside the contraction (%zu)", partial);
+    if (ok) tw_contracted_free(&m);
+    free(inv), free(inr);
+    tw_light_free(&light);
+}
+
 /* Haar tensor file (both forms) = Haar closed form, on the cube at L = 3. */
 static void test_haar_file_vs_tree(const char *sep, const char *mat, uint64_t *st)
 {
@@ -124,6 +164,7 @@ static void test_haar_file_vs_tree(const char *sep, const char *mat, uint64_t *s
             CHECK_NEAR(b[e], tree[e], 1e-10, "haar materialized file vs tree, entry %zu", e);
         }
         CHECK(tw_tensor_bytes_decompressed(ts) > 0, "separable: bytes decompressed counted");
+        test_cells(tm, &s);
     }
     tw_tensor_release(ts);
     tw_tensor_release(tm);

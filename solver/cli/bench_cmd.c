@@ -185,16 +185,16 @@ static int write_csv(const char *path, const bench_row *rows, size_t n, tw_error
     fprintf(af.fp, "mesh,light,label,path,family_v,family_l,family_rho,level,budget_v,"
                    "budget_rho,budget_l,eps,vertices,mean_nnz_v,mean_nnz_rho,light_kept,"
                    "setup_s,eval_s,us_per_vertex,cpu_us_per_vertex,mevals_per_s_per_core,rel_rms,"
-                   "bytes_decompressed,tensor_bytes,threads\n");
+                   "bytes_decompressed,tensor_bytes,threads,mean_cells\n");
     for (size_t i = 0; i < n; i++) {
         const bench_row *r = &rows[i];
         fprintf(af.fp, "%s,%s,%s,%s,%s,%s,%s,%u,%ld,%ld,%ld,%g,%zu,%.2f,%.2f,%zu,%.6f,%.6f,"
-                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%u\n", r->mesh, r->light, r->label, r->path,
+                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%u,%.1f\n", r->mesh, r->light, r->label, r->path,
                 r->fv, r->fl, r->fr, r->level, r->bv, r->br, r->bl, r->eps, r->vertices,
                 r->nnz_v, r->nnz_rho, r->light_kept, r->setup_s, r->eval_s, r->us_per_vertex, r->cpu_us,
                 r->cpu_us > 0 ? 1.0 / r->cpu_us : 0.0, r->err,
                 (unsigned long long)r->bytes_dec, (unsigned long long)r->tensor_bytes,
-                r->threads);
+                r->threads, r->cells);
     }
     return tw_atomic_commit(&af, err) == TW_OK ? 0 : -1;
 }
@@ -375,6 +375,7 @@ static int bench_execute(const bench_args *args)
                             row->vertices = st.evaluated;
                             row->nnz_v = st.evaluated ? (double)st.nnz_v / st.evaluated : 0;
                             row->nnz_rho = st.evaluated ? (double)st.nnz_rho / st.evaluated : 0;
+                            row->cells = st.evaluated ? (double)st.cells / st.evaluated : 0;
                             row->light_kept = st.light_kept;
                             row->setup_s = st.setup_seconds;
                             row->eval_s = st.eval_seconds;

@@ -20,6 +20,7 @@ typedef struct bench_row {
     double eps;            /* ε of the tensor path */
     size_t vertices;       /* vertices evaluated */
     double nnz_v, nnz_rho; /* mean coefficients per vertex */
+    double cells;          /* tensor path: mean cells of M multiplied per vertex (0: Haar) */
     size_t light_kept;     /* light coefficients kept */
     double setup_s;        /* light projection + contraction seconds */
     double eval_s;         /* vertex loop seconds */

@@ -300,7 +300,7 @@ int twsolve_cmd_render(int argc, char **argv)
                "\"nnz_v\": %llu, \"nnz_rho\": %llu, \"setup_seconds\": %.6f, "
                "\"eval_seconds\": %.6f, \"eval_cpu_seconds\": %.6f, \"seconds_per_vertex\": %.9g, "
                "\"vertex_evals_per_second\": %.6g, \"tensor_entries_visited\": %llu, "
-               "\"tensor_entries_used\": %llu, \"bytes_decompressed\": %llu, "
+               "\"tensor_entries_used\": %llu, \"cells\": %llu, \"bytes_decompressed\": %llu, "
                "\"tensor_file_bytes\": %llu, \"total_seconds\": %.6f}\n",
                nv, threads,
                tw_domain_kind_name(info.domain.kind), info.domain.level, info.family_v,
@@ -308,7 +308,8 @@ int twsolve_cmd_render(int argc, char **argv)
                (unsigned long long)st.nnz_rho, st.setup_seconds, st.eval_seconds,
                st.eval_cpu_seconds, per_vertex,
                per_vertex > 0 ? 1.0 / per_vertex : 0, (unsigned long long)st.tensor_visited,
-               (unsigned long long)st.tensor_used, (unsigned long long)dec,
+               (unsigned long long)st.tensor_used, (unsigned long long)st.cells,
+               (unsigned long long)dec,
                (unsigned long long)fsz, total);
     } else if (!a.quiet) {
         fprintf(stderr, "twsolve render: %s path, %zu vertices, setup %.3f s, vertices %.3f s "
