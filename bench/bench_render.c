@@ -125,12 +125,13 @@ static double baseline(const tw_family *haar, const tw_light *light, const float
     return secs;
 }
 
-/* Fills a synthetic contraction at level L whose M has `used` rows and columns per face
- * (random values, zero pads): index b maps to row/column b mod used, so every index of
- * every face has a cell and the kernel's work is the same as on a real M of that size.
- * Returns 0, or -1 when out of memory. */
-static int synth_m(tw_contracted *m, unsigned L, size_t used)
+/* Fills a synthetic contraction at level L whose M has used = side² rows and columns per
+ * face (random values, zero pads): the coarse side × side corner of a face maps one to one,
+ * every other index to a scattered row/column, so every index has a cell and the kernel's
+ * work is the same as on a real M of that size.  Returns 0, or -1 when out of memory. */
+static int synth_m(tw_contracted *m, unsigned L, size_t side)
 {
+    size_t used = side * side;
     memset(m, 0, sizeof *m);
     m->faces = 6, m->level = L, m->n2 = (size_t)1 << (2 * L);
     m->row_of = malloc(m->n2 * sizeof *m->row_of);
@@ -139,7 +140,12 @@ static int synth_m(tw_contracted *m, unsigned L, size_t used)
     if (!m->row_of || !m->col_of ||
         posix_memalign(&mem, 64, 6 * used * used * TW_M_CELL * sizeof *m->m) != 0)
         return -1;
-    for (size_t b = 0; b < m->n2; b++) m->row_of[b] = m->col_of[b] = (int32_t)(b % used);
+    for (size_t b = 0; b < m->n2; b++) {
+        size_t row = b >> L, col = b & (((size_t)1 << L) - 1);
+        m->row_of[b] = m->col_of[b] = (int32_t)(row < side && col < side
+                                                    ? row * side + col
+                                                    : (row * 7 + col) % used);
+    }
     m->rows = m->cols = used;
     m->m = mem;
     for (size_t e = 0; e < 6 * used * used * TW_M_CELL; e++)
@@ -148,13 +154,13 @@ static int synth_m(tw_contracted *m, unsigned L, size_t used)
 }
 
 /* Returns the CPU nanoseconds per cell of M of the bilinear kernel on one thread over the
- * rows, with an M of `used` rows and columns per face (its size decides which cache holds
+ * rows, with an M of side² rows and columns per face (its size decides which cache holds
  * it), best of three passes; *cells receives the mean cells per vertex. */
-static double ns_per_cell(const tw_csr *v, const tw_csr *rho, unsigned L, size_t used,
+static double ns_per_cell(const tw_csr *v, const tw_csr *rho, unsigned L, size_t side,
                           double *out, double *cells)
 {
     tw_contracted m;
-    if (synth_m(&m, L, used) != 0) {
+    if (synth_m(&m, L, side) != 0) {
         tw_contracted_free(&m);
         return NAN;
     }
@@ -209,7 +215,7 @@ int main(void)
         /* the bilinear kernel on a dense synthetic M over the coarse 32×32 corner of each
          * face: only its cost matters here (values are random) */
         tw_contracted m;
-        if (synth_m(&m, L, 1024) != 0) return 1;
+        if (synth_m(&m, L, 32) != 0) return 1;
         tw_eval_plan pt = {.tensor = &m};
         double rb1 = rate(&pt, &v, &rho, 1, o2), rbn = rate(&pt, &v, &rho, cores, o2);
         size_t brows = n <= 64 ? 400 : 200;
@@ -236,7 +242,7 @@ int main(void)
     printf("\ncost per unit of work, 1 thread (CPU ns): haar per node (nV + nrho), bilinear "
            "per cell of M (nV x nrho per face) with M of 6 x u x u cells\n");
     printf("%-5s | %11s | %10s | %11s %11s %11s\n", "n", "haar ns/nd", "cells/vtx",
-           "u=16 (L1)", "u=128 (L2)", "u=1024 (mem)");
+           "u=16 (L1)", "u=64 (L2)", "u=1024 (mem)");
     for (size_t k = 0; k < sizeof ns / sizeof *ns; k++) {
         size_t n = ns[k], r2 = n <= 64 ? rows : rows / 4;
         tw_csr v = synth(r2, n, L, &seed), rho = synth(r2, n, L, &seed);
@@ -246,10 +252,10 @@ int main(void)
         tw_haar_pack(&h, &rho, 1, &hr, NULL);
         tw_eval_plan ph = {.haar = &h, .haar_v = &hv, .haar_rho = &hr};
         double haar_ns = 1e9 / rate(&ph, &v, &rho, 1, o) / (double)(2 * n);
-        double c16 = ns_per_cell(&v, &rho, L, 16, o, &cells);
-        double c128 = ns_per_cell(&v, &rho, L, 128, o, &cells);
-        double c1024 = ns_per_cell(&v, &rho, L, 1024, o, &cells);
-        printf("%-5zu | %11.2f | %10.0f | %11.3f %11.3f %11.3f\n", n, haar_ns, cells, c16, c128,
+        double c16 = ns_per_cell(&v, &rho, L, 4, o, &cells);
+        double c64 = ns_per_cell(&v, &rho, L, 8, o, &cells);
+        double c1024 = ns_per_cell(&v, &rho, L, 32, o, &cells);
+        printf("%-5zu | %11.2f | %10.0f | %11.3f %11.3f %11.3f\n", n, haar_ns, cells, c16, c64,
                c1024);
         free(o);
         tw_haar_rows_free(&hv);

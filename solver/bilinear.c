@@ -138,8 +138,19 @@ tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, siz
                 if (row < 0) continue;
                 const double *Mr = M + (size_t)row * m->cols * TW_M_CELL;
                 __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd();
-                __m256d s2 = _mm256_setzero_pd(), s3 = _mm256_setzero_pd();
                 size_t b = 0;
+                if (nc < 8) { /* short rows: two accumulators, as few extra adds as possible */
+                    for (; b + 2 <= nc; b += 2) {
+                        s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
+                        s1 = _mm256_fmadd_pd(_mm256_set1_pd(val[b + 1]),
+                                             _mm256_load_pd(Mr + col[b + 1]), s1);
+                    }
+                    if (b < nc)
+                        s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
+                    acc = _mm256_fmadd_pd(_mm256_set1_pd((double)vv[a]), _mm256_add_pd(s0, s1), acc);
+                    continue;
+                }
+                __m256d s2 = _mm256_setzero_pd(), s3 = _mm256_setzero_pd();
                 for (; b + 4 <= nc; b += 4) {
                     s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
                     s1 = _mm256_fmadd_pd(_mm256_set1_pd(val[b + 1]),
