@@ -264,6 +264,41 @@ int main(void)
         tw_csr_free(&rho);
     }
     printf("(the same synthetic sets as above; cells/vtx = mean cells of M per vertex)\n");
+    /* Above L = 7 the AVX2 merge keeps its stack of subtree ends in two vectors. */
+    const unsigned L8 = 8;
+    tw_domain dom8 = {TW_DOMAIN_CUBE, L8};
+    size_t count8 = tw_domain_texels(&dom8);
+    float *ltex8 = malloc(3 * count8 * sizeof *ltex8);
+    for (size_t t = 0; t < 3 * count8; t++)
+        ltex8[t] = (float)((double)(rng(&seed) >> 11) / 9007199254740992.0);
+    tw_light light8;
+    tw_light_project(&light8, &dom8, haar, ltex8, NULL);
+    tw_haar_light h8;
+    tw_haar_prepare(&light8, &h8, NULL);
+    printf("\nhaar merge at 6x256x256 (L = 8), 1 thread (M/s): portable, and the AVX2 kernel "
+           "with its stack in two vectors\n%-5s | %11s %11s\n", "n", "portable", "avx2");
+    const size_t n8[] = {64, 256, 1024};
+    for (size_t k = 0; k < sizeof n8 / sizeof *n8; k++) {
+        size_t n = n8[k], r8 = rows / 4;
+        tw_csr v = synth(r8, n, L8, &seed), rho = synth(r8, n, L8, &seed);
+        double *o = calloc(3 * r8, sizeof *o);
+        tw_haar_rows hv, hr;
+        tw_haar_pack(&h8, &v, 1, &hv, NULL);
+        tw_haar_pack(&h8, &rho, 1, &hr, NULL);
+        tw_eval_plan pp = {.haar = &h8, .haar_v = &hv, .haar_rho = &hr,
+                           .haar_kernel = TW_HAAR_PORTABLE};
+        tw_eval_plan ph = {.haar = &h8, .haar_v = &hv, .haar_rho = &hr};
+        double rp = rate(&pp, &v, &rho, 1, o), rh = rate(&ph, &v, &rho, 1, o);
+        printf("%-5zu | %11.3f %11.3f\n", n, rp * 1e-6, rh * 1e-6);
+        free(o);
+        tw_haar_rows_free(&hv);
+        tw_haar_rows_free(&hr);
+        tw_csr_free(&v);
+        tw_csr_free(&rho);
+    }
+    tw_haar_free(&h8);
+    tw_light_free(&light8);
+    free(ltex8);
     tw_haar_free(&h);
     tw_light_free(&light);
     free(ltex);

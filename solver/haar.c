@@ -27,8 +27,8 @@
  * changes only its own signal's parent sums, which only nodes of the other list use,
  * so it is pushed only when the other list's next key lies inside its subtree.  So a vertex
  * costs O(|nodes of V ∪ ρ̃|) with no scratch arrays, and the light table is read in key
- * order within each level.  Two kernels: portable C and AVX2 + FMA (x86-64, L ≤ 7), chosen
- * at run time (tw_haar_eval_with).
+ * order within each level.  Two kernels: portable C and AVX2 + FMA (x86-64; one vector of
+ * stack ends for L ≤ 7, two for L ≥ 8), chosen at run time (tw_haar_eval_with).
  *
  * ψ (PyWavelets' haar) is + on the first half, − on the second; ad = φ(v)ψ(u) changes sign
  * with u (quadrant bit 0), da = ψ(v)φ(u) with v (bit 1), dd with both. */
@@ -417,16 +417,27 @@ typedef struct haar_visit {
     unsigned lev;     /* k & 15 */
 } haar_visit;
 
-/* Looks up node k (see haar_eval_avx2): its level's constants, light entry and the parent
- * sums on its square from its deepest pushed ancestor. */
+/* The subtree ends of the pushed nodes by level (key & 15): lanes 0..7 in lo, 8..15 in hi.
+ * The kernel for L ≤ 7 (levels 0..7) never touches hi, and the compiler drops it. */
+typedef struct haar_ends {
+    __m256i lo, hi;
+} haar_ends;
+
+/* Looks up node k (see haar_eval_avx2_body): its level's constants, light entry and the
+ * parent sums on its square from its deepest pushed ancestor; wide: L ≥ 8. */
 __attribute__((target("avx2,fma,bmi2"), always_inline)) static inline haar_visit
-haar_visit_node(uint32_t k, __m256i ends, const tw_haar_kparam *kp, double (*q)[8])
+haar_visit_node(uint32_t k, haar_ends ends, const tw_haar_kparam *kp, double (*q)[8],
+                const int wide)
 {
     haar_visit v;
     v.lev = k & 15;
     const tw_haar_kparam *lp = kp + v.lev;
     __m256i kk = _mm256_set1_epi32((int)k);
-    unsigned live = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(ends, kk)));
+    unsigned live =
+        (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(ends.lo, kk)));
+    if (wide)
+        live |= (unsigned)_mm256_movemask_ps(
+                    _mm256_castsi256_ps(_mm256_cmpgt_epi32(ends.hi, kk))) << 8;
     unsigned top = (unsigned)_bit_scan_reverse((int)live);
     v.qt = q[top] + ((k >> kp[top].qshift) & 3);
     v.T = lp->tbase + 12 * (size_t)(k >> lp->shift);
@@ -435,19 +446,25 @@ haar_visit_node(uint32_t k, __m256i ends, const tw_haar_kparam *kp, double (*q)[
 }
 
 /* Pushes node k with subtree end `end`: lane lev of ends (the node's quadrant parent sums
- * go to q[lev] by the caller). */
-__attribute__((target("avx2,fma,bmi2"), always_inline)) static inline __m256i
-haar_push_end(__m256i ends, uint32_t end, unsigned lev)
+ * go to q[lev] by the caller); branch-free in both halves when wide. */
+__attribute__((target("avx2,fma,bmi2"), always_inline)) static inline haar_ends
+haar_push_end(haar_ends ends, uint32_t end, unsigned lev, const int wide)
 {
-    static const int32_t onehot[8][8] __attribute__((aligned(32))) = {
-        {-1, 0, 0, 0, 0, 0, 0, 0}, {0, -1, 0, 0, 0, 0, 0, 0}, {0, 0, -1, 0, 0, 0, 0, 0},
-        {0, 0, 0, -1, 0, 0, 0, 0}, {0, 0, 0, 0, -1, 0, 0, 0}, {0, 0, 0, 0, 0, -1, 0, 0},
-        {0, 0, 0, 0, 0, 0, -1, 0}, {0, 0, 0, 0, 0, 0, 0, -1}};
-    return _mm256_blendv_epi8(ends, _mm256_set1_epi32((int)end),
-                              _mm256_load_si256((const __m256i *)onehot[lev]));
+    /* row lev: −1 in lane lev of 16, 0 elsewhere */
+    static const int32_t onehot[16][16] __attribute__((aligned(32))) = {
+        {-1}, {0, -1}, {0, 0, -1}, {0, 0, 0, -1}, {0, 0, 0, 0, -1}, {0, 0, 0, 0, 0, -1},
+        {0, 0, 0, 0, 0, 0, -1}, {0, 0, 0, 0, 0, 0, 0, -1}, {[8] = -1}, {[9] = -1},
+        {[10] = -1}, {[11] = -1}, {[12] = -1}, {[13] = -1}, {[14] = -1}, {[15] = -1}};
+    __m256i e = _mm256_set1_epi32((int)end);
+    ends.lo = _mm256_blendv_epi8(ends.lo, e, _mm256_load_si256((const __m256i *)onehot[lev]));
+    if (wide)
+        ends.hi = _mm256_blendv_epi8(ends.hi, e,
+                                     _mm256_load_si256((const __m256i *)(onehot[lev] + 8)));
+    return ends;
 }
 
-/* Evaluates one vertex with AVX2 + FMA (L ≤ 7): the same sums as haar_eval_portable, with
+/* Evaluates one vertex with AVX2 + FMA (wide = 0: L ≤ 7; wide = 1: 8 ≤ L ≤ 12, the
+ * domain's largest level): the same sums as haar_eval_portable, with
  * a node's three wavelets (and its s = Σ v_t r_t) as lanes 1..3 (0) of one vector, the
  * three colour channels as three accumulators (horizontal sums at the end), the four
  * child-quadrant parent sums of a node by haar_quadrants, and the stack kept by level:
@@ -462,11 +479,11 @@ haar_push_end(__m256i ends, uint32_t end, unsigned lev)
  * need only the other signal's parent sums, which it does not change.  So `ends` holds
  * the pushed nodes, and the deepest pushed ancestor of any node carries the right parent
  * sums of both signals for it. */
-__attribute__((target("avx2,fma,bmi2"))) static void
-haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
-               const tw_haar_node *R, const uint32_t *fr, double out[3])
+__attribute__((target("avx2,fma,bmi2"), always_inline)) static inline void
+haar_eval_avx2_body(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
+                    const tw_haar_node *R, const uint32_t *fr, double out[3], const int wide)
 {
-    double q[8][8] __attribute__((aligned(32)));
+    double q[16][8] __attribute__((aligned(32)));
     const __m128 lanes123 = _mm_castsi128_ps(_mm_setr_epi32(0, -1, -1, -1));
     const tw_haar_kparam *kp = h->kp;
     const double *table = h->table;
@@ -484,7 +501,8 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
         acc2 = _mm256_fmadd_pd(u0, _mm256_load_pd(T0 + 8), acc2);
         _mm256_store_pd(q[0], _mm256_set1_pd(v0));
         _mm256_store_pd(q[0] + 4, _mm256_set1_pd(r0));
-        __m256i ends = _mm256_setr_epi32((int)TW_HAAR_KEY_END, 0, 0, 0, 0, 0, 0, 0);
+        haar_ends ends = {_mm256_setr_epi32((int)TW_HAAR_KEY_END, 0, 0, 0, 0, 0, 0, 0),
+                          _mm256_setzero_si256()};
         const uint32_t fend = (uint32_t)(f + 1) << kp[0].shift; /* keys of the next face */
         /* a state machine: each run ends in its own branch to the next state, which the
          * branch predictor learns better than one shared dispatch */
@@ -497,7 +515,7 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             uint32_t lim = kr < fend ? kr : fend;
             if (kv >= lim) goto face_done;
             do {
-                haar_visit n = haar_visit_node(kv, ends, kp, q);
+                haar_visit n = haar_visit_node(kv, ends, kp, q, wide);
                 __m256d pr = _mm256_broadcast_sd(n.qt + 4);
                 __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
                 __m256d u = _mm256_mul_pd(vw, pr);
@@ -506,7 +524,7 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
                 acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
                 uint32_t end = (kv & ~15u) + kp[n.lev].span;
                 if (end > lim) { /* an ancestor of a later ρ̃ node: push it */
-                    ends = haar_push_end(ends, end, n.lev);
+                    ends = haar_push_end(ends, end, n.lev, wide);
                     _mm256_store_pd(q[n.lev], haar_quadrants(vw, n.amp, _mm256_broadcast_sd(n.qt)));
                     _mm256_store_pd(q[n.lev] + 4, pr);
                 }
@@ -520,7 +538,7 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
             uint32_t lim = kv < fend ? kv : fend;
             if (kr >= lim) goto face_done;
             do {
-                haar_visit n = haar_visit_node(kr, ends, kp, q);
+                haar_visit n = haar_visit_node(kr, ends, kp, q, wide);
                 __m256d pv = _mm256_broadcast_sd(n.qt);
                 __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
                 __m256d u = _mm256_mul_pd(rw, pv);
@@ -529,7 +547,7 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
                 acc2 = _mm256_fmadd_pd(u, _mm256_load_pd(n.T + 8), acc2);
                 uint32_t end = (kr & ~15u) + kp[n.lev].span;
                 if (end > lim) { /* an ancestor of a later V node: push it */
-                    ends = haar_push_end(ends, end, n.lev);
+                    ends = haar_push_end(ends, end, n.lev, wide);
                     _mm256_store_pd(q[n.lev], pv);
                     _mm256_store_pd(q[n.lev] + 4,
                                     haar_quadrants(rw, n.amp, _mm256_broadcast_sd(n.qt + 4)));
@@ -542,8 +560,8 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
     both: /* a node of both (kv == kr), or the face's end */
         {
             if (kv >= fend) goto face_done;
-            haar_visit n = haar_visit_node(kv, ends, kp, q);
-            ends = haar_push_end(ends, (kv & ~15u) + kp[n.lev].span, n.lev);
+            haar_visit n = haar_visit_node(kv, ends, kp, q, wide);
+            ends = haar_push_end(ends, (kv & ~15u) + kp[n.lev].span, n.lev, wide);
             __m256d pv = _mm256_broadcast_sd(n.qt), pr = _mm256_broadcast_sd(n.qt + 4);
             __m256d vw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)a), lanes123));
             __m256d rw = _mm256_cvtps_pd(_mm_and_ps(_mm_loadu_ps((const float *)b), lanes123));
@@ -577,6 +595,22 @@ haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv
     out[1] = _mm_cvtsd_f64(_mm_unpackhi_pd(s01, s01));
     out[2] = _mm_cvtsd_f64(_mm_add_sd(a2, _mm_unpackhi_pd(a2, a2)));
 }
+
+/* haar_eval_avx2_body for L ≤ 7: the stack's ends fit one vector. */
+__attribute__((target("avx2,fma,bmi2"))) static void
+haar_eval_avx2(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
+               const tw_haar_node *R, const uint32_t *fr, double out[3])
+{
+    haar_eval_avx2_body(h, V, fv, R, fr, out, 0);
+}
+
+/* haar_eval_avx2_body for 8 ≤ L ≤ 12: levels 0..L need two vectors of ends. */
+__attribute__((target("avx2,fma,bmi2"))) static void
+haar_eval_avx2_wide(const tw_haar_light *h, const tw_haar_node *V, const uint32_t *fv,
+                    const tw_haar_node *R, const uint32_t *fr, double out[3])
+{
+    haar_eval_avx2_body(h, V, fv, R, fr, out, 1);
+}
 #endif
 
 /* Returns 1 when this CPU runs the AVX2 kernel. */
@@ -602,8 +636,9 @@ void tw_haar_eval_with(int kernel, const tw_haar_light *h, const tw_haar_rows *v
     const tw_haar_node *V = v->node + v->off[row], *R = rho->node + rho->off[row];
     const uint32_t *fv = v->face + row * F1, *fr = rho->face + row * F1;
 #ifdef HAAR_AVX2
-    if (kernel != TW_HAAR_PORTABLE && h->level <= 7 && haar_use_avx2()) {
-        haar_eval_avx2(h, V, fv, R, fr, out);
+    if (kernel != TW_HAAR_PORTABLE && haar_use_avx2()) {
+        if (h->level <= 7) haar_eval_avx2(h, V, fv, R, fr, out);
+        else haar_eval_avx2_wide(h, V, fv, R, fr, out);
         return;
     }
 #endif

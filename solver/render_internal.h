@@ -167,12 +167,13 @@ void tw_haar_eval(const tw_haar_light *h, const tw_haar_rows *v, const tw_haar_r
 enum { TW_HAAR_AUTO = 0, TW_HAAR_PORTABLE = 1, TW_HAAR_AVX2 = 2 };
 
 /* tw_haar_eval with a chosen kernel; TW_HAAR_AVX2 (and AUTO) run the portable kernel on a
- * CPU without AVX2, FMA and BMI2, and for L > 7.  The kernels agree to rounding (about 1e-16
+ * CPU without AVX2, FMA and BMI2 (every L; the AVX2 kernel keeps its stack in one vector
+ * up to L = 7, in two above).  The kernels agree to rounding (about 1e-16
  * relative); a given kernel always sums a vertex in the same order. */
 void tw_haar_eval_with(int kernel, const tw_haar_light *h, const tw_haar_rows *v,
                        const tw_haar_rows *rho, size_t row, double out[3]);
 
-/* Returns the name of the kernel tw_haar_eval runs on this CPU up to L = 7 ("avx2" or
+/* Returns the name of the kernel tw_haar_eval runs on this CPU at every L ("avx2" or
  * "portable"). */
 const char *tw_haar_kernel(void);
 

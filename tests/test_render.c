@@ -599,8 +599,9 @@ int main(void)
     test_haar_vs_pixels(&st);
     test_haar_pack();
     test_haar_merge(&st, 6, 9);
-    test_haar_merge(&st, 7, 2); /* the last level the AVX2 kernel takes */
-    test_haar_merge(&st, 8, 1); /* beyond it: the portable kernel */
+    test_haar_merge(&st, 7, 2); /* the last level with the AVX2 stack in one vector */
+    test_haar_merge(&st, 8, 9); /* two vectors: key level 8 is the first of the second */
+    test_haar_merge(&st, 9, 9);
     test_haar_projected(&st);
     test_furnace_haar();
     test_reference_analytic();
