@@ -29,8 +29,10 @@ static inline unsigned tw_bl_shift(const tw_contracted *m)
 }
 
 /* Maps the ρ̃ entries [c0, c1) of one face to cell offsets in a row of M and their values;
- * entries outside the contraction are skipped.  Returns how many were mapped. */
-static size_t tw_bl_map(const tw_contracted *m, const uint32_t *ri, const float *rv, size_t c0,
+ * entries outside the contraction are skipped.  Returns how many were mapped.  Inlined
+ * into each kernel (the AVX2 one compiles it with VEX encoding: called out of line, it ran
+ * SSE code with the accumulators live in ymm registers and cost up to 35% on real rows). */
+__attribute__((always_inline)) static inline size_t tw_bl_map(const tw_contracted *m, const uint32_t *ri, const float *rv, size_t c0,
                         size_t c1, int32_t *col, double *val)
 {
     size_t nc = 0;
@@ -50,7 +52,7 @@ typedef struct tw_bl_seg {
 
 /* Splits a vertex's sorted V and ρ̃ lists into per-face segments (faces present in V, in
  * order); returns how many were written (at most m->faces, and never more than `cap`). */
-static size_t tw_bl_segments(const tw_contracted *m, const uint32_t *vi, size_t nv,
+__attribute__((always_inline)) static inline size_t tw_bl_segments(const tw_contracted *m, const uint32_t *vi, size_t nv,
                              const uint32_t *ri, size_t nr, tw_bl_seg *seg, size_t cap)
 {
     size_t ka = 0, ns = 0;
@@ -113,8 +115,8 @@ static void tw_bl_eval_portable(const tw_contracted *m, const uint32_t *vi, cons
 
 #if defined(TW_BILINEAR_HAVE_AVX2)
 /* AVX2 + FMA kernel: the same walk, one 32-byte load and one FMA per cell, four accumulators
- * per row so consecutive cells do not wait on the FMA latency (four instead of two took
- * 10–25% off the real scenes' rows, docs/RESULTS.md). */
+ * per row so consecutive cells do not wait on the FMA latency, two on rows under 8 cells
+ * (fewer adds at the end of the row).  docs/RESULTS.md has the A/B runs. */
 __attribute__((target("avx2,fma"))) static void
 tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, size_t nv,
                 const uint32_t *ri, const float *rv, size_t nr, double out[3])
@@ -123,23 +125,21 @@ tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, siz
     double val[TW_BL_CHUNK];
     tw_bl_seg seg[TW_BL_MAX_FACES];
     __m256d acc = _mm256_setzero_pd();
-    size_t mask = m->n2 - 1, stride = m->rows * m->cols * TW_M_CELL;
+    const int32_t *row_of = m->row_of;
+    const size_t mask = m->n2 - 1, rowlen = m->cols * TW_M_CELL, stride = m->rows * rowlen;
     size_t ns = tw_bl_segments(m, vi, nv, ri, nr, seg, TW_BL_MAX_FACES);
     for (size_t g = 0; g < ns; g++) {
         const double *M = m->m + seg[g].f * stride;
         for (size_t c0 = seg[g].k0; c0 < seg[g].k1; c0 += TW_BL_CHUNK) {
             size_t c1 = c0 + TW_BL_CHUNK < seg[g].k1 ? c0 + TW_BL_CHUNK : seg[g].k1;
             size_t nc = tw_bl_map(m, ri, rv, c0, c1, col, val);
-            /* pad to a multiple of 4 with zero weights on cell 0: every row of this face
-             * then runs the same whole number of 4-cell steps (no remainder loop, and a
-             * trip count the branch predictor learns after one row) */
             for (size_t a = seg[g].e0; a < seg[g].e1; a++) {
-                int32_t row = m->row_of[vi[a] & mask];
+                int32_t row = row_of[vi[a] & mask];
                 if (row < 0) continue;
-                const double *Mr = M + (size_t)row * m->cols * TW_M_CELL;
+                const double *Mr = M + (size_t)row * rowlen;
                 __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd();
                 size_t b = 0;
-                if (nc < 8) { /* short rows: two accumulators, as few extra adds as possible */
+                if (nc < 8) { /* short rows: two accumulators, fewer adds */
                     for (; b + 2 <= nc; b += 2) {
                         s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
                         s1 = _mm256_fmadd_pd(_mm256_set1_pd(val[b + 1]),
