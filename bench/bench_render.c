@@ -175,6 +175,128 @@ static double ns_per_cell(const tw_csr *v, const tw_csr *rho, unsigned L, size_t
     return 1e9 * per_vertex / *cells;
 }
 
+/* Returns vertices per second of the Haar merge with `kernel` over the rows (packed here;
+ * see rate() for the timing), its results in out. */
+static double haar_rate(const tw_haar_light *h, const tw_csr *v, const tw_csr *rho, int kernel,
+                        unsigned threads, double *out)
+{
+    tw_haar_rows hv, hr;
+    tw_haar_pack(h, v, 1, &hv, NULL);
+    tw_haar_pack(h, rho, 1, &hr, NULL);
+    tw_eval_plan plan = {.haar = h, .haar_v = &hv, .haar_rho = &hr, .haar_kernel = kernel};
+    double r = rate(&plan, v, rho, threads, out);
+    tw_haar_rows_free(&hv);
+    tw_haar_rows_free(&hr);
+    return r;
+}
+
+/* Returns 3·texels random RGB values in [0, 1) for domain dom (malloc'd). */
+static float *random_texels(const tw_domain *dom, uint64_t *seed)
+{
+    size_t count = tw_domain_texels(dom);
+    float *t = malloc(3 * count * sizeof *t);
+    for (size_t e = 0; e < 3 * count; e++)
+        t[e] = (float)((double)(rng(seed) >> 11) / 9007199254740992.0);
+    return t;
+}
+
+/* Table 1: vertex rates of both Haar kernels and the bilinear form at n = 16..256 on one and
+ * on all cores, the pixel-domain baseline, and the Haar kernels' agreement with it. */
+static void table_rates(const tw_family *haar, const tw_light *light, const float *ltex,
+                        const tw_haar_light *h, unsigned L, size_t rows, unsigned cores,
+                        uint64_t *seed)
+{
+    printf("%-5s %-5s | %11s %11s %11s | %11s %11s | %12s | %9s\n", "nV", "nrho", "port 1t M/s",
+           "haar 1t M/s", "haar Nt M/s", "bili 1t M/s", "bili Nt M/s", "baseline k/s",
+           "haar=base");
+    for (size_t n = 16; n <= 256; n *= 2) {
+        tw_csr v = synth(rows, n, L, seed), rho = synth(rows, n, L, seed);
+        double *o1 = calloc(3 * rows, sizeof *o1), *o2 = calloc(3 * rows, sizeof *o2);
+        double *op = calloc(3 * rows, sizeof *op), *ob = calloc(3 * rows, sizeof *ob);
+        double rp1 = haar_rate(h, &v, &rho, TW_HAAR_PORTABLE, 1, op);
+        double rh1 = haar_rate(h, &v, &rho, TW_HAAR_AUTO, 1, o1);
+        double rhn = haar_rate(h, &v, &rho, TW_HAAR_AUTO, cores, o2);
+        /* the bilinear kernel on a dense synthetic M over the coarse 32×32 corner of each
+         * face: only its cost matters here (values are random) */
+        tw_contracted m;
+        double rb1 = NAN, rbn = NAN;
+        if (synth_m(&m, L, 32) == 0) {
+            tw_eval_plan pt = {.tensor = &m};
+            rb1 = rate(&pt, &v, &rho, 1, o2), rbn = rate(&pt, &v, &rho, cores, o2);
+        }
+        tw_contracted_free(&m);
+        size_t brows = n <= 64 ? 400 : 200;
+        double tbase = baseline(haar, light, ltex, &v, &rho, brows, ob);
+        double maxdiff = 0;
+        for (size_t e = 0; e < 3 * brows; e++)
+            maxdiff = fmax(maxdiff, fmax(fabs(ob[e] - o1[e]), fabs(ob[e] - op[e])));
+        printf("%-5zu %-5zu | %11.3f %11.3f %11.3f | %11.3f %11.3f | %12.2f | %9.1e\n", n, n,
+               rp1 * 1e-6, rh1 * 1e-6, rhn * 1e-6, rb1 * 1e-6, rbn * 1e-6,
+               brows / tbase * 1e-3, maxdiff);
+        free(o1), free(o2), free(op), free(ob);
+        tw_csr_free(&v);
+        tw_csr_free(&rho);
+    }
+    printf("(M/s = million vertex evaluations per second; port = the portable Haar kernel, "
+           "haar = the one this CPU runs;\n haar=base: max |haar − baseline| over the "
+           "baseline's vertices and both kernels, which must be ~1e-7 or less)\n");
+}
+
+/* Table 2: cost per unit of work — the Haar merge's per node of V ∪ ρ̃, the bilinear form's
+ * per cell of M with M small enough for L1, for L2, and far beyond the caches.  The L1
+ * figure is the kernel's floor: no layout of M makes a cell cheaper. */
+static void table_unit_costs(const tw_haar_light *h, unsigned L, size_t rows, uint64_t *seed)
+{
+    printf("\ncost per unit of work, 1 thread (CPU ns): haar per node (nV + nrho), bilinear "
+           "per cell of M (nV x nrho per face) with M of 6 x u x u cells\n");
+    printf("%-5s | %11s | %10s | %11s %11s %11s\n", "n", "haar ns/nd", "cells/vtx",
+           "u=16 (L1)", "u=64 (L2)", "u=1024 (mem)");
+    for (size_t n = 16; n <= 256; n *= 2) {
+        size_t r2 = n <= 64 ? rows : rows / 4;
+        tw_csr v = synth(r2, n, L, seed), rho = synth(r2, n, L, seed);
+        double *o = calloc(3 * r2, sizeof *o), cells = 0;
+        double haar_ns = 1e9 / haar_rate(h, &v, &rho, TW_HAAR_AUTO, 1, o) / (double)(2 * n);
+        double c16 = ns_per_cell(&v, &rho, L, 4, o, &cells);
+        double c64 = ns_per_cell(&v, &rho, L, 8, o, &cells);
+        double c1024 = ns_per_cell(&v, &rho, L, 32, o, &cells);
+        printf("%-5zu | %11.2f | %10.0f | %11.3f %11.3f %11.3f\n", n, haar_ns, cells, c16, c64,
+               c1024);
+        free(o);
+        tw_csr_free(&v);
+        tw_csr_free(&rho);
+    }
+    printf("(the same kind of synthetic sets as above; cells/vtx = mean cells of M per "
+           "vertex)\n");
+}
+
+/* Table 3: the Haar merge at L = 8, where the AVX2 kernel keeps its stack of subtree ends in
+ * two vectors, against the portable kernel. */
+static void table_level8(const tw_family *haar, size_t rows, uint64_t *seed)
+{
+    const unsigned L8 = 8;
+    tw_domain dom8 = {TW_DOMAIN_CUBE, L8};
+    float *ltex8 = random_texels(&dom8, seed);
+    tw_light light8;
+    tw_light_project(&light8, &dom8, haar, ltex8, NULL);
+    tw_haar_light h8;
+    tw_haar_prepare(&light8, &h8, NULL);
+    printf("\nhaar merge at 6x256x256 (L = 8), 1 thread (M/s): portable, and the AVX2 kernel "
+           "with its stack in two vectors\n%-5s | %11s %11s\n", "n", "portable", "avx2");
+    for (size_t n = 64; n <= 1024; n *= 4) {
+        tw_csr v = synth(rows, n, L8, seed), rho = synth(rows, n, L8, seed);
+        double *o = calloc(3 * rows, sizeof *o);
+        double rp = haar_rate(&h8, &v, &rho, TW_HAAR_PORTABLE, 1, o);
+        double rh = haar_rate(&h8, &v, &rho, TW_HAAR_AUTO, 1, o);
+        printf("%-5zu | %11.3f %11.3f\n", n, rp * 1e-6, rh * 1e-6);
+        free(o);
+        tw_csr_free(&v);
+        tw_csr_free(&rho);
+    }
+    tw_haar_free(&h8);
+    tw_light_free(&light8);
+    free(ltex8);
+}
+
 int main(void)
 {
     const unsigned L = 6;
@@ -183,9 +305,7 @@ int main(void)
     tw_family *haar = NULL;
     tw_family_create("haar", &haar, NULL);
     tw_domain dom = {TW_DOMAIN_CUBE, L};
-    size_t count = tw_domain_texels(&dom);
-    float *ltex = malloc(3 * count * sizeof *ltex);
-    for (size_t t = 0; t < 3 * count; t++) ltex[t] = (float)((double)(rng(&seed) >> 11) / 9007199254740992.0);
+    float *ltex = random_texels(&dom, &seed);
     tw_light light;
     tw_light_project(&light, &dom, haar, ltex, NULL);
     tw_haar_light h;
@@ -194,111 +314,9 @@ int main(void)
     printf("forward-rendering kernels, cube 6x64x64, %zu synthetic vertices, 1 and %u threads; "
            "haar kernel on this CPU: %s, bilinear kernel: %s\n", rows, cores, tw_haar_kernel(),
            tw_bilinear_kernel());
-    printf("%-5s %-5s | %11s %11s %11s | %11s %11s | %12s | %9s\n", "nV", "nrho", "port 1t M/s",
-           "haar 1t M/s", "haar Nt M/s", "bili 1t M/s", "bili Nt M/s", "baseline k/s",
-           "haar=base");
-    const size_t ns[] = {16, 32, 64, 128, 256};
-    for (size_t k = 0; k < sizeof ns / sizeof *ns; k++) {
-        size_t n = ns[k];
-        tw_csr v = synth(rows, n, L, &seed), rho = synth(rows, n, L, &seed);
-        double *o1 = calloc(3 * rows, sizeof *o1), *o2 = calloc(3 * rows, sizeof *o2);
-        double *op = calloc(3 * rows, sizeof *op), *ob = calloc(3 * rows, sizeof *ob);
-        tw_haar_rows hv, hr;
-        tw_haar_pack(&h, &v, 1, &hv, NULL);
-        tw_haar_pack(&h, &rho, 1, &hr, NULL);
-        tw_eval_plan pp = {.haar = &h, .haar_v = &hv, .haar_rho = &hr,
-                           .haar_kernel = TW_HAAR_PORTABLE};
-        tw_eval_plan ph = {.haar = &h, .haar_v = &hv, .haar_rho = &hr};
-        double rp1 = rate(&pp, &v, &rho, 1, op);
-        double rh1 = rate(&ph, &v, &rho, 1, o1);
-        double rhn = rate(&ph, &v, &rho, cores, o2);
-        /* the bilinear kernel on a dense synthetic M over the coarse 32×32 corner of each
-         * face: only its cost matters here (values are random) */
-        tw_contracted m;
-        if (synth_m(&m, L, 32) != 0) return 1;
-        tw_eval_plan pt = {.tensor = &m};
-        double rb1 = rate(&pt, &v, &rho, 1, o2), rbn = rate(&pt, &v, &rho, cores, o2);
-        size_t brows = n <= 64 ? 400 : 200;
-        double tbase = baseline(haar, &light, ltex, &v, &rho, brows, ob);
-        double maxdiff = 0;
-        for (size_t e = 0; e < 3 * brows; e++)
-            maxdiff = fmax(maxdiff, fmax(fabs(ob[e] - o1[e]), fabs(ob[e] - op[e])));
-        printf("%-5zu %-5zu | %11.3f %11.3f %11.3f | %11.3f %11.3f | %12.2f | %9.1e\n", n, n,
-               rp1 * 1e-6, rh1 * 1e-6, rhn * 1e-6, rb1 * 1e-6, rbn * 1e-6,
-               brows / tbase * 1e-3, maxdiff);
-        free(o1), free(o2), free(op), free(ob);
-        tw_contracted_free(&m);
-        tw_haar_rows_free(&hv);
-        tw_haar_rows_free(&hr);
-        tw_csr_free(&v);
-        tw_csr_free(&rho);
-    }
-    printf("(M/s = million vertex evaluations per second; port = the portable Haar kernel, "
-           "haar = the one this CPU runs;\n haar=base: max |haar − baseline| over the "
-           "baseline's vertices and both kernels, which must be ~1e-7 or less)\n");
-    /* Cost per unit of work: the Haar merge's per node of V ∪ ρ̃, the bilinear form's per
-     * cell of M — the latter with M small enough for L1, for L2, and far beyond the caches.
-     * The L1 figure is the kernel's floor: no layout of M makes a cell cheaper. */
-    printf("\ncost per unit of work, 1 thread (CPU ns): haar per node (nV + nrho), bilinear "
-           "per cell of M (nV x nrho per face) with M of 6 x u x u cells\n");
-    printf("%-5s | %11s | %10s | %11s %11s %11s\n", "n", "haar ns/nd", "cells/vtx",
-           "u=16 (L1)", "u=64 (L2)", "u=1024 (mem)");
-    for (size_t k = 0; k < sizeof ns / sizeof *ns; k++) {
-        size_t n = ns[k], r2 = n <= 64 ? rows : rows / 4;
-        tw_csr v = synth(r2, n, L, &seed), rho = synth(r2, n, L, &seed);
-        double *o = calloc(3 * r2, sizeof *o), cells = 0;
-        tw_haar_rows hv, hr;
-        tw_haar_pack(&h, &v, 1, &hv, NULL);
-        tw_haar_pack(&h, &rho, 1, &hr, NULL);
-        tw_eval_plan ph = {.haar = &h, .haar_v = &hv, .haar_rho = &hr};
-        double haar_ns = 1e9 / rate(&ph, &v, &rho, 1, o) / (double)(2 * n);
-        double c16 = ns_per_cell(&v, &rho, L, 4, o, &cells);
-        double c64 = ns_per_cell(&v, &rho, L, 8, o, &cells);
-        double c1024 = ns_per_cell(&v, &rho, L, 32, o, &cells);
-        printf("%-5zu | %11.2f | %10.0f | %11.3f %11.3f %11.3f\n", n, haar_ns, cells, c16, c64,
-               c1024);
-        free(o);
-        tw_haar_rows_free(&hv);
-        tw_haar_rows_free(&hr);
-        tw_csr_free(&v);
-        tw_csr_free(&rho);
-    }
-    printf("(the same synthetic sets as above; cells/vtx = mean cells of M per vertex)\n");
-    /* Above L = 7 the AVX2 merge keeps its stack of subtree ends in two vectors. */
-    const unsigned L8 = 8;
-    tw_domain dom8 = {TW_DOMAIN_CUBE, L8};
-    size_t count8 = tw_domain_texels(&dom8);
-    float *ltex8 = malloc(3 * count8 * sizeof *ltex8);
-    for (size_t t = 0; t < 3 * count8; t++)
-        ltex8[t] = (float)((double)(rng(&seed) >> 11) / 9007199254740992.0);
-    tw_light light8;
-    tw_light_project(&light8, &dom8, haar, ltex8, NULL);
-    tw_haar_light h8;
-    tw_haar_prepare(&light8, &h8, NULL);
-    printf("\nhaar merge at 6x256x256 (L = 8), 1 thread (M/s): portable, and the AVX2 kernel "
-           "with its stack in two vectors\n%-5s | %11s %11s\n", "n", "portable", "avx2");
-    const size_t n8[] = {64, 256, 1024};
-    for (size_t k = 0; k < sizeof n8 / sizeof *n8; k++) {
-        size_t n = n8[k], r8 = rows / 4;
-        tw_csr v = synth(r8, n, L8, &seed), rho = synth(r8, n, L8, &seed);
-        double *o = calloc(3 * r8, sizeof *o);
-        tw_haar_rows hv, hr;
-        tw_haar_pack(&h8, &v, 1, &hv, NULL);
-        tw_haar_pack(&h8, &rho, 1, &hr, NULL);
-        tw_eval_plan pp = {.haar = &h8, .haar_v = &hv, .haar_rho = &hr,
-                           .haar_kernel = TW_HAAR_PORTABLE};
-        tw_eval_plan ph = {.haar = &h8, .haar_v = &hv, .haar_rho = &hr};
-        double rp = rate(&pp, &v, &rho, 1, o), rh = rate(&ph, &v, &rho, 1, o);
-        printf("%-5zu | %11.3f %11.3f\n", n, rp * 1e-6, rh * 1e-6);
-        free(o);
-        tw_haar_rows_free(&hv);
-        tw_haar_rows_free(&hr);
-        tw_csr_free(&v);
-        tw_csr_free(&rho);
-    }
-    tw_haar_free(&h8);
-    tw_light_free(&light8);
-    free(ltex8);
+    table_rates(haar, &light, ltex, &h, L, rows, cores, &seed);
+    table_unit_costs(&h, L, rows, &seed);
+    table_level8(haar, rows / 4, &seed);
     tw_haar_free(&h);
     tw_light_free(&light);
     free(ltex);
