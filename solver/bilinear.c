@@ -21,8 +21,7 @@ enum { TW_BL_CHUNK = 256 };   /* ρ̃ entries of one face mapped to columns at a
 enum { TW_BL_MAX_FACES = 6 }; /* faces of the largest domain (cube) */
 
 /* Returns log2 of the basis functions per face: n2 = 4^L, so face = index >> shift and the
- * face index = index & (n2 − 1) — a division per coefficient cost more than the cells of a
- * short row. */
+ * face index = index & (n2 − 1), cheaper than a 64-bit division per coefficient. */
 static inline unsigned tw_bl_shift(const tw_contracted *m)
 {
     return (unsigned)__builtin_ctzll((unsigned long long)m->n2);
@@ -31,9 +30,10 @@ static inline unsigned tw_bl_shift(const tw_contracted *m)
 /* Maps the ρ̃ entries [c0, c1) of one face to cell offsets in a row of M and their values;
  * entries outside the contraction are skipped.  Returns how many were mapped.  Inlined
  * into each kernel (the AVX2 one compiles it with VEX encoding: called out of line, it ran
- * SSE code with the accumulators live in ymm registers and cost up to 35% on real rows). */
-__attribute__((always_inline)) static inline size_t tw_bl_map(const tw_contracted *m, const uint32_t *ri, const float *rv, size_t c0,
-                        size_t c1, int32_t *col, double *val)
+ * SSE code with the accumulators live in ymm registers and cost up to 40% on real rows). */
+__attribute__((always_inline)) static inline size_t
+tw_bl_map(const tw_contracted *m, const uint32_t *ri, const float *rv, size_t c0, size_t c1,
+          int32_t *col, double *val)
 {
     size_t nc = 0;
     for (size_t b = c0; b < c1; b++) {
@@ -52,8 +52,9 @@ typedef struct tw_bl_seg {
 
 /* Splits a vertex's sorted V and ρ̃ lists into per-face segments (faces present in V, in
  * order); returns how many were written (at most m->faces, and never more than `cap`). */
-__attribute__((always_inline)) static inline size_t tw_bl_segments(const tw_contracted *m, const uint32_t *vi, size_t nv,
-                             const uint32_t *ri, size_t nr, tw_bl_seg *seg, size_t cap)
+__attribute__((always_inline)) static inline size_t
+tw_bl_segments(const tw_contracted *m, const uint32_t *vi, size_t nv, const uint32_t *ri,
+               size_t nr, tw_bl_seg *seg, size_t cap)
 {
     size_t ka = 0, ns = 0;
     unsigned sh = tw_bl_shift(m);
@@ -141,13 +142,16 @@ tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, siz
                 size_t b = 0;
                 if (nc < 8) { /* short rows: two accumulators, fewer adds */
                     for (; b + 2 <= nc; b += 2) {
-                        s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
+                        s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]),
+                                             _mm256_load_pd(Mr + col[b]), s0);
                         s1 = _mm256_fmadd_pd(_mm256_set1_pd(val[b + 1]),
                                              _mm256_load_pd(Mr + col[b + 1]), s1);
                     }
                     if (b < nc)
-                        s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]), _mm256_load_pd(Mr + col[b]), s0);
-                    acc = _mm256_fmadd_pd(_mm256_set1_pd((double)vv[a]), _mm256_add_pd(s0, s1), acc);
+                        s0 = _mm256_fmadd_pd(_mm256_set1_pd(val[b]),
+                                             _mm256_load_pd(Mr + col[b]), s0);
+                    acc = _mm256_fmadd_pd(_mm256_set1_pd((double)vv[a]),
+                                          _mm256_add_pd(s0, s1), acc);
                     continue;
                 }
                 __m256d s2 = _mm256_setzero_pd(), s3 = _mm256_setzero_pd();
