@@ -20,11 +20,11 @@
 enum { TW_BL_CHUNK = 256 };   /* ρ̃ entries of one face mapped to columns at a time */
 enum { TW_BL_MAX_FACES = 6 }; /* faces of the largest domain (cube) */
 
-/* Returns log2 of the basis functions per face: n2 = 4^L, so face = index >> shift and the
+/* Returns log2 of the basis functions per face, n2 = 4^L: face = index >> shift and the
  * face index = index & (n2 − 1), cheaper than a 64-bit division per coefficient. */
 static inline unsigned tw_bl_shift(const tw_contracted *m)
 {
-    return (unsigned)__builtin_ctzll((unsigned long long)m->n2);
+    return 2 * m->level;
 }
 
 /* Maps the ρ̃ entries [c0, c1) of one face to cell offsets in a row of M and their values;
