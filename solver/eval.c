@@ -1,7 +1,6 @@
 /* eval.c — the vertex loop of the wavelet-domain paths (OpenMP, one vertex per iteration,
- * so results do not depend on the thread count), the relative RMS error, and the family
- * comparison the input checks use (the tensor path's per-vertex bilinear form: bilinear.c).
- */
+ * so results do not depend on the thread count) and the relative RMS error (the tensor
+ * path's per-vertex bilinear form: bilinear.c). */
 #include <math.h>
 #include <stdlib.h>
 #include <time.h>
@@ -10,16 +9,6 @@
 
 #include "format/common/cli_internal.h"
 #include "solver/render_internal.h"
-
-int tw_family_same(const tw_family *a, const tw_family *b)
-{
-    size_t n = tw_family_length(a);
-    if (n != tw_family_length(b)) return 0;
-    const double *x = tw_family_rec_lo(a), *y = tw_family_rec_lo(b);
-    for (size_t i = 0; i < n; i++)
-        if (fabs(x[i] - y[i]) > 1e-12) return 0;
-    return 1;
-}
 
 /* Returns the calling thread's CPU time in seconds. */
 static double thread_cpu_seconds(void)

@@ -34,7 +34,7 @@ tw_result tw_render_check_tensor(tw_tensor *t, const tw_scene_info *info, tw_err
         tw_result r = scene_family(name[s], field[s], &f, err);
         if (r != TW_OK) return r;
         const tw_family *tf = tw_tensor_family(t, slot[s]);
-        int same = tf && tw_family_same(f, tf);
+        int same = tf && tw_family_equal(f, tf);
         tw_family_destroy(f);
         if (!same)
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
@@ -74,7 +74,7 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
             tw_family *f = NULL;
             r = scene_family(name[s], field[s], &f, err);
             if (r != TW_OK) goto fail_family;
-            int same = tw_family_same(f, lf);
+            int same = tw_family_equal(f, lf);
             tw_family_destroy(f);
             if (!same) {
                 r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,

@@ -272,9 +272,6 @@ const char *tw_bilinear_kernel(void);
 /* Loads every chunk of one signal of scene s into one CSR (rows = vertices). */
 tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err);
 
-/* Returns 1 when families a and b have the same filter (length and rec_lo to 1e-12). */
-int tw_family_same(const tw_family *a, const tw_family *b);
-
 /* How a wavelet-domain render evaluates each vertex. */
 typedef struct tw_eval_plan {
     const tw_haar_light *haar;     /* Haar closed form, or NULL */

@@ -5,7 +5,7 @@
 #define TW_TESTS_RENDER_TENSOR_UTIL_H
 
 #include "precompute/tensor/generate_internal.h"
-#include "solver/render_internal.h" /* tw_family_same */
+#include "solver/render_internal.h"
 #include "triwave/family.h"
 #include "triwave/tensor.h"
 
@@ -50,7 +50,7 @@ static char *make_tensor(const char *dir, const char *name, const char *families
     opt.threads = 1;
     opt.shard_count = 1;
     /* the generator computes mixed triples at the centroid placement, as twgen records */
-    if (!tw_family_same(fam[0], fam[1]) || !tw_family_same(fam[1], fam[2])) opt.placement = "centroid";
+    if (!tw_family_equal(fam[0], fam[1]) || !tw_family_equal(fam[1], fam[2])) opt.placement = "centroid";
     tw_tensor_writer *w = NULL;
     tw_error err;
     tw_result r = tw_tensor_writer_create(out, &opt, &w, &err);

@@ -304,6 +304,38 @@ static void test_from_filter(void)
     CHECK(strcmp(tw_family_name(NULL), "(null)") == 0, "NULL name is not NULL");
 }
 
+/* tw_family_equal against the closed-form db2 filter h = (1±√3, 3±√3)/(4√2): the built-in
+ * digits agree with it to rounding (≈1e-17, far inside the 1e-12 tolerance); a filter moved by
+ * 0.5e-12 on two coefficients (sum kept, still orthonormal to 1e-12) is the same family, one
+ * moved by 1.5e-12 is not; names are ignored (haar = db1); lengths and NULL differ. */
+static void test_equal(void)
+{
+    const double r3 = sqrt(3.0), d = 4.0 * sqrt(2.0);
+    double h[4] = {(1 + r3) / d, (3 + r3) / d, (3 - r3) / d, (1 - r3) / d};
+    tw_family *db2 = NULL, *db3 = NULL, *haar = NULL, *db1 = NULL, *c = NULL, *near = NULL,
+              *far = NULL;
+    tw_error err;
+    CHECK(tw_family_create("db2", &db2, &err) == TW_OK && tw_family_create("db3", &db3, &err) ==
+          TW_OK && tw_family_create("haar", &haar, &err) == TW_OK &&
+          tw_family_create("db1", &db1, &err) == TW_OK, "built-ins: %s", err.message);
+    CHECK(tw_family_from_filter("closed-form db2", h, 4, &c, &err) == TW_OK, "%s", err.message);
+    double hn[4] = {h[0] + 0.5e-12, h[1], h[2] - 0.5e-12, h[3]};
+    double hf[4] = {h[0] + 1.5e-12, h[1], h[2] - 1.5e-12, h[3]};
+    CHECK(tw_family_from_filter("near", hn, 4, &near, &err) == TW_OK, "near: %s", err.message);
+    CHECK(tw_family_from_filter("far", hf, 4, &far, &err) == TW_OK, "far: %s", err.message);
+    CHECK(tw_family_equal(db2, c) == 1, "built-in db2 = closed-form db2");
+    CHECK(tw_family_equal(c, near) == 1, "0.5e-12 apart: the same family");
+    CHECK(tw_family_equal(c, far) == 0, "1.5e-12 apart: different families");
+    CHECK(tw_family_equal(haar, db1) == 1, "names are not compared (haar = db1)");
+    CHECK(tw_family_equal(db2, db3) == 0 && tw_family_equal(db2, haar) == 0, "lengths differ");
+    CHECK(tw_family_equal(db2, NULL) == 0 && tw_family_equal(NULL, NULL) == 0, "NULL");
+    CHECK(tw_family_matches(db2, hn, 4) == 1 && tw_family_matches(db2, hf, 4) == 0 &&
+          tw_family_matches(db2, h, 3) == 0 && tw_family_matches(db2, NULL, 4) == 0,
+          "tw_family_matches: the same test on a raw filter");
+    tw_family *all[] = {db2, db3, haar, db1, c, near, far};
+    for (size_t i = 0; i < sizeof all / sizeof *all; i++) tw_family_destroy(all[i]);
+}
+
 /* tw_family_from_text: length-delimited text, and seeded random texts (tokens and raw
  * bytes) that must each give either a valid family or an error naming the text. */
 static void test_from_text(uint64_t *rng)
@@ -385,6 +417,7 @@ int main(void)
     test_closed_forms();
     test_custom_files();
     test_from_filter();
+    test_equal();
     test_from_text(&rng);
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_dir);

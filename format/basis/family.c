@@ -332,3 +332,16 @@ const char *tw_family_builtin_name(size_t i)
 {
     return i < tw_family_builtin_total ? tw_family_builtins[i].name : NULL;
 }
+
+int tw_family_matches(const tw_family *f, const double *rec_lo, size_t n)
+{
+    if (!f || !rec_lo || f->n != n) return 0;
+    for (size_t i = 0; i < n; i++)
+        if (!(fabs(f->h[i] - rec_lo[i]) <= TW_FAMILY_EQUAL_TOLERANCE)) return 0;
+    return 1;
+}
+
+int tw_family_equal(const tw_family *a, const tw_family *b)
+{
+    return a && b && tw_family_matches(a, b->h, b->n);
+}

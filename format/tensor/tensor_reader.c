@@ -51,10 +51,10 @@ static tw_result tw_tr_family(tw_tensor *t, unsigned s, tw_error *err)
     if (n < 2 || n > 1024)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: %s has %zu coefficients (want 2..1024)",
                             tw_container_path(c), key, n);
-    /* a built-in name whose filter matches bit for bit keeps its built-in handle */
+    /* a built-in name whose filter matches (tw_family_matches) keeps its built-in handle */
     tw_family *f = NULL;
     if (tw_family_create(name, &f, NULL) == TW_OK && tw_family_is_builtin(f) &&
-        tw_family_length(f) == n && memcmp(tw_family_rec_lo(f), h, n * sizeof *h) == 0) {
+        tw_family_matches(f, h, n)) {
         t->family[s] = f;
         return TW_OK;
     }

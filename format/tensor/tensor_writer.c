@@ -27,18 +27,11 @@ struct tw_tensor_writer {
     int failed;                /* 1 after an error */
 };
 
-/* Returns 1 when two families have identical filters. */
-static int tw_tw_same(const tw_family *a, const tw_family *b)
-{
-    size_t n = tw_family_length(a);
-    return n == tw_family_length(b) &&
-           memcmp(tw_family_rec_lo(a), tw_family_rec_lo(b), n * sizeof(double)) == 0;
-}
-
 /* Returns the symmetry mask; see tensor_internal.h. */
 unsigned tw_tensor_sym_of(const tw_family *const f[3])
 {
-    int ij = tw_tw_same(f[0], f[1]), jk = tw_tw_same(f[1], f[2]), ik = tw_tw_same(f[0], f[2]);
+    int ij = tw_family_equal(f[0], f[1]), jk = tw_family_equal(f[1], f[2]);
+    int ik = tw_family_equal(f[0], f[2]);
     if (ij && jk) return TW_SYM_IJ | TW_SYM_JK | TW_SYM_IK;
     return (ij ? TW_SYM_IJ : 0) | (jk ? TW_SYM_JK : 0) | (ik ? TW_SYM_IK : 0);
 }

@@ -70,6 +70,20 @@ TW_API const double *tw_family_rec_hi(const tw_family *f);
  * About 1e-16 for db/coif; PyWavelets' sym digits reach 1.4e-11 (sym20), see family.c. */
 TW_API double tw_family_orthonormality_error(const tw_family *f);
 
+/* Tolerance of tw_family_equal: the custom-filter tolerance, so two filters that both pass
+ * validation and agree to it define the same family to the precision triwave guarantees. */
+#define TW_FAMILY_EQUAL_TOLERANCE TW_FAMILY_FILTER_TOLERANCE
+
+/* Returns 1 when a and b have filters of the same length whose rec_lo coefficients differ by
+ * at most TW_FAMILY_EQUAL_TOLERANCE each (names are not compared), 0 otherwise or when either
+ * is NULL.  The one family comparison of the library and the tools. */
+TW_API int tw_family_equal(const tw_family *a, const tw_family *b);
+
+/* Returns 1 when f's filter has length n and each rec_lo coefficient is within
+ * TW_FAMILY_EQUAL_TOLERANCE of rec_lo[i] (the test tw_family_equal applies), 0 otherwise or
+ * when f or rec_lo is NULL.  For filters read from a file before a handle is built. */
+TW_API int tw_family_matches(const tw_family *f, const double *rec_lo, size_t n);
+
 /* Returns 1 when f is built in, 0 for a custom filter. */
 TW_API int tw_family_is_builtin(const tw_family *f);
 

@@ -45,9 +45,7 @@ static int merge_cmp(const void *a, const void *b)
 /* Returns 1 when two families have identical names and filters. */
 static int merge_same_family(const tw_family *a, const tw_family *b)
 {
-    size_t n = tw_family_length(a);
-    return n == tw_family_length(b) && !strcmp(tw_family_name(a), tw_family_name(b)) &&
-           !memcmp(tw_family_rec_lo(a), tw_family_rec_lo(b), n * sizeof(double));
+    return !strcmp(tw_family_name(a), tw_family_name(b)) && tw_family_equal(a, b);
 }
 
 /* twgen merge entry point. */

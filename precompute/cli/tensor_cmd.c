@@ -242,9 +242,7 @@ static int tc_present_ok(const char *path, const tc_args *a, const tc_config *c,
                 break;
             }
             const tw_family *g = tw_tensor_family(t, s);
-            ok = g && tw_family_length(f) == tw_family_length(g) &&
-                 !memcmp(tw_family_rec_lo(f), tw_family_rec_lo(g),
-                         tw_family_length(f) * sizeof(double));
+            ok = tw_family_equal(f, g);
             snprintf(o->families[s], sizeof o->families[s], "%s", tw_family_name(f));
             tw_family_destroy(f);
         }
