@@ -19,7 +19,10 @@
 #include <omp.h>
 
 #include "format/common/cli_internal.h"
-#include "solver/render_internal.h"
+#include "solver/bilinear_internal.h"
+#include "solver/eval_internal.h"
+#include "solver/haar_internal.h"
+#include "solver/light_internal.h"
 #include "triwave/dwt.h"
 
 /* splitmix64 step. */

@@ -15,7 +15,7 @@
 #define TW_BILINEAR_HAVE_AVX2 1
 #endif
 
-#include "solver/render_internal.h"
+#include "solver/bilinear_internal.h"
 
 enum { TW_BL_CHUNK = 256 };   /* ρ̃ entries of one face mapped to columns at a time */
 enum { TW_BL_MAX_FACES = 6 }; /* faces of the largest domain (cube) */
@@ -85,7 +85,7 @@ static inline void tw_bl_row_portable(const double *Mr, const int32_t *col, cons
     s[0] = s0, s[1] = s1, s[2] = s2;
 }
 
-/* Portable kernel; see render_internal.h. */
+/* Portable kernel; see bilinear_internal.h. */
 static void tw_bl_eval_portable(const tw_contracted *m, const uint32_t *vi, const float *vv,
                                 size_t nv, const uint32_t *ri, const float *rv, size_t nr,
                                 double out[3])

@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/render_internal.h"
+#include "solver/csr_internal.h"
 
 /* ---- CSR truncation ---------------------------------------------------------------- */
 
@@ -82,4 +82,58 @@ void tw_csr_free(tw_csr *c)
     c->idx = NULL;
     c->val = NULL;
     c->rows = 0;
+}
+
+tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    tw_scene_info info;
+    memset(&info, 0, sizeof info);
+    info.size = sizeof info;
+    tw_result r = tw_scene_get_info(s, &info);
+    if (r != TW_OK) return tw_error_set(err, r, "scene: cannot read its info");
+    size_t rows = (size_t)info.vertex_count, total = (size_t)info.nnz[which];
+    out->off = malloc((rows + 1) * sizeof *out->off);
+    out->idx = malloc((total ? total : 1) * sizeof *out->idx);
+    out->val = malloc((total ? total : 1) * sizeof *out->val);
+    if (!out->off || !out->idx || !out->val) {
+        tw_csr_free(out);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
+                            "scene: out of memory for %zu coefficients", total);
+    }
+    out->rows = rows;
+    out->off[0] = 0;
+    size_t o = 0, v = 0;
+    uint64_t chunks = tw_scene_chunk_count(s);
+    for (uint64_t c = 0; c < chunks; c++) {
+        tw_scene_coeffs k;
+        r = tw_scene_load_coeffs(s, which, c, &k, err);
+        if (r != TW_OK) {
+            tw_csr_free(out);
+            return r;
+        }
+        size_t n = (size_t)k.offsets[k.vertex_count];
+        if (k.first_vertex != v || v + k.vertex_count > rows || o + n > total) {
+            tw_scene_coeffs_free(&k);
+            tw_csr_free(out);
+            return tw_error_set(err, TW_ERR_CORRUPT,
+                                "scene: chunk %llu (first vertex %llu, %u rows, %zu entries) "
+                                "does not continue vertex %zu / entry %zu of %zu",
+                                (unsigned long long)c, (unsigned long long)k.first_vertex,
+                                k.vertex_count, n, v, o, total);
+        }
+        memcpy(out->idx + o, k.index, n * sizeof *out->idx);
+        memcpy(out->val + o, k.value, n * sizeof *out->val);
+        for (uint32_t i = 0; i < k.vertex_count; i++) out->off[v + i + 1] = o + k.offsets[i + 1];
+        o += n;
+        v += k.vertex_count;
+        tw_scene_coeffs_free(&k);
+    }
+    if (v != rows || o != total) {
+        tw_csr_free(out);
+        return tw_error_set(err, TW_ERR_CORRUPT,
+                            "scene: chunks hold %zu vertices / %zu coefficients, info says "
+                            "%zu / %zu", v, o, rows, total);
+    }
+    return TW_OK;
 }

@@ -8,7 +8,7 @@
 #include <omp.h>
 
 #include "format/common/cli_internal.h"
-#include "solver/render_internal.h"
+#include "solver/eval_internal.h"
 
 /* Returns the calling thread's CPU time in seconds. */
 static double thread_cpu_seconds(void)

@@ -17,7 +17,7 @@
  * plus V0 ρ0 L0 per face.
  *
  * Evaluation (one vertex): the light's parent sums are tabulated once (tw_haar_prepare);
- * V and ρ̃ are stored per node in depth-first key order (tw_haar_pack, render_internal.h
+ * V and ρ̃ are stored per node in depth-first key order (tw_haar_pack, haar_internal.h
  * invariants 1–4), so one merge pass over the two sorted node lists of a face visits the
  * union of their nodes with every node after its ancestors.  A stack holds ancestors of
  * the current node (the face's φ0 at the bottom) with their subtree end and the parent sums
@@ -36,7 +36,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/render_internal.h"
+#include "solver/haar_internal.h"
 
 /* ---- layout ---------------------------------------------------------------------------- */
 
@@ -398,7 +398,7 @@ static void haar_eval_portable(const tw_haar_light *h, const tw_haar_node *V,
 
 /* Quadrant parent sums of a node with parent sum p and coefficients w (lanes 1..3, lane 0
  * zero): p + 2^l·WHT(0, ad, da, dd), a 4-point Walsh–Hadamard transform by two butterflies
- * (lane q = quadrant q of render_internal.h invariant 3). */
+ * (lane q = quadrant q of haar_internal.h invariant 3). */
 __attribute__((target("avx2,fma,bmi2"))) static inline __m256d haar_quadrants(__m256d w, __m256d amp,
                                                                        __m256d p)
 {

@@ -6,7 +6,10 @@
 
 #include "format/common/cli_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/render_internal.h"
+#include "solver/eval_internal.h"
+#include "solver/haar_internal.h"
+#include "solver/job_internal.h"
+#include "solver/light_internal.h"
 #include "triwave/tensor.h"
 
 /* Creates family `name` for a scene field, with a message naming the field. */

@@ -13,7 +13,7 @@
 
 #include "format/common/cli_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/render_internal.h"
+#include "solver/contract_internal.h"
 #include "triwave/tensor.h"
 
 /* What the foreach callback needs. */

@@ -5,7 +5,13 @@
  * every path, thread-count independence, and bad inputs. */
 #include "tests/harness.h"
 
-#include "solver/render_internal.h"
+#include "solver/bilinear_internal.h"
+#include "solver/eval_internal.h"
+#include "solver/haar_internal.h"
+#include "solver/job_internal.h"
+#include "solver/light_internal.h"
+#include "solver/raster_internal.h"
+#include "solver/reference_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/scene.h"
 #include "triwave/sphere.h"
@@ -319,7 +325,7 @@ static void test_haar_merge(uint64_t *st, unsigned L, int kinds)
     free(light.coef), free(limg), free(vimg), free(rimg), free(vi), free(ri), free(vv), free(rv);
 }
 
-/* tw_haar_pack: keys follow render_internal.h invariant 1 (checked against the formula for
+/* tw_haar_pack: keys follow haar_internal.h invariant 1 (checked against the formula for
  * a hand-picked row), rows are in ascending key order with faces delimited, rows off the
  * stride are empty (and evaluate to 0), and an index beyond the domain is an error naming
  * the row and the index. */

@@ -259,6 +259,16 @@ int main(void)
         CHECK(!exists(a) && !exists(c2), "bad input %zu: no output file", i);
         free(msg);
     }
+    /* a render with nothing to write is refused as a usage error before any work */
+    snprintf(cmd, sizeof cmd, "%s render --path haar --scene %s/s.tws --light %s/one.pfm "
+             "2>%s/err.txt", tw_solve, dir, dir, dir);
+    int rn = system(cmd);
+    rn = rn == -1 ? -1 : WEXITSTATUS(rn);
+    snprintf(a, sizeof a, "%s/err.txt", dir);
+    char *nmsg = (char *)th_slurp(a, NULL);
+    CHECK(rn == 2 && nmsg && strstr(nmsg, "nothing to write") && strstr(nmsg, "--vertices"),
+          "render without -o, --vertices or --json: exit %d, %s", rn, nmsg ? nmsg : "");
+    free(nmsg);
     for (int p = 0; p < 3; p++) free(res[p]);
     snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
     if (!th_fail_count) system(cmd);

@@ -13,7 +13,10 @@
 #include "format/common/cli_internal.h"
 #include "solver/cli/bench_plot_internal.h"
 #include "solver/cli/commands_internal.h"
-#include "solver/render_internal.h"
+#include "solver/cli/reference_run_internal.h"
+#include "solver/eval_internal.h"
+#include "solver/job_internal.h"
+#include "solver/light_internal.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"
 
@@ -274,25 +277,13 @@ static int bench_execute(const bench_args *args)
             for (size_t k = 0; k < nrefs; k++)
                 if (refs[k].light == li && !strcmp(refs[k].key, key)) ref = refs[k].rgb;
             if (!ref) {
-                tw_domain rd;
-                tw_ref_grid grid;
-                float *tex_ref = NULL;
                 double secs = 0;
                 ref = calloc(3 * (nv ? nv : 1), sizeof *ref);
                 if (!ref) goto run_fail;
-                tw_domain_init(&rd, info.domain.kind, info.reference_level ? info.reference_level : 1);
-                if (tw_light_load_texels(a.light[li], &rd, a.clamp, &tex_ref, &err) != TW_OK ||
-                    tw_ref_grid_create(&rd, (unsigned)a.ref_sub, &grid, &err) != TW_OK) {
-                    free(ref), free(tex_ref);
-                    goto run_fail;
-                }
-                tw_progress bar;
-                tw_progress_start(&bar, "reference", nv, a.quiet);
-                tw_result rr = tw_render_reference(scene, &grid, tex_ref, (size_t)a.stride,
-                                                   threads, ref, &secs, &bar, &err);
-                tw_progress_finish(&bar);
-                tw_ref_grid_free(&grid);
-                free(tex_ref);
+                tw_ref_run rq = {.light = a.light[li], .clamp_negative = a.clamp,
+                                 .sub = (unsigned)a.ref_sub, .stride = (size_t)a.stride,
+                                 .threads = threads, .quiet = a.quiet};
+                tw_result rr = tw_ref_run_scene(scene, &info, run->scene, &rq, ref, &secs, &err);
                 if (rr != TW_OK) {
                     free(ref);
                     goto run_fail;

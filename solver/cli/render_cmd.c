@@ -7,8 +7,13 @@
 #include <sys/stat.h>
 
 #include "format/common/cli_internal.h"
+#include "format/common/error_internal.h"
 #include "solver/cli/commands_internal.h"
-#include "solver/render_internal.h"
+#include "solver/eval_internal.h"
+#include "solver/job_internal.h"
+#include "solver/light_internal.h"
+#include "solver/cli/reference_run_internal.h"
+#include "solver/raster_internal.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"
 
@@ -39,6 +44,7 @@ static void render_usage(FILE *fp)
         "  --clamp-negative    clamp negative light pixels to 0 instead of failing\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  --json              print a JSON summary on stdout\n"
+        "At least one of -o, --vertices and --json is required.\n"
         "  -q, -v              quiet / verbose\n"
         "Exit status: 0 ok, 1 failure, 2 usage.\n");
 }
@@ -152,6 +158,11 @@ static int render_parse(int argc, char **argv, render_args *a)
         fprintf(stderr, "%s: --path tensor needs --tensor FILE\n", prog);
         return -1;
     }
+    if (!a->out && !a->ply && !a->json) {
+        fprintf(stderr, "%s: nothing to write: give -o FILE.exr, --vertices FILE.ply or "
+                "--json\n", prog);
+        return -1;
+    }
     if (a->out) {
         size_t n = strlen(a->out);
         if (n < 5 || strcmp(a->out + n - 4, ".exr")) {
@@ -170,11 +181,169 @@ static uint64_t file_size(const char *path)
     return stat(path, &st) == 0 ? (uint64_t)st.st_size : 0;
 }
 
-/* Prints err's message as "twsolve render: MESSAGE" and returns TW_EXIT_FAILURE. */
-static int render_fail(const tw_error *err)
+/* What one twsolve render holds between its steps (all owned; render_free releases). */
+typedef struct render_state {
+    tw_scene *scene;          /* the baked scene */
+    tw_scene_info info;       /* its info */
+    tw_tensor *tensor;        /* tensor path: the tensor file, else NULL */
+    size_t nv;                /* vertices */
+    double *rgb;              /* 3·nv per-vertex radiance */
+    tw_render_stats st;       /* what the render measured */
+} render_state;
+
+/* Opens the scene (and the tensor, checked against it) and allocates the output; fills *rs.
+ * Returns TW_OK or the failure with *err set. */
+static tw_result render_open(const render_args *a, render_state *rs, tw_error *err)
 {
-    fprintf(stderr, "twsolve render: %s\n", err->message[0] ? err->message : "failed");
-    return TW_EXIT_FAILURE;
+    tw_result r = tw_scene_open(a->scene, &rs->scene, err);
+    if (r != TW_OK) return r;
+    rs->info = (tw_scene_info){.size = sizeof rs->info};
+    if (tw_scene_get_info(rs->scene, &rs->info) != TW_OK)
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: cannot read scene info", a->scene);
+    rs->nv = (size_t)rs->info.vertex_count;
+    if (a->path == TW_PATH_TENSOR) {
+        r = tw_tensor_open(a->tensor, NULL, &rs->tensor, err);
+        if (r != TW_OK) return r;
+        tw_error e2;
+        if (tw_render_check_tensor(rs->tensor, &rs->info, &e2) != TW_OK)
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%.120s vs %.120s: %.250s",
+                                a->tensor, a->scene, e2.message);
+    }
+    rs->rgb = calloc(3 * (rs->nv ? rs->nv : 1), sizeof *rs->rgb);
+    if (!rs->rgb)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu vertices",
+                            rs->nv);
+    return TW_OK;
+}
+
+/* Runs the wavelet-domain path (tensor or Haar) at the requested budgets into rs->rgb. */
+static tw_result render_wavelet(const render_args *a, unsigned threads, render_state *rs,
+                                tw_error *err)
+{
+    float *texels = NULL;
+    tw_csr v0 = {0}, r0 = {0}, v = {0}, rho = {0};
+    tw_result r = tw_light_load_texels(a->light, &rs->info.domain, a->clamp, &texels, err);
+    if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_V, &v0, err);
+    if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_RHO, &r0, err);
+    if (r == TW_OK) r = tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
+    if (r == TW_OK) r = tw_csr_truncate(&r0, (size_t)a->budget_rho, &rho, err);
+    if (r == TW_OK) {
+        tw_render_request q = {.path = a->path, .info = &rs->info, .v = &v, .rho = &rho,
+                               .tensor = rs->tensor, .texels = texels,
+                               .budget_l = (size_t)a->budget_l,
+                               .budget_per_face = a->per_face, .eps = a->eps,
+                               .cap_bytes = (size_t)a->mem_mb << 20, .stride = 1,
+                               .threads = threads};
+        r = tw_render_run(&q, rs->rgb, &rs->st, err);
+    }
+    free(texels);
+    tw_csr_free(&v0);
+    tw_csr_free(&r0);
+    tw_csr_free(&v);
+    tw_csr_free(&rho);
+    return r;
+}
+
+/* Runs the reference path into rs->rgb. */
+static tw_result render_reference(const render_args *a, unsigned threads, render_state *rs,
+                                  tw_error *err)
+{
+    double secs = 0;
+    tw_ref_run q = {.light = a->light, .clamp_negative = a->clamp, .sub = (unsigned)a->ref_sub,
+                    .stride = 1, .threads = threads, .quiet = a->quiet || a->json};
+    tw_result r = tw_ref_run_scene(rs->scene, &rs->info, a->scene, &q, rs->rgb, &secs, err);
+    rs->st.evaluated = rs->nv;
+    rs->st.eval_seconds = secs;
+    return r;
+}
+
+/* Rasterizes the per-vertex radiance from the scene's camera and writes a->out (EXR) and
+ * the PNG preview next to it. */
+static tw_result render_image(const render_args *a, const render_state *rs, tw_error *err)
+{
+    size_t npx = (size_t)a->width * (size_t)a->height;
+    float *image = malloc(3 * npx * sizeof *image);
+    char *png = strdup(a->out);
+    tw_result r = TW_OK;
+    if (!image || !png) {
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the image");
+    } else {
+        strcpy(png + strlen(png) - 4, ".png");
+        const tw_scene_info *in = &rs->info;
+        tw_camera cam = {{in->eye[0], in->eye[1], in->eye[2]},
+                         {in->target[0], in->target[1], in->target[2]},
+                         {in->up[0], in->up[1], in->up[2]}, in->fov_deg};
+        const float bg[3] = {0, 0, 0};
+        r = tw_raster_render(&cam, (unsigned)a->width, (unsigned)a->height,
+                             tw_scene_positions(rs->scene), rs->rgb, rs->nv,
+                             tw_scene_triangles(rs->scene), (size_t)in->triangle_count, bg,
+                             image, NULL, err);
+        if (r == TW_OK)
+            r = tw_image_save(a->out, png, image, (unsigned)a->width, (unsigned)a->height,
+                              a->exposure, err);
+    }
+    free(png);
+    free(image);
+    return r;
+}
+
+/* Prints the JSON summary (--json) or the stderr lines of a finished render. */
+static void render_report(const render_args *a, unsigned threads, const render_state *rs,
+                          double total)
+{
+    const tw_render_stats *st = &rs->st;
+    const tw_scene_info *in = &rs->info;
+    uint64_t dec = rs->tensor ? tw_tensor_bytes_decompressed(rs->tensor) : 0;
+    uint64_t fsz = rs->tensor ? file_size(a->tensor) : 0;
+    double per_vertex = st->evaluated ? st->eval_seconds / (double)st->evaluated : 0;
+    static const char *pname[] = {"", "tensor", "haar", "reference"};
+    if (a->json) {
+        printf("{\"path\": \"%s\", \"scene\": ", pname[a->path]);
+        tw_cli_json_string(stdout, a->scene, 0);
+        printf(", \"light\": ");
+        tw_cli_json_string(stdout, a->light, 0);
+        printf(", \"tensor\": ");
+        if (a->tensor) tw_cli_json_string(stdout, a->tensor, 0);
+        else printf("null");
+        printf(", \"vertices\": %zu, \"threads\": %u, \"domain\": \"%s\", \"level\": %u, "
+               "\"family_v\": \"%s\", \"family_rho\": \"%s\", \"light_kept\": %zu, "
+               "\"nnz_v\": %llu, \"nnz_rho\": %llu, \"setup_seconds\": %.6f, "
+               "\"eval_seconds\": %.6f, \"eval_cpu_seconds\": %.6f, \"seconds_per_vertex\": %.9g, "
+               "\"vertex_evals_per_second\": %.6g, \"tensor_entries_visited\": %llu, "
+               "\"tensor_entries_used\": %llu, \"cells\": %llu, \"bytes_decompressed\": %llu, "
+               "\"tensor_file_bytes\": %llu, \"total_seconds\": %.6f}\n",
+               rs->nv, threads, tw_domain_kind_name(in->domain.kind), in->domain.level,
+               in->family_v, in->family_rho, st->light_kept, (unsigned long long)st->nnz_v,
+               (unsigned long long)st->nnz_rho, st->setup_seconds, st->eval_seconds,
+               st->eval_cpu_seconds, per_vertex, per_vertex > 0 ? 1.0 / per_vertex : 0,
+               (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
+               (unsigned long long)st->cells, (unsigned long long)dec, (unsigned long long)fsz,
+               total);
+        return;
+    }
+    if (a->quiet) return;
+    fprintf(stderr, "twsolve render: %s path, %zu vertices, setup %.3f s, vertices %.3f s "
+            "(%.3g us/vertex, %.3g M evals/s)\n", pname[a->path], rs->nv, st->setup_seconds,
+            st->eval_seconds, per_vertex * 1e6, per_vertex > 0 ? 1e-6 / per_vertex : 0);
+    if (rs->tensor)
+        fprintf(stderr, "twsolve render: tensor file %llu bytes, %llu bytes decompressed "
+                "(%.1f%%); %llu entries visited, %llu used (M %zu x %zu per face)\n",
+                (unsigned long long)fsz, (unsigned long long)dec,
+                fsz ? 100.0 * (double)dec / (double)fsz : 0.0,
+                (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
+                st->m_rows, st->m_cols);
+    if (a->verbose)
+        fprintf(stderr, "twsolve render: light kept %zu coefficients; V %llu, rho %llu "
+                "coefficients evaluated\n", st->light_kept, (unsigned long long)st->nnz_v,
+                (unsigned long long)st->nnz_rho);
+}
+
+/* Releases what render_open and the steps allocated. */
+static void render_free(render_state *rs)
+{
+    free(rs->rgb);
+    tw_tensor_release(rs->tensor);
+    tw_scene_release(rs->scene);
 }
 
 int twsolve_cmd_render(int argc, char **argv)
@@ -190,156 +359,19 @@ int twsolve_cmd_render(int argc, char **argv)
         return TW_EXIT_USAGE;
     }
     unsigned threads = tw_cli_threads(a.threads);
-    tw_error err;
-    memset(&err, 0, sizeof err);
-    int status = TW_EXIT_FAILURE;
-    tw_scene *scene = NULL;
-    tw_tensor *tensor = NULL;
-    float *texels = NULL, *image = NULL;
-    double *rgb = NULL;
-    tw_csr v0 = {0}, r0 = {0}, v = {0}, rho = {0};
-    tw_ref_grid grid = {0};
-    char *png = NULL;
-    tw_render_stats st;
-    memset(&st, 0, sizeof st);
-    double t_start = tw_now_seconds(), ref_seconds = 0;
-
-    if (tw_scene_open(a.scene, &scene, &err) != TW_OK) goto out;
-    tw_scene_info info;
-    memset(&info, 0, sizeof info);
-    info.size = sizeof info;
-    if (tw_scene_get_info(scene, &info) != TW_OK) {
-        snprintf(err.message, sizeof err.message, "%s: cannot read scene info", a.scene);
-        goto out;
-    }
-    size_t nv = (size_t)info.vertex_count;
-    if (a.path == TW_PATH_TENSOR) {
-        if (tw_tensor_open(a.tensor, NULL, &tensor, &err) != TW_OK) goto out;
-        tw_error e2;
-        if (tw_render_check_tensor(tensor, &info, &e2) != TW_OK) {
-            snprintf(err.message, sizeof err.message, "%.120s vs %.120s: %.250s", a.tensor,
-                     a.scene, e2.message);
-            goto out;
-        }
-    }
-    rgb = calloc(3 * (nv ? nv : 1), sizeof *rgb);
-    if (!rgb) {
-        snprintf(err.message, sizeof err.message, "out of memory for %zu vertices", nv);
-        goto out;
-    }
-    if (a.path == TW_PATH_REFERENCE) {
-        if (info.reference_level == 0) {
-            snprintf(err.message, sizeof err.message,
-                     "%s has no reference visibility (baked with --reference-level 0): "
-                     "the reference path needs it", a.scene);
-            goto out;
-        }
-        tw_domain rd;
-        tw_domain_init(&rd, info.domain.kind, info.reference_level);
-        if (tw_light_load_texels(a.light, &rd, a.clamp, &texels, &err) != TW_OK) goto out;
-        if (tw_ref_grid_create(&rd, (unsigned)a.ref_sub, &grid, &err) != TW_OK) goto out;
-        tw_progress bar;
-        tw_progress_start(&bar, "reference", nv, a.quiet || a.json);
-        tw_result rr = tw_render_reference(scene, &grid, texels, 1, threads, rgb, &ref_seconds,
-                                           &bar, &err);
-        tw_progress_finish(&bar);
-        if (rr != TW_OK) goto out;
-        st.evaluated = nv;
-        st.eval_seconds = ref_seconds;
-    } else {
-        if (tw_light_load_texels(a.light, &info.domain, a.clamp, &texels, &err) != TW_OK)
-            goto out;
-        if (tw_scene_load_all(scene, TW_SCENE_V, &v0, &err) != TW_OK) goto out;
-        if (tw_scene_load_all(scene, TW_SCENE_RHO, &r0, &err) != TW_OK) goto out;
-        if (tw_csr_truncate(&v0, (size_t)a.budget_v, &v, &err) != TW_OK) goto out;
-        if (tw_csr_truncate(&r0, (size_t)a.budget_rho, &rho, &err) != TW_OK) goto out;
-        tw_render_request q = {a.path, &info, &v, &rho, tensor, texels, (size_t)a.budget_l,
-                               a.per_face, a.eps, (size_t)a.mem_mb << 20, 1, threads, 0,
-                               NULL, NULL, NULL};
-        if (tw_render_run(&q, rgb, &st, &err) != TW_OK) goto out;
-    }
-    if (a.ply && tw_ply_write(a.ply, tw_scene_positions(scene), rgb, nv,
-                              tw_scene_triangles(scene), (size_t)info.triangle_count, &err))
-        goto out;
-    if (a.out) {
-        size_t npx = (size_t)a.width * (size_t)a.height;
-        image = malloc(3 * npx * sizeof *image);
-        png = strdup(a.out);
-        if (!image || !png) {
-            snprintf(err.message, sizeof err.message, "out of memory for the image");
-            goto out;
-        }
-        strcpy(png + strlen(png) - 4, ".png");
-        tw_camera cam = {{info.eye[0], info.eye[1], info.eye[2]},
-                         {info.target[0], info.target[1], info.target[2]},
-                         {info.up[0], info.up[1], info.up[2]}, info.fov_deg};
-        const float bg[3] = {0, 0, 0};
-        if (tw_raster_render(&cam, (unsigned)a.width, (unsigned)a.height,
-                             tw_scene_positions(scene), rgb, nv, tw_scene_triangles(scene),
-                             (size_t)info.triangle_count, bg, image, NULL, &err))
-            goto out;
-        if (tw_image_save(a.out, png, image, (unsigned)a.width, (unsigned)a.height, a.exposure,
-                          &err))
-            goto out;
-    }
-    double total = tw_now_seconds() - t_start;
-    uint64_t dec = tensor ? tw_tensor_bytes_decompressed(tensor) : 0;
-    uint64_t fsz = tensor ? file_size(a.tensor) : 0;
-    double per_vertex = st.evaluated ? st.eval_seconds / (double)st.evaluated : 0;
-    static const char *pname[] = {"", "tensor", "haar", "reference"};
-    if (a.json) {
-        printf("{\"path\": \"%s\", \"scene\": ", pname[a.path]);
-        tw_cli_json_string(stdout, a.scene, 0);
-        printf(", \"light\": ");
-        tw_cli_json_string(stdout, a.light, 0);
-        printf(", \"tensor\": ");
-        if (a.tensor) tw_cli_json_string(stdout, a.tensor, 0);
-        else printf("null");
-        printf(", \"vertices\": %zu, \"threads\": %u, \"domain\": \"%s\", \"level\": %u, "
-               "\"family_v\": \"%s\", \"family_rho\": \"%s\", \"light_kept\": %zu, "
-               "\"nnz_v\": %llu, \"nnz_rho\": %llu, \"setup_seconds\": %.6f, "
-               "\"eval_seconds\": %.6f, \"eval_cpu_seconds\": %.6f, \"seconds_per_vertex\": %.9g, "
-               "\"vertex_evals_per_second\": %.6g, \"tensor_entries_visited\": %llu, "
-               "\"tensor_entries_used\": %llu, \"cells\": %llu, \"bytes_decompressed\": %llu, "
-               "\"tensor_file_bytes\": %llu, \"total_seconds\": %.6f}\n",
-               nv, threads,
-               tw_domain_kind_name(info.domain.kind), info.domain.level, info.family_v,
-               info.family_rho, st.light_kept, (unsigned long long)st.nnz_v,
-               (unsigned long long)st.nnz_rho, st.setup_seconds, st.eval_seconds,
-               st.eval_cpu_seconds, per_vertex,
-               per_vertex > 0 ? 1.0 / per_vertex : 0, (unsigned long long)st.tensor_visited,
-               (unsigned long long)st.tensor_used, (unsigned long long)st.cells,
-               (unsigned long long)dec,
-               (unsigned long long)fsz, total);
-    } else if (!a.quiet) {
-        fprintf(stderr, "twsolve render: %s path, %zu vertices, setup %.3f s, vertices %.3f s "
-                "(%.3g us/vertex, %.3g M evals/s)\n", pname[a.path], nv, st.setup_seconds,
-                st.eval_seconds, per_vertex * 1e6, per_vertex > 0 ? 1e-6 / per_vertex : 0);
-        if (tensor)
-            fprintf(stderr, "twsolve render: tensor file %llu bytes, %llu bytes decompressed "
-                    "(%.1f%%); %llu entries visited, %llu used (M %zu x %zu per face)\n",
-                    (unsigned long long)fsz, (unsigned long long)dec,
-                    fsz ? 100.0 * (double)dec / (double)fsz : 0.0,
-                    (unsigned long long)st.tensor_visited, (unsigned long long)st.tensor_used,
-                    st.m_rows, st.m_cols);
-        if (a.verbose)
-            fprintf(stderr, "twsolve render: light kept %zu coefficients; V %llu, rho %llu "
-                    "coefficients evaluated\n", st.light_kept, (unsigned long long)st.nnz_v,
-                    (unsigned long long)st.nnz_rho);
-    }
-    status = TW_EXIT_OK;
-out:
-    if (status != TW_EXIT_OK) render_fail(&err);
-    free(png);
-    free(image);
-    free(rgb);
-    free(texels);
-    tw_csr_free(&v0);
-    tw_csr_free(&r0);
-    tw_csr_free(&v);
-    tw_csr_free(&rho);
-    tw_ref_grid_free(&grid);
-    tw_tensor_release(tensor);
-    tw_scene_release(scene);
-    return status;
+    tw_error err = {0};
+    render_state rs = {0};
+    double t_start = tw_now_seconds();
+    tw_result r = render_open(&a, &rs, &err);
+    if (r == TW_OK)
+        r = a.path == TW_PATH_REFERENCE ? render_reference(&a, threads, &rs, &err)
+                                        : render_wavelet(&a, threads, &rs, &err);
+    if (r == TW_OK && a.ply)
+        r = tw_ply_write(a.ply, tw_scene_positions(rs.scene), rs.rgb, rs.nv,
+                         tw_scene_triangles(rs.scene), (size_t)rs.info.triangle_count, &err);
+    if (r == TW_OK && a.out) r = render_image(&a, &rs, &err);
+    if (r == TW_OK) render_report(&a, threads, &rs, tw_now_seconds() - t_start);
+    else fprintf(stderr, "twsolve render: %s\n", err.message[0] ? err.message : "failed");
+    render_free(&rs);
+    return r == TW_OK ? TW_EXIT_OK : TW_EXIT_FAILURE;
 }

@@ -1,0 +1,59 @@
+/* contract_internal.h — the tensor-file path's setup: the light contracted with C_ijk from a
+ * memory-mapped tensor, M_f[i][k] = Σ_j C_ijk L_j, restricted to the V rows and ρ̃ columns
+ * the scene uses (render_tensor.c); its per-vertex evaluation is bilinear_internal.h. */
+#ifndef TW_SOLVER_CONTRACT_INTERNAL_H
+#define TW_SOLVER_CONTRACT_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "solver/csr_internal.h"
+#include "solver/light_internal.h"
+#include "triwave/common.h"
+
+struct tw_tensor;
+
+/* The light contracted with a tensor, restricted to the basis indices the scene uses:
+ * M_f[r][c] = Σ_j C(i_r, j, k_c) L_{f,j} for each face f, row r over the V indices and column
+ * c over the ρ̃ indices that occur in any vertex.  Built by one pass over the selected
+ * tensor blocks per group of faces that fits the memory cap. */
+/* Doubles per cell of the contracted light: RGB and a zero pad, so a cell is one aligned
+ * 32-byte load for the vector kernel. */
+#define TW_M_CELL 4
+
+typedef struct tw_contracted {
+    unsigned faces;       /* faces of the domain */
+    unsigned level;       /* L */
+    size_t n2;            /* N² = 4^L basis functions per face (a power of two: the kernels
+                             split indices with a shift and a mask) */
+    int32_t *row_of;      /* n2: row of face index b in M, or −1 (owned) */
+    int32_t *col_of;      /* n2: column of face index b in M, or −1 (owned) */
+    size_t rows, cols;    /* |U_V|, |U_ρ| */
+    double *m;            /* faces·rows·cols·TW_M_CELL, M_f[(r·cols + c)·TW_M_CELL + ch],
+                             ch < 3; the fourth double of a cell is 0 (owned, 64-B aligned) */
+    uint64_t visited;     /* tensor entries visited while contracting */
+    uint64_t used;        /* entries that contributed */
+    unsigned passes;      /* passes over the tensor (face groups) */
+    double seconds;       /* contraction wall time */
+} tw_contracted;
+
+/* Contracts `light` (coefficients in the tensor's F2) with tensor t for the index sets used
+ * by the V rows `v` and ρ̃ rows `rho` (domain-wide indices); memory of M is capped at
+ * cap_bytes per pass (faces are grouped to fit; a single face larger than the cap fails with
+ * TW_ERR_OUT_OF_MEMORY naming the size).  Only blocks whose (level, type) per slot can meet
+ * the used sets are decompressed.  Entries with |C| <= eps are ignored (eps 0: all that the
+ * file holds).  Fills *out (free with tw_contracted_free). */
+tw_result tw_contract_light(struct tw_tensor *t, const tw_light *light, const tw_csr *v,
+                            const tw_csr *rho, double eps, size_t cap_bytes,
+                            tw_contracted *out, tw_error *err);
+
+/* Frees the contraction; NULL or zeroed is fine. */
+void tw_contracted_free(tw_contracted *m);
+
+/* Returns the number of cells of M that tw_contracted_eval multiplies for one vertex: per
+ * face, the V entries with a row times the ρ̃ entries with a column.  The work measure of
+ * the bilinear form (the Haar merge's is the nodes, nv + nr). */
+uint64_t tw_contracted_cells(const tw_contracted *m, const uint32_t *vi, size_t nv,
+                             const uint32_t *ri, size_t nr);
+
+#endif

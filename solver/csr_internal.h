@@ -1,0 +1,33 @@
+/* csr_internal.h — sparse per-vertex coefficient sets (V and ρ̃ rows) in CSR form: loading
+ * a scene signal whole, and cutting rows to a coefficient budget (csr.c).
+ *
+ * Invariant: a row's entries are (idx u32, val f32) with unique domain-wide indices
+ * (face·N² + b); rows loaded from a scene or cut by tw_csr_truncate are sorted by index. */
+#ifndef TW_SOLVER_CSR_INTERNAL_H
+#define TW_SOLVER_CSR_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "triwave/common.h"
+#include "triwave/scene.h"
+
+/* CSR sets of many vertices: vertex v owns entries [off[v], off[v+1]). */
+typedef struct tw_csr {
+    size_t rows;      /* vertices */
+    uint64_t *off;    /* rows + 1 offsets (owned) */
+    uint32_t *idx;    /* domain-wide basis indices (owned) */
+    float *val;       /* values (owned) */
+} tw_csr;
+
+/* Copies `src` keeping per row the n entries of largest |value| (ties: lower index), rows
+ * then sorted by index; n = 0 copies all (sorted).  Returns TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *err);
+
+/* Frees the arrays of a tw_csr built by this module; NULL or zeroed is fine. */
+void tw_csr_free(tw_csr *c);
+
+/* Loads every chunk of one signal of scene s into one CSR (rows = vertices). */
+tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err);
+
+#endif

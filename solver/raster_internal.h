@@ -1,0 +1,40 @@
+/* raster_internal.h — what a render writes: a z-buffered image of per-vertex colours from a
+ * pinhole camera (raster.c), the per-vertex PLY (raster.c) and the EXR + PNG pair
+ * (light_io.c). */
+#ifndef TW_SOLVER_RASTER_INTERNAL_H
+#define TW_SOLVER_RASTER_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "triwave/common.h"
+
+/* A pinhole camera looking from eye at target. */
+typedef struct tw_camera {
+    double eye[3];    /* position */
+    double target[3]; /* look-at point */
+    double up[3];     /* approximate up vector */
+    double fov_deg;   /* vertical field of view, degrees (0 < fov < 180) */
+} tw_camera;
+
+/* Rasterizes triangles with per-vertex RGB colours (Gouraud, perspective-correct) through a
+ * z-buffer into rgb[3·(y·width + x)] (row 0 at the top); pixels no triangle covers get
+ * `background`; coverage[y·width + x] (may be NULL) gets 1 where covered.  Pixel centres are
+ * sampled; triangles crossing the near plane are skipped.  TW_ERR_INVALID_ARGUMENT for a
+ * degenerate camera, TW_ERR_OUT_OF_MEMORY for the z-buffer. */
+tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height,
+                           const float *positions, const double *colors, size_t vertices,
+                           const uint32_t *triangles, size_t ntri, const float background[3],
+                           float *rgb, uint8_t *coverage, tw_error *err);
+
+/* Writes an ASCII PLY with float vertex properties x y z red green blue and the faces
+ * (vertex_indices) atomically to path; colours are the linear radiance, not clamped. */
+tw_result tw_ply_write(const char *path, const float *positions, const double *colors,
+                       size_t vertices, const uint32_t *triangles, size_t ntri, tw_error *err);
+
+/* Writes rgb (width × height, row 0 at the top) as a float EXR at exr_path (if not NULL)
+ * and a tone-mapped PNG at png_path (if not NULL) with the given exposure; atomic. */
+tw_result tw_image_save(const char *exr_path, const char *png_path, const float *rgb,
+                        unsigned width, unsigned height, double exposure, tw_error *err);
+
+#endif
