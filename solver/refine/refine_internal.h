@@ -78,6 +78,13 @@ tw_result tw_colsrc_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *
 /* Copies the builder's counters into *st. */
 void tw_colsrc_get_stats(const tw_colsrc *cs, tw_colsrc_stats *st);
 
+/* Returns the light's family (slot 1 of the tensor, or haar for the closed form; borrowed,
+ * valid while cs lives). */
+const tw_family *tw_colsrc_light_family(const tw_colsrc *cs);
+
+/* Returns the description cs was created from (borrowed copy inside cs). */
+const tw_system_desc *tw_colsrc_desc(const tw_colsrc *cs);
+
 /* Frees the builder; NULL is fine. */
 void tw_colsrc_destroy(tw_colsrc *cs);
 

@@ -1,0 +1,577 @@
+/* columns.c — the columns of the inverse problem's matrix, M_xj = Σ_ik V_i(x) ρ̃_k(x) C_ijk
+ * (observation x = vertex × view, light index j on one face; only that face's V and ρ̃
+ * entries meet it, since the tensor lives on one face square).
+ *
+ * Two paths, both exact (no approximation beyond the file's own ε and the caller's eps):
+ *
+ * Tensor path.  A request for the light indices J is served in one pass over the tensor
+ * blocks whose slot-1 (level, 2D type) some j ∈ J has and whose slots 0 and 2 can meet the
+ * V and ρ̃ index sets the scene uses (U_V, U_ρ) — tw_tensor_foreach with that selection, so
+ * blocks no candidate touches are never decompressed.  Per distinct face index b of J the
+ * entries C_{i b k}, i ∈ U_V, k ∈ U_ρ, are gathered and sorted by (row of i, slot of b, col
+ * of k): a CSR over the V rows whose row r holds (b-slot s, ρ column c, C).  Per observation
+ * the ρ̃ row is scattered densely per face (by column of U_ρ), and each V entry (face f,
+ * row r, value v) walks its CSR row once, adding v·C·ρ̃_f[c] into acc[s][f].  So the work per
+ * observation is Σ_{i ∈ V(x)} |row i| over the whole batch — the entries that can contribute
+ * to this observation and no others — and the column of candidate (f, b) is acc[slot b][f].
+ * The gathered entries are bounded by cap_bytes: a batch whose entries do not fit is split
+ * in two (by face index, so each half reads fewer blocks) and served half by half.
+ * Measured alternative not taken: contracting each candidate like tw_contract_light (a dense
+ * |U_V| × |U_ρ| matrix per candidate and face) costs |U_V|·|U_ρ| per candidate and
+ * observation-independent memory per candidate, but then nV·nρ per observation instead of
+ * Σ|row|; the CSR is smaller and never slower for sparse V rows.
+ *
+ * Haar closed form (tensor NULL; haar V, light and ρ̃).  M_xj = ∫ V ρ̃ Ψ_j is the Haar
+ * coefficient j of the product V·ρ̃; both are piecewise constant on the level-L texels, so
+ * their product is too and lies in the span: its coefficients are exactly the forward Haar
+ * transform of the texel-wise product.  Per observation and face that some requested j lies
+ * on: scatter V and ρ̃ into dense face arrays, inverse Haar to the finest scaling
+ * coefficients c (texel value c·2^L), multiply (product coefficient c_V·c_ρ·2^L), forward
+ * Haar, read the requested entries: O(4^L) per face, the same for one column or all of the
+ * face's columns, so a request should batch as many as the caller can hold.
+ *
+ * Determinism: each observation is computed by one thread in a fixed order, so the columns
+ * do not depend on the thread count. */
+#include <omp.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/cli_internal.h"
+#include "format/common/error_internal.h"
+#include "solver/refine/refine_internal.h"
+#include "triwave/tensor.h"
+
+struct tw_colsrc {
+    tw_system_desc d;        /* the description (borrowed pointers) */
+    unsigned L, faces;       /* level, faces */
+    size_t side, n2;         /* N, N² */
+    tw_family *haar;         /* the light family of the Haar path (owned), else NULL */
+    int32_t *row_of;         /* tensor path: n2, row of face index b in U_V or −1 (owned) */
+    int32_t *col_of;         /* tensor path: n2, column of b in U_ρ or −1 (owned) */
+    size_t rows, cols;       /* |U_V|, |U_ρ| */
+    uint8_t *uv, *ur;        /* n2 flags: b used by some V / ρ̃ row (owned) */
+    uint8_t *seen;           /* tensor path: per stored block, decoded already (owned) */
+    size_t nblocks;          /* blocks in the tensor */
+    tw_colsrc_stats st;      /* counters */
+};
+
+/* ---- shared checks ------------------------------------------------------------------- */
+
+/* Checks that every index of the rows of c is below limit; names the signal and row. */
+static tw_result check_rows(const tw_csr *c, const char *what, size_t limit, tw_error *err)
+{
+    for (size_t r = 0; r < c->rows; r++)
+        for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++)
+            if (c->idx[e] >= limit)
+                return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                                    "columns: %s row %zu has index %u >= %zu (faces·N²)", what,
+                                    r, c->idx[e], limit);
+    return TW_OK;
+}
+
+/* Marks in used (n2 bytes) every face index occurring in the rows of c. */
+static void mark_used(const tw_csr *c, size_t n2, uint8_t *used)
+{
+    size_t total = (size_t)c->off[c->rows];
+    for (size_t e = 0; e < total; e++) used[c->idx[e] % n2] = 1;
+}
+
+tw_result tw_colsrc_create(const tw_system_desc *d, tw_colsrc **out, tw_error *err)
+{
+    *out = NULL;
+    if (!d || !d->v || !d->obs || (d->views && !d->rho))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "columns: incomplete description");
+    tw_colsrc *cs = calloc(1, sizeof *cs);
+    if (!cs) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    cs->d = *d;
+    cs->L = d->dom.level;
+    cs->faces = tw_domain_faces(&d->dom);
+    cs->side = tw_domain_side(&d->dom);
+    cs->n2 = cs->side * cs->side;
+    size_t count = (size_t)cs->faces * cs->n2;
+    tw_result r = check_rows(d->v, "V", count, err);
+    for (unsigned w = 0; r == TW_OK && w < d->views; w++) {
+        if (!d->rho[w] || d->rho[w]->rows != d->v->rows) {
+            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                             "columns: view %u has %zu rho rows but V has %zu", w,
+                             d->rho[w] ? d->rho[w]->rows : 0, d->v->rows);
+            break;
+        }
+        char what[32];
+        snprintf(what, sizeof what, "rho (view %u)", w);
+        r = check_rows(d->rho[w], what, count, err);
+    }
+    for (size_t x = 0; r == TW_OK && x < d->obs->count; x++)
+        if (d->obs->vertex[x] >= d->v->rows || d->obs->view[x] >= d->views)
+            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                             "columns: observation %zu names vertex %u view %u, but the scene "
+                             "has %zu vertices and %u views", x, d->obs->vertex[x],
+                             d->obs->view[x], d->v->rows, d->views);
+    if (r != TW_OK) goto fail;
+    if (!d->tensor) {
+        r = tw_family_create("haar", &cs->haar, err);
+        if (r != TW_OK) goto fail;
+        *out = cs;
+        return TW_OK;
+    }
+    if (tw_tensor_levels(d->tensor) != cs->L) {
+        r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                         "columns: tensor has L = %u but the scene has L = %u",
+                         tw_tensor_levels(d->tensor), cs->L);
+        goto fail;
+    }
+    cs->row_of = malloc(cs->n2 * sizeof *cs->row_of);
+    cs->col_of = malloc(cs->n2 * sizeof *cs->col_of);
+    cs->uv = calloc(cs->n2, 1);
+    cs->ur = calloc(cs->n2, 1);
+    cs->nblocks = tw_tensor_block_count(d->tensor);
+    cs->seen = calloc(cs->nblocks + 1, 1);
+    if (!cs->row_of || !cs->col_of || !cs->uv || !cs->ur || !cs->seen) {
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+        goto fail;
+    }
+    mark_used(d->v, cs->n2, cs->uv);
+    for (unsigned w = 0; w < d->views; w++) mark_used(d->rho[w], cs->n2, cs->ur);
+    for (size_t b = 0; b < cs->n2; b++) {
+        cs->row_of[b] = cs->uv[b] ? (int32_t)cs->rows++ : -1;
+        cs->col_of[b] = cs->ur[b] ? (int32_t)cs->cols++ : -1;
+    }
+    cs->st.blocks_total = cs->nblocks;
+    *out = cs;
+    return TW_OK;
+fail:
+    tw_colsrc_destroy(cs);
+    return r;
+}
+
+void tw_colsrc_get_stats(const tw_colsrc *cs, tw_colsrc_stats *st)
+{
+    *st = cs->st;
+}
+
+const tw_family *tw_colsrc_light_family(const tw_colsrc *cs)
+{
+    return cs->haar ? cs->haar : tw_tensor_family(cs->d.tensor, 1);
+}
+
+const tw_system_desc *tw_colsrc_desc(const tw_colsrc *cs)
+{
+    return &cs->d;
+}
+
+void tw_colsrc_destroy(tw_colsrc *cs)
+{
+    if (!cs) return;
+    tw_family_destroy(cs->haar);
+    free(cs->row_of);
+    free(cs->col_of);
+    free(cs->uv);
+    free(cs->ur);
+    free(cs->seen);
+    free(cs);
+}
+
+/* ---- Haar closed form ---------------------------------------------------------------- */
+
+/* In-place inverse 2D Haar of the N × N face array a (PyWavelets layout) to the finest
+ * scaling coefficients; t is N² scratch. */
+static void haar_inverse(double *a, size_t N, double *t)
+{
+    for (size_t s = 1; s < N; s *= 2) {
+        for (size_t y = 0; y < s; y++)
+            for (size_t x = 0; x < s; x++) {
+                double A = a[y * N + x], H = a[y * N + s + x], V = a[(s + y) * N + x],
+                       D = a[(s + y) * N + s + x];
+                size_t o = 2 * y * (2 * s) + 2 * x;
+                t[o] = 0.5 * (A + H + V + D);
+                t[o + 1] = 0.5 * (A - H + V - D);
+                t[o + 2 * s] = 0.5 * (A + H - V - D);
+                t[o + 2 * s + 1] = 0.5 * (A - H - V + D);
+            }
+        for (size_t y = 0; y < 2 * s; y++) memcpy(a + y * N, t + y * 2 * s, 2 * s * sizeof *a);
+    }
+}
+
+/* In-place forward 2D Haar of the finest scaling coefficients a (N × N) to the PyWavelets
+ * layout; t is N² scratch. */
+static void haar_forward(double *a, size_t N, double *t)
+{
+    for (size_t s = N / 2; s >= 1; s /= 2) {
+        for (size_t y = 0; y < 2 * s; y++) memcpy(t + y * 2 * s, a + y * N, 2 * s * sizeof *a);
+        for (size_t y = 0; y < s; y++)
+            for (size_t x = 0; x < s; x++) {
+                size_t o = 2 * y * (2 * s) + 2 * x;
+                double c00 = t[o], c01 = t[o + 1], c10 = t[o + 2 * s], c11 = t[o + 2 * s + 1];
+                a[y * N + x] = 0.5 * (c00 + c01 + c10 + c11);
+                a[y * N + s + x] = 0.5 * (c00 - c01 + c10 - c11);
+                a[(s + y) * N + x] = 0.5 * (c00 + c01 - c10 - c11);
+                a[(s + y) * N + s + x] = 0.5 * (c00 - c01 - c10 + c11);
+            }
+        if (s == 1) break;
+    }
+}
+
+/* Scatters the entries of row r of c that lie on face f into the dense face array a (n2),
+ * returning how many there were; rows are sorted by index, so a face is one run. */
+static size_t scatter_face(const tw_csr *c, size_t r, unsigned f, size_t n2, double *a)
+{
+    uint64_t e = c->off[r], e1 = c->off[r + 1];
+    size_t lo = (size_t)f * n2, hi = lo + n2, got = 0;
+    for (; e < e1; e++) {
+        uint32_t i = c->idx[e];
+        if (i >= lo && i < hi) a[i - lo] = c->val[e], got++;
+    }
+    return got;
+}
+
+/* The Haar path: see the file header. */
+static tw_result haar_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
+                              tw_error *err)
+{
+    const tw_system_desc *d = &cs->d;
+    size_t count = d->obs->count, n2 = cs->n2, N = cs->side;
+    unsigned F = cs->faces;
+    /* candidates grouped per face: order[] lists positions sorted by face */
+    size_t *order = malloc((n ? n : 1) * sizeof *order), *fstart = calloc(F + 1, sizeof *fstart);
+    if (!order || !fstart) {
+        free(order), free(fstart);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    }
+    for (size_t p = 0; p < n; p++) fstart[j[p] / n2 + 1]++;
+    for (unsigned f = 0; f < F; f++) fstart[f + 1] += fstart[f];
+    size_t *fill = calloc(F, sizeof *fill);
+    if (!fill) {
+        free(order), free(fstart);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    }
+    for (size_t p = 0; p < n; p++) {
+        unsigned f = j[p] / (uint32_t)n2;
+        order[fstart[f] + fill[f]++] = p;
+    }
+    free(fill);
+    int failed = 0;
+#pragma omp parallel num_threads(d->threads ? d->threads : 1)
+    {
+        double *a = malloc(3 * n2 * sizeof *a), *b = a + n2, *t = a + 2 * n2;
+        if (!a) {
+#pragma omp atomic write
+            failed = 1;
+        }
+#pragma omp for schedule(dynamic, 64)
+        for (size_t x = 0; x < count; x++) {
+            if (!a) continue;
+            size_t vtx = d->obs->vertex[x];
+            const tw_csr *rho = d->rho[d->obs->view[x]];
+            for (unsigned f = 0; f < F; f++) {
+                if (fstart[f] == fstart[f + 1]) continue;
+                memset(a, 0, 2 * n2 * sizeof *a);
+                int live = scatter_face(d->v, vtx, f, n2, a) && scatter_face(rho, vtx, f, n2, b);
+                if (live) {
+                    haar_inverse(a, N, t);
+                    haar_inverse(b, N, t);
+                    double amp = (double)N;
+                    for (size_t q = 0; q < n2; q++) a[q] *= b[q] * amp;
+                    haar_forward(a, N, t);
+                }
+                for (size_t q = fstart[f]; q < fstart[f + 1]; q++) {
+                    size_t p = order[q];
+                    cols[p * count + x] = live ? a[j[p] - (size_t)f * n2] : 0.0;
+                }
+            }
+        }
+        free(a);
+    }
+    free(order);
+    free(fstart);
+    if (failed) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    return TW_OK;
+}
+
+/* ---- tensor path --------------------------------------------------------------------- */
+
+/* One gathered tensor entry C_{i b k}: the row of i, the batch slot of b, the column of k. */
+typedef struct gathered {
+    uint32_t row;     /* row of i in U_V */
+    uint32_t slot;    /* slot of b among the batch's distinct face indices */
+    uint32_t col;     /* column of k in U_ρ */
+    uint32_t pad;     /* (alignment) */
+    double value;     /* C_{i b k} */
+} gathered;
+
+/* What the foreach callback needs. */
+typedef struct gather_ctx {
+    const tw_colsrc *cs;     /* the builder */
+    const int32_t *slot_of;  /* n2: batch slot of face index b, or −1 */
+    gathered *e;             /* entries so far */
+    size_t n, cap, limit;    /* count, allocated, most allowed by the memory cap */
+    int overflow;            /* 1 when the limit was hit (the batch must be split) */
+    int nomem;               /* 1 when an allocation failed */
+} gather_ctx;
+
+/* Collects one tensor entry that the batch and the scene's index sets can use. */
+static int gather_visit(void *user, uint32_t i, uint32_t j, uint32_t k, double value)
+{
+    gather_ctx *g = user;
+    int32_t s = g->slot_of[j], r = g->cs->row_of[i], c = g->cs->col_of[k];
+    double eps = g->cs->d.eps;
+    if (s < 0 || r < 0 || c < 0 || !(value > eps || value < -eps)) return 0;
+    if (g->n == g->cap) {
+        if (g->cap >= g->limit) {
+            g->overflow = 1;
+            return 1;
+        }
+        size_t nc = g->cap ? 2 * g->cap : 4096;
+        if (nc > g->limit) nc = g->limit;
+        gathered *ne = realloc(g->e, nc * sizeof *ne);
+        if (!ne) {
+            g->nomem = 1;
+            return 1;
+        }
+        g->e = ne;
+        g->cap = nc;
+    }
+    g->e[g->n++] = (gathered){(uint32_t)r, (uint32_t)s, (uint32_t)c, 0, value};
+    return 0;
+}
+
+/* Orders gathered entries by (row, slot, col), a unique key. */
+static int gathered_cmp(const void *pa, const void *pb)
+{
+    const gathered *a = pa, *b = pb;
+    if (a->row != b->row) return a->row < b->row ? -1 : 1;
+    if (a->slot != b->slot) return a->slot < b->slot ? -1 : 1;
+    return (a->col > b->col) - (a->col < b->col);
+}
+
+/* Narrows slot s of sel to the levels and 2D types of the face indices flagged in used. */
+static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, size_t n2,
+                        unsigned L)
+{
+    uint8_t lmin = 255, lmax = 0, mask = 0;
+    for (size_t b = 0; b < n2; b++) {
+        if (!used[b]) continue;
+        uint8_t type, level;
+        if (tw_tensor_face_index_split(L, (uint32_t)b, &type, &level, NULL, NULL, NULL, NULL))
+            continue;
+        if (level < lmin) lmin = level;
+        if (level > lmax) lmax = level;
+        mask |= (uint8_t)(1u << type);
+    }
+    if (!mask) lmin = lmax = 0;
+    sel->level_min[s] = lmin;
+    sel->level_max[s] = lmax;
+    sel->type_mask[s] = mask;
+}
+
+/* Returns 1 when stored block key k can hold entries of a 2D block that sel selects (2D
+ * keys directly; a 1D factor block when its per-slot (type, level) is a factor of a
+ * selected 2D (type, level)). */
+static int block_selected(const tw_tensor_block_key *k, const tw_tensor_select *sel)
+{
+    for (unsigned s = 0; s < 3; s++) {
+        if (k->level[s] < sel->level_min[s] || k->level[s] > sel->level_max[s]) return 0;
+        if (k->dims == 2) {
+            if (!(sel->type_mask[s] >> k->type[s] & 1)) return 0;
+            continue;
+        }
+        /* 1D: φ is a factor of aa, ad (v), da (u); ψ of ad (u), da (v), dd */
+        unsigned m = k->type[s] == TW_FACTOR_PHI ? (1u << TW_BLOCK_AA | 1u << TW_BLOCK_AD |
+                                                    1u << TW_BLOCK_DA)
+                                                 : (1u << TW_BLOCK_AD | 1u << TW_BLOCK_DA |
+                                                    1u << TW_BLOCK_DD);
+        if (!(sel->type_mask[s] & m)) return 0;
+    }
+    return 1;
+}
+
+/* Counts, once each, the stored blocks the selection reads. */
+static void count_blocks(tw_colsrc *cs, const tw_tensor_select *sel)
+{
+    for (size_t b = 0; b < cs->nblocks; b++) {
+        tw_tensor_block_info info;
+        if (cs->seen[b] || tw_tensor_block_info_at(cs->d.tensor, b, &info) != TW_OK) continue;
+        if (!block_selected(&info.key, sel)) continue;
+        cs->seen[b] = 1;
+        cs->st.blocks_read++;
+        cs->st.bytes_compressed += info.stored_bytes;
+        cs->st.bytes_decoded += info.decoded_bytes;
+    }
+}
+
+/* Evaluates the gathered CSR (rowptr over U_V rows) for every observation into the columns
+ * of the batch positions pos[0..n) (candidate p has face j[p] / n2 and slot slot_of[b]). */
+static tw_result tensor_eval(tw_colsrc *cs, const gathered *e, const uint64_t *rowptr,
+                             size_t nslots, const uint32_t *j, const size_t *pos, size_t n,
+                             const int32_t *slot_of, double *cols, tw_error *err)
+{
+    const tw_system_desc *d = &cs->d;
+    size_t count = d->obs->count, n2 = cs->n2, ncol = cs->cols;
+    unsigned F = cs->faces;
+    int failed = 0;
+#pragma omp parallel num_threads(d->threads ? d->threads : 1)
+    {
+        double *rd = calloc((size_t)F * ncol + 1, sizeof *rd);
+        double *acc = calloc(nslots * F + 1, sizeof *acc);
+        if (!rd || !acc) {
+#pragma omp atomic write
+            failed = 1;
+        }
+#pragma omp for schedule(dynamic, 64)
+        for (size_t x = 0; x < count; x++) {
+            if (!rd || !acc) continue;
+            size_t vtx = d->obs->vertex[x];
+            const tw_csr *rho = d->rho[d->obs->view[x]], *v = d->v;
+            for (uint64_t q = rho->off[vtx]; q < rho->off[vtx + 1]; q++) {
+                uint32_t i = rho->idx[q];
+                rd[(size_t)(i / n2) * ncol + (size_t)cs->col_of[i % n2]] = rho->val[q];
+            }
+            memset(acc, 0, nslots * F * sizeof *acc);
+            for (uint64_t q = v->off[vtx]; q < v->off[vtx + 1]; q++) {
+                uint32_t i = v->idx[q];
+                size_t f = i / n2, r = (size_t)cs->row_of[i % n2];
+                const double *rf = rd + f * ncol;
+                double vv = v->val[q];
+                for (uint64_t a = rowptr[r]; a < rowptr[r + 1];) {
+                    uint32_t s = e[a].slot;
+                    double sum = 0.0;
+                    for (; a < rowptr[r + 1] && e[a].slot == s; a++) sum += e[a].value * rf[e[a].col];
+                    acc[(size_t)s * F + f] += vv * sum;
+                }
+            }
+            for (size_t p = 0; p < n; p++) {
+                size_t c = pos[p];
+                cols[c * count + x] = acc[(size_t)slot_of[j[c] % n2] * F + j[c] / n2];
+            }
+            for (uint64_t q = rho->off[vtx]; q < rho->off[vtx + 1]; q++) {
+                uint32_t i = rho->idx[q];
+                rd[(size_t)(i / n2) * ncol + (size_t)cs->col_of[i % n2]] = 0.0;
+            }
+        }
+        free(rd);
+        free(acc);
+    }
+    if (failed) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    return TW_OK;
+}
+
+/* Serves the batch positions pos[0..n) of request j (sorted by face index), splitting it
+ * when its tensor entries exceed the memory cap. */
+static tw_result tensor_batch(tw_colsrc *cs, const uint32_t *j, const size_t *pos, size_t n,
+                              double *cols, tw_error *err)
+{
+    size_t n2 = cs->n2;
+    int32_t *slot_of = malloc(n2 * sizeof *slot_of);
+    uint8_t *ul = calloc(n2, 1);
+    if (!slot_of || !ul) {
+        free(slot_of), free(ul);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    }
+    for (size_t b = 0; b < n2; b++) slot_of[b] = -1;
+    size_t nslots = 0;
+    for (size_t p = 0; p < n; p++) {
+        uint32_t b = j[pos[p]] % (uint32_t)n2;
+        if (slot_of[b] < 0) slot_of[b] = (int32_t)nslots++;
+        ul[b] = 1;
+    }
+    tw_tensor_select sel;
+    tw_tensor_select_all(&sel);
+    narrow_slot(&sel, 0, cs->uv, n2, cs->L);
+    narrow_slot(&sel, 1, ul, n2, cs->L);
+    narrow_slot(&sel, 2, cs->ur, n2, cs->L);
+    free(ul);
+    size_t per_thread = ((size_t)cs->faces * cs->cols + nslots * cs->faces) * sizeof(double);
+    size_t budget = cs->d.cap_bytes > per_thread ? cs->d.cap_bytes - per_thread : 0;
+    gather_ctx g = {.cs = cs, .slot_of = slot_of, .limit = budget / (2 * sizeof(gathered))};
+    tw_result r = TW_OK;
+    if (sel.type_mask[0] && sel.type_mask[1] && sel.type_mask[2]) {
+        tw_error e2;
+        r = tw_tensor_foreach(cs->d.tensor, &sel, TW_FOREACH_ALL, gather_visit, &g, &e2);
+        if (r != TW_OK && !g.overflow && !g.nomem) {
+            free(slot_of);
+            free(g.e);
+            return tw_error_set(err, r, "columns: reading the tensor: %s", e2.message);
+        }
+        count_blocks(cs, &sel);
+    }
+    if (g.nomem) {
+        free(slot_of), free(g.e);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory for %zu tensor "
+                            "entries", g.cap);
+    }
+    if (g.overflow) {
+        free(slot_of), free(g.e);
+        if (nslots <= 1)
+            return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
+                                "columns: the tensor entries of one light index exceed the cap "
+                                "of %zu bytes; raise the memory cap or lower the V/rho budgets",
+                                cs->d.cap_bytes);
+        /* split where the face index changes, near the middle */
+        size_t h = n / 2;
+        while (h > 0 && j[pos[h]] % n2 == j[pos[h - 1]] % n2) h--;
+        if (h == 0) {
+            h = n / 2;
+            while (h < n && j[pos[h]] % n2 == j[pos[h - 1]] % n2) h++;
+        }
+        r = tensor_batch(cs, j, pos, h, cols, err);
+        if (r == TW_OK) r = tensor_batch(cs, j, pos + h, n - h, cols, err);
+        return r;
+    }
+    qsort(g.e, g.n, sizeof *g.e, gathered_cmp);
+    uint64_t *rowptr = calloc(cs->rows + 1, sizeof *rowptr);
+    if (!rowptr) r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    if (r == TW_OK) {
+        for (size_t a = 0; a < g.n; a++) rowptr[g.e[a].row + 1]++;
+        for (size_t q = 0; q < cs->rows; q++) rowptr[q + 1] += rowptr[q];
+        r = tensor_eval(cs, g.e, rowptr, nslots ? nslots : 1, j, pos, n, slot_of, cols, err);
+    }
+    free(rowptr);
+    free(g.e);
+    free(slot_of);
+    return r;
+}
+
+/* Sorts positions by the face index of their light index (then by position: stable). */
+static const uint32_t *sort_j;
+static size_t sort_n2;
+static int pos_cmp(const void *pa, const void *pb)
+{
+    size_t a = *(const size_t *)pa, b = *(const size_t *)pb;
+    uint32_t ba = sort_j[a] % (uint32_t)sort_n2, bb = sort_j[b] % (uint32_t)sort_n2;
+    if (ba != bb) return ba < bb ? -1 : 1;
+    return (a > b) - (a < b);
+}
+
+tw_result tw_colsrc_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
+                            tw_error *err)
+{
+    double t0 = tw_now_seconds();
+    size_t limit = (size_t)cs->faces * cs->n2;
+    for (size_t p = 0; p < n; p++)
+        if (j[p] >= limit)
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                                "columns: light index %u >= %zu (faces·N²)", j[p], limit);
+    if (n == 0) return TW_OK;
+    tw_result r;
+    if (!cs->d.tensor) {
+        r = haar_columns(cs, j, n, cols, err);
+    } else {
+        size_t *pos = malloc(n * sizeof *pos);
+        if (!pos) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+        for (size_t p = 0; p < n; p++) pos[p] = p;
+        /* qsort is not reentrant with a context; callers do not build columns concurrently
+         * on one process-wide sort, so the statics are set under a critical section */
+#pragma omp critical(tw_colsrc_sort)
+        {
+            sort_j = j;
+            sort_n2 = cs->n2;
+            qsort(pos, n, sizeof *pos, pos_cmp);
+        }
+        r = tensor_batch(cs, j, pos, n, cols, err);
+        free(pos);
+    }
+    if (r == TW_OK) {
+        cs->st.columns += n;
+        cs->st.seconds += tw_now_seconds() - t0;
+    }
+    return r;
+}
