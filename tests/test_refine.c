@@ -14,6 +14,7 @@
 #include "tests/render_tensor_util.h"
 #include "solver/bilinear_internal.h"
 #include "solver/haar_internal.h"
+#include "solver/refine/rank_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/basis.h"
 #include "triwave/dwt.h"
@@ -440,6 +441,372 @@ static void test_forward(const char *dir, const char *families, uint64_t *st)
     sys_free(&s);
 }
 
+/* ---- refinement ------------------------------------------------------------------- */
+
+/* Writes into s->obs.rgb the forward render (Haar tree, or the tensor contraction and the
+ * bilinear form) of the light with coefficients coef (3 per domain-wide index), plus
+ * Gaussian noise of standard deviation sigma (Box–Muller on the harness generator). */
+static void forward_obs(sys *s, tw_tensor *t, const double *coef, double sigma, uint64_t *st)
+{
+    tw_light light = {.dom = s->dom, .faces = tw_domain_faces(&s->dom),
+                      .side = tw_domain_side(&s->dom), .count = s->count};
+    light.coef = malloc(3 * s->count * sizeof *light.coef);
+    memcpy(light.coef, coef, 3 * s->count * sizeof *light.coef);
+    tw_haar_light hl;
+    tw_haar_rows hv, hr;
+    if (!t) {
+        tw_haar_prepare(&light, &hl, NULL);
+        tw_haar_pack(&hl, &s->v, 1, &hv, NULL);
+    }
+    for (unsigned w = 0; w < s->views; w++) {
+        tw_contracted con;
+        if (t) tw_contract_light(t, &light, &s->v, &s->rho[w], 0, (size_t)64 << 20, &con, NULL);
+        else tw_haar_pack(&hl, &s->rho[w], 1, &hr, NULL);
+        for (size_t x = 0; x < s->obs.count; x++) {
+            if (s->obs.view[x] != w) continue;
+            size_t v = s->obs.vertex[x];
+            const tw_csr *R = &s->rho[w];
+            double *out = s->obs.rgb + 3 * x;
+            if (t)
+                tw_contracted_eval(&con, s->v.idx + s->v.off[v], s->v.val + s->v.off[v],
+                                   s->v.off[v + 1] - s->v.off[v], R->idx + R->off[v],
+                                   R->val + R->off[v], R->off[v + 1] - R->off[v], out);
+            else
+                tw_haar_eval(&hl, &hv, &hr, v, out);
+        }
+        if (t) tw_contracted_free(&con);
+        else tw_haar_rows_free(&hr);
+    }
+    if (!t) {
+        tw_haar_rows_free(&hv);
+        tw_haar_free(&hl);
+    }
+    for (size_t e = 0; sigma > 0 && e < 3 * s->obs.count; e++) {
+        double u1 = th_rand_unit(st), u2 = th_rand_unit(st);
+        s->obs.rgb[e] += sigma * sqrt(-2 * log(1 - u1)) * cos(2 * M_PI * u2);
+    }
+    free(light.coef);
+}
+
+/* Default options of a test run. */
+static tw_refine_opts opts_of(tw_refine_method m, unsigned max_level, double tau)
+{
+    return (tw_refine_opts){.method = m, .max_level = max_level, .rank_tol = tau,
+                            .tol_rule = TW_TOL_FIXED, .noise_sigma = -1, .lambda = -1,
+                            .threads = 1, .mem_cap = (size_t)512 << 20};
+}
+
+/* Runs a refinement and checks it succeeded. */
+static int run_ok(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_result *res, const char *what)
+{
+    tw_error err;
+    tw_result r = tw_refine_run(cs, o, res, &err);
+    CHECK(r == TW_OK, "%s: %s", what, r ? err.message : "");
+    return r == TW_OK;
+}
+
+/* A random light on all coefficients up to node level `lev` (others 0), coarse-biased. */
+static double *rand_light(const sys *s, unsigned lev, uint64_t *st)
+{
+    size_t N = tw_domain_side(&s->dom), n2 = N * N, side = (size_t)2 << lev;
+    double *c = calloc(3 * s->count, sizeof *c);
+    for (size_t j = 0; j < s->count; j++) {
+        size_t b = j % n2, row = b / N, col = b % N;
+        if (row >= side || col >= side) continue;
+        double sc = b == 0 ? 2.0 : 1.0 / (1 + (double)(row > col ? row : col));
+        for (int k = 0; k < 3; k++) c[3 * j + k] = sc * (2 * th_rand_unit(st) - 1) + (b == 0);
+    }
+    return c;
+}
+
+/* (4) Noise-free observations of a light in the span at max_level, well posed (many random
+ * rows): the rank method keeps every coefficient and recovers them to 1e-6 relative;
+ * magnitude with the same budget and full agree; 1 and 2 threads give identical bits (8). */
+static void test_recovery(const char *dir, const char *families, uint64_t *st)
+{
+    const unsigned L = 3, maxl = 1;
+    sys s = sys_make(L, 700, 2, 48, 48, st);
+    char *path = NULL;
+    tw_tensor *t = NULL;
+    if (families) {
+        path = make_tensor(dir, "rec.twt", families, L, TW_TENSOR_SEPARABLE);
+        if (!path || tw_tensor_open(path, NULL, &t, NULL) != TW_OK) {
+            CHECK(0, "tensor %s", families);
+            free(path);
+            sys_free(&s);
+            return;
+        }
+    }
+    const char *what = families ? families : "haar closed form";
+    double *truth = rand_light(&s, maxl, st);
+    forward_obs(&s, t, truth, 0, st);
+    tw_colsrc *c1 = sys_colsrc(&s, t, 1, (size_t)64 << 20), *c2 = sys_colsrc(&s, t, 2, (size_t)64 << 20);
+    tw_refine_opts o = opts_of(TW_REFINE_RANK, maxl, 1e-3);
+    tw_refine_result r1, r2, rf;
+    int ok1 = c1 && run_ok(c1, &o, &r1, "rank");
+    o.mem_cap = (size_t)3 << 20; /* small: candidates offered in several batches */
+    int ok2 = c2 && run_ok(c2, &o, &r2, "rank, 2 threads, small memory cap");
+    if (ok1) {
+        size_t want = 6 * ((size_t)4 << (2 * maxl));
+        CHECK(r1.n == want, "%s: rank kept %zu of %zu coefficients", what, r1.n, want);
+        double e2 = 0, n2 = 0;
+        for (size_t a = 0; a < r1.n; a++)
+            for (int c = 0; c < 3; c++) {
+                double d = r1.coef[3 * a + c] - truth[3 * r1.index[a] + c];
+                e2 += d * d;
+                n2 += truth[3 * r1.index[a] + c] * truth[3 * r1.index[a] + c];
+            }
+        double rel = sqrt(e2 / n2);
+        printf("%s: noise-free recovery, %zu coefficients, cond %.3g, relative error %.2e, "
+               "residual %.2e, %zu steps\n", what, r1.n, r1.cond, rel, r1.residual, r1.steps);
+        CHECK(rel < 1e-6, "%s: recovered coefficients off by %.3g relative", what, rel);
+        CHECK(r1.steps == maxl + 2 && r1.trace[0].offered == 6 && r1.trace[1].offered == 18,
+              "%s: steps %zu, offered %zu, %zu", what, r1.steps, r1.trace[0].offered,
+              r1.trace[1].offered);
+        for (size_t a = 1; a < r1.n; a++) CHECK(r1.index[a - 1] < r1.index[a], "indices ascending");
+    }
+    if (ok1 && ok2)
+        CHECK(r1.n == r2.n && !memcmp(r1.index, r2.index, r1.n * sizeof *r1.index) &&
+                  !memcmp(r1.coef, r2.coef, 3 * r1.n * sizeof *r1.coef),
+              "%s: 1 thread / large cap and 2 threads / small cap give identical results", what);
+    o = opts_of(TW_REFINE_FULL, maxl, 0);
+    if (ok1 && run_ok(c1, &o, &rf, "full")) {
+        double worst = 0;
+        for (size_t a = 0; a < rf.n; a++)
+            for (int c = 0; c < 3; c++)
+                worst = fmax(worst, fabs(rf.coef[3 * a + c] - truth[3 * rf.index[a] + c]));
+        CHECK(worst < 1e-8 && rf.n == r1.n, "%s: full least squares recovers the light (%.2e)",
+              what, worst);
+        tw_refine_result_free(&rf);
+    }
+    if (ok1) tw_refine_result_free(&r1);
+    if (ok2) tw_refine_result_free(&r2);
+    tw_colsrc_destroy(c1);
+    tw_colsrc_destroy(c2);
+    free(truth);
+    tw_tensor_release(t);
+    if (path) unlink(path);
+    free(path);
+    sys_free(&s);
+}
+
+/* (5a) The rank test on known matrices: duplicated and dependent columns rejected, an
+ * independent one kept, the tolerance at τ, R consistent with the kept columns. */
+static void test_rank_known(uint64_t *st)
+{
+    const size_t m = 200;
+    double *rgb = malloc(3 * m * sizeof *rgb), *K = malloc(8 * m * sizeof *K);
+    for (size_t e = 0; e < 3 * m; e++) rgb[e] = th_rand_unit(st);
+    double *a = malloc(m * sizeof *a), *b = malloc(m * sizeof *b), *c = malloc(m * sizeof *c),
+           *e = malloc(m * sizeof *e);
+    for (size_t x = 0; x < m; x++)
+        a[x] = th_rand_unit(st) - 0.5, b[x] = th_rand_unit(st) - 0.5, c[x] = th_rand_unit(st) - 0.5,
+        e[x] = th_rand_unit(st) - 0.5;
+    /* e ⊥ span(a, b, c) by Gram–Schmidt in the test, unit norm */
+    double *basis[3] = {a, b, c}, q[3][200];
+    for (int k = 0; k < 3; k++) {
+        memcpy(q[k], basis[k], m * sizeof *a);
+        for (int p = 0; p < k; p++) {
+            double d = 0;
+            for (size_t x = 0; x < m; x++) d += q[p][x] * q[k][x];
+            for (size_t x = 0; x < m; x++) q[k][x] -= d * q[p][x];
+        }
+        double nn = 0;
+        for (size_t x = 0; x < m; x++) nn += q[k][x] * q[k][x];
+        for (size_t x = 0; x < m; x++) q[k][x] /= sqrt(nn);
+    }
+    for (int pass = 0; pass < 2; pass++)
+        for (int k = 0; k < 3; k++) {
+            double d = 0;
+            for (size_t x = 0; x < m; x++) d += q[k][x] * e[x];
+            for (size_t x = 0; x < m; x++) e[x] -= d * q[k][x];
+        }
+    double ne = 0;
+    for (size_t x = 0; x < m; x++) ne += e[x] * e[x];
+    for (size_t x = 0; x < m; x++) e[x] /= sqrt(ne);
+    double na = 0;
+    for (size_t x = 0; x < m; x++) na += a[x] * a[x];
+    na = sqrt(na);
+    const double tau = 1e-3;
+    tw_rank rk;
+    CHECK(tw_rank_init(&rk, m, rgb, 0, NULL) == TW_OK, "rank init");
+    /* batch 1: a, b, a again, a + 2b; batch 2: c; batch 3: a + δe with relative residual
+     * 2τ (kept) and 0.5τ (rejected) against span(a, b, c) */
+    unsigned char kept[8];
+    size_t order[8], nacc;
+    for (size_t x = 0; x < m; x++) {
+        K[x] = a[x], K[m + x] = b[x], K[2 * m + x] = a[x], K[3 * m + x] = a[x] + 2 * b[x];
+    }
+    tw_rank_offer(&rk, K, 4, tau, 1e-12, 0, kept, order, &nacc, NULL);
+    CHECK(nacc == 2 && kept[0] + kept[2] == 1 && kept[0] + kept[1] + kept[2] + kept[3] == 2,
+          "a, b, a, a+2b: two kept (%zu: %d %d %d %d)", nacc, kept[0], kept[1], kept[2], kept[3]);
+    memcpy(K, c, m * sizeof *c);
+    tw_rank_offer(&rk, K, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
+    CHECK(nacc == 1 && kept[0], "an independent column is kept");
+    for (int k = 0; k < 2; k++) {
+        double rel = k ? 0.5 * tau : 2 * tau; /* ‖δe‖/‖a + δe‖ = rel */
+        double delta = rel * na / sqrt(1 - rel * rel);
+        for (size_t x = 0; x < m; x++) K[k * m + x] = a[x] + delta * e[x];
+    }
+    tw_rank_offer(&rk, K, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
+    CHECK(nacc == 1, "relative residual 2τ is kept");
+    for (size_t x = 0; x < m; x++) K[x] = K[m + x]; /* the 0.5τ one, against 4 kept columns */
+    tw_rank_offer(&rk, K, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
+    CHECK(nacc == 0, "relative residual τ/2 is rejected");
+    memset(K, 0, m * sizeof *K);
+    tw_rank_offer(&rk, K, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
+    CHECK(nacc == 0, "a zero column is rejected");
+    /* RᵀR = qᵀq */
+    double worst = 0;
+    for (size_t i = 0; i < rk.n; i++)
+        for (size_t j = 0; j < rk.n; j++) {
+            double g = 0, h = 0;
+            for (size_t x = 0; x < m; x++) g += rk.q[i * m + x] * rk.q[j * m + x];
+            for (size_t k = 0; k <= (i < j ? i : j); k++) h += rk.r[i * rk.cap + k] * rk.r[j * rk.cap + k];
+            worst = fmax(worst, fabs(g - h));
+        }
+    double g00 = 0;
+    for (size_t x = 0; x < m; x++) g00 += rk.q[x] * rk.q[x];
+    CHECK(rk.n == 4 && worst < 1e-12 * g00, "4 kept, |RᵀR − qᵀq| = %.2e of %.2e", worst, g00);
+    /* the solve equals a normal-equation solve done here */
+    double x4[12];
+    tw_rank_solve(&rk, 1, x4, NULL, NULL);
+    double G[16] = {0}, rhs[12] = {0};
+    for (size_t i = 0; i < 4; i++)
+        for (size_t j = 0; j < 4; j++)
+            for (size_t x = 0; x < m; x++)
+                G[i * 4 + j] += rk.q[i * m + x] * rk.q[j * m + x] / (rk.scale[i] * rk.scale[j]);
+    for (size_t i = 0; i < 4; i++)
+        for (int ch = 0; ch < 3; ch++)
+            for (size_t x = 0; x < m; x++) rhs[ch * 4 + i] += rk.q[i * m + x] / rk.scale[i] * rgb[3 * x + ch];
+    for (int ch = 0; ch < 3; ch++) {
+        double A[16], bb[4];
+        memcpy(A, G, sizeof A);
+        memcpy(bb, rhs + ch * 4, sizeof bb);
+        ref_gauss_solve(A, bb, 4);
+        for (int i = 0; i < 4; i++)
+            CHECK_NEAR(x4[3 * i + ch], bb[i], 1e-6 * (1 + fabs(bb[i])), "solve coefficient %d", i);
+    }
+    tw_rank_free(&rk);
+    free(rgb), free(K), free(a), free(b), free(c), free(e);
+}
+
+/* Returns the singular values of the columns of cs for the indices idx by LAPACKE dgesvd
+ * in a malloc'd array of min(m, n); *fro2 gets ‖M‖_F². */
+static double *col_svd(tw_colsrc *cs, size_t m, const uint32_t *idx, size_t n, double *fro2)
+{
+    double *A = malloc(m * n * sizeof *A), *s = malloc(n * sizeof *s), *sup = malloc(n * sizeof *sup);
+    tw_colsrc_columns(cs, idx, n, A, NULL);
+    *fro2 = 0;
+    for (size_t e = 0; e < m * n; e++) *fro2 += A[e] * A[e];
+    LAPACKE_dgesvd(LAPACK_COL_MAJOR, 'N', 'N', (lapack_int)m, (lapack_int)n, A, (lapack_int)m, s,
+                   NULL, 1, NULL, 1, sup);
+    free(A), free(sup);
+    return s;
+}
+
+/* (5b) Lambertian convex object (V ≡ 1, ρ̃ = cos⁺ of many normals): the rank method stops
+ * at a low rank.  Bounds checked against dgesvd of the columns of every offered coefficient
+ * (the offer rule re-derived here): every offered column k_j not kept has a residual of at
+ * most max(τ‖k_j‖, τσ̂) ≤ τ·max(‖k_j‖, σ_1) against the kept span, so the rest of M after
+ * projection has Frobenius norm B ≤ τ√(‖M‖_F² + |O|σ_1²) and #{σ_i > B} ≤ kept ≤
+ * #{σ_i > 1e-10 σ_1}. */
+static void test_lambertian(uint64_t *st)
+{
+    const unsigned L = 3;
+    const size_t verts = 400, N = 8, n2 = 64, count = 384;
+    tw_domain dom;
+    tw_domain_init(&dom, TW_DOMAIN_CUBE, L);
+    tw_family *haar = NULL;
+    tw_family_create("haar", &haar, NULL);
+    sys s;
+    memset(&s, 0, sizeof s);
+    s.dom = dom, s.count = count, s.verts = verts, s.views = 1;
+    s.v.rows = s.rho[0].rows = verts;
+    s.v.off = malloc((verts + 1) * 8), s.v.idx = malloc(6 * verts * 4), s.v.val = malloc(6 * verts * 4);
+    s.rho[0].off = malloc((verts + 1) * 8);
+    s.rho[0].idx = malloc(count * verts * 4), s.rho[0].val = malloc(count * verts * 4);
+    double *tex = malloc(count * sizeof *tex), work[4096];
+    size_t nr = 0;
+    for (size_t v = 0; v < verts; v++) {
+        s.v.off[v] = 6 * v;
+        for (int f = 0; f < 6; f++) s.v.idx[6 * v + f] = (uint32_t)(f * n2), s.v.val[6 * v + f] = 1;
+        double z = 2 * th_rand_unit(st) - 1, ph = 2 * M_PI * th_rand_unit(st), rr = sqrt(1 - z * z);
+        double nrm[3] = {rr * cos(ph), rr * sin(ph), z};
+        for (size_t t = 0; t < count; t++) {
+            double d[3];
+            tw_domain_texel_center(&dom, t, d);
+            double c = d[0] * nrm[0] + d[1] * nrm[1] + d[2] * nrm[2];
+            size_t f = t / n2, b = t % n2;
+            tex[t] = c > 0 ? c / M_PI * tw_domain_texel_solid_angle(&dom, (unsigned)f,
+                                                                   (unsigned)(b / N), (unsigned)(b % N)) * n2 : 0;
+        }
+        for (int f = 0; f < 6; f++) tw_dwt2_project(haar, tex + f * n2, L, work);
+        s.rho[0].off[v] = nr;
+        for (size_t t = 0; t < count; t++)
+            if (tex[t] != 0) s.rho[0].idx[nr] = (uint32_t)t, s.rho[0].val[nr++] = (float)tex[t];
+    }
+    s.v.off[verts] = 6 * verts, s.rho[0].off[verts] = nr;
+    s.obs.count = verts;
+    s.obs.vertex = malloc(verts * 4), s.obs.view = calloc(verts, 4), s.obs.rgb = malloc(3 * verts * 8);
+    for (size_t v = 0; v < verts; v++) s.obs.vertex[v] = (uint32_t)v;
+    double *light = calloc(3 * count, sizeof *light);
+    for (int f = 0; f < 6; f++)
+        for (int c = 0; c < 3; c++) light[3 * f * n2 + c] = 1.0 + 0.1 * f;
+    light[3 * 1] = 0.5; /* some structure beyond the constant */
+    forward_obs(&s, NULL, light, 0, st);
+    tw_colsrc *cs = sys_colsrc(&s, NULL, 1, (size_t)64 << 20);
+    const double taus[2] = {0.05, 0.01};
+    for (int k = 0; cs && k < 2; k++) {
+        tw_refine_opts o = opts_of(TW_REFINE_RANK, L - 1, taus[k]);
+        tw_refine_result r;
+        if (!run_ok(cs, &o, &r, "lambertian")) continue;
+        /* offered: the φ0s, the level-0 node of a kept φ0, the children of kept nodes */
+        uint8_t *off = calloc(count, 1);
+        uint32_t *O = malloc(count * sizeof *O);
+        size_t no = 0;
+        for (int f = 0; f < 6; f++) off[f * n2] = 1;
+        for (size_t a = 0; a < r.n; a++) {
+            size_t f = r.index[a] / n2, b = r.index[a] % n2;
+            unsigned lev, type;
+            uint64_t tv, tu;
+            if (b == 0) {
+                off[f * n2 + 1] = off[f * n2 + N] = off[f * n2 + N + 1] = 1;
+                continue;
+            }
+            tw_basis2_decode(L, b, &lev, &type, &tv, &tu);
+            if (lev + 1 >= L) continue;
+            size_t sz = (size_t)2 << lev;
+            for (size_t dy = 0; dy < 2; dy++)
+                for (size_t dx = 0; dx < 2; dx++) {
+                    size_t ty = 2 * tv + dy, tx = 2 * tu + dx;
+                    off[f * n2 + ty * N + sz + tx] = off[f * n2 + (sz + ty) * N + tx] =
+                        off[f * n2 + (sz + ty) * N + sz + tx] = 1;
+                }
+        }
+        for (size_t j = 0; j < count; j++)
+            if (off[j]) O[no++] = (uint32_t)j;
+        double fro2, *sv = col_svd(cs, verts, O, no, &fro2);
+        size_t lo = 0, hi = 0, mn = no < verts ? no : verts;
+        double B = taus[k] * sqrt(fro2 + (double)no * sv[0] * sv[0]);
+        for (size_t i = 0; i < mn; i++) {
+            lo += sv[i] > B;
+            hi += sv[i] > 1e-10 * sv[0];
+        }
+        printf("lambertian (V = 1, cos+ of %zu normals), tau %g: kept %zu of %zu offered; SVD: "
+               "%zu above the bound B, %zu above 1e-10 (physics: ~9 SH dimensions)\n", verts,
+               taus[k], r.n, no, lo, hi);
+        CHECK(lo <= r.n && r.n <= hi, "lambertian tau %g: kept %zu outside [%zu, %zu]", taus[k],
+              r.n, lo, hi);
+        CHECK(r.n <= 40 && r.n < no / 2, "lambertian tau %g: low rank (%zu of %zu offered)", taus[k], r.n, no);
+        free(sv), free(off), free(O);
+        tw_refine_result_free(&r);
+    }
+    tw_colsrc_destroy(cs);
+    free(tex), free(light);
+    tw_family_destroy(haar);
+    sys_free(&s);
+}
 int main(void)
 {
     uint64_t st = th_seed();
@@ -454,6 +821,10 @@ int main(void)
     test_forward(dir, NULL, &st);
     test_forward(dir, "coif1", &st);
     test_forward(dir, "haar,coif1,coif1", &st);
+    test_rank_known(&st);
+    test_recovery(dir, NULL, &st);
+    test_recovery(dir, "coif1", &st);
+    test_lambertian(&st);
     rmdir(dir);
     return th_finish("test_refine");
 }

@@ -136,6 +136,8 @@ typedef struct tw_refine_opts {
     unsigned max_level;       /* deepest node level offered, < L (the finest wavelets) */
     size_t max_coeffs;        /* stop at this many kept coefficients (0: no cap) */
     double rank_tol;          /* τ for TW_TOL_FIXED, relative (refine.c documents to what) */
+    double rank_tol_sigma;    /* τ_σ, the tolerance relative to σ_max (refine.c); 0: the same
+                                 as τ (also when τ is chosen automatically) */
     tw_tol_rule tol_rule;     /* how τ is chosen */
     unsigned kfold;           /* folds of TW_TOL_KFOLD (default 5) */
     double noise_sigma;       /* absolute σ of the observations; < 0 unknown (estimated) */

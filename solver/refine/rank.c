@@ -1,0 +1,280 @@
+/* rank.c — the incremental rank-revealing test and the least-squares solve of the kept
+ * system, on the Gram matrix of unit-norm columns.
+ *
+ * Why the Gram form.  Each step offers a batch K of candidate columns against the n kept
+ * ones.  With q = M D (kept columns at unit norm) and RᵀR = qᵀq, the residuals of K after
+ * projection onto span(q) have the Gram matrix
+ *     S = KᵀK − ZᵀZ,   Z = R⁻ᵀ qᵀK,
+ * whose diagonal holds the squared relative residuals ‖P⊥k‖²/‖k‖² and whose pivoted Cholesky
+ * factor U (PᵀSP = UᵀU, LAPACKE dpstrf, largest residual first) is the R of a QR with
+ * column pivoting of the residuals.  The pivots that stay above τ² are the candidates kept,
+ * and the factor of the grown system is [R Z_p; 0 U_p] — no re-factorization.  All of it is
+ * BLAS3 (dgemm, dsyrk, dtrsm): 2mnk + mk² flops per batch against 8mnk for block classical
+ * Gram–Schmidt with reorthogonalization, and no m × n orthonormal basis beyond the kept
+ * columns themselves.  The price is precision: S is formed by cancellation, so relative
+ * residuals below ~1e-7 are not resolved; TW_RANK_TOL_MIN = 1e-6 is the floor of τ, and the
+ * final solve adds a corrected semi-normal step (one pass over q) that brings the solution
+ * to the accuracy of a QR solve for condition numbers up to ~1/√ε.
+ *
+ * Determinism: BLAS calls with fixed shapes in a fixed order; dpstrf breaks ties by the
+ * first index.  OpenBLAS's own threading (OPENBLAS_NUM_THREADS) is outside this file. */
+#include <cblas.h>
+#include <lapacke.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/error_internal.h"
+#include "solver/refine/rank_internal.h"
+
+/* Bytes held for q, R, atb and the scale at capacity cap. */
+static size_t held_bytes(size_t m, size_t cap)
+{
+    return (m * cap + cap * cap + 4 * cap) * sizeof(double);
+}
+
+tw_result tw_rank_init(tw_rank *rk, size_t m, const double *rgb, size_t mem_cap, tw_error *err)
+{
+    memset(rk, 0, sizeof *rk);
+    rk->m = m;
+    rk->mem_cap = mem_cap;
+    rk->b = malloc((3 * m + 1) * sizeof *rk->b);
+    if (!rk->b) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "rank: out of memory");
+    for (size_t x = 0; x < m; x++)
+        for (int c = 0; c < 3; c++) rk->b[c * m + x] = rgb[3 * x + c];
+    for (int c = 0; c < 3; c++) rk->btb[c] = cblas_ddot((int)m, rk->b + c * m, 1, rk->b + c * m, 1);
+    return TW_OK;
+}
+
+void tw_rank_free(tw_rank *rk)
+{
+    if (!rk) return;
+    free(rk->q);
+    free(rk->scale);
+    free(rk->r);
+    free(rk->atb);
+    free(rk->b);
+    memset(rk, 0, sizeof *rk);
+}
+
+size_t tw_rank_offer_bytes(const tw_rank *rk, size_t k)
+{
+    size_t grow = held_bytes(rk->m, rk->n + k) - held_bytes(rk->m, rk->n);
+    return grow + (rk->n * k + k * k + 2 * k) * sizeof(double);
+}
+
+/* Grows the capacity of rk to at least need columns (doubling, within the memory cap). */
+static tw_result rank_reserve(tw_rank *rk, size_t need, size_t extra, tw_error *err)
+{
+    if (need <= rk->cap) return TW_OK;
+    size_t cap = rk->cap ? rk->cap : 64;
+    while (cap < need) cap *= 2;
+    if (rk->mem_cap && held_bytes(rk->m, cap) + extra > rk->mem_cap) cap = need;
+    if (rk->mem_cap && held_bytes(rk->m, cap) + extra > rk->mem_cap)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
+                            "rank: %zu kept columns of %zu rows need %zu bytes over the memory "
+                            "cap of %zu; raise the cap or lower max_coeffs", need, rk->m,
+                            held_bytes(rk->m, cap) + extra, rk->mem_cap);
+    double *q = realloc(rk->q, rk->m * cap * sizeof *q);
+    if (!q) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "rank: out of memory (%zu bytes)",
+                                rk->m * cap * sizeof *q);
+    rk->q = q;
+    double *r = calloc(cap * cap, sizeof *r), *atb = calloc(3 * cap, sizeof *atb);
+    double *scale = realloc(rk->scale, cap * sizeof *scale);
+    if (!r || !atb || !scale) {
+        free(r), free(atb);
+        if (scale) rk->scale = scale;
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "rank: out of memory (%zu bytes)",
+                            cap * cap * sizeof *r);
+    }
+    rk->scale = scale;
+    for (size_t c = 0; c < rk->n; c++) memcpy(r + c * cap, rk->r + c * rk->cap, (c + 1) * sizeof *r);
+    for (int ch = 0; ch < 3; ch++) memcpy(atb + ch * cap, rk->atb + ch * rk->cap, rk->n * sizeof *atb);
+    free(rk->r);
+    free(rk->atb);
+    rk->r = r;
+    rk->atb = atb;
+    rk->cap = cap;
+    size_t held = held_bytes(rk->m, cap) + extra;
+    if (held > rk->mem_peak) rk->mem_peak = held;
+    return TW_OK;
+}
+
+/* Returns an estimate of σ_max(M_kept)² (M_kept = q D⁻¹) by 30 power iterations on
+ * D⁻¹RᵀRD⁻¹ (0 for n = 0). */
+static double rank_lambda_max(const tw_rank *rk)
+{
+    size_t n = rk->n;
+    if (n == 0) return 0;
+    double *v = malloc(n * sizeof *v), lam = 0;
+    if (!v) return 0;
+    for (size_t a = 0; a < n; a++) v[a] = 1.0 / sqrt((double)n);
+    for (int it = 0; it < 30; it++) {
+        /* v ← D⁻¹RᵀRD⁻¹v: the Gram matrix of the unscaled kept columns */
+        for (size_t a = 0; a < n; a++) v[a] /= rk->scale[a];
+        cblas_dtrmv(CblasColMajor, CblasUpper, CblasNoTrans, CblasNonUnit, (int)n, rk->r,
+                    (int)rk->cap, v, 1);
+        cblas_dtrmv(CblasColMajor, CblasUpper, CblasTrans, CblasNonUnit, (int)n, rk->r,
+                    (int)rk->cap, v, 1);
+        for (size_t a = 0; a < n; a++) v[a] /= rk->scale[a];
+        lam = cblas_dnrm2((int)n, v, 1);
+        if (!(lam > 0)) break;
+        cblas_dscal((int)n, 1.0 / lam, v, 1);
+    }
+    free(v);
+    return lam;
+}
+
+tw_result tw_rank_offer(tw_rank *rk, double *K, size_t k, double tau, double tau_sigma,
+                        size_t max_accept, unsigned char *kept, size_t *order, size_t *nacc,
+                        tw_error *err)
+{
+    *nacc = 0;
+    memset(kept, 0, k);
+    if (k == 0) return TW_OK;
+    size_t m = rk->m, n = rk->n;
+    if (tau < TW_RANK_TOL_MIN) tau = TW_RANK_TOL_MIN;
+    double *norm = malloc(k * sizeof *norm), fro2 = rk->fro2;
+    size_t *live = malloc(k * sizeof *live);
+    if (!norm || !live) {
+        free(norm), free(live);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "rank: out of memory");
+    }
+    double cmax = 0;
+    for (size_t c = 0; c < k; c++) {
+        norm[c] = cblas_dnrm2((int)m, K + c * m, 1);
+        fro2 += norm[c] * norm[c];
+        cmax = fmax(cmax, norm[c]);
+    }
+    /* σ̂_max: the kept part's by power iteration on RᵀR, at least the largest candidate */
+    double smax = fmax(sqrt(rank_lambda_max(rk)), cmax);
+    /* numerically zero columns (‖k‖ ≤ 1e-12·‖[M K]‖_F) go first; each other column is
+     * scaled by w = 1/max(τ‖k‖, τ_σ σ̂_max), so that "residual above both tolerances" is
+     * the uniform pivot test ‖r‖²w² > 1 of dpstrf */
+    size_t kl = 0;
+    for (size_t c = 0; c < k; c++) {
+        if (!(norm[c] > 1e-12 * sqrt(fro2))) continue;
+        double w = 1.0 / fmax(tau * norm[c], tau_sigma * smax);
+        cblas_dscal((int)m, w, K + c * m, 1);
+        if (kl != c) memcpy(K + kl * m, K + c * m, m * sizeof *K);
+        norm[kl] = w;
+        live[kl++] = c;
+    }
+    tw_result res = TW_OK;
+    size_t extra = (n * kl + kl * kl + 2 * kl) * sizeof(double);
+    double *W = NULL, *S = NULL;
+    lapack_int *piv = NULL;
+    if (kl == 0) goto done;
+    res = rank_reserve(rk, n + kl, extra, err);
+    if (res != TW_OK) goto done;
+    W = malloc((n * kl + 1) * sizeof *W);
+    S = malloc(kl * kl * sizeof *S);
+    piv = malloc(kl * sizeof *piv);
+    if (!W || !S || !piv) {
+        res = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "rank: out of memory for %zu candidates", kl);
+        goto done;
+    }
+    /* S = KᵀK − ZᵀZ with Z = R⁻ᵀ qᵀK */
+    cblas_dsyrk(CblasColMajor, CblasUpper, CblasTrans, (int)kl, (int)m, 1.0, K, (int)m, 0.0, S,
+                (int)kl);
+    if (n) {
+        cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, (int)n, (int)kl, (int)m, 1.0, rk->q,
+                    (int)m, K, (int)m, 0.0, W, (int)n);
+        cblas_dtrsm(CblasColMajor, CblasLeft, CblasUpper, CblasTrans, CblasNonUnit, (int)n,
+                    (int)kl, 1.0, rk->r, (int)rk->cap, W, (int)n);
+        cblas_dsyrk(CblasColMajor, CblasUpper, CblasTrans, (int)kl, (int)n, -1.0, W, (int)n, 1.0,
+                    S, (int)kl);
+    }
+    lapack_int rank = 0;
+    lapack_int info = LAPACKE_dpstrf(LAPACK_COL_MAJOR, 'U', (lapack_int)kl, S, (lapack_int)kl,
+                                     piv, &rank, 1.0);
+    if (info < 0) {
+        res = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "rank: dpstrf argument %d", (int)-info);
+        goto done;
+    }
+    /* dpstrf stops at the first pivot <= tol, so every pivot before rank is above it */
+    size_t acc = (size_t)rank;
+    if (max_accept && acc > max_accept) acc = max_accept;
+    size_t cap = rk->cap;
+    for (size_t t = 0; t < acc; t++) {
+        size_t p = (size_t)piv[t] - 1, c = live[p];
+        memcpy(rk->q + (n + t) * m, K + p * m, m * sizeof *K);
+        rk->scale[n + t] = norm[p];
+        double *col = rk->r + (n + t) * cap;
+        for (size_t a = 0; a < n; a++) col[a] = W[p * n + a];
+        for (size_t a = 0; a <= t; a++) col[n + a] = S[t * kl + a];
+        kept[c] = 1;
+        order[t] = c;
+        rk->fro2 += 1.0 / (norm[p] * norm[p]) * cblas_ddot((int)m, K + p * m, 1, K + p * m, 1);
+    }
+    if (acc)
+        cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, (int)acc, 3, (int)m, 1.0,
+                    rk->q + n * m, (int)m, rk->b, (int)m, 0.0, rk->atb + n, (int)cap);
+    rk->n = n + acc;
+    *nacc = acc;
+done:
+    free(norm), free(live), free(W), free(S), free(piv);
+    return res;
+}
+
+/* Solves RᵀR y = c in place for the 3 columns of c (leading dimension ld). */
+static void chol_solve(const tw_rank *rk, double *c, size_t ld)
+{
+    cblas_dtrsm(CblasColMajor, CblasLeft, CblasUpper, CblasTrans, CblasNonUnit, (int)rk->n, 3, 1.0,
+                rk->r, (int)rk->cap, c, (int)ld);
+    cblas_dtrsm(CblasColMajor, CblasLeft, CblasUpper, CblasNoTrans, CblasNonUnit, (int)rk->n, 3,
+                1.0, rk->r, (int)rk->cap, c, (int)ld);
+}
+
+tw_result tw_rank_solve(const tw_rank *rk, int refine, double *x, double rss[3], tw_error *err)
+{
+    size_t n = rk->n, m = rk->m;
+    double out[3] = {rk->btb[0], rk->btb[1], rk->btb[2]};
+    if (n == 0) {
+        if (rss) memcpy(rss, out, sizeof out);
+        return TW_OK;
+    }
+    double *y = malloc(3 * n * sizeof *y), *res = refine ? malloc(3 * m * sizeof *res) : NULL,
+           *c = refine ? malloc(3 * n * sizeof *c) : NULL;
+    if (!y || (refine && (!res || !c))) {
+        free(y), free(res), free(c);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "rank: out of memory for the solve");
+    }
+    for (int ch = 0; ch < 3; ch++) memcpy(y + ch * n, rk->atb + ch * rk->cap, n * sizeof *y);
+    cblas_dtrsm(CblasColMajor, CblasLeft, CblasUpper, CblasTrans, CblasNonUnit, (int)n, 3, 1.0,
+                rk->r, (int)rk->cap, y, (int)n);
+    for (int ch = 0; ch < 3; ch++) {
+        double s = cblas_ddot((int)n, y + ch * n, 1, y + ch * n, 1);
+        out[ch] = fmax(rk->btb[ch] - s, 0.0);
+    }
+    cblas_dtrsm(CblasColMajor, CblasLeft, CblasUpper, CblasNoTrans, CblasNonUnit, (int)n, 3, 1.0,
+                rk->r, (int)rk->cap, y, (int)n);
+    if (refine) {
+        for (int pass = 0; pass < 2; pass++) {
+            memcpy(res, rk->b, 3 * m * sizeof *res);
+            cblas_dgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, (int)m, 3, (int)n, -1.0, rk->q,
+                        (int)m, y, (int)n, 1.0, res, (int)m);
+            if (pass == 1) break;
+            cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, (int)n, 3, (int)m, 1.0, rk->q,
+                        (int)m, res, (int)m, 0.0, c, (int)n);
+            chol_solve(rk, c, n);
+            cblas_daxpy((int)(3 * n), 1.0, c, 1, y, 1);
+        }
+        for (int ch = 0; ch < 3; ch++)
+            out[ch] = cblas_ddot((int)m, res + ch * m, 1, res + ch * m, 1);
+    }
+    for (size_t t = 0; t < n; t++)
+        for (int ch = 0; ch < 3; ch++) x[3 * t + ch] = y[ch * n + t] * rk->scale[t];
+    if (rss) memcpy(rss, out, sizeof out);
+    free(y), free(res), free(c);
+    return TW_OK;
+}
+
+double tw_rank_cond(const tw_rank *rk)
+{
+    if (rk->n == 0) return 1.0;
+    double rcond = 0;
+    lapack_int info = LAPACKE_dtrcon(LAPACK_COL_MAJOR, '1', 'U', 'N', (lapack_int)rk->n, rk->r,
+                                     (lapack_int)rk->cap, &rcond);
+    return info == 0 && rcond > 0 ? 1.0 / rcond : INFINITY;
+}
