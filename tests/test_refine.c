@@ -807,6 +807,252 @@ static void test_lambertian(uint64_t *st)
     tw_family_destroy(haar);
     sys_free(&s);
 }
+/* The thin SVD of the columns of cs for every light index (dgesvd), with β = Uᵀb and
+ * perp = ‖b‖² − ‖β‖², for the Tikhonov references. */
+typedef struct svd_ref {
+    size_t m, n;            /* rows, columns */
+    double *U, *s, *Vt;     /* m × n, n, n × n */
+    double *beta;           /* n × 3 */
+    double perp;            /* ‖b‖² − ‖Uᵀb‖² */
+} svd_ref;
+
+static svd_ref svd_make(tw_colsrc *cs, const sys *s)
+{
+    svd_ref r = {.m = s->obs.count, .n = s->count};
+    size_t m = r.m, n = r.n;
+    double *A = all_columns(cs, m, n), *sup = malloc(n * sizeof *sup);
+    r.U = malloc(m * n * sizeof *r.U), r.s = malloc(n * sizeof *r.s), r.Vt = malloc(n * n * sizeof *r.Vt);
+    r.beta = calloc(3 * n, sizeof *r.beta);
+    LAPACKE_dgesvd(LAPACK_COL_MAJOR, 'S', 'S', (lapack_int)m, (lapack_int)n, A, (lapack_int)m, r.s,
+                   r.U, (lapack_int)m, r.Vt, (lapack_int)n, sup);
+    double bb = 0, cc = 0;
+    for (int c = 0; c < 3; c++)
+        for (size_t x = 0; x < m; x++) bb += s->obs.rgb[3 * x + c] * s->obs.rgb[3 * x + c];
+    for (size_t i = 0; i < n; i++)
+        for (int c = 0; c < 3; c++) {
+            double v = 0;
+            for (size_t x = 0; x < m; x++) v += r.U[i * m + x] * s->obs.rgb[3 * x + c];
+            r.beta[c * n + i] = v;
+            cc += v * v;
+        }
+    r.perp = bb - cc;
+    free(A), free(sup);
+    return r;
+}
+
+static void svd_free(svd_ref *r)
+{
+    free(r->U), free(r->s), free(r->Vt), free(r->beta);
+}
+
+/* Σ_c ‖M L_λ − b_c‖² and the GCV function from the test's SVD. */
+static double ref_rss(const svd_ref *r, double lam)
+{
+    double v = r->perp;
+    for (size_t i = 0; i < r->n; i++) {
+        double f = r->s[i] * r->s[i] / (r->s[i] * r->s[i] + lam);
+        for (int c = 0; c < 3; c++) v += pow((1 - f) * r->beta[c * r->n + i], 2);
+    }
+    return v;
+}
+
+static double ref_gcv(const svd_ref *r, double lam)
+{
+    double tr = 0;
+    for (size_t i = 0; i < r->n; i++) tr += r->s[i] * r->s[i] / (r->s[i] * r->s[i] + lam);
+    return ref_rss(r, lam) / pow((double)r->m - tr, 2);
+}
+
+/* (6) Tikhonov's λ by GCV against a dense scan of the GCV function of the test's own SVD,
+ * its coefficients against the closed form V diag(s/(s²+λ)) Uᵀb, the discrepancy λ
+ * against ‖r‖² = 3mσ²; the rank method's discrepancy rule picks the largest τ of its grid
+ * whose misfit is within the bound. */
+static void test_tikhonov(uint64_t *st)
+{
+    const unsigned L = 2;
+    sys s = sys_make(L, 150, 2, 20, 20, st);
+    double *truth = rand_light(&s, 1, st), sigma = 0.02;
+    forward_obs(&s, NULL, truth, sigma, st);
+    tw_colsrc *cs = sys_colsrc(&s, NULL, 1, (size_t)64 << 20);
+    svd_ref R = svd_make(cs, &s);
+    double lo = log(R.s[R.n - 1] * R.s[R.n - 1] * 1e-4), hi = log(R.s[0] * R.s[0] * 1e2), bl = 0,
+           bv = INFINITY;
+    for (int k = 0; k <= 20000; k++) {
+        double l = exp(lo + (hi - lo) * k / 20000), v = ref_gcv(&R, l);
+        if (v < bv) bv = v, bl = l;
+    }
+    tw_refine_opts o = opts_of(TW_REFINE_TIKHONOV, L - 1, 0);
+    tw_refine_result r;
+    if (run_ok(cs, &o, &r, "tikhonov gcv")) {
+        printf("tikhonov: GCV lambda %.6g (test scan %.6g), GCV %.8g vs %.8g\n", r.lambda, bl,
+               ref_gcv(&R, r.lambda), bv);
+        CHECK(ref_gcv(&R, r.lambda) <= bv * (1 + 1e-9) && fabs(log(r.lambda / bl)) < 0.01,
+              "GCV lambda %g vs the test's %g", r.lambda, bl);
+        CHECK(strstr(r.tol_reason, "cross-validation") != NULL, "reason: %s", r.tol_reason);
+        double worst = 0, scale = 0;
+        for (size_t a = 0; a < R.n; a++)
+            for (int c = 0; c < 3; c++) {
+                double v = 0;
+                for (size_t i = 0; i < R.n; i++)
+                    v += R.Vt[a * R.n + i] * R.s[i] / (R.s[i] * R.s[i] + r.lambda) * R.beta[c * R.n + i];
+                worst = fmax(worst, fabs(r.coef[3 * a + c] - v));
+                scale = fmax(scale, fabs(v));
+            }
+        CHECK(worst < 1e-8 * scale && r.n == R.n, "tikhonov coefficients vs the closed form (%.2e)",
+              worst);
+        tw_refine_result_free(&r);
+    }
+    o.noise_sigma = sigma;
+    if (run_ok(cs, &o, &r, "tikhonov discrepancy")) {
+        double want = 3.0 * (double)R.m * sigma * sigma, got = ref_rss(&R, r.lambda);
+        CHECK(fabs(got - want) < 1e-6 * want, "discrepancy lambda %g: rss %.9g vs 3m sigma^2 %.9g",
+              r.lambda, got, want);
+        tw_refine_result_free(&r);
+    }
+    /* the rank method's discrepancy rule */
+    static const double grid[] = {0.5, 0.3, 0.2, 0.1, 0.05, 0.03, 0.02, 0.01, 0.005, 0.002, 0.001, 1e-4};
+    o = opts_of(TW_REFINE_RANK, L - 1, 0);
+    o.tol_rule = TW_TOL_DISCREPANCY;
+    o.noise_sigma = sigma;
+    double bb = 0;
+    for (size_t e = 0; e < 3 * s.obs.count; e++) bb += s.obs.rgb[e] * s.obs.rgb[e];
+    double bound = 3.0 * (double)s.obs.count * sigma * sigma * (1 + 2 * sqrt(2.0 / (3.0 * (double)s.obs.count)));
+    if (run_ok(cs, &o, &r, "rank discrepancy")) {
+        double rss = r.residual * r.residual * bb;
+        printf("rank, discrepancy: tau %g, %zu coefficients, misfit %.4f (bound %.4f): %s\n", r.tol,
+               r.n, rss / (3.0 * s.obs.count * sigma * sigma), bound / (3.0 * s.obs.count * sigma * sigma),
+               r.tol_reason);
+        CHECK(rss <= bound * (1 + 1e-9), "discrepancy tau %g: rss %g over the bound %g", r.tol, rss, bound);
+        size_t g = 0;
+        while (g < 12 && grid[g] != r.tol) g++;
+        CHECK(g < 12, "tau %g from the grid", r.tol);
+        if (g > 0 && g < 12) {
+            tw_refine_opts f = opts_of(TW_REFINE_RANK, L - 1, grid[g - 1]);
+            tw_refine_result rp;
+            if (run_ok(cs, &f, &rp, "rank at the previous tau")) {
+                double rp2 = rp.residual * rp.residual * bb;
+                CHECK(rp2 > bound, "the larger tau %g does not fit: rss %g <= %g", grid[g - 1], rp2, bound);
+                tw_refine_result_free(&rp);
+            }
+        }
+        tw_refine_result_free(&r);
+    }
+    o.noise_sigma = -1; /* estimated */
+    if (run_ok(cs, &o, &r, "rank discrepancy, sigma estimated")) {
+        printf("rank, discrepancy with estimated sigma: sigma %.4g (true %.4g), tau %g, %zu coefficients\n",
+               r.sigma, sigma, r.tol, r.n);
+        CHECK(fabs(r.sigma - sigma) < 0.3 * sigma, "estimated sigma %g vs %g", r.sigma, sigma);
+        tw_refine_result_free(&r);
+    }
+    o.tol_rule = TW_TOL_KFOLD;
+    o.kfold = 3;
+    if (run_ok(cs, &o, &r, "rank kfold")) {
+        CHECK(strstr(r.tol_reason, "kfold") && r.n > 0, "kfold: %s", r.tol_reason);
+        tw_refine_result_free(&r);
+    }
+    o = opts_of(TW_REFINE_MAGNITUDE, L - 1, 0.05);
+    o.max_coeffs = 40;
+    if (run_ok(cs, &o, &r, "magnitude")) {
+        CHECK(r.n <= 40 && r.n >= 20, "magnitude: %zu coefficients for a budget of 40", r.n);
+        tw_refine_result_free(&r);
+    }
+    o = opts_of(TW_REFINE_GRADIENT, L - 1, 0.05);
+    tw_error err;
+    CHECK(tw_refine_run(cs, &o, &r, &err) == TW_ERR_UNSUPPORTED && strstr(err.message, "gradient"),
+          "gradient refused until built: %s", err.message);
+    o = opts_of(TW_REFINE_RANK, L, 0.05);
+    CHECK(tw_refine_run(cs, &o, &r, &err) == TW_ERR_INVALID_ARGUMENT && strstr(err.message, "max_level"),
+          "max_level = L refused: %s", err.message);
+    svd_free(&R);
+    tw_colsrc_destroy(cs);
+    free(truth);
+    sys_free(&s);
+}
+
+/* Returns Σ ‖M x − b‖² over the observations of s for coefficients x on idx (n). */
+static double direct_rss(tw_colsrc *cs, const sys *s, const uint32_t *idx, size_t n, const double *x)
+{
+    size_t m = s->obs.count;
+    double *A = malloc(m * n * sizeof *A), rss = 0;
+    tw_colsrc_columns(cs, idx, n, A, NULL);
+    for (size_t xx = 0; xx < m; xx++)
+        for (int c = 0; c < 3; c++) {
+            double p = -s->obs.rgb[3 * xx + c];
+            for (size_t a = 0; a < n; a++) p += A[a * m + xx] * x[3 * a + c];
+            rss += p * p;
+        }
+    free(A);
+    return rss;
+}
+
+/* (7) --nonneg: the texels of the result are ≥ 0, and its residual is no worse than that of
+ * the unconstrained solution's texels clamped at 0, projected onto the kept coefficients
+ * and lifted to feasibility by each face's φ0 (a feasible point built here). */
+static void test_nonneg(uint64_t *st)
+{
+    const unsigned L = 3;
+    sys s = sys_make(L, 300, 2, 40, 40, st);
+    double *truth = rand_light(&s, 1, st);
+    for (unsigned f = 0; f < 6; f++)
+        for (int c = 0; c < 3; c++) truth[3 * f * 64 + c] = 0.3; /* dim: negative texels */
+    forward_obs(&s, NULL, truth, 0.01, st);
+    tw_colsrc *cs = sys_colsrc(&s, NULL, 1, (size_t)64 << 20);
+    tw_family *haar = NULL;
+    tw_family_create("haar", &haar, NULL);
+    tw_refine_opts o = opts_of(TW_REFINE_RANK, 1, 1e-3);
+    tw_refine_result u, nn;
+    int ok = cs && run_ok(cs, &o, &u, "unconstrained");
+    o.nonneg = 1;
+    ok = ok && run_ok(cs, &o, &nn, "nonneg");
+    if (ok) {
+        size_t T = s.count;
+        double *tex = malloc(3 * T * sizeof *tex), lo = 0, hi = 0, work[4096];
+        tw_refine_texels(&nn, haar, tex, NULL);
+        for (size_t e = 0; e < 3 * T; e++) lo = fmin(lo, tex[e]), hi = fmax(hi, fabs(tex[e]));
+        printf("nonneg: unconstrained %zu negative texels (energy %.3g), nonneg %zu, min texel "
+               "%.3g of %.3g; residual %.6g vs %.6g\n", u.negative_texels, u.negative_energy,
+               nn.negative_texels, lo, hi, nn.residual, u.residual);
+        CHECK(u.negative_texels > 0, "the test light has negative texels unconstrained");
+        CHECK(lo >= -1e-12 * hi && nn.negative_texels == 0, "nonneg: min texel %g", lo);
+        CHECK(nn.n == u.n && !memcmp(nn.index, u.index, u.n * sizeof *u.index), "same kept set");
+        double bb = 0;
+        for (size_t e = 0; e < 3 * s.obs.count; e++) bb += s.obs.rgb[e] * s.obs.rgb[e];
+        double rn = direct_rss(cs, &s, nn.index, nn.n, nn.coef);
+        CHECK_NEAR(sqrt(rn / bb), nn.residual, 1e-6, "nonneg residual as reported");
+        /* the projected unconstrained solution, made feasible here */
+        tw_refine_texels(&u, haar, tex, NULL);
+        double *xp = malloc(3 * u.n * sizeof *xp), a[64];
+        for (int c = 0; c < 3; c++)
+            for (unsigned f = 0; f < 6; f++) {
+                for (size_t t = 0; t < 64; t++) a[t] = fmax(tex[3 * (f * 64 + t) + c], 0);
+                tw_dwt2_project(haar, a, L, work);
+                for (size_t e = 0; e < u.n; e++)
+                    if (u.index[e] / 64 == f) xp[3 * e + c] = a[u.index[e] % 64];
+            }
+        tw_refine_result pr = u;
+        pr.coef = xp;
+        tw_refine_texels(&pr, haar, tex, NULL);
+        for (size_t e = 0; e < u.n; e++) {
+            if (u.index[e] % 64) continue;
+            unsigned f = u.index[e] / 64;
+            for (int c = 0; c < 3; c++) {
+                double m0 = 0;
+                for (size_t t = 0; t < 64; t++) m0 = fmin(m0, tex[3 * (f * 64 + t) + c]);
+                xp[3 * e + c] -= m0;
+            }
+        }
+        double rp = direct_rss(cs, &s, u.index, u.n, xp);
+        CHECK(rn <= rp * (1 + 1e-9), "nonneg rss %.9g no worse than the projected solution's %.9g",
+              rn, rp);
+        free(xp), free(tex);
+    }
+    if (ok) tw_refine_result_free(&u), tw_refine_result_free(&nn);
+    tw_family_destroy(haar);
+    tw_colsrc_destroy(cs);
+    free(truth);
+    sys_free(&s);
+}
+
 int main(void)
 {
     uint64_t st = th_seed();
@@ -825,6 +1071,8 @@ int main(void)
     test_recovery(dir, NULL, &st);
     test_recovery(dir, "coif1", &st);
     test_lambertian(&st);
+    test_tikhonov(&st);
+    test_nonneg(&st);
     rmdir(dir);
     return th_finish("test_refine");
 }

@@ -22,7 +22,7 @@
  * Choosing τ (tol_rule):
  *   - fixed: rank_tol.
  *   - discrepancy: σ is noise_sigma when known (≥ 0); otherwise it is estimated from a
- *     generously refined fit (τ = 1e-4, at most min(m/4, faces·4^(max_level+1)) columns):
+ *     generously refined fit (τ = 1e-4, at most min(m/2, faces·4^(max_level+1)) columns):
  *     σ̂² = ‖M L − b‖²/(3(m − n)), the unbiased estimate when that fit captures the signal.
  *     Then τ runs down the grid 0.5, 0.3, 0.2, 0.1, 0.05, 0.03, 0.02, 0.01, 0.005, 0.002,
  *     0.001, 1e-4 and the first (largest) τ whose fit has ‖M L − b‖² ≤ 3mσ²(1 + 2√(2/(3m)))
@@ -408,7 +408,7 @@ static tw_result estimate_sigma(tw_colsrc *cs, const tw_refine_opts *o, double *
 {
     const tw_system_desc *d = tw_colsrc_desc(cs);
     size_t m = d->obs->count, lim = (size_t)tw_domain_faces(&d->dom) << (2 * (o->max_level + 1));
-    if (lim > m / 4) lim = m / 4;
+    if (lim > m / 2) lim = m / 2;
     run_cfg cfg = {.tau = TAU_GENEROUS, .budget = lim ? lim : 1, .sigma = -1};
     run r;
     tw_result res = run_tree(cs, o, &cfg, &r, err);

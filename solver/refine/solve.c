@@ -204,9 +204,13 @@ tw_result tw_refine_nonneg(const tw_domain *dom, const tw_family *fam, const uin
         if (idx[a] % s.n2) continue;
         size_t f = idx[a] / s.n2;
         for (int c = 0; c < 3; c++) {
-            double lo = 0;
-            for (size_t q = 0; q < s.n2; q++) lo = fmin(lo, t[3 * (f * s.n2 + q) + c]);
-            x[3 * a + c] -= lo;
+            double lo = 0, hi = 0;
+            for (size_t q = 0; q < s.n2; q++) {
+                lo = fmin(lo, t[3 * (f * s.n2 + q) + c]);
+                hi = fmax(hi, fabs(t[3 * (f * s.n2 + q) + c]));
+            }
+            /* a margin of 1e-13 of the face's largest texel covers the synthesis rounding */
+            if (lo < 0) x[3 * a + c] += -lo + 1e-13 * hi;
         }
     }
 done:
