@@ -28,7 +28,11 @@
  * on: scatter V and ρ̃ into dense face arrays, inverse Haar to the finest scaling
  * coefficients c (texel value c·2^L), multiply (product coefficient c_V·c_ρ·2^L), forward
  * Haar, read the requested entries: O(4^L) per face, the same for one column or all of the
- * face's columns, so a request should batch as many as the caller can hold.
+ * face's columns.  So on the first request every observation's row is computed once and
+ * its nonzeros cached (≈ |V ∪ ρ̃ ∪ ancestors of their common nodes| per row: the closed
+ * form's support, a few hundred of the 6·4^L entries) when they fit in cap_bytes; later
+ * requests scatter the requested entries of the cached rows, O(nnz) per observation.
+ * Without room for the cache, each request recomputes the transforms.
  *
  * Determinism: each observation is computed by one thread in a fixed order, so the columns
  * do not depend on the thread count. */
@@ -51,6 +55,10 @@ struct tw_colsrc {
     size_t rows, cols;       /* |U_V|, |U_ρ| */
     uint8_t *uv, *ur;        /* n2 flags: b used by some V / ρ̃ row (owned) */
     uint8_t *seen;           /* tensor path: per stored block, decoded already (owned) */
+    int cached;              /* Haar path: 0 not tried, 1 rows cached, −1 they do not fit */
+    uint64_t *roff;          /* Haar path: count + 1 offsets of the cached rows (owned) */
+    uint32_t *ridx;          /* Haar path: light indices of the rows' nonzeros (owned) */
+    double *rval;            /* Haar path: their values (owned) */
     size_t nblocks;          /* blocks in the tensor */
     tw_colsrc_stats st;      /* counters */
 };
@@ -168,6 +176,9 @@ void tw_colsrc_destroy(tw_colsrc *cs)
     free(cs->uv);
     free(cs->ur);
     free(cs->seen);
+    free(cs->roff);
+    free(cs->ridx);
+    free(cs->rval);
     free(cs);
 }
 
@@ -224,26 +235,150 @@ static size_t scatter_face(const tw_csr *c, size_t r, unsigned f, size_t n2, dou
     return got;
 }
 
+/* Computes the Haar product transform of observation x on face f into a (n2; b, t
+ * scratch); returns 0 when V or ρ̃ has no entry on the face (the row is 0 there). */
+static int haar_face_row(const tw_colsrc *cs, size_t x, unsigned f, double *a, double *b,
+                         double *t)
+{
+    const tw_system_desc *d = &cs->d;
+    size_t vtx = d->obs->vertex[x], n2 = cs->n2, N = cs->side;
+    memset(a, 0, 2 * n2 * sizeof *a);
+    if (!scatter_face(d->v, vtx, f, n2, a) || !scatter_face(d->rho[d->obs->view[x]], vtx, f, n2, b))
+        return 0;
+    haar_inverse(a, N, t);
+    haar_inverse(b, N, t);
+    double amp = (double)N;
+    for (size_t q = 0; q < n2; q++) a[q] *= b[q] * amp;
+    haar_forward(a, N, t);
+    return 1;
+}
+
+/* Caches every observation's row (its nonzero Haar product coefficients over all faces) if
+ * they fit in cap_bytes; sets cs->cached to 1 or −1. */
+static void haar_cache(tw_colsrc *cs)
+{
+    const tw_system_desc *d = &cs->d;
+    size_t count = d->obs->count, n2 = cs->n2, limit = d->cap_bytes / 12;
+    unsigned F = cs->faces;
+    cs->cached = -1;
+    uint32_t *nnz = calloc(count + 1, sizeof *nnz);
+    if (!nnz) return;
+    unsigned nt = d->threads ? d->threads : 1;
+    /* per thread: a contiguous range of observations into its own buffer, in order */
+    uint32_t **ti = calloc(nt, sizeof *ti);
+    double **tv = calloc(nt, sizeof *tv);
+    size_t *tn = calloc(nt, sizeof *tn);
+    int failed = !ti || !tv || !tn;
+    size_t total = 0;
+    if (!failed) {
+#pragma omp parallel num_threads(nt) reduction(+ : total)
+        {
+            unsigned me = (unsigned)omp_get_thread_num(), all = (unsigned)omp_get_num_threads();
+            size_t x0 = count * me / all, x1 = count * (me + 1) / all, cap = 0, n = 0;
+            double *a = malloc(3 * n2 * sizeof *a);
+            uint32_t *bi = NULL;
+            double *bv = NULL;
+            int bad = !a;
+            for (size_t x = x0; x < x1 && !bad; x++) {
+                for (unsigned f = 0; f < F && !bad; f++) {
+                    if (!haar_face_row(cs, x, f, a, a + n2, a + 2 * n2)) continue;
+                    for (size_t q = 0; q < n2; q++) {
+                        if (a[q] == 0.0) continue;
+                        if (n == cap) {
+                            size_t nc = cap ? 2 * cap : 65536;
+                            uint32_t *ni = realloc(bi, nc * sizeof *ni);
+                            double *nv = ni ? realloc(bv, nc * sizeof *nv) : NULL;
+                            if (ni) bi = ni;
+                            if (nv) bv = nv;
+                            if (!ni || !nv) {
+                                bad = 1;
+                                break;
+                            }
+                            cap = nc;
+                        }
+                        bi[n] = (uint32_t)(f * n2 + q);
+                        bv[n++] = a[q];
+                        nnz[x]++;
+                    }
+                }
+                /* give up early when the rows cannot fit */
+                if (n > limit) bad = 1;
+            }
+            free(a);
+            ti[me] = bi;
+            tv[me] = bv;
+            tn[me] = bad ? (size_t)-1 : n;
+            total += bad ? limit + 1 : n;
+            (void)all;
+        }
+    }
+    if (!failed && total <= limit) {
+        cs->roff = malloc((count + 1) * sizeof *cs->roff);
+        cs->ridx = malloc((total + 1) * sizeof *cs->ridx);
+        cs->rval = malloc((total + 1) * sizeof *cs->rval);
+        if (cs->roff && cs->ridx && cs->rval) {
+            cs->roff[0] = 0;
+            for (size_t x = 0; x < count; x++) cs->roff[x + 1] = cs->roff[x] + nnz[x];
+            size_t at = 0;
+            for (unsigned k = 0; k < nt; k++) {
+                if (!tn[k] || tn[k] == (size_t)-1) continue;
+                memcpy(cs->ridx + at, ti[k], tn[k] * sizeof *cs->ridx);
+                memcpy(cs->rval + at, tv[k], tn[k] * sizeof *cs->rval);
+                at += tn[k];
+            }
+            cs->cached = 1;
+        } else {
+            free(cs->roff), free(cs->ridx), free(cs->rval);
+            cs->roff = NULL, cs->ridx = NULL, cs->rval = NULL;
+        }
+    }
+    for (unsigned k = 0; ti && tv && k < nt; k++) free(ti[k]), free(tv[k]);
+    free(ti), free(tv), free(tn), free(nnz);
+}
+
+/* The Haar path from the cached rows: scatter each row's requested entries. */
+static tw_result haar_columns_cached(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
+                                     tw_error *err)
+{
+    size_t count = cs->d.obs->count, total = (size_t)cs->faces * cs->n2;
+    int32_t *pos = malloc(total * sizeof *pos);
+    if (!pos) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    for (size_t q = 0; q < total; q++) pos[q] = -1;
+    for (size_t p = 0; p < n; p++)
+        if (pos[j[p]] < 0) pos[j[p]] = (int32_t)p;
+#pragma omp parallel for num_threads(cs->d.threads ? cs->d.threads : 1) schedule(static)
+    for (size_t p = 0; p < n; p++) memset(cols + p * count, 0, count * sizeof *cols);
+#pragma omp parallel for num_threads(cs->d.threads ? cs->d.threads : 1) schedule(dynamic, 256)
+    for (size_t x = 0; x < count; x++)
+        for (uint64_t e = cs->roff[x]; e < cs->roff[x + 1]; e++) {
+            int32_t p = pos[cs->ridx[e]];
+            if (p >= 0) cols[(size_t)p * count + x] = cs->rval[e];
+        }
+    for (size_t p = 0; p < n; p++) /* a light index requested twice */
+        if (pos[j[p]] != (int32_t)p) memcpy(cols + p * count, cols + (size_t)pos[j[p]] * count,
+                                            count * sizeof *cols);
+    free(pos);
+    return TW_OK;
+}
+
 /* The Haar path: see the file header. */
 static tw_result haar_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
                               tw_error *err)
 {
+    if (cs->cached == 0) haar_cache(cs);
+    if (cs->cached == 1) return haar_columns_cached(cs, j, n, cols, err);
     const tw_system_desc *d = &cs->d;
-    size_t count = d->obs->count, n2 = cs->n2, N = cs->side;
+    size_t count = d->obs->count, n2 = cs->n2;
     unsigned F = cs->faces;
     /* candidates grouped per face: order[] lists positions sorted by face */
     size_t *order = malloc((n ? n : 1) * sizeof *order), *fstart = calloc(F + 1, sizeof *fstart);
-    if (!order || !fstart) {
-        free(order), free(fstart);
+    size_t *fill = calloc(F, sizeof *fill);
+    if (!order || !fstart || !fill) {
+        free(order), free(fstart), free(fill);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
     }
     for (size_t p = 0; p < n; p++) fstart[j[p] / n2 + 1]++;
     for (unsigned f = 0; f < F; f++) fstart[f + 1] += fstart[f];
-    size_t *fill = calloc(F, sizeof *fill);
-    if (!fill) {
-        free(order), free(fstart);
-        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
-    }
     for (size_t p = 0; p < n; p++) {
         unsigned f = j[p] / (uint32_t)n2;
         order[fstart[f] + fill[f]++] = p;
@@ -252,7 +387,7 @@ static tw_result haar_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double
     int failed = 0;
 #pragma omp parallel num_threads(d->threads ? d->threads : 1)
     {
-        double *a = malloc(3 * n2 * sizeof *a), *b = a + n2, *t = a + 2 * n2;
+        double *a = malloc(3 * n2 * sizeof *a);
         if (!a) {
 #pragma omp atomic write
             failed = 1;
@@ -260,19 +395,9 @@ static tw_result haar_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double
 #pragma omp for schedule(dynamic, 64)
         for (size_t x = 0; x < count; x++) {
             if (!a) continue;
-            size_t vtx = d->obs->vertex[x];
-            const tw_csr *rho = d->rho[d->obs->view[x]];
             for (unsigned f = 0; f < F; f++) {
                 if (fstart[f] == fstart[f + 1]) continue;
-                memset(a, 0, 2 * n2 * sizeof *a);
-                int live = scatter_face(d->v, vtx, f, n2, a) && scatter_face(rho, vtx, f, n2, b);
-                if (live) {
-                    haar_inverse(a, N, t);
-                    haar_inverse(b, N, t);
-                    double amp = (double)N;
-                    for (size_t q = 0; q < n2; q++) a[q] *= b[q] * amp;
-                    haar_forward(a, N, t);
-                }
+                int live = haar_face_row(cs, x, f, a, a + n2, a + 2 * n2);
                 for (size_t q = fstart[f]; q < fstart[f + 1]; q++) {
                     size_t p = order[q];
                     cols[p * count + x] = live ? a[j[p] - (size_t)f * n2] : 0.0;

@@ -148,12 +148,14 @@ tw_result tw_rank_offer(tw_rank *rk, double *K, size_t k, double tau, double tau
     }
     /* σ̂_max: the kept part's by power iteration on RᵀR, at least the largest candidate */
     double smax = fmax(sqrt(rank_lambda_max(rk)), cmax);
-    /* numerically zero columns (‖k‖ ≤ 1e-12·‖[M K]‖_F) go first; each other column is
+    /* numerically zero columns (‖k‖ ≤ 1e-12·‖[M K]‖_F) go first, and those whose norm is
+     * already at most τ_σ σ̂; each other column is
      * scaled by w = 1/max(τ‖k‖, τ_σ σ̂_max), so that "residual above both tolerances" is
      * the uniform pivot test ‖r‖²w² > 1 of dpstrf */
     size_t kl = 0;
     for (size_t c = 0; c < k; c++) {
-        if (!(norm[c] > 1e-12 * sqrt(fro2))) continue;
+        /* ‖r‖ ≤ ‖k‖, so a column at or below τ_σ σ̂ cannot pass: rejected unprojected */
+        if (!(norm[c] > 1e-12 * sqrt(fro2)) || !(norm[c] > tau_sigma * smax)) continue;
         double w = 1.0 / fmax(tau * norm[c], tau_sigma * smax);
         cblas_dscal((int)m, w, K + c * m, 1);
         if (kl != c) memcpy(K + kl * m, K + c * m, m * sizeof *K);
