@@ -301,14 +301,15 @@ static void test_haar_vs_tensor(const char *dir, uint64_t *st)
     size_t m = s.obs.count, n = s.count;
     tw_colsrc *h = sys_colsrc(&s, NULL, 2, (size_t)64 << 20);
     double *want = h ? all_columns(h, m, n) : NULL;
-    /* rows cached (large cap) and recomputed per request (a cap the cache cannot fit) */
+    /* rows cached by the sparse top-down product (large cap) and recomputed per request by
+     * dense transforms (a cap the cache cannot fit): two algorithms, one answer to rounding */
     tw_colsrc *h0 = sys_colsrc(&s, NULL, 1, 1024);
     double *nocache = h0 ? all_columns(h0, m, n) : NULL;
     size_t diff = 0;
     for (size_t e = 0; want && nocache && e < m * n; e++)
-        diff += want[e] != nocache[e]; /* values: a cached 0 is +0, a computed one may be −0 */
+        diff += !(fabs(want[e] - nocache[e]) <= 1e-14 * fmax(1.0, fabs(nocache[e])));
     CHECK(want && nocache && diff == 0,
-          "haar: cached rows and per-request transforms give identical columns (%zu differ)", diff);
+          "haar: sparse cached rows = dense per-request transforms to 1e-14 (%zu differ)", diff);
     free(nocache);
     tw_colsrc_destroy(h0);
     const tw_tensor_form forms[2] = {TW_TENSOR_SEPARABLE, TW_TENSOR_MATERIALIZED};

@@ -235,6 +235,51 @@ static size_t scatter_face(const tw_csr *c, size_t r, unsigned f, size_t n2, dou
     return got;
 }
 
+/* Marks in live the node of face index b > 0 and all its ancestors. */
+static void mark_ancestors(size_t N, size_t b, uint8_t *live)
+{
+    size_t row = b / N, col = b % N, mx = row > col ? row : col;
+    unsigned l = 0;
+    while (((size_t)2 << l) <= mx) l++;
+    size_t s = (size_t)1 << l, ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+    for (;;) {
+        size_t key = ty * N + ((size_t)1 << l) + tx;
+        if (live[key]) break;
+        live[key] = 1;
+        if (l == 0) break;
+        l--, ty /= 2, tx /= 2;
+    }
+}
+
+/* Undoes scatter_face for row r of c on face f: zeroes a's entries (a may be NULL), and
+ * with live non-NULL, marks (a == NULL) or unmarks (a != NULL) the nodes of the entries and
+ * their ancestors — live is marked once per face before the sparse product, cleared after. */
+static void clear_face(const tw_csr *c, size_t r, unsigned f, size_t n2, double *a, uint8_t *live)
+{
+    size_t lo = (size_t)f * n2, hi = lo + n2, N = 1;
+    while (N * N < n2) N *= 2;
+    for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++) {
+        uint32_t i = c->idx[e];
+        if (i < lo || i >= hi) continue;
+        if (a) a[i - lo] = 0.0;
+        if (!live || i == lo) continue;
+        if (a) {
+            /* unmark: the node and its ancestors */
+            size_t b = i - lo, row = b / N, col = b % N, mx = row > col ? row : col;
+            unsigned l = 0;
+            while (((size_t)2 << l) <= mx) l++;
+            size_t s = (size_t)1 << l, ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+            for (;;) {
+                live[ty * N + ((size_t)1 << l) + tx] = 0;
+                if (l == 0) break;
+                l--, ty /= 2, tx /= 2;
+            }
+        } else {
+            mark_ancestors(N, i - lo, live);
+        }
+    }
+}
+
 /* Computes the Haar product transform of observation x on face f into a (n2; b, t
  * scratch); returns 0 when V or ρ̃ has no entry on the face (the row is 0 there). */
 static int haar_face_row(const tw_colsrc *cs, size_t x, unsigned f, double *a, double *b,
@@ -251,6 +296,52 @@ static int haar_face_row(const tw_colsrc *cs, size_t x, unsigned f, double *a, d
     for (size_t q = 0; q < n2; q++) a[q] *= b[q] * amp;
     haar_forward(a, N, t);
     return 1;
+}
+
+/* The sparse product transform of one face (the cache's kernel).  The Haar coefficients
+ * of h = V·ρ̃ are found top-down: on a node's square V and ρ̃ have the values pv, pr of their
+ * coarser parts plus their details below; where neither has a detail in the node's subtree,
+ * h is the constant pv·pr there and every coefficient of h below is 0.  Otherwise the
+ * children's values are pv + 2^l(s_x v_ad + s_y v_da + s_x s_y v_dd) (likewise for ρ̃), the
+ * children's means m_c of h are found the same way (a texel's is its product), and h's
+ * coefficients at the node are 2^-(l+2) Σ_c s m_c with the sign pattern s of ad, da, dd;
+ * the node's mean is Σ m_c / 4.  So the work is the nodes of the subtree closure of V ∪ ρ̃,
+ * not the 4^L texels, and the coefficients written are the row's exact support. */
+typedef struct sparse_face {
+    size_t N;              /* face side */
+    unsigned L;            /* level */
+    const double *v, *r;   /* dense coefficients of V and ρ̃ on the face (n2) */
+    const uint8_t *live;   /* n2 flags at node ad indices: V or ρ̃ has a detail in the subtree */
+    uint32_t base;         /* face·n2: domain-wide index of b = 0 */
+    uint32_t *oi;          /* output indices */
+    double *ov;            /* output values */
+    size_t n;              /* outputs written */
+} sparse_face;
+
+/* Returns the mean of h on node (l, ty, tx)'s square, writing the node's and its
+ * descendants' nonzero coefficients. */
+static double sparse_node(sparse_face *sf, unsigned l, size_t ty, size_t tx, double pv, double pr)
+{
+    size_t s = (size_t)1 << l, N = sf->N;
+    size_t bad = ty * N + s + tx, bda = (s + ty) * N + tx, bdd = (s + ty) * N + s + tx;
+    if (!sf->live[bad]) return pv * pr;
+    double va = sf->v[bad], vb = sf->v[bda], vc = sf->v[bdd];
+    double ra = sf->r[bad], rb = sf->r[bda], rc = sf->r[bdd], amp = (double)s, m[4];
+    for (int q = 0; q < 4; q++) {
+        double sx = (q & 1) ? -1.0 : 1.0, sy = (q & 2) ? -1.0 : 1.0;
+        double cv = pv + amp * (sx * va + sy * vb + sx * sy * vc);
+        double cr = pr + amp * (sx * ra + sy * rb + sx * sy * rc);
+        m[q] = l + 1 == sf->L ? cv * cr
+                              : sparse_node(sf, l + 1, 2 * ty + (q >> 1), 2 * tx + (q & 1), cv, cr);
+    }
+    double k = 1.0 / (4.0 * amp);
+    double cad = k * (m[0] - m[1] + m[2] - m[3]), cda = k * (m[0] + m[1] - m[2] - m[3]),
+           cdd = k * (m[0] - m[1] - m[2] + m[3]);
+    const size_t b3[3] = {bad, bda, bdd};
+    const double c3[3] = {cad, cda, cdd};
+    for (int t = 0; t < 3; t++)
+        if (c3[t] != 0.0) sf->oi[sf->n] = sf->base + (uint32_t)b3[t], sf->ov[sf->n++] = c3[t];
+    return 0.25 * (m[0] + m[1] + m[2] + m[3]);
 }
 
 /* Caches every observation's row (its nonzero Haar product coefficients over all faces) if
@@ -275,36 +366,61 @@ static void haar_cache(tw_colsrc *cs)
         {
             unsigned me = (unsigned)omp_get_thread_num(), all = (unsigned)omp_get_num_threads();
             size_t x0 = count * me / all, x1 = count * (me + 1) / all, cap = 0, n = 0;
-            double *a = malloc(3 * n2 * sizeof *a);
+            double *a = calloc(2 * n2, sizeof *a);
+            uint8_t *live = calloc(n2, 1);
+            uint32_t *oi = malloc(3 * n2 * sizeof *oi);
+            double *ov = malloc(3 * n2 * sizeof *ov);
             uint32_t *bi = NULL;
             double *bv = NULL;
-            int bad = !a;
+            int bad = !a || !live || !oi || !ov;
             for (size_t x = x0; x < x1 && !bad; x++) {
+                size_t vtx = d->obs->vertex[x];
+                const tw_csr *rho = d->rho[d->obs->view[x]];
                 for (unsigned f = 0; f < F && !bad; f++) {
-                    if (!haar_face_row(cs, x, f, a, a + n2, a + 2 * n2)) continue;
-                    for (size_t q = 0; q < n2; q++) {
-                        if (a[q] == 0.0) continue;
-                        if (n == cap) {
-                            size_t nc = cap ? 2 * cap : 65536;
-                            uint32_t *ni = realloc(bi, nc * sizeof *ni);
-                            double *nv = ni ? realloc(bv, nc * sizeof *nv) : NULL;
-                            if (ni) bi = ni;
-                            if (nv) bv = nv;
-                            if (!ni || !nv) {
-                                bad = 1;
-                                break;
-                            }
-                            cap = nc;
-                        }
-                        bi[n] = (uint32_t)(f * n2 + q);
-                        bv[n++] = a[q];
-                        nnz[x]++;
+                    if (!scatter_face(d->v, vtx, f, n2, a)) continue;
+                    if (!scatter_face(rho, vtx, f, n2, a + n2)) {
+                        clear_face(d->v, vtx, f, n2, a, NULL);
+                        continue;
                     }
+                    clear_face(d->v, vtx, f, n2, NULL, live);
+                    clear_face(rho, vtx, f, n2, NULL, live);
+                    sparse_face sf = {.N = cs->side, .L = cs->L, .v = a, .r = a + n2,
+                                      .live = live, .base = (uint32_t)(f * n2), .oi = oi + 1,
+                                      .ov = ov + 1};
+                    double mean = cs->L ? sparse_node(&sf, 0, 0, 0, a[0], a[n2]) : a[0] * a[n2];
+                    oi[0] = (uint32_t)(f * n2), ov[0] = mean;
+                    size_t got = sf.n + 1, from = mean != 0.0 ? 0 : 1;
+                    clear_face(d->v, vtx, f, n2, a, live);
+                    clear_face(rho, vtx, f, n2, a + n2, live);
+                    if (n + got > cap) {
+                        size_t nc = cap ? 2 * cap : 65536;
+                        while (nc < n + got) nc *= 2;
+                        uint32_t *ni = realloc(bi, nc * sizeof *ni);
+                        double *nv = ni ? realloc(bv, nc * sizeof *nv) : NULL;
+                        if (ni) bi = ni;
+                        if (nv) bv = nv;
+                        if (!ni || !nv) {
+                            bad = 1;
+                            break;
+                        }
+                        cap = nc;
+                    }
+                    /* ascending index order within the face: sort the few outputs */
+                    for (size_t e = from; e < got; e++) {
+                        size_t w = n;
+                        while (w > n - (e - from) && bi[w - 1] > oi[e]) {
+                            bi[w] = bi[w - 1], bv[w] = bv[w - 1];
+                            w--;
+                        }
+                        bi[w] = oi[e], bv[w] = ov[e];
+                        n++;
+                    }
+                    nnz[x] += (uint32_t)(got - from);
                 }
                 /* give up early when the rows cannot fit */
                 if (n > limit) bad = 1;
             }
-            free(a);
+            free(a), free(live), free(oi), free(ov);
             ti[me] = bi;
             tv[me] = bv;
             tn[me] = bad ? (size_t)-1 : n;
