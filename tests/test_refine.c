@@ -590,6 +590,18 @@ static void test_recovery(const char *dir, const char *families, uint64_t *st)
               what, worst);
         tw_refine_result_free(&rf);
     }
+    /* a warm start from the result's own tree offers its coefficients in step 0 and ends
+     * with the same kept set in fewer steps */
+    o = opts_of(TW_REFINE_RANK, maxl, 1e-3);
+    o.warm = ok1 ? &r1 : NULL;
+    tw_refine_result rw;
+    if (ok1 && run_ok(c1, &o, &rw, "warm start")) {
+        CHECK(rw.n == r1.n && !memcmp(rw.index, r1.index, r1.n * sizeof *r1.index) &&
+                  rw.trace[0].offered == r1.n && rw.steps < r1.steps,
+              "%s: warm start keeps the same %zu coefficients (%zu) in %zu steps (cold %zu)", what,
+              r1.n, rw.n, rw.steps, r1.steps);
+        tw_refine_result_free(&rw);
+    }
     if (ok1) tw_refine_result_free(&r1);
     if (ok2) tw_refine_result_free(&r2);
     tw_colsrc_destroy(c1);
