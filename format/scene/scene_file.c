@@ -3,6 +3,7 @@
  * invariants are listed in scene_internal.h and docs/FORMAT.md ("Scene blocks"). */
 #include <math.h>
 #include <stdatomic.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -34,6 +35,7 @@ void tw_scene_info_defaults(tw_scene_info *info)
     info->rays_per_texel = 16;
     info->brdf_samples = 4;
     info->chunk_vertices = 1024;
+    info->view_count = 1;
 }
 
 /* Returns the name of a keep mode ("all", "count", "energy"), or NULL. */
@@ -136,29 +138,105 @@ static tw_result scene_coeffs_check(const tw_scene_coeffs *c, uint64_t basis, ui
 
 struct tw_scene_writer {
     tw_container_writer *cw;   /* the container being written */
-    tw_scene_info info;        /* settings (nnz counted here) */
+    tw_scene_info info;        /* settings (nnz counted here, camera = view 0) */
+    tw_scene_view *views;      /* info.view_count cameras */
+    uint32_t slots;            /* coefficient slots: 1 + view_count (scene_internal.h) */
+    uint64_t *nnz;             /* coefficients stored per slot */
+    float **kept;              /* kept energy per slot, vertex_count floats each */
     uint64_t next_vertex;      /* first vertex of the next chunk */
     uint64_t next_chunk;       /* number of the next chunk */
-    float *kept[2];            /* kept energy per vertex and signal */
     int finished;              /* 1 after a successful finish */
     int failed;                /* 1 after an error: only destroy is allowed */
 };
 
-/* Creates a writer; see header. */
+/* Checks one view: finite vectors, fov in (0, 180); TW_OK or `code` naming `what` and the
+ * view number. */
+static tw_result scene_view_check(const tw_scene_view *v, uint32_t k, const char *what,
+                                  tw_result code, tw_error *err)
+{
+    for (int a = 0; a < 3; a++)
+        if (!isfinite(v->eye[a]) || !isfinite(v->target[a]) || !isfinite(v->up[a]))
+            return tw_error_set(err, code, "%s: view %u: eye, target or up not finite", what, k);
+    if (!(v->fov_deg > 0.0 && v->fov_deg < 180.0))
+        return tw_error_set(err, code, "%s: view %u: fov %g not in (0, 180)", what, k, v->fov_deg);
+    return TW_OK;
+}
+
+/* Copies the camera fields of info into *v. */
+static void scene_view_from_info(const tw_scene_info *in, tw_scene_view *v)
+{
+    memcpy(v->eye, in->eye, sizeof v->eye);
+    memcpy(v->target, in->target, sizeof v->target);
+    memcpy(v->up, in->up, sizeof v->up);
+    v->fov_deg = in->fov_deg;
+}
+
+/* Copies *v into the camera fields of info. */
+static void scene_view_to_info(const tw_scene_view *v, tw_scene_info *in)
+{
+    memcpy(in->eye, v->eye, sizeof in->eye);
+    memcpy(in->target, v->target, sizeof in->target);
+    memcpy(in->up, v->up, sizeof in->up);
+    in->fov_deg = v->fov_deg;
+}
+
+/* Creates a single-view writer; see header. */
 tw_result tw_scene_writer_create(const char *path, const tw_scene_info *info,
                                  const float *positions, const float *normals,
                                  const uint32_t *triangles, unsigned threads,
                                  tw_scene_writer **out, tw_error *err)
 {
+    tw_scene_view v;
     *out = NULL;
-    if (!path || !info || !positions || !normals || (!triangles && info->triangle_count))
+    if (!info) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: NULL argument");
+    scene_view_from_info(info, &v);
+    return tw_scene_writer_create_views(path, info, &v, 1, positions, normals, triangles,
+                                        threads, out, err);
+}
+
+/* Allocates the per-view and per-slot arrays of w (info.view_count set); 0 or -1. */
+static int scene_writer_alloc(tw_scene_writer *w)
+{
+    uint32_t n = w->info.view_count;
+    w->slots = 1 + n;
+    w->views = calloc(n, sizeof *w->views);
+    w->nnz = calloc(w->slots, sizeof *w->nnz);
+    w->kept = calloc(w->slots, sizeof *w->kept);
+    if (!w->views || !w->nnz || !w->kept) return -1;
+    for (uint32_t s = 0; s < w->slots; s++)
+        if (!(w->kept[s] = malloc(w->info.vertex_count * sizeof(float)))) return -1;
+    return 0;
+}
+
+/* Creates a writer of several views; see header. */
+tw_result tw_scene_writer_create_views(const char *path, const tw_scene_info *info,
+                                       const tw_scene_view *views, uint32_t view_count,
+                                       const float *positions, const float *normals,
+                                       const uint32_t *triangles, unsigned threads,
+                                       tw_scene_writer **out, tw_error *err)
+{
+    *out = NULL;
+    if (!path || !info || !views || !positions || !normals || (!triangles && info->triangle_count))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: NULL argument");
-    if (info->size < sizeof(tw_scene_info))
+    if (info->size < offsetof(tw_scene_info, view_count))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: info.size %zu too small",
                             info->size);
-    tw_result r = scene_info_check(info, path, err);
+    if (view_count < 1 || view_count > TW_SCENE_MAX_VIEWS)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: view count %u not in [1, %d]",
+                            path, view_count, TW_SCENE_MAX_VIEWS);
+    tw_result r;
+    for (uint32_t k = 0; k < view_count; k++)
+        if ((r = scene_view_check(&views[k], k, path, TW_ERR_INVALID_ARGUMENT, err))) return r;
+    tw_scene_info in;
+    memset(&in, 0, sizeof in);
+    memcpy(&in, info, info->size < sizeof in ? info->size : sizeof in);
+    in.size = sizeof in;
+    in.view_count = view_count;
+    scene_view_to_info(&views[0], &in);
+    in.nnz[0] = in.nnz[1] = 0;
+    r = scene_info_check(&in, path, err);
     if (r != TW_OK) return r;
-    uint64_t nv = info->vertex_count, nt = info->triangle_count;
+    uint64_t nv = in.vertex_count, nt = in.triangle_count;
     for (uint64_t i = 0; i < 3 * nv; i++)
         if (!isfinite(positions[i]) || !isfinite(normals[i]))
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: vertex %llu has a non-finite "
@@ -170,14 +248,12 @@ tw_result tw_scene_writer_create(const char *path, const tw_scene_info *info,
                                 (unsigned long long)nv);
     tw_scene_writer *w = calloc(1, sizeof *w);
     if (!w) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "scene writer: out of memory");
-    w->info = *info;
-    w->info.nnz[0] = w->info.nnz[1] = 0;
-    w->kept[0] = malloc(nv * sizeof(float));
-    w->kept[1] = malloc(nv * sizeof(float));
-    if (!w->kept[0] || !w->kept[1]) {
+    w->info = in;
+    if (scene_writer_alloc(w)) {
         tw_scene_writer_destroy(w);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "scene writer: out of memory");
     }
+    memcpy(w->views, views, view_count * sizeof *views);
     tw_container_write_options opt;
     memset(&opt, 0, sizeof opt);
     opt.size = sizeof opt;
@@ -201,61 +277,88 @@ tw_result tw_scene_writer_create(const char *path, const tw_scene_info *info,
     return TW_OK;
 }
 
-/* Adds the next chunk; see header. */
+/* Adds the next chunk of a single-view writer; see header. */
 tw_result tw_scene_writer_add_chunk(tw_scene_writer *w, const tw_scene_coeffs *v,
                                     const tw_scene_coeffs *rho, const float *kept_v,
                                     const float *kept_rho, const uint8_t *reference,
                                     tw_error *err)
+{
+    if (w && w->info.view_count != 1)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: %u views: use "
+                            "tw_scene_writer_add_chunk_views", w->info.view_count);
+    return tw_scene_writer_add_chunk_views(w, v, rho, kept_v, &kept_rho, reference, err);
+}
+
+/* Checks slot s of the next chunk (its CSR c and kept energies) before anything is written;
+ * n rows. */
+static tw_result scene_writer_check_slot(const tw_scene_writer *w, uint32_t s,
+                                         const tw_scene_coeffs *c, const float *kept, uint32_t n,
+                                         tw_error *err)
+{
+    uint64_t basis = scene_basis_size(w->info.domain.kind, w->info.domain.level);
+    if (!c || !kept || c->first_vertex != w->next_vertex || c->vertex_count != n || !c->offsets)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: chunk %llu must "
+                            "cover vertices %llu..%llu", (unsigned long long)w->next_chunk,
+                            (unsigned long long)w->next_vertex,
+                            (unsigned long long)(w->next_vertex + n - 1));
+    uint64_t nnz = c->offsets[n];
+    if (nnz && (!c->index || !c->value))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: NULL arrays");
+    char what[64];
+    if (s == 0) snprintf(what, sizeof what, "scene writer v");
+    else snprintf(what, sizeof what, "scene writer rho of view %u", s - 1);
+    tw_result r = scene_coeffs_check(c, basis, nnz, what, w->next_chunk, TW_ERR_INVALID_ARGUMENT,
+                                     err);
+    if (r != TW_OK) return r;
+    for (uint32_t i = 0; i < n; i++)
+        if (!(kept[i] >= 0.0f && kept[i] <= 1.0f))
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: kept energy %g of vertex %llu "
+                                "not in [0, 1]", what, kept[i],
+                                (unsigned long long)(w->next_vertex + i));
+    return TW_OK;
+}
+
+/* Adds the next chunk of any view count; see header. */
+tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coeffs *v,
+                                          const tw_scene_coeffs *rho, const float *kept_v,
+                                          const float *const *kept_rho,
+                                          const uint8_t *reference, tw_error *err)
 {
     if (!w || w->failed || w->finished)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: not accepting chunks");
     const tw_scene_info *in = &w->info;
     uint64_t left = in->vertex_count - w->next_vertex;
     uint32_t n = left < in->chunk_vertices ? (uint32_t)left : in->chunk_vertices;
-    const tw_scene_coeffs *sig[2] = {v, rho};
-    const float *kept[2] = {kept_v, kept_rho};
-    uint64_t basis = scene_basis_size(in->domain.kind, in->domain.level);
     tw_result r;
     if (n == 0)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: all vertices added");
-    for (int s = 0; s < 2; s++) {
-        if (!sig[s] || !kept[s] || sig[s]->first_vertex != w->next_vertex ||
-            sig[s]->vertex_count != n || !sig[s]->offsets)
-            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: chunk %llu must "
-                                "cover vertices %llu..%llu", (unsigned long long)w->next_chunk,
-                                (unsigned long long)w->next_vertex,
-                                (unsigned long long)(w->next_vertex + n - 1));
-        uint64_t nnz = sig[s]->offsets[n];
-        if (nnz && (!sig[s]->index || !sig[s]->value))
-            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: NULL arrays");
-        r = scene_coeffs_check(sig[s], basis, nnz, s ? "scene writer rho" : "scene writer v",
-                               w->next_chunk, TW_ERR_INVALID_ARGUMENT, err);
+    if (!rho || !kept_rho)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: NULL rho");
+    for (uint32_t s = 0; s < w->slots; s++) {
+        r = scene_writer_check_slot(w, s, s ? &rho[s - 1] : v, s ? kept_rho[s - 1] : kept_v, n,
+                                    err);
         if (r != TW_OK) return r;
-        for (uint32_t i = 0; i < n; i++)
-            if (!(kept[s][i] >= 0.0f && kept[s][i] <= 1.0f))
-                return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: kept energy %g "
-                                    "of vertex %llu not in [0, 1]", kept[s][i],
-                                    (unsigned long long)(w->next_vertex + i));
     }
     if ((in->reference_level != 0) != (reference != NULL))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene writer: reference visibility %s",
                             reference ? "given but reference_level is 0" : "missing");
-    for (int s = 0; s < 2 && !w->failed; s++) {
-        uint64_t key = ((uint64_t)s << 32) | w->next_chunk, nnz = sig[s]->offsets[n];
+    for (uint32_t s = 0; s < w->slots; s++) {
+        const tw_scene_coeffs *c = s ? &rho[s - 1] : v;
+        uint64_t key = SCENE_SLOT_KEY(s, w->next_chunk), nnz = c->offsets[n];
         r = tw_container_writer_add_block(w->cw, SCENE_BLK_OFFSETS, key, TW_ELEM_U64,
-                                          (uint64_t)n + 1, sig[s]->offsets, TW_HINT_SORTED, err);
+                                          (uint64_t)n + 1, c->offsets, TW_HINT_SORTED, err);
         if (r == TW_OK)
             r = tw_container_writer_add_block(w->cw, SCENE_BLK_INDEX, key, TW_ELEM_U32, nnz,
-                                              sig[s]->index, TW_HINT_SORTED, err);
+                                              c->index, TW_HINT_SORTED, err);
         if (r == TW_OK)
             r = tw_container_writer_add_block(w->cw, SCENE_BLK_VALUE, key, TW_ELEM_F32, nnz,
-                                              sig[s]->value, TW_HINT_FLOAT, err);
+                                              c->value, TW_HINT_FLOAT, err);
         if (r != TW_OK) {
             w->failed = 1;
             return r;
         }
-        w->info.nnz[s] += nnz;
-        memcpy(w->kept[s] + w->next_vertex, kept[s], n * sizeof(float));
+        w->nnz[s] += nnz;
+        memcpy(w->kept[s] + w->next_vertex, s ? kept_rho[s - 1] : kept_v, n * sizeof(float));
     }
     if (reference) {
         uint64_t texels = scene_basis_size(in->domain.kind, in->reference_level);
@@ -269,6 +372,31 @@ tw_result tw_scene_writer_add_chunk(tw_scene_writer *w, const tw_scene_coeffs *v
     w->next_vertex += n;
     w->next_chunk++;
     return TW_OK;
+}
+
+/* Writes the view metadata (minor 1): count and 10 f64 per view; returns the first error. */
+static tw_result scene_write_views_meta(tw_scene_writer *w, tw_error *err)
+{
+    uint32_t n = w->info.view_count;
+    double *a = malloc((size_t)n * 10 * sizeof *a);
+    if (!a) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "scene writer: out of memory");
+    for (uint32_t k = 0; k < n; k++) {
+        const tw_scene_view *v = &w->views[k];
+        double *d = a + 10 * (size_t)k;
+        for (int i = 0; i < 3; i++) {
+            d[i] = v->eye[i];
+            d[3 + i] = v->target[i];
+            d[6 + i] = v->up[i];
+        }
+        d[9] = v->fov_deg;
+    }
+    tw_result r = tw_container_writer_set_i64(w->cw, "scene.format_minor", TW_SCENE_FORMAT_MINOR,
+                                              err);
+    if (r == TW_OK) r = tw_container_writer_set_i64(w->cw, "scene.view_count", n, err);
+    if (r == TW_OK)
+        r = tw_container_writer_set_f64_array(w->cw, "scene.views", a, (size_t)n * 10, err);
+    free(a);
+    return r;
 }
 
 /* Writes all metadata entries of the writer's info; returns the first error. */
@@ -329,10 +457,13 @@ tw_result tw_scene_writer_finish(tw_scene_writer *w, tw_error *err)
                             "added", (unsigned long long)w->next_vertex,
                             (unsigned long long)w->info.vertex_count);
     tw_result r = TW_OK;
-    for (int s = 0; s < 2 && r == TW_OK; s++)
+    for (uint32_t s = 0; s < w->slots && r == TW_OK; s++)
         r = tw_container_writer_add_block(w->cw, SCENE_BLK_KEPT, (uint64_t)s, TW_ELEM_F32,
                                           w->info.vertex_count, w->kept[s], TW_HINT_FLOAT, err);
+    w->info.nnz[0] = w->nnz[0];
+    w->info.nnz[1] = w->nnz[1];
     if (r == TW_OK) r = scene_write_meta(w, err);
+    if (r == TW_OK) r = scene_write_views_meta(w, err);
     if (r == TW_OK) r = tw_container_writer_finish(w->cw, err);
     if (r != TW_OK) {
         w->failed = 1;
@@ -347,8 +478,10 @@ void tw_scene_writer_destroy(tw_scene_writer *w)
 {
     if (!w) return;
     tw_container_writer_destroy(w->cw);
-    free(w->kept[0]);
-    free(w->kept[1]);
+    for (uint32_t s = 0; w->kept && s < w->slots; s++) free(w->kept[s]);
+    free(w->kept);
+    free(w->nnz);
+    free(w->views);
     free(w);
 }
 
@@ -364,8 +497,11 @@ struct tw_scene {
     const float *positions;     /* 3V */
     const float *normals;       /* 3V */
     const uint32_t *triangles;  /* 3T */
-    const float *kept[2];       /* V each */
-    void *owned[5];             /* decoded copies behind the pointers above (or NULL) */
+    tw_scene_view *views;       /* info.view_count cameras */
+    uint32_t slots;             /* coefficient slots: 1 + view_count (scene_internal.h) */
+    const float **kept;         /* kept energy per slot, V floats each */
+    void **kept_owned;          /* decoded copies behind kept (or NULL), per slot */
+    void *owned[3];             /* decoded copies behind positions, normals, triangles */
 };
 
 /* Loads block (kind, key) and checks its element type and count; on success *data points to
@@ -540,6 +676,105 @@ static tw_result scene_read_meta(tw_scene *s, tw_error *err)
     return TW_OK;
 }
 
+/* Reads the views (minor >= 1: scene.view_count and scene.views; minor 0: the one view of
+ * scene.camera) into s->views and s->info.view_count, checking each. */
+static tw_result scene_read_views(tw_scene *s, tw_error *err)
+{
+    tw_container *c = s->c;
+    const char *path = tw_container_path(c);
+    int64_t minor = 0, n = 1;
+    tw_result r = tw_container_meta_i64(c, "scene.format_minor", &minor, err);
+    if (r == TW_ERR_NOT_FOUND) minor = 0;
+    else if (r != TW_OK) return r;
+    if (minor < 0)
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: metadata scene.format_minor = %lld is "
+                            "negative", path, (long long)minor);
+    if (minor >= 1 && (r = meta_i64(c, "scene.view_count", 1, TW_SCENE_MAX_VIEWS, &n, err)))
+        return r;
+    s->info.view_count = (uint32_t)n;
+    s->slots = 1 + (uint32_t)n;
+    s->views = calloc((size_t)n, sizeof *s->views);
+    double *a = malloc((size_t)n * 10 * sizeof *a);
+    if (!s->views || !a) {
+        free(a);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory for %lld views", path,
+                            (long long)n);
+    }
+    if (minor == 0) scene_view_from_info(&s->info, &s->views[0]);
+    else if ((r = meta_f64s(c, "scene.views", a, (size_t)n * 10, err)) != TW_OK) {
+        free(a);
+        return r;
+    } else
+        for (uint32_t k = 0; k < (uint32_t)n; k++) {
+            const double *d = a + 10 * (size_t)k;
+            tw_scene_view *v = &s->views[k];
+            memcpy(v->eye, d, 3 * sizeof *d);
+            memcpy(v->target, d + 3, 3 * sizeof *d);
+            memcpy(v->up, d + 6, 3 * sizeof *d);
+            v->fov_deg = d[9];
+        }
+    free(a);
+    char what[600];
+    snprintf(what, sizeof what, "%s: metadata scene.views", path);
+    for (uint32_t k = 0; k < (uint32_t)n; k++)
+        if ((r = scene_view_check(&s->views[k], k, what, TW_ERR_CORRUPT, err))) return r;
+    tw_scene_view v0;
+    scene_view_from_info(&s->info, &v0);
+    const tw_scene_view *w0 = &s->views[0];
+    for (int i = 0; i < 3; i++)
+        if (v0.eye[i] != w0->eye[i] || v0.target[i] != w0->target[i] || v0.up[i] != w0->up[i] ||
+            v0.fov_deg != w0->fov_deg)
+            return tw_error_set(err, TW_ERR_CORRUPT, "%s: metadata scene.views: view 0 differs "
+                                "from scene.camera", path);
+    return TW_OK;
+}
+
+/* Writes a name of coefficient slot `slot` ("V", "rho of view K") into buf. */
+static void scene_slot_name(uint32_t slot, char *buf, size_t n)
+{
+    if (slot == 0) snprintf(buf, n, "V");
+    else snprintf(buf, n, "rho of view %u", slot - 1);
+}
+
+/* Loads the kept energies of every slot and checks that every slot has the three blocks of
+ * every chunk (invariant 3 of scene_internal.h). */
+static tw_result scene_open_slots(tw_scene *s, tw_error *err)
+{
+    const char *path = tw_container_path(s->c);
+    uint64_t nv = s->info.vertex_count;
+    char name[48];
+    s->kept = calloc(s->slots, sizeof *s->kept);
+    s->kept_owned = calloc(s->slots, sizeof *s->kept_owned);
+    if (!s->kept || !s->kept_owned)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", path);
+    for (uint32_t k = 0; k < s->slots; k++) {
+        const void *p;
+        tw_result r = scene_load_block(s->c, SCENE_BLK_KEPT, k, TW_ELEM_F32, nv, &p,
+                                       &s->kept_owned[k], err);
+        if (r != TW_OK) return r;
+        s->kept[k] = p;
+        for (uint64_t i = 0; i < nv; i++)
+            if (!(s->kept[k][i] >= 0.0f && s->kept[k][i] <= 1.0f)) {
+                scene_slot_name(k, name, sizeof name);
+                return tw_error_set(err, TW_ERR_CORRUPT, "%s: kept energy of %s, vertex %llu = "
+                                    "%g", path, name, (unsigned long long)i, s->kept[k][i]);
+            }
+    }
+    static const uint16_t kinds[3] = {SCENE_BLK_OFFSETS, SCENE_BLK_INDEX, SCENE_BLK_VALUE};
+    for (uint32_t k = 0; k < s->slots; k++)
+        for (uint64_t ch = 0; ch < s->chunks; ch++)
+            for (int b = 0; b < 3; b++) {
+                size_t idx;
+                if (tw_container_find(s->c, kinds[b], SCENE_SLOT_KEY(k, ch), &idx) != TW_OK) {
+                    scene_slot_name(k, name, sizeof name);
+                    return tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu of %s: block "
+                                        "0x%04x missing", path, (unsigned long long)ch, name,
+                                        kinds[b]);
+                }
+            }
+    return TW_OK;
+}
+
 /* Opens a scene; see header. */
 tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
 {
@@ -558,6 +793,7 @@ tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
         goto fail;
     }
     if ((r = scene_read_meta(s, err)) != TW_OK) goto fail;
+    if ((r = scene_read_views(s, err)) != TW_OK) goto fail;
     uint64_t nv = s->info.vertex_count, nt = s->info.triangle_count;
     const void *p;
     if ((r = scene_load_block(s->c, SCENE_BLK_POSITIONS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[0], err)))
@@ -569,12 +805,6 @@ tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
     if ((r = scene_load_block(s->c, SCENE_BLK_TRIANGLES, 0, TW_ELEM_U32, 3 * nt, &p, &s->owned[2], err)))
         goto fail;
     s->triangles = p;
-    for (int k = 0; k < 2; k++) {
-        if ((r = scene_load_block(s->c, SCENE_BLK_KEPT, (uint64_t)k, TW_ELEM_F32, nv, &p,
-                                  &s->owned[3 + k], err)))
-            goto fail;
-        s->kept[k] = p;
-    }
     for (uint64_t i = 0; i < 3 * nv; i++)
         if (!isfinite(s->positions[i]) || !isfinite(s->normals[i])) {
             r = tw_error_set(err, TW_ERR_CORRUPT, "%s: vertex %llu: position or normal not finite",
@@ -588,14 +818,8 @@ tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
                              (unsigned long long)nv);
             goto fail;
         }
-    for (int k = 0; k < 2; k++)
-        for (uint64_t i = 0; i < nv; i++)
-            if (!(s->kept[k][i] >= 0.0f && s->kept[k][i] <= 1.0f)) {
-                r = tw_error_set(err, TW_ERR_CORRUPT, "%s: kept energy of vertex %llu = %g",
-                                 path, (unsigned long long)i, s->kept[k][i]);
-                goto fail;
-            }
     s->chunks = (nv + s->info.chunk_vertices - 1) / s->info.chunk_vertices;
+    if ((r = scene_open_slots(s, err)) != TW_OK) goto fail;
     *out = s;
     return TW_OK;
 fail:
@@ -614,7 +838,11 @@ tw_scene *tw_scene_retain(tw_scene *s)
 void tw_scene_release(tw_scene *s)
 {
     if (!s || atomic_fetch_sub(&s->refs, 1) != 1) return;
-    for (int k = 0; k < 5; k++) free(s->owned[k]);
+    for (int k = 0; k < 3; k++) free(s->owned[k]);
+    for (uint32_t k = 0; s->kept_owned && k < s->slots; k++) free(s->kept_owned[k]);
+    free(s->kept_owned);
+    free(s->kept);
+    free(s->views);
     tw_container_release(s->c);
     free(s);
 }
@@ -622,9 +850,32 @@ void tw_scene_release(tw_scene *s)
 /* Copies the info; see header. */
 tw_result tw_scene_get_info(const tw_scene *s, tw_scene_info *info)
 {
-    if (!s || !info || info->size < sizeof(tw_scene_info)) return TW_ERR_INVALID_ARGUMENT;
-    *info = s->info;
+    if (!s || !info || info->size < offsetof(tw_scene_info, view_count))
+        return TW_ERR_INVALID_ARGUMENT;
+    size_t n = info->size < sizeof s->info ? info->size : sizeof s->info;
+    memcpy(info, &s->info, n);
+    info->size = n;
     return TW_OK;
+}
+
+/* Returns the view count; see header. */
+uint32_t tw_scene_view_count(const tw_scene *s) { return s->info.view_count; }
+
+/* Copies one view; see header. */
+tw_result tw_scene_get_view(const tw_scene *s, uint32_t view, tw_scene_view *out, tw_error *err)
+{
+    if (!s || !out) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: NULL argument");
+    if (view >= s->info.view_count)
+        return tw_error_set(err, TW_ERR_RANGE, "%s: view %u of %u views",
+                            tw_container_path(s->c), view, s->info.view_count);
+    *out = s->views[view];
+    return TW_OK;
+}
+
+/* Returns the kept energies of ρ̃ of one view; see header. */
+const float *tw_scene_kept_energy_rho(const tw_scene *s, uint32_t view)
+{
+    return s && view < s->info.view_count ? s->kept[1 + view] : NULL;
 }
 
 /* Borrowed array getters; see header. */
@@ -645,31 +896,30 @@ static uint32_t scene_chunk_rows(const tw_scene *s, uint64_t chunk)
     return left < s->info.chunk_vertices ? (uint32_t)left : s->info.chunk_vertices;
 }
 
-/* Loads a coefficient chunk; see header.  The three arrays share one allocation. */
-tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64_t chunk,
-                               tw_scene_coeffs *out, tw_error *err)
+/* Loads chunk `chunk` of coefficient slot `slot` (< s->slots) into *out, checking every
+ * invariant; the three arrays share one allocation. */
+static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_scene_coeffs *out,
+                                 tw_error *err)
 {
-    memset(out, 0, sizeof *out);
-    if (!s || (which != TW_SCENE_V && which != TW_SCENE_RHO))
-        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: bad signal %d", (int)which);
     if (chunk >= s->chunks)
         return tw_error_set(err, TW_ERR_RANGE, "%s: chunk %llu of %llu", tw_container_path(s->c),
                             (unsigned long long)chunk, (unsigned long long)s->chunks);
     uint32_t n = scene_chunk_rows(s, chunk);
-    uint64_t key = ((uint64_t)which << 32) | chunk;
+    uint64_t key = SCENE_SLOT_KEY(slot, chunk);
     size_t ii, iv;
     tw_container_block_info bi, bv;
     const void *p;
     void *own;
+    char name[48];
+    scene_slot_name(slot, name, sizeof name);
     tw_result r = scene_load_block(s->c, SCENE_BLK_OFFSETS, key, TW_ELEM_U64, (uint64_t)n + 1,
                                    &p, &own, err);
     if (r != TW_OK) return r;
     if (tw_container_find(s->c, SCENE_BLK_INDEX, key, &ii) != TW_OK ||
         tw_container_find(s->c, SCENE_BLK_VALUE, key, &iv) != TW_OK) {
         free(own);
-        return tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu of signal %d lacks its index "
-                            "or value block", tw_container_path(s->c), (unsigned long long)chunk,
-                            (int)which);
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu of %s lacks its index or value "
+                            "block", tw_container_path(s->c), (unsigned long long)chunk, name);
     }
     tw_container_block_info_at(s->c, ii, &bi);
     tw_container_block_info_at(s->c, iv, &bv);
@@ -677,9 +927,9 @@ tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64_t chun
     uint64_t nnz = off[n];
     if (bi.elem != TW_ELEM_U32 || bv.elem != TW_ELEM_F32 || bi.count != nnz || bv.count != nnz) {
         free(own);
-        return tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu of signal %d: index/value blocks "
-                            "hold %llu/%llu entries, offsets say %llu", tw_container_path(s->c),
-                            (unsigned long long)chunk, (int)which, (unsigned long long)bi.count,
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu of %s: index/value blocks hold "
+                            "%llu/%llu entries, offsets say %llu", tw_container_path(s->c),
+                            (unsigned long long)chunk, name, (unsigned long long)bi.count,
                             (unsigned long long)bv.count, (unsigned long long)nnz);
     }
     size_t off_bytes = ((size_t)n + 1) * 8, bytes = off_bytes + (size_t)nnz * 8 + 8;
@@ -703,13 +953,37 @@ tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64_t chun
     }
     tw_scene_coeffs c = {chunk * s->info.chunk_vertices, n, (const uint64_t *)mem, index, value, mem};
     uint64_t basis = scene_basis_size(s->info.domain.kind, s->info.domain.level);
-    r = scene_coeffs_check(&c, basis, nnz, tw_container_path(s->c), chunk, TW_ERR_CORRUPT, err);
+    char what[600];
+    snprintf(what, sizeof what, "%s: %s", tw_container_path(s->c), name);
+    r = scene_coeffs_check(&c, basis, nnz, what, chunk, TW_ERR_CORRUPT, err);
     if (r != TW_OK) {
         free(mem);
         return r;
     }
     *out = c;
     return TW_OK;
+}
+
+/* Loads a coefficient chunk; see header. */
+tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64_t chunk,
+                               tw_scene_coeffs *out, tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    if (!s || (which != TW_SCENE_V && which != TW_SCENE_RHO))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: bad signal %d", (int)which);
+    return scene_load_slot(s, which == TW_SCENE_V ? 0u : 1u, chunk, out, err);
+}
+
+/* Loads a ρ̃ chunk of one view; see header. */
+tw_result tw_scene_load_rho(tw_scene *s, uint32_t view, uint64_t chunk, tw_scene_coeffs *out,
+                            tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    if (!s) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: NULL scene");
+    if (view >= s->info.view_count)
+        return tw_error_set(err, TW_ERR_RANGE, "%s: view %u of %u views",
+                            tw_container_path(s->c), view, s->info.view_count);
+    return scene_load_slot(s, 1 + view, chunk, out, err);
 }
 
 /* Frees a loaded chunk; see header. */

@@ -6,10 +6,12 @@
  *   - the bake settings (tw_scene_info): domain kind and level L, the families of V and ρ̃,
  *     the BRDF (tw_brdf, fully numeric: the solver needs no external table), the camera,
  *     the keep policy, rays per texel, seed;
- *   - per vertex two sparse coefficient lists over the whole domain, V and ρ̃, in CSR form
- *     (tw_scene_coeffs), stored in chunks of info.chunk_vertices consecutive vertices so a
- *     reader decompresses only the chunks it needs;
- *   - per vertex the kept energy fraction of V and of ρ̃ (Σ kept c² / Σ all c²);
+ *   - one or more views (tw_scene_view: eye, target, up, fov); view 0 is also info's camera;
+ *   - per vertex sparse coefficient lists over the whole domain, V (one list) and ρ̃ (one
+ *     list per view), in CSR form (tw_scene_coeffs), stored in chunks of info.chunk_vertices
+ *     consecutive vertices and per view, so a reader decompresses only the chunks and views
+ *     it needs;
+ *   - per vertex the kept energy fraction of V and of ρ̃ of each view (Σ kept c² / Σ all c²);
  *   - optionally, reference visibility at level L_ref > L: per vertex and per texel of the
  *     L_ref domain, the fraction of the stratified rays that escaped, as u8 (value/255),
  *     in the same vertex chunks.
@@ -25,7 +27,8 @@
  *   3. Below the horizon of the vertex normal (n·ω ≤ 0) visibility is 0: the tangent plane
  *      blocks it.  ρ̃ is 0 there too, so the product is unchanged; V = 0 makes V, the
  *      reference visibility and the reference integrand agree ray by ray.
- *   4. The view direction of vertex p is ω_o = normalize(eye − p) (info.eye).
+ *   4. The view direction of vertex p in view k is ω_o = normalize(eye_k − p); V and the
+ *      reference visibility do not depend on the view.
  *   5. Within each vertex row the basis indices are strictly increasing.
  *
  * Lifetimes (Embree style): a tw_scene is reference counted; every pointer returned by a
@@ -144,10 +147,23 @@ typedef struct tw_scene_info {
     uint32_t chunk_vertices;      /* vertices per chunk (the last chunk may be shorter) */
     uint64_t nnz[2];              /* total stored coefficients per signal */
     char source[512];             /* mesh file the scene was baked from (informational) */
+    uint32_t view_count;          /* views stored (>= 1); eye/target/up/fov_deg stay = view 0 */
 } tw_scene_info;
 
+/* Largest number of views a scene may hold. */
+#define TW_SCENE_MAX_VIEWS 256
+
+/* One view (camera) of a scene.  Plain data. */
+typedef struct tw_scene_view {
+    double eye[3];     /* camera position (world) */
+    double target[3];  /* look-at point */
+    double up[3];      /* approximate up (default 0,1,0) */
+    double fov_deg;    /* vertical field of view, degrees (default 45) */
+} tw_scene_view;
+
 /* Fills *info with the defaults the bake uses (size set, TW_KEEP_ALL, up = +Y, fov 45°,
- * 16 rays per texel, 4×4 BRDF samples, reference level 0, chunk_vertices 1024, Lambert 1). */
+ * 16 rays per texel, 4×4 BRDF samples, reference level 0, chunk_vertices 1024, Lambert 1,
+ * one view). */
 TW_API void tw_scene_info_defaults(tw_scene_info *info);
 
 /* ======================================================================================
@@ -190,8 +206,16 @@ TW_API tw_scene *tw_scene_retain(tw_scene *s);
 TW_API void tw_scene_release(tw_scene *s);
 
 /* Copies the scene's info into *info; info->size must be set by the caller (fields beyond
- * it are not written).  TW_ERR_INVALID_ARGUMENT if size is too small for the v0 fields. */
+ * it are not written).  TW_ERR_INVALID_ARGUMENT if size is too small for the v0 fields
+ * (everything before view_count). */
 TW_API tw_result tw_scene_get_info(const tw_scene *s, tw_scene_info *info);
+
+/* Returns the number of views (>= 1; 1 for files written before views existed). */
+TW_API uint32_t tw_scene_view_count(const tw_scene *s);
+
+/* Copies view `view` into *out; TW_ERR_RANGE naming the view and the count otherwise. */
+TW_API tw_result tw_scene_get_view(const tw_scene *s, uint32_t view, tw_scene_view *out,
+                                   tw_error *err);
 
 /* Returns the positions, 3·vertex_count float32 (borrowed). */
 TW_API const float *tw_scene_positions(const tw_scene *s);
@@ -202,8 +226,13 @@ TW_API const float *tw_scene_normals(const tw_scene *s);
 /* Returns the triangles, 3·triangle_count uint32 vertex indices (borrowed). */
 TW_API const uint32_t *tw_scene_triangles(const tw_scene *s);
 
-/* Returns the per-vertex kept energy fraction of a signal, vertex_count floats (borrowed). */
+/* Returns the per-vertex kept energy fraction of a signal, vertex_count floats (borrowed);
+ * TW_SCENE_RHO is view 0. */
 TW_API const float *tw_scene_kept_energy(const tw_scene *s, tw_scene_signal which);
+
+/* Kept energy fraction of ρ̃ for one view, vertex_count floats (borrowed), NULL for a bad
+ * view. */
+TW_API const float *tw_scene_kept_energy_rho(const tw_scene *s, uint32_t view);
 
 /* Returns the number of vertex chunks, ceil(vertex_count / chunk_vertices). */
 TW_API uint64_t tw_scene_chunk_count(const tw_scene *s);
@@ -213,6 +242,13 @@ TW_API uint64_t tw_scene_chunk_count(const tw_scene *s);
  * finite).  TW_ERR_RANGE for a bad chunk number, TW_ERR_CORRUPT for a bad block. */
 TW_API tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64_t chunk,
                                       tw_scene_coeffs *out, tw_error *err);
+
+/* Decompresses chunk `chunk` of ρ̃ for view `view` into *out (owned; tw_scene_coeffs_free),
+ * with the checks of tw_scene_load_coeffs; view 0 = tw_scene_load_coeffs(TW_SCENE_RHO).
+ * Only that view's blocks are read.  TW_ERR_RANGE (naming the view or chunk and the count)
+ * for a bad view or chunk, TW_ERR_CORRUPT for a bad or missing block. */
+TW_API tw_result tw_scene_load_rho(tw_scene *s, uint32_t view, uint64_t chunk,
+                                   tw_scene_coeffs *out, tw_error *err);
 
 /* Frees what tw_scene_load_coeffs put in *c and zeroes it; NULL or zeroed is fine. */
 TW_API void tw_scene_coeffs_free(tw_scene_coeffs *c);
@@ -234,16 +270,27 @@ TW_API uint64_t tw_scene_bytes_decompressed(const tw_scene *s);
 
 typedef struct tw_scene_writer tw_scene_writer;
 
-/* Starts a scene file at path (written to a temporary, renamed by finish).  info gives the
- * settings (info->nnz is ignored: the writer counts); positions/normals are
- * 3·vertex_count floats, triangles 3·triangle_count indices < vertex_count, all copied.
- * `threads` compression workers (0 = 1); the output does not depend on it. */
+/* Starts a single-view scene file at path (written to a temporary, renamed by finish):
+ * tw_scene_writer_create_views with the one view of info's eye, target, up and fov_deg. */
 TW_API tw_result tw_scene_writer_create(const char *path, const tw_scene_info *info,
                                         const float *positions, const float *normals,
                                         const uint32_t *triangles, unsigned threads,
                                         tw_scene_writer **out, tw_error *err);
 
-/* Adds the next chunk: v and rho must both cover vertices [first_vertex, first_vertex +
+/* Starts a scene file of view_count views (1..TW_SCENE_MAX_VIEWS) at path (written to a
+ * temporary, renamed by finish).  info gives the settings (info->nnz and view_count are
+ * ignored, and its camera fields are replaced by views[0]: the writer counts and copies);
+ * views: view_count cameras (finite, fov in (0, 180)); positions/normals are
+ * 3·vertex_count floats, triangles 3·triangle_count indices < vertex_count, all copied.
+ * `threads` compression workers (0 = 1); the output does not depend on it. */
+TW_API tw_result tw_scene_writer_create_views(const char *path, const tw_scene_info *info,
+                                              const tw_scene_view *views, uint32_t view_count,
+                                              const float *positions, const float *normals,
+                                              const uint32_t *triangles, unsigned threads,
+                                              tw_scene_writer **out, tw_error *err);
+
+/* Adds the next chunk of a single-view writer (TW_ERR_INVALID_ARGUMENT if the writer has
+ * more views): v and rho must both cover vertices [first_vertex, first_vertex +
  * vertex_count) with first_vertex = the previous chunk's end and vertex_count =
  * chunk_vertices (less only for the last chunk).  kept_v / kept_rho: vertex_count energy
  * fractions; reference: vertex_count · faces · 4^L_ref bytes, or NULL when
@@ -252,6 +299,15 @@ TW_API tw_result tw_scene_writer_add_chunk(tw_scene_writer *w, const tw_scene_co
                                            const tw_scene_coeffs *rho, const float *kept_v,
                                            const float *kept_rho, const uint8_t *reference,
                                            tw_error *err);
+
+/* Adds the next chunk of a writer of any view count: as tw_scene_writer_add_chunk, with
+ * rho[k] and kept_rho[k] the ρ̃ CSR and kept energies of view k, k < the writer's
+ * view_count (so rho is an array of view_count chunks, kept_rho of view_count pointers). */
+TW_API tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coeffs *v,
+                                                 const tw_scene_coeffs *rho,
+                                                 const float *kept_v,
+                                                 const float *const *kept_rho,
+                                                 const uint8_t *reference, tw_error *err);
 
 /* Writes the remaining blocks and metadata and renames the file into place; fails with
  * TW_ERR_INVALID_ARGUMENT if not every vertex was added.  The writer must still be
