@@ -13,6 +13,7 @@
 
 #include "format/common/cli_internal.h"
 #include "triwave/container.h"
+#include "triwave/scene.h"
 #include "triwave/tensor.h"
 
 static const char *const twinfo_type2d[4] = {"aa", "ad", "da", "dd"};
@@ -192,6 +193,52 @@ static void twinfo_meta_value(const tw_meta_entry *m, int json, int verbose)
 
 /* ---- summary ------------------------------------------------------------------------ */
 
+/* Prints the views of the scene file at path: text lines, or the JSON member "views"; a
+ * scene that does not open prints its error in their place. */
+static void twinfo_scene_views(const char *path, int json)
+{
+    tw_scene *s;
+    tw_error err;
+    if (tw_scene_open(path, &s, &err) != TW_OK) {
+        if (json) {
+            printf(",\n  \"views_error\": ");
+            tw_cli_json_string(stdout, err.message, 1);
+        } else {
+            printf("views:     unreadable: %s\n", err.message);
+        }
+        return;
+    }
+    uint32_t n = tw_scene_view_count(s);
+    if (json) printf(",\n  \"views\": [");
+    else printf("views:     %u\n", n);
+    for (uint32_t k = 0; k < n; k++) {
+        tw_scene_view v;
+        tw_scene_get_view(s, k, &v, &err);
+        if (json) {
+            const double *vec[3] = {v.eye, v.target, v.up};
+            static const char *const names[3] = {"eye", "target", "up"};
+            printf("%s\n    {", k ? "," : "");
+            for (int q = 0; q < 3; q++) {
+                printf("\"%s\": [", names[q]);
+                for (int a = 0; a < 3; a++) {
+                    if (a) printf(", ");
+                    twinfo_num(vec[q][a]);
+                }
+                printf("], ");
+            }
+            printf("\"fov\": ");
+            twinfo_num(v.fov_deg);
+            printf("}");
+        } else {
+            printf("  view %-4u eye %.9g,%.9g,%.9g  target %.9g,%.9g,%.9g  up %.9g,%.9g,%.9g  "
+                   "fov %.9g\n", k, v.eye[0], v.eye[1], v.eye[2], v.target[0], v.target[1],
+                   v.target[2], v.up[0], v.up[1], v.up[2], v.fov_deg);
+        }
+    }
+    if (json) printf("\n  ]");
+    tw_scene_release(s);
+}
+
 /* Prints the key of a tensor block as "levels l0 l1 l2 types t0 t1 t2". */
 static void twinfo_key(const tw_tensor_block_key *k, char *buf, size_t n)
 {
@@ -219,6 +266,7 @@ static void twinfo_text(tw_container *c, tw_tensor *t, const twinfo_opts *o)
         twinfo_meta_value(&m, 0, o->verbose);
         putchar('\n');
     }
+    if (tw_container_file_kind(c) == TW_FILE_SCENE) twinfo_scene_views(o->path, 0);
     if (t) {
         const char *form = tw_tensor_get_form(t) == TW_TENSOR_SEPARABLE ? "separable" : "materialized";
         unsigned sym = tw_tensor_symmetry(t);
@@ -309,6 +357,7 @@ static void twinfo_json(tw_container *c, tw_tensor *t, const twinfo_opts *o)
                (unsigned)b.filter, b.offset, b.stored_size, b.decoded_size);
     }
     printf("\n  ]");
+    if (tw_container_file_kind(c) == TW_FILE_SCENE) twinfo_scene_views(o->path, 1);
     if (t) {
         tw_prune_stats p;
         tw_tensor_prune_totals(t, &p);

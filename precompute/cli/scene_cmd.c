@@ -35,8 +35,13 @@ static void scene_usage(FILE *fp)
         "                           ggx:alpha[:f0] | merl:NAME[:r|g|b|lum] (default lambert)\n"
         "  --merl-table PATH        ABC fit table for merl: (default $TW_MERL_TABLE or\n"
         "                           %s)\n"
-        "  --camera EYE:TARGET[:UP][:FOV]  vectors as x,y,z, FOV in degrees (default: looking\n"
-        "                           at the bounding-box centre from +Z, up +Y, 45 degrees)\n"
+        "  --camera EYE:TARGET[:UP][:FOV]  a view: vectors as x,y,z, FOV in degrees (UP\n"
+        "                           default 0,1,0, FOV 45); repeat for several views, in order\n"
+        "                           (default: one view looking at the bounding-box centre\n"
+        "                           from +Z)\n"
+        "  --cameras FILE           views from FILE, one EYE:TARGET[:UP][:FOV] per line ('#'\n"
+        "                           starts a comment, blank lines skipped), appended in order\n"
+        "                           with the --camera views; at most %d views in all\n"
         "  --keep N                 keep the N largest coefficients per vertex (V and rho)\n"
         "  --keep-energy F          keep the fewest largest reaching energy fraction F (0,1]\n"
         "  --keep-v N, --keep-rho N, --keep-energy-v F, --keep-energy-rho F   per signal\n"
@@ -54,8 +59,9 @@ static void scene_usage(FILE *fp)
         "  -q, --quiet              no progress bar, no summary;  -v, --verbose: more detail\n"
         "  -h, --help               this text\n"
         "\n"
+        "V is traced once per vertex; rho is computed per view, from that view's eye.\n"
         "Below a vertex's horizon visibility is 0 (the tangent plane blocks it); rho is 0 there.\n"
-        "Exit status: 0 ok, 1 failure, 2 usage.\n", SCENE_DEFAULT_MERL);
+        "Exit status: 0 ok, 1 failure, 2 usage.\n", SCENE_DEFAULT_MERL, TW_SCENE_MAX_VIEWS);
 }
 
 /* Parses "x,y,z" into v; returns 0 or -1 after printing a message naming the flag. */
@@ -75,14 +81,17 @@ static int parse_vec3(const char *flag, const char *s, double v[3])
     return 0;
 }
 
-/* Parses --camera EYE:TARGET[:UP][:FOV] into the info; returns 0 or -1. */
-static int parse_camera(const char *s, tw_scene_info *in)
+/* Parses a camera spec EYE:TARGET[:UP][:FOV] into *v (UP defaults to 0,1,0, FOV to 45);
+ * returns 0 or -1 after printing a message that starts with `where` (the flag, or FILE:LINE
+ * of --cameras). */
+static int parse_camera(const char *where, const char *s, tw_scene_view *v)
 {
-    char buf[512];
+    char buf[512], what[600];
     char *part[4] = {0};
     int np = 0;
+    *v = (tw_scene_view){.up = {0.0, 1.0, 0.0}, .fov_deg = 45.0};
     if (strlen(s) >= sizeof buf) {
-        fprintf(stderr, "%s: --camera: value too long\n", SCENE_PROG);
+        fprintf(stderr, "%s: %s: value too long\n", SCENE_PROG, where);
         return -1;
     }
     strcpy(buf, s);
@@ -92,45 +101,140 @@ static int parse_camera(const char *s, tw_scene_info *in)
         if (!q) break;
         *q = '\0';
         if (np == 4) {
-            fprintf(stderr, "%s: --camera: '%s' has too many ':' fields\n", SCENE_PROG, s);
+            fprintf(stderr, "%s: %s: '%s' has too many ':' fields\n", SCENE_PROG, where, s);
             return -1;
         }
     }
     if (np < 2) {
-        fprintf(stderr, "%s: --camera: '%s' is not EYE:TARGET[:UP][:FOV]\n", SCENE_PROG, s);
+        fprintf(stderr, "%s: %s: '%s' is not EYE:TARGET[:UP][:FOV]\n", SCENE_PROG, where, s);
         return -1;
     }
-    if (parse_vec3("--camera eye", part[0], in->eye) || parse_vec3("--camera target", part[1], in->target))
-        return -1;
+    snprintf(what, sizeof what, "%s eye", where);
+    if (parse_vec3(what, part[0], v->eye)) return -1;
+    snprintf(what, sizeof what, "%s target", where);
+    if (parse_vec3(what, part[1], v->target)) return -1;
     int k = 2;
     if (k < np && strchr(part[k], ',')) {
-        if (parse_vec3("--camera up", part[k], in->up)) return -1;
+        snprintf(what, sizeof what, "%s up", where);
+        if (parse_vec3(what, part[k], v->up)) return -1;
         k++;
     }
     if (k < np) {
-        if (tw_cli_parse_double(SCENE_PROG, "--camera fov", part[k], 1.0, 179.0, &in->fov_deg))
-            return -1;
+        snprintf(what, sizeof what, "%s fov", where);
+        if (tw_cli_parse_double(SCENE_PROG, what, part[k], 1.0, 179.0, &v->fov_deg)) return -1;
         k++;
     }
     if (k != np) {
-        fprintf(stderr, "%s: --camera: '%s' is not EYE:TARGET[:UP][:FOV]\n", SCENE_PROG, s);
+        fprintf(stderr, "%s: %s: '%s' is not EYE:TARGET[:UP][:FOV]\n", SCENE_PROG, where, s);
         return -1;
     }
     double d2 = 0, u2 = 0, cr[3];
     for (int a = 0; a < 3; a++) {
-        d2 += (in->target[a] - in->eye[a]) * (in->target[a] - in->eye[a]);
-        u2 += in->up[a] * in->up[a];
+        d2 += (v->target[a] - v->eye[a]) * (v->target[a] - v->eye[a]);
+        u2 += v->up[a] * v->up[a];
     }
-    double dv[3] = {in->target[0] - in->eye[0], in->target[1] - in->eye[1], in->target[2] - in->eye[2]};
-    cr[0] = dv[1] * in->up[2] - dv[2] * in->up[1];
-    cr[1] = dv[2] * in->up[0] - dv[0] * in->up[2];
-    cr[2] = dv[0] * in->up[1] - dv[1] * in->up[0];
+    double dv[3] = {v->target[0] - v->eye[0], v->target[1] - v->eye[1], v->target[2] - v->eye[2]};
+    cr[0] = dv[1] * v->up[2] - dv[2] * v->up[1];
+    cr[1] = dv[2] * v->up[0] - dv[0] * v->up[2];
+    cr[2] = dv[0] * v->up[1] - dv[1] * v->up[0];
     if (!(d2 > 0) || !(u2 > 0) || !(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2] > 1e-12 * d2 * u2)) {
-        fprintf(stderr, "%s: --camera: eye equals target, or up is zero or parallel to the view\n",
-                SCENE_PROG);
+        fprintf(stderr, "%s: %s: eye equals target, or up is zero or parallel to the view\n",
+                SCENE_PROG, where);
         return -1;
     }
     return 0;
+}
+
+/* The views given on the command line, in order. */
+typedef struct scene_views {
+    tw_scene_view v[TW_SCENE_MAX_VIEWS]; /* the views */
+    uint32_t n;                          /* how many */
+} scene_views;
+
+/* Appends the camera spec s to *vs; returns 0 or -1 after printing a message naming where. */
+static int views_add(scene_views *vs, const char *where, const char *s)
+{
+    if (vs->n == TW_SCENE_MAX_VIEWS) {
+        fprintf(stderr, "%s: %s: more than %d views\n", SCENE_PROG, where, TW_SCENE_MAX_VIEWS);
+        return -1;
+    }
+    if (parse_camera(where, s, &vs->v[vs->n])) return -1;
+    vs->n++;
+    return 0;
+}
+
+/* Appends the views of --cameras FILE (one spec per line, '#' comments, blank lines and
+ * surrounding blanks ignored) to *vs; returns an exit status: TW_EXIT_OK, TW_EXIT_FAILURE
+ * when the file cannot be read, TW_EXIT_USAGE for a bad line (message names FILE:LINE) or
+ * a file without views. */
+static int views_read_file(scene_views *vs, const char *path)
+{
+    FILE *fp = fopen(path, "r");
+    if (!fp) {
+        fprintf(stderr, "%s: --cameras %s: cannot open: %s\n", SCENE_PROG, path, strerror(errno));
+        return TW_EXIT_FAILURE;
+    }
+    char line[1024], where[600];
+    uint32_t before = vs->n;
+    int rc = TW_EXIT_OK;
+    for (unsigned long no = 1; rc == TW_EXIT_OK && fgets(line, sizeof line, fp); no++) {
+        snprintf(where, sizeof where, "--cameras %s:%lu", path, no);
+        size_t len = strlen(line);
+        if (len == sizeof line - 1 && line[len - 1] != '\n' && !feof(fp)) {
+            fprintf(stderr, "%s: %s: line longer than %zu bytes\n", SCENE_PROG, where,
+                    sizeof line - 2);
+            rc = TW_EXIT_USAGE;
+            break;
+        }
+        char *hash = strchr(line, '#');
+        if (hash) *hash = '\0';
+        char *p = line, *e = line + strlen(line);
+        while (*p == ' ' || *p == '\t') p++;
+        while (e > p && (e[-1] == ' ' || e[-1] == '\t' || e[-1] == '\n' || e[-1] == '\r')) e--;
+        *e = '\0';
+        if (*p && views_add(vs, where, p)) rc = TW_EXIT_USAGE;
+    }
+    if (rc == TW_EXIT_OK && ferror(fp)) {
+        fprintf(stderr, "%s: --cameras %s: read error\n", SCENE_PROG, path);
+        rc = TW_EXIT_FAILURE;
+    }
+    fclose(fp);
+    if (rc == TW_EXIT_OK && vs->n == before) {
+        fprintf(stderr, "%s: --cameras %s: no camera in the file\n", SCENE_PROG, path);
+        rc = TW_EXIT_USAGE;
+    }
+    return rc;
+}
+
+/* Prints the views and their cost as the JSON member "views": [...]. */
+static void views_json(const tw_scene_view *v, const tw_bake_stats *st, unsigned nv)
+{
+    printf(", \"views\": [");
+    for (uint32_t k = 0; k < st->view_count; k++) {
+        const tw_scene_view *c = &v[k];
+        const tw_bake_view_stats *s = &st->view[k];
+        printf("%s{\"eye\": [%.17g, %.17g, %.17g], \"target\": [%.17g, %.17g, %.17g], "
+               "\"up\": [%.17g, %.17g, %.17g], \"fov\": %.17g, \"rho_seconds\": %.6f, "
+               "\"nnz_rho\": %llu, \"nnz_rho_per_vertex\": %.6g, "
+               "\"kept_energy_rho_mean\": %.9g, \"kept_energy_rho_min\": %.9g}",
+               k ? ", " : "", c->eye[0], c->eye[1], c->eye[2], c->target[0], c->target[1],
+               c->target[2], c->up[0], c->up[1], c->up[2], c->fov_deg, s->seconds,
+               (unsigned long long)s->nnz, (double)s->nnz / nv, s->kept_energy_mean,
+               s->kept_energy_min);
+    }
+    printf("]");
+}
+
+/* Prints one text line per view (eye and the cost of its rho). */
+static void views_text(const tw_scene_view *v, const tw_bake_stats *st, unsigned nv)
+{
+    for (uint32_t k = 0; k < st->view_count; k++) {
+        const tw_bake_view_stats *s = &st->view[k];
+        printf("  view %u (eye %g,%g,%g): rho %llu coefficients (%.1f/vertex), kept energy mean "
+               "%.6f min %.6f, %.2f s\n", k, v[k].eye[0], v[k].eye[1], v[k].eye[2],
+               (unsigned long long)s->nnz, (double)s->nnz / nv, s->kept_energy_mean,
+               s->kept_energy_min, s->seconds);
+    }
 }
 
 /* Returns the flag's value (argv[i+1]) and advances *i, or NULL after printing a message. */
@@ -152,7 +256,9 @@ int twgen_cmd_scene(int argc, char **argv)
     in.chunk_vertices = 0;
     in.domain.level = 5;
     const char *mesh_path = NULL, *out = NULL, *brdf = "lambert", *merl = getenv("TW_MERL_TABLE");
-    int quiet = 0, verbose = 0, json = 0, have_camera = 0, ref_set = 0;
+    int quiet = 0, verbose = 0, json = 0, ref_set = 0;
+    static scene_views views;
+    views.n = 0;
     long threads = 0, lv;
     double dv;
     long ref_level = 0;
@@ -197,8 +303,10 @@ int twgen_cmd_scene(int argc, char **argv)
             } else if (!strcmp(a, "--merl-table")) {
                 merl = v;
             } else if (!strcmp(a, "--camera")) {
-                if (parse_camera(v, &in)) return TW_EXIT_USAGE;
-                have_camera = 1;
+                if (views_add(&views, "--camera", v)) return TW_EXIT_USAGE;
+            } else if (!strcmp(a, "--cameras")) {
+                int rc = views_read_file(&views, v);
+                if (rc != TW_EXIT_OK) return rc;
             } else if (!strcmp(a, "--keep") || !strcmp(a, "--keep-v") || !strcmp(a, "--keep-rho")) {
                 if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 1L << 26, &lv)) return TW_EXIT_USAGE;
                 for (int s = 0; s < 2; s++)
@@ -283,14 +391,22 @@ int twgen_cmd_scene(int argc, char **argv)
     tw_mesh_bounds(&mesh, lo, hi);
     for (int a = 0; a < 3; a++) diag += (hi[a] - lo[a]) * (hi[a] - lo[a]);
     diag = sqrt(diag);
-    if (!have_camera)
+    if (views.n == 0) {
+        views.v[0] = (tw_scene_view){.up = {0.0, 1.0, 0.0}, .fov_deg = 45.0};
         for (int a = 0; a < 3; a++) {
-            in.target[a] = 0.5 * (lo[a] + hi[a]);
-            in.eye[a] = in.target[a] + (a == 2 ? 1.5 * diag : a == 1 ? 0.2 * diag : 0.0);
+            views.v[0].target[a] = 0.5 * (lo[a] + hi[a]);
+            views.v[0].eye[a] = views.v[0].target[a] + (a == 2 ? 1.5 * diag : a == 1 ? 0.2 * diag : 0.0);
         }
+        views.n = 1;
+    }
+    memcpy(in.eye, views.v[0].eye, sizeof in.eye);
+    memcpy(in.target, views.v[0].target, sizeof in.target);
+    memcpy(in.up, views.v[0].up, sizeof in.up);
+    in.fov_deg = views.v[0].fov_deg;
     snprintf(in.source, sizeof in.source, "%s", mesh_path);
     tw_bake *b;
     r = tw_bake_create(&mesh, &in, &b, &e);
+    if (r == TW_OK && (r = tw_bake_set_views(b, views.v, views.n, &e)) != TW_OK) tw_bake_destroy(b);
     if (r != TW_OK) {
         fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
         tw_mesh_free(&mesh);
@@ -304,7 +420,7 @@ int twgen_cmd_scene(int argc, char **argv)
                 1u << ei->domain.level, 1u << ei->domain.level, ei->family_v, ei->family_rho,
                 ei->brdf.spec, ei->rays_per_texel, ei->reference_level, ei->ray_offset,
                 ei->chunk_vertices);
-    tw_bake_stats st;
+    static tw_bake_stats st;
     unsigned nt = tw_cli_threads(threads);
     r = tw_bake_run(b, out, nt, quiet || json, &st, &e);
     if (r != TW_OK) {
@@ -334,13 +450,15 @@ int twgen_cmd_scene(int argc, char **argv)
                "\"rays_below_horizon\": %llu, \"trace_seconds\": %.6f, \"rays_per_second\": %.6g, "
                "\"seconds\": %.6f, \"nnz_v\": %llu, \"nnz_rho\": %llu, "
                "\"kept_energy_v_mean\": %.9g, \"kept_energy_v_min\": %.9g, "
-               "\"kept_energy_rho_mean\": %.9g, \"kept_energy_rho_min\": %.9g, \"bytes\": %lld}\n",
+               "\"kept_energy_rho_mean\": %.9g, \"kept_energy_rho_min\": %.9g, \"bytes\": %lld",
                ei->rays_per_texel, ei->reference_level, ei->ray_offset, nt,
                (unsigned long long)st.rays_cast, (unsigned long long)st.rays_escaped,
                (unsigned long long)st.rays_blocked_horizon, st.seconds_trace, rps,
                st.seconds_total, (unsigned long long)st.nnz[0], (unsigned long long)st.nnz[1],
                st.kept_energy_mean[0], st.kept_energy_min[0], st.kept_energy_mean[1],
                st.kept_energy_min[1], size);
+        views_json(views.v, &st, mesh.vertex_count);
+        printf("}\n");
     } else if (!quiet) {
         printf("%s: %u vertices, %llu rays traced in %.2f s (%.2f Mrays/s, %u threads), %.2f s "
                "total\n", out, mesh.vertex_count, (unsigned long long)st.rays_cast,
@@ -351,6 +469,7 @@ int twgen_cmd_scene(int argc, char **argv)
         printf("  rho (%s, %s): %llu coefficients (%.1f/vertex), kept energy mean %.6f min %.6f\n",
                ei->family_rho, ei->brdf.spec, (unsigned long long)st.nnz[1],
                (double)st.nnz[1] / mesh.vertex_count, st.kept_energy_mean[1], st.kept_energy_min[1]);
+        if (views.n > 1) views_text(views.v, &st, mesh.vertex_count);
         printf("  file: %lld bytes\n", size);
     }
     tw_bake_destroy(b);

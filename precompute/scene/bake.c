@@ -39,6 +39,7 @@ struct tw_bake {
     RTCDevice device;          /* Embree device */
     RTCScene scene;            /* Embree scene of the mesh */
     int packets;               /* 1: trace 8-ray packets (default), 0: rtcOccluded1 */
+    tw_scene_view *views;      /* info.view_count cameras; view 0 = info's camera */
 };
 
 /* Sets flush-to-zero and denormals-are-zero on the calling thread (Embree's advice). */
@@ -74,6 +75,15 @@ static uint64_t bake_stream(const tw_bake *b, uint32_t v)
 /* ======================================================================================
  * Context
  * ====================================================================================== */
+
+/* Copies the camera fields of info into *v. */
+static void bake_view_from_info(const tw_scene_info *in, tw_scene_view *v)
+{
+    memcpy(v->eye, in->eye, sizeof v->eye);
+    memcpy(v->target, in->target, sizeof v->target);
+    memcpy(v->up, in->up, sizeof v->up);
+    v->fov_deg = in->fov_deg;
+}
 
 /* Builds the Embree device and scene of the mesh; TW_OK or TW_ERR_INTERNAL with Embree's
  * error code. */
@@ -157,6 +167,13 @@ tw_result tw_bake_create(const tw_mesh *mesh, const tw_scene_info *settings, tw_
     b->info.size = sizeof b->info;
     b->info.vertex_count = mesh->vertex_count;
     b->info.triangle_count = mesh->triangle_count;
+    b->info.view_count = 1;
+    b->views = calloc(1, sizeof *b->views);
+    if (!b->views) {
+        tw_bake_destroy(b);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory");
+    }
+    bake_view_from_info(&b->info, b->views);
     tw_result r = tw_domain_init(&b->dom, s->domain.kind, s->domain.level);
     unsigned Lg = s->reference_level ? s->reference_level : s->domain.level;
     if (r == TW_OK) r = tw_domain_init(&b->grid, s->domain.kind, Lg);
@@ -215,7 +232,44 @@ void tw_bake_destroy(tw_bake *b)
     tw_family_destroy(b->fam[1]);
     free(b->sub_dir);
     free(b->sub_w);
+    free(b->views);
     free(b);
+}
+
+/* Sets the views; see header. */
+tw_result tw_bake_set_views(tw_bake *b, const tw_scene_view *views, uint32_t count, tw_error *err)
+{
+    if (!b || !views || count < 1 || count > TW_SCENE_MAX_VIEWS)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "bake: view count %u not in [1, %d]",
+                            count, TW_SCENE_MAX_VIEWS);
+    for (uint32_t k = 0; k < count; k++) {
+        const tw_scene_view *v = &views[k];
+        for (int a = 0; a < 3; a++)
+            if (!isfinite(v->eye[a]) || !isfinite(v->target[a]) || !isfinite(v->up[a]))
+                return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "bake: view %u: eye, target "
+                                    "or up not finite", k);
+        if (!(v->fov_deg > 0.0 && v->fov_deg < 180.0))
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "bake: view %u: fov %g not in "
+                                "(0, 180)", k, v->fov_deg);
+    }
+    tw_scene_view *copy = malloc(count * sizeof *copy);
+    if (!copy) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory");
+    memcpy(copy, views, count * sizeof *copy);
+    free(b->views);
+    b->views = copy;
+    b->info.view_count = count;
+    memcpy(b->info.eye, copy[0].eye, sizeof b->info.eye);
+    memcpy(b->info.target, copy[0].target, sizeof b->info.target);
+    memcpy(b->info.up, copy[0].up, sizeof b->info.up);
+    b->info.fov_deg = copy[0].fov_deg;
+    return TW_OK;
+}
+
+/* Returns the views; see header. */
+const tw_scene_view *tw_bake_views(const tw_bake *b, uint32_t *count)
+{
+    if (count) *count = b->info.view_count;
+    return b->views;
 }
 
 /* Returns the effective settings; see header. */
@@ -407,13 +461,13 @@ static uint64_t bake_visibility(const tw_bake *b, uint32_t v, bake_scratch *s, u
     return rays;
 }
 
-/* Fills s->rho with the ρ̃ texels of vertex v. */
-static void bake_brdf(const tw_bake *b, uint32_t v, bake_scratch *s)
+/* Fills s->rho with the ρ̃ texels of vertex v seen from eye. */
+static void bake_brdf(const tw_bake *b, uint32_t v, const double eye[3], bake_scratch *s)
 {
     const float *P = b->mesh->positions + 3 * (size_t)v, *Nn = b->mesh->normals + 3 * (size_t)v;
     double n[3] = {Nn[0], Nn[1], Nn[2]}, wo[3], len = 0;
     for (int a = 0; a < 3; a++) {
-        wo[a] = b->info.eye[a] - P[a];
+        wo[a] = eye[a] - P[a];
         len += wo[a] * wo[a];
     }
     len = sqrt(len);
@@ -460,7 +514,7 @@ tw_result tw_bake_vertex_dense(tw_bake *b, uint32_t v, double *vis, double *rho,
     bake_ftz_daz();
     uint64_t esc = 0;
     uint64_t nr = bake_visibility(b, v, &s, b->info.reference_level ? ref : NULL, &esc);
-    bake_brdf(b, v, &s);
+    bake_brdf(b, v, b->views[0].eye, &s);
     size_t bytes = b->texels * sizeof(double);
     if (vis) memcpy(vis, s.vis, bytes);
     if (rho) memcpy(rho, s.rho, bytes);
@@ -590,36 +644,172 @@ uint32_t tw_bake_keep(const tw_keep_policy *k, const double *c, uint32_t n, uint
  * Run
  * ====================================================================================== */
 
-/* Per-vertex output of a chunk: the kept lists, owned. */
+/* Per-vertex output of one coefficient slot (0 = V, 1 + k = ρ̃ of view k): the kept list,
+ * owned. */
 typedef struct bake_row {
-    uint32_t n[2];      /* kept counts */
-    uint32_t *idx[2];   /* kept indices */
-    float *val[2];      /* kept values */
-    float kept[2];      /* kept energy fractions */
+    uint32_t n;         /* kept count */
+    uint32_t *idx;      /* kept indices */
+    float *val;         /* kept values */
+    float kept;         /* kept energy fraction */
 } bake_row;
+
+/* Projects the texels tex (overwritten) with family f, applies policy k and copies the kept
+ * list into *row; returns 0 or -1 (projection failure or out of memory). */
+static int bake_keep_row(const tw_bake *b, const tw_family *f, const tw_keep_policy *k,
+                         double *tex, bake_scratch *s, bake_row *row)
+{
+    if (bake_project(b, f, tex, s) != TW_OK) return -1;
+    double fr;
+    uint32_t m = tw_bake_keep(k, tex, (uint32_t)b->texels, s->idx, s->val, &fr);
+    row->n = m;
+    row->kept = (float)fr;
+    row->idx = malloc((size_t)m * sizeof(uint32_t) + 1);
+    row->val = malloc((size_t)m * sizeof(float) + 1);
+    if (!row->idx || !row->val) return -1;
+    memcpy(row->idx, s->idx, (size_t)m * sizeof(uint32_t));
+    memcpy(row->val, s->val, (size_t)m * sizeof(float));
+    return 0;
+}
+
+/* Frees the lists of n rows and clears them. */
+static void bake_rows_clear(bake_row *rows, size_t n)
+{
+    for (size_t i = 0; rows && i < n; i++) {
+        free(rows[i].idx);
+        free(rows[i].val);
+        rows[i].idx = NULL;
+        rows[i].val = NULL;
+    }
+}
+
+/* The CSR buffers of one chunk, per slot. */
+typedef struct bake_csr {
+    uint32_t slots;     /* 1 + view_count */
+    uint64_t **off;     /* slots × (cv + 1) offsets */
+    float **kept;       /* slots × cv kept energies */
+    uint32_t **idx;     /* slots concatenated index arrays (grown per chunk) */
+    float **val;        /* slots concatenated value arrays */
+    tw_scene_coeffs *cs; /* slots chunk views handed to the writer */
+} bake_csr;
+
+/* Allocates the CSR buffers for chunks of cv rows; returns 0 or -1. */
+static int bake_csr_init(bake_csr *c, uint32_t slots, uint32_t cv)
+{
+    memset(c, 0, sizeof *c);
+    c->slots = slots;
+    c->off = calloc(slots, sizeof *c->off);
+    c->kept = calloc(slots, sizeof *c->kept);
+    c->idx = calloc(slots, sizeof *c->idx);
+    c->val = calloc(slots, sizeof *c->val);
+    c->cs = calloc(slots, sizeof *c->cs);
+    if (!c->off || !c->kept || !c->idx || !c->val || !c->cs) return -1;
+    for (uint32_t k = 0; k < slots; k++) {
+        c->off[k] = malloc(((size_t)cv + 1) * 8);
+        c->kept[k] = malloc((size_t)cv * 4);
+        if (!c->off[k] || !c->kept[k]) return -1;
+    }
+    return 0;
+}
+
+/* Frees the CSR buffers. */
+static void bake_csr_free(bake_csr *c)
+{
+    for (uint32_t k = 0; k < c->slots; k++) {
+        if (c->off) free(c->off[k]);
+        if (c->kept) free(c->kept[k]);
+        if (c->idx) free(c->idx[k]);
+        if (c->val) free(c->val[k]);
+    }
+    free(c->off);
+    free(c->kept);
+    free(c->idx);
+    free(c->val);
+    free(c->cs);
+}
+
+/* Concatenates slot k of the n rows (row i of slot k at rows[i·slots + k]) of the chunk
+ * starting at vertex first into c's CSR, adding its counts and energies to *vs; returns
+ * TW_OK or TW_ERR_OUT_OF_MEMORY. */
+static tw_result bake_csr_fill(bake_csr *c, uint32_t k, const bake_row *rows, uint32_t n,
+                               uint32_t first, tw_bake_view_stats *vs, tw_error *err)
+{
+    uint32_t slots = c->slots;
+    uint64_t total = 0;
+    for (uint32_t i = 0; i < n; i++) total += rows[(size_t)i * slots + k].n;
+    free(c->idx[k]);
+    free(c->val[k]);
+    c->idx[k] = malloc(total * sizeof(uint32_t) + 1);
+    c->val[k] = malloc(total * sizeof(float) + 1);
+    if (!c->idx[k] || !c->val[k])
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory for CSR");
+    uint64_t at = 0;
+    c->off[k][0] = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        const bake_row *r = &rows[(size_t)i * slots + k];
+        memcpy(c->idx[k] + at, r->idx, r->n * sizeof(uint32_t));
+        memcpy(c->val[k] + at, r->val, r->n * sizeof(float));
+        at += r->n;
+        c->off[k][i + 1] = at;
+        c->kept[k][i] = r->kept;
+        vs->kept_energy_mean += r->kept;
+        if (r->kept < vs->kept_energy_min) vs->kept_energy_min = r->kept;
+    }
+    vs->nnz += total;
+    c->cs[k] = (tw_scene_coeffs){first, n, c->off[k], c->idx[k], c->val[k], NULL};
+    return TW_OK;
+}
+
+/* Folds the per-slot statistics into st (slot 0 = V; ρ̃ over all views) and turns sums
+ * into means over nv vertices. */
+static void bake_stats_finish(tw_bake_stats *st, const tw_bake_view_stats *slot, uint32_t slots,
+                              uint32_t nv)
+{
+    st->nnz[0] = slot[0].nnz;
+    st->kept_energy_mean[0] = slot[0].kept_energy_mean / nv;
+    st->kept_energy_min[0] = slot[0].kept_energy_min;
+    st->view_count = slots - 1;
+    st->nnz[1] = 0;
+    st->kept_energy_mean[1] = 0.0;
+    st->kept_energy_min[1] = 1.0;
+    for (uint32_t k = 1; k < slots; k++) {
+        tw_bake_view_stats *v = &st->view[k - 1];
+        *v = slot[k];
+        v->kept_energy_mean /= nv;
+        st->nnz[1] += v->nnz;
+        st->kept_energy_mean[1] += v->kept_energy_mean / (slots - 1);
+        if (v->kept_energy_min < st->kept_energy_min[1]) st->kept_energy_min[1] = v->kept_energy_min;
+    }
+}
 
 /* Bakes all vertices; see header. */
 tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
                       tw_bake_stats *stats, tw_error *err)
 {
-    tw_bake_stats st;
-    memset(&st, 0, sizeof st);
-    st.kept_energy_min[0] = st.kept_energy_min[1] = 1.0;
+    tw_bake_stats *st = calloc(1, sizeof *st);
     double t0 = tw_now_seconds();
     const tw_scene_info *in = &b->info;
-    uint32_t nv = b->mesh->vertex_count, cv = in->chunk_vertices;
+    uint32_t nv = b->mesh->vertex_count, cv = in->chunk_vertices, views = in->view_count;
+    uint32_t slots = 1 + views;
     uint64_t ref_texels = in->reference_level ? b->grid_texels : 0;
+    tw_bake_view_stats slot_stats[1 + TW_SCENE_MAX_VIEWS];
+    memset(slot_stats, 0, sizeof slot_stats);
+    for (uint32_t k = 0; k < slots; k++) slot_stats[k].kept_energy_min = 1.0;
     tw_scene_writer *w = NULL;
-    tw_result r = tw_scene_writer_create(path, in, b->mesh->positions, b->mesh->normals,
-                                         b->mesh->triangles, threads > 1 ? 2 : 1, &w, err);
-    if (r != TW_OK) return r;
-    bake_row *rows = calloc(cv, sizeof *rows);
-    uint8_t *ref = ref_texels ? malloc((size_t)(ref_texels * cv)) : NULL;
-    uint64_t *off[2] = {malloc(((size_t)cv + 1) * 8), malloc(((size_t)cv + 1) * 8)};
-    float *kept[2] = {malloc((size_t)cv * 4), malloc((size_t)cv * 4)};
-    uint32_t *cat_idx[2] = {NULL, NULL};
-    float *cat_val[2] = {NULL, NULL};
-    if (!rows || (ref_texels && !ref) || !off[0] || !off[1] || !kept[0] || !kept[1]) {
+    bake_csr csr;
+    bake_row *rows = NULL;
+    uint8_t *ref = NULL;
+    int csr_failed = bake_csr_init(&csr, slots, cv);
+    if (!st) {
+        bake_csr_free(&csr);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory");
+    }
+    tw_result r = tw_scene_writer_create_views(path, in, b->views, views, b->mesh->positions,
+                                               b->mesh->normals, b->mesh->triangles,
+                                               threads > 1 ? 2 : 1, &w, err);
+    if (r != TW_OK) goto done;
+    rows = calloc((size_t)cv * slots, sizeof *rows);
+    ref = ref_texels ? malloc((size_t)(ref_texels * cv)) : NULL;
+    if (!rows || (ref_texels && !ref) || csr_failed) {
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory for a chunk of %u", cv);
         goto done;
     }
@@ -642,30 +832,23 @@ tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
             for (uint32_t i = 0; i < n; i++) {
                 if (failed) continue;
                 uint32_t v = first + i;
+                bake_row *row = rows + (size_t)i * slots;
                 double ts = tw_now_seconds();
                 cast += bake_visibility(b, v, &s, ref ? ref + (uint64_t)i * ref_texels : NULL,
                                         &escaped);
                 trace_seconds += tw_now_seconds() - ts;
-                bake_brdf(b, v, &s);
-                double *sig[2] = {s.vis, s.rho};
-                for (int k = 0; k < 2 && !failed; k++) {
-                    if (bake_project(b, b->fam[k], sig[k], &s) != TW_OK) {
+                if (bake_keep_row(b, b->fam[0], &in->keep[0], s.vis, &s, &row[0])) {
+                    failed |= 1;
+                    continue;
+                }
+                for (uint32_t k = 0; k < views && !failed; k++) {
+                    double tb = tw_now_seconds();
+                    bake_brdf(b, v, b->views[k].eye, &s);
+                    if (bake_keep_row(b, b->fam[1], &in->keep[1], s.rho, &s, &row[1 + k]))
                         failed |= 1;
-                        break;
-                    }
-                    double fr;
-                    uint32_t m = tw_bake_keep(&in->keep[k], sig[k], (uint32_t)b->texels, s.idx,
-                                              s.val, &fr);
-                    rows[i].n[k] = m;
-                    rows[i].kept[k] = (float)fr;
-                    rows[i].idx[k] = malloc((size_t)m * sizeof(uint32_t) + 1);
-                    rows[i].val[k] = malloc((size_t)m * sizeof(float) + 1);
-                    if (!rows[i].idx[k] || !rows[i].val[k]) {
-                        failed |= 1;
-                        break;
-                    }
-                    memcpy(rows[i].idx[k], s.idx, (size_t)m * sizeof(uint32_t));
-                    memcpy(rows[i].val[k], s.val, (size_t)m * sizeof(float));
+                    double dt = tw_now_seconds() - tb;
+#pragma omp atomic
+                    slot_stats[1 + k].seconds += dt;
                 }
                 if (omp_get_thread_num() == 0) {
                     uint64_t d;
@@ -676,78 +859,35 @@ tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
             }
             bake_scratch_free(&s);
         }
-        st.rays_cast += cast;
-        st.rays_escaped += escaped;
+        st->rays_cast += cast;
+        st->rays_escaped += escaped;
         if (failed) {
             r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory or projection "
                              "failure in vertices %u..%u", first, first + n - 1);
             break;
         }
-        /* Concatenate the rows into CSR and hand them to the writer. */
-        for (int k = 0; k < 2 && r == TW_OK; k++) {
-            uint64_t total = 0;
-            for (uint32_t i = 0; i < n; i++) total += rows[i].n[k];
-            free(cat_idx[k]);
-            free(cat_val[k]);
-            cat_idx[k] = malloc(total * sizeof(uint32_t) + 1);
-            cat_val[k] = malloc(total * sizeof(float) + 1);
-            if (!cat_idx[k] || !cat_val[k]) {
-                r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory for CSR");
-                break;
-            }
-            uint64_t at = 0;
-            off[k][0] = 0;
-            for (uint32_t i = 0; i < n; i++) {
-                memcpy(cat_idx[k] + at, rows[i].idx[k], rows[i].n[k] * sizeof(uint32_t));
-                memcpy(cat_val[k] + at, rows[i].val[k], rows[i].n[k] * sizeof(float));
-                at += rows[i].n[k];
-                off[k][i + 1] = at;
-                kept[k][i] = rows[i].kept[k];
-                st.kept_energy_mean[k] += rows[i].kept[k];
-                if (rows[i].kept[k] < st.kept_energy_min[k]) st.kept_energy_min[k] = rows[i].kept[k];
-            }
-            st.nnz[k] += total;
-        }
-        for (uint32_t i = 0; i < n; i++)
-            for (int k = 0; k < 2; k++) {
-                free(rows[i].idx[k]);
-                free(rows[i].val[k]);
-                rows[i].idx[k] = NULL;
-                rows[i].val[k] = NULL;
-            }
+        for (uint32_t k = 0; k < slots && r == TW_OK; k++)
+            r = bake_csr_fill(&csr, k, rows, n, first, &slot_stats[k], err);
+        bake_rows_clear(rows, (size_t)n * slots);
         if (r != TW_OK) break;
-        tw_scene_coeffs cs[2];
-        for (int k = 0; k < 2; k++)
-            cs[k] = (tw_scene_coeffs){first, n, off[k], cat_idx[k], cat_val[k], NULL};
-        r = tw_scene_writer_add_chunk(w, &cs[0], &cs[1], kept[0], kept[1], ref, err);
+        r = tw_scene_writer_add_chunk_views(w, &csr.cs[0], &csr.cs[1], csr.kept[0],
+                                            (const float *const *)&csr.kept[1], ref, err);
         done_vertices += n;
     }
     tw_progress_finish(&prog);
     if (r == TW_OK) r = tw_scene_writer_finish(w, err);
-    st.kept_energy_mean[0] /= nv;
-    st.kept_energy_mean[1] /= nv;
-    st.seconds_trace = trace_seconds / nthreads;
-    st.seconds_total = tw_now_seconds() - t0;
-    {
-        uint64_t possible = (uint64_t)nv * b->grid_texels * b->sg * b->sg;
-        st.rays_blocked_horizon = possible - st.rays_cast;
-    }
-    if (stats) *stats = st;
+    for (uint32_t k = 1; k < slots; k++) slot_stats[k].seconds /= nthreads;
+    bake_stats_finish(st, slot_stats, slots, nv);
+    st->seconds_trace = trace_seconds / nthreads;
+    st->seconds_total = tw_now_seconds() - t0;
+    st->rays_blocked_horizon = (uint64_t)nv * b->grid_texels * b->sg * b->sg - st->rays_cast;
+    if (stats) *stats = *st;
 done:
     tw_scene_writer_destroy(w);
-    if (rows)
-        for (uint32_t i = 0; i < cv; i++)
-            for (int k = 0; k < 2; k++) {
-                free(rows[i].idx[k]);
-                free(rows[i].val[k]);
-            }
+    bake_rows_clear(rows, rows ? (size_t)cv * slots : 0);
     free(rows);
     free(ref);
-    for (int k = 0; k < 2; k++) {
-        free(off[k]);
-        free(kept[k]);
-        free(cat_idx[k]);
-        free(cat_val[k]);
-    }
+    bake_csr_free(&csr);
+    free(st);
     return r;
 }

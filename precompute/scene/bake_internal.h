@@ -11,9 +11,11 @@
  *      seeded by (seed, vertex), so results do not depend on the thread count.
  *   2. V at level L: escaped fraction of the rays of each texel (the du·dv average);
  *      reference visibility at L_ref: the same per grid texel, as round(255·fraction).
- *   3. ρ̃ at level L: N²·Σ_sub ρ(ω_o, ω_s)·max(n·ω_s, 0)·Ω_sub over brdf_samples² sub-texels
- *      (centre directions ω_s, exact solid angles Ω_sub), ω_o = normalize(eye − p); zero
- *      when ω_o is below the horizon.
+ *   3. ρ̃ at level L, once per view k: N²·Σ_sub ρ(ω_o, ω_s)·max(n·ω_s, 0)·Ω_sub over
+ *      brdf_samples² sub-texels (centre directions ω_s, exact solid angles Ω_sub),
+ *      ω_o = normalize(eye_k − p); zero when ω_o is below the horizon.  V and the reference
+ *      are traced once per vertex, whatever the number of views; view k's ρ̃ goes through
+ *      the same code as a one-view bake with that camera, so it is bit-identical to it.
  *   4. Each face of V and ρ̃ is projected with tw_dwt2_project in its family; the keep
  *      policy selects coefficients over the whole domain; exact zeros are never stored. */
 #ifndef TW_BAKE_INTERNAL_H
@@ -26,6 +28,14 @@
 
 typedef struct tw_bake tw_bake;
 
+/* What a bake run measured for one view's ρ̃ (its cost). */
+typedef struct tw_bake_view_stats {
+    double seconds;              /* wall time of its ρ̃ (BRDF, projection, keep; summed per thread / threads) */
+    uint64_t nnz;                /* coefficients stored */
+    double kept_energy_mean;     /* mean kept energy fraction over the vertices */
+    double kept_energy_min;      /* minimum kept energy fraction */
+} tw_bake_view_stats;
+
 /* What a bake run measured. */
 typedef struct tw_bake_stats {
     uint64_t rays_cast;          /* rays traced by Embree (above the horizon) */
@@ -33,9 +43,11 @@ typedef struct tw_bake_stats {
     uint64_t rays_escaped;       /* traced rays that escaped */
     double seconds_trace;        /* wall time inside the visibility tracing (summed per thread / threads) */
     double seconds_total;        /* wall time of the whole run, writing included */
-    double kept_energy_mean[2];  /* mean kept energy fraction per signal */
-    double kept_energy_min[2];   /* minimum kept energy fraction per signal */
-    uint64_t nnz[2];             /* coefficients stored per signal */
+    double kept_energy_mean[2];  /* mean kept energy fraction per signal (ρ̃: mean over views) */
+    double kept_energy_min[2];   /* minimum kept energy fraction per signal (ρ̃: over views) */
+    uint64_t nnz[2];             /* coefficients stored per signal (ρ̃: sum over views) */
+    uint32_t view_count;         /* views baked */
+    tw_bake_view_stats view[TW_SCENE_MAX_VIEWS]; /* per view, view_count of them */
 } tw_bake_stats;
 
 /* Creates a bake context for mesh with the given settings (settings->vertex_count and
@@ -45,13 +57,22 @@ typedef struct tw_bake_stats {
 tw_result tw_bake_create(const tw_mesh *mesh, const tw_scene_info *settings, tw_bake **out,
                          tw_error *err);
 
+/* Replaces the views (default: the one view of the settings' camera) with count views
+ * (1..TW_SCENE_MAX_VIEWS, finite, fov in (0, 180)), copied; info's camera becomes views[0].
+ * TW_ERR_INVALID_ARGUMENT naming the view otherwise. */
+tw_result tw_bake_set_views(tw_bake *b, const tw_scene_view *views, uint32_t count, tw_error *err);
+
+/* Returns the views (borrowed, valid until the next set_views or destroy); *count (may be
+ * NULL) receives their number. */
+const tw_scene_view *tw_bake_views(const tw_bake *b, uint32_t *count);
+
 /* Frees a context; NULL is ignored. */
 void tw_bake_destroy(tw_bake *b);
 
 /* Returns the effective settings (offset, chunk size and ray count resolved). */
 const tw_scene_info *tw_bake_info(const tw_bake *b);
 
-/* Computes vertex v densely: vis and rho (texels of level L, domain-wide texel order,
+/* Computes vertex v densely for view 0: vis and rho (texels of level L, domain-wide texel order,
  * may be NULL), ref (texels of L_ref, NULL allowed; ignored without reference level),
  * vis_c and rho_c (all projected coefficients, domain-wide basis order; NULL allowed).
  * *rays (may be NULL) receives the traced ray count.  Thread-safe; allocates its scratch. */
