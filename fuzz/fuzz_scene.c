@@ -1,7 +1,8 @@
 /* fuzz_scene.c — libFuzzer harness for the scene reader (format/scene/scene_file.c): every
  * input is written to a private temporary file, opened as a scene, and its info, mesh arrays,
- * kept energies, coefficient chunks and reference chunks are all loaded (inputs that declare
- * more than 64 MiB of decoded blocks are skipped, as in fuzz_container.c).  Any crash,
+ * views, kept energies, coefficient chunks (ρ̃ of up to 8 views) and reference chunks are
+ * all loaded (inputs that declare more than 64 MiB of decoded blocks are skipped, as in
+ * fuzz_container.c).  Any crash,
  * sanitizer report, leak or hang is a bug (`make fuzz`, scripts/run_fuzz.sh). */
 #include <stdint.h>
 #include <stdio.h>
@@ -51,11 +52,25 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     for (uint64_t v = 0; v < in.vertex_count; v++)
         sink += p[3 * v + 2] + n[3 * v] + kv[v] + kr[v];
     for (uint64_t k = 0; k < 3 * in.triangle_count; k++) sink += (float)t[k];
+    for (uint32_t view = 0; view < tw_scene_view_count(s); view++) {
+        tw_scene_view cam;
+        const float *kv_view = tw_scene_kept_energy_rho(s, view);
+        if (tw_scene_get_view(s, view, &cam, &e) == TW_OK && kv_view)
+            sink += (float)cam.fov_deg + kv_view[in.vertex_count - 1];
+    }
     uint64_t chunks = tw_scene_chunk_count(s);
     for (uint64_t c = 0; c < chunks && c < 64; c++) {
         for (int sig = 0; sig < 2; sig++) {
             tw_scene_coeffs co;
             if (tw_scene_load_coeffs(s, (tw_scene_signal)sig, c, &co, &e) == TW_OK) {
+                uint64_t nnz = co.offsets[co.vertex_count];
+                for (uint64_t q = 0; q < nnz; q++) sink += co.value[q] + (float)co.index[q];
+                tw_scene_coeffs_free(&co);
+            }
+        }
+        for (uint32_t view = 1; view < tw_scene_view_count(s) && view < 8; view++) {
+            tw_scene_coeffs co;
+            if (tw_scene_load_rho(s, view, c, &co, &e) == TW_OK) {
                 uint64_t nnz = co.offsets[co.vertex_count];
                 for (uint64_t q = 0; q < nnz; q++) sink += co.value[q] + (float)co.index[q];
                 tw_scene_coeffs_free(&co);
