@@ -30,7 +30,8 @@ typedef struct tw_bake tw_bake;
 
 /* What a bake run measured for one view's ρ̃ (its cost). */
 typedef struct tw_bake_view_stats {
-    double seconds;              /* wall time of its ρ̃ (BRDF, projection, keep; summed per thread / threads) */
+    double seconds;              /* wall time of its ρ̃: BRDF, projection, keep (per-thread sum /
+                                    threads) */
     uint64_t nnz;                /* coefficients stored */
     double kept_energy_mean;     /* mean kept energy fraction over the vertices */
     double kept_energy_min;      /* minimum kept energy fraction */
@@ -47,7 +48,7 @@ typedef struct tw_bake_stats {
     double kept_energy_min[2];   /* minimum kept energy fraction per signal (ρ̃: over views) */
     uint64_t nnz[2];             /* coefficients stored per signal (ρ̃: sum over views) */
     uint32_t view_count;         /* views baked */
-    tw_bake_view_stats view[TW_SCENE_MAX_VIEWS]; /* per view, view_count of them */
+    tw_bake_view_stats view[TW_SCENE_MAX_VIEWS]; /* per view (view_count used) */
 } tw_bake_stats;
 
 /* Creates a bake context for mesh with the given settings (settings->vertex_count and
