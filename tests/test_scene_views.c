@@ -357,6 +357,40 @@ static void test_old_file(void)
     tw_scene_release(s);
 }
 
+/* ---- only the views asked for are decompressed ---------------------------------------- */
+
+/* Loading chunk 1 of view 2 decodes exactly its three blocks (the container's own decoded
+ * sizes of (slot 3, chunk 1)), nothing of the other views. */
+static void test_lazy_views(void)
+{
+    const char *path = tmp_path("three.tws");
+    tw_scene *s;
+    tw_container *c;
+    tw_error e;
+    if (tw_scene_open(path, &s, &e) != TW_OK || tw_container_open(path, NULL, &c, &e) != TW_OK) {
+        CHECK(0, "open three.tws: %s", e.message);
+        return;
+    }
+    uint64_t want = 0;
+    static const uint16_t kinds[3] = {SCENE_BLK_OFFSETS, SCENE_BLK_INDEX, SCENE_BLK_VALUE};
+    for (int b = 0; b < 3; b++) {
+        size_t idx;
+        tw_container_block_info bi;
+        if (tw_container_find(c, kinds[b], SCENE_SLOT_KEY(3, 1), &idx) == TW_OK &&
+            tw_container_block_info_at(c, idx, &bi) == TW_OK)
+            want += bi.decoded_size;
+    }
+    uint64_t before = tw_scene_bytes_decompressed(s);
+    tw_scene_coeffs x;
+    tw_result r = tw_scene_load_rho(s, 2, 1, &x, &e);
+    uint64_t got = tw_scene_bytes_decompressed(s) - before;
+    CHECK(r == TW_OK && want > 0 && got == want, "load_rho(view 2, chunk 1) decodes %llu bytes, "
+          "its blocks hold %llu", (unsigned long long)got, (unsigned long long)want);
+    tw_scene_coeffs_free(&x);
+    tw_container_release(c);
+    tw_scene_release(s);
+}
+
 /* ---- reader errors --------------------------------------------------------------------- */
 
 /* Bad view and chunk numbers are TW_ERR_RANGE with a message naming the number and the count;
@@ -760,6 +794,7 @@ int main(void)
     mkdir(tmp_dir, 0755);
     test_multi_vs_single();
     test_old_file();
+    test_lazy_views();
     test_reader_errors();
     test_corrupt_views();
     test_cli_cameras();
