@@ -62,11 +62,11 @@ static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, 
     uint8_t lmin = 255, lmax = 0, mask = 0;
     for (size_t b = 0; b < n2; b++) {
         if (!used[b]) continue;
-        uint8_t type, level;
-        if (tw_tensor_face_index_split(L, (uint32_t)b, &type, &level, NULL, NULL, NULL, NULL))
-            continue;
-        if (level < lmin) lmin = level;
-        if (level > lmax) lmax = level;
+        unsigned type, level;
+        uint64_t tv, tu;
+        if (tw_basis2_decode(L, b, &level, &type, &tv, &tu)) continue;
+        if (level < lmin) lmin = (uint8_t)level;
+        if (level > lmax) lmax = (uint8_t)level;
         mask |= (uint8_t)(1u << type);
     }
     if (!mask) lmin = lmax = 0; /* nothing used: the empty type mask selects nothing */

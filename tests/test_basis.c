@@ -1,5 +1,6 @@
 /* test_basis.c — the basis index map (triwave/basis.h): hand-worked indices of the L = 3
- * picture in docs/CONVENTIONS.md, encode ∘ decode = identity, range checks, and the meaning
+ * picture in docs/CONVENTIONS.md, every index of L = 0..6 against a table painted from the
+ * layout's block rectangles, encode ∘ decode = identity, range checks, and the meaning
  * of an index: the finest coefficients of the 2D basis function b (inverse tw_dwt2 of e_b)
  * equal the outer product of its v and u factors computed from the 1D transform. */
 #include "harness.h"
@@ -36,6 +37,56 @@ static void test_picture(void)
     CHECK(tw_basis2_factors(TW_BASIS_DA, &vk, &uk) == TW_OK && vk == TW_BASIS_PSI &&
               uk == TW_BASIS_PHI, "da = ψ(v)φ(u)");
     CHECK(tw_basis2_factors(4, &vk, &uk) == TW_ERR_RANGE, "type 4");
+}
+
+/* One painted cell of the layout table. */
+typedef struct cell {
+    unsigned level, type;
+    uint64_t tv, tu;
+    int painted; /* how many rectangles covered the cell */
+} cell;
+
+/* Paints the block rectangles of the coeffs_to_array layout (docs/CONVENTIONS.md: aa is the
+ * cell (0, 0); level l with s = 2^l puts ad at rows [0, s) × cols [s, 2s), da at [s, 2s) ×
+ * [0, s), dd at [s, 2s) × [s, 2s), translates counted from the rectangle's corner) into a
+ * 2^L × 2^L table, then checks tw_basis2_decode on every b and that each cell was painted
+ * exactly once.  The table is built by walking rectangles, not by decoding indices. */
+static void test_layout_table(void)
+{
+    for (unsigned L = 0; L <= 6; L++) {
+        uint64_t N = (uint64_t)1 << L, bad = 0;
+        cell *tab = calloc(N * N, sizeof *tab);
+        tab[0] = (cell){.level = 0, .type = TW_BASIS_AA, .painted = 1};
+        for (unsigned l = 0; l < L; l++) {
+            uint64_t s = (uint64_t)1 << l;
+            struct { unsigned type; uint64_t r0, c0; } rect[3] = {
+                {TW_BASIS_AD, 0, s}, {TW_BASIS_DA, s, 0}, {TW_BASIS_DD, s, s}};
+            for (int q = 0; q < 3; q++)
+                for (uint64_t r = 0; r < s; r++)
+                    for (uint64_t c = 0; c < s; c++) {
+                        cell *x = &tab[(rect[q].r0 + r) * N + rect[q].c0 + c];
+                        *x = (cell){.level = l, .type = rect[q].type, .tv = r, .tu = c,
+                                    .painted = x->painted + 1};
+                    }
+        }
+        for (uint64_t b = 0; b < N * N; b++) {
+            unsigned level = 99, type = 99;
+            uint64_t tv = 99, tu = 99;
+            const cell *x = &tab[b];
+            if (x->painted != 1 || tw_basis2_decode(L, b, &level, &type, &tv, &tu) != TW_OK ||
+                level != x->level || type != x->type || tv != x->tv || tu != x->tu) {
+                if (bad++ < 5)
+                    fprintf(stderr, "L=%u b=%llu: table level %u type %u tv %llu tu %llu "
+                            "(painted %d), decoded %u %u %llu %llu\n", L,
+                            (unsigned long long)b, x->level, x->type,
+                            (unsigned long long)x->tv, (unsigned long long)x->tu, x->painted,
+                            level, type, (unsigned long long)tv, (unsigned long long)tu);
+            }
+        }
+        CHECK(bad == 0, "L=%u: %llu of %llu indices disagree with the painted layout", L,
+              (unsigned long long)bad, (unsigned long long)(N * N));
+        free(tab);
+    }
 }
 
 /* encode ∘ decode is the identity on every index, and the counts per (level, type) are right. */
@@ -130,6 +181,7 @@ static void test_meaning(void)
 int main(void)
 {
     test_picture();
+    test_layout_table();
     test_bijection();
     test_meaning();
     return th_finish("test_basis");

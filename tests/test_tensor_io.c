@@ -5,7 +5,8 @@
  * References are independent of the reader: each test defines the full tensor by a formula
  * (a hash of the canonical index triple, computed here by plain sorting), writes its
  * canonical part, and compares every lookup and every iterated entry with the formula;
- * face indices are split with the wavelet module's tw_basis2_decode, not the tensor code's.
+ * face indices are split with tw_basis2_decode, which test_basis checks index by index
+ * against a table built from the layout's block rectangles.
  * TW_WRITE_GOLDEN=1 rewrites tests/data/golden/haar_L2.tw from haar_L2.txt. */
 #include <math.h>
 #include <pthread.h>
@@ -253,7 +254,7 @@ static void test_materialized(const char *fa, const char *fb, const char *fc, un
     tw_tensor_select sel;
     tw_tensor_select_all(&sel);
     sel.level_min[0] = sel.level_max[0] = 1;
-    sel.type_mask[2] = 1u << TW_BLOCK_DD;
+    sel.type_mask[2] = 1u << TW_BASIS_DD;
     seen s = {nf, calloc(4096, sizeof(double)), calloc(4096, 1)};
     rc = tw_tensor_foreach(t, &sel, TW_FOREACH_ALL, seen_cb, &s, &err);
     int wrong = 0;
@@ -262,7 +263,7 @@ static void test_materialized(const char *fa, const char *fb, const char *fc, un
         uint8_t ti, li, tk, lk;
         block_of(L, i, &ti, &li);
         block_of(L, k, &tk, &lk);
-        double want = (li == 1 && tk == TW_BLOCK_DD) ? ref2(want_sym, i, j, k, salt) : 0;
+        double want = (li == 1 && tk == TW_BASIS_DD) ? ref2(want_sym, i, j, k, salt) : 0;
         if (prec == TW_PRECISION_F32) want = (double)(float)want;
         if (want != 0 ? (s.c[p] != 1 || s.v[p] != want) : s.c[p] != 0) wrong++;
     }
@@ -442,9 +443,9 @@ static void test_big(uint64_t *rng)
     n = m;
     tw_tensor_writer *w;
     tw_error err;
-    tw_tensor_block_key k0 = {2, {TW_BLOCK_AA, TW_BLOCK_AA, TW_BLOCK_AA}, {0, 0, 0}};
-    tw_tensor_block_key k1 = {2, {TW_BLOCK_DD, TW_BLOCK_DD, TW_BLOCK_DD}, {5, 5, 5}};
-    tw_tensor_block_key k2 = {2, {TW_BLOCK_AD, TW_BLOCK_DD, TW_BLOCK_DD}, {5, 5, 5}};
+    tw_tensor_block_key k0 = {2, {TW_BASIS_AA, TW_BASIS_AA, TW_BASIS_AA}, {0, 0, 0}};
+    tw_tensor_block_key k1 = {2, {TW_BASIS_DD, TW_BASIS_DD, TW_BASIS_DD}, {5, 5, 5}};
+    tw_tensor_block_key k2 = {2, {TW_BASIS_AD, TW_BASIS_DD, TW_BASIS_DD}, {5, 5, 5}};
     uint32_t z[3] = {0, 0, 0};
     double one = 1.0;
     tw_prune_stats sk = {0, 1000, 0, 2e-9, 1e-6, 0, 1};
@@ -528,7 +529,7 @@ static void test_big(uint64_t *rng)
     /* wide keys: L = 7, block (dd6, dd6, dd5) has 4^17 > 2^32 local positions */
     tw_tensor_write_options o7 = {sizeof o7, {h, h, h}, 7, 0, TW_TENSOR_MATERIALIZED,
                                   TW_PRECISION_F64, 1, NULL, 0, 1, NULL};
-    tw_tensor_block_key kw = {2, {TW_BLOCK_DD, TW_BLOCK_DD, TW_BLOCK_DD}, {5, 6, 6}};
+    tw_tensor_block_key kw = {2, {TW_BASIS_DD, TW_BASIS_DD, TW_BASIS_DD}, {5, 6, 6}};
     uint32_t wi[6] = {(32 + 1) * 128 + 32 + 2, (64 + 3) * 128 + 64 + 4, (64 + 63) * 128 + 64 + 63,
                       (32 + 31) * 128 + 32 + 31, (64 + 63) * 128 + 64 + 62, (64 + 63) * 128 + 64 + 63};
     double wv[2] = {0.25, -1e-300};
@@ -896,23 +897,11 @@ int main(void)
 {
     uint64_t rng = th_seed();
     if (!th_tmp_init("tw_tensor")) return 1;
-    /* key packing and face-index splitting against the wavelet module's decoder */
+    /* key packing */
     tw_tensor_block_key k = {2, {1, 2, 3}, {4, 5, 6}}, u;
     CHECK(tw_tensor_block_key_pack(&k) == 0x0002040506010203ull, "pack");
     CHECK(tw_tensor_block_key_unpack(0x0002040506010203ull, &u) == TW_OK && !memcmp(&u, &k, sizeof k), "unpack");
     CHECK(tw_tensor_block_key_unpack(1ull << 60, &u) == TW_ERR_RANGE, "unpack range");
-    int bad = 0;
-    for (uint32_t b = 0; b < 1024; b++) {
-        uint8_t t2, lv, vf[2], uf[2];
-        uint32_t vt, ut;
-        unsigned l2, ty2, vk, uk;
-        uint64_t tv, tu;
-        tw_tensor_face_index_split(5, b, &t2, &lv, vf, &vt, uf, &ut);
-        tw_basis2_decode(5, b, &l2, &ty2, &tv, &tu);
-        tw_basis2_factors(ty2, &vk, &uk);
-        if (t2 != ty2 || lv != l2 || vt != tv || ut != tu || vf[0] != vk || uf[0] != uk) bad++;
-    }
-    CHECK(bad == 0, "face index split disagrees with tw_basis2_decode %d times", bad);
     test_materialized("db2", "db2", "db2", 7, TW_PRECISION_F64, 1);
     test_materialized("db2", "db2", "db2", 7, TW_PRECISION_F32, 3);
     test_materialized("haar", "db2", "db2", TW_SYM_JK, TW_PRECISION_F64, 2);

@@ -20,6 +20,7 @@
 
 #include <pthread.h>
 
+#include "triwave/basis.h"
 #include "triwave/tensor.h"
 
 #define TW_TK_INDEX 0x0101       /* u8: 64-byte block records */
@@ -97,39 +98,27 @@ struct tw_tensor {
 static inline uint64_t tw_tslot_count(unsigned dims, unsigned type, unsigned level)
 {
     if (dims == 1) return (uint64_t)1 << level;
-    return type == TW_BLOCK_AA ? 1 : (uint64_t)1 << (2 * level);
+    return type == TW_BASIS_AA ? 1 : (uint64_t)1 << (2 * level);
 }
 
-/* Splits face index b (< 4^L) into 2D type, level and local position in its 2D block. */
+/* Splits face index b (< 4^L, L <= 15) with tw_basis2_decode into 2D type, level and the
+ * local position tv·2^level + tu of b inside its 2D block (0 for aa). */
 static inline void tw_tface_split(unsigned L, uint32_t b, unsigned *type, unsigned *level,
                                   uint64_t *local)
 {
-    uint32_t N = 1u << L, row = b >> L, col = b & (N - 1);
-    uint32_t m = row > col ? row : col;
-    if (m == 0) {
-        *type = TW_BLOCK_AA;
-        *level = 0;
-        *local = 0;
-        return;
-    }
-    unsigned l = 31u - (unsigned)__builtin_clz(m);
-    uint32_t s = 1u << l;
-    unsigned t = row < s ? TW_BLOCK_AD : (col < s ? TW_BLOCK_DA : TW_BLOCK_DD);
-    uint32_t r = row >= s ? row - s : row, c = col >= s ? col - s : col;
-    *type = t;
-    *level = l;
-    *local = (uint64_t)r * s + c;
+    uint64_t tv = 0, tu = 0;
+    *type = *level = 0;
+    tw_basis2_decode(L, b, level, type, &tv, &tu);
+    *local = (tv << *level) + tu;
 }
 
-/* Returns the face index of local position `local` in the 2D block (type, level). */
+/* Returns the face index (tw_basis2_encode) of local position `local` in the 2D block
+ * (type, level); the inverse of tw_tface_split for a valid (type, level, local). */
 static inline uint32_t tw_tface_join(unsigned L, unsigned type, unsigned level, uint64_t local)
 {
-    if (type == TW_BLOCK_AA) return 0;
-    uint32_t s = 1u << level;
-    uint32_t r = (uint32_t)(local / s), c = (uint32_t)(local % s);
-    if (type == TW_BLOCK_DA || type == TW_BLOCK_DD) r += s;
-    if (type == TW_BLOCK_AD || type == TW_BLOCK_DD) c += s;
-    return (r << L) | c;
+    uint64_t b = 0;
+    tw_basis2_encode(L, level, type, local >> level, local & (((uint64_t)1 << level) - 1), &b);
+    return (uint32_t)b;
 }
 
 /* Returns the TW_SYM_* mask of three families (identical filters = permutable). */

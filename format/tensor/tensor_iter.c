@@ -264,10 +264,9 @@ static void tw_ti_combo(const unsigned cc[3], unsigned ty[3], unsigned lv[3], un
                         unsigned uty[3])
 {
     for (int s = 0; s < 3; s++) {
-        ty[s] = cc[s] == 0 ? TW_BLOCK_AA : 1 + (cc[s] - 1) % 3;
+        ty[s] = cc[s] == 0 ? TW_BASIS_AA : 1 + (cc[s] - 1) % 3;
         lv[s] = cc[s] == 0 ? 0 : (cc[s] - 1) / 3;
-        vty[s] = ty[s] == TW_BLOCK_DA || ty[s] == TW_BLOCK_DD;
-        uty[s] = ty[s] == TW_BLOCK_AD || ty[s] == TW_BLOCK_DD;
+        tw_basis2_factors(ty[s], &vty[s], &uty[s]);
     }
 }
 

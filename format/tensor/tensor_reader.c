@@ -79,7 +79,7 @@ static tw_result tw_tr_record(tw_tensor *t, size_t b, const uint8_t *r, tw_tbloc
                             "dims-%u block key", p, b, (unsigned long long)packed, want);
     for (int s = 0; s < 3; s++) {
         unsigned l = blk->key.level[s], ty = blk->key.type[s];
-        if (l >= t->L || ty > (want == 1 ? 1u : 3u) || (want == 2 && ty == TW_BLOCK_AA && l))
+        if (l >= t->L || ty > (want == 1 ? 1u : 3u) || (want == 2 && ty == TW_BASIS_AA && l))
             return tw_error_set(err, TW_ERR_CORRUPT, "%s: index record %zu: slot %d (type %u, "
                                 "level %u) invalid for L = %u", p, b, s, ty, l, t->L);
         blk->n[s] = tw_tslot_count(want, ty, l);
@@ -653,11 +653,12 @@ tw_result tw_tensor_get(tw_tensor *t, uint32_t i, uint32_t j, uint32_t k, double
     }
     uint64_t vt[3], vl[3], vx[3], ut[3], ul[3], ux[3];
     for (int s = 0; s < 3; s++) {
-        uint8_t vf[2], uf[2];
-        uint32_t tv, tu;
-        tw_tensor_face_index_split(t->L, f[s], NULL, NULL, vf, &tv, uf, &tu);
-        vt[s] = vf[0], vl[s] = vf[1], vx[s] = tv;
-        ut[s] = uf[0], ul[s] = uf[1], ux[s] = tu;
+        unsigned level, type, vk, uk;
+        uint64_t tv, tu;
+        tw_basis2_decode(t->L, f[s], &level, &type, &tv, &tu);
+        tw_basis2_factors(type, &vk, &uk);
+        vt[s] = vk, vl[s] = level, vx[s] = tv;
+        ut[s] = uk, ul[s] = level, ux[s] = tu;
     }
     double a, b;
     tw_result rc = tw_tr_factor(t, vt, vl, vx, &a, err);

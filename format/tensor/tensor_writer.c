@@ -58,24 +58,6 @@ tw_result tw_tensor_block_key_unpack(uint64_t v, tw_tensor_block_key *k)
     return TW_OK;
 }
 
-/* Splits a face index; see tensor.h. */
-tw_result tw_tensor_face_index_split(unsigned L, uint32_t b, uint8_t *type2d, uint8_t *level,
-                                     uint8_t vf[2], uint32_t *vt, uint8_t uf[2], uint32_t *ut)
-{
-    if (L > 15 || b >= ((uint32_t)1 << (2 * L))) return TW_ERR_RANGE;
-    unsigned t, l;
-    uint64_t local;
-    tw_tface_split(L, b, &t, &l, &local);
-    uint32_t s = 1u << l, row = b >> L, col = b & ((1u << L) - 1);
-    if (type2d) *type2d = (uint8_t)t;
-    if (level) *level = (uint8_t)l;
-    if (vf) { vf[0] = (uint8_t)(t == TW_BLOCK_DA || t == TW_BLOCK_DD); vf[1] = (uint8_t)l; }
-    if (uf) { uf[0] = (uint8_t)(t == TW_BLOCK_AD || t == TW_BLOCK_DD); uf[1] = (uint8_t)l; }
-    if (vt) *vt = row >= s && t != TW_BLOCK_AA ? row - s : row;
-    if (ut) *ut = col >= s && t != TW_BLOCK_AA ? col - s : col;
-    return TW_OK;
-}
-
 /* Stores the family of slot s (name + filter) in the metadata. */
 static tw_result tw_tw_put_family(tw_tensor_writer *w, unsigned s, const tw_family *f,
                                   tw_error *err)
@@ -187,7 +169,7 @@ static tw_result tw_tw_check_key(const tw_tensor_writer *w, const tw_tensor_bloc
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block slot %d level %u not "
                                 "below L = %u", w->path, s, k->level[s], w->L);
         if (k->type[s] > (k->dims == 1 ? 1 : 3) ||
-            (k->dims == 2 && k->type[s] == TW_BLOCK_AA && k->level[s] != 0))
+            (k->dims == 2 && k->type[s] == TW_BASIS_AA && k->level[s] != 0))
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block slot %d type %u at "
                                 "level %u is not a %uD block type", w->path, s, k->type[s],
                                 k->level[s], k->dims);

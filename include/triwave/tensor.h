@@ -5,9 +5,11 @@
  * F2, F3.  Two storage forms:
  *   - separable: 1D factor blocks (dims 1).  Every 2D basis function is a(v)·b(u) with 1D
  *     factors of one level, so C_2D(i,j,k) = C_1D(v_i,v_j,v_k) · C_1D(u_i,u_j,u_k).  A 1D
- *     block key holds (type, level) per slot (type 0 = φ, 1 = ψ); entries are translates.
- *   - materialized: 2D blocks (dims 2).  A key holds (2D block type, level) per slot (0 = aa
- *     (b = 0, level 0), 1 = ad, 2 = da, 3 = dd); entries are face indices.
+ *     block key holds (type, level) per slot (type TW_BASIS_PHI or TW_BASIS_PSI); entries
+ *     are translates.
+ *   - materialized: 2D blocks (dims 2).  A key holds (2D block type, level) per slot
+ *     (TW_BASIS_AA (b = 0, level 0), _AD, _DA, _DD); entries are face indices.
+ * tw_basis2_decode (basis.h) splits a face index into its level, 2D type and translates.
  *
  * Symmetry.  Slots whose families have identical filters may be permuted; the file stores
  * only canonical entries (docs/FORMAT.md §Symmetry) and readers expand:
@@ -27,6 +29,7 @@
 #ifndef TRIWAVE_TENSOR_H
 #define TRIWAVE_TENSOR_H
 
+#include "triwave/basis.h"
 #include "triwave/common.h"
 #include "triwave/container.h"
 #include "triwave/family.h"
@@ -45,14 +48,11 @@ enum {
     TW_SYM_IK = 4  /* F1 == F3 */
 };
 
-/* Block types of a 2D (materialized) block slot. */
-enum { TW_BLOCK_AA = 0, TW_BLOCK_AD = 1, TW_BLOCK_DA = 2, TW_BLOCK_DD = 3 };
-/* Function types of a 1D factor block slot. */
-enum { TW_FACTOR_PHI = 0, TW_FACTOR_PSI = 1 };
-
+/* A block key's type of a slot is a basis.h value, stored in the file as it is:
+ * dims 1: TW_BASIS_PHI / TW_BASIS_PSI; dims 2: TW_BASIS_AA / AD / DA / DD. */
 typedef struct tw_tensor_block_key {
     uint8_t dims;     /* 1 = 1D factor block (separable form), 2 = 2D block (materialized) */
-    uint8_t type[3];  /* dims 1: 0 = φ, 1 = ψ; dims 2: 0 = aa, 1 = ad, 2 = da, 3 = dd */
+    uint8_t type[3];  /* dims 1: TW_BASIS_PHI/PSI; dims 2: TW_BASIS_AA/AD/DA/DD */
     uint8_t level[3]; /* level of slot i, j, k: 0..L-1 */
 } tw_tensor_block_key;
 
@@ -62,13 +62,6 @@ TW_API uint64_t tw_tensor_block_key_pack(const tw_tensor_block_key *k);
 
 /* Unpacks v (bits above 55 must be 0) into *k; returns TW_ERR_RANGE if v cannot be a key. */
 TW_API tw_result tw_tensor_block_key_unpack(uint64_t v, tw_tensor_block_key *k);
-
-/* Splits a face index b (< 4^L) into 2D block type, level and the v/u 1D factors:
- * factor (type, translate) per axis; any output pointer may be NULL.  TW_ERR_RANGE if
- * b >= 4^L or L > 15. */
-TW_API tw_result tw_tensor_face_index_split(unsigned L, uint32_t b, uint8_t *type2d,
-                                            uint8_t *level, uint8_t vf[2], uint32_t *vt,
-                                            uint8_t uf[2], uint32_t *ut);
 
 typedef struct tw_prune_stats {
     uint64_t kept;            /* entries stored */

@@ -261,8 +261,8 @@ static void gen_key2_make(gen_key2 *k, const unsigned lv[3], const unsigned ty[3
     memset(k, 0, sizeof *k);
     k->key.dims = 2;
     for (int s = 0; s < 3; s++) {
-        unsigned vt = (ty[s] == TW_BLOCK_DA || ty[s] == TW_BLOCK_DD);
-        unsigned ut = (ty[s] == TW_BLOCK_AD || ty[s] == TW_BLOCK_DD);
+        unsigned vt = (ty[s] == TW_BASIS_DA || ty[s] == TW_BASIS_DD);
+        unsigned ut = (ty[s] == TW_BASIS_AD || ty[s] == TW_BASIS_DD);
         k->key.level[s] = (uint8_t)lv[s];
         k->key.type[s] = (uint8_t)ty[s];
         k->vs[s] = 2 * lv[s] + vt;
@@ -297,15 +297,15 @@ static int gen_split_make(const gen_ctx *g, const gen_key2 *k, gen_split *sp)
             int a = g->pair[p][0], b = g->pair[p][1];
             uint32_t ra0 = k->roff[a], ra1 = ra0 + (1u << k->key.level[a]) - 1;
             uint32_t rb0 = k->roff[b], rb1 = rb0 + (1u << k->key.level[b]) - 1;
-            if (k->key.type[a] == TW_BLOCK_AA) ra1 = ra0;
-            if (k->key.type[b] == TW_BLOCK_AA) rb1 = rb0;
+            if (k->key.type[a] == TW_BASIS_AA) ra1 = ra0;
+            if (k->key.type[b] == TW_BASIS_AA) rb1 = rb0;
             if (ra1 < rb0) continue;                 /* always below: class bit 0 */
             if (ra0 > rb1) return 0;                 /* never canonical */
             if (ra0 == ra1 && rb0 == rb1 && ra0 == rb0) { /* always the same row */
                 uint32_t ca0 = k->coff[a], ca1 = ca0 + (1u << k->key.level[a]) - 1;
                 uint32_t cb0 = k->coff[b], cb1 = cb0 + (1u << k->key.level[b]) - 1;
-                if (k->key.type[a] == TW_BLOCK_AA) ca1 = ca0;
-                if (k->key.type[b] == TW_BLOCK_AA) cb1 = cb0;
+                if (k->key.type[a] == TW_BASIS_AA) ca1 = ca0;
+                if (k->key.type[b] == TW_BASIS_AA) cb1 = cb0;
                 if (ca0 > cb1) return 0;
                 if (ca1 <= cb0) {
                     m |= 1u << p;
@@ -550,7 +550,7 @@ static double gen_partner_max(const gen_ctx *g, const unsigned lv[3], const unsi
         int ok = 1;
         for (int q = 0; q < 3; q++) {
             unsigned yp = (p >> q) & 1u;
-            if (lv[q] > 0 && ty[q] == TW_FACTOR_PHI && yp == TW_FACTOR_PHI) ok = 0;
+            if (lv[q] > 0 && ty[q] == TW_BASIS_PHI && yp == TW_BASIS_PHI) ok = 0;
             s[q] = 2 * lv[q] + yp;
         }
         if (!ok) continue;
