@@ -368,11 +368,12 @@ static int twinfo_print_entry(void *user, uint32_t i, uint32_t j, uint32_t k, do
 
 /* Progress callback of the dumps: moves the stderr bar (its total is known from the first
  * call on). */
-static void twinfo_dump_progress(void *user, uint64_t done, uint64_t total)
+static int twinfo_dump_progress(void *user, uint64_t done, uint64_t total)
 {
     tw_progress *bar = user;
     bar->total = total ? total : 1;
     tw_progress_update(bar, done);
+    return 0;
 }
 
 /* Runs one dump iteration with the progress bar; returns what the iteration returned. */

@@ -12,9 +12,11 @@
 /* Checks that every result value has a distinct name and unknown ones are labelled so. */
 static void test_results(void)
 {
-    for (tw_result a = 0; a <= TW_ERR_INTERNAL; a++)
-        for (tw_result b = a + 1; b <= TW_ERR_INTERNAL; b++)
+    for (tw_result a = 0; a <= TW_STOPPED; a++)
+        for (tw_result b = a + 1; b <= TW_STOPPED + 1; b++)
             CHECK(strcmp(tw_result_string(a), tw_result_string(b)) != 0, "%d vs %d", a, b);
+    CHECK(TW_STOPPED == 10 && !strcmp(tw_result_string(TW_STOPPED), "stopped by a callback"),
+          "TW_STOPPED keeps its stored value and name");
     CHECK(!strcmp(tw_result_string(12345), "unknown result"), "unknown value");
     CHECK(tw_version_number() == TW_VERSION_NUMBER, "version number");
     CHECK(!strcmp(tw_version_string(), TW_VERSION_STRING), "version string");

@@ -800,16 +800,62 @@ static void test_corrupt_tensor(void)
 /* Progress recorder for tw_tensor_foreach_progress: calls, last values, monotonicity. */
 typedef struct prog_rec {
     uint64_t calls, done, total, first_total;
-    int ok; /* 0 once done decreased or total changed */
+    int ok;           /* 0 once done decreased or total changed */
+    uint64_t stop_at; /* nonzero: ask to stop on this call */
 } prog_rec;
 
-/* Records one progress report. */
-static void prog_cb(void *u, uint64_t done, uint64_t total)
+/* Records one progress report; asks to stop on call stop_at. */
+static int prog_cb(void *u, uint64_t done, uint64_t total)
 {
     prog_rec *r = u;
     if (r->calls == 0) r->first_total = total;
     if (done < r->done || total != r->first_total || done > total) r->ok = 0;
     r->calls++, r->done = done, r->total = total;
+    return r->stop_at && r->calls == r->stop_at;
+}
+
+/* A visitor that asks to stop on its k-th call. */
+typedef struct stop_rec {
+    size_t calls, k;
+} stop_rec;
+
+/* Counts the call; returns nonzero on call k. */
+static int stop_cb(void *u, uint32_t i, uint32_t j, uint32_t k, double v)
+{
+    (void)i, (void)j, (void)k, (void)v;
+    stop_rec *r = u;
+    return ++r->calls == r->k;
+}
+
+/* Early stop: a visitor that stops on call k makes foreach return TW_STOPPED after exactly k
+ * calls (k = 1, a middle k, and k = the last entry, which is still a stop); k beyond the
+ * entries runs to the end with TW_OK.  A progress callback that stops on its first call ends
+ * the iteration with TW_STOPPED after one report, before all entries are visited. */
+static void test_stop(tw_tensor *t, const char *what)
+{
+    for (int mode = 0; mode < 2; mode++) {
+        size_t n = 0;
+        tw_error e;
+        CHECK(tw_tensor_foreach(t, NULL, mode, count_cb, &n, &e) == TW_OK && n > 2,
+              "%s mode %d: %zu entries", what, mode, n);
+        size_t ks[4] = {1, n / 2, n, n + 1};
+        for (int q = 0; q < 4; q++) {
+            stop_rec r = {0, ks[q]};
+            tw_result rc = tw_tensor_foreach(t, NULL, mode, stop_cb, &r, &e);
+            tw_result want = ks[q] <= n ? TW_STOPPED : TW_OK;
+            size_t calls = ks[q] <= n ? ks[q] : n;
+            CHECK(rc == want && r.calls == calls, "%s mode %d stop at %zu: result %d (%s), %zu "
+                  "calls; want %d and %zu", what, mode, ks[q], rc, tw_result_string(rc), r.calls,
+                  want, calls);
+        }
+        prog_rec pr = {.ok = 1, .stop_at = 1};
+        size_t visited = 0;
+        tw_result rc = tw_tensor_foreach_progress(t, NULL, mode, count_cb, &visited, prog_cb, &pr,
+                                                  &e);
+        CHECK(rc == TW_STOPPED && pr.calls == 1 && visited < n && e.code == TW_STOPPED,
+              "%s mode %d: progress stop: result %d, %llu reports, %zu of %zu visited", what,
+              mode, rc, (unsigned long long)pr.calls, visited, n);
+    }
 }
 
 /* Progress of both iteration forms: monotone, ends at its total, visits what plain foreach
@@ -823,7 +869,7 @@ static void test_progress(tw_tensor *t, const char *what)
             if (lvl)
                 for (int s = 0; s < 3; s++) sel.level_max[s] = 0;
             size_t n_plain = 0, n_prog = 0;
-            prog_rec r = {0, 0, 0, 0, 1};
+            prog_rec r = {.ok = 1};
             tw_error e;
             CHECK(tw_tensor_foreach(t, &sel, mode, count_cb, &n_plain, &e) == TW_OK &&
                       tw_tensor_foreach_progress(t, &sel, mode, count_cb, &n_prog, prog_cb, &r,
@@ -889,6 +935,8 @@ static void test_twgen_cross(const char *families, unsigned L)
            families, L, nonzero, worst);
     test_progress(ts, "separable");
     test_progress(tm, "materialized");
+    test_stop(ts, "separable");
+    test_stop(tm, "materialized");
     tw_tensor_release(ts);
     tw_tensor_release(tm);
 }

@@ -18,6 +18,7 @@ const char *tw_result_string(tw_result r)
     case TW_ERR_NUMERICAL: return "numerical failure";
     case TW_ERR_RANGE: return "out of range";
     case TW_ERR_INTERNAL: return "internal error";
+    case TW_STOPPED: return "stopped by a callback";
     default: return "unknown result";
     }
 }

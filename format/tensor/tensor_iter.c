@@ -54,6 +54,12 @@ static int tw_ti_canonical(unsigned sym, const uint32_t x[3])
     return 1;
 }
 
+/* Returns TW_STOPPED with a message naming which callback (entry or progress) stopped. */
+static tw_result tw_ti_stopped(tw_error *err, const char *which)
+{
+    return tw_error_set(err, TW_STOPPED, "iteration stopped by the %s callback", which);
+}
+
 /* Materialized form: visits stored entries (and their permutations in TW_FOREACH_ALL). */
 /* Marks in use[g] which of the ng permutations grp[] of stored block blk the selection
  * takes; returns 1 when any does. */
@@ -76,7 +82,7 @@ static int tw_ti_block_use(const tw_tblock *blk, const tw_tensor_select *sel, in
 
 static tw_result tw_ti_materialized(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                     tw_tensor_visit_fn fn, void *user,
-                                    tw_tensor_progress_fn progress, void *puser, tw_error *err)
+                                    tw_progress_fn progress, void *puser, tw_error *err)
 {
     int grp[6], use[6];
     int ng = mode == TW_FOREACH_ALL ? tw_ti_group(t->sym, grp) : (grp[0] = 0, 1);
@@ -104,14 +110,13 @@ static tw_result tw_ti_materialized(tw_tensor *t, const tw_tensor_select *sel, i
                 if (dup || !use[g]) continue;
                 if (fn(user, y[0], y[1], y[2], d.value[e])) {
                     tw_tensor_block_data_free(&d);
-                    return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "iteration stopped by the "
-                                        "callback");
+                    return tw_ti_stopped(err, "entry");
                 }
             }
         }
         tw_tensor_block_data_free(&d);
         done += blk->entries;
-        if (progress) progress(puser, done, total);
+        if (progress && progress(puser, done, total)) return tw_ti_stopped(err, "progress");
     }
     return TW_OK;
 }
@@ -306,7 +311,7 @@ static tw_result tw_ti_separable_total(tw_tensor *t, const tw_tensor_select *sel
 
 static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                  tw_tensor_visit_fn fn, void *user,
-                                 tw_tensor_progress_fn progress, void *puser, tw_error *err)
+                                 tw_progress_fn progress, void *puser, tw_error *err)
 {
     unsigned L = t->L, ncombo = 1 + 3 * L;
     uint64_t total = 0, done = 0;
@@ -341,13 +346,12 @@ static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int 
                         for (int s = 0; s < 3; s++)
                             x[s] = ((base_r[s] + V->x[3 * a + s]) << L) | (base_c[s] + U->x[3 * b + s]);
                         if (mode != TW_FOREACH_ALL && !tw_ti_canonical(t->sym, x)) continue;
-                        if (fn(user, x[0], x[1], x[2], v))
-                            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "iteration stopped "
-                                                "by the callback");
+                        if (fn(user, x[0], x[1], x[2], v)) return tw_ti_stopped(err, "entry");
                     }
                 }
                 done += (uint64_t)V->n * U->n;
-                if (progress) progress(puser, done, total);
+                if (progress && progress(puser, done, total))
+                    return tw_ti_stopped(err, "progress");
             }
     return TW_OK;
 }
@@ -355,7 +359,7 @@ static tw_result tw_ti_separable(tw_tensor *t, const tw_tensor_select *sel, int 
 /* Visits 2D entries of selected blocks, reporting progress; see tensor.h. */
 tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                      tw_tensor_visit_fn fn, void *user,
-                                     tw_tensor_progress_fn progress, void *progress_user,
+                                     tw_progress_fn progress, void *progress_user,
                                      tw_error *err)
 {
     tw_tensor_select all;

@@ -43,7 +43,8 @@ enum {
     TW_ERR_NOT_FOUND = 6,        /* a named thing (family, block, key) does not exist */
     TW_ERR_NUMERICAL = 7,        /* a computation failed a stated accuracy or rank check */
     TW_ERR_RANGE = 8,            /* an index or size outside the allowed range */
-    TW_ERR_INTERNAL = 9          /* a broken internal invariant: a bug, please report */
+    TW_ERR_INTERNAL = 9,         /* a broken internal invariant: a bug, please report */
+    TW_STOPPED = 10              /* not a failure: a caller's callback asked to stop early */
 };
 
 /* Per-call error detail.  `code` repeats the returned result. */
@@ -51,6 +52,14 @@ typedef struct tw_error {
     tw_result code;
     char message[512];
 } tw_error;
+
+/* Progress of a long operation: `done` of `total` units of work, as the operation that
+ * takes the callback defines them.  total is fixed before the first call; done only grows and
+ * the last call has done == total.  Called from the thread that runs the operation, so the
+ * callback needs no locking of its own.  Return 0 to go on, nonzero to stop: the operation
+ * then returns TW_STOPPED without finishing (and without calling back again).  The library
+ * prints nothing itself; a tool turns these calls into a progress bar or log lines. */
+typedef int (*tw_progress_fn)(void *user, uint64_t done, uint64_t total);
 
 /* Returns a static, never-NULL English name for a result value ("ok", "corrupt file", ...). */
 TW_API const char *tw_result_string(tw_result r);

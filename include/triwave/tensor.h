@@ -220,7 +220,8 @@ typedef struct tw_tensor_select {
 /* Fills *s to select every block. */
 TW_API void tw_tensor_select_all(tw_tensor_select *s);
 
-/* Called once per visited entry with face indices and value; return nonzero to stop. */
+/* Called once per visited entry with face indices and value; return 0 to go on, nonzero to
+ * stop the iteration (which then returns TW_STOPPED). */
 typedef int (*tw_tensor_visit_fn)(void *user, uint32_t i, uint32_t j, uint32_t k, double value);
 
 enum {
@@ -230,22 +231,19 @@ enum {
 
 /* Visits the 2D entries of the selected blocks (sel NULL = all) for either form; for the
  * separable form products with |C| <= ε are skipped.  Order: block by block (key order of
- * the stored blocks), unspecified inside.  Returns TW_OK, or TW_ERR_INVALID_ARGUMENT when
- * stopped by the callback, or a decode error. */
+ * the stored blocks), unspecified inside.  Returns TW_OK after the last entry, TW_STOPPED as
+ * soon as the callback returns nonzero (no entry is visited after that one),
+ * TW_ERR_INVALID_ARGUMENT for a NULL callback, or a decode error. */
 TW_API tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                    tw_tensor_visit_fn fn, void *user, tw_error *err);
 
-/* Progress of an iteration: `done` of `total` units of work.  A unit is one stored entry of a
- * materialized block, or one factor pair of a separable 2D block (an upper bound of the
- * products visited); total is fixed before the first call, done only grows and ends equal to
- * total.  Called from the iterating thread after each block. */
-typedef void (*tw_tensor_progress_fn)(void *user, uint64_t done, uint64_t total);
-
-/* tw_tensor_foreach with a progress callback (progress NULL: none), for tools that report
- * progress on long dumps. */
+/* tw_tensor_foreach with a progress callback (common.h; NULL: none), for tools that report
+ * progress on long dumps.  A unit of work is one stored entry of a materialized block, or one
+ * factor pair of a separable 2D block (an upper bound of the products visited); progress is
+ * called after each block.  A nonzero return from either callback stops with TW_STOPPED. */
 TW_API tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                             tw_tensor_visit_fn fn, void *user,
-                                            tw_tensor_progress_fn progress, void *progress_user,
+                                            tw_progress_fn progress, void *progress_user,
                                             tw_error *err);
 
 /* Returns the decoded bytes delivered so far by this tensor's container (thread-safe).  It
