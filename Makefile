@@ -2,7 +2,10 @@
 #
 # Layout (see docs/ARCHITECTURE.md):
 #   format/      libtriwave: basis conventions (families, transforms, sphere domains) and the
-#                container; depends on libzstd and libc only.  Built static and shared.
+#                container; depends on libzstd and libc only.  Built static and shared; the
+#                shared library exports only tw_* (format/libtriwave.map, checked by make check).
+#   cli/         libtwcli.a: what the tools share (flag parsing, progress bar, JSON strings,
+#                clock); internal, never part of libtriwave.
 #   io/          image and mesh readers (OpenEXRCore, stb_image, PFM, OBJ, PLY); internal.
 #   precompute/  twgen: tensor generator and scene bake (LAPACKE, Embree, OpenMP); internal.
 #   solver/      twsolve: forward and inverse rendering (LAPACKE, OpenMP; never Embree).
@@ -44,6 +47,7 @@ objs_of       = $(patsubst %.c,$(B)/%.o,$(1))
 
 FORMAT_OBJ   := $(call objs_of,$(call srcs_of,format))
 IO_OBJ       := $(call objs_of,$(call srcs_of,io))
+CLI_OBJ      := $(call objs_of,$(call srcs_of,cli))
 PRE_OBJ      := $(call objs_of,$(call srcs_of,precompute))
 SOL_OBJ      := $(call objs_of,$(call srcs_of,solver))
 TEST_BIN     := $(patsubst tests/%.c,$(B)/tests/%,$(wildcard tests/test_*.c))
@@ -53,13 +57,15 @@ FUZZ_SRC     := $(wildcard fuzz/fuzz_*.c)
 LIB_A        := $(B)/libtriwave.a
 LIB_SO       := $(B)/libtriwave.so.$(VERSION)
 IO_A         := $(B)/libtwio.a
+CLI_A        := $(B)/libtwcli.a
+LIB_MAP      := format/libtriwave.map
 PRE_A        := $(B)/libtwprecompute.a
 SOL_A        := $(B)/libtwsolver.a
 TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
-ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(LIB_A)
+ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-examples check-run demo bench asan fuzz install uninstall clean
+.PHONY: all deps check check-exports check-examples check-run demo bench asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -69,11 +75,15 @@ deps:
 	@sh scripts/deps.sh build
 
 # Every compilation waits for the dependency check (order-only: it never forces a rebuild).
-$(FORMAT_OBJ) $(IO_OBJ) $(PRE_OBJ) $(SOL_OBJ) $(TEST_BIN:%=%.o) $(BENCH_BIN:%=%.o) \
+$(FORMAT_OBJ) $(CLI_OBJ) $(IO_OBJ) $(PRE_OBJ) $(SOL_OBJ) $(TEST_BIN:%=%.o) $(BENCH_BIN:%=%.o) \
   $(B)/format/twinfo_main.o $(B)/precompute/twgen_main.o $(B)/solver/twsolve_main.o: | deps
 
 # ---- compilation ---------------------------------------------------------------------
 $(B)/format/%.o: format/%.c
+	@mkdir -p $(@D)
+	$(CC) $(ALL_CFLAGS) -c $< -o $@
+
+$(B)/cli/%.o: cli/%.c
 	@mkdir -p $(@D)
 	$(CC) $(ALL_CFLAGS) -c $< -o $@
 
@@ -102,12 +112,18 @@ $(LIB_A): $(FORMAT_OBJ)
 	@mkdir -p $(@D)
 	rm -f $@ && ar rcs $@ $^
 
-$(LIB_SO): $(FORMAT_OBJ)
-	$(CC) -shared -Wl,-soname,libtriwave.so.$(SOVERSION) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_FORMAT)
+# Only tw_* symbols leave the shared library: -fvisibility=hidden plus the version script.
+$(LIB_SO): $(FORMAT_OBJ) $(LIB_MAP)
+	$(CC) -shared -Wl,-soname,libtriwave.so.$(SOVERSION) -Wl,--version-script=$(LIB_MAP) \
+	  -o $@ $(FORMAT_OBJ) $(ALL_LDFLAGS) $(LIBS_FORMAT)
 	ln -sf libtriwave.so.$(VERSION) $(B)/libtriwave.so.$(SOVERSION)
 	ln -sf libtriwave.so.$(SOVERSION) $(B)/libtriwave.so
 
 $(IO_A): $(IO_OBJ)
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+
+$(CLI_A): $(CLI_OBJ)
 	@mkdir -p $(@D)
 	rm -f $@ && ar rcs $@ $^
 
@@ -120,13 +136,13 @@ $(SOL_A): $(SOL_OBJ)
 	rm -f $@ && ar rcs $@ $^
 
 # ---- tools ---------------------------------------------------------------------------
-$(B)/twinfo: $(B)/format/twinfo_main.o $(LIB_A)
+$(B)/twinfo: $(B)/format/twinfo_main.o $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_FORMAT)
 
-$(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(IO_A) $(LIB_A)
+$(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(IO_A) $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-$(B)/twsolve: $(B)/solver/twsolve_main.o $(SOL_A) $(IO_A) $(LIB_A)
+$(B)/twsolve: $(B)/solver/twsolve_main.o $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
 $(B)/triwave.pc: Makefile
@@ -145,8 +161,21 @@ $(B)/bench/%: $(B)/bench/%.o $(ALL_ARCHIVES)
 
 # The examples run first so that the test tally is the last line of the output.
 check: all $(TEST_BIN)
+	@$(MAKE) --no-print-directory check-exports
 	@$(MAKE) --no-print-directory check-examples
 	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)
+
+# The shared library exports exactly the TW_API functions of the headers; the check must also
+# refuse a header that declares a function the library lacks (so it is known to bite).
+check-exports: $(LIB_SO)
+	@sh scripts/check_exports.sh $(LIB_SO) include/triwave/*.h
+	@printf '%s\n' 'TW_API int tw_exports_probe_absent(void);' > $(B)/exports_probe.h
+	@if sh scripts/check_exports.sh $(LIB_SO) include/triwave/*.h $(B)/exports_probe.h \
+	  >/dev/null 2>&1; then echo "FAIL check_exports.sh accepted an absent TW_API function"; \
+	  exit 1; fi
+	@if nm $(LIB_SO) | grep -E ' (tw_cli_|tw_progress_|tw_now_seconds)'; then \
+	  echo "FAIL libtriwave.so contains the CLI helpers above (they belong in libtwcli.a)"; \
+	  exit 1; fi
 
 # docs/examples/ compiled the way a user would: against a staged `make install` through
 # pkg-config, then run on the golden Haar tensor (exact answer known).

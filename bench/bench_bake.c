@@ -15,7 +15,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "io/mesh.h"
 #include "precompute/scene/bake_internal.h"
 

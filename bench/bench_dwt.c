@@ -12,7 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "triwave/dwt.h"
 
 #define MIN_SECONDS 0.5 /* each cell repeats single timed calls for at least this long */

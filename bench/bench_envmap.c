@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "io/envmap.h"
 
 /* Returns seconds to fread the whole file (the I/O floor for reading). */

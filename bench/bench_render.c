@@ -18,7 +18,7 @@
 
 #include <omp.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "solver/bilinear_internal.h"
 #include "solver/eval_internal.h"
 #include "solver/haar_internal.h"

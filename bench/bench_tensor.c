@@ -12,7 +12,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "precompute/cli/tensor_run_internal.h"
 #include "precompute/tensor/factor_internal.h"
 #include "triwave/family.h"

@@ -7,7 +7,7 @@
 
 #include <omp.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "solver/eval_internal.h"
 
 /* Returns the calling thread's CPU time in seconds. */

@@ -4,7 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/eval_internal.h"
 #include "solver/haar_internal.h"

@@ -4,7 +4,7 @@
 #include <unistd.h>
 
 #include "format/common/atomic_internal.h"
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "harness.h"
 #include "triwave/common.h"

@@ -12,7 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "io/envmap.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/cli/compaction_internal.h"

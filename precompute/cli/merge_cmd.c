@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "precompute/cli/commands_internal.h"
 #include "triwave/tensor.h"
 

@@ -7,7 +7,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "io/mesh.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/scene/bake_internal.h"

@@ -10,7 +10,7 @@
 #include <sys/stat.h>
 
 #include "format/common/atomic_internal.h"
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/cli/tensor_run_internal.h"
 

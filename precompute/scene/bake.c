@@ -10,7 +10,7 @@
 #include <string.h>
 #include <xmmintrin.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "precompute/scene/bake_internal.h"
 #include "triwave/dwt.h"

@@ -10,7 +10,7 @@
 #include <string.h>
 
 #include "format/common/atomic_internal.h"
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "solver/cli/bench_plot_internal.h"
 #include "solver/cli/commands_internal.h"
 #include "solver/cli/reference_run_internal.h"

@@ -2,7 +2,7 @@
  * and a progress bar, shared by twsolve render and twsolve bench. */
 #include <stdlib.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/reference_run_internal.h"
 #include "solver/light_internal.h"

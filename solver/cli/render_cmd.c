@@ -6,7 +6,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/commands_internal.h"
 #include "solver/eval_internal.h"

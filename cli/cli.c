@@ -7,7 +7,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 
 /* Parses a whole base-10 integer in [lo, hi]; see header. */
 int tw_cli_parse_long(const char *prog, const char *flag, const char *s, long lo, long hi,

@@ -1,6 +1,7 @@
-/* cli_internal.h — what the three tools (twgen, twsolve, twinfo) share: strict number
- * parsing for flags, the --threads rule, the stderr progress bar and JSON string output.
- * Private.
+/* cli_internal.h — what the three tools (twgen, twsolve, twinfo), their tests and the
+ * benchmarks share: strict number parsing for flags, the --threads rule, the stderr progress
+ * bar, JSON string output and a monotonic clock.  Private: built into libtwcli.a, never into
+ * libtriwave, which prints nothing and reports progress only through tw_progress_fn.
  *
  * Exit statuses of every tool: 0 ok, 1 failure, 2 usage error (TW_EXIT_*). */
 #ifndef TW_CLI_INTERNAL_H
