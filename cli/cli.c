@@ -1,4 +1,5 @@
-/* cli.c — flag parsing, thread counts and the progress bar shared by the tools. */
+/* cli.c — flag parsing, thread counts, progress on stderr, JSON strings and the clock the
+ * tools share (cli_internal.h). */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -57,22 +58,33 @@ double tw_now_seconds(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Starts a progress bar; see header. */
+/* Starts progress reporting; see header. */
 void tw_progress_start(tw_progress *p, const char *label, uint64_t total, int quiet)
 {
-    p->label = label;
-    p->total = total ? total : 1;
-    p->start = tw_now_seconds();
-    p->last_draw = 0.0;
-    p->enabled = !quiet && isatty(STDERR_FILENO);
-    p->drawn = 0;
+    *p = (tw_progress){
+        .label = label,
+        .total = total ? total : 1,
+        .start = tw_now_seconds(),
+        .enabled = !quiet,
+        .terminal = isatty(STDERR_FILENO),
+    };
 }
 
-/* Redraws the bar when due; see header. */
-void tw_progress_update(tw_progress *p, uint64_t done)
+/* Prints the plain line for `done` when it reaches a tenth not reported yet. */
+static void tw_progress_line(tw_progress *p, uint64_t done, double now)
 {
-    if (!p->enabled) return;
-    double now = tw_now_seconds();
+    uint64_t T = p->total ? p->total : 1, d = done < T ? done : T;
+    unsigned tenths = (unsigned)(d * 10 / T); /* exact: d <= T < 2^57 units */
+    if (tenths <= p->tenths) return;
+    p->tenths = tenths;
+    fprintf(stderr, "%s: %u%% (%llu/%llu) %.1f s\n", p->label, (unsigned)(d * 100 / T),
+            (unsigned long long)d, (unsigned long long)T, now - p->start);
+    fflush(stderr);
+}
+
+/* Redraws the terminal bar when due. */
+static void tw_progress_bar(tw_progress *p, uint64_t done, double now)
+{
     double el = now - p->start;
     if (el < 1.0 || now - p->last_draw < 0.1) return;
     p->last_draw = now;
@@ -88,14 +100,32 @@ void tw_progress_update(tw_progress *p, uint64_t done)
     p->drawn = 1;
 }
 
+/* Reports progress as a bar or a plain line; see header. */
+void tw_progress_update(tw_progress *p, uint64_t done)
+{
+    if (!p->enabled) return;
+    double now = tw_now_seconds();
+    if (p->terminal) tw_progress_bar(p, done, now);
+    else tw_progress_line(p, done, now);
+}
+
 /* Clears the bar line; see header. */
 void tw_progress_finish(tw_progress *p)
 {
-    if (p->enabled && p->drawn) {
+    if (p->enabled && p->terminal && p->drawn) {
         fprintf(stderr, "\r%*s\r", 79, "");
         fflush(stderr);
     }
     p->drawn = 0;
+}
+
+/* Adapts a tw_progress to tw_progress_fn; see header. */
+int tw_progress_callback(void *bar, uint64_t done, uint64_t total)
+{
+    tw_progress *p = bar;
+    p->total = total ? total : 1;
+    tw_progress_update(p, done);
+    return 0;
 }
 
 /* Writes a JSON string literal; see cli_internal.h. */

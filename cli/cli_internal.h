@@ -27,26 +27,36 @@ int tw_cli_parse_double(const char *prog, const char *flag, const char *s, doubl
 /* Returns the thread count for --threads N: N itself, or the number of online cores for 0. */
 unsigned tw_cli_threads(long n);
 
-/* A progress bar on stderr with percentage and ETA.  It draws only when enabled, stderr is a
- * terminal and the job has run over a second; redraws at most 10 times a second. */
+/* Progress on stderr.  On a terminal: a bar with percentage and ETA, drawn once the job has
+ * run over a second, redrawn at most 10 times a second, cleared by finish.  Otherwise (a pipe
+ * or a file): one plain line each time the work crosses another tenth,
+ *     "label: 40% (1234/3085) 12.3 s"
+ * (percent rounded down, done/total units, seconds since start; totals below 2^57), so at
+ * most 10 lines per job and a log shows progress from the start.  Nothing when quiet. */
 typedef struct tw_progress {
-    const char *label;   /* shown before the bar */
-    uint64_t total;      /* units of work */
+    const char *label;   /* shown before the bar or line */
+    uint64_t total;      /* units of work (callers may raise it before the first update) */
     double start;        /* monotonic seconds at start */
-    double last_draw;    /* monotonic seconds of the last redraw */
-    int enabled;         /* 0 when quiet or stderr is not a terminal */
-    int drawn;           /* 1 once something was drawn (finish then ends the line) */
+    double last_draw;    /* monotonic seconds of the last redraw (terminal) */
+    int enabled;         /* 0 when quiet */
+    int terminal;        /* 1: stderr is a terminal (bar); 0: plain lines */
+    int drawn;           /* 1 once a bar was drawn (finish then clears the line) */
+    unsigned tenths;     /* tenths of the work already reported by a plain line (0..10) */
 } tw_progress;
 
-/* Starts a bar of `total` units; quiet != 0 disables it. */
+/* Starts progress of `total` units (0 is read as 1); quiet != 0 silences it. */
 void tw_progress_start(tw_progress *p, const char *label, uint64_t total, int quiet);
 
 /* Reports that `done` units of total are complete (thread-safe enough: call from one
  * thread, e.g. inside an OpenMP master/critical section). */
 void tw_progress_update(tw_progress *p, uint64_t done);
 
-/* Clears the bar line if one was drawn. */
+/* Clears the bar line if one was drawn (plain lines stay). */
 void tw_progress_finish(tw_progress *p);
+
+/* A tw_progress_fn (triwave/common.h) for library calls that report progress: `bar` is a
+ * started tw_progress; sets its total and reports done.  Always returns 0 (never stops). */
+int tw_progress_callback(void *bar, uint64_t done, uint64_t total);
 
 /* Writes the n bytes at s to fp as a JSON string literal: quotes, backslashes, newlines and
  * control bytes escaped; with ascii != 0 bytes >= 0x7f too (\u00XX), so that arbitrary
