@@ -202,17 +202,17 @@ static int tw_tw_push_chunk(tw_tensor_writer *w, uint64_t first)
     return 0;
 }
 
-/* Adds a block; see tensor.h. */
-tw_result tw_tensor_writer_add_block(tw_tensor_writer *w, const tw_tensor_block_key *key,
-                                     size_t n, const uint32_t *idx, const double *value,
-                                     const tw_prune_stats *stats, tw_error *err)
+/* Checks the call of add_block before any entry is read: writer state, key (valid, after the
+ * previous one), pointers, and stats consistent with n. */
+static tw_result tw_tw_check_call(const tw_tensor_writer *w, const tw_tensor_block_key *key,
+                                  uint64_t packed, size_t n, const uint32_t *idx,
+                                  const double *value, const tw_prune_stats *stats,
+                                  tw_error *err)
 {
-    if (!w || !key) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "NULL writer or key");
     if (w->failed) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: writer failed earlier",
                                        w->path);
     tw_result rc = tw_tw_check_key(w, key, err);
     if (rc != TW_OK) return rc;
-    uint64_t packed = tw_tensor_block_key_pack(key);
     if (w->have_last && packed <= w->last_packed)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block key %016llx is not after "
                             "the previous %016llx (blocks must come in increasing "
@@ -227,96 +227,116 @@ tw_result tw_tensor_writer_add_block(tw_tensor_writer *w, const tw_tensor_block_
     if (stats && stats->skipped && n)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx: skipped block with "
                             "%zu entries", w->path, (unsigned long long)packed, n);
-    uint64_t ns[3], range = 1;
+    return TW_OK;
+}
+
+/* Fills loc[s] with the local position of each slot of entry e (indices x) inside the
+ * block, after checking that every index lies in the key's blocks (ns = slot counts). */
+static tw_result tw_tw_entry_local(const tw_tensor_writer *w, const tw_tensor_block_key *key,
+                                   uint64_t packed, const uint64_t ns[3], size_t e,
+                                   const uint32_t x[3], uint64_t loc[3], tw_error *err)
+{
     for (int s = 0; s < 3; s++) {
-        ns[s] = tw_tslot_count(key->dims, key->type[s], key->level[s]);
-        range *= ns[s];
+        if (key->dims == 1) {
+            if (x[s] >= ns[s])
+                return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry %zu: "
+                                    "translate %u of slot %d not below 2^%u", w->path,
+                                    (unsigned long long)packed, e, x[s], s, key->level[s]);
+            loc[s] = x[s];
+            continue;
+        }
+        unsigned t = 99, l = 99;
+        loc[s] = 0;
+        if (x[s] < (1u << (2 * w->L))) tw_tface_split(w->L, x[s], &t, &l, &loc[s]);
+        if (t != key->type[s] || l != key->level[s])
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry %zu: face "
+                                "index %u of slot %d is not in the block's 2D block (type %u, "
+                                "level %u)", w->path, (unsigned long long)packed, e, x[s], s,
+                                key->type[s], key->level[s]);
     }
-    int wide = range > ((uint64_t)1 << 32);
-    /* validate every entry and compute the local keys */
-    uint64_t *lk = malloc((n ? n : 1) * sizeof *lk);
-    if (!lk) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory (%zu entries)",
-                                 w->path, n);
-    double kept_energy = 0, max_kept = 0;
+    return TW_OK;
+}
+
+/* Checks that entry e (indices x) is canonical over the slot pairs the symmetry permutes. */
+static tw_result tw_tw_entry_canonical(const tw_tensor_writer *w, const tw_tensor_block_key *key,
+                                       uint64_t packed, size_t e, const uint32_t x[3],
+                                       tw_error *err)
+{
+    for (int p = 0; p < 3; p++) {
+        int a = tw_tw_pairs[p][0], b = tw_tw_pairs[p][1];
+        int ok = key->dims == 2 ? x[a] <= x[b]
+                                : tw_tw_le(key->level[a], key->type[a], x[a], key->level[b],
+                                           key->type[b], x[b]);
+        if ((w->sym >> p & 1) && !ok)
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry %zu "
+                                "(%u %u %u) is not canonical for slots %d, %d (equal "
+                                "families; docs/FORMAT.md §Symmetry)", w->path,
+                                (unsigned long long)packed, e, x[0], x[1], x[2], a, b);
+    }
+    return TW_OK;
+}
+
+/* Validates the n entries of a block (ranges, canonical order, sorted and unique, values
+ * finite and nonzero in the stored precision) and fills lk[e] with their local keys
+ * (slot counts ns); *kept_energy and *max_kept receive Σ v² and max |v|. */
+static tw_result tw_tw_local_keys(const tw_tensor_writer *w, const tw_tensor_block_key *key,
+                                  uint64_t packed, const uint64_t ns[3], size_t n,
+                                  const uint32_t *idx, const double *value, uint64_t *lk,
+                                  double *kept_energy, double *max_kept, tw_error *err)
+{
+    *kept_energy = *max_kept = 0;
     for (size_t e = 0; e < n; e++) {
         uint64_t loc[3];
         const uint32_t *x = idx + 3 * e;
-        for (int s = 0; s < 3; s++) {
-            if (key->dims == 1) {
-                if (x[s] >= ns[s]) {
-                    free(lk);
-                    return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry "
-                                        "%zu: translate %u of slot %d not below 2^%u", w->path,
-                                        (unsigned long long)packed, e, x[s], s, key->level[s]);
-                }
-                loc[s] = x[s];
-            } else {
-                unsigned t, l;
-                if (x[s] >= (1u << (2 * w->L))) t = 99, l = 99, loc[s] = 0;
-                else tw_tface_split(w->L, x[s], &t, &l, &loc[s]);
-                if (t != key->type[s] || l != key->level[s]) {
-                    free(lk);
-                    return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry "
-                                        "%zu: face index %u of slot %d is not in the block's 2D "
-                                        "block (type %u, level %u)", w->path,
-                                        (unsigned long long)packed, e, x[s], s, key->type[s],
-                                        key->level[s]);
-                }
-            }
-        }
-        for (int p = 0; p < 3; p++) {
-            int a = tw_tw_pairs[p][0], b = tw_tw_pairs[p][1];
-            int ok = key->dims == 2 ? x[a] <= x[b]
-                                    : tw_tw_le(key->level[a], key->type[a], x[a], key->level[b],
-                                               key->type[b], x[b]);
-            if ((w->sym >> p & 1) && !ok) {
-                free(lk);
-                return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry %zu "
-                                    "(%u %u %u) is not canonical for slots %d, %d (equal "
-                                    "families; docs/FORMAT.md §Symmetry)", w->path,
-                                    (unsigned long long)packed, e, x[0], x[1], x[2], a, b);
-            }
-        }
+        tw_result rc = tw_tw_entry_local(w, key, packed, ns, e, x, loc, err);
+        if (rc == TW_OK) rc = tw_tw_entry_canonical(w, key, packed, e, x, err);
+        if (rc != TW_OK) return rc;
         lk[e] = (loc[0] * ns[1] + loc[1]) * ns[2] + loc[2];
-        if (e > 0 && lk[e] <= lk[e - 1]) {
-            free(lk);
+        if (e > 0 && lk[e] <= lk[e - 1])
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry %zu "
                                 "(%u %u %u) is not after the previous one: entries must be "
                                 "sorted by (i,j,k) and unique", w->path,
                                 (unsigned long long)packed, e, x[0], x[1], x[2]);
-        }
         double v = value[e];
         double stored = w->precision == TW_PRECISION_F32 ? (double)(float)v : v;
-        if (!isfinite(stored) || stored == 0) {
-            free(lk);
+        if (!isfinite(stored) || stored == 0)
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: block %016llx entry %zu: value "
                                 "%g is %s%s", w->path, (unsigned long long)packed, e, v,
                                 isfinite(stored) ? "zero" : "not finite",
                                 w->precision == TW_PRECISION_F32 ? " in float32" : "");
-        }
-        kept_energy += v * v;
-        if (fabs(v) > max_kept) max_kept = fabs(v);
+        *kept_energy += v * v;
+        if (fabs(v) > *max_kept) *max_kept = fabs(v);
     }
-    if (w->nblocks == w->cap) {
-        size_t nc = w->cap ? 2 * w->cap : 256;
-        uint8_t *p = realloc(w->index, nc * TW_TENSOR_RECORD);
-        if (!p) {
-            free(lk);
-            return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", w->path);
-        }
-        w->index = p;
-        w->cap = nc;
-    }
-    uint64_t ordinal = w->nblocks;
-    uint32_t chunks = 0;
-    for (size_t start = 0; start < n; start += TW_TENSOR_CHUNK, chunks++) {
+    return TW_OK;
+}
+
+/* Makes room for one more index record; returns 0 or -1 (out of memory). */
+static int tw_tw_grow_index(tw_tensor_writer *w)
+{
+    if (w->nblocks < w->cap) return 0;
+    size_t nc = w->cap ? 2 * w->cap : 256;
+    uint8_t *p = realloc(w->index, nc * TW_TENSOR_RECORD);
+    if (!p) return -1;
+    w->index = p;
+    w->cap = nc;
+    return 0;
+}
+
+/* Writes the n entries (local keys lk, values) of block `ordinal` as chunks of
+ * TW_TENSOR_CHUNK entries (u64 keys when wide, else u32; values in the file's precision);
+ * *chunks receives the chunk count.  A failure marks the writer failed. */
+static tw_result tw_tw_write_chunks(tw_tensor_writer *w, uint64_t ordinal, size_t n,
+                                    const uint64_t *lk, const double *value, int wide,
+                                    uint32_t *chunks, tw_error *err)
+{
+    size_t ks = wide ? 8 : 4, vs = w->precision == TW_PRECISION_F32 ? 4 : 8;
+    *chunks = 0;
+    for (size_t start = 0; start < n; start += TW_TENSOR_CHUNK, (*chunks)++) {
         size_t m = n - start < TW_TENSOR_CHUNK ? n - start : TW_TENSOR_CHUNK;
-        size_t ks = wide ? 8 : 4, vs = w->precision == TW_PRECISION_F32 ? 4 : 8;
         uint8_t *kb = malloc(m * ks), *vb = malloc(m * vs);
         if (!kb || !vb || tw_tw_push_chunk(w, lk[start]) != 0) {
             free(kb);
             free(vb);
-            free(lk);
             w->failed = 1;
             return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", w->path);
         }
@@ -334,9 +354,10 @@ tw_result tw_tensor_writer_add_block(tw_tensor_writer *w, const tw_tensor_block_
                 memcpy(vb + 8 * e, &value[start + e], 8);
             }
         }
-        uint64_t ckey = ordinal << 32 | chunks;
-        rc = tw_container_writer_add_owned(w->cw, TW_TK_KEYS, ckey, wide ? TW_ELEM_U64 : TW_ELEM_U32,
-                                           m, kb, TW_HINT_SORTED, err);
+        uint64_t ckey = ordinal << 32 | *chunks;
+        tw_result rc = tw_container_writer_add_owned(w->cw, TW_TK_KEYS, ckey,
+                                                     wide ? TW_ELEM_U64 : TW_ELEM_U32, m, kb,
+                                                     TW_HINT_SORTED, err);
         if (rc == TW_OK)
             rc = tw_container_writer_add_owned(w->cw, TW_TK_VALUES, ckey,
                                                vs == 4 ? TW_ELEM_F32 : TW_ELEM_F64, m, vb,
@@ -344,38 +365,69 @@ tw_result tw_tensor_writer_add_block(tw_tensor_writer *w, const tw_tensor_block_
         else
             free(vb);
         if (rc != TW_OK) {
-            free(lk);
             w->failed = 1;
             return rc;
         }
     }
-    free(lk);
+    return TW_OK;
+}
+
+/* Appends the 64-byte index record of a block (key, entries, prune report, chunk count). */
+static void tw_tw_put_record(tw_tensor_writer *w, uint64_t packed, size_t n,
+                             const tw_prune_stats *st, uint32_t chunks)
+{
     uint8_t *r = w->index + w->nblocks * TW_TENSOR_RECORD;
     memset(r, 0, TW_TENSOR_RECORD);
-    tw_prune_stats st;
-    if (stats) {
-        st = *stats;
-    } else {
-        memset(&st, 0, sizeof st);
-        st.kept = n;
-        st.kept_energy = kept_energy;
-        st.max_kept = max_kept;
-    }
     uint64_t bits;
     tw_put64(r + 0, packed);
     tw_put64(r + 8, n);
-    tw_put64(r + 16, st.dropped);
-    memcpy(&bits, &st.kept_energy, 8);
+    tw_put64(r + 16, st->dropped);
+    memcpy(&bits, &st->kept_energy, 8);
     tw_put64(r + 24, bits);
-    memcpy(&bits, &st.dropped_energy, 8);
+    memcpy(&bits, &st->dropped_energy, 8);
     tw_put64(r + 32, bits);
-    memcpy(&bits, &st.max_dropped, 8);
+    memcpy(&bits, &st->max_dropped, 8);
     tw_put64(r + 40, bits);
-    memcpy(&bits, &st.max_kept, 8);
+    memcpy(&bits, &st->max_kept, 8);
     tw_put64(r + 48, bits);
-    tw_put32(r + 56, st.skipped ? 1 : 0);
+    tw_put32(r + 56, st->skipped ? 1 : 0);
     tw_put32(r + 60, chunks);
     w->nblocks++;
+}
+
+/* Adds a block; see tensor.h. */
+tw_result tw_tensor_writer_add_block(tw_tensor_writer *w, const tw_tensor_block_key *key,
+                                     size_t n, const uint32_t *idx, const double *value,
+                                     const tw_prune_stats *stats, tw_error *err)
+{
+    if (!w || !key) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "NULL writer or key");
+    uint64_t packed = tw_tensor_block_key_pack(key);
+    tw_result rc = tw_tw_check_call(w, key, packed, n, idx, value, stats, err);
+    if (rc != TW_OK) return rc;
+    uint64_t ns[3], range = 1;
+    for (int s = 0; s < 3; s++) {
+        ns[s] = tw_tslot_count(key->dims, key->type[s], key->level[s]);
+        range *= ns[s];
+    }
+    uint64_t *lk = malloc((n ? n : 1) * sizeof *lk);
+    if (!lk) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory (%zu entries)",
+                                 w->path, n);
+    tw_prune_stats st = stats ? *stats : (tw_prune_stats){.kept = n};
+    double kept_energy, max_kept;
+    rc = tw_tw_local_keys(w, key, packed, ns, n, idx, value, lk, &kept_energy, &max_kept, err);
+    if (rc == TW_OK && tw_tw_grow_index(w) != 0)
+        rc = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", w->path);
+    uint32_t chunks = 0;
+    if (rc == TW_OK)
+        rc = tw_tw_write_chunks(w, w->nblocks, n, lk, value, range > ((uint64_t)1 << 32),
+                                &chunks, err);
+    free(lk);
+    if (rc != TW_OK) return rc;
+    if (!stats) {
+        st.kept_energy = kept_energy;
+        st.max_kept = max_kept;
+    }
+    tw_tw_put_record(w, packed, n, &st, chunks);
     w->last_packed = packed;
     w->have_last = 1;
     return TW_OK;
