@@ -1,6 +1,7 @@
 /* test_cli.c — progress reporting of the tools' helper library (cli/cli_internal.h) when
  * stderr is not a terminal: one plain line "label: P% (done/total) S s" per tenth of the work,
- * nothing with quiet; then a tool end to end (twinfo --verify with stderr to a file).
+ * nothing with quiet; then two tools end to end with stderr to a file (twinfo --verify, and a
+ * small twgen scene bake on one thread, which reports every vertex).
  *
  * The expected lines come from the definition, not from the code's loop: with updates at
  * every unit 1..T (T >= 10), tenth d (1..10) is first reached at done = ceil(d·T/10), and
@@ -13,6 +14,7 @@
 #include "cli/cli_internal.h"
 #include "harness.h"
 #include "triwave/container.h"
+#include "triwave/scene.h"
 #include "triwave/tensor.h"
 
 /* One parsed progress line. */
@@ -164,11 +166,39 @@ static void test_tool(void)
     CHECK(bytes == 0, "twinfo --verify -q: %zu bytes on stderr", bytes);
 }
 
+/* twgen scene (6 × 4 × 4 texels, one thread) with stderr to a file: ten "bake:" lines over
+ * the mesh's vertices (counted from the written scene), ending at 100%; -q: no stderr. */
+static void test_bake(void)
+{
+    const char *b = getenv("B") ? getenv("B") : "build";
+    char twgen[600], mesh[600], args[1200];
+    snprintf(twgen, sizeof twgen, "%s/twgen", th_repo(b));
+    snprintf(mesh, sizeof mesh, "%s", th_repo("data/demo/demo.obj"));
+    const char *scene = th_tmp("bake.tws"), *err = th_tmp("bake.err");
+    snprintf(args, sizeof args, "scene %s --domain cube --res 4 --family-v haar --family-rho haar "
+             "--brdf lambert --camera 0,1.4,6.5:0,1.1,0 --rays-per-texel 1 --keep 16 --threads 1 "
+             "-o %s", mesh, scene);
+    CHECK(th_run("%s %s > /dev/null 2> %s", twgen, args, err) == 0, "twgen %s", args);
+    tw_scene *sc = NULL;
+    tw_scene_info info;
+    tw_scene_info_defaults(&info);
+    CHECK(tw_scene_open(scene, &sc, NULL) == TW_OK && tw_scene_get_info(sc, &info) == TW_OK &&
+              info.vertex_count >= 10, "open the baked scene");
+    tw_scene_release(sc);
+    pline l[16];
+    check_tenths("twgen scene 2>file", l, read_lines(err, l, 16), "bake", info.vertex_count);
+    CHECK(th_run("%s %s -q > /dev/null 2> %s", twgen, args, err) == 0, "twgen scene -q");
+    size_t bytes = 99;
+    free(th_slurp(err, &bytes));
+    CHECK(bytes == 0, "twgen scene -q: %zu bytes on stderr", bytes);
+}
+
 int main(void)
 {
     if (!th_tmp_init("tw_cli")) return 1;
     test_lines();
     test_tool();
+    test_bake();
     th_run("rm -rf %s", th_tmp_dir);
     return th_finish("test_cli");
 }

@@ -721,6 +721,7 @@ tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
             cs[k] = (tw_scene_coeffs){first, n, off[k], cat_idx[k], cat_val[k], NULL};
         r = tw_scene_writer_add_chunk(w, &cs[0], &cs[1], kept[0], kept[1], ref, err);
         done_vertices += n;
+        tw_progress_update(&prog, done_vertices); /* a whole chunk, so the last report is nv */
     }
     tw_progress_finish(&prog);
     if (r == TW_OK) r = tw_scene_writer_finish(w, err);
