@@ -112,10 +112,11 @@ $(LIB_A): $(FORMAT_OBJ)
 	@mkdir -p $(@D)
 	rm -f $@ && ar rcs $@ $^
 
-# Only tw_* symbols leave the shared library: -fvisibility=hidden plus the version script.
+# Only tw_* symbols leave the shared library (-fvisibility=hidden plus the version script), and
+# it links with --no-undefined: format/ needs nothing beyond libzstd, pthreads, libm and libc.
 $(LIB_SO): $(FORMAT_OBJ) $(LIB_MAP)
 	$(CC) -shared -Wl,-soname,libtriwave.so.$(SOVERSION) -Wl,--version-script=$(LIB_MAP) \
-	  -o $@ $(FORMAT_OBJ) $(ALL_LDFLAGS) $(LIBS_FORMAT)
+	  -Wl,--no-undefined -o $@ $(FORMAT_OBJ) $(ALL_LDFLAGS) $(LIBS_FORMAT)
 	ln -sf libtriwave.so.$(VERSION) $(B)/libtriwave.so.$(SOVERSION)
 	ln -sf libtriwave.so.$(SOVERSION) $(B)/libtriwave.so
 
