@@ -10,7 +10,7 @@
 #include <string.h>
 #include <xmmintrin.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "precompute/scene/bake_internal.h"
 #include "triwave/dwt.h"
@@ -873,6 +873,7 @@ tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
         r = tw_scene_writer_add_chunk_views(w, &csr.cs[0], &csr.cs[1], csr.kept[0],
                                             (const float *const *)&csr.kept[1], ref, err);
         done_vertices += n;
+        tw_progress_update(&prog, done_vertices); /* a whole chunk, so the last report is nv */
     }
     tw_progress_finish(&prog);
     if (r == TW_OK) r = tw_scene_writer_finish(w, err);
