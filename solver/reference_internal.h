@@ -35,10 +35,6 @@ void tw_reference_eval(const tw_ref_grid *g, const float *light, const uint8_t *
                        const tw_brdf *brdf, const double n[3], const double wo[3],
                        double out[3]);
 
-/* Called by tw_render_reference after each chunk with the count of vertices whose chunk is
- * done (monotone, up to vertex_count); user is tw_ref_job.progress_user. */
-typedef void (*tw_ref_progress_fn)(void *user, size_t vertices_done);
-
 /* One reference render: what to evaluate and how. */
 typedef struct tw_ref_job {
     const tw_ref_grid *grid;        /* the scene's reference domain (tw_ref_grid_create) */
@@ -47,7 +43,8 @@ typedef struct tw_ref_job {
                                        scene's view 0 */
     size_t stride;                  /* evaluate every stride-th vertex (0 or 1: all) */
     unsigned threads;               /* OpenMP threads (0 = 1) */
-    tw_ref_progress_fn progress;    /* may be NULL */
+    tw_progress_fn progress;        /* called after each chunk with the vertices done and the
+                                       vertex count (may be NULL); its return is ignored */
     void *progress_user;            /* passed to progress */
 } tw_ref_job;
 

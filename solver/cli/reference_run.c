@@ -8,12 +8,6 @@
 #include "solver/light_internal.h"
 #include "solver/reference_internal.h"
 
-/* Advances the progress bar `bar` to `done` vertices (tw_ref_progress_fn). */
-static void ref_run_progress(void *bar, size_t done)
-{
-    tw_progress_update((tw_progress *)bar, (uint64_t)done);
-}
-
 tw_result tw_ref_run_scene(tw_scene *s, const tw_scene_info *info, const char *scene_path,
                            const tw_ref_run *q, double *rgb, double *seconds, tw_error *err)
 {
@@ -31,7 +25,7 @@ tw_result tw_ref_run_scene(tw_scene *s, const tw_scene_info *info, const char *s
         tw_progress bar;
         tw_progress_start(&bar, "reference", info->vertex_count, q->quiet);
         tw_ref_job job = {.grid = &grid, .light = texels, .eye = q->eye, .stride = q->stride,
-                          .threads = q->threads, .progress = ref_run_progress,
+                          .threads = q->threads, .progress = tw_progress_callback,
                           .progress_user = &bar};
         r = tw_render_reference(s, &job, rgb, seconds, err);
         tw_progress_finish(&bar);
