@@ -12,7 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "solver/haar_internal.h"
 #include "solver/refine/refine_internal.h"
 

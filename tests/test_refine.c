@@ -980,9 +980,13 @@ static void test_tikhonov(uint64_t *st)
         tw_refine_result_free(&r);
     }
     o = opts_of(TW_REFINE_GRADIENT, L - 1, 0.05);
+    o.grad_steps = 20;
+    o.grad_lr = 0.02;
+    if (run_ok(cs, &o, &r, "gradient (dispatched to gradient.c)")) {
+        CHECK(r.n > 0 && r.steps > 0, "gradient: %zu coefficients, %zu trace entries", r.n, r.steps);
+        tw_refine_result_free(&r);
+    }
     tw_error err;
-    CHECK(tw_refine_run(cs, &o, &r, &err) == TW_ERR_UNSUPPORTED && strstr(err.message, "gradient"),
-          "gradient refused until built: %s", err.message);
     o = opts_of(TW_REFINE_RANK, L, 0.05);
     CHECK(tw_refine_run(cs, &o, &r, &err) == TW_ERR_INVALID_ARGUMENT && strstr(err.message, "max_level"),
           "max_level = L refused: %s", err.message);

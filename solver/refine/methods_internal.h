@@ -1,5 +1,5 @@
 /* methods_internal.h — what the refinement driver (refine.c) shares with the dense solvers
- * and the non-negative solve (solve.c) and the gradient baseline (gradient.c). */
+ * and the non-negative solve (solve.c). */
 #ifndef TW_SOLVER_REFINE_METHODS_INTERNAL_H
 #define TW_SOLVER_REFINE_METHODS_INTERNAL_H
 
@@ -15,11 +15,6 @@
  * the size of M when it exceeds opts->mem_cap. */
 tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_result *res,
                           tw_error *err);
-
-/* TW_REFINE_GRADIENT (gradient.c): Adam on the light's texels.  Until it is built it
- * returns TW_ERR_UNSUPPORTED naming the method. */
-tw_result tw_refine_gradient(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_result *res,
-                             tw_error *err);
 
 /* Minimizes ½xᵀHx − gᵀx per channel (x[3·t + c], H n × n symmetric positive definite,
  * column-major, g[3·t + c]) subject to the light being ≥ 0 on every texel of dom, the
