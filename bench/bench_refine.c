@@ -6,14 +6,19 @@
  * plus 1% Gaussian noise.  Prints the time split and memory, and the full least-squares
  * method in the same run at --max-level 3 (1,536 coefficients; M of 100k × 6,144 would need
  * 4.9 GB and ~16× that time) as the ratio.  Threads: 2 (OpenMP for the columns; OpenBLAS
- * follows OPENBLAS_NUM_THREADS).  Usage: bench_refine [observations_per_view] */
+ * follows OPENBLAS_NUM_THREADS).  Then the tensor path's column cost on the same rows cut
+ * to 10,000 observations, through a haar,coif2,coif2 tensor at L = 5 (ε = 1e-6, separable,
+ * generated here with the generator library): the same rank refinement, columns timed.
+ * Usage: bench_refine [vertices] */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "cli/cli_internal.h"
+#include "precompute/tensor/generate_internal.h"
 #include "solver/haar_internal.h"
+#include "triwave/tensor.h"
 #include "solver/refine/refine_internal.h"
 
 /* splitmix64 */
@@ -80,6 +85,83 @@ static void report(const char *name, const tw_refine_result *r)
            "(columns %6.2f, rank %6.2f, solve %6.2f)  mem %6.0f MB  tau %g\n", name, r->n,
            r->steps, r->cond, r->residual, r->seconds, r->t_columns, r->t_rank, r->t_solve,
            (double)r->mem_bytes / 1048576.0, r->tol);
+}
+
+/* The generator's sink: hands each block to the tensor writer. */
+static tw_result to_writer(void *user, const tw_tensor_block_key *key, size_t n,
+                           const uint32_t *idx, const double *value, const tw_prune_stats *st,
+                           tw_error *err)
+{
+    return tw_tensor_writer_add_block(user, key, n, idx, value, st, err);
+}
+
+/* Writes the haar,coif2,coif2 tensor at level L, ε = 1e-6, to path; 0 on success. */
+static int make_mix_tensor(const char *path, unsigned L)
+{
+    tw_family *f[3] = {NULL, NULL, NULL};
+    const char *names[3] = {"haar", "coif2", "coif2"};
+    for (int k = 0; k < 3; k++)
+        if (tw_family_create(names[k], &f[k], NULL) != TW_OK) return -1;
+    tw_tensor_write_options opt = {.size = sizeof opt, .family = {f[0], f[1], f[2]},
+                                   .levels = L, .eps = 1e-6, .form = TW_TENSOR_SEPARABLE,
+                                   .precision = TW_PRECISION_F64, .threads = 2,
+                                   .shard_count = 1, .placement = "centroid"};
+    tw_tensor_writer *w = NULL;
+    tw_error err;
+    tw_result r = tw_tensor_writer_create(path, &opt, &w, &err);
+    if (r == TW_OK) {
+        tw_gen_job job = {.levels = L, .eps = 1e-6, .form = TW_TENSOR_SEPARABLE, .threads = 2,
+                          .shard_count = 1, .sink = to_writer, .sink_user = w};
+        for (int k = 0; k < 3; k++)
+            job.mask[k] = (tw_mask){.h = tw_family_rec_lo(f[k]), .n = tw_family_length(f[k])};
+        r = tw_gen_run(&job, NULL, &err);
+        if (r == TW_OK) r = tw_tensor_writer_finish(w, &err);
+    }
+    if (r != TW_OK) fprintf(stderr, "bench_refine: tensor: %s\n", err.message);
+    tw_tensor_writer_destroy(w);
+    for (int k = 0; k < 3; k++) tw_family_destroy(f[k]);
+    return r == TW_OK ? 0 : -1;
+}
+
+/* The tensor path on the first `m` observations of obs. */
+static void bench_tensor(const tw_system_desc *base, const tw_obs *obs, size_t m)
+{
+    char path[] = "/tmp/bench_refine_mix_L5.twt";
+    double t0 = tw_now_seconds();
+    if (make_mix_tensor(path, 5) != 0) return;
+    double tgen = tw_now_seconds() - t0;
+    tw_tensor *t = NULL;
+    if (tw_tensor_open(path, NULL, &t, NULL) != TW_OK) return;
+    tw_obs sub = *obs;
+    sub.count = m;
+    tw_system_desc d = *base;
+    d.obs = &sub;
+    d.tensor = t;
+    tw_colsrc *cs = NULL;
+    tw_error err;
+    tw_refine_opts o = {.method = TW_REFINE_RANK, .max_level = 4, .rank_tol = 0.02,
+                        .tol_rule = TW_TOL_FIXED, .noise_sigma = -1, .lambda = -1,
+                        .threads = 2, .mem_cap = (size_t)8 << 30};
+    tw_refine_result r;
+    if (tw_colsrc_create(&d, &cs, &err) == TW_OK && tw_refine_run(cs, &o, &r, &err) == TW_OK) {
+        tw_colsrc_stats st;
+        tw_colsrc_get_stats(cs, &st);
+        printf("tensor path (haar,coif2,coif2 L = 5, eps 1e-6, generated in %.1f s), %zu "
+               "observations of the Haar-closed-form observations (a model mismatch, so only "
+               "the times mean something):\n", tgen, m);
+        report("rank", &r);
+        printf("  %llu columns in %.2f s (%.2f ms per column per 10k observations), %llu of "
+               "%llu blocks decoded (%.1f MB)\n", (unsigned long long)st.columns, st.seconds,
+               1e3 * st.seconds / (double)st.columns * 1e4 / (double)m,
+               (unsigned long long)st.blocks_read, (unsigned long long)st.blocks_total,
+               (double)st.bytes_decoded / 1048576.0);
+        tw_refine_result_free(&r);
+    } else {
+        fprintf(stderr, "bench_refine: tensor path: %s\n", err.message);
+    }
+    tw_colsrc_destroy(cs);
+    tw_tensor_release(t);
+    remove(path);
 }
 
 int main(int argc, char **argv)
@@ -164,5 +246,6 @@ int main(int argc, char **argv)
            "max-level 4 (6,144) scales as n^2 m: ~%.0fx more\n", r.n, r.seconds / t_rank, 16.0);
     tw_refine_result_free(&r);
     tw_colsrc_destroy(cs);
+    bench_tensor(&d, &obs, m < 10000 ? m : 10000);
     return 0;
 }

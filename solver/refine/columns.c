@@ -8,12 +8,16 @@
  * blocks whose slot-1 (level, 2D type) some j ∈ J has and whose slots 0 and 2 can meet the
  * V and ρ̃ index sets the scene uses (U_V, U_ρ) — tw_tensor_foreach with that selection, so
  * blocks no candidate touches are never decompressed.  Per distinct face index b of J the
- * entries C_{i b k}, i ∈ U_V, k ∈ U_ρ, are gathered and sorted by (row of i, slot of b, col
- * of k): a CSR over the V rows whose row r holds (b-slot s, ρ column c, C).  Per observation
- * the ρ̃ row is scattered densely per face (by column of U_ρ), and each V entry (face f,
- * row r, value v) walks its CSR row once, adding v·C·ρ̃_f[c] into acc[s][f].  So the work per
- * observation is Σ_{i ∈ V(x)} |row i| over the whole batch — the entries that can contribute
- * to this observation and no others — and the column of candidate (f, b) is acc[slot b][f].
+ * entries C_{i b k}, i ∈ U_V, k ∈ U_ρ, are gathered and sorted by (row of i, column of k,
+ * slot of b) and indexed by a dense table of |U_V|·|U_ρ| offsets (the face indices, not the
+ * domain's: 8 MB at L = 5).  Per observation, each pair of a V entry (face f, row r, value
+ * v) and a ρ̃ entry on the same face (column c, value w) adds v·w·C into acc[slot][f] for
+ * the entries of cell (r, c): the work is exactly the tensor entries that meet this
+ * observation's V and ρ̃, and the column of candidate (f, b) is acc[slot b][f].  When the
+ * table does not fit in a quarter of cap_bytes, the entries are sorted by (row, slot,
+ * column) instead and each V entry walks its whole row against the ρ̃ row scattered densely
+ * (Σ_{i ∈ V(x)} |row i| per observation: 10–100× more for high-order families, whose
+ * entries pair every k of U_ρ).
  * The gathered entries are bounded by cap_bytes: a batch whose entries do not fit is split
  * in two (by face index, so each half reads fewer blocks) and served half by half.
  * Measured alternative not taken: contracting each candidate like tw_contract_light (a dense
@@ -584,6 +588,15 @@ static int gathered_cmp(const void *pa, const void *pb)
     return (a->col > b->col) - (a->col < b->col);
 }
 
+/* Orders gathered entries by (row, col, slot), a unique key: the pair index's order. */
+static int gathered_pair_cmp(const void *pa, const void *pb)
+{
+    const gathered *a = pa, *b = pb;
+    if (a->row != b->row) return a->row < b->row ? -1 : 1;
+    if (a->col != b->col) return a->col < b->col ? -1 : 1;
+    return (a->slot > b->slot) - (a->slot < b->slot);
+}
+
 /* Narrows slot s of sel to the levels and 2D types of the face indices flagged in used. */
 static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, size_t n2,
                         unsigned L)
@@ -639,11 +652,15 @@ static void count_blocks(tw_colsrc *cs, const tw_tensor_select *sel)
     }
 }
 
-/* Evaluates the gathered CSR (rowptr over U_V rows) for every observation into the columns
- * of the batch positions pos[0..n) (candidate p has face j[p] / n2 and slot slot_of[b]). */
+/* Evaluates the gathered entries for every observation into the columns of the batch
+ * positions pos[0..n) (candidate p has face j[p] / n2 and slot slot_of[b]): with pairptr
+ * (rows·cols + 1 offsets of the (row, col, slot)-sorted entries) only the entries of the
+ * (V entry, ρ̃ entry) pairs of the observation are visited; otherwise (rowptr over the
+ * (row, slot, col)-sorted entries) every entry of its V rows. */
 static tw_result tensor_eval(tw_colsrc *cs, const gathered *e, const uint64_t *rowptr,
-                             size_t nslots, const uint32_t *j, const size_t *pos, size_t n,
-                             const int32_t *slot_of, double *cols, tw_error *err)
+                             const uint64_t *pairptr, size_t nslots, const uint32_t *j,
+                             const size_t *pos, size_t n, const int32_t *slot_of, double *cols,
+                             tw_error *err)
 {
     const tw_system_desc *d = &cs->d;
     size_t count = d->obs->count, n2 = cs->n2, ncol = cs->cols;
@@ -667,7 +684,20 @@ static tw_result tensor_eval(tw_colsrc *cs, const gathered *e, const uint64_t *r
                 rd[(size_t)(i / n2) * ncol + (size_t)cs->col_of[i % n2]] = rho->val[q];
             }
             memset(acc, 0, nslots * F * sizeof *acc);
-            for (uint64_t q = v->off[vtx]; q < v->off[vtx + 1]; q++) {
+            for (uint64_t q = v->off[vtx]; pairptr && q < v->off[vtx + 1]; q++) {
+                uint32_t i = v->idx[q];
+                size_t f = i / n2, r = (size_t)cs->row_of[i % n2];
+                double vv = v->val[q];
+                for (uint64_t z = rho->off[vtx]; z < rho->off[vtx + 1]; z++) {
+                    uint32_t k = rho->idx[z];
+                    if (k / n2 != f) continue;
+                    size_t cell = r * ncol + (size_t)cs->col_of[k % n2];
+                    double w = vv * rho->val[z];
+                    for (uint64_t a = pairptr[cell]; a < pairptr[cell + 1]; a++)
+                        acc[(size_t)e[a].slot * F + f] += w * e[a].value;
+                }
+            }
+            for (uint64_t q = v->off[vtx]; !pairptr && q < v->off[vtx + 1]; q++) {
                 uint32_t i = v->idx[q];
                 size_t f = i / n2, r = (size_t)cs->row_of[i % n2];
                 const double *rf = rd + f * ncol;
@@ -757,15 +787,21 @@ static tw_result tensor_batch(tw_colsrc *cs, const uint32_t *j, const size_t *po
         if (r == TW_OK) r = tensor_batch(cs, j, pos + h, n - h, cols, err);
         return r;
     }
-    qsort(g.e, g.n, sizeof *g.e, gathered_cmp);
-    uint64_t *rowptr = calloc(cs->rows + 1, sizeof *rowptr);
-    if (!rowptr) r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    /* the pair index when its table fits in a quarter of the cap */
+    size_t cells = cs->rows * cs->cols;
+    int pairs = (cells + 1) * sizeof(uint64_t) <= cs->d.cap_bytes / 4;
+    qsort(g.e, g.n, sizeof *g.e, pairs ? gathered_pair_cmp : gathered_cmp);
+    uint64_t *ptr = calloc((pairs ? cells : cs->rows) + 1, sizeof *ptr);
+    if (!ptr) r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
     if (r == TW_OK) {
-        for (size_t a = 0; a < g.n; a++) rowptr[g.e[a].row + 1]++;
-        for (size_t q = 0; q < cs->rows; q++) rowptr[q + 1] += rowptr[q];
-        r = tensor_eval(cs, g.e, rowptr, nslots ? nslots : 1, j, pos, n, slot_of, cols, err);
+        size_t span = pairs ? cells : cs->rows;
+        for (size_t a = 0; a < g.n; a++)
+            ptr[(pairs ? (size_t)g.e[a].row * cs->cols + g.e[a].col : g.e[a].row) + 1]++;
+        for (size_t q = 0; q < span; q++) ptr[q + 1] += ptr[q];
+        r = tensor_eval(cs, g.e, pairs ? NULL : ptr, pairs ? ptr : NULL, nslots ? nslots : 1, j,
+                        pos, n, slot_of, cols, err);
     }
-    free(rowptr);
+    free(ptr);
     free(g.e);
     free(slot_of);
     return r;
