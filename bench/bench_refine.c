@@ -7,7 +7,7 @@
  * method in the same run at --max-level 3 (1,536 coefficients; M of 100k × 6,144 would need
  * 4.9 GB and ~16× that time) as the ratio.  Threads: 2 (OpenMP for the columns; OpenBLAS
  * follows OPENBLAS_NUM_THREADS).  Then the tensor path's column cost on the same rows cut
- * to 10,000 observations, through a haar,coif2,coif2 tensor at L = 5 (ε = 1e-6, separable,
+ * to 2,000 observations, through a haar,coif2,coif2 tensor at L = 5 (ε = 1e-6, separable,
  * generated here with the generator library): the same rank refinement, columns timed.
  * Usage: bench_refine [vertices] */
 #include <math.h>
@@ -246,6 +246,6 @@ int main(int argc, char **argv)
            "max-level 4 (6,144) scales as n^2 m: ~%.0fx more\n", r.n, r.seconds / t_rank, 16.0);
     tw_refine_result_free(&r);
     tw_colsrc_destroy(cs);
-    bench_tensor(&d, &obs, m < 10000 ? m : 10000);
+    bench_tensor(&d, &obs, m < 2000 ? m : 2000);
     return 0;
 }
