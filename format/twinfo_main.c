@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "format/common/atomic_internal.h"
 #include "format/common/cli_internal.h"
 #include "triwave/container.h"
 #include "triwave/tensor.h"
@@ -464,6 +465,7 @@ static int twinfo_dump_raw(tw_tensor *t, const twinfo_opts *o)
 /* Runs twinfo; returns the exit status. */
 int main(int argc, char **argv)
 {
+    tw_atomic_install_signal_cleanup(); /* no temporary survives SIGINT/SIGTERM/SIGHUP */
     twinfo_opts o;
     int pr = twinfo_parse(argc, argv, &o);
     if (pr == 1) {

@@ -3,6 +3,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "format/common/atomic_internal.h"
 #include "format/common/cli_internal.h"
 #include "precompute/cli/commands_internal.h"
 #include "triwave/common.h"
@@ -33,6 +34,7 @@ static void twgen_usage(FILE *fp)
 /* Dispatches argv[1] to its subcommand; returns its exit status. */
 int main(int argc, char **argv)
 {
+    tw_atomic_install_signal_cleanup(); /* no temporary survives SIGINT/SIGTERM/SIGHUP */
     if (argc < 2) {
         twgen_usage(stderr);
         return TW_EXIT_USAGE;

@@ -3,6 +3,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "format/common/atomic_internal.h"
 #include "format/common/cli_internal.h"
 #include "solver/cli/commands_internal.h"
 #include "triwave/common.h"
@@ -31,6 +32,7 @@ static void twsolve_usage(FILE *fp)
 /* Dispatches argv[1] to its subcommand; returns its exit status. */
 int main(int argc, char **argv)
 {
+    tw_atomic_install_signal_cleanup(); /* no temporary survives SIGINT/SIGTERM/SIGHUP */
     if (argc < 2) {
         twsolve_usage(stderr);
         return TW_EXIT_USAGE;

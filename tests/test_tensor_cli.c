@@ -3,12 +3,15 @@
  * byte-identical, batch runs with manifest and verified reruns, both storage forms answering
  * the same queries through the reader, the stored prune report against a brute-force split
  * of an ε = 0 file, and every bad flag refused with exit status 2. */
+#include <dirent.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "tests/harness.h"
@@ -526,6 +529,88 @@ static void test_bad_flags(void)
     CHECK(th_run("%s merge --help >/dev/null", g_twgen) == 0, "merge --help");
 }
 
+/* Counts the entries of dir whose name contains ".tmp." (-1 if dir is unreadable). */
+static int count_temps(const char *dir)
+{
+    DIR *d = opendir(dir);
+    if (!d) return -1;
+    int n = 0;
+    for (struct dirent *de; (de = readdir(d));) n += strstr(de->d_name, ".tmp.") != NULL;
+    closedir(d);
+    return n;
+}
+
+/* Starts twgen ARGS (NULL-terminated) with TW_ATOMIC_TEST_HOLD=hold, waits until its
+ * temporary exists in dir (at most 300 s), sends sig, and returns its wait status (-1 when the
+ * temporary never appeared; the child is then killed). */
+static int signal_twgen(const char *dir, const char *hold, int sig, const char *const *args)
+{
+    char *argv[32];
+    int argc = 0;
+    argv[argc++] = g_twgen;
+    for (; *args && argc < 31; args++) argv[argc++] = (char *)*args;
+    argv[argc] = NULL;
+    fflush(NULL);
+    pid_t pid = fork();
+    if (pid == 0) {
+        /* a shell may have started this test with SIGINT ignored, which twgen would keep */
+        signal(SIGINT, SIG_DFL);
+        signal(SIGTERM, SIG_DFL);
+        signal(SIGHUP, SIG_DFL);
+        setenv("TW_ATOMIC_TEST_HOLD", hold, 1);
+        execv(g_twgen, argv);
+        _exit(127);
+    }
+    int status = -1, seen = 0;
+    for (int ms = 0; ms < 300000 && !seen; ms += 5) {
+        seen = count_temps(dir) > 0;
+        if (!seen) {
+            if (waitpid(pid, &status, WNOHANG) == pid) return -1;
+            nanosleep(&(struct timespec){0, 5000000}, NULL);
+        }
+    }
+    kill(pid, seen ? sig : SIGKILL);
+    waitpid(pid, &status, 0);
+    return seen ? status : -1;
+}
+
+/* twgen tensor and twgen scene, signalled while their output's temporary exists (just created,
+ * or complete before its rename), end by that signal and leave neither it nor the output. */
+static void test_signal_no_temporary(void)
+{
+    char dir[1100], out[1200], mesh[1200];
+    snprintf(dir, sizeof dir, "%s/sig", g_dir);
+    snprintf(mesh, sizeof mesh, "%s/sig_mesh.obj", g_dir);
+    FILE *fp = fopen(mesh, "w");
+    if (!fp) {
+        CHECK(0, "cannot write %s", mesh);
+        return;
+    }
+    fputs("v 0 0 0\nv 1 0 0\nv 1 0 -1\nv 0 0 -1\nv 0.5 0.5 -0.5\nf 1 2 5\nf 2 3 5\nf 3 4 5\n"
+          "f 4 1 5\nf 1 4 3 2\n", fp);
+    fclose(fp);
+    const struct { const char *hold; int sig; int scene; } cases[] = {
+        {"open", SIGTERM, 0}, {"commit", SIGINT, 0}, {"commit", SIGHUP, 0},
+        {"open", SIGINT, 1}, {"commit", SIGTERM, 1},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        th_run("rm -rf %s && mkdir -p %s", dir, dir);
+        snprintf(out, sizeof out, "%s/%s", dir, cases[c].scene ? "s.tws" : "t.twt");
+        const char *tensor[] = {"tensor", "--family", "coif2", "--levels", "4", "-q", "-o", out, NULL};
+        const char *scene[] = {"scene", mesh, "-o", out, "--res", "4", "-q", NULL};
+        int st = signal_twgen(dir, cases[c].hold, cases[c].sig, cases[c].scene ? scene : tensor);
+        struct stat sb;
+        CHECK(st != -1 && WIFSIGNALED(st) && WTERMSIG(st) == cases[c].sig,
+              "twgen %s held at %s, signal %d: status %#x (want death by that signal)",
+              cases[c].scene ? "scene" : "tensor", cases[c].hold, cases[c].sig, (unsigned)st);
+        CHECK(count_temps(dir) == 0 && stat(out, &sb) != 0,
+              "twgen %s held at %s, signal %d: %d temporaries left, output %s",
+              cases[c].scene ? "scene" : "tensor", cases[c].hold, cases[c].sig, count_temps(dir),
+              stat(out, &sb) == 0 ? "present" : "absent");
+    }
+    th_run("rm -rf %s", dir);
+}
+
 int main(void)
 {
     const char *b = getenv("B");
@@ -553,6 +638,7 @@ int main(void)
     test_single_family_unchanged("--family haar --levels 3 --materialize",
                                  "tensor_haar_L3_m_before_placement.twt");
     test_bad_flags();
+    test_signal_no_temporary();
     th_run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");
 }
