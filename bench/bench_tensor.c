@@ -13,7 +13,7 @@
 #include <unistd.h>
 
 #include "format/common/cli_internal.h"
-#include "precompute/cli/tensor_run_internal.h"
+#include "precompute/tensor/run_internal.h"
 #include "precompute/tensor/factor_internal.h"
 #include "triwave/family.h"
 

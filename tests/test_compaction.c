@@ -4,7 +4,7 @@
 #include <sys/wait.h>
 
 #include "harness.h"
-#include "precompute/cli/compaction_internal.h"
+#include "precompute/compaction/compaction_internal.h"
 #include "triwave/dwt.h"
 
 /* Writes mean + Σ amp[k]·Ψ_{b[k]} (pixel values) for family f into img (2^L × 2^L). */

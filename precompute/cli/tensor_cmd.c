@@ -12,7 +12,7 @@
 #include "format/common/atomic_internal.h"
 #include "format/common/cli_internal.h"
 #include "precompute/cli/commands_internal.h"
-#include "precompute/cli/tensor_run_internal.h"
+#include "precompute/tensor/run_internal.h"
 
 #define TC_MAX_CONFIGS 4096 /* batch limit: families × levels × eps */
 

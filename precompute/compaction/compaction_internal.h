@@ -1,5 +1,5 @@
-/* compaction_internal.h — the measurable part of `twgen compaction` (energy compaction of
- * an image per wavelet family), split from the command line so tests can call it. */
+/* compaction_internal.h — energy compaction of an image per wavelet family (compaction.c),
+ * what `twgen compaction` measures and prints. */
 #ifndef TW_COMPACTION_INTERNAL_H
 #define TW_COMPACTION_INTERNAL_H
 

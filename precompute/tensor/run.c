@@ -1,5 +1,5 @@
-/* tensor_run.c — drive the generator into the tensor writer for one job (one file or one
- * shard of it), with a progress bar, and describe the result (tensor_run_internal.h). */
+/* run.c — drive the generator into the tensor writer for one job (one file or one shard of
+ * it), with a progress bar, and describe the result (run_internal.h). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -7,7 +7,7 @@
 
 #include "format/common/cli_internal.h"
 #include "format/common/error_internal.h"
-#include "precompute/cli/tensor_run_internal.h"
+#include "precompute/tensor/run_internal.h"
 
 /* Sink context: the writer and the running totals. */
 typedef struct run_sink {

@@ -1,6 +1,6 @@
-/* tensor_run_internal.h — one tensor job as twgen runs it (tensor_run.c): families resolved,
- * generator driven into the tensor writer, summary for the console, JSON and the manifest.
- * Shared by the tensor command (single and batch) and its tests. */
+/* run_internal.h — one tensor job as twgen runs it (run.c): families resolved, generator
+ * driven into the tensor writer, summary for the console, JSON and the manifest.  Shared by
+ * the tensor command (single and batch, precompute/cli/tensor_cmd.c) and the benchmarks. */
 #ifndef TW_TENSOR_RUN_INTERNAL_H
 #define TW_TENSOR_RUN_INTERNAL_H
 
