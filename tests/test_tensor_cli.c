@@ -14,6 +14,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "precompute/cli/family_arg_internal.h"
 #include "tests/harness.h"
 #include "tests/ref_cascade.h"
 #include "triwave/dwt.h"
@@ -486,6 +487,64 @@ static void test_custom_filter(void)
     tw_tensor_release(b);
 }
 
+/* Runs `twgen ARGS` in the scratch directory; returns the exit status and the first line of
+ * stderr in msg[cap]. */
+static int run_msg(char *msg, size_t cap, const char *args)
+{
+    int rc = th_run("cd %s && %s %s >/dev/null 2>%s/err.txt", g_dir, g_twgen, args, g_dir);
+    char p[1100];
+    snprintf(p, sizeof p, "%s/err.txt", g_dir);
+    msg[0] = 0;
+    FILE *fp = fopen(p, "r");
+    if (fp) {
+        if (!fgets(msg, (int)cap, fp)) msg[0] = 0;
+        fclose(fp);
+    }
+    msg[strcspn(msg, "\n")] = 0;
+    return rc;
+}
+
+/* An unusable family is a usage error found before anything is created: exit 2, a message
+ * naming the flag and the value (never the output), no file, no --outdir folder, no manifest;
+ * the same words from twgen tensor and twgen scene. */
+static void test_family_checked_first(void)
+{
+    char list[512];
+    twgen_family_builtin_list(list, sizeof list);
+    /* the built-in families are PyWavelets' orthogonal ones: haar, db1-20, sym2-20, coif1-5 */
+    CHECK(!strcmp(list, "haar, db1..db20, sym2..sym20, coif1..coif5"), "built-in list '%s'", list);
+    char msg[1024], path[1200];
+    struct stat st;
+    const struct { const char *args, *flag, *value; } cases[] = {
+        {"tensor --family nosuch --levels 3 -o x.twt", "--family", "nosuch"},
+        {"tensor --family haar,nosuch,haar --levels 3 -o x.twt", "--family", "nosuch"},
+        {"tensor --family haar,nosuch --levels 3 --outdir newdir", "--family", "nosuch"},
+        {"tensor --family coif4:coif6 --levels 3 --outdir newdir", "--family", "coif6"},
+        {"tensor --family db2+sym4+nosuch --levels 2:3 --outdir newdir", "--family", "nosuch"},
+        {"scene m.obj -o x.twt --family-v nosuch", "--family-v", "nosuch"},
+        {"scene m.obj -o x.twt --family-rho nosuch", "--family-rho", "nosuch"},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        int rc = run_msg(msg, sizeof msg, cases[c].args);
+        char expect[600];
+        snprintf(expect, sizeof expect, "twgen %s: %s: unknown family '%s' (built-ins: %s; or a "
+                 "filter file)", cases[c].args[0] == 't' ? "tensor" : "scene", cases[c].flag,
+                 cases[c].value, "haar, db1..db20, sym2..sym20, coif1..coif5");
+        CHECK(rc == 2 && !strcmp(msg, expect), "'twgen %s': exit %d, message '%s' (want 2, '%s')",
+              cases[c].args, rc, msg, expect);
+        snprintf(path, sizeof path, "%s/x.twt", g_dir);
+        CHECK(stat(path, &st) != 0, "'twgen %s' created %s", cases[c].args, path);
+        snprintf(path, sizeof path, "%s/newdir", g_dir);
+        CHECK(stat(path, &st) != 0, "'twgen %s' created %s", cases[c].args, path);
+    }
+    /* a filter file that exists but is not orthonormal: the reader's reason, exit 2 */
+    th_run("printf '1\\n1\\n' > %s/bad.filter", g_dir);
+    int rc = run_msg(msg, sizeof msg, "tensor --family bad.filter --levels 2 --outdir newdir");
+    snprintf(path, sizeof path, "%s/newdir", g_dir);
+    CHECK(rc == 2 && !strncmp(msg, "twgen tensor: --family: bad.filter", 34) && stat(path, &st) != 0,
+          "bad filter file: exit %d, message '%s'", rc, msg);
+}
+
 /* Bad flags: a message naming the flag and exit status 2. */
 static void test_bad_flags(void)
 {
@@ -519,12 +578,6 @@ static void test_bad_flags(void)
         }
         CHECK(rc == 2 && strlen(msg) > 10, "'twgen %s' gave exit %d, message '%s'", bad[i], rc, msg);
     }
-    CHECK(th_run("%s tensor --family nosuchfamily --levels 3 -o %s/x.twt 2>/dev/null", g_twgen, g_dir) == 1,
-          "unknown family must fail with 1");
-    char p[1100];
-    struct stat st;
-    snprintf(p, sizeof p, "%s/x.twt", g_dir);
-    CHECK(stat(p, &st) != 0, "failed run left %s", p);
     CHECK(th_run("%s tensor --help >/dev/null", g_twgen) == 0, "tensor --help");
     CHECK(th_run("%s merge --help >/dev/null", g_twgen) == 0, "merge --help");
 }
@@ -638,6 +691,7 @@ int main(void)
     test_single_family_unchanged("--family haar --levels 3 --materialize",
                                  "tensor_haar_L3_m_before_placement.twt");
     test_bad_flags();
+    test_family_checked_first();
     test_signal_no_temporary();
     th_run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");

@@ -10,6 +10,7 @@
 #include "format/common/cli_internal.h"
 #include "io/mesh.h"
 #include "precompute/cli/commands_internal.h"
+#include "precompute/cli/family_arg_internal.h"
 #include "precompute/scene/bake_internal.h"
 #include "triwave/family.h"
 
@@ -260,14 +261,9 @@ int twgen_cmd_scene(int argc, char **argv)
     }
     in.reference_level = (unsigned)ref_level;
     tw_error e;
-    for (int s = 0; s < 2; s++) {
-        tw_family *f;
-        if (tw_family_create(s ? in.family_rho : in.family_v, &f, &e) != TW_OK) {
-            fprintf(stderr, "%s: --family-%s: %s\n", SCENE_PROG, s ? "rho" : "v", e.message);
-            return TW_EXIT_USAGE;
-        }
-        tw_family_destroy(f);
-    }
+    if (twgen_family_arg_check(SCENE_PROG, "--family-v", in.family_v) ||
+        twgen_family_arg_check(SCENE_PROG, "--family-rho", in.family_rho))
+        return TW_EXIT_USAGE;
     tw_result r = tw_brdf_parse(brdf, merl, &in.brdf, &e);
     if (r != TW_OK) {
         fprintf(stderr, "%s: --brdf: %s\n", SCENE_PROG, e.message);

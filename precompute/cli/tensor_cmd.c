@@ -12,6 +12,7 @@
 #include "format/common/atomic_internal.h"
 #include "format/common/cli_internal.h"
 #include "precompute/cli/commands_internal.h"
+#include "precompute/cli/family_arg_internal.h"
 #include "precompute/tensor/run_internal.h"
 
 #define TC_MAX_CONFIGS 4096 /* batch limit: families × levels × eps */
@@ -204,19 +205,20 @@ static void tc_json(FILE *fp, const char *file, const tc_config *c, const tc_arg
     fputc('}', fp);
 }
 
-/* Fills a spec from args and a configuration. */
-static void tc_spec(const tc_args *a, const tc_config *c, tw_tensor_spec *sp)
+/* Returns the generator request of configuration c under args a. */
+static tw_tensor_spec tc_spec(const tc_args *a, const tc_config *c)
 {
-    memset(sp, 0, sizeof *sp);
-    for (int s = 0; s < 3; s++) sp->family[s] = c->family[s];
-    sp->levels = c->levels;
-    sp->eps = c->eps;
-    sp->form = a->materialize ? TW_TENSOR_MATERIALIZED : TW_TENSOR_SEPARABLE;
-    sp->precision = a->precision;
-    sp->threads = tw_cli_threads(a->threads);
-    sp->shard_index = a->shard_index;
-    sp->shard_count = a->shard_count;
-    sp->quiet = a->quiet;
+    return (tw_tensor_spec){
+        .family = {c->family[0], c->family[1], c->family[2]},
+        .levels = c->levels,
+        .eps = c->eps,
+        .form = a->materialize ? TW_TENSOR_MATERIALIZED : TW_TENSOR_SEPARABLE,
+        .precision = a->precision,
+        .threads = tw_cli_threads(a->threads),
+        .shard_index = a->shard_index,
+        .shard_count = a->shard_count,
+        .quiet = a->quiet,
+    };
 }
 
 /* Returns 1 when an existing file at path verifies and matches configuration c. */
@@ -270,7 +272,32 @@ static int tc_present_ok(const char *path, const tc_args *a, const tc_config *c,
     return ok;
 }
 
-/* Runs a batch; returns the exit status. */
+/* Writes the manifest text buf[len] as DIR/manifest.json (or its shard's name), atomically;
+ * 0 or -1 with a message. */
+static int tc_write_manifest(const tc_args *a, const char *buf, size_t len)
+{
+    char mpath[2 * PATH_MAX];
+    const char *mname = "manifest.json";
+    char shard_m[64];
+    if (a->shard_count > 1) {
+        snprintf(shard_m, sizeof shard_m, "manifest.shard-%u-of-%u.json", a->shard_index,
+                 a->shard_count);
+        mname = shard_m;
+    }
+    snprintf(mpath, sizeof mpath, "%s/%s", a->outdir, mname);
+    tw_atomic_file af;
+    tw_error err;
+    if (tw_atomic_open(&af, mpath, &err) != TW_OK ||
+        fwrite(buf, 1, len, af.fp) != len || tw_atomic_commit(&af, &err) != TW_OK) {
+        fprintf(stderr, "twgen tensor: %s: %s\n", mpath, err.message);
+        tw_atomic_abort(&af);
+        return -1;
+    }
+    return 0;
+}
+
+/* Runs a batch: creates DIR, makes (or verifies) each configuration's file and writes the
+ * manifest; returns the exit status. */
 static int tc_batch(const tc_args *a, const tc_config *cfg, size_t ncfg)
 {
     if (mkdir(a->outdir, 0777) != 0 && errno != EEXIST) {
@@ -294,8 +321,7 @@ static int tc_batch(const tc_args *a, const tc_config *cfg, size_t ncfg)
             st = "present, verified";
             if (!a->quiet) fprintf(stderr, "%s: present and verified, skipped\n", path);
         } else {
-            tw_tensor_spec sp;
-            tc_spec(a, &cfg[i], &sp);
+            tw_tensor_spec sp = tc_spec(a, &cfg[i]);
             tw_error err;
             if (tw_tensor_run(&sp, path, &o, &err) != TW_OK) {
                 fprintf(stderr, "twgen tensor: %s: %s\n", path, err.message);
@@ -314,23 +340,7 @@ static int tc_batch(const tc_args *a, const tc_config *cfg, size_t ncfg)
     }
     fputs("\n]}\n", mf);
     fclose(mf);
-    char mpath[2 * PATH_MAX];
-    const char *mname = "manifest.json";
-    char shard_m[64];
-    if (a->shard_count > 1) {
-        snprintf(shard_m, sizeof shard_m, "manifest.shard-%u-of-%u.json", a->shard_index,
-                 a->shard_count);
-        mname = shard_m;
-    }
-    snprintf(mpath, sizeof mpath, "%s/%s", a->outdir, mname);
-    tw_atomic_file af;
-    tw_error err;
-    if (tw_atomic_open(&af, mpath, &err) != TW_OK ||
-        fwrite(mbuf, 1, mlen, af.fp) != mlen || tw_atomic_commit(&af, &err) != TW_OK) {
-        fprintf(stderr, "twgen tensor: %s: %s\n", mpath, err.message);
-        tw_atomic_abort(&af);
-        status = TW_EXIT_FAILURE;
-    }
+    if (tc_write_manifest(a, mbuf, mlen)) status = TW_EXIT_FAILURE;
     free(mbuf);
     return status;
 }
@@ -355,149 +365,153 @@ static int tc_parse_shard(const char *s, uint32_t *i, uint32_t *n)
     return 0;
 }
 
-/* twgen tensor entry point. */
-int twgen_cmd_tensor(int argc, char **argv)
+/* Returns 1 when flag o takes a value (the next argument). */
+static int tc_takes_value(const char *o)
 {
-    tc_args a;
-    memset(&a, 0, sizeof a);
-    a.precision = TW_PRECISION_F64;
-    a.shard_count = 1;
+    static const char *const with_value[] = {"--family", "--levels", "--eps", "-o", "--outdir",
+                                             "--precision", "--threads", "--shard"};
+    for (size_t k = 0; k < sizeof with_value / sizeof with_value[0]; k++)
+        if (!strcmp(o, with_value[k])) return 1;
+    return 0;
+}
+
+/* Parses argv into *a; returns 0 to run, 1 after printing --help, 2 after a usage message. */
+static int tc_parse_args(int argc, char **argv, tc_args *a)
+{
+    *a = (tc_args){.precision = TW_PRECISION_F64, .shard_count = 1};
     for (int i = 1; i < argc; i++) {
         const char *o = argv[i];
         const char *val = i + 1 < argc ? argv[i + 1] : NULL;
-#define TC_NEED_VALUE()                                                                  \
-    do {                                                                                 \
-        if (!val) {                                                                      \
-            fprintf(stderr, "twgen tensor: %s needs a value\n", o);                      \
-            return TW_EXIT_USAGE;                                                        \
-        }                                                                                \
-        i++;                                                                             \
-    } while (0)
+        if (tc_takes_value(o)) {
+            if (!val) {
+                fprintf(stderr, "twgen tensor: %s needs a value\n", o);
+                return TW_EXIT_USAGE;
+            }
+            i++;
+        }
         if (!strcmp(o, "-h") || !strcmp(o, "--help")) {
             tc_usage(stdout);
-            return TW_EXIT_OK;
+            return 1;
         } else if (!strcmp(o, "--family")) {
-            TC_NEED_VALUE();
-            a.family = val;
+            a->family = val;
         } else if (!strcmp(o, "--levels")) {
-            TC_NEED_VALUE();
-            a.levels = val;
+            a->levels = val;
         } else if (!strcmp(o, "--eps")) {
-            TC_NEED_VALUE();
-            a.eps = val;
+            a->eps = val;
         } else if (!strcmp(o, "-o")) {
-            TC_NEED_VALUE();
-            a.out = val;
+            a->out = val;
         } else if (!strcmp(o, "--outdir")) {
-            TC_NEED_VALUE();
-            a.outdir = val;
+            a->outdir = val;
         } else if (!strcmp(o, "--materialize")) {
-            a.materialize = 1;
+            a->materialize = 1;
         } else if (!strcmp(o, "--precision")) {
-            TC_NEED_VALUE();
-            if (!strcmp(val, "f32")) a.precision = TW_PRECISION_F32;
-            else if (!strcmp(val, "f64")) a.precision = TW_PRECISION_F64;
+            if (!strcmp(val, "f32")) a->precision = TW_PRECISION_F32;
+            else if (!strcmp(val, "f64")) a->precision = TW_PRECISION_F64;
             else {
                 fprintf(stderr, "twgen tensor: --precision: '%s' is not f32 or f64\n", val);
                 return TW_EXIT_USAGE;
             }
         } else if (!strcmp(o, "--threads")) {
-            TC_NEED_VALUE();
-            if (tw_cli_parse_long("twgen tensor", "--threads", val, 0, 1024, &a.threads))
+            if (tw_cli_parse_long("twgen tensor", "--threads", val, 0, 1024, &a->threads))
                 return TW_EXIT_USAGE;
         } else if (!strcmp(o, "--shard")) {
-            TC_NEED_VALUE();
-            if (tc_parse_shard(val, &a.shard_index, &a.shard_count)) return TW_EXIT_USAGE;
+            if (tc_parse_shard(val, &a->shard_index, &a->shard_count)) return TW_EXIT_USAGE;
         } else if (!strcmp(o, "--json")) {
-            a.json = 1;
+            a->json = 1;
         } else if (!strcmp(o, "-q")) {
-            a.quiet = 1;
+            a->quiet = 1;
         } else if (!strcmp(o, "-v")) {
-            a.verbose = 1;
+            a->verbose = 1;
         } else {
             fprintf(stderr, "twgen tensor: unknown option '%s' (see twgen tensor --help)\n", o);
             return TW_EXIT_USAGE;
         }
-#undef TC_NEED_VALUE
     }
-    if (!a.family || !a.levels) {
+    if (!a->family || !a->levels) {
         fprintf(stderr, "twgen tensor: %s is required (see twgen tensor --help)\n",
-                !a.family ? "--family" : "--levels");
+                !a->family ? "--family" : "--levels");
         return TW_EXIT_USAGE;
     }
-    if (!!a.out == !!a.outdir) {
+    if (!!a->out == !!a->outdir) {
         fprintf(stderr, "twgen tensor: give exactly one of -o FILE and --outdir DIR\n");
         return TW_EXIT_USAGE;
     }
-    unsigned llo, lhi;
-    if (tc_parse_levels(a.levels, &llo, &lhi)) return TW_EXIT_USAGE;
-    double epsv[64];
-    size_t neps = 0;
-    {
-        char buf[1024];
-        snprintf(buf, sizeof buf, "%s", a.eps ? a.eps : "0");
-        for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
-            if (neps == 64 || tw_cli_parse_double("twgen tensor", "--eps", tok, 0.0, 1e300, &epsv[neps]))
-                return TW_EXIT_USAGE;
-            neps++;
-        }
-        if (!neps) {
-            fprintf(stderr, "twgen tensor: --eps: '%s' is empty\n", a.eps);
-            return TW_EXIT_USAGE;
-        }
+    return 0;
+}
+
+/* Parses --eps E[,E...] (default "0") into eps[*n] (at most cap); 0 or -1 with a message. */
+static int tc_parse_eps(const char *s, double *eps, size_t cap, size_t *n)
+{
+    char buf[1024];
+    snprintf(buf, sizeof buf, "%s", s ? s : "0");
+    *n = 0;
+    for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
+        if (*n == cap || tw_cli_parse_double("twgen tensor", "--eps", tok, 0.0, 1e300, &eps[*n]))
+            return -1;
+        (*n)++;
     }
-    if (a.out) { /* single job */
-        if (llo != lhi || neps != 1) {
-            fprintf(stderr, "twgen tensor: -o makes one file: --levels and --eps take one value "
-                            "(use --outdir for ranges)\n");
-            return TW_EXIT_USAGE;
-        }
-        tc_config c;
-        memset(&c, 0, sizeof c);
-        char buf[3 * PATH_MAX];
-        snprintf(buf, sizeof buf, "%s", a.family);
-        int nf = 0;
-        for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
-            if (nf == 3 || strlen(tok) >= PATH_MAX) {
-                nf = 4;
-                break;
-            }
-            snprintf(c.family[nf++], PATH_MAX, "%s", tok);
-        }
-        if (nf != 1 && nf != 3) {
-            fprintf(stderr, "twgen tensor: --family: '%s' must be one family or three (F1,F2,F3)\n",
-                    a.family);
-            return TW_EXIT_USAGE;
-        }
-        if (nf == 1) memcpy(c.family[1], c.family[0], PATH_MAX), memcpy(c.family[2], c.family[0], PATH_MAX);
-        c.levels = llo;
-        c.eps = epsv[0];
-        tw_tensor_spec sp;
-        tc_spec(&a, &c, &sp);
-        tw_tensor_outcome o;
-        tw_error err;
-        if (tw_tensor_run(&sp, a.out, &o, &err) != TW_OK) {
-            fprintf(stderr, "twgen tensor: %s: %s\n", a.out, err.message);
-            return TW_EXIT_FAILURE;
-        }
-        tc_print(&a, a.out, c.levels, &o);
-        if (a.json) {
-            tc_json(stdout, a.out, &c, &a, &o, "generated");
-            fputc('\n', stdout);
-        }
-        return TW_EXIT_OK;
+    if (!*n) {
+        fprintf(stderr, "twgen tensor: --eps: '%s' is empty\n", s);
+        return -1;
     }
-    /* batch: families × levels × eps */
-    static char fams[TC_MAX_CONFIGS][3][PATH_MAX];
-    size_t nfam = 0;
-    char *list = strdup(a.family);
-    if (!list) return TW_EXIT_FAILURE;
+    return 0;
+}
+
+/* Checks every family of cfg[0..n) that differs from the one before it, so that no file or
+ * folder is created for a request that names an unusable family; 0 or -1 with a message. */
+static int tc_check_families(const tc_config *cfg, size_t n)
+{
+    const char *prev = NULL;
+    for (size_t k = 0; k < n; k++)
+        for (int s = 0; s < 3; s++) {
+            const char *spec = cfg[k].family[s];
+            if (prev && !strcmp(prev, spec)) continue;
+            if (twgen_family_arg_check("twgen tensor", "--family", spec)) return -1;
+            prev = spec;
+        }
+    return 0;
+}
+
+/* Builds the single job of -o from --family (one family or F1,F2,F3); 0 or -1 (message). */
+static int tc_single_config(const tc_args *a, unsigned levels, double eps, tc_config *c)
+{
+    *c = (tc_config){.levels = levels, .eps = eps};
+    char buf[3 * PATH_MAX];
+    snprintf(buf, sizeof buf, "%s", a->family);
+    int nf = 0;
+    for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
+        if (nf == 3 || strlen(tok) >= PATH_MAX) {
+            nf = 4;
+            break;
+        }
+        snprintf(c->family[nf++], PATH_MAX, "%s", tok);
+    }
+    if (nf != 1 && nf != 3) {
+        fprintf(stderr, "twgen tensor: --family: '%s' must be one family or three (F1,F2,F3)\n",
+                a->family);
+        return -1;
+    }
+    if (nf == 1) memcpy(c->family[1], c->family[0], PATH_MAX), memcpy(c->family[2], c->family[0], PATH_MAX);
+    return 0;
+}
+
+/* Expands the batch --family LIST (names, files, ranges, F1+F2+F3 triples) into fams[*n]
+ * (at most cap); 0 or -1 with a message. */
+static int tc_batch_families(const char *family, char (*fams)[3][PATH_MAX], size_t cap,
+                             size_t *nfam)
+{
+    static char one[TC_MAX_CONFIGS][PATH_MAX];
+    *nfam = 0;
+    char *list = strdup(family);
+    if (!list) {
+        fprintf(stderr, "twgen tensor: out of memory\n");
+        return -1;
+    }
     int bad = 0;
     for (char *sv = NULL, *tok = strtok_r(list, ",", &sv); tok && !bad; tok = strtok_r(NULL, ",", &sv)) {
-        char part[3][PATH_MAX];
-        size_t np = 0;
-        char *plus = strchr(tok, '+');
-        if (plus) { /* mixed triple F1+F2+F3 */
+        if (strchr(tok, '+')) { /* mixed triple F1+F2+F3 */
+            char part[3][PATH_MAX];
+            size_t np = 0;
             char *sv2 = NULL;
             for (char *p = strtok_r(tok, "+", &sv2); p; p = strtok_r(NULL, "+", &sv2)) {
                 if (np == 3) {
@@ -506,52 +520,115 @@ int twgen_cmd_tensor(int argc, char **argv)
                 }
                 snprintf(part[np++], PATH_MAX, "%s", p);
             }
-            if (np != 3 || nfam == TC_MAX_CONFIGS) {
+            if (np != 3 || *nfam == cap) {
                 fprintf(stderr, "twgen tensor: --family: a mixed triple needs F1+F2+F3\n");
                 bad = 1;
                 break;
             }
-            for (int s = 0; s < 3; s++) memcpy(fams[nfam][s], part[s], PATH_MAX);
-            nfam++;
+            for (int s = 0; s < 3; s++) memcpy(fams[*nfam][s], part[s], PATH_MAX);
+            (*nfam)++;
         } else {
-            static char one[TC_MAX_CONFIGS][PATH_MAX];
             size_t n1 = 0;
             if (tc_expand_item(tok, one, &n1, TC_MAX_CONFIGS)) {
                 bad = 1;
                 break;
             }
-            for (size_t k = 0; k < n1; k++) {
-                if (nfam == TC_MAX_CONFIGS) {
+            for (size_t k = 0; k < n1 && !bad; k++) {
+                if (*nfam == cap) {
                     bad = 1;
                     break;
                 }
-                for (int s = 0; s < 3; s++) memcpy(fams[nfam][s], one[k], PATH_MAX);
-                nfam++;
+                for (int s = 0; s < 3; s++) memcpy(fams[*nfam][s], one[k], PATH_MAX);
+                (*nfam)++;
             }
         }
     }
     free(list);
-    if (bad || !nfam) {
-        fprintf(stderr, "twgen tensor: --family: cannot read the list '%s'\n", a.family);
-        return TW_EXIT_USAGE;
+    if (bad || !*nfam) {
+        fprintf(stderr, "twgen tensor: --family: cannot read the list '%s'\n", family);
+        return -1;
     }
+    return 0;
+}
+
+/* Builds the batch configurations families × levels × eps; returns a calloc'd array of *n,
+ * or NULL after a message (the exit status is then in *status). */
+static tc_config *tc_batch_configs(const tc_args *a, unsigned llo, unsigned lhi,
+                                   const double *eps, size_t neps, size_t *n, int *status)
+{
+    static char fams[TC_MAX_CONFIGS][3][PATH_MAX];
+    size_t nfam = 0;
+    *status = TW_EXIT_USAGE;
+    if (tc_batch_families(a->family, fams, TC_MAX_CONFIGS, &nfam)) return NULL;
     size_t ncfg = nfam * (lhi - llo + 1) * neps;
     if (ncfg > TC_MAX_CONFIGS) {
         fprintf(stderr, "twgen tensor: %zu configurations exceed the limit of %d\n", ncfg,
                 TC_MAX_CONFIGS);
-        return TW_EXIT_USAGE;
+        return NULL;
     }
     tc_config *cfg = calloc(ncfg, sizeof *cfg);
-    if (!cfg) return TW_EXIT_FAILURE;
+    if (!cfg) {
+        fprintf(stderr, "twgen tensor: out of memory\n");
+        *status = TW_EXIT_FAILURE;
+        return NULL;
+    }
     size_t k = 0;
     for (size_t f = 0; f < nfam; f++)
         for (unsigned L = llo; L <= lhi; L++)
             for (size_t e = 0; e < neps; e++, k++) {
                 for (int s = 0; s < 3; s++) memcpy(cfg[k].family[s], fams[f][s], PATH_MAX);
                 cfg[k].levels = L;
-                cfg[k].eps = epsv[e];
+                cfg[k].eps = eps[e];
             }
-    int st = tc_batch(&a, cfg, ncfg);
+    *n = ncfg;
+    return cfg;
+}
+
+/* Runs the single job of -o and prints its summary; returns the exit status. */
+static int tc_single(const tc_args *a, const tc_config *c)
+{
+    tw_tensor_spec sp = tc_spec(a, c);
+    tw_tensor_outcome o;
+    tw_error err;
+    if (tw_tensor_run(&sp, a->out, &o, &err) != TW_OK) {
+        fprintf(stderr, "twgen tensor: %s: %s\n", a->out, err.message);
+        return TW_EXIT_FAILURE;
+    }
+    tc_print(a, a->out, c->levels, &o);
+    if (a->json) {
+        tc_json(stdout, a->out, c, a, &o, "generated");
+        fputc('\n', stdout);
+    }
+    return TW_EXIT_OK;
+}
+
+/* twgen tensor entry point: parse, check the whole request, then generate. */
+int twgen_cmd_tensor(int argc, char **argv)
+{
+    tc_args a;
+    int pr = tc_parse_args(argc, argv, &a);
+    if (pr) return pr == 1 ? TW_EXIT_OK : pr;
+    unsigned llo, lhi;
+    double epsv[64];
+    size_t neps = 0;
+    if (tc_parse_levels(a.levels, &llo, &lhi) || tc_parse_eps(a.eps, epsv, 64, &neps))
+        return TW_EXIT_USAGE;
+    if (a.out) { /* single job */
+        if (llo != lhi || neps != 1) {
+            fprintf(stderr, "twgen tensor: -o makes one file: --levels and --eps take one value "
+                            "(use --outdir for ranges)\n");
+            return TW_EXIT_USAGE;
+        }
+        tc_config c;
+        if (tc_single_config(&a, llo, epsv[0], &c) || tc_check_families(&c, 1))
+            return TW_EXIT_USAGE;
+        return tc_single(&a, &c);
+    }
+    size_t ncfg = 0;
+    int st;
+    tc_config *cfg = tc_batch_configs(&a, llo, lhi, epsv, neps, &ncfg, &st);
+    if (!cfg) return st;
+    st = tc_check_families(cfg, ncfg) ? TW_EXIT_USAGE : tc_batch(&a, cfg, ncfg);
     free(cfg);
     return st;
 }
