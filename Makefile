@@ -5,7 +5,7 @@
 #                container; depends on libzstd and libc only.  Built static and shared.
 #   io/          image and mesh readers (OpenEXRCore, stb_image, PFM, OBJ, PLY); internal.
 #   precompute/  twgen: tensor generator and scene bake (LAPACKE, Embree, OpenMP); internal.
-#   solver/      twsolve: forward and inverse rendering (LAPACKE, OpenMP; never Embree).
+#   solver/      twsolve: forward rendering (OpenMP; never Embree).
 #   tests/       one program per module (tests/test_*.c), run by `make check`.
 #   bench/       benchmarks (bench/bench_*.c), run by `make bench`.
 #   fuzz/        libFuzzer harnesses (fuzz/fuzz_*.c), run by `make fuzz`.
@@ -20,6 +20,7 @@ BINDIR       ?= $(PREFIX)/bin
 LIBDIR       ?= $(PREFIX)/lib
 INCLUDEDIR   ?= $(PREFIX)/include
 PKGCONFIGDIR ?= $(LIBDIR)/pkgconfig
+DATADIR      ?= $(PREFIX)/share/triwave
 
 B            ?= build
 CC           ?= cc
@@ -85,6 +86,13 @@ $(B)/precompute/%.o: precompute/%.c
 	@mkdir -p $(@D)
 	$(CC) $(ALL_CFLAGS) $(OMP) -c $< -o $@
 
+# The installed data directory (the MERL fit table) is compiled into its lookup; the stamp
+# file changes, and the object is rebuilt, whenever DATADIR (or PREFIX) does.
+DATADIR_STAMP := $(B)/datadir.txt
+$(shell mkdir -p $(B) && (echo '$(DATADIR)' | cmp -s - $(DATADIR_STAMP) || echo '$(DATADIR)' > $(DATADIR_STAMP)))
+$(B)/precompute/cli/merl_table.o: EXTRA_CFLAGS += -DTW_DATADIR='"$(DATADIR)"'
+$(B)/precompute/cli/merl_table.o: $(DATADIR_STAMP)
+
 $(B)/solver/%.o: solver/%.c
 	@mkdir -p $(@D)
 	$(CC) $(ALL_CFLAGS) $(OMP) -c $< -o $@
@@ -127,7 +135,7 @@ $(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(IO_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
 $(B)/twsolve: $(B)/solver/twsolve_main.o $(SOL_A) $(IO_A) $(LIB_A)
-	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
+	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
 $(B)/triwave.pc: Makefile
 	@mkdir -p $(@D)
@@ -186,12 +194,15 @@ install: all
 	ln -sf libtriwave.so.$(SOVERSION) $(DESTDIR)$(LIBDIR)/libtriwave.so
 	install -m 755 $(TOOLS) $(DESTDIR)$(BINDIR)/
 	install -m 644 $(B)/triwave.pc $(DESTDIR)$(PKGCONFIGDIR)/
+	install -d $(DESTDIR)$(DATADIR)/brdf
+	install -m 644 data/brdf/merl_abc_fits.csv data/brdf/README.md $(DESTDIR)$(DATADIR)/brdf/
 
 uninstall:
 	rm -rf $(DESTDIR)$(INCLUDEDIR)/triwave
 	rm -f $(DESTDIR)$(LIBDIR)/libtriwave.a $(DESTDIR)$(LIBDIR)/libtriwave.so*
 	rm -f $(DESTDIR)$(BINDIR)/twgen $(DESTDIR)$(BINDIR)/twsolve $(DESTDIR)$(BINDIR)/twinfo
 	rm -f $(DESTDIR)$(PKGCONFIGDIR)/triwave.pc
+	rm -rf $(DESTDIR)$(DATADIR)
 
 clean:
 	rm -rf build build-asan build-fuzz

@@ -11,11 +11,11 @@
 #include "io/mesh.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/cli/family_arg_internal.h"
+#include "precompute/cli/merl_table_internal.h"
 #include "precompute/scene/bake_internal.h"
 #include "triwave/family.h"
 
 #define SCENE_PROG "twgen scene"
-#define SCENE_DEFAULT_MERL "../shared/data/brdf/merl_fits_dj_brdf/merl_abc_fits.csv"
 
 /* Prints the usage text to fp. */
 static void scene_usage(FILE *fp)
@@ -34,8 +34,10 @@ static void scene_usage(FILE *fp)
         "  --family-rho F           wavelet family of the BRDF slice (default haar)\n"
         "  --brdf SPEC              lambert[:albedo] | phong:n[:scale] | blinn:n[:scale] |\n"
         "                           ggx:alpha[:f0] | merl:NAME[:r|g|b|lum] (default lambert)\n"
-        "  --merl-table PATH        ABC fit table for merl: (default $TW_MERL_TABLE or\n"
-        "                           %s)\n"
+        "  --merl-table PATH        ABC fit table for merl: (default $TW_MERL_TABLE, else the\n"
+        "                           installed %s/brdf/%s, else\n"
+        "                           BIN/../share/triwave/brdf/ or BIN/../data/brdf/ next to\n"
+        "                           this twgen; data/brdf/README.md)\n"
         "  --camera EYE:TARGET[:UP][:FOV]  vectors as x,y,z, FOV in degrees (default: looking\n"
         "                           at the bounding-box centre from +Z, up +Y, 45 degrees)\n"
         "  --keep N                 keep the N largest coefficients per vertex (V and rho)\n"
@@ -56,7 +58,7 @@ static void scene_usage(FILE *fp)
         "  -h, --help               this text\n"
         "\n"
         "Below a vertex's horizon visibility is 0 (the tangent plane blocks it); rho is 0 there.\n"
-        "Exit status: 0 ok, 1 failure, 2 usage.\n", SCENE_DEFAULT_MERL);
+        "Exit status: 0 ok, 1 failure, 2 usage.\n", twgen_merl_table_installed_dir(), TW_MERL_TABLE_FILE);
 }
 
 /* Parses "x,y,z" into v; returns 0 or -1 after printing a message naming the flag. */
@@ -152,12 +154,11 @@ int twgen_cmd_scene(int argc, char **argv)
     in.seed = 1;
     in.chunk_vertices = 0;
     in.domain.level = 5;
-    const char *mesh_path = NULL, *out = NULL, *brdf = "lambert", *merl = getenv("TW_MERL_TABLE");
+    const char *mesh_path = NULL, *out = NULL, *brdf = "lambert", *merl = NULL;
     int quiet = 0, verbose = 0, json = 0, have_camera = 0, ref_set = 0;
     long threads = 0, lv;
     double dv;
     long ref_level = 0;
-    if (!merl) merl = SCENE_DEFAULT_MERL;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v;
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
@@ -264,7 +265,19 @@ int twgen_cmd_scene(int argc, char **argv)
     if (twgen_family_arg_check(SCENE_PROG, "--family-v", in.family_v) ||
         twgen_family_arg_check(SCENE_PROG, "--family-rho", in.family_rho))
         return TW_EXIT_USAGE;
-    tw_result r = tw_brdf_parse(brdf, merl, &in.brdf, &e);
+    char merl_buf[4096], tried[8192];
+    const char *table = twgen_merl_table_find(merl, merl_buf, sizeof merl_buf, tried, sizeof tried);
+    tw_result r = tw_brdf_parse(brdf, table, &in.brdf, &e);
+    int is_merl = !strncmp(brdf, "merl:", 5);
+    if (r != TW_OK && is_merl && (!table || r == TW_ERR_IO)) {
+        if (table) fprintf(stderr, "%s: --brdf: %s\n", SCENE_PROG, e.message);
+        else fprintf(stderr, "%s: --brdf %s: no MERL ABC fit table found (tried %s)\n",
+                     SCENE_PROG, brdf, tried);
+        fprintf(stderr, "%s: the table is data/brdf/%s in the triwave sources (`make install` "
+                "copies it to PREFIX/share/triwave/brdf/); give it with --merl-table PATH or "
+                "TW_MERL_TABLE=PATH\n", SCENE_PROG, TW_MERL_TABLE_FILE);
+        return TW_EXIT_FAILURE;
+    }
     if (r != TW_OK) {
         fprintf(stderr, "%s: --brdf: %s\n", SCENE_PROG, e.message);
         return r == TW_ERR_INVALID_ARGUMENT || r == TW_ERR_NOT_FOUND ? TW_EXIT_USAGE : TW_EXIT_FAILURE;
