@@ -2,7 +2,7 @@
 """gen_golden_tensor.py — reference entries of the Haar L=2 triple-product tensor, computed
 with PyWavelets independently of the C code, for tests/test_tensor_io.c.
 
-Basis function b (face index, DESIGN.md §2) = inverse periodized 2D DWT of the unit vector at
+Basis function b (face index, docs/CONVENTIONS.md) = inverse periodized 2D DWT of the unit vector at
 b in pywt.coeffs_to_array layout; its finest scaling coefficients c_b give, for Haar, the
 piecewise-constant function 2^L c_b[p] on pixel p, so C_ijk = 2^L Σ_p c_i[p] c_j[p] c_k[p].
 Writes tests/data/golden/haar_L2.txt: every (i, j, k) of the full tensor with |C| > 1e-12,

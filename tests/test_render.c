@@ -13,7 +13,7 @@
 /* ---- an independent Haar basis: value of face basis function b at pixel (p, q) ---------- */
 
 /* Returns Ψ_b at the centre of pixel (row p, col q) of a 2^L face, from the layout
- * definition (DESIGN.md §2): node square, amplitude 2^l, ψ + on the first half. */
+ * definition (docs/CONVENTIONS.md, *Basis index layout*): node square, amplitude 2^l, ψ + on the first half. */
 static double haar_basis_at(unsigned L, unsigned b, unsigned p, unsigned q)
 {
     if (b == 0) return 1.0;

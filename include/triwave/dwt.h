@@ -5,7 +5,7 @@
  *   [cA_d (2^(L-d)), cD_d (2^(L-d)), cD_(d-1) (2^(L-d+1)), ..., cD_1 (2^(L-1))].
  * 2D: a 2^L × 2^L row-major array (rows = v = axis 0, columns = u) transformed to full depth L
  * gives pywt.coeffs_to_array(pywt.wavedec2(img, w, mode='periodization', level=L))[0]
- * flattened row-major; basis index b = row·2^L + col (DESIGN.md §2, docs/CONVENTIONS.md).
+ * flattened row-major; basis index b = row·2^L + col (docs/CONVENTIONS.md, *Basis index layout*).
  * Levels where the signal is shorter than the filter wrap periodically, as PyWavelets does.
  *
  * These functions transform numbers; they do not scale.  To get the coefficients of the

@@ -14,7 +14,7 @@
  *     L_ref domain, the fraction of the stratified rays that escaped, as u8 (value/255),
  *     in the same vertex chunks.
  *
- * Conventions (DESIGN.md §2, docs/CONVENTIONS.md):
+ * Conventions (docs/CONVENTIONS.md, *Basis index layout* and *Sphere domains*):
  *   1. Domain-wide basis index = face·N² + b, N = 2^L, b = row·N + col in PyWavelets'
  *      coeffs_to_array layout of the full-depth periodized 2D pyramid of that face.
  *   2. B(vertex) = Σ_faces Σ_ijk V_i L_j ρ̃_k C_ijk.  V is the plain du·dv average of the

@@ -1,8 +1,8 @@
 /* triwave/tensor.h — triple-product tensors C_ijk = ∫∫ Ψ_i Ψ_j Ψ_k du dv stored in a triwave
  * container (file kind TW_FILE_TENSOR; layouts in docs/FORMAT.md §Tensor).
  *
- * Indices.  i, j, k are face basis indices b = row·2^L + col (DESIGN.md §2) of families F1,
- * F2, F3.  Two storage forms:
+ * Indices.  i, j, k are face basis indices b = row·2^L + col (docs/CONVENTIONS.md, *Basis index
+ * layout*) of families F1, F2, F3.  Two storage forms:
  *   - separable: 1D factor blocks (dims 1).  Every 2D basis function is a(v)·b(u) with 1D
  *     factors of one level, so C_2D(i,j,k) = C_1D(v_i,v_j,v_k) · C_1D(u_i,u_j,u_k).  A 1D
  *     block key holds (type, level) per slot (type 0 = φ, 1 = ψ); entries are translates.

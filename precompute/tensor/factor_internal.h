@@ -1,7 +1,7 @@
 /* factor_internal.h — exact multi-level periodized 1D factor tensors.
  *
  * On one axis of a 2^L face the 1D factor functions are φ_l,t and ψ_l,t for levels
- * l = 0..L−1 and translates t = 0..2^l−1, defined (DESIGN.md §2) by PyWavelets' periodized
+ * l = 0..L−1 and translates t = 0..2^l−1, defined (docs/CONVENTIONS.md, *Basis index layout*) by PyWavelets' periodized
  * analysis applied to the finest scaling functions φ_{L,x}(u) = 2^{L/2} φ(2^L u − x).  They are
  * numbered by the frame index
  *     f = 2·(2^l − 1) + type·2^l + t          (type 0 = φ, 1 = ψ)
