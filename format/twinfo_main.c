@@ -5,7 +5,12 @@
  *   twinfo --verify FILE      all checksums and structural/tensor invariants (exit 0/1)
  *   twinfo --dump FILE        tensor entries "i j k value" (face indices, either form)
  *   twinfo --dump-raw FILE    stored tensor blocks decoded (1D translates or face indices)
- * Selection for the dumps: --level A[:B], --type aa,ad,da,dd, --block N, --canonical. */
+ *   twinfo --version          the version
+ * Selection for the dumps: --level A[:B], --type aa,ad,da,dd, --block N, --canonical.
+ *
+ * Blocks are counted two ways, always named: "tensor blocks" are the blocks of the tensor
+ * (one per key, what twgen tensor reports); "container blocks" are the stored streams of the
+ * file (an index and a value stream per tensor block, plus the file's own). */
 #include <inttypes.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -23,6 +28,7 @@ static const char *const twinfo_type1d[2] = {"phi", "psi"};
 typedef struct twinfo_opts {
     const char *path;      /* input file */
     int json, verify, dump, dump_raw, canonical, quiet, verbose; /* modes and flags */
+    int level_set, type_set; /* --level / --type given */
     long block;            /* --block N, or -1 */
     long level_min, level_max; /* --level range */
     unsigned type_mask;    /* --type mask (bits of 2D types) */
@@ -46,10 +52,15 @@ static void twinfo_usage(FILE *fp)
             "  --level A[:B]    with --dump: only 2D blocks whose slot levels are in A..B\n"
             "  --type LIST      with --dump: only 2D blocks whose slot types are in LIST\n"
             "                   (comma-separated aa,ad,da,dd)\n"
-            "  --block N        with --dump/--dump-raw: only stored block N (table order)\n"
+            "  --block N        with --dump/--dump-raw: only tensor block N (table order)\n"
             "  -q, -v           quieter / more verbose\n"
-            "  --help           this text\n\n"
-            "Exit status: 0 ok, 1 failure (unreadable or corrupt file), 2 usage error.\n");
+            "  --help           this text;  --version: the version\n\n"
+            "'tensor blocks' are the tensor's blocks (one per key, as twgen tensor counts them);\n"
+            "'container blocks' are the file's stored streams (two per tensor block, plus the\n"
+            "file's own).\n\n"
+            "Exit status: 0 ok; 1 failure (unreadable or corrupt file), or a --dump selection\n"
+            "that matches no entry of the file (said on stderr); 2 usage error, including a\n"
+            "--level outside the file's levels 0..L-1 or a --block beyond its tensor blocks.\n");
 }
 
 /* Parses --type LIST into a bit mask; returns 0 or -1. */
@@ -68,7 +79,8 @@ static int twinfo_parse_types(const char *s, unsigned *mask)
     return *mask ? 0 : -1;
 }
 
-/* Parses argv into *o; returns -1 after printing a usage error, 1 for --help, 0 to run. */
+/* Parses argv into *o; returns -1 after printing a usage error, 1 for --help, 2 for
+ * --version, 0 to run. */
 static int twinfo_parse(int argc, char **argv, twinfo_opts *o)
 {
     memset(o, 0, sizeof *o);
@@ -79,6 +91,7 @@ static int twinfo_parse(int argc, char **argv, twinfo_opts *o)
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) return 1;
+        else if (!strcmp(a, "--version")) return 2;
         else if (!strcmp(a, "--json")) o->json = 1;
         else if (!strcmp(a, "--verify")) o->verify = 1;
         else if (!strcmp(a, "--dump")) o->dump = 1;
@@ -110,6 +123,7 @@ static int twinfo_parse(int argc, char **argv, twinfo_opts *o)
                 fprintf(stderr, "twinfo: --level: empty range %s\n", s);
                 return -1;
             }
+            o->level_set = 1;
         } else if (!strcmp(a, "--type")) {
             const char *s = i + 1 < argc ? argv[++i] : NULL;
             if (twinfo_parse_types(s, &o->type_mask)) {
@@ -117,6 +131,7 @@ static int twinfo_parse(int argc, char **argv, twinfo_opts *o)
                                 "aa, ad, da, dd\n", s ? s : "(missing)");
                 return -1;
             }
+            o->type_set = 1;
         } else if (a[0] == '-' && a[1]) {
             fprintf(stderr, "twinfo: unknown option '%s'\n", a);
             return -1;
@@ -133,6 +148,15 @@ static int twinfo_parse(int argc, char **argv, twinfo_opts *o)
     }
     if (o->json + o->verify + o->dump + o->dump_raw > 1) {
         fprintf(stderr, "twinfo: --json, --verify, --dump and --dump-raw exclude each other\n");
+        return -1;
+    }
+    if (!o->dump && (o->level_set || o->type_set || o->canonical)) {
+        fprintf(stderr, "twinfo: %s selects entries of --dump only\n",
+                o->level_set ? "--level" : o->type_set ? "--type" : "--canonical");
+        return -1;
+    }
+    if (!o->dump && !o->dump_raw && o->block >= 0) {
+        fprintf(stderr, "twinfo: --block selects a block of --dump or --dump-raw only\n");
         return -1;
     }
     return 0;
@@ -210,7 +234,8 @@ static void twinfo_text(tw_container *c, tw_tensor *t, const twinfo_opts *o)
     unsigned major, minor;
     tw_container_version(c, &major, &minor);
     printf("file:      %s\n", o->path);
-    printf("format:    triwave container %u.%u, kind %s (%u), %" PRIu64 " bytes, %zu blocks\n",
+    printf("format:    triwave container %u.%u, kind %s (%u), %" PRIu64 " bytes, %zu container "
+           "blocks\n",
            major, minor, twinfo_kind(tw_container_file_kind(c)), tw_container_file_kind(c),
            tw_container_file_size(c), tw_container_block_count(c));
     printf("metadata:  %zu entries\n", tw_container_meta_count(c));
@@ -247,7 +272,7 @@ static void twinfo_text(tw_container *c, tw_tensor *t, const twinfo_opts *o)
             stored += bi.stored_bytes;
             decoded += bi.decoded_bytes;
         }
-        printf("entries:   %" PRIu64 " stored in %zu blocks, %" PRIu64 " bytes (%.3f bytes/entry), "
+        printf("entries:   %" PRIu64 " stored in %zu tensor blocks, %" PRIu64 " bytes (%.3f bytes/entry), "
                "ratio %.2f vs decoded streams\n", p.kept, tw_tensor_block_count(t), stored,
                p.kept ? (double)stored / (double)p.kept : 0.0,
                stored ? (double)decoded / (double)stored : 0.0);
@@ -361,10 +386,10 @@ static void twinfo_json(tw_container *c, tw_tensor *t, const twinfo_opts *o)
 
 /* ---- dumps -------------------------------------------------------------------------- */
 
-/* foreach callback: prints one entry. */
+/* foreach callback: prints one entry and counts it in *(uint64_t *)user. */
 static int twinfo_print_entry(void *user, uint32_t i, uint32_t j, uint32_t k, double v)
 {
-    (void)user;
+    ++*(uint64_t *)user;
     return printf("%u %u %u %.17g\n", i, j, k, v) < 0;
 }
 
@@ -377,28 +402,46 @@ static void twinfo_dump_progress(void *user, uint64_t done, uint64_t total)
     tw_progress_update(bar, done);
 }
 
-/* Runs one dump iteration with the progress bar; returns what the iteration returned. */
-static tw_result twinfo_foreach(tw_tensor *t, const tw_tensor_select *sel, const twinfo_opts *o,
-                                tw_error *err)
+/* Runs one dump iteration with the progress bar and returns its exit status: 1 when it
+ * failed, or when a selection (--level, --type, --block) printed no entry (said on stderr). */
+static int twinfo_foreach(tw_tensor *t, const tw_tensor_select *sel, const twinfo_opts *o)
 {
     tw_progress bar;
+    tw_error err;
+    uint64_t printed = 0;
     tw_progress_start(&bar, "dump", 1, o->quiet);
     tw_result rc = tw_tensor_foreach_progress(t, sel, o->canonical ? TW_FOREACH_CANONICAL
                                                                    : TW_FOREACH_ALL,
-                                              twinfo_print_entry, NULL, twinfo_dump_progress,
-                                              &bar, err);
+                                              twinfo_print_entry, &printed,
+                                              twinfo_dump_progress, &bar, &err);
     tw_progress_finish(&bar);
-    return rc;
+    if (rc != TW_OK) {
+        fprintf(stderr, "twinfo: %s\n", err.message);
+        return TW_EXIT_FAILURE;
+    }
+    if (printed == 0 && (o->level_set || o->type_set || o->block >= 0)) {
+        fprintf(stderr, "twinfo: --dump: the selection matches no entry of %s\n", o->path);
+        return TW_EXIT_FAILURE;
+    }
+    return TW_EXIT_OK;
 }
 
 /* Dumps tensor entries per the selection; returns an exit status. */
 static int twinfo_dump(tw_tensor *t, const twinfo_opts *o)
 {
-    tw_error err;
+    unsigned L = tw_tensor_levels(t);
+    if (o->level_set && (unsigned long)o->level_min > L - 1) {
+        char range[48];
+        if (o->level_min == o->level_max) snprintf(range, sizeof range, "%ld", o->level_min);
+        else snprintf(range, sizeof range, "%ld:%ld", o->level_min, o->level_max);
+        fprintf(stderr, "twinfo: --level %s: %s has block levels 0..%u (L = %u)\n", range,
+                o->path, L - 1, L);
+        return TW_EXIT_USAGE;
+    }
     if (o->block >= 0) {
         tw_tensor_block_info bi;
         if (tw_tensor_block_info_at(t, (size_t)o->block, &bi) != TW_OK) {
-            fprintf(stderr, "twinfo: --block %ld: the file has %zu blocks\n", o->block,
+            fprintf(stderr, "twinfo: --block %ld: the file has %zu tensor blocks\n", o->block,
                     tw_tensor_block_count(t));
             return TW_EXIT_USAGE;
         }
@@ -414,11 +457,7 @@ static int twinfo_dump(tw_tensor *t, const twinfo_opts *o)
             sel.level_min[s] = sel.level_max[s] = bi.key.level[s];
             sel.type_mask[s] = (uint8_t)(1u << bi.key.type[s]);
         }
-        if (twinfo_foreach(t, &sel, o, &err) != TW_OK) {
-            fprintf(stderr, "twinfo: %s\n", err.message);
-            return TW_EXIT_FAILURE;
-        }
-        return TW_EXIT_OK;
+        return twinfo_foreach(t, &sel, o);
     }
     tw_tensor_select sel;
     tw_tensor_select_all(&sel);
@@ -427,11 +466,7 @@ static int twinfo_dump(tw_tensor *t, const twinfo_opts *o)
         sel.level_max[s] = (uint8_t)o->level_max;
         sel.type_mask[s] = (uint8_t)o->type_mask;
     }
-    if (twinfo_foreach(t, &sel, o, &err) != TW_OK) {
-        fprintf(stderr, "twinfo: %s\n", err.message);
-        return TW_EXIT_FAILURE;
-    }
-    return TW_EXIT_OK;
+    return twinfo_foreach(t, &sel, o);
 }
 
 /* Dumps stored blocks decoded; returns an exit status. */
@@ -439,7 +474,7 @@ static int twinfo_dump_raw(tw_tensor *t, const twinfo_opts *o)
 {
     size_t n = tw_tensor_block_count(t);
     if (o->block >= 0 && (size_t)o->block >= n) {
-        fprintf(stderr, "twinfo: --block %ld: the file has %zu blocks\n", o->block, n);
+        fprintf(stderr, "twinfo: --block %ld: the file has %zu tensor blocks\n", o->block, n);
         return TW_EXIT_USAGE;
     }
     for (size_t b = o->block >= 0 ? (size_t)o->block : 0; b < n; b++) {
@@ -471,6 +506,10 @@ int main(int argc, char **argv)
     int pr = twinfo_parse(argc, argv, &o);
     if (pr == 1) {
         twinfo_usage(stdout);
+        return TW_EXIT_OK;
+    }
+    if (pr == 2) {
+        printf("twinfo (triwave) %s\n", tw_version_string());
         return TW_EXIT_OK;
     }
     if (pr < 0) {
@@ -512,8 +551,12 @@ int main(int argc, char **argv)
             if (!o.quiet) printf("FAIL %s\n", o.path);
             rc = TW_EXIT_FAILURE;
         } else if (!o.quiet) {
-            printf("OK %s: %zu blocks, all checksums and invariants hold\n", o.path,
-                   tw_container_block_count(c));
+            if (t)
+                printf("OK %s: %zu tensor blocks (%zu container blocks), all checksums and "
+                       "invariants hold\n", o.path, nt, nc);
+            else
+                printf("OK %s: %zu container blocks, all checksums and invariants hold\n",
+                       o.path, nc);
         }
     } else if (o.dump || o.dump_raw) {
         if (!t) {

@@ -10,8 +10,95 @@
 #include <unistd.h>
 
 #include "harness.h"
+#include "triwave/common.h"
+#include "triwave/container.h"
+#include "triwave/tensor.h"
 
 static char twinfo[512], root[512], tmpdir[64];
+
+static long lines(const char *path);
+
+/* Runs cmd (stdout and stderr to path); returns its exit status and the first line of path in
+ * line[cap] (empty if none). */
+static int run_line(const char *cmd, const char *path, char *line, size_t cap)
+{
+    int rc = th_run("%s > %s 2>&1", cmd, path);
+    line[0] = 0;
+    FILE *f = fopen(path, "r");
+    if (f) {
+        if (!fgets(line, (int)cap, f)) line[0] = 0;
+        fclose(f);
+    }
+    line[strcspn(line, "\n")] = 0;
+    return rc;
+}
+
+/* --version; --dump selections that cannot match (a level beyond the file's, exit 2) or match
+ * nothing (exit 1), each said on stderr; filters without --dump refused; twgen tensor and
+ * twinfo --verify count the same tensor blocks, with the same words. */
+static void test_versions_selections_counts(const char *golden, const char *b, const char *r)
+{
+    char cmd[1400], line[1024], out[128];
+    snprintf(out, sizeof out, "%s/line.txt", tmpdir);
+    snprintf(cmd, sizeof cmd, "%s --version", twinfo);
+    char want[800];
+    snprintf(want, sizeof want, "twinfo (triwave) %s", TW_VERSION_STRING);
+    CHECK(run_line(cmd, out, line, sizeof line) == 0 && !strcmp(line, want),
+          "--version: '%s' (want '%s')", line, want);
+    /* the golden Haar file has L = 2: block levels 0..1 */
+    snprintf(cmd, sizeof cmd, "%s --dump --level 9 %s", twinfo, golden);
+    int rc = run_line(cmd, out, line, sizeof line);
+    snprintf(want, sizeof want, "twinfo: --level 9: %s has block levels 0..1 (L = 2)", golden);
+    CHECK(rc == 2 && !strcmp(line, want) && lines(out) == 1, "--level 9 of L = 2: exit %d, '%s'",
+          rc, line);
+    snprintf(cmd, sizeof cmd, "%s --dump --level 2:5 %s", twinfo, golden);
+    rc = run_line(cmd, out, line, sizeof line);
+    CHECK(rc == 2 && strstr(line, "--level 2:5: ") && strstr(line, "0..1 (L = 2)"),
+          "--level 2:5 of L = 2: exit %d, '%s'", rc, line);
+    /* in range but empty: aa exists only at level 0 */
+    snprintf(cmd, sizeof cmd, "%s --dump --level 1 --type aa %s", twinfo, golden);
+    rc = run_line(cmd, out, line, sizeof line);
+    CHECK(rc == 1 && strstr(line, "--dump: the selection matches no entry of") && lines(out) == 1,
+          "--level 1 --type aa: exit %d, '%s'", rc, line);
+    /* a range reaching into the file still dumps what it holds: level 1 blocks */
+    snprintf(cmd, sizeof cmd, "%s --dump --level 1:9 %s", twinfo, golden);
+    CHECK(run_line(cmd, out, line, sizeof line) == 0 && lines(out) > 0, "--level 1:9: %ld lines",
+          lines(out));
+    const char *misuse[] = {"--level 1", "--type dd", "--canonical", "--block 0", "--verify --level 0"};
+    for (size_t k = 0; k < sizeof misuse / sizeof misuse[0]; k++) {
+        snprintf(cmd, sizeof cmd, "%s %s %s", twinfo, misuse[k], golden);
+        rc = run_line(cmd, out, line, sizeof line);
+        CHECK(rc == 2 && strstr(line, "only"), "'twinfo %s' without a dump: exit %d, '%s'",
+              misuse[k], rc, line);
+    }
+    /* block counts: twgen's summary and twinfo --verify name the same tensor blocks */
+    char twgen[600], file[128];
+    snprintf(twgen, sizeof twgen, "%s/%s/twgen", r ? r : ".", b ? b : "build");
+    snprintf(file, sizeof file, "%s/c3.twt", tmpdir);
+    snprintf(cmd, sizeof cmd, "%s tensor --family coif2 --levels 3 -o %s", twgen, file);
+    rc = run_line(cmd, out, line, sizeof line);
+    unsigned long long gen_blocks = 0, ver_blocks = 0, ver_cont = 0;
+    const char *p = strstr(line, "entries stored in ");
+    CHECK(rc == 0 && p && sscanf(p, "entries stored in %llu tensor blocks", &gen_blocks) == 1,
+          "twgen tensor summary: '%s'", line);
+    snprintf(cmd, sizeof cmd, "%s --verify %s", twinfo, file);
+    rc = run_line(cmd, out, line, sizeof line);
+    p = strstr(line, ": ");
+    CHECK(rc == 0 && p &&
+              sscanf(p, ": %llu tensor blocks (%llu container blocks)", &ver_blocks, &ver_cont) == 2,
+          "twinfo --verify: '%s'", line);
+    tw_tensor *t = NULL;
+    tw_container *c = NULL;
+    tw_error e;
+    size_t nt = 0, nc = 0;
+    if (tw_tensor_open(file, NULL, &t, &e) == TW_OK) nt = tw_tensor_block_count(t);
+    if (tw_container_open(file, NULL, &c, &e) == TW_OK) nc = tw_container_block_count(c);
+    tw_tensor_release(t);
+    tw_container_release(c);
+    CHECK(nt > 0 && gen_blocks == nt && ver_blocks == nt && ver_cont == nc && nc > nt,
+          "tensor blocks: twgen %llu, twinfo %llu, reader %zu; container blocks: twinfo %llu, "
+          "reader %zu", gen_blocks, ver_blocks, nt, ver_cont, nc);
+}
 
 /* Returns the number of lines in a file, or -1. */
 static long lines(const char *path)
@@ -107,6 +194,7 @@ int main(void)
     CHECK(th_run("%s 2>/dev/null", twinfo) == 2, "no file exits 2");
     CHECK(th_run("%s --help >/dev/null", twinfo) == 0, "--help exits 0");
     CHECK(th_run("%s /nonexistent/file.tw 2>/dev/null", twinfo) == 1, "missing file exits 1");
+    test_versions_selections_counts(golden, b, r);
     snprintf(cmd, sizeof cmd, "rm -rf %s", tmpdir);
     if (system(cmd) != 0) printf("note: could not remove %s\n", tmpdir);
     return th_finish("test_twinfo");

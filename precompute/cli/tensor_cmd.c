@@ -166,7 +166,8 @@ static void tc_print(const tc_args *a, const char *path, unsigned L, const tw_te
     if (a->quiet) return;
     const tw_prune_stats *p = &o->gen.total_2d;
     fprintf(stderr,
-            "%s: %s,%s,%s L=%u: %llu entries in %llu blocks, %llu bytes (%.2f B/entry), "
+            "%s: %s,%s,%s L=%u: %llu entries stored in %llu tensor blocks, %llu bytes (%.2f "
+            "B/entry), "
             "%.2f s\n  2D prune report: kept %llu, dropped %llu, max dropped |C| %.3g, "
             "dropped energy %.3g (kept %.6g)\n",
             path, o->families[0], o->families[1], o->families[2], L,
