@@ -650,64 +650,76 @@ typedef struct gen_out {
     tw_error e;      /* its detail */
 } gen_out;
 
-/* Runs the job; see header. */
-tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *err)
+/* Sets up the context of a valid job: sizes, symmetry and the slot pairs it exchanges. */
+static void gen_ctx_init(gen_ctx *g, const tw_gen_job *job)
 {
-    tw_gen_summary sum;
-    memset(&sum, 0, sizeof sum);
-    if (!job || !job->sink || job->threads < 1 || job->shard_count < 1 ||
-        job->shard_index >= job->shard_count || !(job->eps >= 0.0) || !isfinite(job->eps))
-        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "generator: invalid job");
-    gen_ctx g;
-    memset(&g, 0, sizeof g);
-    g.job = job;
-    g.L = job->levels;
-    g.D = 2 * job->levels;
-    g.sym = tw_gen_symmetry(job->mask);
-    if ((g.sym & (TW_SYM_IJ | TW_SYM_JK)) == (TW_SYM_IJ | TW_SYM_JK)) {
-        g.npairs = 2;
-        g.pair[0][0] = 0, g.pair[0][1] = 1, g.pair[1][0] = 1, g.pair[1][1] = 2;
-    } else if (g.sym & TW_SYM_IJ) {
-        g.npairs = 1, g.pair[0][0] = 0, g.pair[0][1] = 1;
-    } else if (g.sym & TW_SYM_JK) {
-        g.npairs = 1, g.pair[0][0] = 1, g.pair[0][1] = 2;
-    } else if (g.sym & TW_SYM_IK) {
-        g.npairs = 1, g.pair[0][0] = 0, g.pair[0][1] = 2;
+    memset(g, 0, sizeof *g);
+    g->job = job;
+    g->L = job->levels;
+    g->D = 2 * job->levels;
+    g->sym = tw_gen_symmetry(job->mask);
+    if ((g->sym & (TW_SYM_IJ | TW_SYM_JK)) == (TW_SYM_IJ | TW_SYM_JK)) {
+        g->npairs = 2;
+        g->pair[0][0] = 0, g->pair[0][1] = 1, g->pair[1][0] = 1, g->pair[1][1] = 2;
+    } else if (g->sym & TW_SYM_IJ) {
+        g->npairs = 1, g->pair[0][0] = 0, g->pair[0][1] = 1;
+    } else if (g->sym & TW_SYM_JK) {
+        g->npairs = 1, g->pair[0][0] = 1, g->pair[0][1] = 2;
+    } else if (g->sym & TW_SYM_IK) {
+        g->npairs = 1, g->pair[0][0] = 0, g->pair[0][1] = 2;
     }
-    sum.symmetry = g.sym;
+}
+
+/* Frees what the context owns (the lists and the factor tensors). */
+static void gen_ctx_free(gen_ctx *g)
+{
+    if (g->lists) {
+        for (size_t i = 0; i < (size_t)g->D * g->D * g->D; i++) free(g->lists[i].e);
+        free(g->lists);
+    }
+    tw_factor1d_free(&g->fac);
+}
+
+/* Computes the exact 1D factor tensors into g->fac and records their figures in *sum. */
+static tw_result gen_factors(gen_ctx *g, const tw_gen_job *job, tw_gen_summary *sum,
+                             tw_error *err)
+{
     double t0 = 0.0;
 #ifdef _OPENMP
     t0 = omp_get_wtime();
 #endif
-    tw_result r = tw_factor1d_compute(job->mask, job->levels, job->threads, &g.fac, err);
+    tw_result r = tw_factor1d_compute(job->mask, job->levels, job->threads, &g->fac, err);
     if (r != TW_OK) return r;
 #ifdef _OPENMP
-    sum.seconds_factor = omp_get_wtime() - t0;
+    sum->seconds_factor = omp_get_wtime() - t0;
 #endif
     (void)t0;
-    sum.floored = g.fac.floored;
-    sum.max_floored = g.fac.max_floored;
-    sum.floor = g.fac.floor;
-    sum.cc_residual = g.fac.cc_residual;
-    sum.max_1d = g.fac.max_abs;
-    for (int s = 0; s < 3; s++) sum.centre[s] = g.fac.centre[s];
-    sum.tau[0] = g.fac.tau[0];
-    sum.tau[1] = g.fac.tau[1];
-    sum.tau_error = g.fac.tau_error;
-    gen_block *blocks = NULL;
-    size_t nb = 0;
-    const unsigned L = g.L;
-    if ((r = gen_build_lists(&g, err)) != TW_OK) goto done;
-    for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) sum.nonzero_1d += g.lists[i].n;
-    /* all 2D keys in pack order, with exact stats */
+    sum->floored = g->fac.floored;
+    sum->max_floored = g->fac.max_floored;
+    sum->floor = g->fac.floor;
+    sum->cc_residual = g->fac.cc_residual;
+    sum->max_1d = g->fac.max_abs;
+    for (int s = 0; s < 3; s++) sum->centre[s] = g->fac.centre[s];
+    sum->tau[0] = g->fac.tau[0];
+    sum->tau[1] = g->fac.tau[1];
+    sum->tau_error = g->fac.tau_error;
+    return TW_OK;
+}
+
+/* Lists every 2D key in pack order with its exact stats (in parallel) and adds the stats of
+ * the keys with candidates to sum->total_2d.  On success *out holds the calloc'd keys, *n of
+ * them, and cand (same length) each key's candidate count; the caller frees both. */
+static tw_result gen_plan_2d(const gen_ctx *g, const tw_gen_job *job, tw_gen_summary *sum,
+                             gen_block **out, uint64_t **cand, size_t *n, tw_error *err)
+{
+    const unsigned L = g->L;
     size_t n2 = (size_t)(3 * L + 1) * (3 * L + 1) * (3 * L + 1); /* >= keys */
     gen_block *k2 = calloc(n2, sizeof *k2);
     uint64_t *cand2 = calloc(n2, sizeof *cand2);
     if (!k2 || !cand2) {
         free(k2);
         free(cand2);
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
-        goto done;
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
     }
     size_t nk2 = 0;
     for (unsigned l0 = 0; l0 < L; l0++)
@@ -727,81 +739,125 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
         gen_key2 k;
         gen_key2_make(&k, k2[i].lv, k2[i].ty);
         k2[i].key = k.key;
-        if (gen_key2_stats(&g, &k, job->eps, &k2[i].st, &cand2[i])) fail = 1;
+        if (gen_key2_stats(g, &k, job->eps, &k2[i].st, &cand2[i])) fail = 1;
         if (cand2[i] && k2[i].st.kept == 0) k2[i].st.skipped = 1;
     }
     if (fail) {
         free(k2);
         free(cand2);
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory (stats)");
-        goto done;
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory (stats)");
     }
     for (size_t i = 0; i < nk2; i++)
-        if (cand2[i]) gen_stats_add(&sum.total_2d, &k2[i].st);
+        if (cand2[i]) gen_stats_add(&sum->total_2d, &k2[i].st);
+    *out = k2;
+    *cand = cand2;
+    *n = nk2;
+    return TW_OK;
+}
+
+/* Lists the canonical 1D factor blocks that have candidates, with their exact stats, and
+ * adds them to sum->total_1d.  Returns the calloc'd blocks (*n of them) or NULL (out of
+ * memory). */
+static gen_block *gen_plan_1d(const gen_ctx *g, const tw_gen_job *job, tw_gen_summary *sum,
+                              size_t *n)
+{
+    const unsigned L = g->L;
+    gen_block *blocks = calloc((size_t)8 * L * L * L, sizeof *blocks);
+    if (!blocks) return NULL;
+    size_t nb = 0;
+    for (unsigned l0 = 0; l0 < L; l0++)
+        for (unsigned l1 = 0; l1 < L; l1++)
+            for (unsigned l2 = 0; l2 < L; l2++)
+                for (unsigned a = 0; a < 2; a++)
+                    for (unsigned b = 0; b < 2; b++)
+                        for (unsigned c = 0; c < 2; c++) {
+                            gen_block B = {.lv = {l0, l1, l2}, .ty = {a, b, c}};
+                            unsigned s[3] = {2 * l0 + a, 2 * l1 + b, 2 * l2 + c};
+                            if (!gen_key1_canonical(g, s)) continue;
+                            if (!gen_key1_collect(g, B.lv, B.ty, job->eps, NULL, NULL, &B.st))
+                                continue;
+                            if (!B.st.kept) B.st.skipped = 1;
+                            B.key.dims = 1;
+                            for (int q = 0; q < 3; q++) {
+                                B.key.level[q] = (uint8_t)B.lv[q];
+                                B.key.type[q] = (uint8_t)B.ty[q];
+                            }
+                            gen_stats_add(&sum->total_1d, &B.st);
+                            blocks[nb++] = B;
+                        }
+    *n = nb;
+    return blocks;
+}
+
+/* Plans the job's stored blocks: the exact 2D stats always (they are the prune report), then
+ * the blocks of the job's form.  On success *out holds the calloc'd blocks, *n of them. */
+static tw_result gen_plan(const gen_ctx *g, const tw_gen_job *job, tw_gen_summary *sum,
+                          gen_block **out, size_t *n, tw_error *err)
+{
+    gen_block *k2 = NULL;
+    uint64_t *cand2 = NULL;
+    size_t nk2 = 0, nb = 0;
+    tw_result r = gen_plan_2d(g, job, sum, &k2, &cand2, &nk2, err);
+    if (r != TW_OK) return r;
     if (job->form == TW_TENSOR_MATERIALIZED) {
         for (size_t i = 0; i < nk2; i++)
             if (cand2[i]) k2[nb++] = k2[i];
-        blocks = k2;
+        *out = k2;
     } else {
         free(k2);
-        blocks = calloc((size_t)8 * L * L * L, sizeof *blocks);
-        if (!blocks) {
-            free(cand2);
-            r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
-            goto done;
-        }
-        for (unsigned l0 = 0; l0 < L; l0++)
-            for (unsigned l1 = 0; l1 < L; l1++)
-                for (unsigned l2 = 0; l2 < L; l2++)
-                    for (unsigned a = 0; a < 2; a++)
-                        for (unsigned b = 0; b < 2; b++)
-                            for (unsigned c = 0; c < 2; c++) {
-                                gen_block B;
-                                memset(&B, 0, sizeof B);
-                                B.lv[0] = l0, B.lv[1] = l1, B.lv[2] = l2;
-                                B.ty[0] = a, B.ty[1] = b, B.ty[2] = c;
-                                unsigned s[3] = {2 * l0 + a, 2 * l1 + b, 2 * l2 + c};
-                                if (!gen_key1_canonical(&g, s)) continue;
-                                if (!gen_key1_collect(&g, B.lv, B.ty, job->eps, NULL, NULL, &B.st))
-                                    continue;
-                                if (!B.st.kept) B.st.skipped = 1;
-                                B.key.dims = 1;
-                                for (int q = 0; q < 3; q++) {
-                                    B.key.level[q] = (uint8_t)B.lv[q];
-                                    B.key.type[q] = (uint8_t)B.ty[q];
-                                }
-                                gen_stats_add(&sum.total_1d, &B.st);
-                                blocks[nb++] = B;
-                            }
+        *out = gen_plan_1d(g, job, sum, &nb);
+        if (!*out) r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
     }
     free(cand2);
-    sum.blocks = nb;
-    if (job->ready) job->ready(job->ready_user, &sum);
-    /* emission: windows of consecutive blocks (bounded by GEN_WINDOW_ENTRIES kept entries)
-     * are generated in parallel, then handed to the sink in key order by this thread.  (An
-     * `ordered` loop made waiting threads spin while the sink compressed: 50x the CPU time
-     * on a loaded machine.) */
+    *n = nb;
+    return r;
+}
+
+/* Generates the entries of block B into *o (owned arrays), on the calling thread. */
+static void gen_block_fill(const gen_ctx *g, const tw_gen_job *job, const gen_block *B,
+                           gen_scratch *scr, gen_out *o)
+{
+    memset(o, 0, sizeof *o);
+    if (job->form == TW_TENSOR_MATERIALIZED) {
+        gen_key2 k;
+        gen_key2_make(&k, B->lv, B->ty);
+        o->r = gen_key2_enumerate(g, &k, job->eps, B->st.kept, scr, &o->idx, &o->val, &o->e);
+        o->n = (size_t)B->st.kept;
+    } else if (B->st.kept) {
+        o->n = (size_t)B->st.kept;
+        o->idx = malloc(3 * o->n * sizeof *o->idx);
+        o->val = malloc(o->n * sizeof *o->val);
+        tw_prune_stats st2;
+        if (!o->idx || !o->val)
+            o->r = tw_error_set(&o->e, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+        else
+            gen_key1_collect(g, B->lv, B->ty, job->eps, o->idx, o->val, &st2);
+    }
+}
+
+/* Emits this shard's blocks (every shard_count-th of blocks[0..nb), from shard_index): windows
+ * of consecutive blocks, bounded by GEN_WINDOW_BLOCKS and GEN_WINDOW_ENTRIES kept entries,
+ * are generated in parallel, then handed to the sink in key order by this thread alone, so
+ * no thread waits on another while the sink compresses.  Counts emitted blocks and entries
+ * in *sum; returns the first error of generation or sink. */
+static tw_result gen_emit(const gen_ctx *g, const tw_gen_job *job, const gen_block *blocks,
+                          size_t nb, tw_gen_summary *sum, tw_error *err)
+{
     tw_error first_err;
     memset(&first_err, 0, sizeof first_err);
     tw_result first_r = TW_OK;
     uint64_t done_blocks = 0, mine = 0;
     size_t *my = malloc((nb ? nb : 1) * sizeof *my);
     gen_out *res = calloc(GEN_WINDOW_BLOCKS, sizeof *res);
-    if (!my || !res) {
+    gen_scratch *scr = calloc(job->threads, sizeof *scr);
+    if (!my || !res || !scr) {
         free(my);
         free(res);
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
-        goto done;
+        free(scr);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
     }
     for (size_t i = 0; i < nb; i++)
         if (i % job->shard_count == job->shard_index) my[mine++] = i;
-    gen_scratch *scr = calloc(job->threads, sizeof *scr);
-    if (!scr) {
-        free(my);
-        free(res);
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
-        goto done;
-    }
     for (size_t w0 = 0; w0 < mine && first_r == TW_OK;) {
         size_t w1 = w0;
         uint64_t budget = 0;
@@ -811,33 +867,15 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
         size_t wn = w1 - w0;
 #pragma omp parallel for schedule(dynamic, 1) num_threads(job->threads)
         for (size_t q = 0; q < wn; q++) {
-            gen_out *o = &res[q];
-            gen_block *B = &blocks[my[w0 + q]];
-            memset(o, 0, sizeof *o);
-            if (job->form == TW_TENSOR_MATERIALIZED) {
-                gen_key2 k;
-                gen_key2_make(&k, B->lv, B->ty);
-                int tid = 0;
+            int tid = 0;
 #ifdef _OPENMP
-                tid = omp_get_thread_num();
+            tid = omp_get_thread_num();
 #endif
-                o->r = gen_key2_enumerate(&g, &k, job->eps, B->st.kept, &scr[tid], &o->idx,
-                                          &o->val, &o->e);
-                o->n = (size_t)B->st.kept;
-            } else if (B->st.kept) {
-                o->n = (size_t)B->st.kept;
-                o->idx = malloc(3 * o->n * sizeof *o->idx);
-                o->val = malloc(o->n * sizeof *o->val);
-                tw_prune_stats st2;
-                if (!o->idx || !o->val)
-                    o->r = tw_error_set(&o->e, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
-                else
-                    gen_key1_collect(&g, B->lv, B->ty, job->eps, o->idx, o->val, &st2);
-            }
+            gen_block_fill(g, job, &blocks[my[w0 + q]], &scr[tid], &res[q]);
         }
         for (size_t q = 0; q < wn; q++) {
             gen_out *o = &res[q];
-            gen_block *B = &blocks[my[w0 + q]];
+            const gen_block *B = &blocks[my[w0 + q]];
             if (first_r == TW_OK && o->r != TW_OK) first_r = o->r, first_err = o->e;
             if (first_r == TW_OK) {
                 tw_result rr = job->sink(job->sink_user, &B->key, o->n, o->idx, o->val, &B->st,
@@ -846,8 +884,8 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
                     first_r = rr;
                     first_err = o->e;
                 } else {
-                    sum.blocks_emitted++;
-                    sum.entries_emitted += o->n;
+                    sum->blocks_emitted++;
+                    sum->entries_emitted += o->n;
                     done_blocks++;
                     if (job->progress) job->progress(job->progress_user, done_blocks, mine);
                 }
@@ -863,17 +901,34 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     free(scr);
     free(my);
     free(res);
-    if (first_r != TW_OK) {
-        r = first_r;
-        if (err) *err = first_err;
-    }
+    if (first_r != TW_OK && err) *err = first_err;
+    return first_r;
+}
+
+/* Runs the job: factors, lists, plan (stats), `ready`, emission; see header. */
+tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *err)
+{
+    tw_gen_summary sum;
+    memset(&sum, 0, sizeof sum);
+    if (!job || !job->sink || job->threads < 1 || job->shard_count < 1 ||
+        job->shard_index >= job->shard_count || !(job->eps >= 0.0) || !isfinite(job->eps))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "generator: invalid job");
+    gen_ctx g;
+    gen_ctx_init(&g, job);
+    sum.symmetry = g.sym;
+    gen_block *blocks = NULL;
+    size_t nb = 0;
+    tw_result r = gen_factors(&g, job, &sum, err);
+    if (r != TW_OK) return r;
+    if ((r = gen_build_lists(&g, err)) != TW_OK) goto done;
+    for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) sum.nonzero_1d += g.lists[i].n;
+    if ((r = gen_plan(&g, job, &sum, &blocks, &nb, err)) != TW_OK) goto done;
+    sum.blocks = nb;
+    if (job->ready) job->ready(job->ready_user, &sum);
+    r = gen_emit(&g, job, blocks, nb, &sum, err);
 done:
     free(blocks);
-    if (g.lists) {
-        for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) free(g.lists[i].e);
-        free(g.lists);
-    }
-    tw_factor1d_free(&g.fac);
+    gen_ctx_free(&g);
     if (summary) *summary = sum;
     return r;
 }
