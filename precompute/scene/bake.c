@@ -598,31 +598,172 @@ typedef struct bake_row {
     float kept[2];      /* kept energy fractions */
 } bake_row;
 
-/* Bakes all vertices; see header. */
+/* The buffers of one chunk of vertices: per-vertex rows, then the CSR handed to the writer. */
+typedef struct bake_chunk {
+    uint32_t cap;           /* vertices per chunk */
+    bake_row *rows;         /* cap rows */
+    uint8_t *ref;           /* cap × reference texels (NULL without a reference level) */
+    uint64_t *off[2];       /* CSR offsets (cap + 1) of V and ρ̃ */
+    float *kept[2];         /* kept energy fractions (cap) */
+    uint32_t *cat_idx[2];   /* CSR indices of the chunk */
+    float *cat_val[2];      /* CSR values of the chunk */
+} bake_chunk;
+
+/* Frees the rows' arrays of the first n rows (safe on rows already freed). */
+static void bake_chunk_free_rows(bake_chunk *c, uint32_t n)
+{
+    for (uint32_t i = 0; i < n; i++)
+        for (int k = 0; k < 2; k++) {
+            free(c->rows[i].idx[k]);
+            free(c->rows[i].val[k]);
+            c->rows[i].idx[k] = NULL;
+            c->rows[i].val[k] = NULL;
+        }
+}
+
+/* Frees everything of c (NULL members are fine). */
+static void bake_chunk_free(bake_chunk *c)
+{
+    if (c->rows) bake_chunk_free_rows(c, c->cap);
+    free(c->rows);
+    free(c->ref);
+    for (int k = 0; k < 2; k++) {
+        free(c->off[k]);
+        free(c->kept[k]);
+        free(c->cat_idx[k]);
+        free(c->cat_val[k]);
+    }
+}
+
+/* Allocates the buffers for chunks of cap vertices with ref_texels reference texels each;
+ * returns TW_OK or TW_ERR_OUT_OF_MEMORY (c is then safe to free). */
+static tw_result bake_chunk_alloc(bake_chunk *c, uint32_t cap, uint64_t ref_texels, tw_error *err)
+{
+    *c = (bake_chunk){
+        .cap = cap,
+        .rows = calloc(cap, sizeof *c->rows),
+        .ref = ref_texels ? malloc((size_t)(ref_texels * cap)) : NULL,
+        .off = {malloc(((size_t)cap + 1) * 8), malloc(((size_t)cap + 1) * 8)},
+        .kept = {malloc((size_t)cap * 4), malloc((size_t)cap * 4)},
+    };
+    if (!c->rows || (ref_texels && !c->ref) || !c->off[0] || !c->off[1] || !c->kept[0] ||
+        !c->kept[1])
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory for a chunk of %u", cap);
+    return TW_OK;
+}
+
+/* Bakes vertex v into row: visibility (rays cast and escaped added to *cast, *escaped, its
+ * trace time to *trace), the BRDF slice, both projected and truncated.  Returns 0, or -1 on a
+ * projection or allocation failure. */
+static int bake_vertex(tw_bake *b, uint32_t v, bake_scratch *s, uint8_t *ref, bake_row *row,
+                       uint64_t *cast, uint64_t *escaped, double *trace)
+{
+    const tw_scene_info *in = &b->info;
+    double ts = tw_now_seconds();
+    *cast += bake_visibility(b, v, s, ref, escaped);
+    *trace += tw_now_seconds() - ts;
+    bake_brdf(b, v, s);
+    double *sig[2] = {s->vis, s->rho};
+    for (int k = 0; k < 2; k++) {
+        if (bake_project(b, b->fam[k], sig[k], s) != TW_OK) return -1;
+        double fr;
+        uint32_t m = tw_bake_keep(&in->keep[k], sig[k], (uint32_t)b->texels, s->idx, s->val, &fr);
+        row->n[k] = m;
+        row->kept[k] = (float)fr;
+        row->idx[k] = malloc((size_t)m * sizeof(uint32_t) + 1);
+        row->val[k] = malloc((size_t)m * sizeof(float) + 1);
+        if (!row->idx[k] || !row->val[k]) return -1;
+        memcpy(row->idx[k], s->idx, (size_t)m * sizeof(uint32_t));
+        memcpy(row->val[k], s->val, (size_t)m * sizeof(float));
+    }
+    return 0;
+}
+
+/* Bakes vertices first..first+n-1 into c's rows on nthreads threads, moving the progress bar
+ * (from thread 0; done_vertices before this chunk); adds rays to *st and trace time to
+ * *trace.  Returns TW_OK or an error naming the vertex range. */
+static tw_result bake_chunk_compute(tw_bake *b, uint32_t first, uint32_t n, int nthreads,
+                                    bake_chunk *c, tw_progress *prog, uint64_t done_vertices,
+                                    tw_bake_stats *st, double *trace, tw_error *err)
+{
+    uint64_t ref_texels = b->info.reference_level ? b->grid_texels : 0;
+    int failed = 0;
+    uint64_t cast = 0, escaped = 0;
+    double trace_seconds = 0.0;
+#pragma omp parallel num_threads(nthreads) reduction(+ : cast, escaped, trace_seconds) \
+    reduction(| : failed)
+    {
+        bake_ftz_daz();
+        bake_scratch s;
+        if (bake_scratch_init(b, &s)) failed |= 1;
+#pragma omp for schedule(dynamic, 1)
+        for (uint32_t i = 0; i < n; i++) {
+            if (failed) continue;
+            uint8_t *ref = c->ref ? c->ref + (uint64_t)i * ref_texels : NULL;
+            if (bake_vertex(b, first + i, &s, ref, &c->rows[i], &cast, &escaped, &trace_seconds))
+                failed |= 1;
+            if (omp_get_thread_num() == 0) tw_progress_update(prog, done_vertices + i);
+        }
+        bake_scratch_free(&s);
+    }
+    st->rays_cast += cast;
+    st->rays_escaped += escaped;
+    *trace += trace_seconds;
+    if (failed)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory or projection "
+                            "failure in vertices %u..%u", first, first + n - 1);
+    return TW_OK;
+}
+
+/* Concatenates the n rows of c into its CSR arrays (off, cat_idx, cat_val, kept), adds the
+ * counts and kept energies to *st, and frees the rows.  Returns TW_OK or out of memory. */
+static tw_result bake_chunk_csr(bake_chunk *c, uint32_t n, tw_bake_stats *st, tw_error *err)
+{
+    tw_result r = TW_OK;
+    for (int k = 0; k < 2 && r == TW_OK; k++) {
+        uint64_t total = 0;
+        for (uint32_t i = 0; i < n; i++) total += c->rows[i].n[k];
+        free(c->cat_idx[k]);
+        free(c->cat_val[k]);
+        c->cat_idx[k] = malloc(total * sizeof(uint32_t) + 1);
+        c->cat_val[k] = malloc(total * sizeof(float) + 1);
+        if (!c->cat_idx[k] || !c->cat_val[k]) {
+            r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory for CSR");
+            break;
+        }
+        uint64_t at = 0;
+        c->off[k][0] = 0;
+        for (uint32_t i = 0; i < n; i++) {
+            const bake_row *row = &c->rows[i];
+            memcpy(c->cat_idx[k] + at, row->idx[k], row->n[k] * sizeof(uint32_t));
+            memcpy(c->cat_val[k] + at, row->val[k], row->n[k] * sizeof(float));
+            at += row->n[k];
+            c->off[k][i + 1] = at;
+            c->kept[k][i] = row->kept[k];
+            st->kept_energy_mean[k] += row->kept[k];
+            if (row->kept[k] < st->kept_energy_min[k]) st->kept_energy_min[k] = row->kept[k];
+        }
+        st->nnz[k] += total;
+    }
+    bake_chunk_free_rows(c, n);
+    return r;
+}
+
+/* Bakes all vertices chunk by chunk into the scene writer; see header. */
 tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
                       tw_bake_stats *stats, tw_error *err)
 {
-    tw_bake_stats st;
-    memset(&st, 0, sizeof st);
-    st.kept_energy_min[0] = st.kept_energy_min[1] = 1.0;
+    tw_bake_stats st = {.kept_energy_min = {1.0, 1.0}};
     double t0 = tw_now_seconds();
     const tw_scene_info *in = &b->info;
     uint32_t nv = b->mesh->vertex_count, cv = in->chunk_vertices;
-    uint64_t ref_texels = in->reference_level ? b->grid_texels : 0;
     tw_scene_writer *w = NULL;
     tw_result r = tw_scene_writer_create(path, in, b->mesh->positions, b->mesh->normals,
                                          b->mesh->triangles, threads > 1 ? 2 : 1, &w, err);
     if (r != TW_OK) return r;
-    bake_row *rows = calloc(cv, sizeof *rows);
-    uint8_t *ref = ref_texels ? malloc((size_t)(ref_texels * cv)) : NULL;
-    uint64_t *off[2] = {malloc(((size_t)cv + 1) * 8), malloc(((size_t)cv + 1) * 8)};
-    float *kept[2] = {malloc((size_t)cv * 4), malloc((size_t)cv * 4)};
-    uint32_t *cat_idx[2] = {NULL, NULL};
-    float *cat_val[2] = {NULL, NULL};
-    if (!rows || (ref_texels && !ref) || !off[0] || !off[1] || !kept[0] || !kept[1]) {
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory for a chunk of %u", cv);
-        goto done;
-    }
+    bake_chunk c;
+    r = bake_chunk_alloc(&c, cv, in->reference_level ? b->grid_texels : 0, err);
+    if (r != TW_OK) goto done;
     tw_progress prog;
     tw_progress_start(&prog, "bake", nv, quiet);
     int nthreads = (int)(threads ? threads : 1);
@@ -630,96 +771,14 @@ tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
     uint64_t done_vertices = 0;
     for (uint32_t first = 0; first < nv && r == TW_OK; first += cv) {
         uint32_t n = nv - first < cv ? nv - first : cv;
-        int failed = 0;
-        uint64_t cast = 0, escaped = 0;
-#pragma omp parallel num_threads(nthreads) reduction(+ : cast, escaped, trace_seconds) \
-    reduction(| : failed)
-        {
-            bake_ftz_daz();
-            bake_scratch s;
-            if (bake_scratch_init(b, &s)) failed |= 1;
-#pragma omp for schedule(dynamic, 1)
-            for (uint32_t i = 0; i < n; i++) {
-                if (failed) continue;
-                uint32_t v = first + i;
-                double ts = tw_now_seconds();
-                cast += bake_visibility(b, v, &s, ref ? ref + (uint64_t)i * ref_texels : NULL,
-                                        &escaped);
-                trace_seconds += tw_now_seconds() - ts;
-                bake_brdf(b, v, &s);
-                double *sig[2] = {s.vis, s.rho};
-                for (int k = 0; k < 2 && !failed; k++) {
-                    if (bake_project(b, b->fam[k], sig[k], &s) != TW_OK) {
-                        failed |= 1;
-                        break;
-                    }
-                    double fr;
-                    uint32_t m = tw_bake_keep(&in->keep[k], sig[k], (uint32_t)b->texels, s.idx,
-                                              s.val, &fr);
-                    rows[i].n[k] = m;
-                    rows[i].kept[k] = (float)fr;
-                    rows[i].idx[k] = malloc((size_t)m * sizeof(uint32_t) + 1);
-                    rows[i].val[k] = malloc((size_t)m * sizeof(float) + 1);
-                    if (!rows[i].idx[k] || !rows[i].val[k]) {
-                        failed |= 1;
-                        break;
-                    }
-                    memcpy(rows[i].idx[k], s.idx, (size_t)m * sizeof(uint32_t));
-                    memcpy(rows[i].val[k], s.val, (size_t)m * sizeof(float));
-                }
-                if (omp_get_thread_num() == 0) {
-                    uint64_t d;
-#pragma omp atomic read
-                    d = done_vertices;
-                    tw_progress_update(&prog, d + i);
-                }
-            }
-            bake_scratch_free(&s);
-        }
-        st.rays_cast += cast;
-        st.rays_escaped += escaped;
-        if (failed) {
-            r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory or projection "
-                             "failure in vertices %u..%u", first, first + n - 1);
-            break;
-        }
-        /* Concatenate the rows into CSR and hand them to the writer. */
-        for (int k = 0; k < 2 && r == TW_OK; k++) {
-            uint64_t total = 0;
-            for (uint32_t i = 0; i < n; i++) total += rows[i].n[k];
-            free(cat_idx[k]);
-            free(cat_val[k]);
-            cat_idx[k] = malloc(total * sizeof(uint32_t) + 1);
-            cat_val[k] = malloc(total * sizeof(float) + 1);
-            if (!cat_idx[k] || !cat_val[k]) {
-                r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "bake: out of memory for CSR");
-                break;
-            }
-            uint64_t at = 0;
-            off[k][0] = 0;
-            for (uint32_t i = 0; i < n; i++) {
-                memcpy(cat_idx[k] + at, rows[i].idx[k], rows[i].n[k] * sizeof(uint32_t));
-                memcpy(cat_val[k] + at, rows[i].val[k], rows[i].n[k] * sizeof(float));
-                at += rows[i].n[k];
-                off[k][i + 1] = at;
-                kept[k][i] = rows[i].kept[k];
-                st.kept_energy_mean[k] += rows[i].kept[k];
-                if (rows[i].kept[k] < st.kept_energy_min[k]) st.kept_energy_min[k] = rows[i].kept[k];
-            }
-            st.nnz[k] += total;
-        }
-        for (uint32_t i = 0; i < n; i++)
-            for (int k = 0; k < 2; k++) {
-                free(rows[i].idx[k]);
-                free(rows[i].val[k]);
-                rows[i].idx[k] = NULL;
-                rows[i].val[k] = NULL;
-            }
+        r = bake_chunk_compute(b, first, n, nthreads, &c, &prog, done_vertices, &st,
+                               &trace_seconds, err);
+        if (r == TW_OK) r = bake_chunk_csr(&c, n, &st, err);
         if (r != TW_OK) break;
         tw_scene_coeffs cs[2];
         for (int k = 0; k < 2; k++)
-            cs[k] = (tw_scene_coeffs){first, n, off[k], cat_idx[k], cat_val[k], NULL};
-        r = tw_scene_writer_add_chunk(w, &cs[0], &cs[1], kept[0], kept[1], ref, err);
+            cs[k] = (tw_scene_coeffs){first, n, c.off[k], c.cat_idx[k], c.cat_val[k], NULL};
+        r = tw_scene_writer_add_chunk(w, &cs[0], &cs[1], c.kept[0], c.kept[1], c.ref, err);
         done_vertices += n;
     }
     tw_progress_finish(&prog);
@@ -728,26 +787,10 @@ tw_result tw_bake_run(tw_bake *b, const char *path, unsigned threads, int quiet,
     st.kept_energy_mean[1] /= nv;
     st.seconds_trace = trace_seconds / nthreads;
     st.seconds_total = tw_now_seconds() - t0;
-    {
-        uint64_t possible = (uint64_t)nv * b->grid_texels * b->sg * b->sg;
-        st.rays_blocked_horizon = possible - st.rays_cast;
-    }
+    st.rays_blocked_horizon = (uint64_t)nv * b->grid_texels * b->sg * b->sg - st.rays_cast;
     if (stats) *stats = st;
 done:
     tw_scene_writer_destroy(w);
-    if (rows)
-        for (uint32_t i = 0; i < cv; i++)
-            for (int k = 0; k < 2; k++) {
-                free(rows[i].idx[k]);
-                free(rows[i].val[k]);
-            }
-    free(rows);
-    free(ref);
-    for (int k = 0; k < 2; k++) {
-        free(off[k]);
-        free(kept[k]);
-        free(cat_idx[k]);
-        free(cat_val[k]);
-    }
+    bake_chunk_free(&c);
     return r;
 }
