@@ -130,22 +130,22 @@ static tw_result lazy_open(lazy_sink *ls, tw_error *err)
 {
     ls->params = run_params(ls->spec, ls->fam, ls->pre);
     if (!ls->params) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
-    tw_tensor_write_options o;
-    memset(&o, 0, sizeof o);
-    o.size = sizeof o;
-    for (int s = 0; s < 3; s++) o.family[s] = ls->fam[s];
-    o.levels = ls->spec->levels;
-    o.eps = ls->spec->eps;
-    o.form = ls->spec->form;
-    o.precision = ls->spec->precision;
-    o.threads = ls->spec->threads;
-    o.params_json = ls->params;
     /* mixed triples are computed at the centroid placement (factor1d.c); recorded as format
      * metadata so readers can tell (single-family files stay byte-identical) */
-    if ((ls->pre->symmetry & (TW_SYM_IJ | TW_SYM_JK)) != (TW_SYM_IJ | TW_SYM_JK))
-        o.placement = "centroid";
-    o.shard_index = ls->spec->shard_index;
-    o.shard_count = ls->spec->shard_count;
+    int mixed = (ls->pre->symmetry & (TW_SYM_IJ | TW_SYM_JK)) != (TW_SYM_IJ | TW_SYM_JK);
+    tw_tensor_write_options o = {
+        .size = sizeof o,
+        .family = {ls->fam[0], ls->fam[1], ls->fam[2]},
+        .levels = ls->spec->levels,
+        .eps = ls->spec->eps,
+        .form = ls->spec->form,
+        .precision = ls->spec->precision,
+        .threads = ls->spec->threads,
+        .params_json = ls->params,
+        .placement = mixed ? "centroid" : NULL,
+        .shard_index = ls->spec->shard_index,
+        .shard_count = ls->spec->shard_count,
+    };
     return tw_tensor_writer_create(ls->path, &o, &ls->rs.w, err);
 }
 
@@ -183,31 +183,25 @@ tw_result tw_tensor_run(const tw_tensor_spec *spec, const char *path, tw_tensor_
             snprintf(out->families[s], sizeof out->families[s], "%s", tw_family_name(fam[s]));
     }
     if (r != TW_OK) goto done;
-    tw_gen_job job;
-    memset(&job, 0, sizeof job);
-    for (int s = 0; s < 3; s++) {
-        job.mask[s].h = tw_family_rec_lo(fam[s]);
-        job.mask[s].n = tw_family_length(fam[s]);
-    }
-    job.levels = spec->levels;
-    job.eps = spec->eps;
-    job.form = spec->form;
-    job.threads = spec->threads ? spec->threads : 1;
-    job.shard_index = spec->shard_index;
-    job.shard_count = spec->shard_count ? spec->shard_count : 1;
     tw_progress bar;
     tw_progress_start(&bar, "tensor", 1, spec->quiet);
-    lazy_sink ls;
-    memset(&ls, 0, sizeof ls);
-    ls.spec = spec;
-    ls.fam = fam;
-    ls.path = path;
-    job.sink = lazy_sink_fn;
-    job.sink_user = &ls;
-    job.ready = lazy_ready;
-    job.ready_user = &ls;
-    job.progress = run_progress;
-    job.progress_user = &bar;
+    lazy_sink ls = {.spec = spec, .fam = fam, .path = path};
+    tw_gen_job job = {
+        .levels = spec->levels,
+        .eps = spec->eps,
+        .form = spec->form,
+        .threads = spec->threads ? spec->threads : 1,
+        .shard_index = spec->shard_index,
+        .shard_count = spec->shard_count ? spec->shard_count : 1,
+        .sink = lazy_sink_fn,
+        .sink_user = &ls,
+        .ready = lazy_ready,
+        .ready_user = &ls,
+        .progress = run_progress,
+        .progress_user = &bar,
+    };
+    for (int s = 0; s < 3; s++)
+        job.mask[s] = (tw_mask){.h = tw_family_rec_lo(fam[s]), .n = tw_family_length(fam[s])};
     r = tw_gen_run(&job, &out->gen, err);
     tw_progress_finish(&bar);
     if (r == TW_OK && !ls.rs.w) {
