@@ -41,7 +41,8 @@ static void tc_usage(FILE *fp)
           "  --json            print a JSON summary on stdout\n"
           "  -q, -v            quiet (no progress, no summary) / verbose\n"
           "  -h, --help        this text\n"
-          "Exit status: 0 ok, 1 failure, 2 usage.\n",
+          "Every family, level and flag is checked before any file or folder is created.\n"
+          "Exit status: 0 ok, 1 failure, 2 usage (including an unknown family).\n",
           fp);
 }
 
