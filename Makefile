@@ -86,12 +86,14 @@ $(B)/precompute/%.o: precompute/%.c
 	@mkdir -p $(@D)
 	$(CC) $(ALL_CFLAGS) $(OMP) -c $< -o $@
 
-# The installed data directory (the MERL fit table) is compiled into its lookup; the stamp
-# file changes, and the object is rebuilt, whenever DATADIR (or PREFIX) does.
-DATADIR_STAMP := $(B)/datadir.txt
-$(shell mkdir -p $(B) && (echo '$(DATADIR)' | cmp -s - $(DATADIR_STAMP) || echo '$(DATADIR)' > $(DATADIR_STAMP)))
+# The installed data directory (the MERL fit table) is compiled into its lookup, and the
+# install paths into triwave.pc; the stamp file changes, and both are rebuilt, whenever one
+# of PREFIX LIBDIR INCLUDEDIR DATADIR does.
+DIRS_STAMP := $(B)/install-dirs.txt
+DIRS_NOW   := $(PREFIX) $(LIBDIR) $(INCLUDEDIR) $(DATADIR)
+$(shell mkdir -p $(B) && (echo '$(DIRS_NOW)' | cmp -s - $(DIRS_STAMP) || echo '$(DIRS_NOW)' > $(DIRS_STAMP)))
 $(B)/precompute/cli/merl_table.o: EXTRA_CFLAGS += -DTW_DATADIR='"$(DATADIR)"'
-$(B)/precompute/cli/merl_table.o: $(DATADIR_STAMP)
+$(B)/precompute/cli/merl_table.o: $(DIRS_STAMP)
 
 $(B)/solver/%.o: solver/%.c
 	@mkdir -p $(@D)
@@ -137,7 +139,7 @@ $(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(IO_A) $(LIB_A)
 $(B)/twsolve: $(B)/solver/twsolve_main.o $(SOL_A) $(IO_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-$(B)/triwave.pc: Makefile
+$(B)/triwave.pc: Makefile $(DIRS_STAMP)
 	@mkdir -p $(@D)
 	printf '%s\n' 'prefix=$(PREFIX)' 'libdir=$(LIBDIR)' 'includedir=$(INCLUDEDIR)' '' \
 	  'Name: triwave' 'Description: triple-product wavelet tensors: container and basis conventions' \
