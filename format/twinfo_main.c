@@ -10,7 +10,8 @@
  *
  * Blocks are counted two ways, always named: "tensor blocks" are the blocks of the tensor
  * (one per key, what twgen tensor reports); "container blocks" are the stored streams of the
- * file (an index and a value stream per tensor block, plus the file's own). */
+ * file (keys and values of each chunk of each tensor block, plus the block index and the chunk
+ * table; docs/FORMAT.md §7). */
 #include <inttypes.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -56,8 +57,8 @@ static void twinfo_usage(FILE *fp)
             "  -q, -v           quieter / more verbose\n"
             "  --help           this text;  --version: the version\n\n"
             "'tensor blocks' are the tensor's blocks (one per key, as twgen tensor counts them);\n"
-            "'container blocks' are the file's stored streams (two per tensor block, plus the\n"
-            "file's own).\n\n"
+            "'container blocks' are the file's stored streams (keys and values of each chunk\n"
+            "of each tensor block, plus the file's own index and chunk table).\n\n"
             "Exit status: 0 ok; 1 failure (unreadable or corrupt file), or a --dump selection\n"
             "that matches no entry of the file (said on stderr); 2 usage error, including a\n"
             "--level outside the file's levels 0..L-1 or a --block beyond its tensor blocks.\n");
