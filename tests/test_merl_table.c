@@ -108,6 +108,10 @@ int main(void)
               strstr(msg, "data/brdf/merl_abc_fits.csv in the triwave sources") &&
               strstr(msg, "--merl-table PATH") && strstr(msg, "TW_MERL_TABLE=PATH"),
           "no table: exit %d, message '%s'", rc, msg);
+    /* a malformed merl spec is still a usage error when no table exists */
+    rc = run_scene(p, "", "--brdf merl:gold-metallic-paint:q", msg, sizeof msg);
+    CHECK(rc == 2 && strstr(msg, "channel 'q'") && !strstr(msg, "no MERL ABC fit table"),
+          "bad channel without a table: exit %d, '%s'", rc, msg);
     /* a BRDF that is not merl: never needs the table */
     rc = run_scene(p, "", "--brdf ggx:0.3", msg, sizeof msg);
     CHECK(rc == 0 && access(out, F_OK) == 0, "ggx without a table: exit %d, %s", rc, msg);

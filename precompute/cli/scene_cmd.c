@@ -267,9 +267,11 @@ int twgen_cmd_scene(int argc, char **argv)
         return TW_EXIT_USAGE;
     char merl_buf[4096], tried[8192];
     const char *table = twgen_merl_table_find(merl, merl_buf, sizeof merl_buf, tried, sizeof tried);
-    tw_result r = tw_brdf_parse(brdf, table, &in.brdf, &e);
+    /* without a table, an empty one tells a malformed merl spec (usage) from a missing table:
+     * only a well-formed spec gets as far as looking its material up */
+    tw_result r = tw_brdf_parse(brdf, table ? table : "/dev/null", &in.brdf, &e);
     int is_merl = !strncmp(brdf, "merl:", 5);
-    if (r != TW_OK && is_merl && (!table || r == TW_ERR_IO)) {
+    if (r != TW_OK && is_merl && ((!table && r == TW_ERR_NOT_FOUND) || (table && r == TW_ERR_IO))) {
         if (table) fprintf(stderr, "%s: --brdf: %s\n", SCENE_PROG, e.message);
         else fprintf(stderr, "%s: --brdf %s: no MERL ABC fit table found (tried %s)\n",
                      SCENE_PROG, brdf, tried);
