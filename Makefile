@@ -8,7 +8,7 @@
 #                clock); internal, never part of libtriwave.
 #   io/          image and mesh readers (OpenEXRCore, stb_image, PFM, OBJ, PLY); internal.
 #   precompute/  twgen: tensor generator and scene bake (LAPACKE, Embree, OpenMP); internal.
-#   solver/      twsolve: forward and inverse rendering (LAPACKE, OpenMP; never Embree).
+#   solver/      twsolve: forward rendering (OpenMP; never Embree).
 #   tests/       one program per module (tests/test_*.c), run by `make check`.
 #   bench/       benchmarks (bench/bench_*.c), run by `make bench`.
 #   fuzz/        libFuzzer harnesses (fuzz/fuzz_*.c), run by `make fuzz`.
@@ -23,6 +23,7 @@ BINDIR       ?= $(PREFIX)/bin
 LIBDIR       ?= $(PREFIX)/lib
 INCLUDEDIR   ?= $(PREFIX)/include
 PKGCONFIGDIR ?= $(LIBDIR)/pkgconfig
+DATADIR      ?= $(PREFIX)/share/triwave
 
 B            ?= build
 CC           ?= cc
@@ -95,6 +96,15 @@ $(B)/precompute/%.o: precompute/%.c
 	@mkdir -p $(@D)
 	$(CC) $(ALL_CFLAGS) $(OMP) -c $< -o $@
 
+# The installed data directory (the MERL fit table) is compiled into its lookup, and the
+# install paths into triwave.pc; the stamp file changes, and both are rebuilt, whenever one
+# of PREFIX LIBDIR INCLUDEDIR DATADIR does.
+DIRS_STAMP := $(B)/install-dirs.txt
+DIRS_NOW   := $(PREFIX) $(LIBDIR) $(INCLUDEDIR) $(DATADIR)
+$(shell mkdir -p $(B) && (echo '$(DIRS_NOW)' | cmp -s - $(DIRS_STAMP) || echo '$(DIRS_NOW)' > $(DIRS_STAMP)))
+$(B)/precompute/cli/merl_table.o: EXTRA_CFLAGS += -DTW_DATADIR='"$(DATADIR)"'
+$(B)/precompute/cli/merl_table.o: $(DIRS_STAMP)
+
 $(B)/solver/%.o: solver/%.c
 	@mkdir -p $(@D)
 	$(CC) $(ALL_CFLAGS) $(OMP) -c $< -o $@
@@ -146,7 +156,7 @@ $(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(IO_A) $(CLI_A) $(LIB_A)
 $(B)/twsolve: $(B)/solver/twsolve_main.o $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-$(B)/triwave.pc: Makefile
+$(B)/triwave.pc: Makefile $(DIRS_STAMP)
 	@mkdir -p $(@D)
 	printf '%s\n' 'prefix=$(PREFIX)' 'libdir=$(LIBDIR)' 'includedir=$(INCLUDEDIR)' '' \
 	  'Name: triwave' 'Description: triple-product wavelet tensors: container and basis conventions' \
@@ -216,12 +226,15 @@ install: all
 	ln -sf libtriwave.so.$(SOVERSION) $(DESTDIR)$(LIBDIR)/libtriwave.so
 	install -m 755 $(TOOLS) $(DESTDIR)$(BINDIR)/
 	install -m 644 $(B)/triwave.pc $(DESTDIR)$(PKGCONFIGDIR)/
+	install -d $(DESTDIR)$(DATADIR)/brdf
+	install -m 644 data/brdf/merl_abc_fits.csv data/brdf/README.md $(DESTDIR)$(DATADIR)/brdf/
 
 uninstall:
 	rm -rf $(DESTDIR)$(INCLUDEDIR)/triwave
 	rm -f $(DESTDIR)$(LIBDIR)/libtriwave.a $(DESTDIR)$(LIBDIR)/libtriwave.so*
 	rm -f $(DESTDIR)$(BINDIR)/twgen $(DESTDIR)$(BINDIR)/twsolve $(DESTDIR)$(BINDIR)/twinfo
 	rm -f $(DESTDIR)$(PKGCONFIGDIR)/triwave.pc
+	rm -rf $(DESTDIR)$(DATADIR)
 
 clean:
 	rm -rf build build-asan build-fuzz

@@ -3,14 +3,18 @@
  * byte-identical, batch runs with manifest and verified reruns, both storage forms answering
  * the same queries through the reader, the stored prune report against a brute-force split
  * of an ε = 0 file, and every bad flag refused with exit status 2. */
+#include <dirent.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
+#include "precompute/cli/family_arg_internal.h"
 #include "tests/harness.h"
 #include "tests/ref_cascade.h"
 #include "triwave/dwt.h"
@@ -483,6 +487,64 @@ static void test_custom_filter(void)
     tw_tensor_release(b);
 }
 
+/* Runs `twgen ARGS` in the scratch directory; returns the exit status and the first line of
+ * stderr in msg[cap]. */
+static int run_msg(char *msg, size_t cap, const char *args)
+{
+    int rc = th_run("cd %s && %s %s >/dev/null 2>%s/err.txt", g_dir, g_twgen, args, g_dir);
+    char p[1100];
+    snprintf(p, sizeof p, "%s/err.txt", g_dir);
+    msg[0] = 0;
+    FILE *fp = fopen(p, "r");
+    if (fp) {
+        if (!fgets(msg, (int)cap, fp)) msg[0] = 0;
+        fclose(fp);
+    }
+    msg[strcspn(msg, "\n")] = 0;
+    return rc;
+}
+
+/* An unusable family is a usage error found before anything is created: exit 2, a message
+ * naming the flag and the value (never the output), no file, no --outdir folder, no manifest;
+ * the same words from twgen tensor and twgen scene. */
+static void test_family_checked_first(void)
+{
+    char list[512];
+    twgen_family_builtin_list(list, sizeof list);
+    /* the built-in families are PyWavelets' orthogonal ones: haar, db1-20, sym2-20, coif1-5 */
+    CHECK(!strcmp(list, "haar, db1..db20, sym2..sym20, coif1..coif5"), "built-in list '%s'", list);
+    char msg[1024], path[1200];
+    struct stat st;
+    const struct { const char *args, *flag, *value; } cases[] = {
+        {"tensor --family nosuch --levels 3 -o x.twt", "--family", "nosuch"},
+        {"tensor --family haar,nosuch,haar --levels 3 -o x.twt", "--family", "nosuch"},
+        {"tensor --family haar,nosuch --levels 3 --outdir newdir", "--family", "nosuch"},
+        {"tensor --family coif4:coif6 --levels 3 --outdir newdir", "--family", "coif6"},
+        {"tensor --family db2+sym4+nosuch --levels 2:3 --outdir newdir", "--family", "nosuch"},
+        {"scene m.obj -o x.twt --family-v nosuch", "--family-v", "nosuch"},
+        {"scene m.obj -o x.twt --family-rho nosuch", "--family-rho", "nosuch"},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        int rc = run_msg(msg, sizeof msg, cases[c].args);
+        char expect[600];
+        snprintf(expect, sizeof expect, "twgen %s: %s: unknown family '%s' (built-ins: %s; or a "
+                 "filter file)", cases[c].args[0] == 't' ? "tensor" : "scene", cases[c].flag,
+                 cases[c].value, "haar, db1..db20, sym2..sym20, coif1..coif5");
+        CHECK(rc == 2 && !strcmp(msg, expect), "'twgen %s': exit %d, message '%s' (want 2, '%s')",
+              cases[c].args, rc, msg, expect);
+        snprintf(path, sizeof path, "%s/x.twt", g_dir);
+        CHECK(stat(path, &st) != 0, "'twgen %s' created %s", cases[c].args, path);
+        snprintf(path, sizeof path, "%s/newdir", g_dir);
+        CHECK(stat(path, &st) != 0, "'twgen %s' created %s", cases[c].args, path);
+    }
+    /* a filter file that exists but is not orthonormal: the reader's reason, exit 2 */
+    th_run("printf '1\\n1\\n' > %s/bad.filter", g_dir);
+    int rc = run_msg(msg, sizeof msg, "tensor --family bad.filter --levels 2 --outdir newdir");
+    snprintf(path, sizeof path, "%s/newdir", g_dir);
+    CHECK(rc == 2 && !strncmp(msg, "twgen tensor: --family: bad.filter", 34) && stat(path, &st) != 0,
+          "bad filter file: exit %d, message '%s'", rc, msg);
+}
+
 /* Bad flags: a message naming the flag and exit status 2. */
 static void test_bad_flags(void)
 {
@@ -516,14 +578,90 @@ static void test_bad_flags(void)
         }
         CHECK(rc == 2 && strlen(msg) > 10, "'twgen %s' gave exit %d, message '%s'", bad[i], rc, msg);
     }
-    CHECK(th_run("%s tensor --family nosuchfamily --levels 3 -o %s/x.twt 2>/dev/null", g_twgen, g_dir) == 1,
-          "unknown family must fail with 1");
-    char p[1100];
-    struct stat st;
-    snprintf(p, sizeof p, "%s/x.twt", g_dir);
-    CHECK(stat(p, &st) != 0, "failed run left %s", p);
     CHECK(th_run("%s tensor --help >/dev/null", g_twgen) == 0, "tensor --help");
     CHECK(th_run("%s merge --help >/dev/null", g_twgen) == 0, "merge --help");
+}
+
+/* Counts the entries of dir whose name contains ".tmp." (-1 if dir is unreadable). */
+static int count_temps(const char *dir)
+{
+    DIR *d = opendir(dir);
+    if (!d) return -1;
+    int n = 0;
+    for (struct dirent *de; (de = readdir(d));) n += strstr(de->d_name, ".tmp.") != NULL;
+    closedir(d);
+    return n;
+}
+
+/* Starts twgen ARGS (NULL-terminated) with TW_ATOMIC_TEST_HOLD=hold, waits until its
+ * temporary exists in dir (at most 300 s), sends sig, and returns its wait status (-1 when the
+ * temporary never appeared; the child is then killed). */
+static int signal_twgen(const char *dir, const char *hold, int sig, const char *const *args)
+{
+    char *argv[32];
+    int argc = 0;
+    argv[argc++] = g_twgen;
+    for (; *args && argc < 31; args++) argv[argc++] = (char *)*args;
+    argv[argc] = NULL;
+    fflush(NULL);
+    pid_t pid = fork();
+    if (pid == 0) {
+        /* a shell may have started this test with SIGINT ignored, which twgen would keep */
+        signal(SIGINT, SIG_DFL);
+        signal(SIGTERM, SIG_DFL);
+        signal(SIGHUP, SIG_DFL);
+        setenv("TW_ATOMIC_TEST_HOLD", hold, 1);
+        execv(g_twgen, argv);
+        _exit(127);
+    }
+    int status = -1, seen = 0;
+    for (int ms = 0; ms < 300000 && !seen; ms += 5) {
+        seen = count_temps(dir) > 0;
+        if (!seen) {
+            if (waitpid(pid, &status, WNOHANG) == pid) return -1;
+            nanosleep(&(struct timespec){0, 5000000}, NULL);
+        }
+    }
+    kill(pid, seen ? sig : SIGKILL);
+    waitpid(pid, &status, 0);
+    return seen ? status : -1;
+}
+
+/* twgen tensor and twgen scene, signalled while their output's temporary exists (just created,
+ * or complete before its rename), end by that signal and leave neither it nor the output. */
+static void test_signal_no_temporary(void)
+{
+    char dir[1100], out[1200], mesh[1200];
+    snprintf(dir, sizeof dir, "%s/sig", g_dir);
+    snprintf(mesh, sizeof mesh, "%s/sig_mesh.obj", g_dir);
+    FILE *fp = fopen(mesh, "w");
+    if (!fp) {
+        CHECK(0, "cannot write %s", mesh);
+        return;
+    }
+    fputs("v 0 0 0\nv 1 0 0\nv 1 0 -1\nv 0 0 -1\nv 0.5 0.5 -0.5\nf 1 2 5\nf 2 3 5\nf 3 4 5\n"
+          "f 4 1 5\nf 1 4 3 2\n", fp);
+    fclose(fp);
+    const struct { const char *hold; int sig; int scene; } cases[] = {
+        {"open", SIGTERM, 0}, {"commit", SIGINT, 0}, {"commit", SIGHUP, 0},
+        {"open", SIGINT, 1}, {"commit", SIGTERM, 1},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        th_run("rm -rf %s && mkdir -p %s", dir, dir);
+        snprintf(out, sizeof out, "%s/%s", dir, cases[c].scene ? "s.tws" : "t.twt");
+        const char *tensor[] = {"tensor", "--family", "coif2", "--levels", "4", "-q", "-o", out, NULL};
+        const char *scene[] = {"scene", mesh, "-o", out, "--res", "4", "-q", NULL};
+        int st = signal_twgen(dir, cases[c].hold, cases[c].sig, cases[c].scene ? scene : tensor);
+        struct stat sb;
+        CHECK(st != -1 && WIFSIGNALED(st) && WTERMSIG(st) == cases[c].sig,
+              "twgen %s held at %s, signal %d: status %#x (want death by that signal)",
+              cases[c].scene ? "scene" : "tensor", cases[c].hold, cases[c].sig, (unsigned)st);
+        CHECK(count_temps(dir) == 0 && stat(out, &sb) != 0,
+              "twgen %s held at %s, signal %d: %d temporaries left, output %s",
+              cases[c].scene ? "scene" : "tensor", cases[c].hold, cases[c].sig, count_temps(dir),
+              stat(out, &sb) == 0 ? "present" : "absent");
+    }
+    th_run("rm -rf %s", dir);
 }
 
 int main(void)
@@ -553,6 +691,8 @@ int main(void)
     test_single_family_unchanged("--family haar --levels 3 --materialize",
                                  "tensor_haar_L3_m_before_placement.twt");
     test_bad_flags();
+    test_family_checked_first();
+    test_signal_no_temporary();
     th_run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");
 }
