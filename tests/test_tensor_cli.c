@@ -3,6 +3,7 @@
  * byte-identical, batch runs with manifest and verified reruns, both storage forms answering
  * the same queries through the reader, the stored prune report against a brute-force split
  * of an ε = 0 file, and every bad flag refused with exit status 2. */
+#include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -11,7 +12,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "precompute/tensor/connection_internal.h"
+#include "precompute/tensor/factor_internal.h"
 #include "tests/harness.h"
+#include "tests/lapack_tol.h"
 #include "tests/ref_cascade.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
@@ -159,6 +163,9 @@ static void test_report_and_forms(void)
     }
     printf("separable vs materialized: %zu nonzero of 20000 random lookups, max difference %.2e\n",
            nonzero, worst);
+    /* Both forms are built from the same Λ solved on this machine (no LAPACK difference between
+     * them); they differ only by the scalar rounding of the 1D products, a few ulps of
+     * max|C| ≈ 8 at L = 4 (ulp 1.8e-15).  1e-14 is 5 such ulps. */
     CHECK(worst < 1e-14, "separable and materialized files disagree by %g", worst);
     CHECK(nonzero > 100, "too few nonzero lookups (%zu) for the comparison to mean much", nonzero);
 out:
@@ -251,6 +258,7 @@ static void test_mixed_forms(const char *fams)
                 }
         printf("%s L=3: separable vs materialized over 22x64x64 lookups: %zu nonzero, max "
                "difference %.2e\n", fams, nz, worst);
+        /* same Λ in both forms, scalar products only: a few ulps of max|C| ≤ 4 (see above) */
         CHECK(worst < 1e-14 && nz > 1000, "%s: forms differ by %g (%zu nonzero)", fams, worst, nz);
         CHECK(tw_tensor_verify(m, &err) == TW_OK, "%s verify: %s", fams, err.message);
         /* the placement is recorded for mixed triples (docs/CONVENTIONS.md) */
@@ -266,24 +274,56 @@ static void test_mixed_forms(const char *fams)
 }
 
 /* Single-family tensors are unchanged by the centroid placement (τ = 0): every value equals
- * (to 1e-15) the golden made by twgen 0.1.0 before the placement existed (tests/data/golden/
- * tensor_*_before_placement.twt, L = 3, ε = 0, OpenBLAS on one thread as in `make check`),
- * and on the machine that made them the files are byte-identical (printed, not asserted:
- * LAPACK's last bits may differ between CPUs). */
-static void test_single_family_unchanged(const char *args, const char *golden)
+ * the golden made by twgen 0.1.0 before the placement existed (tests/data/golden/
+ * tensor_*_before_placement.twt, L = 3, ε = 0, made on another CPU and BLAS kernel) to the
+ * rounding bound of the computation, not to its last bits.
+ *
+ * Tolerance, per value, absolute:  2 · M · (t_LU + 3·L·N·u) + F · M, where
+ *   M     = max|C_2D| of the golden (= max|C_1D|², a 2D value is a product of two 1D factors,
+ *           hence the leading 2: their relative errors add);
+ *   t_LU  = th_lapack_tolerance(n, rcond) (tests/lapack_tol.h), the relative forward error of
+ *           the connection coefficients Λ that differs between BLAS kernels; n and rcond come
+ *           from solving the family's own system here with tw_cc3_compute, as twgen does;
+ *   3·L·N·u: lifting each of the three slots through L levels by the N-tap synthesis filter
+ *           (N-term sums, u = 2^-53 each term);
+ *   F · M = TW_FACTOR_FLOOR · max|C_1D| · max|C_1D|: a 1D value at the noise floor may be kept
+ *           on one CPU and zeroed on another, which moves a 2D value by up to the floor times
+ *           the other factor.
+ * With these numbers the bound is 1.4e-12 (db2) and 6.6e-12 (coif2); an AMD EPYC with OpenBLAS's
+ * Haswell kernels differs from the goldens by 4e-15 and 2.2e-15.  A placement that moved the single-family case (τ ≠ 0)
+ * changes values by more than 1e-4.  Byte identity is asserted only for Haar, whose system has
+ * one unknown (Λ = 1 exactly) and whose lifting is scalar C code, the same on every x86-64 CPU;
+ * for the others it is printed. */
+static void test_single_family_unchanged(const char *family, const char *extra, const char *golden)
 {
     const char *root = getenv("TW_REPO_ROOT");
+    const unsigned L = 3;
     char gp[2048], np[1100];
     snprintf(gp, sizeof gp, "%s/tests/data/golden/%s", root ? root : ".", golden);
     snprintf(np, sizeof np, "%s/single.twt", g_dir);
-    CHECK(th_run("%s tensor %s --threads 1 -q -o %s", g_twgen, args, np) == 0, "twgen %s", args);
+    CHECK(th_run("%s tensor --family %s --levels %u %s --threads 1 -q -o %s", g_twgen, family, L,
+                 extra, np) == 0, "twgen %s %s", family, extra);
+    tw_family *f = NULL;
+    tw_error err;
+    tw_cc3 cc = {0};
+    if (tw_family_create(family, &f, &err) != TW_OK ||
+        tw_cc3_compute(tw_family_rec_lo(f), tw_family_length(f), tw_family_rec_lo(f),
+                       tw_family_length(f), tw_family_rec_lo(f), tw_family_length(f), &cc,
+                       &err) != TW_OK) {
+        CHECK(0, "%s: connection system: %s", family, err.message);
+        tw_family_destroy(f);
+        return;
+    }
+    const double u = DBL_EPSILON / 2, t_lu = th_lapack_tolerance(cc.unknowns, cc.rcond);
+    const double N = (double)tw_family_length(f);
+    tw_family_destroy(f);
+    tw_cc3_free(&cc);
     size_t na = 0, nb = 0;
     unsigned char *a = th_slurp(gp, &na), *b = th_slurp(np, &nb);
     CHECK(a != NULL, "golden %s missing", gp);
     int same = a && b && na == nb && !memcmp(a, b, na);
     tw_tensor *tg = NULL, *tn = NULL;
-    tw_error err;
-    double worst = 0.0;
+    double worst = 0.0, big = 0.0;
     size_t nz = 0;
     if (tw_tensor_open(gp, NULL, &tg, &err) == TW_OK && tw_tensor_open(np, NULL, &tn, &err) == TW_OK) {
         for (uint32_t i = 0; i < 64; i++)
@@ -294,16 +334,22 @@ static void test_single_family_unchanged(const char *args, const char *golden)
                     tw_tensor_get(tn, i, j, k, &y, &err);
                     nz += x != 0;
                     worst = fmax(worst, fabs(x - y));
+                    big = fmax(big, fabs(x));
                 }
     } else {
         CHECK(0, "open %s / %s: %s", gp, np, err.message);
     }
     tw_tensor_release(tg);
     tw_tensor_release(tn);
-    printf("single family %s: %zu nonzero lookups, max |new - pre-placement| = %.1e, file "
-           "byte-identical: %s\n", args, nz, worst, same ? "yes" : "no");
-    CHECK(nz > 1000 && worst <= 1e-15, "%s: values differ from the pre-placement golden %s by %g",
-          args, golden, worst);
+    double tol = 2.0 * big * (t_lu + 3.0 * L * N * u) + TW_FACTOR_FLOOR * big;
+    printf("single family %s %s: %zu nonzero lookups, max |C| %.3f, max |new - pre-placement| = "
+           "%.1e (bound %.1e), file byte-identical: %s\n", family, extra, nz, big, worst, tol,
+           same ? "yes" : "no");
+    CHECK(nz > 1000 && worst <= tol, "%s: values differ from the pre-placement golden %s by %g > %g",
+          family, golden, worst, tol);
+    if (N == 2)
+        CHECK(same, "%s: file differs from the pre-placement golden %s (Haar is exact)", family,
+              golden);
     free(a);
     free(b);
 }
@@ -548,10 +594,9 @@ int main(void)
     test_mixed_forms("coif1,db2,coif1");
     test_end_to_end("db4", "db4", "db4", "db4");
     test_end_to_end("sym4,coif2,db4", "sym4", "coif2", "db4");
-    test_single_family_unchanged("--family db2 --levels 3", "tensor_db2_L3_before_placement.twt");
-    test_single_family_unchanged("--family coif2 --levels 3", "tensor_coif2_L3_before_placement.twt");
-    test_single_family_unchanged("--family haar --levels 3 --materialize",
-                                 "tensor_haar_L3_m_before_placement.twt");
+    test_single_family_unchanged("db2", "", "tensor_db2_L3_before_placement.twt");
+    test_single_family_unchanged("coif2", "", "tensor_coif2_L3_before_placement.twt");
+    test_single_family_unchanged("haar", "--materialize", "tensor_haar_L3_m_before_placement.twt");
     test_bad_flags();
     th_run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");
