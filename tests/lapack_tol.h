@@ -17,9 +17,10 @@
  *   - the factor 2 covers two machines each within the bound of the exact answer.
  *
  * Measured on the systems of db2 / coif2 / db20 (n = 12 / 176 / 2262, rcond ≈ 1.6e-2 / 7.5e-3 /
- * 1.5e-3): the bound is 2e-13 / 1.6e-12 / 2.8e-11 relative; two OpenBLAS core types (Haswell,
- * Prescott) differ by at most 1e-15 relative, so the bound is loose but derived, and any
- * change of the computed quantity (a wrong offset, a dropped term) is orders above it. */
+ * 1.5e-3): the bound is 2e-13 / 1.6e-12 / 2.8e-11 relative; OpenBLAS's Zen (Haswell) and
+ * Prescott kernels give tables that differ by 8e-17 / 3e-16 / 1.8e-15 relative to max|Λ|, so
+ * the bound is loose but derived, and a change of the computed quantity (a wrong offset, a
+ * dropped term) is orders above it. */
 #ifndef TW_TESTS_LAPACK_TOL_H
 #define TW_TESTS_LAPACK_TOL_H
 

@@ -6,6 +6,7 @@
  * The cascade reference here shares no code with precompute/tensor: φ at the integers comes
  * from a small Gaussian elimination on φ(n) = √2 Σ h_k φ(2n−k), then the refinement fills in
  * dyadic points down to 2^-J; Λ is a Riemann sum on that grid. */
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -14,6 +15,7 @@
 #include "precompute/tensor/connection_internal.h"
 #include "precompute/tensor/factor_internal.h"
 #include "tests/harness.h"
+#include "tests/lapack_tol.h"
 #include "tests/ref_cascade.h"
 
 static const double f_db2[] = {0.48296291314453416, 0.83651630373780794, 0.22414386804201339,
@@ -85,7 +87,7 @@ static void check_against_cascade(const filt *a, const filt *b, const filt *c, d
     size_t cnt = (size_t)(2 * L + 1) * (size_t)(2 * L + 1);
     double *q[3];
     for (unsigned g = 0; g < 3; g++) q[g] = calloc(cnt, sizeof(double));
-    double d1 = 0.0, d2 = 0.0, sum = 0.0;
+    double d1 = 0.0, d2 = 0.0, sum = 0.0, abs_sum = 0.0;
     for (long l = -L; l <= L; l++)
         for (long m = -L; m <= L; m++) {
             size_t at = (size_t)(l + L) * (size_t)(2 * L + 1) + (size_t)(m + L);
@@ -103,6 +105,7 @@ static void check_against_cascade(const filt *a, const filt *b, const filt *c, d
             double ref = q[2][at] + (q[2][at] - q[1][at]) * ratio / (1.0 - ratio);
             double got = tw_cc3_get(&cc, l, m);
             sum += got;
+            abs_sum += fabs(got);
             worst = fmax(worst, fabs(got - ref));
         }
     printf("cc3 %s,%s,%s: %zu unknowns, residual %.2e, rcond %.2e, grid step %.2e, "
@@ -110,7 +113,12 @@ static void check_against_cascade(const filt *a, const filt *b, const filt *c, d
            a->name, b->name, c->name, cc.unknowns, cc.residual, cc.rcond, d2, ratio, worst);
     CHECK(worst < tol, "%s,%s,%s: max deviation from cascade quadrature %g >= %g", a->name,
           b->name, c->name, worst, tol);
-    CHECK_NEAR(sum, 1.0, 1e-13, "%s,%s,%s partition of unity", a->name, b->name, c->name);
+    /* Σ Λ = 1 is row 0 of the solved system, so it holds to the residual of the solve, not to
+     * its forward error: |Σ Λ − 1| ≤ n·u·Σ|Λ| (γ_n bound of the LU's row residual, Higham
+     * Thm 9.4, with a growth factor of 1), plus the same again for this n-term sum. */
+    double pu_tol = 2.0 * (double)cc.unknowns * (DBL_EPSILON / 2) * abs_sum;
+    CHECK(fabs(sum - 1.0) <= pu_tol, "%s,%s,%s partition of unity: |sum - 1| = %g > %g", a->name,
+          b->name, c->name, fabs(sum - 1.0), pu_tol);
     for (unsigned g = 0; g < 3; g++) {
         free(q[g]);
         for (unsigned k = 0; k < 3; k++) free(s[g][k]);
@@ -240,14 +248,19 @@ static void check_symmetry(const filt *f)
         CHECK(0, "%s: %s", f->name, err.message);
         return;
     }
-    double worst = 0.0;
+    double worst = 0.0, big = 0.0;
     for (long l = cc.lmin; l <= cc.lmax; l++)
         for (long m = cc.mmin; m <= cc.mmax; m++) {
             double v = tw_cc3_get(&cc, l, m);
+            big = fmax(big, fabs(v));
             worst = fmax(worst, fabs(v - tw_cc3_get(&cc, m, l)));
             worst = fmax(worst, fabs(v - tw_cc3_get(&cc, -l, m - l)));
         }
-    CHECK(worst < 1e-13, "%s: symmetry violated by %g", f->name, worst);
+    /* Λ(l,m) = Λ(m,l) is built into the reduced system, Λ(−l, m−l) is not: two entries of the
+     * solution, each within the LU's forward-error bound (tests/lapack_tol.h) */
+    double tol = th_lapack_tolerance(cc.unknowns, cc.rcond) * big;
+    printf("cc3 %s symmetry: max violation %.2e (bound %.2e)\n", f->name, worst, tol);
+    CHECK(worst <= tol, "%s: symmetry violated by %g > %g", f->name, worst, tol);
     tw_cc3_free(&cc);
 }
 
@@ -296,7 +309,10 @@ static void check_hat_table(void)
         long num, den;
         if (sscanf(v, "%ld/%ld", &num, &den) == 2) want = (double)num / (double)den;
         else want = strtod(v, NULL);
-        CHECK_NEAR(tw_cc3_get(&cc, l, m), want, 1e-14, "hat Λ(%ld,%ld)", l, m);
+        /* exact rationals against an LU solution: its forward-error bound (tests/lapack_tol.h) */
+        double tol = r == TW_OK ? th_lapack_tolerance(cc.unknowns, cc.rcond) * fabs(want) : 0;
+        CHECK(fabs(tw_cc3_get(&cc, l, m) - want) <= tol, "hat Λ(%ld,%ld) = %.17g, want %.17g (tol %g)",
+              l, m, tw_cc3_get(&cc, l, m), want, tol);
         rows++;
     }
     CHECK(rows == 9, "hat table rows %d", rows);
@@ -321,13 +337,19 @@ static void check_long_filters(void)
         tw_result r = tw_cc3_compute(h, n, h, n, h, n, &cc, &err);
         CHECK(r == TW_OK, "%s: %s", names[i], err.message);
         if (r == TW_OK) {
-            double sum = 0.0;
+            double sum = 0.0, abs_sum = 0.0;
             for (long l = cc.lmin; l <= cc.lmax; l++)
-                for (long m = cc.mmin; m <= cc.mmax; m++) sum += tw_cc3_get(&cc, l, m);
+                for (long m = cc.mmin; m <= cc.mmax; m++) {
+                    sum += tw_cc3_get(&cc, l, m);
+                    abs_sum += fabs(tw_cc3_get(&cc, l, m));
+                }
             printf("cc3 %s: %zu unknowns, residual %.2e, rcond %.2e\n", names[i], cc.unknowns,
                    cc.residual, cc.rcond);
             CHECK(cc.residual < 1e-11, "%s residual %g", names[i], cc.residual);
-            CHECK_NEAR(sum, 1.0, 1e-12, "%s partition of unity", names[i]);
+            /* row 0 of the system: residual bound as in check_against_cascade */
+            double pu_tol = 2.0 * (double)cc.unknowns * (DBL_EPSILON / 2) * abs_sum;
+            CHECK(fabs(sum - 1.0) <= pu_tol, "%s partition of unity: |sum - 1| = %g > %g",
+                  names[i], fabs(sum - 1.0), pu_tol);
             /* Λ(0,0) = ∫φ³ and the orthonormality row sums: Σ_m Λ(l,m) = δ_l (∫φ φ(·−l) Σφ(·−m)) */
             for (long l = cc.lmin; l <= cc.lmax; l++) {
                 double row = 0.0;
