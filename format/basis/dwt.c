@@ -26,7 +26,9 @@
 #include <math.h>
 #include <string.h>
 
+#include "format/basis/dwt_internal.h"
 #include "format/basis/family_internal.h"
+#include "format/common/kernels_internal.h"
 #include "triwave/dwt.h"
 
 #define COLS 8 /* columns per block in a column pass (one 64-byte cache line of doubles) */
@@ -37,16 +39,11 @@
 #define TW_INLINE static inline
 #endif
 
-/* The block kernels are also compiled for AVX2 and picked at load time (GCC/clang function
- * multiversioning on x86-64 ELF); the lanes do the same operations in the same order, so
- * results are bit-identical to the baseline SSE2 code. */
-#if defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
-#if __has_attribute(target_clones)
-#define TW_MULTIVERSION __attribute__((target_clones("avx2", "default")))
-#endif
-#endif
-#ifndef TW_MULTIVERSION
-#define TW_MULTIVERSION
+/* The block kernels are also compiled for AVX2 (no FMA) and picked at run time, unless
+ * TW_KERNELS=portable (format/common/kernels_internal.h); the lanes do the same operations in
+ * the same order, so results are bit-identical to the baseline SSE2 code. */
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define TW_DWT_AVX2 1
 #endif
 
 size_t tw_dwt_work_size(unsigned L)
@@ -213,8 +210,8 @@ TW_INLINE void blk_synthesis(const double *h, const double *g, size_t N, const d
 }
 
 /* Runs blk_analysis with a compile-time tap count for the common lengths. */
-TW_MULTIVERSION static void blk_analysis_dispatch(const tw_family *f, const double *ext, double *lo,
-                                  double *hi, size_t si, size_t sc, size_t half, size_t w)
+TW_INLINE void blk_analysis_taps(const tw_family *f, const double *ext, double *lo, double *hi,
+                                 size_t si, size_t sc, size_t half, size_t w)
 {
     const double *h = f->h, *g = f->g;
     switch (f->n) {
@@ -236,8 +233,8 @@ TW_MULTIVERSION static void blk_analysis_dispatch(const tw_family *f, const doub
 }
 
 /* Runs blk_synthesis with a compile-time tap count for the common lengths. */
-TW_MULTIVERSION static void blk_synthesis_dispatch(const tw_family *f, const double *lo, const double *hi,
-                                   size_t si, size_t sc, double *y, size_t half, size_t w)
+TW_INLINE void blk_synthesis_taps(const tw_family *f, const double *lo, const double *hi,
+                                  size_t si, size_t sc, double *y, size_t half, size_t w)
 {
     const double *h = f->h, *g = f->g;
     switch (f->n) {
@@ -256,6 +253,80 @@ TW_MULTIVERSION static void blk_synthesis_dispatch(const tw_family *f, const dou
     case 40: blk_synthesis(h, g, 40, lo, hi, si, sc, y, half, w); break;
     default: blk_synthesis(h, g, f->n, lo, hi, si, sc, y, half, w); break;
     }
+}
+
+/* The block kernels compiled for the baseline ISA. */
+static void blk_analysis_portable(const tw_family *f, const double *ext, double *lo, double *hi,
+                                  size_t si, size_t sc, size_t half, size_t w)
+{
+    blk_analysis_taps(f, ext, lo, hi, si, sc, half, w);
+}
+
+static void blk_synthesis_portable(const tw_family *f, const double *lo, const double *hi,
+                                   size_t si, size_t sc, double *y, size_t half, size_t w)
+{
+    blk_synthesis_taps(f, lo, hi, si, sc, y, half, w);
+}
+
+#if defined(TW_DWT_AVX2)
+/* The same block kernels compiled for AVX2 (wider lanes, same operations in the same order). */
+__attribute__((target("avx2"))) static void
+blk_analysis_avx2(const tw_family *f, const double *ext, double *lo, double *hi, size_t si,
+                  size_t sc, size_t half, size_t w)
+{
+    blk_analysis_taps(f, ext, lo, hi, si, sc, half, w);
+}
+
+__attribute__((target("avx2"))) static void
+blk_synthesis_avx2(const tw_family *f, const double *lo, const double *hi, size_t si, size_t sc,
+                   double *y, size_t half, size_t w)
+{
+    blk_synthesis_taps(f, lo, hi, si, sc, y, half, w);
+}
+#endif
+
+/* Returns 1 when the AVX2 block kernels run: the CPU has AVX2 and TW_KERNELS is not portable
+ * (decided once; the race on first use writes the same value). */
+static int dwt_use_avx2(void)
+{
+#if defined(TW_DWT_AVX2)
+    static int cached = -1;
+    if (cached < 0) cached = !tw_kernels_portable() && __builtin_cpu_supports("avx2");
+    return cached;
+#else
+    return 0;
+#endif
+}
+
+const char *tw_dwt_kernel(void)
+{
+    return dwt_use_avx2() ? "avx2" : "portable";
+}
+
+/* Runs the block analysis kernel dwt_use_avx2 picks. */
+static void blk_analysis_dispatch(const tw_family *f, const double *ext, double *lo, double *hi,
+                                  size_t si, size_t sc, size_t half, size_t w)
+{
+#if defined(TW_DWT_AVX2)
+    if (dwt_use_avx2()) {
+        blk_analysis_avx2(f, ext, lo, hi, si, sc, half, w);
+        return;
+    }
+#endif
+    blk_analysis_portable(f, ext, lo, hi, si, sc, half, w);
+}
+
+/* Runs the block synthesis kernel dwt_use_avx2 picks. */
+static void blk_synthesis_dispatch(const tw_family *f, const double *lo, const double *hi,
+                                   size_t si, size_t sc, double *y, size_t half, size_t w)
+{
+#if defined(TW_DWT_AVX2)
+    if (dwt_use_avx2()) {
+        blk_synthesis_avx2(f, lo, hi, si, sc, y, half, w);
+        return;
+    }
+#endif
+    blk_synthesis_portable(f, lo, hi, si, sc, y, half, w);
 }
 
 /* Analysis step along axis 0 (columns) of the top-left m×m block of the n-wide array a, for

@@ -10,6 +10,7 @@
 #define TW_HAVE_AVX2_PATH 1
 #endif
 
+#include "format/common/kernels_internal.h"
 #include "format/container/container_internal.h"
 
 /* ---- XXH64 -------------------------------------------------------------------------- */
@@ -147,6 +148,10 @@ static int tw_kernel_cap;
 /* Caps the kernels; see container_internal.h. */
 void tw_shuffle_set_kernel(int which) { tw_kernel_cap = which; }
 
+/* Returns 1 when only the scalar loops may run: capped to 1, or TW_KERNELS=portable
+ * (format/common/kernels_internal.h). */
+static int tw_scalar_only(void) { return tw_kernel_cap == 1 || tw_kernels_portable(); }
+
 #if defined(__SSE2__)
 /* SSE2 kernels: 16 elements per step; interleaving byte planes with unpack instructions
  * (bytes, then 16-bit, then 32-bit pairs) yields 16 little-endian elements.  With `delta`
@@ -231,7 +236,7 @@ static int tw_have_avx2(void)
  * running sum from the last element written). */
 static size_t tw_unshuffle4_fast(uint8_t *dst, const uint8_t *src, size_t n, int delta)
 {
-    if (tw_kernel_cap == 1) return 0;
+    if (tw_scalar_only()) return 0;
     if (tw_kernel_cap == 0 && tw_have_avx512vbmi()) return tw_unshuffle4_avx512(dst, src, n, delta);
 #if defined(TW_HAVE_AVX2_PATH)
     if (tw_have_avx2()) return tw_unshuffle4_avx2(dst, src, n, delta);
@@ -280,7 +285,7 @@ static size_t tw_unshuffle8_sse2(uint8_t *dst, const uint8_t *src, size_t n, int
  * how many were done (the caller finishes the tail). */
 static size_t tw_unshuffle8_fast(uint8_t *dst, const uint8_t *src, size_t n)
 {
-    if (tw_kernel_cap == 1) return 0;
+    if (tw_scalar_only()) return 0;
     if (tw_kernel_cap == 0 && tw_have_avx512vbmi()) {
         size_t done = tw_unshuffle8_avx512(dst, src, n);
         /* the 16-element kernel cannot start mid-way (its planes have stride n), so a tail
@@ -372,7 +377,7 @@ void tw_unshuffle_undelta(uint8_t *dst, const uint8_t *src, size_t n, size_t siz
         uint64_t acc = 0;
         size_t i = 0;
 #if defined(__SSE2__)
-        i = tw_kernel_cap == 1 ? 0 : tw_unshuffle8_sse2(dst, src, n, 1);
+        i = tw_scalar_only() ? 0 : tw_unshuffle8_sse2(dst, src, n, 1);
         if (i) memcpy(&acc, dst + 8 * (i - 1), 8);
 #endif
         for (; i < n; i++) {

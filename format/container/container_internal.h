@@ -134,7 +134,8 @@ size_t tw_unshuffle8_avx512(uint8_t *dst, const uint8_t *src, size_t n);
 int tw_have_avx512vbmi(void);
 
 /* Forces the unshuffle kernels to the portable scalar path (1), the SSE2/AVX2 path (2) or
- * the widest available (0, the default); for tests and benchmarks that compare kernels. */
+ * the widest available (0, the default); for tests and benchmarks that compare kernels.
+ * TW_KERNELS=portable (format/common/kernels_internal.h) makes every setting scalar. */
 void tw_shuffle_set_kernel(int which);
 
 /* Like tw_container_writer_add_block but takes ownership of `data` (malloc'd; freed by the

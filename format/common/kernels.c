@@ -1,0 +1,34 @@
+/* kernels.c — reads TW_KERNELS once for every kernel dispatch point (kernels_internal.h). */
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/kernels_internal.h"
+
+static pthread_once_t tw_kernels_once = PTHREAD_ONCE_INIT;
+static int tw_kernels_pinned; /* 1: TW_KERNELS=portable; written once under tw_kernels_once */
+
+/* Parses TW_KERNELS into tw_kernels_pinned; warns once about a value it does not know. */
+static void tw_kernels_read(void)
+{
+    const char *v = getenv("TW_KERNELS");
+    if (!v || !*v || !strcmp(v, "auto")) return;
+    if (!strcmp(v, "portable")) {
+        tw_kernels_pinned = 1;
+        return;
+    }
+    fprintf(stderr, "triwave: warning: TW_KERNELS=%s is not 'portable' or 'auto'; using the "
+                    "CPU's best kernels (auto)\n", v);
+}
+
+int tw_kernels_portable(void)
+{
+    pthread_once(&tw_kernels_once, tw_kernels_read);
+    return tw_kernels_pinned;
+}
+
+const char *tw_kernels_setting(void)
+{
+    return tw_kernels_portable() ? "portable" : "auto";
+}
