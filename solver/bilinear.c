@@ -15,6 +15,7 @@
 #define TW_BILINEAR_HAVE_AVX2 1
 #endif
 
+#include "format/common/kernels_internal.h"
 #include "solver/bilinear_internal.h"
 
 enum { TW_BL_CHUNK = 256 };   /* ρ̃ entries of one face mapped to columns at a time */
@@ -176,12 +177,14 @@ tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, siz
     out[0] = r[0], out[1] = r[1], out[2] = r[2];
 }
 
-/* Returns 1 when the CPU runs AVX2 and FMA (checked once). */
+/* Returns 1 when the AVX2 kernel runs: the CPU has AVX2 and FMA and TW_KERNELS is not
+ * portable (format/common/kernels_internal.h); decided once. */
 static int tw_bl_have_avx2(void)
 {
     static int cached = -1;
     if (cached < 0)
-        cached = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 1 : 0;
+        cached = !tw_kernels_portable() && __builtin_cpu_supports("avx2") &&
+                 __builtin_cpu_supports("fma") ? 1 : 0;
     return cached;
 }
 #endif

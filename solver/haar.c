@@ -36,6 +36,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
+#include "format/common/kernels_internal.h"
 #include "solver/haar_internal.h"
 
 /* ---- layout ---------------------------------------------------------------------------- */
@@ -613,12 +614,13 @@ haar_eval_avx2_wide(const tw_haar_light *h, const tw_haar_node *V, const uint32_
 }
 #endif
 
-/* Returns 1 when this CPU runs the AVX2 kernel. */
+/* Returns 1 when the AVX2 kernel runs: this CPU has AVX2, FMA and BMI2 and TW_KERNELS is not
+ * portable (format/common/kernels_internal.h). */
 static int haar_use_avx2(void)
 {
 #ifdef HAAR_AVX2
-    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
-           __builtin_cpu_supports("bmi2");
+    return !tw_kernels_portable() && __builtin_cpu_supports("avx2") &&
+           __builtin_cpu_supports("fma") && __builtin_cpu_supports("bmi2");
 #else
     return 0;
 #endif

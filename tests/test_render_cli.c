@@ -181,6 +181,35 @@ int main(void)
     s1 = (char *)th_slurp(a, NULL), s2 = (char *)th_slurp(c2, NULL);
     CHECK(s1 && s2 && !strcmp(s1, s2), "haar path, threads 1 and 2: identical PLY");
     free(s1), free(s2);
+    /* TW_KERNELS=portable pins the Haar merge and the bilinear kernel to portable C; their AVX2
+     * versions (when this CPU runs them) use FMA, so the two differ by rounding only.  Bound
+     * per value: the PLY prints radiance as float32 (%.9g of a float), so two doubles that
+     * differ by rounding may print one float ulp apart, 2^-23·|B|; the doubles themselves
+     * differ by a few ulps of the sum of |terms| (the bound test_render.c and
+     * test_render_tensor.c hold each kernel to is 1e-12·(1 + Σ|terms|)), and every term here
+     * is non-negative with B ≤ 1 — so 2^-23·|B| + 1e-12. */
+    for (int p = 0; p < 2; p++) {
+        snprintf(cmd, sizeof cmd, "TW_KERNELS=portable %s render --path %s --scene %s/s.tws "
+                 "--light %s --tensor %s/h.twt --vertices %s/%s_portable.ply --threads 2 -q",
+                 tw_solve, paths[p], dir, p2, dir, dir, paths[p]);
+        CHECK(run(cmd) == 0, "render --path %s under TW_KERNELS=portable", paths[p]);
+        snprintf(a, sizeof a, "%s/%s_portable.ply", dir, paths[p]);
+        double *port = NULL;
+        size_t np = read_ply(a, &port, NULL);
+        double worst = 0;
+        size_t over = 0;
+        for (size_t e = 0; np == nres[p] && e < 3 * np; e++) {
+            double d = fabs(port[e] - res[p][e]);
+            worst = fmax(worst, d);
+            over += d > ldexp(fmax(fabs(port[e]), fabs(res[p][e])), -23) + 1e-12;
+        }
+        printf("%s path, TW_KERNELS=portable vs the CPU's kernels: max |difference| %.2e over "
+               "%zu vertices\n", paths[p], worst, np);
+        CHECK(np == nres[p] && np > 0 && over == 0,
+              "%s path: portable kernels differ from the CPU's beyond rounding (%zu values, max "
+              "%.3g; %zu vs %zu vertices)", paths[p], over, worst, np, nres[p]);
+        free(port);
+    }
     /* JSON summary */
     snprintf(cmd, sizeof cmd, "%s render --path tensor --scene %s/s.tws --light %s --tensor %s/h.twt "
              "--json > %s/out.json", tw_solve, dir, p2, dir, dir);
