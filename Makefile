@@ -59,7 +59,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-examples check-run demo bench asan fuzz install uninstall clean
+.PHONY: all deps check check-portable check-examples check-run demo bench asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -147,6 +147,12 @@ $(B)/bench/%: $(B)/bench/%.o $(ALL_ARCHIVES)
 check: all $(TEST_BIN)
 	@$(MAKE) --no-print-directory check-examples
 	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)
+
+# The same test programs as on another x86-64 CPU: every dispatched kernel portable
+# (TW_KERNELS=portable), another OpenBLAS core type, glibc's libm without AVX2/FMA
+# (scripts/run_tests.sh --portable says which).
+check-portable: all $(TEST_BIN)
+	@B=$(B) sh scripts/run_tests.sh --portable $(TEST_BIN)
 
 # docs/examples/ compiled the way a user would: against a staged `make install` through
 # pkg-config, then run on the golden Haar tensor (exact answer known).

@@ -1,12 +1,30 @@
 #!/bin/sh
 # run_tests.sh — run every test program, keep each log, print one closing tally.
 #
-# Usage: scripts/run_tests.sh BIN...   (from the repository root; `make check` calls it)
+# Usage: scripts/run_tests.sh [--portable] BIN...   (from the repository root; `make check`
+# calls it, `make check-portable` with --portable)
 # Each test program ends with a line "NAME: P passed, F failed" (tests/harness.h) and exits
 # non-zero when anything failed.  A program that crashes or exits non-zero without such a line
 # counts as one failure.  Tests run single-threaded in BLAS so results are reproducible.
+#
+# --portable runs the suite as on another x86-64 CPU: TW_KERNELS=portable (every dispatched
+# kernel in portable C, format/common/kernels_internal.h), OpenBLAS on another core type than
+# the one it detects here (Prescott, its SSE3 kernels; Nehalem if Prescott is the default), and
+# glibc's libm without its AVX/AVX2/FMA variants (GLIBC_TUNABLES=glibc.cpu.hwcaps=...).  The
+# tally line then reads "check-portable: ...".
 set -u
 B=${B:-build}
+tally=check
+if [ "${1:-}" = "--portable" ]; then
+  shift
+  tally=check-portable
+  core=$(OPENBLAS_VERBOSE=2 "$B/twgen" --help 2>&1 >/dev/null | sed -n 's/^Core: //p')
+  other=Prescott
+  [ "$core" = Prescott ] && other=Nehalem
+  export TW_KERNELS=portable OPENBLAS_CORETYPE=$other
+  export GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA,-AVX
+  echo "check-portable: TW_KERNELS=$TW_KERNELS OPENBLAS_CORETYPE=$other (detected: ${core:-unknown}) GLIBC_TUNABLES=$GLIBC_TUNABLES"
+fi
 export OPENBLAS_NUM_THREADS=1
 export TW_REPO_ROOT=$(pwd)
 pass=0; fail=0; bad=""
@@ -34,5 +52,5 @@ for t in "$@"; do
   fi
 done
 [ -n "$bad" ] && echo "failed programs:$bad"
-echo "check: $pass passed, $fail failed"
+echo "$tally: $pass passed, $fail failed"
 [ "$fail" -eq 0 ]
