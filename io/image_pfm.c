@@ -20,14 +20,18 @@
 static int pfm_space(int c) { return c == ' ' || c == '\n' || c == '\r' || c == '\t'; }
 
 /* Reads one header token (at most cap−1 bytes) after skipping whitespace; returns 0 on EOF
- * or an over-long token.  *sep receives the byte that ended the token. */
+ * or an over-long token.  tok is always NUL-terminated (an over-long token keeps its first
+ * cap−1 bytes, for the message).  *sep receives the byte that ended the token. */
 static int pfm_token(FILE *fp, char *tok, size_t cap, int *sep)
 {
     int c;
     do c = getc(fp); while (c != EOF && pfm_space(c));
     size_t n = 0;
     while (c != EOF && !pfm_space(c)) {
-        if (n + 1 >= cap) return 0;
+        if (n + 1 >= cap) {
+            tok[n] = '\0';
+            return 0;
+        }
         tok[n++] = (char)c;
         c = getc(fp);
     }

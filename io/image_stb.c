@@ -4,8 +4,15 @@
  *
  * stb_image does not report a truncated RLE payload (it reads zeros past the end), so before
  * decoding we walk the scanline structure ourselves and refuse a file whose pixel data ends
- * early. */
+ * early.
+ *
+ * Hardening (docs/SECURITY.md): only stb's HDR decoder is compiled (STBI_ONLY_HDR: its GIF,
+ * JPEG, PNG, PSD, PIC, PNM, TGA and BMP decoders, where stb_image's CVEs are, do not exist in
+ * this build), a file must carry the Radiance signature stb tests for, and the walk refuses
+ * the zero-length runs and truncated RLE scanlines on which Debian 12's stb_image (v2.27,
+ * git 2022-09-08) loops forever (CVE-2021-42715). */
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,6 +32,7 @@
 #pragma GCC diagnostic ignored "-Wmisleading-indentation"
 #pragma GCC diagnostic ignored "-Wvla"
 #define STB_IMAGE_IMPLEMENTATION
+#define STBI_ONLY_HDR
 #define STBI_FAILURE_USERMSG
 #include <stb/stb_image.h>
 #define STB_IMAGE_WRITE_IMPLEMENTATION
@@ -70,8 +78,15 @@ static tw_result slurp(const char *path, size_t max, unsigned char **buf, size_t
 /* Walks the Radiance header and scanlines of buf; returns TW_OK when the pixel data for the
  * whole image is present, TW_ERR_CORRUPT (naming the scanline) otherwise. */
 static tw_result hdr_check_complete(const char *path, const unsigned char *buf, size_t len,
-                                    tw_error *err)
+                                    long *width, long *height, tw_error *err)
 {
+    /* the two signatures stb_image's HDR test accepts; anything else it would not decode */
+    static const char sig1[] = "#?RADIANCE\n", sig2[] = "#?RGBE\n";
+    if (!(len >= sizeof sig1 - 1 && !memcmp(buf, sig1, sizeof sig1 - 1)) &&
+        !(len >= sizeof sig2 - 1 && !memcmp(buf, sig2, sizeof sig2 - 1)))
+        return tw_error_set(err, TW_ERR_CORRUPT,
+                            "%s: not a Radiance file (it must start with \"#?RADIANCE\" or "
+                            "\"#?RGBE\" and a newline)", path);
     size_t p = 0;
     /* header lines until an empty line */
     for (;;) {
@@ -99,6 +114,8 @@ static tw_result hdr_check_complete(const char *path, const unsigned char *buf, 
         return tw_error_set(err, TW_ERR_UNSUPPORTED,
                             "%s: resolution line \"%s\" is not a supported \"-Y H +X W\" size",
                             path, line);
+    *width = w;
+    *height = h;
     for (long y = 0; y < h; y++) {
         if (p + 4 <= len && w >= 8 && w < 32768 && buf[p] == 2 && buf[p + 1] == 2 &&
             !(buf[p + 2] & 0x80)) {
@@ -144,9 +161,10 @@ tw_result tw_hdr_read(const char *path, tw_image *img, tw_error *err)
 {
     unsigned char *buf = NULL;
     size_t len = 0;
-    tw_result r = slurp(path, (size_t)1 << 31, &buf, &len, err);
+    tw_result r = slurp(path, INT_MAX, &buf, &len, err); /* stb takes an int length */
     if (r != TW_OK) return r;
-    r = hdr_check_complete(path, buf, len, err);
+    long rw = 0, rh = 0;
+    r = hdr_check_complete(path, buf, len, &rw, &rh, err);
     if (r != TW_OK) {
         free(buf);
         return r;
@@ -157,9 +175,11 @@ tw_result tw_hdr_read(const char *path, tw_image *img, tw_error *err)
     if (!px)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: cannot decode Radiance HDR: %s", path,
                             stbi_failure_reason());
-    if ((size_t)w * (size_t)h > TW_IMAGE_MAX_PIXELS) {
+    if (w != rw || h != rh) {
         stbi_image_free(px);
-        return tw_error_set(err, TW_ERR_CORRUPT, "%s: image too large", path);
+        return tw_error_set(err, TW_ERR_CORRUPT,
+                            "%s: stb_image decoded %d x %d pixels, the resolution line says "
+                            "%ld x %ld", path, w, h, rw, rh);
     }
     img->width = w;
     img->height = h;

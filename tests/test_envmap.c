@@ -11,7 +11,33 @@
 #include <unistd.h>
 
 #include "io/envmap.h"
+#include "io/image_internal.h"
 #include "tests/harness.h"
+
+/* The test's own PNG decoder (stb_image, PNG only, static to this file) to read back what
+ * tw_image_write_png wrote: libtwio compiles only stb's HDR decoder (io/image_stb.c). */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wsign-compare"
+#pragma GCC diagnostic ignored "-Wunused-function"
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#pragma GCC diagnostic ignored "-Wunused-but-set-variable"
+#pragma GCC diagnostic ignored "-Wshadow"
+#pragma GCC diagnostic ignored "-Wmissing-prototypes"
+#pragma GCC diagnostic ignored "-Wstrict-prototypes"
+#pragma GCC diagnostic ignored "-Wimplicit-fallthrough"
+#pragma GCC diagnostic ignored "-Wtype-limits"
+#pragma GCC diagnostic ignored "-Wformat-nonliteral"
+#pragma GCC diagnostic ignored "-Wmisleading-indentation"
+#pragma GCC diagnostic ignored "-Wvla"
+#define STB_IMAGE_STATIC
+#define STB_IMAGE_IMPLEMENTATION
+#define STBI_ONLY_PNG
+#include <stb/stb_image.h>
+#pragma GCC diagnostic pop
+/* stb 2.27 declares stbi_set_unpremultiply_on_load_thread but defines it under another name
+ * and declares the GIF loader even without STBI_NO_GIF; GCC reports such static declarations
+ * at the end of the file, outside any push/pop, so this one warning stays off here. */
+#pragma GCC diagnostic ignored "-Wunused-function"
 
 #define PI 3.14159265358979323846
 
@@ -488,9 +514,7 @@ static void test_writers(void)
     unsigned char *b = th_slurp(tmp_path("o.png"), &n);
     CHECK(b && n > 8 && b[1] == 'P' && b[2] == 'N' && b[3] == 'G', "PNG signature");
     free(b);
-    /* Decode it back through stb_image (linked from libtwio). */
-    extern unsigned char *stbi_load(const char *, int *, int *, int *, int);
-    extern void stbi_image_free(void *);
+    /* Decode it back through the test's own stb_image PNG decoder. */
     int w, h, c;
     unsigned char *d = stbi_load(tmp_path("o.png"), &w, &h, &c, 3);
     /* sRGB OETF: 0.5 → 0.7354 → 188; 0.002 → 0.02584 → 7; 2 → 255; 0.25 → 0.5371 → 137. */
@@ -562,6 +586,41 @@ static void test_hdr_damage(uint64_t *rng)
     CHECK(1, "damaged .hdr files survived");
     free(b);
     free(px);
+}
+
+/* Inputs the fuzzers of fuzz/fuzz_image_*.c found or aim at, each refused with a message and
+ * an empty image: a PNM behind a Radiance-looking header (stb_image used to decode it as a
+ * 0-pixel-wide image that the reader returned as valid), the zero-length RLE run on which
+ * Debian 12's stb_image loops forever (CVE-2021-42715), and an over-long PFM header token
+ * (its text used to be printed without a terminating NUL). */
+static void test_fuzz_regressions(void)
+{
+    static const unsigned char pnm[] = "P6\377\377\377\0\0\0\0\0A\377\377\377\n\n-Y 1 +X 4\n"
+                                       "\207\230\245wby b_ts\215\231\254w\304w";
+    write_bytes(tmp_path("pnm.hdr"), pnm, sizeof pnm - 1);
+    tw_image img;
+    tw_error err;
+    memset(&img, 0, sizeof img);
+    tw_result r = tw_hdr_read(tmp_path("pnm.hdr"), &img, &err);
+    CHECK(r == TW_ERR_CORRUPT && !img.rgb && strstr(err.message, "not a Radiance file"),
+          "PNM bytes through the HDR reader: %s (%d x %d)", r ? err.message : "accepted",
+          img.width, img.height);
+    tw_image_free(&img);
+    /* 8 wide, RLE: channel 0 is a dump of 0 pixels, then the data stb would loop on */
+    static const unsigned char zero_run[] = "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 8\n"
+                                            "\2\2\0\10\0";
+    write_bytes(tmp_path("zero.hdr"), zero_run, sizeof zero_run - 1);
+    r = tw_image_read(tmp_path("zero.hdr"), NULL, &img, &err);
+    CHECK(r == TW_ERR_CORRUPT && !img.rgb && strstr(err.message, "scanline 0"),
+          "zero-length RLE run: %s", r ? err.message : "accepted");
+    tw_image_free(&img);
+    static const char longtok[] = "PF\n1234567890123456789012345678901234567890 2\n-1.0\n";
+    write_bytes(tmp_path("long.pfm"), longtok, sizeof longtok - 1);
+    r = tw_image_read(tmp_path("long.pfm"), NULL, &img, &err);
+    CHECK(r == TW_ERR_CORRUPT && !img.rgb &&
+              strstr(err.message, "PFM width \"1234567890123456789012345678901\" is not"),
+          "over-long PFM width token: %s", r ? err.message : "accepted");
+    tw_image_free(&img);
 }
 
 /* ---- geometry and resampling ---------------------------------------------------------- */
@@ -1113,6 +1172,7 @@ int main(void)
     test_exr_writer_and_corruption(&rng);
     test_writers();
     test_hdr_damage(&rng);
+    test_fuzz_regressions();
     test_latlong_geometry();
     test_resample(&rng);
     test_cube_roundtrip(&rng);
