@@ -71,6 +71,77 @@ static int is_dwa(int c)
     return c == EXR_COMPRESSION_DWAA || c == EXR_COMPRESSION_DWAB;
 }
 
+/* Returns the largest factor by which a chunk of compression c can expand (unpacked bytes per
+ * packed byte), from each codec's densest code: none 1; RLE 64 (a 2-byte run record yields at
+ * most 128 bytes); ZIP/ZIPS 1032 (deflate's limit: a 258-byte match in 2 bits); PXR24 1376
+ * (deflate of 24-bit floats, 4/3 of that); B44/B44A 11 (a flat 4×4 block of halves, 32
+ * bytes, in 3); PIZ 512 (Huffman with run codes: 255 16-bit values in 9 bits, 453); DWAA/DWAB
+ * 2^18 (deflate of zero-run codes of up to 255 coefficients).  0 means no bound is known. */
+static double exr_max_expansion(int c)
+{
+    switch (c) {
+    case EXR_COMPRESSION_NONE: return 1;
+    case EXR_COMPRESSION_RLE: return 64;
+    case EXR_COMPRESSION_ZIPS:
+    case EXR_COMPRESSION_ZIP: return 1032;
+    case EXR_COMPRESSION_PXR24: return 1376;
+    case EXR_COMPRESSION_B44:
+    case EXR_COMPRESSION_B44A: return 11;
+    case EXR_COMPRESSION_PIZ: return 512;
+    case EXR_COMPRESSION_DWAA:
+    case EXR_COMPRESSION_DWAB: return 262144;
+    default: return 0;
+    }
+}
+
+/* Checks one chunk's table entry before anything is allocated: its packed bytes (which lie in
+ * the file, OpenEXRCore checked) must be able to expand to its pixels; returns TW_OK or
+ * TW_ERR_CORRUPT naming the chunk. */
+static tw_result exr_check_chunk(const char *path, const exr_chunk_info_t *ci, tw_error *err)
+{
+    double ratio = exr_max_expansion(ci->compression);
+    /* 4 KiB of slack covers the codecs' fixed headers on tiny chunks */
+    if (ratio > 0 && (double)ci->unpacked_size > ratio * (double)ci->packed_size + 4096.0)
+        return tw_error_set(err, TW_ERR_CORRUPT,
+                            "%s: chunk %d holds %llu bytes but claims %llu bytes of %s pixels "
+                            "(more than that compression can expand to: truncated or corrupt)",
+                            path, ci->idx, (unsigned long long)ci->packed_size,
+                            (unsigned long long)ci->unpacked_size,
+                            compression_name(ci->compression));
+    return TW_OK;
+}
+
+/* Walks every chunk of part 0 (scanline blocks from dw.min.y in steps of spc, or the level-0
+ * tiles of tw × th) and checks each with exr_check_chunk, so a small file that claims a huge
+ * image is refused before its pixels are allocated. */
+static tw_result exr_check_chunks(exr_context_t ctxt, const char *path, exr_storage_t storage,
+                                  const exr_attr_box2i_t *dw, int32_t spc, int32_t tw,
+                                  int32_t th, tw_error *err)
+{
+    long long w = (long long)dw->max.x - dw->min.x + 1, h = (long long)dw->max.y - dw->min.y + 1;
+    exr_chunk_info_t ci;
+    exr_result_t rv;
+    if (storage == EXR_STORAGE_SCANLINE) {
+        for (long long y = dw->min.y; y <= dw->max.y; y += spc) {
+            rv = exr_read_scanline_chunk_info(ctxt, 0, (int)y, &ci);
+            if (rv != EXR_ERR_SUCCESS)
+                return exr_fail(err, TW_ERR_CORRUPT, path, "missing or damaged scanline chunk", rv);
+            tw_result r = exr_check_chunk(path, &ci, err);
+            if (r != TW_OK) return r;
+        }
+        return TW_OK;
+    }
+    for (long long ty = 0; ty * th < h; ty++)
+        for (long long tx = 0; tx * tw < w; tx++) {
+            rv = exr_read_tile_chunk_info(ctxt, 0, (int)tx, (int)ty, 0, 0, &ci);
+            if (rv != EXR_ERR_SUCCESS)
+                return exr_fail(err, TW_ERR_CORRUPT, path, "missing or damaged tile", rv);
+            tw_result r = exr_check_chunk(path, &ci, err);
+            if (r != TW_OK) return r;
+        }
+    return TW_OK;
+}
+
 /* Decodes one chunk covering image rect (x0, y0, w, h) (data-window relative). */
 static tw_result decode_chunk(exr_context_t ctxt, const char *path, tw_image *img,
                               exr_decode_pipeline_t *dec, int *dec_ready,
@@ -186,6 +257,21 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
     for (int c = 0; c < chl->num_channels; c++)
         if (strcmp(chl->entries[c].name.str, "A") == 0 && nused == 3) nused = 4;
     long long w = (long long)dw.max.x - dw.min.x + 1, h = (long long)dw.max.y - dw.min.y + 1;
+    int32_t spc = 0, tw = 0, th = 0, lw = 0, lh = 0;
+    if (storage == EXR_STORAGE_SCANLINE) {
+        rv = exr_get_scanlines_per_chunk(ctxt, 0, &spc);
+        if (rv != EXR_ERR_SUCCESS || spc < 1) {
+            r = exr_fail(err, TW_ERR_CORRUPT, path, "bad scanlines per chunk", rv);
+            goto done;
+        }
+    } else if (exr_get_tile_sizes(ctxt, 0, 0, 0, &tw, &th) != EXR_ERR_SUCCESS ||
+               exr_get_level_sizes(ctxt, 0, 0, 0, &lw, &lh) != EXR_ERR_SUCCESS || tw < 1 ||
+               th < 1 || lw != w || lh != h) {
+        r = exr_fail(err, TW_ERR_CORRUPT, path, "bad tile description", EXR_ERR_INVALID_ATTR);
+        goto done;
+    }
+    r = exr_check_chunks(ctxt, path, storage, &dw, spc, tw, th, err);
+    if (r != TW_OK) goto done;
     r = tw_image_alloc(img, path, w, h, err);
     if (r != TW_OK) goto done;
     memset(img->rgb, 0, (size_t)img->width * (size_t)img->height * 3 * sizeof(float));
@@ -200,12 +286,6 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
     }
     exr_last_message[0] = '\0';
     if (storage == EXR_STORAGE_SCANLINE) {
-        int32_t spc = 0;
-        rv = exr_get_scanlines_per_chunk(ctxt, 0, &spc);
-        if (rv != EXR_ERR_SUCCESS || spc < 1) {
-            r = exr_fail(err, TW_ERR_CORRUPT, path, "bad scanlines per chunk", rv);
-            goto done;
-        }
         for (long long y = dw.min.y; y <= dw.max.y; y += spc) {
             exr_chunk_info_t ci;
             rv = exr_read_scanline_chunk_info(ctxt, 0, (int)y, &ci);
@@ -220,13 +300,6 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
             if (r != TW_OK) goto done;
         }
     } else {
-        int32_t tw = 0, th = 0, lw = 0, lh = 0;
-        if (exr_get_tile_sizes(ctxt, 0, 0, 0, &tw, &th) != EXR_ERR_SUCCESS ||
-            exr_get_level_sizes(ctxt, 0, 0, 0, &lw, &lh) != EXR_ERR_SUCCESS || tw < 1 ||
-            th < 1 || lw != img->width || lh != img->height) {
-            r = exr_fail(err, TW_ERR_CORRUPT, path, "bad tile description", EXR_ERR_INVALID_ATTR);
-            goto done;
-        }
         for (int ty = 0; (long long)ty * th < lh; ty++)
             for (int tx = 0; (long long)tx * tw < lw; tx++) {
                 exr_chunk_info_t ci;

@@ -591,8 +591,10 @@ static void test_hdr_damage(uint64_t *rng)
 /* Inputs the fuzzers of fuzz/fuzz_image_*.c found or aim at, each refused with a message and
  * an empty image: a PNM behind a Radiance-looking header (stb_image used to decode it as a
  * 0-pixel-wide image that the reader returned as valid), the zero-length RLE run on which
- * Debian 12's stb_image loops forever (CVE-2021-42715), and an over-long PFM header token
- * (its text used to be printed without a terminating NUL). */
+ * Debian 12's stb_image loops forever (CVE-2021-42715), an over-long PFM header token (its
+ * text used to be printed without a terminating NUL), and a small EXR whose dataWindow claims
+ * millions of pixels (the reader used to allocate and clear them before finding the chunks
+ * cannot hold them; a 1 KB file cost 3 GB). */
 static void test_fuzz_regressions(void)
 {
     static const unsigned char pnm[] = "P6\377\377\377\0\0\0\0\0A\377\377\377\n\n-Y 1 +X 4\n"
@@ -621,6 +623,27 @@ static void test_fuzz_regressions(void)
               strstr(err.message, "PFM width \"1234567890123456789012345678901\" is not"),
           "over-long PFM width token: %s", r ? err.message : "accepted");
     tw_image_free(&img);
+    /* a valid 16 × 8 RLE file (OpenEXRCore, one scanline a chunk), dataWindow widened to 2^22 */
+    static const char *rgb[3] = {"B", "G", "R"};
+    CHECK(write_test_exr(tmp_path("wide.exr"), 16, 8, 0, 0, rgb, 3, EXR_PIXEL_HALF,
+                         EXR_COMPRESSION_RLE, 1.0), "fixture EXR");
+    size_t n = 0;
+    unsigned char *b = th_slurp(tmp_path("wide.exr"), &n);
+    static const char key[] = "dataWindow\0box2i"; /* name, type, then size 16 and 4 int32 */
+    unsigned char *at = NULL;
+    for (size_t i = 0; b && !at && i + sizeof key <= n; i++)
+        if (!memcmp(b + i, key, sizeof key)) at = b + i;
+    CHECK(at && (size_t)(at - b) + sizeof key + 20 <= n, "dataWindow attribute in the fixture");
+    if (at) {
+        int32_t max_x = (1 << 22) - 1;
+        memcpy(at + sizeof key + 4 + 8, &max_x, 4); /* little-endian host, as EXR */
+        write_bytes(tmp_path("wide.exr"), b, n);
+        r = tw_image_read(tmp_path("wide.exr"), NULL, &img, &err);
+        CHECK(r == TW_ERR_CORRUPT && !img.rgb && strstr(err.message, "claims"),
+              "%zu-byte EXR claiming 2^22 x 8 pixels: %s", n, r ? err.message : "accepted");
+        tw_image_free(&img);
+    }
+    free(b);
 }
 
 /* ---- geometry and resampling ---------------------------------------------------------- */
