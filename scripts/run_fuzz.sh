@@ -5,8 +5,11 @@
 # Build: clang -fsanitize=fuzzer,address,undefined into $B/fuzz/ (B defaults to build), with
 # FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION so checksum mismatches do not stop the fuzzer at
 # the door (the structural checks behind them are what it should reach).
-# Each harness runs FUZZ_SECONDS (default 60) on a working copy of fuzz/corpus/ (the
-# checked-in seeds stay untouched); new crashes land in $B/fuzz/ as crash-* files and make
+# A harness that needs more than format/ names the extra sources and libraries on one
+# comment line "fuzz-link: io/x.c ... -lfoo" (the image readers: io/image*.c, OpenEXR).
+# Each harness runs FUZZ_SECONDS (default 60) on a working copy of its seeds (the checked-in
+# seeds stay untouched): fuzz/corpus/NAME/ for fuzz_NAME.c when that folder exists, else the
+# files directly in fuzz/corpus/.  New crashes land in $B/fuzz/ as crash-* files and make
 # this script exit 1.
 set -eu
 B=${B:-build}
@@ -18,13 +21,21 @@ status=0
 for h in "$@"; do
   name=$(basename "$h" .c)
   echo "run_fuzz: building $name" >&2
+  extra=$(sed -n 's/^.*fuzz-link: *//p' "$h" | head -n 1 | sed 's|[*]/.*||')
+  # shellcheck disable=SC2086 # $srcs and $extra are word lists
   clang -std=c11 -D_XOPEN_SOURCE=700 -g -O1 -fno-omit-frame-pointer \
     -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
     -DFUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION \
-    -Iinclude -I. $srcs "$h" -o "$out/$name" -lzstd -lpthread -lm
+    -Iinclude -I. -isystem /usr/include/OpenEXR $srcs "$h" $extra -o "$out/$name" \
+    -lzstd -lpthread -lm
   work="$out/corpus_$name"
   mkdir -p "$work"
-  cp fuzz/corpus/* "$work"/ 2>/dev/null || true
+  seeds="fuzz/corpus/${name#fuzz_}"
+  if [ -d "$seeds" ]; then
+    cp "$seeds"/* "$work"/
+  else
+    find fuzz/corpus -maxdepth 1 -type f ! -name SOURCES.txt -exec cp {} "$work"/ \;
+  fi
   echo "run_fuzz: running $name for ${secs}s" >&2
   if ! (cd "$out" && "./$name" -max_total_time="$secs" -rss_limit_mb=2048 -timeout=10 \
         "corpus_$name"); then
