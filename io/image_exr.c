@@ -76,7 +76,8 @@ static int is_dwa(int c)
  * most 128 bytes); ZIP/ZIPS 1032 (deflate's limit: a 258-byte match in 2 bits); PXR24 1376
  * (deflate of 24-bit floats, 4/3 of that); B44/B44A 11 (a flat 4×4 block of halves, 32
  * bytes, in 3); PIZ 512 (Huffman with run codes: 255 16-bit values in 9 bits, 453); DWAA/DWAB
- * 2^18 (deflate of zero-run codes of up to 255 coefficients).  0 means no bound is known. */
+ * 2^16 (a flat 8×8 block of halves, 128 bytes, is a DC value and an end-of-block code, 4 bytes,
+ * then deflated: 33,000).  0 means no bound is known. */
 static double exr_max_expansion(int c)
 {
     switch (c) {
@@ -89,7 +90,7 @@ static double exr_max_expansion(int c)
     case EXR_COMPRESSION_B44A: return 11;
     case EXR_COMPRESSION_PIZ: return 512;
     case EXR_COMPRESSION_DWAA:
-    case EXR_COMPRESSION_DWAB: return 262144;
+    case EXR_COMPRESSION_DWAB: return 65536;
     default: return 0;
     }
 }
