@@ -1,6 +1,10 @@
 /* test_brdf.c — BRDF models of format/scene/brdf.c against brute-force hemisphere quadrature
  * (white-furnace / energy integrals), closed forms at chosen angles, reciprocity on random
- * direction pairs, spec parsing and the MERL ABC table of ../shared/data. */
+ * direction pairs, spec parsing and the MERL ABC table of ../shared/data.
+ *
+ * The closed-form checks at 1e-14 / 1e-15 compare a handful of libm calls (pow, cos) with the
+ * same formula written out: a few ulps of values below 1, far above the ulp by which glibc's
+ * FMA and baseline variants can differ, so they hold on every x86-64 CPU. */
 #include "tests/harness.h"
 
 #include "triwave/scene.h"

@@ -1,7 +1,10 @@
 /* test_family.c — wavelet families against independent references: the PyWavelets source
  * digits checked in under tests/data/pywt_filters/, pywt's runtime rec_lo/rec_hi and
  * vanishing_moments_psi (tests/data/pywt/filters.txt, scripts/gen_pywt_reference.py), and
- * every failure path of custom filter files with its message. */
+ * every failure path of custom filter files with its message.
+ *
+ * The 2e-16…1e-14 tolerances compare filter digits parsed by strtod (correctly rounded) and
+ * short scalar sums of them: no BLAS, vector kernel or libm call, the same bits on every CPU. */
 #include <unistd.h>
 
 #include "harness.h"

@@ -316,7 +316,9 @@ static void test_haar_merge(uint64_t *st, unsigned L, int kinds)
                 }
                 if (kind >= 7)
                     CHECK(got[0] == 0 && got[1] == 0 && got[2] == 0, "kind %d gives exactly 0", kind);
-                if (kind == 5) /* φ0 only: V0 ρ0 L0 on the shared face */
+                /* φ0 only: V0 ρ0 L0 on the shared face, one product of three factors in every
+                 * kernel (FMA or not: ≤ 2 roundings, 2.2e-16 relative), hence 1e-15 */
+                if (kind == 5)
                     CHECK_NEAR(got[0], (double)0.8f * (double)0.6f * light.coef[3 * fa * n2], 1e-15, "φ0 only");
             }
         }

@@ -1,7 +1,12 @@
 /* test_sphere.c — tests of the sphere domains (format/basis/sphere.c) against independent
  * references: the closed value 4π, a transcription of OpenEXR's CubeMap pixel-position code
  * (ImfEnvmap.cpp), finite-difference Jacobians of the mapping, and seeded Monte Carlo area
- * estimates with a stated bound of 4.5 standard errors. */
+ * estimates with a stated bound of 4.5 standard errors.
+ *
+ * Tolerances of 1e-15 and 1e-14 below apply to a few libm calls (atan2, sqrt, sin, cos) on
+ * values of magnitude ≤ 2.1: glibc's FMA and baseline variants differ by at most an ulp per
+ * call (≤ 4.4e-16 here), so they hold on every x86-64 CPU (`make check-portable` runs them on
+ * the baseline variants). */
 #include "tests/harness.h"
 #include "triwave/sphere.h"
 

@@ -6,7 +6,11 @@
  * (a hash of the canonical index triple, computed here by plain sorting), writes its
  * canonical part, and compares every lookup and every iterated entry with the formula;
  * face indices are split with the wavelet module's tw_basis2_decode, not the tensor code's.
- * TW_WRITE_GOLDEN=1 rewrites tests/data/golden/haar_L2.tw from haar_L2.txt. */
+ * TW_WRITE_GOLDEN=1 rewrites tests/data/golden/haar_L2.tw from haar_L2.txt.
+ *
+ * Exact comparisons and the 1e-15 bound on separable products are CPU-independent: stored
+ * values come back bit for bit (or as (double)(float) for f32), and a separable lookup is one
+ * rounded product of two stored doubles, as in the formula here. */
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
