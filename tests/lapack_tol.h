@@ -10,8 +10,8 @@
  *
  *   - u = 2^-53 (unit roundoff); √n · u is the backward error of LU with partial pivoting
  *     under the usual model of independent roundings in its n-term dot products (Higham,
- *     "Accuracy and Stability of Numerical Algorithms", 2nd ed., §2.8 and §9.3; the growth
- *     factor of these diagonally dominated refinement systems is 1);
+ *     "Accuracy and Stability of Numerical Algorithms", 2nd ed., §2.8 and §9.3), taking the
+ *     pivot growth factor as O(1), as it is in practice for partial pivoting (§9.4);
  *   - 1/rcond is dgecon's estimate of κ₁(A); the estimate is a lower bound, in practice within
  *     a factor 3 of κ₁ (Higham §15.3), hence the 4;
  *   - the factor 2 covers two machines each within the bound of the exact answer.

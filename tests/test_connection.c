@@ -114,8 +114,9 @@ static void check_against_cascade(const filt *a, const filt *b, const filt *c, d
     CHECK(worst < tol, "%s,%s,%s: max deviation from cascade quadrature %g >= %g", a->name,
           b->name, c->name, worst, tol);
     /* Σ Λ = 1 is row 0 of the solved system, so it holds to the residual of the solve, not to
-     * its forward error: |Σ Λ − 1| ≤ n·u·Σ|Λ| (γ_n bound of the LU's row residual, Higham
-     * Thm 9.4, with a growth factor of 1), plus the same again for this n-term sum. */
+     * its forward error: |Σ Λ − 1| ≤ n·u·Σ|Λ| (the γ_n bound of an LU solve's row residual,
+     * Higham Thm 9.4, with the pivot growth taken as O(1) as in tests/lapack_tol.h), plus the
+     * same again for this n-term sum. */
     double pu_tol = 2.0 * (double)cc.unknowns * (DBL_EPSILON / 2) * abs_sum;
     CHECK(fabs(sum - 1.0) <= pu_tol, "%s,%s,%s partition of unity: |sum - 1| = %g > %g", a->name,
           b->name, c->name, fabs(sum - 1.0), pu_tol);
