@@ -298,6 +298,7 @@ static int dwt_use_avx2(void)
 #endif
 }
 
+/* Returns the block kernel's name; see dwt_internal.h. */
 const char *tw_dwt_kernel(void)
 {
     return dwt_use_avx2() ? "avx2" : "portable";

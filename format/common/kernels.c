@@ -22,12 +22,14 @@ static void tw_kernels_read(void)
                     "CPU's best kernels (auto)\n", v);
 }
 
+/* Returns 1 under TW_KERNELS=portable; see kernels_internal.h. */
 int tw_kernels_portable(void)
 {
     pthread_once(&tw_kernels_once, tw_kernels_read);
     return tw_kernels_pinned;
 }
 
+/* Returns "portable" or "auto"; see kernels_internal.h. */
 const char *tw_kernels_setting(void)
 {
     return tw_kernels_portable() ? "portable" : "auto";
