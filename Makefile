@@ -66,7 +66,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-exports check-examples check-run demo bench asan fuzz install uninstall clean
+.PHONY: all deps check check-exports check-portable check-examples check-run demo bench asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -187,6 +187,12 @@ check-exports: $(LIB_SO)
 	@if nm $(LIB_SO) | grep -E ' (tw_cli_|tw_progress_|tw_now_seconds)'; then \
 	  echo "FAIL libtriwave.so contains the CLI helpers above (they belong in libtwcli.a)"; \
 	  exit 1; fi
+
+# The same test programs as on another x86-64 CPU: every dispatched kernel portable
+# (TW_KERNELS=portable), another OpenBLAS core type, glibc's libm without AVX2/FMA
+# (scripts/run_tests.sh --portable says which).
+check-portable: all $(TEST_BIN)
+	@B=$(B) sh scripts/run_tests.sh --portable $(TEST_BIN)
 
 # docs/examples/ compiled the way a user would: against a staged `make install` through
 # pkg-config, then run on the golden Haar tensor (exact answer known).

@@ -23,7 +23,8 @@ void tw_contracted_eval_with(int kernel, const tw_contracted *m, const uint32_t 
                              const float *vv, size_t nv, const uint32_t *ri, const float *rv,
                              size_t nr, double out[3]);
 
-/* Returns the name of the kernel tw_contracted_eval runs on this CPU ("avx2" or "portable"). */
+/* Returns the name of the kernel tw_contracted_eval runs ("avx2" or "portable"): the CPU's
+ * best, or "portable" when TW_KERNELS=portable (format/common/kernels_internal.h). */
 const char *tw_bilinear_kernel(void);
 
 #endif
