@@ -251,139 +251,172 @@ static const char *flag_value(int argc, char **argv, int *i)
     return argv[++*i];
 }
 
-/* Runs twgen scene; returns the exit status. */
-int twgen_cmd_scene(int argc, char **argv)
+/* Parsed flags of twgen scene. */
+typedef struct scene_args {
+    tw_scene_info in;          /* bake settings, filled from the flags */
+    const char *mesh;          /* MESH */
+    const char *out;           /* -o */
+    const char *brdf;          /* --brdf spec */
+    const char *merl;          /* --merl-table, or NULL */
+    int quiet, verbose, json;  /* output switches */
+    int ref_set;               /* --reference-level given */
+    long ref_level;            /* its value */
+    long threads;              /* --threads */
+    scene_views views;         /* --camera / --cameras views, in order */
+} scene_args;
+
+/* Applies flag f with value v to *a; returns TW_EXIT_OK or the exit status after printing a
+ * message naming the flag. */
+static int scene_flag(scene_args *a, const char *f, const char *v)
 {
-    tw_scene_info in;
-    tw_scene_info_defaults(&in);
-    in.seed = 1;
-    in.chunk_vertices = 0;
-    in.domain.level = 5;
-    const char *mesh_path = NULL, *out = NULL, *brdf = "lambert", *merl = NULL;
-    int quiet = 0, verbose = 0, json = 0, ref_set = 0;
-    static scene_views views;
-    views.n = 0;
-    long threads = 0, lv;
+    long lv;
     double dv;
-    long ref_level = 0;
+    if (!strcmp(f, "-o") || !strcmp(f, "--output")) {
+        a->out = v;
+    } else if (!strcmp(f, "--domain")) {
+        tw_error e;
+        if (tw_domain_kind_parse(v, &a->in.domain.kind, &e) != TW_OK) {
+            fprintf(stderr, "%s: --domain: %s\n", SCENE_PROG, e.message);
+            return TW_EXIT_USAGE;
+        }
+    } else if (!strcmp(f, "--res")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 1, 1024, &lv)) return TW_EXIT_USAGE;
+        if (lv & (lv - 1)) {
+            fprintf(stderr, "%s: --res: %ld is not a power of two\n", SCENE_PROG, lv);
+            return TW_EXIT_USAGE;
+        }
+        a->in.domain.level = 0;
+        while ((1L << a->in.domain.level) < lv) a->in.domain.level++;
+    } else if (!strcmp(f, "--family-v") || !strcmp(f, "--family-rho")) {
+        if (strlen(v) >= TW_SCENE_FAMILY_MAX || !*v) {
+            fprintf(stderr, "%s: %s: name empty or too long\n", SCENE_PROG, f);
+            return TW_EXIT_USAGE;
+        }
+        strcpy(f[9] == 'v' ? a->in.family_v : a->in.family_rho, v);
+    } else if (!strcmp(f, "--brdf")) {
+        a->brdf = v;
+    } else if (!strcmp(f, "--merl-table")) {
+        a->merl = v;
+    } else if (!strcmp(f, "--camera")) {
+        if (views_add(&a->views, "--camera", v)) return TW_EXIT_USAGE;
+    } else if (!strcmp(f, "--cameras")) {
+        int rc = views_read_file(&a->views, v);
+        if (rc != TW_EXIT_OK) return rc;
+    } else if (!strcmp(f, "--keep") || !strcmp(f, "--keep-v") || !strcmp(f, "--keep-rho")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 1, 1L << 26, &lv)) return TW_EXIT_USAGE;
+        for (int s = 0; s < 2; s++)
+            if (f[6] == '\0' || (s == 0 && f[7] == 'v') || (s == 1 && f[7] == 'r'))
+                a->in.keep[s] = (tw_keep_policy){TW_KEEP_COUNT, (uint32_t)lv, 0.0};
+    } else if (!strcmp(f, "--keep-energy") || !strcmp(f, "--keep-energy-v") ||
+               !strcmp(f, "--keep-energy-rho")) {
+        if (tw_cli_parse_double(SCENE_PROG, f, v, 1e-12, 1.0, &dv)) return TW_EXIT_USAGE;
+        for (int s = 0; s < 2; s++)
+            if (f[13] == '\0' || (s == 0 && f[14] == 'v') || (s == 1 && f[14] == 'r'))
+                a->in.keep[s] = (tw_keep_policy){TW_KEEP_ENERGY, 0, dv};
+    } else if (!strcmp(f, "--rays-per-texel")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 1, 65536, &lv)) return TW_EXIT_USAGE;
+        long r = (long)floor(sqrt((double)lv) + 0.5);
+        if (r * r != lv) {
+            fprintf(stderr, "%s: --rays-per-texel: %ld is not a square number (1, 4, 9, "
+                    "16, ...)\n", SCENE_PROG, lv);
+            return TW_EXIT_USAGE;
+        }
+        a->in.rays_per_texel = (uint32_t)lv;
+    } else if (!strcmp(f, "--brdf-samples")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 1, 64, &lv)) return TW_EXIT_USAGE;
+        a->in.brdf_samples = (uint32_t)lv;
+    } else if (!strcmp(f, "--reference-level")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 0, 10, &a->ref_level)) return TW_EXIT_USAGE;
+        a->ref_set = 1;
+    } else if (!strcmp(f, "--ray-offset")) {
+        if (tw_cli_parse_double(SCENE_PROG, f, v, 1e-12, 1e12, &a->in.ray_offset))
+            return TW_EXIT_USAGE;
+    } else if (!strcmp(f, "--seed")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 0, 0x7FFFFFFFFFFFFFFFL, &lv)) return TW_EXIT_USAGE;
+        a->in.seed = (uint64_t)lv;
+    } else if (!strcmp(f, "--chunk-vertices")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 1, 1L << 24, &lv)) return TW_EXIT_USAGE;
+        a->in.chunk_vertices = (uint32_t)lv;
+    } else if (!strcmp(f, "--threads")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 0, 1024, &a->threads)) return TW_EXIT_USAGE;
+    } else {
+        fprintf(stderr, "%s: unknown option '%s' (see --help)\n", SCENE_PROG, f);
+        return TW_EXIT_USAGE;
+    }
+    return TW_EXIT_OK;
+}
+
+/* Parses argv into *a (defaults first); returns TW_EXIT_OK, -1 after printing --help, or
+ * the exit status. */
+static int scene_parse(int argc, char **argv, scene_args *a)
+{
+    tw_scene_info_defaults(&a->in);
+    a->in.seed = 1;
+    a->in.chunk_vertices = 0;
+    a->in.domain.level = 5;
+    a->mesh = a->out = a->merl = NULL;
+    a->brdf = "lambert";
+    a->quiet = a->verbose = a->json = a->ref_set = 0;
+    a->ref_level = a->threads = 0;
+    a->views.n = 0;
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v;
-        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+        const char *f = argv[i], *v;
+        if (!strcmp(f, "-h") || !strcmp(f, "--help")) {
             scene_usage(stdout);
-            return TW_EXIT_OK;
-        } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
-            quiet = 1;
-        } else if (!strcmp(a, "-v") || !strcmp(a, "--verbose")) {
-            verbose = 1;
-        } else if (!strcmp(a, "--json")) {
-            json = 1;
-        } else if (a[0] == '-' && a[1] != '\0') {
+            return -1;
+        } else if (!strcmp(f, "-q") || !strcmp(f, "--quiet")) {
+            a->quiet = 1;
+        } else if (!strcmp(f, "-v") || !strcmp(f, "--verbose")) {
+            a->verbose = 1;
+        } else if (!strcmp(f, "--json")) {
+            a->json = 1;
+        } else if (f[0] == '-' && f[1] != '\0') {
             if (!(v = flag_value(argc, argv, &i))) return TW_EXIT_USAGE;
-            if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
-                out = v;
-            } else if (!strcmp(a, "--domain")) {
-                tw_error e;
-                if (tw_domain_kind_parse(v, &in.domain.kind, &e) != TW_OK) {
-                    fprintf(stderr, "%s: --domain: %s\n", SCENE_PROG, e.message);
-                    return TW_EXIT_USAGE;
-                }
-            } else if (!strcmp(a, "--res")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 1024, &lv)) return TW_EXIT_USAGE;
-                if (lv & (lv - 1)) {
-                    fprintf(stderr, "%s: --res: %ld is not a power of two\n", SCENE_PROG, lv);
-                    return TW_EXIT_USAGE;
-                }
-                in.domain.level = 0;
-                while ((1L << in.domain.level) < lv) in.domain.level++;
-            } else if (!strcmp(a, "--family-v") || !strcmp(a, "--family-rho")) {
-                if (strlen(v) >= TW_SCENE_FAMILY_MAX || !*v) {
-                    fprintf(stderr, "%s: %s: name empty or too long\n", SCENE_PROG, a);
-                    return TW_EXIT_USAGE;
-                }
-                strcpy(a[9] == 'v' ? in.family_v : in.family_rho, v);
-            } else if (!strcmp(a, "--brdf")) {
-                brdf = v;
-            } else if (!strcmp(a, "--merl-table")) {
-                merl = v;
-            } else if (!strcmp(a, "--camera")) {
-                if (views_add(&views, "--camera", v)) return TW_EXIT_USAGE;
-            } else if (!strcmp(a, "--cameras")) {
-                int rc = views_read_file(&views, v);
-                if (rc != TW_EXIT_OK) return rc;
-            } else if (!strcmp(a, "--keep") || !strcmp(a, "--keep-v") || !strcmp(a, "--keep-rho")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 1L << 26, &lv)) return TW_EXIT_USAGE;
-                for (int s = 0; s < 2; s++)
-                    if (a[6] == '\0' || (s == 0 && a[7] == 'v') || (s == 1 && a[7] == 'r'))
-                        in.keep[s] = (tw_keep_policy){TW_KEEP_COUNT, (uint32_t)lv, 0.0};
-            } else if (!strcmp(a, "--keep-energy") || !strcmp(a, "--keep-energy-v") ||
-                       !strcmp(a, "--keep-energy-rho")) {
-                if (tw_cli_parse_double(SCENE_PROG, a, v, 1e-12, 1.0, &dv)) return TW_EXIT_USAGE;
-                for (int s = 0; s < 2; s++)
-                    if (a[13] == '\0' || (s == 0 && a[14] == 'v') || (s == 1 && a[14] == 'r'))
-                        in.keep[s] = (tw_keep_policy){TW_KEEP_ENERGY, 0, dv};
-            } else if (!strcmp(a, "--rays-per-texel")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 65536, &lv)) return TW_EXIT_USAGE;
-                long r = (long)floor(sqrt((double)lv) + 0.5);
-                if (r * r != lv) {
-                    fprintf(stderr, "%s: --rays-per-texel: %ld is not a square number (1, 4, 9, "
-                            "16, ...)\n", SCENE_PROG, lv);
-                    return TW_EXIT_USAGE;
-                }
-                in.rays_per_texel = (uint32_t)lv;
-            } else if (!strcmp(a, "--brdf-samples")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 64, &lv)) return TW_EXIT_USAGE;
-                in.brdf_samples = (uint32_t)lv;
-            } else if (!strcmp(a, "--reference-level")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 0, 10, &ref_level)) return TW_EXIT_USAGE;
-                ref_set = 1;
-            } else if (!strcmp(a, "--ray-offset")) {
-                if (tw_cli_parse_double(SCENE_PROG, a, v, 1e-12, 1e12, &in.ray_offset))
-                    return TW_EXIT_USAGE;
-            } else if (!strcmp(a, "--seed")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 0, 0x7FFFFFFFFFFFFFFFL, &lv)) return TW_EXIT_USAGE;
-                in.seed = (uint64_t)lv;
-            } else if (!strcmp(a, "--chunk-vertices")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 1, 1L << 24, &lv)) return TW_EXIT_USAGE;
-                in.chunk_vertices = (uint32_t)lv;
-            } else if (!strcmp(a, "--threads")) {
-                if (tw_cli_parse_long(SCENE_PROG, a, v, 0, 1024, &threads)) return TW_EXIT_USAGE;
-            } else {
-                fprintf(stderr, "%s: unknown option '%s' (see --help)\n", SCENE_PROG, a);
-                return TW_EXIT_USAGE;
-            }
-        } else if (!mesh_path) {
-            mesh_path = a;
+            int rc = scene_flag(a, f, v);
+            if (rc != TW_EXIT_OK) return rc;
+        } else if (!a->mesh) {
+            a->mesh = f;
         } else {
-            fprintf(stderr, "%s: unexpected argument '%s' (one mesh only)\n", SCENE_PROG, a);
+            fprintf(stderr, "%s: unexpected argument '%s' (one mesh only)\n", SCENE_PROG, f);
             return TW_EXIT_USAGE;
         }
     }
-    if (!mesh_path || !out) {
-        fprintf(stderr, "%s: %s missing\n", SCENE_PROG, !mesh_path ? "MESH" : "-o OUT.tws");
+    if (!a->mesh || !a->out) {
+        fprintf(stderr, "%s: %s missing\n", SCENE_PROG, !a->mesh ? "MESH" : "-o OUT.tws");
         scene_usage(stderr);
         return TW_EXIT_USAGE;
     }
-    if (!ref_set) ref_level = in.domain.level + 1 <= 10 ? in.domain.level + 1 : 0;
-    if (ref_level != 0 && (unsigned)ref_level <= in.domain.level) {
+    return TW_EXIT_OK;
+}
+
+/* Checks the reference level, both families and the BRDF (finding the MERL table for a merl
+ * spec) before the mesh is read or anything is written; returns TW_EXIT_OK or the exit
+ * status after printing what was wrong. */
+static int scene_check(scene_args *a)
+{
+    tw_scene_info *in = &a->in;
+    if (!a->ref_set) a->ref_level = in->domain.level + 1 <= 10 ? in->domain.level + 1 : 0;
+    if (a->ref_level != 0 && (unsigned)a->ref_level <= in->domain.level) {
         fprintf(stderr, "%s: --reference-level: %ld must be 0 or greater than the level %u of "
-                "--res %u\n", SCENE_PROG, ref_level, in.domain.level, 1u << in.domain.level);
+                "--res %u\n", SCENE_PROG, a->ref_level, in->domain.level, 1u << in->domain.level);
         return TW_EXIT_USAGE;
     }
-    in.reference_level = (unsigned)ref_level;
-    tw_error e;
-    if (twgen_family_arg_check(SCENE_PROG, "--family-v", in.family_v) ||
-        twgen_family_arg_check(SCENE_PROG, "--family-rho", in.family_rho))
+    in->reference_level = (unsigned)a->ref_level;
+    if (twgen_family_arg_check(SCENE_PROG, "--family-v", in->family_v) ||
+        twgen_family_arg_check(SCENE_PROG, "--family-rho", in->family_rho))
         return TW_EXIT_USAGE;
     char merl_buf[4096], tried[8192];
-    const char *table = twgen_merl_table_find(merl, merl_buf, sizeof merl_buf, tried, sizeof tried);
+    const char *table = twgen_merl_table_find(a->merl, merl_buf, sizeof merl_buf, tried,
+                                              sizeof tried);
     /* without a table, an empty one tells a malformed merl spec (usage) from a missing table:
      * only a well-formed spec gets as far as looking its material up */
-    tw_result r = tw_brdf_parse(brdf, table ? table : "/dev/null", &in.brdf, &e);
-    int is_merl = !strncmp(brdf, "merl:", 5);
+    tw_error e;
+    tw_result r = tw_brdf_parse(a->brdf, table ? table : "/dev/null", &in->brdf, &e);
+    int is_merl = !strncmp(a->brdf, "merl:", 5);
     if (r != TW_OK && is_merl && ((!table && r == TW_ERR_NOT_FOUND) || (table && r == TW_ERR_IO))) {
         if (table) fprintf(stderr, "%s: --brdf: %s\n", SCENE_PROG, e.message);
         else fprintf(stderr, "%s: --brdf %s: no MERL ABC fit table found (tried %s)\n",
-                     SCENE_PROG, brdf, tried);
+                     SCENE_PROG, a->brdf, tried);
         fprintf(stderr, "%s: the table is data/brdf/%s in the triwave sources (`make install` "
                 "copies it to PREFIX/share/triwave/brdf/); give it with --merl-table PATH or "
                 "TW_MERL_TABLE=PATH\n", SCENE_PROG, TW_MERL_TABLE_FILE);
@@ -391,66 +424,51 @@ int twgen_cmd_scene(int argc, char **argv)
     }
     if (r != TW_OK) {
         fprintf(stderr, "%s: --brdf: %s\n", SCENE_PROG, e.message);
-        return r == TW_ERR_INVALID_ARGUMENT || r == TW_ERR_NOT_FOUND ? TW_EXIT_USAGE : TW_EXIT_FAILURE;
+        return r == TW_ERR_INVALID_ARGUMENT || r == TW_ERR_NOT_FOUND ? TW_EXIT_USAGE
+                                                                      : TW_EXIT_FAILURE;
     }
-    tw_mesh mesh;
-    r = tw_mesh_load(mesh_path, &mesh, &e);
-    if (r != TW_OK) {
-        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
-        return TW_EXIT_FAILURE;
-    }
+    return TW_EXIT_OK;
+}
+
+/* Without a --camera, places view 0 at the bounding-box centre's +Z side (1.5 diagonals
+ * away, a little above); then copies view 0 into the info's camera and names the source. */
+static void scene_views_finish(scene_args *a, const tw_mesh *mesh)
+{
     double lo[3], hi[3], diag = 0;
-    tw_mesh_bounds(&mesh, lo, hi);
-    for (int a = 0; a < 3; a++) diag += (hi[a] - lo[a]) * (hi[a] - lo[a]);
+    tw_mesh_bounds(mesh, lo, hi);
+    for (int k = 0; k < 3; k++) diag += (hi[k] - lo[k]) * (hi[k] - lo[k]);
     diag = sqrt(diag);
-    if (views.n == 0) {
-        views.v[0] = (tw_scene_view){.up = {0.0, 1.0, 0.0}, .fov_deg = 45.0};
-        for (int a = 0; a < 3; a++) {
-            views.v[0].target[a] = 0.5 * (lo[a] + hi[a]);
-            views.v[0].eye[a] = views.v[0].target[a] + (a == 2 ? 1.5 * diag : a == 1 ? 0.2 * diag : 0.0);
+    scene_views *vs = &a->views;
+    if (vs->n == 0) {
+        vs->v[0] = (tw_scene_view){.up = {0.0, 1.0, 0.0}, .fov_deg = 45.0};
+        for (int k = 0; k < 3; k++) {
+            vs->v[0].target[k] = 0.5 * (lo[k] + hi[k]);
+            vs->v[0].eye[k] = vs->v[0].target[k] + (k == 2 ? 1.5 * diag : k == 1 ? 0.2 * diag : 0.0);
         }
-        views.n = 1;
+        vs->n = 1;
     }
-    memcpy(in.eye, views.v[0].eye, sizeof in.eye);
-    memcpy(in.target, views.v[0].target, sizeof in.target);
-    memcpy(in.up, views.v[0].up, sizeof in.up);
-    in.fov_deg = views.v[0].fov_deg;
-    snprintf(in.source, sizeof in.source, "%s", mesh_path);
-    tw_bake *b;
-    r = tw_bake_create(&mesh, &in, &b, &e);
-    if (r == TW_OK && (r = tw_bake_set_views(b, views.v, views.n, &e)) != TW_OK) tw_bake_destroy(b);
-    if (r != TW_OK) {
-        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
-        tw_mesh_free(&mesh);
-        return TW_EXIT_FAILURE;
-    }
-    const tw_scene_info *ei = tw_bake_info(b);
-    if (verbose && !quiet)
-        fprintf(stderr, "%s: %u vertices, %u triangles, %s %ux%u, V %s, rho %s, brdf %s, "
-                "%u rays/texel, reference level %u, offset %g, chunks of %u\n", SCENE_PROG,
-                mesh.vertex_count, mesh.triangle_count, tw_domain_kind_name(ei->domain.kind),
-                1u << ei->domain.level, 1u << ei->domain.level, ei->family_v, ei->family_rho,
-                ei->brdf.spec, ei->rays_per_texel, ei->reference_level, ei->ray_offset,
-                ei->chunk_vertices);
-    static tw_bake_stats st;
-    unsigned nt = tw_cli_threads(threads);
-    r = tw_bake_run(b, out, nt, quiet || json, &st, &e);
-    if (r != TW_OK) {
-        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
-        tw_bake_destroy(b);
-        tw_mesh_free(&mesh);
-        return TW_EXIT_FAILURE;
-    }
+    memcpy(a->in.eye, vs->v[0].eye, sizeof a->in.eye);
+    memcpy(a->in.target, vs->v[0].target, sizeof a->in.target);
+    memcpy(a->in.up, vs->v[0].up, sizeof a->in.up);
+    a->in.fov_deg = vs->v[0].fov_deg;
+    snprintf(a->in.source, sizeof a->in.source, "%s", a->mesh);
+}
+
+/* Prints the bake's summary: JSON on stdout with --json, else text unless -q. */
+static void scene_report(const scene_args *a, const tw_mesh *mesh, const tw_scene_info *ei,
+                         const tw_bake_stats *st, unsigned nt)
+{
     struct stat sb;
-    long long size = stat(out, &sb) == 0 ? (long long)sb.st_size : -1;
-    double rps = st.seconds_trace > 0 ? st.rays_cast / st.seconds_trace : 0;
-    if (json) {
+    long long size = stat(a->out, &sb) == 0 ? (long long)sb.st_size : -1;
+    double rps = st->seconds_trace > 0 ? st->rays_cast / st->seconds_trace : 0;
+    unsigned nv = mesh->vertex_count;
+    if (a->json) {
         printf("{\"output\": ");
-        tw_cli_json_string(stdout, out, 0);
+        tw_cli_json_string(stdout, a->out, 0);
         printf(", \"mesh\": ");
-        tw_cli_json_string(stdout, mesh_path, 0);
+        tw_cli_json_string(stdout, a->mesh, 0);
         printf(", \"vertices\": %u, \"triangles\": %u, \"domain\": \"%s\", \"res\": %u, "
-               "\"family_v\": ", mesh.vertex_count, mesh.triangle_count,
+               "\"family_v\": ", nv, mesh->triangle_count,
                tw_domain_kind_name(ei->domain.kind), 1u << ei->domain.level);
         tw_cli_json_string(stdout, ei->family_v, 0);
         printf(", \"family_rho\": ");
@@ -464,27 +482,67 @@ int twgen_cmd_scene(int argc, char **argv)
                "\"kept_energy_v_mean\": %.9g, \"kept_energy_v_min\": %.9g, "
                "\"kept_energy_rho_mean\": %.9g, \"kept_energy_rho_min\": %.9g, \"bytes\": %lld",
                ei->rays_per_texel, ei->reference_level, ei->ray_offset, nt,
-               (unsigned long long)st.rays_cast, (unsigned long long)st.rays_escaped,
-               (unsigned long long)st.rays_blocked_horizon, st.seconds_trace, rps,
-               st.seconds_total, (unsigned long long)st.nnz[0], (unsigned long long)st.nnz[1],
-               st.kept_energy_mean[0], st.kept_energy_min[0], st.kept_energy_mean[1],
-               st.kept_energy_min[1], size);
-        views_json(views.v, &st, mesh.vertex_count);
+               (unsigned long long)st->rays_cast, (unsigned long long)st->rays_escaped,
+               (unsigned long long)st->rays_blocked_horizon, st->seconds_trace, rps,
+               st->seconds_total, (unsigned long long)st->nnz[0], (unsigned long long)st->nnz[1],
+               st->kept_energy_mean[0], st->kept_energy_min[0], st->kept_energy_mean[1],
+               st->kept_energy_min[1], size);
+        views_json(a->views.v, st, nv);
         printf("}\n");
-    } else if (!quiet) {
-        printf("%s: %u vertices, %llu rays traced in %.2f s (%.2f Mrays/s, %u threads), %.2f s "
-               "total\n", out, mesh.vertex_count, (unsigned long long)st.rays_cast,
-               st.seconds_trace, rps * 1e-6, nt, st.seconds_total);
-        printf("  V (%s): %llu coefficients (%.1f/vertex), kept energy mean %.6f min %.6f\n",
-               ei->family_v, (unsigned long long)st.nnz[0], (double)st.nnz[0] / mesh.vertex_count,
-               st.kept_energy_mean[0], st.kept_energy_min[0]);
-        printf("  rho (%s, %s): %llu coefficients (%.1f/vertex), kept energy mean %.6f min %.6f\n",
-               ei->family_rho, ei->brdf.spec, (unsigned long long)st.nnz[1],
-               (double)st.nnz[1] / mesh.vertex_count, st.kept_energy_mean[1], st.kept_energy_min[1]);
-        if (views.n > 1) views_text(views.v, &st, mesh.vertex_count);
-        printf("  file: %lld bytes\n", size);
+        return;
     }
+    if (a->quiet) return;
+    printf("%s: %u vertices, %llu rays traced in %.2f s (%.2f Mrays/s, %u threads), %.2f s "
+           "total\n", a->out, nv, (unsigned long long)st->rays_cast, st->seconds_trace,
+           rps * 1e-6, nt, st->seconds_total);
+    printf("  V (%s): %llu coefficients (%.1f/vertex), kept energy mean %.6f min %.6f\n",
+           ei->family_v, (unsigned long long)st->nnz[0], (double)st->nnz[0] / nv,
+           st->kept_energy_mean[0], st->kept_energy_min[0]);
+    printf("  rho (%s, %s): %llu coefficients (%.1f/vertex), kept energy mean %.6f min %.6f\n",
+           ei->family_rho, ei->brdf.spec, (unsigned long long)st->nnz[1],
+           (double)st->nnz[1] / nv, st->kept_energy_mean[1], st->kept_energy_min[1]);
+    if (a->views.n > 1) views_text(a->views.v, st, nv);
+    printf("  file: %lld bytes\n", size);
+}
+
+/* Runs twgen scene; returns the exit status. */
+int twgen_cmd_scene(int argc, char **argv)
+{
+    static scene_args a;
+    int rc = scene_parse(argc, argv, &a);
+    if (rc < 0) return TW_EXIT_OK;
+    if (rc == TW_EXIT_OK) rc = scene_check(&a);
+    if (rc != TW_EXIT_OK) return rc;
+    tw_error e;
+    tw_mesh mesh;
+    if (tw_mesh_load(a.mesh, &mesh, &e) != TW_OK) {
+        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
+        return TW_EXIT_FAILURE;
+    }
+    scene_views_finish(&a, &mesh);
+    tw_bake *b;
+    tw_result r = tw_bake_create(&mesh, &a.in, &b, &e);
+    if (r == TW_OK && (r = tw_bake_set_views(b, a.views.v, a.views.n, &e)) != TW_OK)
+        tw_bake_destroy(b);
+    if (r != TW_OK) {
+        fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
+        tw_mesh_free(&mesh);
+        return TW_EXIT_FAILURE;
+    }
+    const tw_scene_info *ei = tw_bake_info(b);
+    if (a.verbose && !a.quiet)
+        fprintf(stderr, "%s: %u vertices, %u triangles, %s %ux%u, V %s, rho %s, brdf %s, "
+                "%u rays/texel, reference level %u, offset %g, chunks of %u\n", SCENE_PROG,
+                mesh.vertex_count, mesh.triangle_count, tw_domain_kind_name(ei->domain.kind),
+                1u << ei->domain.level, 1u << ei->domain.level, ei->family_v, ei->family_rho,
+                ei->brdf.spec, ei->rays_per_texel, ei->reference_level, ei->ray_offset,
+                ei->chunk_vertices);
+    static tw_bake_stats st;
+    unsigned nt = tw_cli_threads(a.threads);
+    r = tw_bake_run(b, a.out, nt, a.quiet || a.json, &st, &e);
+    if (r != TW_OK) fprintf(stderr, "%s: %s\n", SCENE_PROG, e.message);
+    else scene_report(&a, &mesh, ei, &st, nt);
     tw_bake_destroy(b);
     tw_mesh_free(&mesh);
-    return TW_EXIT_OK;
+    return r == TW_OK ? TW_EXIT_OK : TW_EXIT_FAILURE;
 }
