@@ -13,7 +13,9 @@
  * aspect ratio.  Axes and pixel-centre conventions: docs/CONVENTIONS.md, "Sphere domains".
  * Resampling into a sphere domain is area-weighted and preserves ∫ L dω.
  *
- * Writing: EXR (OpenEXRCore, RGB half or float, ZIP), PNG (stb_image_write, tone-mapped:
+ * An RGBA EXR's alpha is kept beside the colours (tw_image.alpha), never applied to them.
+ *
+ * Writing: EXR (OpenEXRCore, RGB or RGBA, half or float, ZIP), PNG (stb_image_write, tone-mapped:
  * exposure then the sRGB OETF, 8-bit), PFM (PF, little-endian).  Every output goes through a
  * temporary file and rename (format/common/atomic_internal.h): no partial output file ever
  * appears under the final name. */
@@ -42,6 +44,10 @@ typedef struct tw_image {
     int source_channels;     /* channels used from the file: 1 (Y / Pf), 3 or 4 (RGBA) */
     char format[8];          /* "exr", "hdr" or "pfm" */
     size_t clamped;          /* negative values clamped to 0 (clamp_negative only) */
+    float *alpha;            /* width·height floats, pixel (x, y) at alpha[y·width + x]: the
+                                EXR's A channel when the file has R, G, B and A
+                                (source_channels 4), not validated; NULL for every other
+                                image (HDR, PFM, Y, RGB, and images not read from a file) */
 } tw_image;
 
 /* Options for reading; zero-initialize for the defaults. */
@@ -72,7 +78,7 @@ typedef struct tw_resample_stats {
 tw_result tw_image_read(const char *path, const tw_image_read_options *opt, tw_image *img,
                         tw_error *err);
 
-/* Frees the pixels of img and zeroes it; accepts NULL and an empty image. */
+/* Frees the pixels (and alpha) of img and zeroes it; accepts NULL and an empty image. */
 void tw_image_free(tw_image *img);
 
 /* Reads an environment map: tw_image_read, then resolves img->layout (EXR envmap attribute;
@@ -128,6 +134,11 @@ tw_result tw_envmap_domain_image(const tw_domain *d, const double *rgb, tw_image
  * (and the envmap attribute when layout is LATLONG or CUBE).  TW_ERR_IO on failure. */
 tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int height,
                              tw_exr_pixel pixel, tw_envmap_layout layout, tw_error *err);
+
+/* Writes rgb and alpha (width·height floats, row 0 at the top) as an RGBA EXR with ZIP
+ * compression; alpha NULL is tw_image_write_exr.  TW_ERR_IO on failure. */
+tw_result tw_image_write_exr_rgba(const char *path, const float *rgb, const float *alpha,
+                                  int width, int height, tw_exr_pixel pixel, tw_error *err);
 
 /* Writes rgb as an 8-bit sRGB PNG: value v becomes OETF(clamp(v·2^exposure, 0, 1)) with the
  * sRGB OETF (12.92·v below 0.0031308, else 1.055·v^(1/2.4) − 0.055), rounded to 0..255. */

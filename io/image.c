@@ -44,6 +44,7 @@ void tw_image_free(tw_image *img)
 {
     if (!img) return;
     free(img->rgb);
+    free(img->alpha);
     memset(img, 0, sizeof *img);
 }
 

@@ -1,13 +1,13 @@
 /* image_exr.c — OpenEXR input and output through OpenEXRCore's C API only.
  *
  * Reading: part 0 of the file, scanline or tiled (level 0 of mip/rip-maps), channels R,G,B
- * (A ignored) or Y, any pixel type (half/float decode to float; uint is decoded as uint32 and
+ * (and A into tw_image.alpha) or Y, any pixel type (half/float decode to float; uint is decoded as uint32 and
  * converted), any compression the library decodes.  The library's default stderr error
  * printer is replaced by a handler that keeps the last message per thread, so it becomes part
  * of our tw_error message instead.  Chunk reconstruction is disabled: a truncated or damaged
  * file is an error, never silently patched.
  *
- * Writing: one scanline part, RGB half or float, ZIP, through a custom write function onto
+ * Writing: one scanline part, RGB or RGBA, half or float, ZIP, through a custom write function onto
  * the temporary of format/common/atomic_internal.h, then fsync + rename. */
 #include <errno.h>
 #include <math.h>
@@ -95,6 +95,15 @@ static tw_result decode_chunk(exr_context_t ctxt, const char *path, tw_image *im
     for (int c = 0; c < dec->channel_count; c++) {
         exr_coding_channel_info_t *ch = &dec->channels[c];
         int s = slot_of(ch->channel_name, grey);
+        if (s < 0 && img->alpha && strcmp(ch->channel_name, "A") == 0) {
+            ch->decode_to_ptr = (uint8_t *)(img->alpha + (size_t)y0 * (size_t)img->width +
+                                            (size_t)x0);
+            ch->user_pixel_stride = (int32_t)sizeof(float);
+            ch->user_line_stride = (int32_t)sizeof(float) * img->width;
+            ch->user_bytes_per_element = 4;
+            ch->user_data_type = ch->data_type == EXR_PIXEL_UINT ? EXR_PIXEL_UINT : EXR_PIXEL_FLOAT;
+            continue;
+        }
         if (s < 0) {
             ch->decode_to_ptr = NULL;
             continue;
@@ -190,6 +199,14 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
     if (r != TW_OK) goto done;
     memset(img->rgb, 0, (size_t)img->width * (size_t)img->height * 3 * sizeof(float));
     img->source_channels = nused;
+    if (nused == 4) {
+        img->alpha = calloc((size_t)img->width * (size_t)img->height, sizeof *img->alpha);
+        if (!img->alpha) {
+            r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: cannot allocate the alpha channel",
+                             path);
+            goto done;
+        }
+    }
     /* The envmap attribute, if any. */
     exr_envmap_t em;
     rv = exr_attr_get_envmap(ctxt, 0, "envmap", &em);
@@ -247,6 +264,14 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
         if (slot_of(chl->entries[c].name.str, grey) >= 0 &&
             chl->entries[c].pixel_type == EXR_PIXEL_UINT)
             any_uint = 1;
+    for (int c = 0; img->alpha && c < chl->num_channels; c++)
+        if (strcmp(chl->entries[c].name.str, "A") == 0 &&
+            chl->entries[c].pixel_type == EXR_PIXEL_UINT)
+            for (size_t i = 0; i < (size_t)img->width * (size_t)img->height; i++) {
+                uint32_t u;
+                memcpy(&u, &img->alpha[i], 4);
+                img->alpha[i] = (float)u;
+            }
     if (any_uint) {
         size_t n = (size_t)img->width * (size_t)img->height;
         for (int c = 0; c < chl->num_channels; c++) {
@@ -297,9 +322,10 @@ static int64_t exr_write_to_temp(exr_const_context_t ctxt, void *userdata, const
     return (int64_t)sz;
 }
 
-/* Writes an RGB EXR via a temporary and rename; see envmap.h. */
-tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int height,
-                             tw_exr_pixel pixel, tw_envmap_layout layout, tw_error *err)
+/* Writes an RGB (alpha NULL) or RGBA EXR via a temporary and rename. */
+static tw_result exr_write(const char *path, const float *rgb, const float *alpha, int width,
+                           int height, tw_exr_pixel pixel, tw_envmap_layout layout,
+                           tw_error *err)
 {
     if (!rgb || width < 1 || height < 1 || (pixel != TW_EXR_HALF && pixel != TW_EXR_FLOAT))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: bad image for EXR output", path);
@@ -322,6 +348,8 @@ tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int 
     static const char *names[3] = {"R", "G", "B"};
     for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
         rv = exr_add_channel(ctxt, part, names[c], pt, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
+    if (rv == EXR_ERR_SUCCESS && alpha)
+        rv = exr_add_channel(ctxt, part, "A", pt, EXR_PERCEPTUALLY_LINEAR, 1, 1);
     if (rv == EXR_ERR_SUCCESS && layout != TW_ENVMAP_UNKNOWN)
         rv = exr_attr_set_envmap(ctxt, part, "envmap",
                                  layout == TW_ENVMAP_CUBE ? EXR_ENVMAP_CUBE : EXR_ENVMAP_LATLONG);
@@ -339,9 +367,16 @@ tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int 
         for (int c = 0; c < enc.channel_count; c++) {
             exr_coding_channel_info_t *ch = &enc.channels[c];
             int s = slot_of(ch->channel_name, 0);
-            ch->encode_from_ptr = (const uint8_t *)(rgb + 3 * (size_t)ci.start_y * (size_t)width + s);
-            ch->user_pixel_stride = 3 * (int32_t)sizeof(float);
-            ch->user_line_stride = 3 * (int32_t)sizeof(float) * width;
+            if (s < 0) { /* the A channel */
+                ch->encode_from_ptr = (const uint8_t *)(alpha + (size_t)ci.start_y * (size_t)width);
+                ch->user_pixel_stride = (int32_t)sizeof(float);
+                ch->user_line_stride = (int32_t)sizeof(float) * width;
+            } else {
+                ch->encode_from_ptr =
+                    (const uint8_t *)(rgb + 3 * (size_t)ci.start_y * (size_t)width + s);
+                ch->user_pixel_stride = 3 * (int32_t)sizeof(float);
+                ch->user_line_stride = 3 * (int32_t)sizeof(float) * width;
+            }
             ch->user_bytes_per_element = 4;
             ch->user_data_type = EXR_PIXEL_FLOAT;
         }
@@ -357,4 +392,18 @@ tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int 
         return TW_ERR_IO;
     }
     return tw_atomic_commit(&af, err);
+}
+
+/* Writes an RGB EXR; see envmap.h. */
+tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int height,
+                             tw_exr_pixel pixel, tw_envmap_layout layout, tw_error *err)
+{
+    return exr_write(path, rgb, NULL, width, height, pixel, layout, err);
+}
+
+/* Writes an RGBA EXR; see envmap.h. */
+tw_result tw_image_write_exr_rgba(const char *path, const float *rgb, const float *alpha,
+                                  int width, int height, tw_exr_pixel pixel, tw_error *err)
+{
+    return exr_write(path, rgb, alpha, width, height, pixel, TW_ENVMAP_UNKNOWN, err);
 }

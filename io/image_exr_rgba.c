@@ -16,7 +16,8 @@
 #include "io/image_internal.h"
 
 /* Decodes all pixels of the EXR at path into img->rgb (already allocated to the data window
- * by the caller: width × height); grey copies the R channel (Y) only.  Returns TW_OK, or
+ * by the caller: width × height), and A into img->alpha when allocated; grey copies the R
+ * channel (Y) only.  Returns TW_OK, or
  * TW_ERR_CORRUPT with the library's message. */
 tw_result tw_exr_read_rgba(const char *path, tw_image *img, int grey, tw_error *err)
 {
@@ -48,6 +49,7 @@ tw_result tw_exr_read_rgba(const char *path, tw_image *img, int grey, tw_error *
             img->rgb[3 * i + 0] = ImfHalfToFloat(px[i].r);
             img->rgb[3 * i + 1] = grey ? 0.0f : ImfHalfToFloat(px[i].g);
             img->rgb[3 * i + 2] = grey ? 0.0f : ImfHalfToFloat(px[i].b);
+            if (img->alpha) img->alpha[i] = ImfHalfToFloat(px[i].a);
         }
     }
     free(px);

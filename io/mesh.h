@@ -61,4 +61,27 @@ void tw_mesh_bounds(const tw_mesh *m, double lo[3], double hi[3]);
  * number of vertices that got +Y for want of any non-degenerate triangle. */
 uint32_t tw_mesh_compute_normals(tw_mesh *m);
 
+/* ---- per-vertex properties of a PLY ---------------------------------------------------- */
+
+/* What a PLY vertex property holds, as tw_ply_read_vertex_props reports it. */
+typedef enum tw_ply_prop_kind {
+    TW_PLY_ABSENT = 0, /* the vertex element has no scalar property of that name */
+    TW_PLY_FLOAT = 1,  /* float or double */
+    TW_PLY_UCHAR = 2,  /* uchar / uint8 */
+    TW_PLY_INT = 3     /* any other integer type */
+} tw_ply_prop_kind;
+
+/* Reads the scalar properties props[0..n) of element `vertex` of a PLY held in memory
+ * (ascii 1.0 or binary_little_endian 1.0, the grammar of tw_mesh_parse; elements before
+ * `vertex` are skipped, lists included, and nothing after it is read, so no face element
+ * is needed): *count instances, kind[k] per name, and *values (allocated, count·n doubles,
+ * caller frees) with values[i·n + k] the stored value of property k of vertex i, unscaled
+ * (0 where absent; a binary float may be NaN or Inf, an ascii token must be finite).
+ * Errors (*values NULL) name the file and the line (ascii) or the vertex index (binary):
+ * TW_ERR_CORRUPT for a bad header, no vertex element, counts beyond the bytes, truncated or
+ * bad values; TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_ply_read_vertex_props(const char *name, const char *data, size_t size,
+                                   const char *const *props, unsigned n, uint64_t *count,
+                                   double **values, tw_ply_prop_kind *kind, tw_error *err);
+
 #endif

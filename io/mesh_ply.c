@@ -1,6 +1,8 @@
 /* mesh_ply.c — PLY parser (ascii 1.0 and binary_little_endian 1.0): reads the header into a
  * small schema, checks the counts against the bytes available, then reads the vertex and
- * face elements and skips every other element and property, lists included. */
+ * face elements and skips every other element and property, lists included.  The same
+ * reader gives named per-vertex scalar properties (tw_ply_read_vertex_props: colours and
+ * masks of observations). */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -431,5 +433,128 @@ done:
         use = NULL;
     }
     *nrm_count = use;
+    return res;
+}
+
+/* ---- per-vertex properties ------------------------------------------------------------ */
+
+/* Reads one instance of element E (index i) into vals[prop] for its scalar properties,
+ * skipping lists; 0 ok, else *err set naming where. */
+static tw_result ply_read_instance(ply_reader *r, const ply_element *E, uint64_t i,
+                                   double *vals, tw_error *err)
+{
+    char where[600];
+    if (!r->binary) {
+        int got = ply_ascii_line(r);
+        if (got < 0) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", r->name);
+        if (got == 0)
+            return tw_error_set(err, TW_ERR_CORRUPT, "%s: file ends in element %s %llu",
+                                r->name, E->name, (unsigned long long)i);
+    }
+    for (unsigned pi = 0; pi < E->nprops; pi++) {
+        const ply_prop *P = &E->props[pi];
+        double v, cnt;
+        if (P->count_type == PLY_NONE) {
+            if (ply_value(r, P->type, &v)) goto bad;
+            vals[pi] = v;
+            continue;
+        }
+        if (ply_value(r, P->count_type, &cnt)) goto bad;
+        if (cnt < 0 || cnt > PLY_MAX_LIST)
+            return tw_error_set(err, TW_ERR_CORRUPT, "%s: list %s has %g items",
+                                ply_where(r, E, i, where, sizeof where), P->name, cnt);
+        for (size_t k = 0; k < (size_t)cnt; k++)
+            if (ply_value(r, P->type, &v)) goto bad;
+    }
+    if (!r->binary) {
+        while (*r->tp == ' ' || *r->tp == '\t') r->tp++;
+        if (*r->tp)
+            return tw_error_set(err, TW_ERR_CORRUPT, "%s: extra values after %s %llu",
+                                ply_where(r, E, i, where, sizeof where), E->name,
+                                (unsigned long long)i);
+    }
+    return TW_OK;
+bad:
+    return tw_error_set(err, TW_ERR_CORRUPT, "%s: missing or invalid value in %s %llu",
+                        ply_where(r, E, i, where, sizeof where), E->name,
+                        (unsigned long long)i);
+}
+
+/* Reads named vertex properties; see mesh.h. */
+tw_result tw_ply_read_vertex_props(const char *name, const char *data, size_t size,
+                                   const char *const *props, unsigned n, uint64_t *count,
+                                   double **values, tw_ply_prop_kind *kind, tw_error *err)
+{
+    *values = NULL;
+    *count = 0;
+    for (unsigned k = 0; k < n; k++) kind[k] = TW_PLY_ABSENT;
+    if (!name) name = "(memory)";
+    ply_element *el = calloc(PLY_MAX_ELEMENTS, sizeof *el);
+    double *vals = calloc(PLY_MAX_PROPS, sizeof *vals), *out = NULL;
+    ply_reader r = {name, data, data + size, 0, 0, NULL, 0, NULL};
+    tw_result res = TW_OK;
+    int binary = 0, iv = -1, col[PLY_MAX_PROPS];
+    if (!el || !vals) {
+        res = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", name);
+        goto done;
+    }
+    int nel = ply_header(&r, el, &binary, err);
+    if (nel < 0) {
+        res = err ? err->code : TW_ERR_CORRUPT;
+        goto done;
+    }
+    r.binary = binary;
+    for (int e = 0; e < nel && iv < 0; e++)
+        if (!strcmp(el[e].name, "vertex")) iv = e;
+    if (iv < 0) {
+        res = tw_error_set(err, TW_ERR_CORRUPT, "%s: no element 'vertex'", name);
+        goto done;
+    }
+    uint64_t remaining = (uint64_t)(r.end - r.p), need = 0;
+    for (int e = 0; e <= iv; e++) {
+        uint64_t mb = ply_min_bytes(&el[e], binary);
+        if (el[e].count > remaining / mb || need + el[e].count * mb > remaining) {
+            res = tw_error_set(err, TW_ERR_CORRUPT,
+                               "%s: element %s claims %llu instances but only %llu body bytes "
+                               "remain", name, el[e].name, (unsigned long long)el[e].count,
+                               (unsigned long long)remaining);
+            goto done;
+        }
+        need += el[e].count * mb;
+    }
+    const ply_element *V = &el[iv];
+    for (unsigned k = 0; k < n; k++) {
+        col[k] = ply_find(V, props[k]);
+        if (col[k] < 0 || V->props[col[k]].count_type != PLY_NONE) {
+            col[k] = -1;
+            continue;
+        }
+        ply_type t = V->props[col[k]].type;
+        kind[k] = t == PLY_F32 || t == PLY_F64 ? TW_PLY_FLOAT : t == PLY_U8 ? TW_PLY_UCHAR
+                                                                        : TW_PLY_INT;
+    }
+    out = calloc((size_t)V->count * n + 1, sizeof *out);
+    if (!out) {
+        res = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory for %llu vertices",
+                           name, (unsigned long long)V->count);
+        goto done;
+    }
+    for (int e = 0; e <= iv && res == TW_OK; e++)
+        for (uint64_t i = 0; i < el[e].count && res == TW_OK; i++) {
+            res = ply_read_instance(&r, &el[e], i, vals, err);
+            if (res != TW_OK || e != iv) continue;
+            for (unsigned k = 0; k < n; k++)
+                if (col[k] >= 0) out[i * n + k] = vals[col[k]];
+        }
+    if (res == TW_OK) {
+        *values = out;
+        *count = V->count;
+        out = NULL;
+    }
+done:
+    free(out);
+    free(vals);
+    free(el);
+    free(r.tok);
     return res;
 }

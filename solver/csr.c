@@ -1,5 +1,6 @@
-/* csr.c — per-vertex sparse coefficient sets (CSR): truncation to a per-vertex budget (top-n
- * by magnitude, the nonlinear approximation the bench sweeps) and freeing. */
+/* csr.c — per-vertex sparse coefficient sets (CSR): loading a scene signal whole (V, or the
+ * ρ̃ of one view), truncation to a per-vertex budget (top-n by magnitude, the nonlinear
+ * approximation the bench sweeps) and freeing. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -84,7 +85,11 @@ void tw_csr_free(tw_csr *c)
     c->rows = 0;
 }
 
-tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err)
+/* Loads every chunk of V (view ignored) or of the ρ̃ of view `view` of scene s into one CSR;
+ * the entry arrays start at `total` entries (the info's count, exact for V and view 0) and
+ * grow when another view holds more.  exact: the final count must equal total. */
+static tw_result load_rows(tw_scene *s, tw_scene_signal which, uint32_t view, tw_csr *out,
+                           tw_error *err)
 {
     memset(out, 0, sizeof *out);
     tw_scene_info info;
@@ -92,10 +97,11 @@ tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_
     info.size = sizeof info;
     tw_result r = tw_scene_get_info(s, &info);
     if (r != TW_OK) return tw_error_set(err, r, "scene: cannot read its info");
-    size_t rows = (size_t)info.vertex_count, total = (size_t)info.nnz[which];
+    int exact = which == TW_SCENE_V || view == 0;
+    size_t rows = (size_t)info.vertex_count, total = (size_t)info.nnz[which], cap = total;
     out->off = malloc((rows + 1) * sizeof *out->off);
-    out->idx = malloc((total ? total : 1) * sizeof *out->idx);
-    out->val = malloc((total ? total : 1) * sizeof *out->val);
+    out->idx = malloc((cap ? cap : 1) * sizeof *out->idx);
+    out->val = malloc((cap ? cap : 1) * sizeof *out->val);
     if (!out->off || !out->idx || !out->val) {
         tw_csr_free(out);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
@@ -107,20 +113,36 @@ tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_
     uint64_t chunks = tw_scene_chunk_count(s);
     for (uint64_t c = 0; c < chunks; c++) {
         tw_scene_coeffs k;
-        r = tw_scene_load_coeffs(s, which, c, &k, err);
+        r = which == TW_SCENE_V ? tw_scene_load_coeffs(s, TW_SCENE_V, c, &k, err)
+                                : tw_scene_load_rho(s, view, c, &k, err);
         if (r != TW_OK) {
             tw_csr_free(out);
             return r;
         }
         size_t n = (size_t)k.offsets[k.vertex_count];
-        if (k.first_vertex != v || v + k.vertex_count > rows || o + n > total) {
+        if (!exact && o + n > cap) { /* another view may hold more than view 0 */
+            size_t nc = cap ? cap : 1024;
+            while (nc < o + n) nc *= 2;
+            uint32_t *ni = realloc(out->idx, nc * sizeof *ni);
+            if (ni) out->idx = ni;
+            float *nv = ni ? realloc(out->val, nc * sizeof *nv) : NULL;
+            if (nv) out->val = nv;
+            if (!ni || !nv) {
+                tw_scene_coeffs_free(&k);
+                tw_csr_free(out);
+                return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
+                                    "scene: out of memory for %zu coefficients", nc);
+            }
+            cap = nc;
+        }
+        if (k.first_vertex != v || v + k.vertex_count > rows || o + n > cap) {
             tw_scene_coeffs_free(&k);
             tw_csr_free(out);
             return tw_error_set(err, TW_ERR_CORRUPT,
                                 "scene: chunk %llu (first vertex %llu, %u rows, %zu entries) "
                                 "does not continue vertex %zu / entry %zu of %zu",
                                 (unsigned long long)c, (unsigned long long)k.first_vertex,
-                                k.vertex_count, n, v, o, total);
+                                k.vertex_count, n, v, o, cap);
         }
         memcpy(out->idx + o, k.index, n * sizeof *out->idx);
         memcpy(out->val + o, k.value, n * sizeof *out->val);
@@ -129,11 +151,25 @@ tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_
         v += k.vertex_count;
         tw_scene_coeffs_free(&k);
     }
-    if (v != rows || o != total) {
+    if (v != rows || (exact && o != total)) {
         tw_csr_free(out);
         return tw_error_set(err, TW_ERR_CORRUPT,
                             "scene: chunks hold %zu vertices / %zu coefficients, info says "
                             "%zu / %zu", v, o, rows, total);
     }
     return TW_OK;
+}
+
+tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err)
+{
+    return load_rows(s, which, 0, out, err);
+}
+
+tw_result tw_scene_load_rho_all(tw_scene *s, uint32_t view, tw_csr *out, tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    if (view >= tw_scene_view_count(s))
+        return tw_error_set(err, TW_ERR_RANGE, "scene: view %u of %u views", view,
+                            tw_scene_view_count(s));
+    return load_rows(s, TW_SCENE_RHO, view, out, err);
 }

@@ -1,5 +1,5 @@
 /* csr_internal.h — sparse per-vertex coefficient sets (V and ρ̃ rows) in CSR form: loading
- * a scene signal whole, and cutting rows to a coefficient budget (csr.c).
+ * a scene signal whole (V, or ρ̃ of one view), and cutting rows to a coefficient budget (csr.c).
  *
  * Invariant: a row's entries are (idx u32, val f32) with unique domain-wide indices
  * (face·N² + b); rows loaded from a scene or cut by tw_csr_truncate are sorted by index. */
@@ -27,7 +27,13 @@ tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *er
 /* Frees the arrays of a tw_csr built by this module; NULL or zeroed is fine. */
 void tw_csr_free(tw_csr *c);
 
-/* Loads every chunk of one signal of scene s into one CSR (rows = vertices). */
+/* Loads every chunk of one signal of scene s into one CSR (rows = vertices); TW_SCENE_RHO
+ * is view 0's ρ̃.  TW_ERR_CORRUPT when the chunks do not add up to the info's counts. */
 tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err);
+
+/* Loads every chunk of the ρ̃ of view `view` into one CSR (view 0 = tw_scene_load_all(RHO)).
+ * TW_ERR_RANGE naming the view and the count for a view the scene lacks; *out is then
+ * empty. */
+tw_result tw_scene_load_rho_all(tw_scene *s, uint32_t view, tw_csr *out, tw_error *err);
 
 #endif

@@ -1,6 +1,8 @@
 /* raster.c — the outputs of a render: a small z-buffer rasterizer that draws the scene from
- * its camera with per-vertex colours interpolated (perspective-correct barycentrics), and
- * the coloured PLY writer.  Both are deliberately plain: the image is a preview of the
+ * a camera with per-vertex colours interpolated (perspective-correct barycentrics), the
+ * same projection and z-buffer without colours (what the observation reader tests
+ * visibility with, so that a vertex counts as seen exactly where the image shows its
+ * surface), and the coloured PLY writer.  Both are deliberately plain: the image is a preview of the
  * per-vertex results, which are the real output. */
 #include <float.h>
 #include <math.h>
@@ -33,17 +35,9 @@ static double normalize3(double a[3])
     return l;
 }
 
-/* A vertex in screen space. */
-typedef struct screen_vertex {
-    double x, y;   /* pixel coordinates (x right, y down), pixel centres at +0.5 */
-    double w;      /* camera-space depth (> 0 in front) */
-    int ok;        /* 1 if in front of the near plane */
-} screen_vertex;
-
-tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height,
-                           const float *positions, const double *colors, size_t vertices,
-                           const uint32_t *triangles, size_t ntri, const float background[3],
-                           float *rgb, uint8_t *coverage, tw_error *err)
+tw_result tw_raster_project(const tw_camera *cam, unsigned width, unsigned height,
+                            const float *positions, size_t vertices, tw_screen_vertex *sv,
+                            tw_error *err)
 {
     double fwd[3] = {cam->target[0] - cam->eye[0], cam->target[1] - cam->eye[1],
                      cam->target[2] - cam->eye[2]};
@@ -62,33 +56,34 @@ tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height
     }
     cross3(right, fwd, upv);
     double f = 1.0 / tan(cam->fov_deg * M_PI / 360.0), aspect = (double)width / height;
-    screen_vertex *sv = malloc((vertices ? vertices : 1) * sizeof *sv);
-    float *zbuf = malloc((size_t)width * height * sizeof *zbuf);
-    if (!sv || !zbuf) {
-        free(sv), free(zbuf);
-        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "raster: out of memory");
-    }
-    const double near = 1e-6;
     for (size_t v = 0; v < vertices; v++) {
         double p[3] = {positions[3 * v] - cam->eye[0], positions[3 * v + 1] - cam->eye[1],
                        positions[3 * v + 2] - cam->eye[2]};
         double z = dot3(p, fwd), x = dot3(p, right), y = dot3(p, upv);
-        sv[v].ok = z > near;
+        sv[v].ok = z > TW_RASTER_NEAR;
         sv[v].w = z;
+        sv[v].x = sv[v].y = 0;
         if (sv[v].ok) {
             sv[v].x = (x * f / (z * aspect) * 0.5 + 0.5) * width;
             sv[v].y = (0.5 - y * f / z * 0.5) * height;
         }
     }
-    for (size_t p = 0; p < (size_t)width * height; p++) {
-        zbuf[p] = FLT_MAX;
-        rgb[3 * p] = background[0], rgb[3 * p + 1] = background[1], rgb[3 * p + 2] = background[2];
-        if (coverage) coverage[p] = 0;
-    }
+    return TW_OK;
+}
+
+/* Draws the triangles of projected vertices sv through the z-buffer zbuf (width × height,
+ * filled by the caller with FLT_MAX): each covered pixel centre nearer than zbuf gets its
+ * depth, and, when colors is not NULL, rgb gets the perspective-correct interpolated colour
+ * and coverage (may be NULL) a 1.  Triangles with a vertex behind the near plane, an index
+ * out of range or zero screen area are skipped. */
+static void raster_fill(const tw_screen_vertex *sv, size_t vertices, const uint32_t *triangles,
+                        size_t ntri, unsigned width, unsigned height, const double *colors,
+                        float *zbuf, float *rgb, uint8_t *coverage)
+{
     for (size_t t = 0; t < ntri; t++) {
         uint32_t ia = triangles[3 * t], ib = triangles[3 * t + 1], ic = triangles[3 * t + 2];
         if (ia >= vertices || ib >= vertices || ic >= vertices) continue;
-        const screen_vertex *a = &sv[ia], *b = &sv[ib], *c = &sv[ic];
+        const tw_screen_vertex *a = &sv[ia], *b = &sv[ib], *c = &sv[ic];
         if (!a->ok || !b->ok || !c->ok) continue;
         double area = (b->x - a->x) * (c->y - a->y) - (b->y - a->y) * (c->x - a->x);
         if (area == 0 || !isfinite(area)) continue;
@@ -113,15 +108,48 @@ tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height
                 size_t pix = (size_t)y * width + (size_t)x;
                 if (depth >= zbuf[pix]) continue;
                 zbuf[pix] = (float)depth;
+                if (!colors) continue;
                 for (int ch = 0; ch < 3; ch++)
                     rgb[3 * pix + ch] = (float)((q0 * colors[3 * ia + ch] + q1 * colors[3 * ib + ch] +
                                                  q2 * colors[3 * ic + ch]) / qs);
                 if (coverage) coverage[pix] = 1;
             }
     }
+}
+
+void tw_raster_depth(const tw_screen_vertex *sv, size_t vertices, const uint32_t *triangles,
+                     size_t ntri, unsigned width, unsigned height, float *zbuf)
+{
+    for (size_t p = 0; p < (size_t)width * height; p++) zbuf[p] = FLT_MAX;
+    raster_fill(sv, vertices, triangles, ntri, width, height, NULL, zbuf, NULL, NULL);
+}
+
+tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height,
+                           const float *positions, const double *colors, size_t vertices,
+                           const uint32_t *triangles, size_t ntri, const float background[3],
+                           float *rgb, uint8_t *coverage, tw_error *err)
+{
+    if (width == 0 || height == 0)
+        return tw_raster_project(cam, width, height, positions, 0, NULL, err);
+    tw_screen_vertex *sv = malloc((vertices ? vertices : 1) * sizeof *sv);
+    float *zbuf = malloc((size_t)width * height * sizeof *zbuf);
+    if (!sv || !zbuf) {
+        free(sv), free(zbuf);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "raster: out of memory");
+    }
+    tw_result r = tw_raster_project(cam, width, height, positions, vertices, sv, err);
+    if (r == TW_OK) {
+        for (size_t p = 0; p < (size_t)width * height; p++) {
+            zbuf[p] = FLT_MAX;
+            rgb[3 * p] = background[0], rgb[3 * p + 1] = background[1],
+            rgb[3 * p + 2] = background[2];
+            if (coverage) coverage[p] = 0;
+        }
+        raster_fill(sv, vertices, triangles, ntri, width, height, colors, zbuf, rgb, coverage);
+    }
     free(sv);
     free(zbuf);
-    return TW_OK;
+    return r;
 }
 
 tw_result tw_ply_write(const char *path, const float *positions, const double *colors,

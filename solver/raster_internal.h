@@ -17,6 +17,31 @@ typedef struct tw_camera {
     double fov_deg;   /* vertical field of view, degrees (0 < fov < 180) */
 } tw_camera;
 
+/* Camera-space depth below which a vertex counts as behind the camera. */
+#define TW_RASTER_NEAR 1e-6
+
+/* A vertex projected by a camera into a width × height image. */
+typedef struct tw_screen_vertex {
+    double x, y;   /* pixel coordinates (x right, y down): pixel (i, j) spans [i, i+1) ×
+                      [j, j+1), its centre is (i + 0.5, j + 0.5); 0 when ok is 0 */
+    double w;      /* camera-space depth along the view axis (> 0 in front) */
+    int ok;        /* 1 if in front of the near plane (w > TW_RASTER_NEAR) */
+} tw_screen_vertex;
+
+/* Projects `vertices` positions (3 floats each) through the pinhole camera into sv (one
+ * entry per vertex; the image's aspect is width/height, fov the vertical one).
+ * TW_ERR_INVALID_ARGUMENT for a degenerate camera (eye = target, fov outside (0, 180)) or
+ * an empty image; sv is then untouched. */
+tw_result tw_raster_project(const tw_camera *cam, unsigned width, unsigned height,
+                            const float *positions, size_t vertices, tw_screen_vertex *sv,
+                            tw_error *err);
+
+/* Fills zbuf (width × height floats, row 0 at the top) with the depth of the nearest
+ * triangle at each pixel centre, FLT_MAX where none: the z-buffer tw_raster_render draws
+ * with (same coverage rule, same depths), for vertices projected by tw_raster_project. */
+void tw_raster_depth(const tw_screen_vertex *sv, size_t vertices, const uint32_t *triangles,
+                     size_t ntri, unsigned width, unsigned height, float *zbuf);
+
 /* Rasterizes triangles with per-vertex RGB colours (Gouraud, perspective-correct) through a
  * z-buffer into rgb[3·(y·width + x)] (row 0 at the top); pixels no triangle covers get
  * `background`; coverage[y·width + x] (may be NULL) gets 1 where covered.  Pixel centres are
