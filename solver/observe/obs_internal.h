@@ -70,7 +70,13 @@ tw_result tw_obs_read_ply(tw_scene *s, uint32_t view, const char *path,
 /* Adds Gaussian noise of standard deviation rel × (mean of rgb over the rows with
  * mask[r] ≠ 0, all three channels; mask NULL = every row) to rgb[3·r + c] of the n rows,
  * from a counter-based generator seeded by `seed` (the same seed gives the same noise on
- * any machine and thread count).  Returns the σ used. */
+ * any machine and thread count).  Returns the σ used (0, rgb untouched, when rel ≤ 0, no
+ * row is selected or their mean is not positive).  Values may become negative. */
 double tw_obs_add_noise(double *rgb, size_t n, const uint8_t *mask, double rel, uint64_t seed);
+
+/* Returns standard normal number `counter` of the stream seeded by `seed` (the value
+ * tw_obs_add_noise scales by σ for rgb[counter], counter = 3·row + channel): a pure
+ * function of (seed, counter), from splitmix64 and Box–Muller (noise.c). */
+double tw_obs_normal_at(uint64_t seed, uint64_t counter);
 
 #endif
