@@ -76,7 +76,7 @@ typedef enum tw_ply_prop_kind {
  * `vertex` are skipped, lists included, and nothing after it is read, so no face element
  * is needed): *count instances, kind[k] per name, and *values (allocated, count·n doubles,
  * caller frees) with values[i·n + k] the stored value of property k of vertex i, unscaled
- * (0 where absent; a binary float may be NaN or Inf, an ascii token must be finite).
+ * (an ascii value of a float property rounded to float; 0 where absent; a binary float may be NaN or Inf, an ascii token must be finite).
  * Errors (*values NULL) name the file and the line (ascii) or the vertex index (binary):
  * TW_ERR_CORRUPT for a bad header, no vertex element, counts beyond the bytes, truncated or
  * bad values; TW_ERR_OUT_OF_MEMORY. */

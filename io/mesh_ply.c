@@ -456,7 +456,7 @@ static tw_result ply_read_instance(ply_reader *r, const ply_element *E, uint64_t
         double v, cnt;
         if (P->count_type == PLY_NONE) {
             if (ply_value(r, P->type, &v)) goto bad;
-            vals[pi] = v;
+            vals[pi] = P->type == PLY_F32 ? (double)(float)v : v; /* ascii: the float meant */
             continue;
         }
         if (ply_value(r, P->count_type, &cnt)) goto bad;
