@@ -155,18 +155,28 @@ tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height
 tw_result tw_ply_write(const char *path, const float *positions, const double *colors,
                        size_t vertices, const uint32_t *triangles, size_t ntri, tw_error *err)
 {
+    return tw_ply_write_masked(path, positions, colors, NULL, vertices, triangles, ntri, err);
+}
+
+tw_result tw_ply_write_masked(const char *path, const float *positions, const double *colors,
+                              const uint8_t *mask, size_t vertices, const uint32_t *triangles,
+                              size_t ntri, tw_error *err)
+{
     tw_atomic_file af;
     tw_result r = tw_atomic_open(&af, path, err);
     if (r != TW_OK) return r;
     fprintf(af.fp, "ply\nformat ascii 1.0\ncomment triwave twsolve render: linear radiance\n"
                    "element vertex %zu\nproperty float x\nproperty float y\nproperty float z\n"
-                   "property float red\nproperty float green\nproperty float blue\n"
+                   "property float red\nproperty float green\nproperty float blue\n%s"
                    "element face %zu\nproperty list uchar int vertex_indices\nend_header\n",
-            vertices, ntri);
-    for (size_t v = 0; v < vertices; v++)
-        fprintf(af.fp, "%.9g %.9g %.9g %.9g %.9g %.9g\n", positions[3 * v], positions[3 * v + 1],
+            vertices, mask ? "property uchar mask\n" : "", ntri);
+    for (size_t v = 0; v < vertices; v++) {
+        fprintf(af.fp, "%.9g %.9g %.9g %.9g %.9g %.9g", positions[3 * v], positions[3 * v + 1],
                 positions[3 * v + 2], (float)colors[3 * v], (float)colors[3 * v + 1],
                 (float)colors[3 * v + 2]);
+        if (mask) fprintf(af.fp, " %d", mask[v] ? 1 : 0);
+        fputc('\n', af.fp);
+    }
     for (size_t t = 0; t < ntri; t++)
         fprintf(af.fp, "3 %u %u %u\n", triangles[3 * t], triangles[3 * t + 1],
                 triangles[3 * t + 2]);

@@ -57,6 +57,12 @@ tw_result tw_raster_render(const tw_camera *cam, unsigned width, unsigned height
 tw_result tw_ply_write(const char *path, const float *positions, const double *colors,
                        size_t vertices, const uint32_t *triangles, size_t ntri, tw_error *err);
 
+/* tw_ply_write with, when mask is not NULL, a uchar vertex property `mask` after blue
+ * (1 where mask[v] ≠ 0, else 0): the observation mask of a synthetic view. */
+tw_result tw_ply_write_masked(const char *path, const float *positions, const double *colors,
+                              const uint8_t *mask, size_t vertices, const uint32_t *triangles,
+                              size_t ntri, tw_error *err);
+
 /* Writes rgb (width × height, row 0 at the top) as a float EXR at exr_path (if not NULL)
  * and a tone-mapped PNG at png_path (if not NULL) with the given exposure; atomic. */
 tw_result tw_image_save(const char *exr_path, const char *png_path, const float *rgb,

@@ -1,6 +1,8 @@
 /* render_cmd.c — twsolve render: relight a baked scene under an environment map by the
- * tensor file, the Haar closed form or the reference quadrature, and write per-vertex
- * radiance (PLY) and an image from the scene's camera (EXR + PNG preview). */
+ * tensor file, the Haar closed form or the reference quadrature, as seen from one of its
+ * views, optionally with the seeded Gaussian noise of a synthetic observation, and write
+ * per-vertex radiance (PLY) and an image from that view's camera (EXR + PNG preview). */
+#include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -12,6 +14,7 @@
 #include "solver/eval_internal.h"
 #include "solver/job_internal.h"
 #include "solver/light_internal.h"
+#include "solver/observe/obs_internal.h"
 #include "solver/cli/reference_run_internal.h"
 #include "solver/raster_internal.h"
 #include "triwave/scene.h"
@@ -28,8 +31,17 @@ static void render_usage(FILE *fp)
         "  --tensor FILE       tensor file (twgen tensor); needed by --path tensor\n"
         "  --path P            tensor | haar | reference (default: tensor with --tensor,\n"
         "                      else haar)\n"
-        "  -o FILE.exr         image from the scene's camera (float EXR) + FILE.png preview\n"
-        "  --vertices FILE.ply per-vertex radiance: float x y z red green blue + faces\n"
+        "  --view K            the view (camera) of the scene to render, 0..views-1 (0):\n"
+        "                      its rho rows, its eye for the reference path, its camera\n"
+        "                      for the image\n"
+        "  --noise R[:SEED]    add Gaussian noise of standard deviation R x the mean\n"
+        "                      radiance over the vertices the view sees (at --width x\n"
+        "                      --height) to every vertex, seeded (SEED 1); R >= 0; values\n"
+        "                      may turn negative.  Synthetic observations: use with --path\n"
+        "                      reference\n"
+        "  -o FILE.exr         image from the view's camera (float EXR) + FILE.png preview\n"
+        "  --vertices FILE.ply per-vertex radiance: float x y z red green blue + faces;\n"
+        "                      with --noise also uchar mask (1 = the view sees it)\n"
         "  --budget-l N        keep the N light coefficients of largest RGB norm over the\n"
         "                      whole domain (0 = all, default)\n"
         "  --budget-per-face   apply --budget-l per face instead\n"
@@ -63,7 +75,40 @@ typedef struct render_args {
     int clamp;                /* --clamp-negative */
     long threads;             /* --threads */
     int json, quiet, verbose; /* output switches */
+    long view;                /* --view */
+    int noise;                /* --noise given */
+    double noise_rel;         /* its R */
+    uint64_t noise_seed;      /* its SEED */
 } render_args;
+
+/* Parses --noise's R[:SEED] into a; returns -1 (message printed) or 0. */
+static int parse_noise(const char *prog, const char *val, render_args *a)
+{
+    char rel[64];
+    const char *colon = strchr(val, ':');
+    size_t n = colon ? (size_t)(colon - val) : strlen(val);
+    if (n == 0 || n >= sizeof rel) {
+        fprintf(stderr, "%s: --noise: '%s' is not R or R:SEED\n", prog, val);
+        return -1;
+    }
+    memcpy(rel, val, n);
+    rel[n] = 0;
+    if (tw_cli_parse_double(prog, "--noise", rel, 0, 1e6, &a->noise_rel)) return -1;
+    a->noise_seed = 1;
+    if (colon) {
+        char *end;
+        errno = 0;
+        unsigned long long seed = strtoull(colon + 1, &end, 10);
+        if (!colon[1] || *end || errno || colon[1] == '-' || colon[1] == '+') {
+            fprintf(stderr, "%s: --noise: seed '%s' is not an unsigned integer\n", prog,
+                    colon + 1);
+            return -1;
+        }
+        a->noise_seed = seed;
+    }
+    a->noise = 1;
+    return 0;
+}
 
 /* Parses argv into *a; returns -1 (usage printed), 1 for --help, 0 ok. */
 static int render_parse(int argc, char **argv, render_args *a)
@@ -139,6 +184,14 @@ static int render_parse(int argc, char **argv, render_args *a)
             NEED_VAL();
             if (tw_cli_parse_long(prog, f, val, 0, 4096, &a->threads)) return -1;
         }
+        else if (!strcmp(f, "--view")) {
+            NEED_VAL();
+            if (tw_cli_parse_long(prog, f, val, 0, TW_SCENE_MAX_VIEWS - 1, &a->view)) return -1;
+        }
+        else if (!strcmp(f, "--noise")) {
+            NEED_VAL();
+            if (parse_noise(prog, val, a)) return -1;
+        }
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
         else if (!strcmp(f, "-q") || !strcmp(f, "--quiet")) a->quiet = 1;
@@ -185,10 +238,16 @@ static uint64_t file_size(const char *path)
 typedef struct render_state {
     tw_scene *scene;          /* the baked scene */
     tw_scene_info info;       /* its info */
+    tw_scene_view view;       /* the view rendered (--view) */
     tw_tensor *tensor;        /* tensor path: the tensor file, else NULL */
     size_t nv;                /* vertices */
     double *rgb;              /* 3·nv per-vertex radiance */
     tw_render_stats st;       /* what the render measured */
+    size_t noise_seen;        /* --noise: vertices the view sees (the mean's rows) */
+    double noise_mean;        /* --noise: their mean radiance (all three channels) */
+    double noise_sigma;       /* --noise: the σ added (0 without --noise) */
+    size_t noise_negative;    /* --noise: values below 0 afterwards */
+    uint8_t *seen;            /* --noise: nv flags, 1 where the view sees the vertex */
 } render_state;
 
 /* Opens the scene (and the tensor, checked against it) and allocates the output; fills *rs.
@@ -201,6 +260,11 @@ static tw_result render_open(const render_args *a, render_state *rs, tw_error *e
     if (tw_scene_get_info(rs->scene, &rs->info) != TW_OK)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: cannot read scene info", a->scene);
     rs->nv = (size_t)rs->info.vertex_count;
+    tw_error ev;
+    if (tw_scene_get_view(rs->scene, (uint32_t)a->view, &rs->view, &ev) != TW_OK)
+        return tw_error_set(err, TW_ERR_RANGE, "%s: --view %ld: the scene has %u view%s",
+                            a->scene, a->view, tw_scene_view_count(rs->scene),
+                            tw_scene_view_count(rs->scene) == 1 ? "" : "s");
     if (a->path == TW_PATH_TENSOR) {
         r = tw_tensor_open(a->tensor, NULL, &rs->tensor, err);
         if (r != TW_OK) return r;
@@ -224,7 +288,7 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
     tw_csr v0 = {0}, r0 = {0}, v = {0}, rho = {0};
     tw_result r = tw_light_load_texels(a->light, &rs->info.domain, a->clamp, &texels, err);
     if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_V, &v0, err);
-    if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_RHO, &r0, err);
+    if (r == TW_OK) r = tw_scene_load_rho_all(rs->scene, (uint32_t)a->view, &r0, err);
     if (r == TW_OK) r = tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
     if (r == TW_OK) r = tw_csr_truncate(&r0, (size_t)a->budget_rho, &rho, err);
     if (r == TW_OK) {
@@ -250,14 +314,50 @@ static tw_result render_reference(const render_args *a, unsigned threads, render
 {
     double secs = 0;
     tw_ref_run q = {.light = a->light, .clamp_negative = a->clamp, .sub = (unsigned)a->ref_sub,
-                    .stride = 1, .threads = threads, .quiet = a->quiet || a->json};
+                    .eye = rs->view.eye, .stride = 1, .threads = threads,
+                    .quiet = a->quiet || a->json};
     tw_result r = tw_ref_run_scene(rs->scene, &rs->info, a->scene, &q, rs->rgb, &secs, err);
     rs->st.evaluated = rs->nv;
     rs->st.eval_seconds = secs;
     return r;
 }
 
-/* Rasterizes the per-vertex radiance from the scene's camera and writes a->out (EXR) and
+/* Adds --noise to rs->rgb: σ = R × the mean radiance over the vertices view a->view sees at
+ * the image size (tw_obs_visible_pixels, kept in rs->seen for the PLY's mask), added to
+ * every vertex from the seed.  Refuses a view that sees no vertex (the noise level would be
+ * undefined). */
+static tw_result render_noise(const render_args *a, render_state *rs, tw_error *err)
+{
+    int64_t *pix = malloc((rs->nv ? rs->nv : 1) * sizeof *pix);
+    uint8_t *mask = rs->seen = malloc(rs->nv ? rs->nv : 1);
+    tw_result r = TW_OK;
+    if (!pix || !mask) r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the noise");
+    if (r == TW_OK)
+        r = tw_obs_visible_pixels(rs->scene, (uint32_t)a->view, (unsigned)a->width,
+                                  (unsigned)a->height, pix, err);
+    if (r == TW_OK) {
+        double sum = 0;
+        for (size_t v = 0; v < rs->nv; v++) {
+            mask[v] = pix[v] >= 0;
+            rs->noise_seen += mask[v];
+            if (mask[v]) sum += rs->rgb[3 * v] + rs->rgb[3 * v + 1] + rs->rgb[3 * v + 2];
+        }
+        if (!rs->noise_seen)
+            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                             "--noise: view %ld of %s sees no vertex at %ldx%ld, so the noise "
+                             "level (relative to the mean over the seen vertices) is undefined",
+                             a->view, a->scene, a->width, a->height);
+        else rs->noise_mean = sum / (3.0 * (double)rs->noise_seen);
+    }
+    if (r == TW_OK) {
+        rs->noise_sigma = tw_obs_add_noise(rs->rgb, rs->nv, mask, a->noise_rel, a->noise_seed);
+        for (size_t i = 0; i < 3 * rs->nv; i++) rs->noise_negative += rs->rgb[i] < 0;
+    }
+    free(pix);
+    return r;
+}
+
+/* Rasterizes the per-vertex radiance from the view's camera and writes a->out (EXR) and
  * the PNG preview next to it. */
 static tw_result render_image(const render_args *a, const render_state *rs, tw_error *err)
 {
@@ -270,9 +370,10 @@ static tw_result render_image(const render_args *a, const render_state *rs, tw_e
     } else {
         strcpy(png + strlen(png) - 4, ".png");
         const tw_scene_info *in = &rs->info;
-        tw_camera cam = {{in->eye[0], in->eye[1], in->eye[2]},
-                         {in->target[0], in->target[1], in->target[2]},
-                         {in->up[0], in->up[1], in->up[2]}, in->fov_deg};
+        const tw_scene_view *vw = &rs->view;
+        tw_camera cam = {{vw->eye[0], vw->eye[1], vw->eye[2]},
+                         {vw->target[0], vw->target[1], vw->target[2]},
+                         {vw->up[0], vw->up[1], vw->up[2]}, vw->fov_deg};
         const float bg[3] = {0, 0, 0};
         r = tw_raster_render(&cam, (unsigned)a->width, (unsigned)a->height,
                              tw_scene_positions(rs->scene), rs->rgb, rs->nv,
@@ -311,14 +412,21 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                "\"eval_seconds\": %.6f, \"eval_cpu_seconds\": %.6f, \"seconds_per_vertex\": %.9g, "
                "\"vertex_evals_per_second\": %.6g, \"tensor_entries_visited\": %llu, "
                "\"tensor_entries_used\": %llu, \"cells\": %llu, \"bytes_decompressed\": %llu, "
-               "\"tensor_file_bytes\": %llu, \"total_seconds\": %.6f}\n",
+               "\"tensor_file_bytes\": %llu, \"view\": %ld, \"views\": %u, ",
                rs->nv, threads, tw_domain_kind_name(in->domain.kind), in->domain.level,
                in->family_v, in->family_rho, st->light_kept, (unsigned long long)st->nnz_v,
                (unsigned long long)st->nnz_rho, st->setup_seconds, st->eval_seconds,
                st->eval_cpu_seconds, per_vertex, per_vertex > 0 ? 1.0 / per_vertex : 0,
                (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
                (unsigned long long)st->cells, (unsigned long long)dec, (unsigned long long)fsz,
-               total);
+               a->view, tw_scene_view_count(rs->scene));
+        if (a->noise)
+            printf("\"noise\": {\"rel\": %.9g, \"seed\": %llu, \"seen_vertices\": %zu, "
+                   "\"mean\": %.9g, \"negative_values\": %zu}, ", a->noise_rel,
+                   (unsigned long long)a->noise_seed, rs->noise_seen, rs->noise_mean,
+                   rs->noise_negative);
+        else printf("\"noise\": null, ");
+        printf("\"noise_sigma\": %.9g, \"total_seconds\": %.6f}\n", rs->noise_sigma, total);
         return;
     }
     if (a->quiet) return;
@@ -332,6 +440,11 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                 fsz ? 100.0 * (double)dec / (double)fsz : 0.0,
                 (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
                 st->m_rows, st->m_cols);
+    if (a->noise)
+        fprintf(stderr, "twsolve render: view %ld, noise sigma %.6g (%.4g x mean %.6g over %zu "
+                "seen vertices, seed %llu), %zu values now negative\n", a->view,
+                rs->noise_sigma, a->noise_rel, rs->noise_mean, rs->noise_seen,
+                (unsigned long long)a->noise_seed, rs->noise_negative);
     if (a->verbose)
         fprintf(stderr, "twsolve render: light kept %zu coefficients; V %llu, rho %llu "
                 "coefficients evaluated\n", st->light_kept, (unsigned long long)st->nnz_v,
@@ -342,6 +455,7 @@ static void render_report(const render_args *a, unsigned threads, const render_s
 static void render_free(render_state *rs)
 {
     free(rs->rgb);
+    free(rs->seen);
     tw_tensor_release(rs->tensor);
     tw_scene_release(rs->scene);
 }
@@ -366,9 +480,11 @@ int twsolve_cmd_render(int argc, char **argv)
     if (r == TW_OK)
         r = a.path == TW_PATH_REFERENCE ? render_reference(&a, threads, &rs, &err)
                                         : render_wavelet(&a, threads, &rs, &err);
+    if (r == TW_OK && a.noise) r = render_noise(&a, &rs, &err);
     if (r == TW_OK && a.ply)
-        r = tw_ply_write(a.ply, tw_scene_positions(rs.scene), rs.rgb, rs.nv,
-                         tw_scene_triangles(rs.scene), (size_t)rs.info.triangle_count, &err);
+        r = tw_ply_write_masked(a.ply, tw_scene_positions(rs.scene), rs.rgb, rs.seen, rs.nv,
+                                tw_scene_triangles(rs.scene), (size_t)rs.info.triangle_count,
+                                &err);
     if (r == TW_OK && a.out) r = render_image(&a, &rs, &err);
     if (r == TW_OK) render_report(&a, threads, &rs, tw_now_seconds() - t_start);
     else fprintf(stderr, "twsolve render: %s\n", err.message[0] ? err.message : "failed");
