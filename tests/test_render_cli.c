@@ -4,11 +4,17 @@
  * Lambertian albedo-1 surface under L ≡ 1; tensors from the generator library), the tensor
  * path equal to the Haar tree, identical output for 1 and 2 threads, the image outputs, the
  * bench outputs, and bad inputs (mismatched tensor, missing file, NaN pixel, bad flag)
- * failing with a message, the right exit status and no output file. */
+ * failing with a message, the right exit status and no output file.  Views and noise: view
+ * 1 of a two-view glossy scene renders (every path, PLY and image) as a one-view scene
+ * baked with that camera; --noise adds noise of the σ it reports (5-standard-error bounds
+ * on its mean and spread over the vertices), equal to σ × tw_obs_normal_at value by value,
+ * the same for the same seed; bad --view / --noise values are refused. */
 #include "tests/harness.h"
 
 #include <unistd.h>
 
+#include "io/envmap.h"
+#include "solver/observe/obs_internal.h"
 #include "tests/render_tensor_util.h"
 
 static char dir[256], tw_gen[1024], tw_solve[1024];
@@ -94,6 +100,246 @@ static size_t read_ply(const char *path, double **rgb, double **pos)
     }
     fclose(fp);
     return n;
+}
+
+/* Reads a PLY written by twsolve render with a mask column (--noise); returns the vertex
+ * count, the colours in *rgb and the mask in *mask. */
+static size_t read_ply_masked(const char *path, double **rgb, int **mask)
+{
+    FILE *fp = fopen(path, "r");
+    char line[512];
+    size_t n = 0;
+    int has_mask = 0;
+    *rgb = NULL, *mask = NULL;
+    if (!fp) return 0;
+    while (fgets(line, sizeof line, fp)) {
+        sscanf(line, "element vertex %zu", &n);
+        if (!strncmp(line, "property uchar mask", 19)) has_mask = 1;
+        if (!strncmp(line, "end_header", 10)) break;
+    }
+    *rgb = malloc(3 * (n ? n : 1) * sizeof **rgb);
+    *mask = calloc(n ? n : 1, sizeof **mask);
+    for (size_t v = 0; v < n; v++) {
+        double x, y, z;
+        if (fscanf(fp, "%lf %lf %lf %lf %lf %lf", &x, &y, &z, &(*rgb)[3 * v], &(*rgb)[3 * v + 1],
+                   &(*rgb)[3 * v + 2]) != 6 || (has_mask && fscanf(fp, "%d", &(*mask)[v]) != 1)) {
+            n = v;
+            break;
+        }
+    }
+    fclose(fp);
+    return has_mask ? n : 0;
+}
+
+/* Returns the number after "key": in the JSON text js, or NAN. */
+static double json_number(const char *js, const char *key)
+{
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\": ", key);
+    const char *p = js ? strstr(js, pat) : NULL;
+    return p ? strtod(p + strlen(pat), NULL) : NAN;
+}
+
+/* Writes a W × H lat-long PFM whose value varies smoothly with the direction (so that the
+ * view matters for a glossy surface). */
+static void write_gradient_pfm(const char *path, int w, int h)
+{
+    FILE *fp = fopen(path, "wb");
+    fprintf(fp, "PF\n%d %d\n-1.0\n", w, h);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            float c[3] = {0.2f + (float)y / h, 0.3f + 0.5f * (float)x / w,
+                          0.5f + 0.4f * (float)sin(6.28318 * x / w)};
+            fwrite(c, 4, 3, fp);
+        }
+    fclose(fp);
+}
+
+/* Returns 1 when files a and b have the same bytes. */
+static int same_file(const char *a, const char *b)
+{
+    size_t na = 0, nb = 0;
+    unsigned char *x = th_slurp(a, &na), *y = th_slurp(b, &nb);
+    int same = x && y && na == nb && !memcmp(x, y, na);
+    free(x), free(y);
+    return same;
+}
+
+/* --view: view 1 of a two-view scene = a one-view scene baked with view 1's camera, on
+ * every path, PLY and image; --noise: σ, statistics, determinism; refusals. */
+static void test_views_and_noise(const char *sphere)
+{
+    char cmd[4096], a[600], b[600];
+    const char *cam0 = "0,0,4:0,0,0", *cam1 = "3,1.5,2.5:0,0.2,0:0,1,0:40";
+    snprintf(a, sizeof a, "%s/grad.pfm", dir);
+    write_gradient_pfm(a, 64, 32);
+    const char *common = "--domain cube --res 8 --family-v haar --family-rho haar --brdf "
+                         "ggx:0.4 --rays-per-texel 4 --reference-level 4 -q";
+    snprintf(cmd, sizeof cmd, "%s scene %s %s --camera %s --camera %s -o %s/v2.tws", tw_gen,
+             sphere, common, cam0, cam1, dir);
+    CHECK(run(cmd) == 0, "two-view bake: %s", cmd);
+    snprintf(cmd, sizeof cmd, "%s scene %s %s --camera %s -o %s/v1.tws", tw_gen, sphere, common,
+             cam1, dir);
+    CHECK(run(cmd) == 0, "one-view bake with view 1's camera: %s", cmd);
+    const char *paths[3] = {"haar", "tensor", "reference"};
+    for (int p = 0; p < 3; p++) {
+        for (int k = 0; k < 2; k++) {
+            snprintf(cmd, sizeof cmd, "%s render --path %s --scene %s/%s --view %d --light "
+                     "%s/grad.pfm --tensor %s/h.twt --vertices %s/view_%s_%d.ply -o "
+                     "%s/view_%s_%d.exr --width 64 --height 48 -q", tw_solve, paths[p], dir,
+                     k ? "v1.tws" : "v2.tws", k ? 0 : 1, dir, dir, dir, paths[p], k, dir,
+                     paths[p], k);
+            CHECK(run(cmd) == 0, "render --view: %s", cmd);
+        }
+        snprintf(a, sizeof a, "%s/view_%s_0.ply", dir, paths[p]);
+        snprintf(b, sizeof b, "%s/view_%s_1.ply", dir, paths[p]);
+        CHECK(same_file(a, b), "%s path: view 1 of the two-view scene = the one-view scene "
+              "(PLY)", paths[p]);
+        snprintf(a, sizeof a, "%s/view_%s_0.exr", dir, paths[p]);
+        snprintf(b, sizeof b, "%s/view_%s_1.exr", dir, paths[p]);
+        tw_image ia, ib;
+        tw_error e = {0};
+        int ok = tw_image_read(a, NULL, &ia, &e) == TW_OK && tw_image_read(b, NULL, &ib, &e) == TW_OK;
+        ok = ok && ia.width == ib.width && ia.height == ib.height &&
+             !memcmp(ia.rgb, ib.rgb, 3 * (size_t)ia.width * ia.height * sizeof(float));
+        CHECK(ok, "%s path: view 1's image = the one-view scene's image", paths[p]);
+        tw_image_free(&ia);
+        tw_image_free(&ib);
+    }
+    /* and view 1 differs from view 0 (the test can tell views apart) */
+    snprintf(cmd, sizeof cmd, "%s render --path haar --scene %s/v2.tws --light %s/grad.pfm "
+             "--vertices %s/view0.ply -q", tw_solve, dir, dir, dir);
+    CHECK(run(cmd) == 0, "render view 0");
+    snprintf(a, sizeof a, "%s/view0.ply", dir);
+    snprintf(b, sizeof b, "%s/view_haar_0.ply", dir);
+    CHECK(!same_file(a, b), "view 0 and view 1 differ");
+
+    /* --noise on the reference path of view 1 */
+    double *clean = NULL, *noisy = NULL, *again = NULL;
+    int *mask = NULL, *mask2 = NULL;
+    snprintf(a, sizeof a, "%s/view_reference_0.ply", dir);
+    size_t n = read_ply(a, &clean, NULL);
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
+             "%s/grad.pfm --noise 0.05:7 --width 64 --height 48 --vertices %s/noisy.ply --json "
+             "> %s/noisy.json 2>>%s/log.txt", tw_solve, dir, dir, dir, dir, dir);
+    CHECK(system(cmd) == 0, "render --noise: %s", cmd);
+    snprintf(a, sizeof a, "%s/noisy.ply", dir);
+    size_t nn = read_ply_masked(a, &noisy, &mask);
+    snprintf(a, sizeof a, "%s/noisy.json", dir);
+    char *js = (char *)th_slurp(a, NULL);
+    double sigma = json_number(js, "noise_sigma");
+    CHECK(nn == n && n > 100, "noisy PLY has the vertices and a mask (%zu of %zu)", nn, n);
+    /* the mask is what the view sees at the image size */
+    tw_scene *sc = NULL;
+    tw_error e = {0};
+    snprintf(a, sizeof a, "%s/v2.tws", dir);
+    int64_t *pix = malloc((n ? n : 1) * sizeof *pix);
+    int vis_ok = tw_scene_open(a, &sc, &e) == TW_OK &&
+                 tw_obs_visible_pixels(sc, 1, 64, 48, pix, &e) == TW_OK;
+    size_t seen = 0, mask_same = 0;
+    double mean = 0;
+    for (size_t v = 0; vis_ok && v < nn; v++) {
+        mask_same += (pix[v] >= 0) == (mask[v] != 0);
+        if (mask[v]) seen++, mean += clean[3 * v] + clean[3 * v + 1] + clean[3 * v + 2];
+    }
+    CHECK(vis_ok && mask_same == nn && seen > 20, "PLY mask = the vertices view 1 sees (%zu "
+          "seen, %zu agree): %s", seen, mask_same, e.message);
+    mean /= 3.0 * (seen ? seen : 1);
+    /* clean values are floats printed to 9 digits: the mean agrees to ~1e-7 */
+    CHECK_NEAR(sigma, 0.05 * mean, 1e-6, "noise_sigma = 0.05 x mean over the seen vertices");
+    CHECK(json_number(js, "view") == 1 && strstr(js ? js : "", "\"seed\": 7"),
+          "json names view and seed: %s", js ? js : "");
+    double m = 0, v2 = 0, worst = 0;
+    size_t N = 3 * nn;
+    for (size_t i = 0; i < N; i++) {
+        double d = noisy[i] - clean[i];
+        m += d, v2 += d * d;
+        /* the PLY holds floats: |error| ≤ 2^-24 (|clean| + |noisy|) + 1e-9 */
+        double want = sigma * tw_obs_normal_at(7, i);
+        worst = fmax(worst, fabs(d - want) / (fabs(clean[i]) + fabs(noisy[i]) + 1e-9));
+    }
+    m /= (double)N, v2 = v2 / (double)N - m * m;
+    CHECK(worst < 2e-7, "noise value by value = sigma x tw_obs_normal_at(7, 3v + c) (worst "
+          "%.3g)", worst);
+    /* 5 standard errors at N samples: mean σ/√N, variance σ²√(2/N) */
+    CHECK(fabs(m) < 5 * sigma / sqrt((double)N), "noise mean %.3g (sigma %.3g, N %zu)", m,
+          sigma, N);
+    CHECK(fabs(v2 / (sigma * sigma) - 1) < 5 * sqrt(2.0 / (double)N), "noise variance / "
+          "sigma^2 = %.4f", v2 / (sigma * sigma));
+    printf("render --noise 0.05:7, view 1: sigma %.4g over %zu seen vertices, residual mean "
+           "%.2e, sd/sigma %.4f (N = %zu)\n", sigma, seen, m, sqrt(v2) / sigma, N);
+    /* determinism: the same seed gives the same bytes, another seed other values */
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
+             "%s/grad.pfm --noise 0.05:7 --width 64 --height 48 --vertices %s/noisy2.ply "
+             "--threads 1 -q", tw_solve, dir, dir, dir);
+    CHECK(run(cmd) == 0, "render --noise again");
+    snprintf(a, sizeof a, "%s/noisy.ply", dir);
+    snprintf(b, sizeof b, "%s/noisy2.ply", dir);
+    CHECK(same_file(a, b), "same seed, 1 or 2 threads: identical PLY");
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
+             "%s/grad.pfm --noise 0.05:8 --width 64 --height 48 --vertices %s/noisy3.ply -q",
+             tw_solve, dir, dir, dir);
+    CHECK(run(cmd) == 0, "render --noise seed 8");
+    snprintf(b, sizeof b, "%s/noisy3.ply", dir);
+    size_t n3 = read_ply_masked(b, &again, &mask2), equal = 0;
+    for (size_t i = 0; i < 3 * n3 && n3 == nn; i++) equal += again[i] == noisy[i];
+    CHECK(n3 == nn && equal < 3, "another seed, other noise (%zu equal values)", equal);
+    free(again), free(mask2);
+    /* --noise 0: the clean values, sigma 0 */
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
+             "%s/grad.pfm --noise 0 --width 64 --height 48 --vertices %s/noise0.ply --json > "
+             "%s/noise0.json 2>>%s/log.txt", tw_solve, dir, dir, dir, dir, dir);
+    CHECK(system(cmd) == 0, "render --noise 0");
+    snprintf(b, sizeof b, "%s/noise0.ply", dir);
+    n3 = read_ply_masked(b, &again, &mask2);
+    CHECK(n3 == n && !memcmp(again, clean, 3 * n * sizeof *clean), "--noise 0 = clean values");
+    snprintf(b, sizeof b, "%s/noise0.json", dir);
+    char *js0 = (char *)th_slurp(b, NULL);
+    CHECK(json_number(js0, "noise_sigma") == 0, "--noise 0: sigma 0");
+    free(js0), free(again), free(mask2);
+    /* the noisy PLY read back as observations: the masked-in vertices, negative values
+     * refused without --clamp-negative */
+    tw_obs o = {0};
+    tw_obs_read_opts ro = {.width = 64, .height = 48, .clamp_negative = 1};
+    tw_obs_read_stats st = {0};
+    snprintf(a, sizeof a, "%s/noisy.ply", dir);
+    CHECK(sc && tw_obs_read_ply(sc, 1, a, &ro, &o, &st, &e) == TW_OK && o.count == seen &&
+          st.masked == nn - seen, "noisy PLY as the observation of view 1: %zu of %zu: %s",
+          o.count, seen, e.message);
+    tw_obs_free(&o);
+    tw_scene_release(sc);
+    free(pix), free(js), free(clean), free(noisy), free(mask);
+    /* refusals: exit status, message, no output */
+    struct { const char *args; int want; const char *msg; } bad[] = {
+        {"--scene DIR/v2.tws --view 2", 1, "view 2"},
+        {"--scene DIR/v1.tws --view 1", 1, "1 view"},
+        {"--scene DIR/v2.tws --view -1", 2, "--view"},
+        {"--scene DIR/v2.tws --noise -0.1", 2, "--noise"},
+        {"--scene DIR/v2.tws --noise 0.1:x", 2, "seed"},
+        {"--scene DIR/v2.tws --noise :3", 2, "--noise"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
+        char args[1024], *o2 = args;
+        for (const char *q = bad[i].args; *q; q++) {
+            if (!strncmp(q, "DIR", 3)) o2 += sprintf(o2, "%s", dir), q += 2;
+            else *o2++ = *q;
+        }
+        *o2 = 0;
+        snprintf(cmd, sizeof cmd, "%s render --path haar %s --light %s/grad.pfm -o %s/bad.exr "
+                 "--vertices %s/bad.ply 2>%s/err.txt", tw_solve, args, dir, dir, dir, dir);
+        int r = system(cmd);
+        r = r == -1 ? -1 : WEXITSTATUS(r);
+        snprintf(a, sizeof a, "%s/err.txt", dir);
+        char *msg = (char *)th_slurp(a, NULL);
+        CHECK(r == bad[i].want, "bad view/noise %zu: exit %d, want %d (%s)", i, r, bad[i].want,
+              args);
+        CHECK(msg && strstr(msg, bad[i].msg), "bad view/noise %zu: message names '%s': %s", i,
+              bad[i].msg, msg ? msg : "");
+        snprintf(a, sizeof a, "%s/bad.ply", dir);
+        snprintf(b, sizeof b, "%s/bad.exr", dir);
+        CHECK(!exists(a) && !exists(b), "bad view/noise %zu: no output file", i);
+        free(msg);
+    }
 }
 
 int main(void)
@@ -269,6 +515,7 @@ int main(void)
     CHECK(rn == 2 && nmsg && strstr(nmsg, "nothing to write") && strstr(nmsg, "--vertices"),
           "render without -o, --vertices or --json: exit %d, %s", rn, nmsg ? nmsg : "");
     free(nmsg);
+    test_views_and_noise(p1);
     for (int p = 0; p < 3; p++) free(res[p]);
     snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
     if (!th_fail_count) system(cmd);
