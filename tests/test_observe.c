@@ -647,6 +647,75 @@ static void test_ply(tw_scene *s)
     free(rgb);
 }
 
+/* ---- a reference render of twsolve read back ---------------------------------------- */
+
+/* Bakes the test mesh with twgen (glossy, two views), renders view 1 with twsolve render
+ * --path reference -o --vertices, and reads both back: the image's observations equal the
+ * ray cast of the PLY's radiance and lie within the interpolation bound; the PLY gives
+ * every vertex. */
+static void test_render_readback(void)
+{
+    const char *root = getenv("TW_REPO_ROOT"), *bdir = getenv("B");
+    char gen[1024], solve[1024], cmd[4096];
+    snprintf(gen, sizeof gen, "%s/%s/twgen", root ? root : ".", bdir ? bdir : "build");
+    snprintf(solve, sizeof solve, "%s/%s/twsolve", root ? root : ".", bdir ? bdir : "build");
+    FILE *fp = fopen(th_tmp("m.obj"), "w");
+    for (size_t v = 0; v < g_mesh.nv; v++)
+        fprintf(fp, "v %.9g %.9g %.9g\nvn %.9g %.9g %.9g\n", g_mesh.pos[3 * v],
+                g_mesh.pos[3 * v + 1], g_mesh.pos[3 * v + 2], g_mesh.nrm[3 * v],
+                g_mesh.nrm[3 * v + 1], g_mesh.nrm[3 * v + 2]);
+    for (size_t t = 0; t < g_mesh.nt; t++) {
+        const uint32_t *q = g_mesh.tri + 3 * t;
+        fprintf(fp, "f %u//%u %u//%u %u//%u\n", q[0] + 1, q[0] + 1, q[1] + 1, q[1] + 1,
+                q[2] + 1, q[2] + 1);
+    }
+    fclose(fp);
+    fp = fopen(th_tmp("grad.pfm"), "wb");
+    fprintf(fp, "PF\n64 32\n-1.0\n");
+    for (int y = 0; y < 32; y++)
+        for (int x = 0; x < 64; x++) {
+            float c[3] = {0.2f + y / 32.0f, 0.3f + x / 128.0f, 0.5f + 0.4f * (float)sin(x / 10.0)};
+            fwrite(c, 4, 3, fp);
+        }
+    fclose(fp);
+    int rc = th_run("%s scene %s --domain cube --res 8 --family-v haar --family-rho haar --brdf "
+                    "ggx:0.4 --camera 0,0,6:0,0,0 --camera 4,3,5:0,0,-1:0,1,0:50 "
+                    "--rays-per-texel 4 --reference-level 4 -q -o %s", gen, th_tmp("m.obj"),
+                    th_tmp("m.tws"));
+    CHECK(rc == 0, "twgen scene (%d)", rc);
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s --view 1 --light %s -o %s "
+             "--vertices %s --width 128 --height 96 -q", solve, th_tmp("m.tws"),
+             th_tmp("grad.pfm"), th_tmp("r.exr"), th_tmp("rv.ply"));
+    rc = th_run("%s", cmd);
+    CHECK(rc == 0, "twsolve render (%d): %s", rc, cmd);
+    tw_scene *s = NULL;
+    tw_error e = {0};
+    if (rc || tw_scene_open(th_tmp("m.tws"), &s, &e) != TW_OK) {
+        CHECK(0, "render read-back skipped: %s", e.message);
+        return;
+    }
+    tw_obs img = {0}, ply = {0};
+    tw_obs_read_opts opts = {.width = 128, .height = 96};
+    tw_result r = tw_obs_read_ply(s, 1, th_tmp("rv.ply"), &opts, &ply, NULL, &e);
+    CHECK(r == TW_OK && ply.count == g_mesh.nv, "render's PLY: every vertex (%zu): %s",
+          ply.count, e.message);
+    r = tw_obs_read_image(s, 1, th_tmp("r.exr"), &opts, &img, NULL, &e);
+    CHECK(r == TW_OK && img.count > 300, "render's image: %zu observations: %s", img.count,
+          e.message);
+    int64_t *pix = malloc(g_mesh.nv * sizeof *pix);
+    tw_obs_visible_pixels(s, 1, 128, 96, pix, &e);
+    tw_scene_view vw;
+    tw_scene_get_view(s, 1, &vw, &e);
+    if (ply.count == g_mesh.nv)
+        check_against_raycast(&img, 1, &vw, 128, 96, pix, tw_scene_positions(s),
+                              tw_scene_triangles(s), g_mesh.nt, ply.rgb,
+                              "twsolve render --path reference -o, view 1, read back");
+    free(pix);
+    tw_obs_free(&img);
+    tw_obs_free(&ply);
+    tw_scene_release(s);
+}
+
 /* ---- noise ----------------------------------------------------------------------------- */
 
 /* Moments, independence and determinism of tw_obs_add_noise. */
@@ -715,6 +784,7 @@ int main(void)
         test_alpha(s);
         test_refusals(s);
         test_ply(s);
+        test_render_readback();
     }
     test_noise();
     tw_scene_release(s);
