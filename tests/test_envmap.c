@@ -512,7 +512,7 @@ static void test_writers(void)
               memcmp(img.rgb, q, sizeof q) == 0,
           "PFM write/read exact");
     tw_image_free(&img);
-    tw_image im2 = {3, 2, q, TW_ENVMAP_UNKNOWN, 3, "mem", 0};
+    tw_image im2 = {3, 2, q, TW_ENVMAP_UNKNOWN, 3, "mem", 0, NULL};
     CHECK(tw_image_write(tmp_path("o.tif"), &im2, &err) == TW_ERR_INVALID_ARGUMENT, "bad ext");
     CHECK(count_temporaries() == 0, "no temporaries left");
 }
@@ -618,7 +618,7 @@ static void test_latlong_geometry(void)
 static tw_image make_latlong(int w, uint64_t *rng)
 {
     tw_image img = {w, w / 2, malloc(sizeof(float) * 3 * (size_t)w * (w / 2)), TW_ENVMAP_LATLONG,
-                    3, "mem", 0};
+                    3, "mem", 0, NULL};
     for (int y = 0; y < w / 2; y++)
         for (int x = 0; x < w; x++)
             for (int c = 0; c < 3; c++)

@@ -13,7 +13,10 @@
  *
  * Alpha: a pixel of alpha ≤ 0 is masked out; for 0 < α < 1 the colour is divided by α
  * (OpenEXR stores colours premultiplied by alpha, so this is the surface's own colour, not
- * its blend with the background); α ≥ 1 is used as stored.  A non-finite alpha is refused. */
+ * its blend with the background); α ≥ 1 is used as stored.  A non-finite alpha is refused.
+ *
+ * A per-vertex PLY has no image and so no visibility test: its optional mask decides, every
+ * vertex counts as visible in tw_obs_read_stats, and only unmasked values are validated. */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -140,7 +143,7 @@ tw_result tw_obs_read_image(tw_scene *s, uint32_t view, const char *path,
     if (r != TW_OK) return r;
     if ((unsigned)img.width != opts->width || (unsigned)img.height != opts->height) {
         r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
-                         "%s: image is %dx%d, want %ux%u (the render size of view %u)", path,
+                         "%s: got %dx%d, want %ux%u (the render size of view %u)", path,
                          img.width, img.height, opts->width, opts->height, view);
         tw_image_free(&img);
         return r;
