@@ -64,7 +64,7 @@ static tw_result validate_pixels(const char *path, tw_image *img, int clamp, tw_
         if (!isfinite(v))
             return tw_error_set(err, TW_ERR_CORRUPT,
                                 "%s: pixel (x=%d, y=%d) channel %s is %s (NaN and Inf are not "
-                                "allowed in an environment map)",
+                                "allowed in an input image)",
                                 path, x, y, ch, isnan(v) ? "NaN" : "infinite");
         if (!clamp)
             return tw_error_set(err, TW_ERR_CORRUPT,

@@ -642,6 +642,24 @@ static void test_ply(tw_scene *s)
         CHECK(r != TW_OK && strstr(e.message, "b.ply") && strstr(e.message, want_msg[variant]) &&
               u.count == before, "binary PLY variant %d refused: %s", variant, e.message);
     }
+    /* every truncation of the render's PLY inside its vertex element fails cleanly */
+    size_t full = 0;
+    unsigned char *bytes = th_slurp(th_tmp("r.ply"), &full);
+    const char *body = bytes ? strstr((const char *)bytes, "end_header\n") : NULL;
+    size_t start = body ? (size_t)(body - (const char *)bytes) : 0, fails = 0, tries = 0;
+    for (size_t cut = 0; body && cut < start + nv * 40; cut += 97, tries++) {
+        FILE *tp = fopen(th_tmp("t.ply"), "wb");
+        fwrite(bytes, 1, cut, tp);
+        fclose(tp);
+        memset(&e, 0, sizeof e);
+        size_t before = u.count;
+        r = tw_obs_read_ply(s, 0, th_tmp("t.ply"), &opts, &u, NULL, &e);
+        fails += r != TW_OK && e.message[0] && u.count == before;
+        if (r == TW_OK) tw_obs_free(&u);
+    }
+    CHECK(tries > 10 && fails == tries, "truncated PLYs: %zu of %zu refused cleanly", fails,
+          tries);
+    free(bytes);
     tw_obs_free(&o);
     tw_obs_free(&u);
     free(rgb);
