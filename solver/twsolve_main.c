@@ -16,6 +16,7 @@ typedef struct twsolve_command {
 static const twsolve_command twsolve_commands[] = {
     {"render", twsolve_cmd_render, "relight a baked scene under an environment map"},
     {"bench", twsolve_cmd_bench, "error against run time across families and budgets"},
+    {"refine", twsolve_cmd_refine, "recover the environment light from observed views"},
 };
 
 /* Prints the top-level usage to fp. */

@@ -41,7 +41,9 @@ extern "C" {
 /* File kinds (header field file_kind). */
 typedef enum tw_file_kind {
     TW_FILE_TENSOR = 1, /* triple-product tensor (triwave/tensor.h) */
-    TW_FILE_SCENE = 2   /* baked scene (owned by the scene bake; kinds 0x02xx) */
+    TW_FILE_SCENE = 2,  /* baked scene (owned by the scene bake; kinds 0x02xx) */
+    TW_FILE_LIGHT = 3   /* light coefficient list (twsolve refine --coeffs; kinds 0x03xx,
+                           layout in docs/SOLVER.md "Using twsolve refine") */
 } tw_file_kind;
 
 /* Element types of a block. */

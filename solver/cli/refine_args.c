@@ -1,0 +1,399 @@
+/* refine_args.c — the command line of twsolve refine: usage text, flag parsing with every
+ * check that needs no file, and the printf-like frame/view patterns of --observed and -o. */
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/cli_internal.h"
+#include "solver/cli/refine_cmd_internal.h"
+
+void refine_usage(FILE *fp)
+{
+    fprintf(fp,
+        "usage: twsolve refine --scene S.tws [--tensor T.twt] --observed V0.exr,V1.exr,...\n"
+        "                      -o LIGHT.exr [options]\n\n"
+        "Recovers the environment light from observations of a baked scene by hierarchical\n"
+        "refinement of the light's wavelet tree (or a baseline, --method).\n"
+        "Inputs:\n"
+        "  --scene FILE          baked scene (twgen scene, one or more views)\n"
+        "  --tensor FILE         tensor with the scene's V and rho families; without it the\n"
+        "                        scene must be haar/haar (closed form, light family haar)\n"
+        "  --observed LIST       comma-separated images (.exr .hdr .pfm), one per view, of\n"
+        "                        the view's camera and --image-width x --image-height;\n"
+        "                        alpha 0 masks a pixel out\n"
+        "  --observed-vertices LIST  per-vertex PLYs (red green blue, optional mask) instead\n"
+        "  --views LIST          scene view of each input (default 0,1,...,n-1)\n"
+        "  --held-out LIST       views among --views not used in the solve: their inputs\n"
+        "                        measure the re-render error (reference path)\n"
+        "  --frames F            F frames: each --observed entry is a pattern with the frame\n"
+        "                        (%%d, %%03d), or one entry with frame and view ('f%%03d_v%%d.exr')\n"
+        "  --image-width W --image-height H  observation image size (512 x 512)\n"
+        "  --clamp-negative      clamp negative pixels to 0 instead of refusing them\n"
+        "Refinement:\n"
+        "  --method M            rank (default) | magnitude | full | tikhonov | gradient\n"
+        "  --max-level N         deepest tree level offered (default: the finest, L-1)\n"
+        "  --max-coeffs N        stop at N kept coefficients (0 = no cap, default)\n"
+        "  --rank-tol T|auto|kfold  rank tolerance: a number, auto (discrepancy principle,\n"
+        "                        default) or kfold (k-fold validation, --kfold K, default 5)\n"
+        "  --noise-sigma S       absolute noise sigma of the observations (default: estimated)\n"
+        "  --noise-rel R         sigma = R x the mean observed radiance (as render --noise R)\n"
+        "  --lambda X|auto       tikhonov: the penalty, or auto (GCV / discrepancy; default)\n"
+        "  --nonneg              enforce L >= 0 on the light's texels\n"
+        "  --grad-steps N --grad-lr X --grad-target E  gradient: Adam steps, rate, stop error\n"
+        "  --budget-v N --budget-rho N  keep the N largest V / rho coefficients per vertex\n"
+        "  --eps E               ignore tensor entries with |C| <= E (default 0)\n"
+        "  --mem-mb N            memory cap of the columns and of the solver, each (1024)\n"
+        "  --threads N           worker threads (0 = all cores, default)\n"
+        "Outputs (nothing is written on any error):\n"
+        "  -o FILE.exr           recovered light, lat-long float EXR (+ FILE.png preview);\n"
+        "                        with --frames a pattern with %%d, else FILE_f000.exr, ...\n"
+        "  --width W             lat-long width (height W/2; default 256)\n"
+        "  --exposure E          PNG preview exposure in stops (0)\n"
+        "  --domain-image FILE   the light on the scene's domain (cube strip or octa square)\n"
+        "  --coeffs FILE.twl     the kept coefficients as a triwave container (twinfo)\n"
+        "  --truth MAP           true light: light errors in --json, and with -o a PNG strip\n"
+        "                        truth | recovery | error (FILE_truth.png)\n"
+        "  --trace FILE.csv      one row per refinement step\n"
+        "  --json                JSON report on stdout\n"
+        "  -q, -v                quiet / a line per step\n"
+        "At least one of -o, --coeffs and --json is required.\n"
+        "Exit status: 0 ok, 1 failure, 2 usage.\n");
+}
+
+/* Splits a comma list of unsigned integers < REFINE_MAX_INPUTS·16 into vals; returns the
+ * count, or −1 after printing what is wrong. */
+static long refine_parse_uints(const char *flag, const char *s, unsigned *vals)
+{
+    size_t n = 0;
+    const char *p = s;
+    while (*p) {
+        char buf[32];
+        size_t len = strcspn(p, ",");
+        if (len == 0 || len >= sizeof buf || n == REFINE_MAX_INPUTS) {
+            fprintf(stderr, "twsolve refine: %s: '%s' is not a list of at most %d view "
+                    "numbers\n", flag, s, REFINE_MAX_INPUTS);
+            return -1;
+        }
+        memcpy(buf, p, len);
+        buf[len] = 0;
+        long v;
+        if (tw_cli_parse_long("twsolve refine", flag, buf, 0, TW_SCENE_MAX_VIEWS - 1, &v))
+            return -1;
+        for (size_t i = 0; i < n; i++)
+            if (vals[i] == (unsigned)v) {
+                fprintf(stderr, "twsolve refine: %s: view %ld is listed twice\n", flag, v);
+                return -1;
+            }
+        vals[n++] = (unsigned)v;
+        p += len;
+        if (*p == ',') p++;
+    }
+    if (!n) {
+        fprintf(stderr, "twsolve refine: %s: empty list\n", flag);
+        return -1;
+    }
+    return (long)n;
+}
+
+/* Splits the comma list s of input paths into a (copy owned by a); returns 0 or −1. */
+static int refine_parse_inputs(refine_args *a, const char *flag, const char *s)
+{
+    if (a->observed_buf) {
+        fprintf(stderr, "twsolve refine: give --observed or --observed-vertices once\n");
+        return -1;
+    }
+    a->observed_buf = strdup(s);
+    if (!a->observed_buf) return -1;
+    a->n_observed = 0;
+    for (char *p = a->observed_buf; p;) {
+        char *comma = strchr(p, ',');
+        if (comma) *comma = 0;
+        if (!*p || a->n_observed == REFINE_MAX_INPUTS) {
+            fprintf(stderr, "twsolve refine: %s: '%s' is not a list of at most %d paths\n",
+                    flag, s, REFINE_MAX_INPUTS);
+            return -1;
+        }
+        a->observed[a->n_observed++] = p;
+        p = comma ? comma + 1 : NULL;
+    }
+    return 0;
+}
+
+int refine_pattern(const char *pattern, const long *vals, int nvals, char *out, size_t n)
+{
+    int used = 0;
+    size_t o = 0;
+    for (const char *p = pattern; *p; p++) {
+        char piece[48];
+        size_t len;
+        if (*p != '%') {
+            piece[0] = *p, len = 1;
+        } else if (p[1] == '%') {
+            piece[0] = '%', len = 1, p++;
+        } else {
+            const char *q = p + 1;
+            int zero = *q == '0';
+            if (zero) q++;
+            int width = 0;
+            while (*q >= '0' && *q <= '9' && width < 100) width = width * 10 + (*q++ - '0');
+            if (*q != 'd' || width >= 20 || used == nvals) return -1;
+            len = (size_t)snprintf(piece, sizeof piece, zero ? "%0*ld" : "%*ld", width,
+                                   vals[used]);
+            used++;
+            p = q;
+        }
+        if (o + len >= n) return -1;
+        memcpy(out + o, piece, len);
+        o += len;
+    }
+    if (o >= n) return -1;
+    out[o] = 0;
+    return used;
+}
+
+/* Parses --method's word into *m; returns 0 or −1. */
+static int refine_parse_method(const char *s, tw_refine_method *m)
+{
+    static const struct { const char *w; tw_refine_method m; } tab[] = {
+        {"rank", TW_REFINE_RANK}, {"magnitude", TW_REFINE_MAGNITUDE}, {"full", TW_REFINE_FULL},
+        {"tikhonov", TW_REFINE_TIKHONOV}, {"gradient", TW_REFINE_GRADIENT}};
+    for (size_t i = 0; i < sizeof tab / sizeof *tab; i++)
+        if (!strcmp(s, tab[i].w)) return *m = tab[i].m, 0;
+    fprintf(stderr, "twsolve refine: --method: '%s' is not rank, magnitude, full, tikhonov "
+            "or gradient\n", s);
+    return -1;
+}
+
+const char *refine_method_name(tw_refine_method m)
+{
+    switch (m) {
+    case TW_REFINE_RANK: return "rank";
+    case TW_REFINE_MAGNITUDE: return "magnitude";
+    case TW_REFINE_FULL: return "full";
+    case TW_REFINE_TIKHONOV: return "tikhonov";
+    case TW_REFINE_GRADIENT: return "gradient";
+    }
+    return "unknown";
+}
+
+const char *refine_tol_rule_name(tw_tol_rule t)
+{
+    return t == TW_TOL_DISCREPANCY ? "discrepancy" : t == TW_TOL_KFOLD ? "kfold" : "fixed";
+}
+
+/* Returns 1 when path ends in ext. */
+static int ends_with(const char *path, const char *ext)
+{
+    size_t n = strlen(path), e = strlen(ext);
+    return n > e && !strcmp(path + n - e, ext);
+}
+
+/* Checks the combination of parsed flags (what needs no file); returns 0 or −1. */
+static int refine_check(refine_args *a)
+{
+    static const char *prog = "twsolve refine";
+    if (!a->scene) return fprintf(stderr, "%s: --scene is required\n", prog), -1;
+    if (!a->n_observed)
+        return fprintf(stderr, "%s: --observed or --observed-vertices is required\n", prog), -1;
+    if (!a->out && !a->coeffs && !a->json)
+        return fprintf(stderr, "%s: nothing to write: give -o FILE.exr, --coeffs FILE.twl or "
+                       "--json\n", prog), -1;
+    if (a->out && !ends_with(a->out, ".exr"))
+        return fprintf(stderr, "%s: -o: '%s' must end in .exr (the PNG preview goes next to "
+                       "it)\n", prog, a->out), -1;
+    int two = 0; /* one entry with (frame, view) conversions */
+    if (a->frames) {
+        char tmp[4096];
+        long v[2] = {0, 0};
+        for (size_t i = 0; i < a->n_observed; i++) {
+            int c = refine_pattern(a->observed[i], v, 2, tmp, sizeof tmp);
+            if (c < 1 || (c == 2 && a->n_observed != 1))
+                return fprintf(stderr, "%s: --frames: '%s' must hold the frame as %%d or %%0Nd "
+                               "(and the view as a second one when it is the only entry)\n",
+                               prog, a->observed[i]), -1;
+            two = c == 2;
+        }
+        const char *pats[3] = {a->out, a->coeffs, a->domain_image};
+        for (int k = 0; k < 3; k++)
+            if (pats[k] && refine_pattern(pats[k], v, 1, tmp, sizeof tmp) < 0)
+                return fprintf(stderr, "%s: '%s': an output pattern takes at most one %%d (the "
+                               "frame)\n", prog, pats[k]), -1;
+        if (a->truth && refine_pattern(a->truth, v, 1, tmp, sizeof tmp) < 0)
+            return fprintf(stderr, "%s: --truth '%s': at most one %%d (the frame)\n", prog,
+                           a->truth), -1;
+    } else {
+        for (size_t i = 0; i < a->n_observed; i++)
+            if (strchr(a->observed[i], '%'))
+                return fprintf(stderr, "%s: '%s' looks like a pattern: give --frames F\n",
+                               prog, a->observed[i]), -1;
+    }
+    if (two && !a->n_views)
+        return fprintf(stderr, "%s: a (frame, view) pattern needs --views LIST\n", prog), -1;
+    if (a->n_views && !two && a->n_views != a->n_observed)
+        return fprintf(stderr, "%s: %zu inputs but %zu --views\n", prog, a->n_observed,
+                       a->n_views), -1;
+    if (!a->n_views) {
+        a->n_views = a->n_observed;
+        for (size_t i = 0; i < a->n_views; i++) a->views[i] = (unsigned)i;
+    }
+    size_t solve = a->n_views;
+    for (size_t h = 0; h < a->n_held; h++) {
+        size_t i = 0;
+        while (i < a->n_views && a->views[i] != a->held[h]) i++;
+        if (i == a->n_views)
+            return fprintf(stderr, "%s: --held-out view %u is not among the input views\n",
+                           prog, a->held[h]), -1;
+        solve--;
+    }
+    if (!solve)
+        return fprintf(stderr, "%s: --held-out leaves no view for the solve\n", prog), -1;
+    if (a->noise_sigma >= 0 && a->noise_rel >= 0)
+        return fprintf(stderr, "%s: --noise-sigma and --noise-rel exclude each other\n",
+                       prog), -1;
+    return 0;
+}
+
+/* Parses --rank-tol's value; returns 0 or −1. */
+static int refine_parse_tol(refine_args *a, const char *val)
+{
+    if (!strcmp(val, "auto")) a->tol_rule = TW_TOL_DISCREPANCY;
+    else if (!strcmp(val, "kfold")) a->tol_rule = TW_TOL_KFOLD;
+    else {
+        a->tol_rule = TW_TOL_FIXED;
+        return tw_cli_parse_double("twsolve refine", "--rank-tol", val, 0, 1, &a->rank_tol);
+    }
+    return 0;
+}
+
+/* One flag of the table below: its word, what its value is, the range, and where it goes. */
+typedef struct refine_flag {
+    const char *name;         /* the flag as typed */
+    char kind;                /* 'p' path, 'l' long, 'd' double, 's' switch (int = 1) */
+    double lo, hi;            /* range of a number */
+    size_t off;               /* offset of the field in refine_args */
+} refine_flag;
+
+#define RF(name, kind, lo, hi, field) {name, kind, lo, hi, offsetof(refine_args, field)}
+static const refine_flag refine_flags[] = {
+    RF("--scene", 'p', 0, 0, scene),
+    RF("--tensor", 'p', 0, 0, tensor),
+    RF("-o", 'p', 0, 0, out),
+    RF("--domain-image", 'p', 0, 0, domain_image),
+    RF("--coeffs", 'p', 0, 0, coeffs),
+    RF("--truth", 'p', 0, 0, truth),
+    RF("--trace", 'p', 0, 0, trace),
+    RF("--frames", 'l', 1, 100000, frames),
+    RF("--width", 'l', 2, 16384, width),
+    RF("--image-width", 'l', 1, 16384, image_w),
+    RF("--image-height", 'l', 1, 16384, image_h),
+    RF("--max-level", 'l', 0, TW_DOMAIN_MAX_LEVEL - 1, max_level),
+    RF("--max-coeffs", 'l', 0, 1L << 30, max_coeffs),
+    RF("--kfold", 'l', 2, 100, kfold),
+    RF("--budget-v", 'l', 0, 1L << 30, budget_v),
+    RF("--budget-rho", 'l', 0, 1L << 30, budget_rho),
+    RF("--mem-mb", 'l', 1, 1L << 20, mem_mb),
+    RF("--grad-steps", 'l', 1, 10000000, grad_steps),
+    RF("--threads", 'l', 0, 4096, threads),
+    RF("--noise-sigma", 'd', 0, 1e30, noise_sigma),
+    RF("--noise-rel", 'd', 0, 100, noise_rel),
+    RF("--eps", 'd', 0, 1e30, eps),
+    RF("--grad-lr", 'd', 1e-12, 1e6, grad_lr),
+    RF("--grad-target", 'd', 0, 1e30, grad_target),
+    RF("--exposure", 'd', -64, 64, exposure),
+    RF("--nonneg", 's', 0, 0, nonneg),
+    RF("--clamp-negative", 's', 0, 0, clamp),
+    RF("--json", 's', 0, 0, json),
+    RF("-q", 's', 0, 0, quiet),
+    RF("--quiet", 's', 0, 0, quiet),
+    RF("-v", 's', 0, 0, verbose),
+    RF("--verbose", 's', 0, 0, verbose),
+};
+#undef RF
+
+/* Parses one flag whose value (if any) is val; returns the argv entries consumed (1 or 2),
+ * 0 when f is not a table flag, −1 after printing an error. */
+static int refine_parse_table(refine_args *a, const char *f, const char *val)
+{
+    static const char *prog = "twsolve refine";
+    for (size_t t = 0; t < sizeof refine_flags / sizeof *refine_flags; t++) {
+        const refine_flag *fl = &refine_flags[t];
+        if (strcmp(f, fl->name)) continue;
+        char *field = (char *)a + fl->off;
+        if (fl->kind == 's') {
+            *(int *)(void *)field = 1;
+            return 1;
+        }
+        if (!val) return fprintf(stderr, "%s: %s needs a value\n", prog, f), -1;
+        if (fl->kind == 'p') *(const char **)(void *)field = val;
+        else if (fl->kind == 'l') {
+            if (tw_cli_parse_long(prog, f, val, (long)fl->lo, (long)fl->hi,
+                                  (long *)(void *)field))
+                return -1;
+        } else if (tw_cli_parse_double(prog, f, val, fl->lo, fl->hi, (double *)(void *)field)) {
+            return -1;
+        }
+        return 2;
+    }
+    return 0;
+}
+
+/* Parses the flags with their own rules (lists, words); same returns as refine_parse_table. */
+static int refine_parse_special(refine_args *a, const char *f, const char *val)
+{
+    static const char *prog = "twsolve refine";
+    int known = !strcmp(f, "--observed") || !strcmp(f, "--observed-vertices") ||
+                !strcmp(f, "--views") || !strcmp(f, "--held-out") || !strcmp(f, "--method") ||
+                !strcmp(f, "--rank-tol") || !strcmp(f, "--lambda");
+    if (!known) return 0;
+    if (!val) return fprintf(stderr, "%s: %s needs a value\n", prog, f), -1;
+    if (!strcmp(f, "--observed") || !strcmp(f, "--observed-vertices")) {
+        if (refine_parse_inputs(a, f, val)) return -1;
+        a->vertices = f[10] == '-';
+    } else if (!strcmp(f, "--views") || !strcmp(f, "--held-out")) {
+        int views = f[2] == 'v';
+        long n = refine_parse_uints(f, val, views ? a->views : a->held);
+        if (n < 0) return -1;
+        if (views) a->n_views = (size_t)n;
+        else a->n_held = (size_t)n;
+    } else if (!strcmp(f, "--method")) {
+        if (refine_parse_method(val, &a->method)) return -1;
+    } else if (!strcmp(f, "--rank-tol")) {
+        if (refine_parse_tol(a, val)) return -1;
+    } else if (strcmp(val, "auto") && tw_cli_parse_double(prog, f, val, 0, 1e30, &a->lambda)) {
+        return -1;
+    }
+    return 2;
+}
+
+int refine_parse(int argc, char **argv, refine_args *a)
+{
+    *a = (refine_args){.width = 256, .image_w = 512, .image_h = 512,
+                       .method = TW_REFINE_RANK, .max_level = -1, .rank_tol = 0,
+                       .tol_rule = TW_TOL_DISCREPANCY, .kfold = 5, .noise_sigma = -1,
+                       .noise_rel = -1, .lambda = -1, .mem_mb = 1024};
+    for (int i = 1; i < argc; i++) {
+        const char *f = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(f, "--help") || !strcmp(f, "-h")) return 1;
+        int used = refine_parse_table(a, f, val);
+        if (used == 0) used = refine_parse_special(a, f, val);
+        if (used < 0) return -1;
+        if (used == 0) {
+            fprintf(stderr, "twsolve refine: unknown option '%s'\n", f);
+            return -1;
+        }
+        i += used - 1;
+    }
+    if (a->width % 2) {
+        fprintf(stderr, "twsolve refine: --width %ld: must be even (height = width/2)\n",
+                a->width);
+        return -1;
+    }
+    return refine_check(a);
+}
+
+void refine_args_free(refine_args *a)
+{
+    free(a->observed_buf);
+    a->observed_buf = NULL;
+}

@@ -1,0 +1,286 @@
+/* refine_cmd.c — twsolve refine: recover the environment light of a baked scene from
+ * observations (images or per-vertex PLYs of one or more views, one or more frames) by
+ * hierarchical refinement of the light's wavelet tree or one of its baselines, then write
+ * the light, its coefficients and a report.  The steps: parse (refine_args.c), read and
+ * check every input (refine_inputs.c), name the outputs, build the column source and refine
+ * each frame (warm-started from the previous one), measure held-out views and light errors,
+ * write the staged outputs and commit them together (refine_output.c), report
+ * (refine_report.c). */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+
+#include "format/common/cli_internal.h"
+#include "format/common/error_internal.h"
+#include "solver/cli/commands_internal.h"
+#include "solver/cli/refine_cmd_internal.h"
+
+/* ---- output names ------------------------------------------------------------------- */
+
+/* Writes the name of frame f's output for `path` into buf: path itself without --frames,
+ * its %d expanded when it has one, else "_f%03d" inserted before the extension. */
+static void refine_frame_name(const refine_args *a, const char *path, size_t f, char *buf,
+                              size_t n)
+{
+    long v = (long)f;
+    if (!a->frames || refine_pattern(path, &v, 1, buf, n) == 1) {
+        if (!a->frames) snprintf(buf, n, "%s", path);
+        return;
+    }
+    const char *dot = strrchr(path, '.'), *slash = strrchr(path, '/');
+    size_t stem = dot && (!slash || dot > slash) ? (size_t)(dot - path) : strlen(path);
+    snprintf(buf, n, "%.*s_f%03zu%s", (int)stem, path, f, path + stem);
+}
+
+/* Stages one output name (the final name derived by refine_frame_name, with `swap_ext`
+ * replacing ".exr" when not NULL) and returns its staging name in *temp. */
+static tw_result refine_stage_name(const refine_args *a, refine_stage *st, const char *path,
+                                   size_t f, const char *swap_ext, const char **temp,
+                                   tw_error *err)
+{
+    char buf[4200];
+    refine_frame_name(a, path, f, buf, sizeof buf - 16);
+    if (swap_ext) strcpy(buf + strlen(buf) - 4, swap_ext);
+    return refine_stage_add(st, buf, temp, err);
+}
+
+/* Names every output of frame f (before anything is computed, so clashes fail early). */
+static tw_result refine_plan_frame(const refine_args *a, size_t f, refine_stage *st,
+                                   refine_frame_out *fo, tw_error *err)
+{
+    memset(fo, 0, sizeof *fo);
+    tw_result r = TW_OK;
+    if (a->out) {
+        r = refine_stage_name(a, st, a->out, f, NULL, &fo->exr, err);
+        if (r == TW_OK) r = refine_stage_name(a, st, a->out, f, ".png", &fo->png, err);
+        if (r == TW_OK && a->truth)
+            r = refine_stage_name(a, st, a->out, f, "_truth.png", &fo->strip, err);
+    }
+    if (r == TW_OK && a->domain_image)
+        r = refine_stage_name(a, st, a->domain_image, f, NULL, &fo->domain_image, err);
+    if (r == TW_OK && a->coeffs)
+        r = refine_stage_name(a, st, a->coeffs, f, NULL, &fo->coeffs, err);
+    return r;
+}
+
+/* ---- progress ----------------------------------------------------------------------- */
+
+/* What the step callback needs. */
+typedef struct refine_progress {
+    tw_progress bar;          /* the terminal bar (total: the coefficients that may be kept) */
+    int verbose;              /* a stderr line per step */
+    long frame;               /* frame number (−1: no frames) */
+} refine_progress;
+
+/* tw_refine_step_fn: moves the bar and prints the -v line; never stops the run. */
+static int refine_on_step(void *user, const tw_refine_step *s)
+{
+    refine_progress *p = user;
+    tw_progress_update(&p->bar, s->columns < p->bar.total ? s->columns : p->bar.total);
+    if (p->verbose) {
+        char fr[32] = "";
+        if (p->frame >= 0) snprintf(fr, sizeof fr, "frame %ld ", p->frame);
+        fprintf(stderr, "twsolve refine: %sstep %u (level %u): offered %zu, kept %zu, rank "
+                "%zu, cond %.3g, residual %.4g, misfit %.3g, %.3f s columns, %.3f s rank, "
+                "%.3f s solve\n", fr, s->step, s->level, s->offered, s->kept, s->columns,
+                s->cond, s->residual, s->misfit, s->t_columns, s->t_rank, s->t_solve);
+    }
+    return 0;
+}
+
+/* ---- the run ------------------------------------------------------------------------ */
+
+/* What one run holds between its steps (refine_run_free releases). */
+typedef struct refine_run {
+    refine_inputs in;              /* every input */
+    refine_stage stage;            /* staged outputs */
+    refine_frame_out *fo;          /* frames: output names */
+    tw_refine_result *res;         /* frames: results */
+    refine_frame_report *rep;      /* frames: measurements */
+    tw_colsrc *cs;                 /* the column builder */
+    tw_system_desc desc;           /* what it borrows */
+    float *texels;                 /* the light at its level (one frame at a time) */
+    float *fine;                   /* the light at the fine level (truth errors) */
+} refine_run;
+
+/* Allocates the per-frame arrays and names every output. */
+static tw_result refine_plan(const refine_args *a, refine_run *run, tw_error *err)
+{
+    size_t frames = run->in.frames;
+    tw_domain fine;
+    tw_domain_init(&fine, run->in.info.domain.kind, run->in.fine_level);
+    run->fo = calloc(frames, sizeof *run->fo);
+    run->res = calloc(frames, sizeof *run->res);
+    run->rep = calloc(frames, sizeof *run->rep);
+    run->texels = malloc(3 * tw_domain_texels(&run->in.info.domain) * sizeof *run->texels);
+    run->fine = malloc(3 * tw_domain_texels(&fine) * sizeof *run->fine);
+    if (!run->fo || !run->res || !run->rep || !run->texels || !run->fine)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu frames", frames);
+    tw_result r = TW_OK;
+    for (size_t f = 0; f < frames && r == TW_OK; f++)
+        r = refine_plan_frame(a, f, &run->stage, &run->fo[f], err);
+    return r;
+}
+
+/* Returns the coefficients the refinement may keep at most (the progress bar's total). */
+static uint64_t refine_possible(const refine_args *a, const tw_domain *dom, unsigned max_level)
+{
+    uint64_t side = (uint64_t)2 << max_level, n = (uint64_t)tw_domain_faces(dom) * side * side;
+    if (side > tw_domain_side(dom)) n = tw_domain_texels(dom);
+    return a->max_coeffs && (uint64_t)a->max_coeffs < n ? (uint64_t)a->max_coeffs : n;
+}
+
+/* Refines frame f (warm-started from frame f − 1), then measures it. */
+static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run *run,
+                              size_t f, tw_error *err)
+{
+    refine_inputs *in = &run->in;
+    const tw_domain *dom = &in->info.domain;
+    unsigned max_level = a->max_level >= 0 ? (unsigned)a->max_level
+                                           : (dom->level ? dom->level - 1 : 0);
+    if (f > 0) /* same rows as frame 0 (checked): only the right-hand sides change */
+        memcpy(in->obs[0].rgb, in->obs[f].rgb, 3 * in->obs[0].count * sizeof *in->obs[0].rgb);
+    refine_progress prog = {.verbose = a->verbose, .frame = a->frames ? (long)f : -1};
+    char label[32];
+    snprintf(label, sizeof label, a->frames ? "refine f%zu" : "refine", f);
+    tw_progress_start(&prog.bar, label, refine_possible(a, dom, max_level), a->quiet || a->json);
+    tw_refine_opts o = {.method = a->method, .max_level = max_level,
+                        .max_coeffs = (size_t)a->max_coeffs, .rank_tol = a->rank_tol,
+                        .tol_rule = a->tol_rule, .kfold = (unsigned)a->kfold,
+                        .noise_sigma = in->sigma, .lambda = a->lambda, .nonneg = a->nonneg,
+                        .grad_steps = (unsigned)a->grad_steps, .grad_lr = a->grad_lr,
+                        .grad_target = a->grad_target, .warm = f ? &run->res[f - 1] : NULL,
+                        .threads = threads, .mem_cap = (size_t)a->mem_mb << 20,
+                        .on_step = refine_on_step, .user = &prog};
+    refine_frame_report *rep = &run->rep[f];
+    *rep = (refine_frame_report){.frame = a->frames ? (long)f : -1, .res = &run->res[f],
+                                 .light_err_level = -1, .light_err_fine = -1};
+    double t0 = tw_now_seconds();
+    tw_result r = tw_refine_run(run->cs, &o, &run->res[f], err);
+    rep->seconds = tw_now_seconds() - t0;
+    tw_progress_finish(&prog.bar);
+    if (r != TW_OK) return r;
+    tw_colsrc_get_stats(run->cs, &rep->cols);
+    r = tw_refine_texels(&run->res[f], in->light_family, run->texels, err);
+    for (size_t h = 0; h < a->n_held && r == TW_OK; h++) {
+        double secs = 0;
+        r = refine_heldout_error(in, &run->res[f], a->held[h], &in->held[f * a->n_held + h],
+                                 threads, a->quiet || a->json, &rep->held_rms[h], &secs, err);
+        rep->held_seconds += secs;
+    }
+    if (r == TW_OK && a->truth) {
+        tw_domain fine;
+        tw_domain_init(&fine, dom->kind, in->fine_level);
+        rep->light_err_level = refine_light_error(dom, run->texels, in->truth_level[f]);
+        r = refine_light_texels(&run->res[f], in->light_family, in->fine_level, run->fine, err);
+        if (r == TW_OK)
+            rep->light_err_fine = refine_light_error(&fine, run->fine, in->truth_fine[f]);
+    }
+    refine_coeff_meta meta = {.scene = a->scene, .method = refine_method_name(a->method),
+                              .frame = a->frames ? (long)f : -1};
+    if (r == TW_OK)
+        r = refine_write_frame(a, in, &run->res[f], run->texels, &run->fo[f], &meta, err);
+    return r;
+}
+
+/* Writes the trace CSV under its staging name. */
+static tw_result refine_write_trace(const refine_args *a, refine_run *run, tw_error *err)
+{
+    const char *temp;
+    tw_result r = refine_stage_add(&run->stage, a->trace, &temp, err);
+    if (r != TW_OK) return r;
+    FILE *fp = fopen(temp, "w");
+    if (!fp) return tw_error_set(err, TW_ERR_IO, "cannot write %s", temp);
+    refine_trace_csv(fp, run->rep, run->in.frames);
+    if (fclose(fp) != 0) return tw_error_set(err, TW_ERR_IO, "cannot write %s", temp);
+    return TW_OK;
+}
+
+/* Prints the closing stderr lines of a run without --json. */
+static void refine_summary(const refine_args *a, const refine_run *run, double total)
+{
+    if (a->quiet || a->json) return;
+    for (size_t f = 0; f < run->in.frames; f++) {
+        const tw_refine_result *r = &run->res[f];
+        char fr[32] = "";
+        if (a->frames) snprintf(fr, sizeof fr, "frame %zu: ", f);
+        fprintf(stderr, "twsolve refine: %s%s, %zu coefficients (rank %zu, cond %.3g), "
+                "residual %.4g, tol %.3g (%s), %zu negative texels, %.3f s\n", fr,
+                refine_method_name(a->method), r->n, r->rank, r->cond, r->residual, r->tol,
+                r->tol_reason, r->negative_texels, run->rep[f].seconds);
+        for (size_t h = 0; h < a->n_held; h++)
+            fprintf(stderr, "twsolve refine: %sheld-out view %u: relative RMS %.4g\n", fr,
+                    a->held[h], run->rep[f].held_rms[h]);
+        if (a->truth)
+            fprintf(stderr, "twsolve refine: %slight error %.4g at level %u, %.4g against the "
+                    "map\n", fr, run->rep[f].light_err_level, run->in.info.domain.level,
+                    run->rep[f].light_err_fine);
+    }
+    fprintf(stderr, "twsolve refine: %zu observations, total %.3f s\n", run->in.obs[0].count,
+            total);
+}
+
+/* Releases everything a run holds; staged files not committed are removed. */
+static void refine_run_free(refine_run *run)
+{
+    for (size_t f = 0; run->res && f < run->in.frames; f++) tw_refine_result_free(&run->res[f]);
+    free(run->res);
+    free(run->rep);
+    free(run->fo);
+    free(run->texels);
+    free(run->fine);
+    tw_colsrc_destroy(run->cs);
+    refine_stage_free(&run->stage);
+    refine_inputs_free(&run->in);
+}
+
+/* Returns the peak resident set of the process in bytes. */
+static size_t refine_peak_rss(void)
+{
+    struct rusage ru;
+    return getrusage(RUSAGE_SELF, &ru) == 0 ? (size_t)ru.ru_maxrss * 1024 : 0;
+}
+
+int twsolve_cmd_refine(int argc, char **argv)
+{
+    refine_args a;
+    int pr = refine_parse(argc, argv, &a);
+    if (pr != 0) {
+        refine_usage(pr == 1 ? stdout : stderr);
+        refine_args_free(&a);
+        return pr == 1 ? TW_EXIT_OK : TW_EXIT_USAGE;
+    }
+    unsigned threads = tw_cli_threads(a.threads);
+    double t0 = tw_now_seconds();
+    tw_error err = {0};
+    refine_run run = {0};
+    int usage = 0;
+    tw_result r = refine_inputs_open(&a, threads, &run.in, &usage, &err);
+    if (r == TW_OK) r = refine_plan(&a, &run, &err);
+    if (r == TW_OK) {
+        run.desc = (tw_system_desc){.dom = run.in.info.domain, .v = &run.in.v,
+                                    .rho = run.in.rho_ptr, .views = run.in.view_count,
+                                    .obs = &run.in.obs[0], .tensor = run.in.tensor,
+                                    .eps = a.eps, .cap_bytes = (size_t)a.mem_mb << 20,
+                                    .threads = threads};
+        r = tw_colsrc_create(&run.desc, &run.cs, &err);
+    }
+    for (size_t f = 0; r == TW_OK && f < run.in.frames; f++)
+        r = refine_frame(&a, threads, &run, f, &err);
+    if (r == TW_OK && a.trace) r = refine_write_trace(&a, &run, &err);
+    if (r == TW_OK) r = refine_stage_commit(&run.stage, &err);
+    int rc = TW_EXIT_OK;
+    if (r == TW_OK) {
+        double total = tw_now_seconds() - t0;
+        if (a.json) refine_json(&a, &run.in, run.rep, run.in.frames, total, refine_peak_rss());
+        refine_summary(&a, &run, total);
+        if (fflush(stdout) != 0) rc = TW_EXIT_FAILURE;
+    } else {
+        fprintf(stderr, "twsolve refine: %s\n", err.message[0] ? err.message : "failed");
+        rc = usage ? TW_EXIT_USAGE : TW_EXIT_FAILURE;
+    }
+    refine_run_free(&run);
+    refine_args_free(&a);
+    return rc;
+}

@@ -1,0 +1,222 @@
+/* refine_cmd_internal.h — the pieces of `twsolve refine` (solver/cli/refine_*.c): its parsed
+ * flags, the inputs it validates before computing anything, the outputs it stages and
+ * commits together, and the reports.
+ *
+ * Invariants of a run (kept by refine_cmd.c, which calls the pieces in this order):
+ *   1. Every input (scene, tensor, each observation of every frame, truth map) is read and
+ *      checked before the first refinement step.
+ *   2. Outputs are written to staging names next to their final names; only when every one
+ *      of them is written are they renamed into place (refine_stage_commit).  On any error
+ *      the staged files are removed, so no output file of the run appears.
+ *   3. All frames share one observation set (same (vertex, view) rows); frame f only
+ *      replaces the right-hand sides, so the column builder's work is reused. */
+#ifndef TW_SOLVER_CLI_REFINE_CMD_INTERNAL_H
+#define TW_SOLVER_CLI_REFINE_CMD_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#include "solver/csr_internal.h"
+#include "solver/observe/obs_internal.h"
+#include "solver/refine/refine_internal.h"
+#include "triwave/common.h"
+#include "triwave/family.h"
+#include "triwave/scene.h"
+
+#define REFINE_MAX_INPUTS 256   /* entries of --observed / --views / --held-out */
+
+/* ---- flags (refine_args.c) ---------------------------------------------------------- */
+
+/* Parsed flags of twsolve refine (paths borrowed from argv, lists owned). */
+typedef struct refine_args {
+    const char *scene, *tensor;          /* --scene, --tensor (NULL: Haar closed form) */
+    char *observed_buf;                  /* copy of the --observed list (owned) */
+    const char *observed[REFINE_MAX_INPUTS]; /* its entries (into observed_buf) */
+    size_t n_observed;                   /* entries */
+    int vertices;                        /* 1: the list came from --observed-vertices */
+    unsigned views[REFINE_MAX_INPUTS];   /* --views (default 0..n−1) */
+    size_t n_views;                      /* 0 = not given */
+    unsigned held[REFINE_MAX_INPUTS];    /* --held-out views */
+    size_t n_held;
+    long frames;                         /* --frames F (0: one frame, no patterns) */
+    const char *out, *domain_image, *coeffs, *truth, *trace; /* outputs (NULL = none) */
+    long width;                          /* lat-long width (height width/2) */
+    double exposure;                     /* PNG preview exposure, stops */
+    long image_w, image_h;               /* observation image size */
+    tw_refine_method method;             /* --method */
+    long max_level;                      /* −1: the deepest the domain allows */
+    long max_coeffs;                     /* 0: no cap */
+    double rank_tol;                     /* --rank-tol T */
+    tw_tol_rule tol_rule;                /* fixed / auto (discrepancy) / kfold */
+    long kfold;                          /* folds */
+    double noise_sigma;                  /* absolute σ, < 0 unknown */
+    double noise_rel;                    /* σ = noise_rel × mean observed radiance, < 0 off */
+    int nonneg;                          /* --nonneg */
+    double lambda;                       /* < 0: auto */
+    long budget_v, budget_rho;           /* row budgets, 0 = stored */
+    double eps;                          /* tensor |C| threshold */
+    long mem_mb;                         /* memory cap, MiB */
+    long grad_steps;                     /* gradient: Adam steps (0: the solver's default) */
+    double grad_lr;                      /* gradient: learning rate (0: default) */
+    double grad_target;                  /* gradient: stop at this held-out error (0: off) */
+    long threads;                        /* --threads */
+    int clamp, json, quiet, verbose;     /* switches */
+} refine_args;
+
+/* Parses argv into *a; returns 1 for --help, 0 to run, −1 after printing a usage error
+ * (the caller prints the usage and exits 2).  Checks everything that needs no file. */
+int refine_parse(int argc, char **argv, refine_args *a);
+
+/* Frees what refine_parse allocated. */
+void refine_args_free(refine_args *a);
+
+/* Prints the usage of twsolve refine to fp. */
+void refine_usage(FILE *fp);
+
+/* Expands a printf-like pattern with up to `nvals` integer conversions (%d, %Nd, %0Nd; %%
+ * is a literal %) into out (size n).  Returns the number of conversions in the pattern
+ * (which may be fewer than nvals: extra values are ignored), −1 for any other conversion,
+ * more conversions than nvals, or an output that does not fit. */
+int refine_pattern(const char *pattern, const long *vals, int nvals, char *out, size_t n);
+
+/* ---- inputs (refine_inputs.c) ------------------------------------------------------- */
+
+/* What a run reads, all owned (refine_inputs_free releases). */
+typedef struct refine_inputs {
+    tw_scene *scene;                     /* the baked scene */
+    tw_scene_info info;                  /* its info */
+    uint32_t view_count;                 /* views the scene holds */
+    struct tw_tensor *tensor;            /* the tensor, or NULL for the Haar closed form */
+    const tw_family *light_family;       /* family of the light coefficients (borrowed from
+                                            the tensor, or haar_family) */
+    tw_family *haar_family;              /* the Haar family of the closed form (owned) */
+    tw_csr v;                            /* V rows cut to --budget-v */
+    tw_csr *rho;                         /* view_count ρ̃ rows (empty for unused views) */
+    const tw_csr **rho_ptr;              /* view_count pointers into rho */
+    size_t frames;                       /* frames (≥ 1) */
+    tw_obs *obs;                         /* frames: the solve's observations per frame */
+    size_t n_held;                       /* held-out views (a->n_held) */
+    tw_obs *held;                        /* frames × n_held: held-out observations, frame
+                                            f view a->held[h] at f·n_held + h */
+    size_t masked, clamped;              /* totals over every input read */
+    double sigma;                        /* noise σ handed to the solver (< 0 unknown) */
+    float **truth_level;                 /* per frame --truth at the light's level (3·texels),
+                                            or NULL without --truth */
+    float **truth_fine;                  /* per frame --truth at fine_level, or NULL */
+    unsigned fine_level;                 /* level of truth_fine and of the lat-long lookup */
+    double seconds;                      /* time spent reading and checking */
+} refine_inputs;
+
+/* Opens and checks every input named by a (invariant 1 of this header); fills *in.  Errors
+ * name the file, view, pixel or value; TW_ERR_INVALID_ARGUMENT for a request the scene
+ * cannot serve (a view it lacks, a tensor that does not fit, no tensor for a non-Haar
+ * scene), which the caller reports as a usage error when *usage is set. */
+tw_result refine_inputs_open(const refine_args *a, unsigned threads, refine_inputs *in,
+                             int *usage, tw_error *err);
+
+/* Releases what refine_inputs_open allocated; a zeroed *in is fine. */
+void refine_inputs_free(refine_inputs *in);
+
+/* ---- the recovered light as images (refine_light.c) --------------------------------- */
+
+/* Writes the light of r at `level` (same domain kind) as per-texel RGB into texels
+ * (3·tw_domain_texels floats): the kept coefficients placed in the level's coefficient
+ * array (finer details zero, coarser-than-level details dropped) and synthesised per face
+ * with tw_dwt2_reconstruct in family fam. */
+tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
+                              float *texels, tw_error *err);
+
+/* Fills a width × width/2 lat-long image (OpenEXR ENVMAP_LATLONG axes, row 0 at the top)
+ * from per-texel RGB on domain dom: each pixel is the solid-angle-weighted mean of 4 × 4
+ * sub-pixel samples, each the texel containing its direction. */
+void refine_latlong(const tw_domain *dom, const float *texels, int width, float *rgb);
+
+/* Returns sqrt(Σ Ω_t |a_t − b_t|² / Σ Ω_t |b_t|²) over the texels of dom (RGB). */
+double refine_light_error(const tw_domain *dom, const float *a, const float *b);
+
+/* ---- held-out views (refine_heldout.c) ---------------------------------------------- */
+
+/* Renders the reference path of view `view` of in->scene under the light of r (resampled
+ * to the scene's reference level by refine_light_texels) and returns in *rms the relative
+ * RMS error against the held-out observations ho (their vertices only); *seconds gets the
+ * render time. */
+tw_result refine_heldout_error(const refine_inputs *in, const tw_refine_result *r,
+                               unsigned view, const tw_obs *ho, unsigned threads, int quiet,
+                               double *rms, double *seconds, tw_error *err);
+
+/* ---- staged outputs (refine_output.c) ----------------------------------------------- */
+
+/* Files written under staging names, renamed together (invariant 2 of this header). */
+typedef struct refine_stage {
+    size_t n, cap;      /* files staged */
+    char **final;       /* final names (owned) */
+    char **temp;        /* staging names (owned) */
+} refine_stage;
+
+/* Registers `path` and writes its staging name into *temp (borrowed, valid until the stage
+ * is freed).  TW_ERR_INVALID_ARGUMENT when the same final name is staged twice. */
+tw_result refine_stage_add(refine_stage *st, const char *path, const char **temp,
+                           tw_error *err);
+
+/* Renames every staged file into place; on failure removes what was not yet renamed. */
+tw_result refine_stage_commit(refine_stage *st, tw_error *err);
+
+/* Removes every staged file (after an error) and frees the stage; commit-then-free is fine. */
+void refine_stage_free(refine_stage *st);
+
+/* What one frame writes. */
+typedef struct refine_frame_out {
+    const char *exr, *png;            /* lat-long light + preview (staging names, or NULL) */
+    const char *domain_image;         /* domain image (or NULL) */
+    const char *coeffs;               /* coefficient file (or NULL) */
+    const char *strip;                /* truth | recovery | error PNG (or NULL) */
+} refine_frame_out;
+
+/* Per-frame facts the coefficient file records. */
+typedef struct refine_coeff_meta {
+    const char *scene;                /* scene path */
+    const char *method;               /* method name */
+    long frame;                       /* frame number (−1: no frames) */
+} refine_coeff_meta;
+
+/* Writes the outputs of one frame's result r (light texels at the domain's level in
+ * `texels`) to the staging names in *fo. */
+tw_result refine_write_frame(const refine_args *a, const refine_inputs *in,
+                             const tw_refine_result *r, const float *texels,
+                             const refine_frame_out *fo, const refine_coeff_meta *meta,
+                             tw_error *err);
+
+/* Writes the coefficient list of r as a triwave container of kind TW_FILE_LIGHT at path. */
+tw_result refine_write_coeffs(const char *path, const tw_refine_result *r,
+                              const tw_family *fam, const refine_coeff_meta *meta,
+                              tw_error *err);
+
+/* Returns the --method word of m. */
+const char *refine_method_name(tw_refine_method m);
+
+/* Returns the name of tolerance rule t ("fixed", "discrepancy", "kfold"). */
+const char *refine_tol_rule_name(tw_tol_rule t);
+
+/* ---- reports (refine_report.c) ------------------------------------------------------ */
+
+/* What one frame measured besides its tw_refine_result. */
+typedef struct refine_frame_report {
+    long frame;                       /* frame number (−1: no frames) */
+    const tw_refine_result *res;      /* its result */
+    tw_colsrc_stats cols;             /* column builder counters after the frame */
+    double seconds;                   /* wall time of the frame's refinement */
+    double held_rms[REFINE_MAX_INPUTS]; /* per held-out view */
+    double held_seconds;              /* time of the held-out re-renders */
+    double light_err_level;           /* vs truth at the light's level (−1: no truth) */
+    double light_err_fine;            /* vs truth at the image level (−1: no truth) */
+} refine_frame_report;
+
+/* Writes the trace CSV (header + one row per step of every frame) to fp. */
+void refine_trace_csv(FILE *fp, const refine_frame_report *fr, size_t frames);
+
+/* Prints the --json document of the run to stdout. */
+void refine_json(const refine_args *a, const refine_inputs *in, const refine_frame_report *fr,
+                 size_t frames, double total_seconds, size_t peak_rss);
+
+#endif

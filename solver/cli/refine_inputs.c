@@ -1,0 +1,322 @@
+/* refine_inputs.c — everything twsolve refine reads, opened and checked before any
+ * computation: the scene and its views, the tensor (or the Haar closed form), the V and
+ * per-view ρ̃ rows cut to their budgets, the observations of every frame (solve views and
+ * held-out views apart), the noise level and the truth map. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/cli_internal.h"
+#include "format/common/error_internal.h"
+#include "solver/cli/refine_cmd_internal.h"
+#include "solver/job_internal.h"
+#include "solver/light_internal.h"
+#include "triwave/tensor.h"
+
+/* Levels of the lat-long lookup above the light's level (the image reads the light
+ * function on a grid 8× finer per side), capped at this level. */
+enum { REFINE_FINE_LEVELS = 3, REFINE_FINE_MAX = 10 };
+
+/* Loads every chunk of ρ̃ of view `view` into one CSR (rows = vertices, sorted rows). */
+static tw_result refine_load_rho(tw_scene *s, uint32_t view, size_t rows, tw_csr *out,
+                                 tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    size_t cap = 1024, o = 0, v = 0;
+    out->off = malloc((rows + 1) * sizeof *out->off);
+    out->idx = malloc(cap * sizeof *out->idx);
+    out->val = malloc(cap * sizeof *out->val);
+    if (!out->off || !out->idx || !out->val) goto oom;
+    out->rows = rows;
+    out->off[0] = 0;
+    uint64_t chunks = tw_scene_chunk_count(s);
+    for (uint64_t c = 0; c < chunks; c++) {
+        tw_scene_coeffs k;
+        tw_result r = tw_scene_load_rho(s, view, c, &k, err);
+        if (r != TW_OK) {
+            tw_csr_free(out);
+            return r;
+        }
+        size_t n = (size_t)k.offsets[k.vertex_count];
+        if (k.first_vertex != v || v + k.vertex_count > rows) {
+            tw_scene_coeffs_free(&k);
+            tw_csr_free(out);
+            return tw_error_set(err, TW_ERR_CORRUPT, "scene: rho chunk %llu of view %u does "
+                                "not continue vertex %zu", (unsigned long long)c, view, v);
+        }
+        if (o + n > cap) {
+            while (o + n > cap) cap *= 2;
+            uint32_t *ni = realloc(out->idx, cap * sizeof *ni);
+            if (ni) out->idx = ni;
+            float *nv = realloc(out->val, cap * sizeof *nv);
+            if (nv) out->val = nv;
+            if (!ni || !nv) {
+                tw_scene_coeffs_free(&k);
+                goto oom;
+            }
+        }
+        memcpy(out->idx + o, k.index, n * sizeof *out->idx);
+        memcpy(out->val + o, k.value, n * sizeof *out->val);
+        for (uint32_t i = 0; i < k.vertex_count; i++) out->off[v + i + 1] = o + k.offsets[i + 1];
+        o += n;
+        v += k.vertex_count;
+        tw_scene_coeffs_free(&k);
+    }
+    if (v != rows) {
+        tw_csr_free(out);
+        return tw_error_set(err, TW_ERR_CORRUPT, "scene: rho chunks of view %u hold %zu of "
+                            "%zu vertices", view, v, rows);
+    }
+    return TW_OK;
+oom:
+    tw_csr_free(out);
+    return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "scene: out of memory for the rho rows of "
+                        "view %u", view);
+}
+
+/* Fills *c with `rows` empty rows. */
+static tw_result refine_empty_rows(size_t rows, tw_csr *c, tw_error *err)
+{
+    memset(c, 0, sizeof *c);
+    c->off = calloc(rows + 1, sizeof *c->off);
+    c->idx = malloc(sizeof *c->idx);
+    c->val = malloc(sizeof *c->val);
+    if (!c->off || !c->idx || !c->val) {
+        tw_csr_free(c);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu rows", rows);
+    }
+    c->rows = rows;
+    return TW_OK;
+}
+
+/* Returns the index of view in a->held, or −1. */
+static long refine_held_index(const refine_args *a, unsigned view)
+{
+    for (size_t h = 0; h < a->n_held; h++)
+        if (a->held[h] == view) return (long)h;
+    return -1;
+}
+
+/* Opens the scene and tensor and checks the views, families and reference visibility. */
+static tw_result refine_open_scene(const refine_args *a, refine_inputs *in, int *usage,
+                                   tw_error *err)
+{
+    tw_result r = tw_scene_open(a->scene, &in->scene, err);
+    if (r != TW_OK) return r;
+    in->info = (tw_scene_info){.size = sizeof in->info};
+    if (tw_scene_get_info(in->scene, &in->info) != TW_OK)
+        return tw_error_set(err, TW_ERR_CORRUPT, "%s: cannot read scene info", a->scene);
+    in->view_count = tw_scene_view_count(in->scene);
+    for (size_t i = 0; i < a->n_views; i++)
+        if (a->views[i] >= in->view_count) {
+            *usage = 1;
+            return tw_error_set(err, TW_ERR_RANGE, "--views: view %u: %s has %u view%s",
+                                a->views[i], a->scene, in->view_count,
+                                in->view_count == 1 ? "" : "s");
+        }
+    if (a->n_held && in->info.reference_level == 0)
+        return tw_error_set(err, TW_ERR_NOT_FOUND, "--held-out: %s has no reference "
+                            "visibility (baked with --reference-level 0): the held-out "
+                            "re-render uses the reference path", a->scene);
+    if (a->max_level >= 0 && (unsigned)a->max_level >= in->info.domain.level) {
+        *usage = 1;
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "--max-level %ld: the light of %s "
+                            "has levels 0..%u (L = %u)", a->max_level, a->scene,
+                            in->info.domain.level ? in->info.domain.level - 1 : 0,
+                            in->info.domain.level);
+    }
+    if (!a->tensor) {
+        int haar_v = !strcmp(in->info.family_v, "haar") || !strcmp(in->info.family_v, "db1");
+        int haar_r = !strcmp(in->info.family_rho, "haar") || !strcmp(in->info.family_rho, "db1");
+        if (!haar_v || !haar_r) {
+            *usage = 1;
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s has V family %s and rho "
+                                "family %s: without --tensor only a haar/haar scene can be "
+                                "refined (closed form)", a->scene, in->info.family_v,
+                                in->info.family_rho);
+        }
+        r = tw_family_create("haar", &in->haar_family, err);
+        in->light_family = in->haar_family;
+        return r;
+    }
+    r = tw_tensor_open(a->tensor, NULL, &in->tensor, err);
+    if (r != TW_OK) return r;
+    tw_error e2;
+    if (tw_render_check_tensor(in->tensor, &in->info, &e2) != TW_OK)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%.120s does not fit %.120s: %.250s",
+                            a->tensor, a->scene, e2.message);
+    in->light_family = tw_tensor_family(in->tensor, 1);
+    return TW_OK;
+}
+
+/* Loads V and the ρ̃ rows of the solve views, cut to their budgets. */
+static tw_result refine_load_rows(const refine_args *a, refine_inputs *in, tw_error *err)
+{
+    size_t nv = (size_t)in->info.vertex_count;
+    tw_csr full = {0};
+    tw_result r = tw_scene_load_all(in->scene, TW_SCENE_V, &full, err);
+    if (r == TW_OK) r = tw_csr_truncate(&full, (size_t)a->budget_v, &in->v, err);
+    tw_csr_free(&full);
+    if (r != TW_OK) return r;
+    in->rho = calloc(in->view_count, sizeof *in->rho);
+    in->rho_ptr = calloc(in->view_count, sizeof *in->rho_ptr);
+    if (!in->rho || !in->rho_ptr)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %u views",
+                            in->view_count);
+    for (uint32_t w = 0; w < in->view_count; w++) {
+        int used = 0;
+        for (size_t i = 0; i < a->n_views; i++)
+            used |= a->views[i] == w && refine_held_index(a, w) < 0;
+        if (used) {
+            r = refine_load_rho(in->scene, w, nv, &full, err);
+            if (r == TW_OK) r = tw_csr_truncate(&full, (size_t)a->budget_rho, &in->rho[w], err);
+            tw_csr_free(&full);
+        } else {
+            r = refine_empty_rows(nv, &in->rho[w], err);
+        }
+        if (r != TW_OK) return r;
+        in->rho_ptr[w] = &in->rho[w];
+    }
+    return TW_OK;
+}
+
+/* Returns the path of input i of frame f (pattern expanded) in buf. */
+static const char *refine_input_path(const refine_args *a, size_t i, size_t f, unsigned view,
+                                     char *buf, size_t n)
+{
+    if (!a->frames) return a->observed[a->n_observed == 1 ? 0 : i];
+    long vals[2] = {(long)f, (long)view};
+    refine_pattern(a->observed[a->n_observed == 1 ? 0 : i], vals, 2, buf, n);
+    return buf;
+}
+
+/* Checks that frame f observes the same (vertex, view) rows as frame 0 (invariant 3). */
+static tw_result refine_same_rows(const tw_obs *o0, const tw_obs *of, size_t f, tw_error *err)
+{
+    if (of->count == o0->count &&
+        !memcmp(of->vertex, o0->vertex, o0->count * sizeof *o0->vertex) &&
+        !memcmp(of->view, o0->view, o0->count * sizeof *o0->view))
+        return TW_OK;
+    return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "frame %zu observes %zu (vertex, view) "
+                        "pairs, frame 0 %zu or others: every frame must see the same "
+                        "vertices (same masks), since all frames share one system", f,
+                        of->count, o0->count);
+}
+
+/* Reads every observation of every frame (solve views into in->obs, held-out views into
+ * in->held) and checks each frame leaves something to solve. */
+static tw_result refine_read_obs(const refine_args *a, refine_inputs *in, tw_error *err)
+{
+    in->frames = a->frames ? (size_t)a->frames : 1;
+    in->n_held = a->n_held;
+    in->obs = calloc(in->frames, sizeof *in->obs);
+    in->held = calloc(in->frames * (a->n_held ? a->n_held : 1), sizeof *in->held);
+    if (!in->obs || !in->held)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu frames",
+                            in->frames);
+    tw_obs_read_opts ro = {.width = (unsigned)a->image_w, .height = (unsigned)a->image_h,
+                           .clamp_negative = a->clamp};
+    tw_progress bar;
+    tw_progress_start(&bar, "observations", in->frames * a->n_views, a->quiet || a->json);
+    tw_result r = TW_OK;
+    for (size_t f = 0; f < in->frames && r == TW_OK; f++) {
+        for (size_t i = 0; i < a->n_views && r == TW_OK; i++) {
+            char buf[4096];
+            unsigned view = a->views[i];
+            const char *path = refine_input_path(a, i, f, view, buf, sizeof buf);
+            long h = refine_held_index(a, view);
+            tw_obs *dst = h < 0 ? &in->obs[f] : &in->held[f * a->n_held + (size_t)h];
+            tw_obs_read_stats st = {0};
+            r = a->vertices ? tw_obs_read_ply(in->scene, view, path, &ro, dst, &st, err)
+                            : tw_obs_read_image(in->scene, view, path, &ro, dst, &st, err);
+            in->masked += st.masked;
+            in->clamped += st.clamped;
+            if (r == TW_OK && h >= 0 && dst->count == 0)
+                r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s (held-out view %u): every "
+                                 "observation is masked out (%zu visible vertices, %zu "
+                                 "masked)", path, view, st.visible, st.masked);
+            tw_progress_update(&bar, f * a->n_views + i + 1);
+        }
+        if (r == TW_OK && in->obs[f].count == 0)
+            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "frame %zu: every observation is "
+                             "masked out (no visible, unmasked vertex in the solve views)", f);
+        if (r == TW_OK && f > 0) r = refine_same_rows(&in->obs[0], &in->obs[f], f, err);
+    }
+    tw_progress_finish(&bar);
+    return r;
+}
+
+/* Sets in->sigma from --noise-sigma or --noise-rel (× the mean of frame 0's observations). */
+static void refine_noise(const refine_args *a, refine_inputs *in)
+{
+    in->sigma = a->noise_sigma;
+    if (a->noise_rel < 0) return;
+    const tw_obs *o = &in->obs[0];
+    double sum = 0;
+    for (size_t e = 0; e < 3 * o->count; e++) sum += o->rgb[e];
+    in->sigma = a->noise_rel * sum / (3.0 * (double)o->count);
+}
+
+/* Reads the truth map of every frame at the light's level and at the fine level. */
+static tw_result refine_read_truth(const refine_args *a, refine_inputs *in, tw_error *err)
+{
+    if (!a->truth) return TW_OK;
+    in->truth_level = calloc(in->frames, sizeof *in->truth_level);
+    in->truth_fine = calloc(in->frames, sizeof *in->truth_fine);
+    if (!in->truth_level || !in->truth_fine)
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the truth maps");
+    tw_domain fine;
+    tw_domain_init(&fine, in->info.domain.kind, in->fine_level);
+    for (size_t f = 0; f < in->frames; f++) {
+        char buf[4096];
+        long val = (long)f;
+        const char *path = a->truth;
+        if (a->frames && refine_pattern(a->truth, &val, 1, buf, sizeof buf) == 1) path = buf;
+        tw_result r = tw_light_load_texels(path, &in->info.domain, a->clamp,
+                                           &in->truth_level[f], err);
+        if (r == TW_OK) r = tw_light_load_texels(path, &fine, a->clamp, &in->truth_fine[f], err);
+        if (r != TW_OK) return r;
+    }
+    return TW_OK;
+}
+
+tw_result refine_inputs_open(const refine_args *a, unsigned threads, refine_inputs *in,
+                             int *usage, tw_error *err)
+{
+    (void)threads;
+    memset(in, 0, sizeof *in);
+    *usage = 0;
+    double t0 = tw_now_seconds();
+    tw_result r = refine_open_scene(a, in, usage, err);
+    if (r == TW_OK) {
+        unsigned fl = in->info.domain.level + REFINE_FINE_LEVELS;
+        in->fine_level = fl > REFINE_FINE_MAX ? REFINE_FINE_MAX : fl;
+        if (in->fine_level < in->info.domain.level) in->fine_level = in->info.domain.level;
+        r = refine_read_obs(a, in, err);
+    }
+    if (r == TW_OK) r = refine_read_truth(a, in, err);
+    if (r == TW_OK) r = refine_load_rows(a, in, err);
+    if (r == TW_OK) refine_noise(a, in);
+    in->seconds = tw_now_seconds() - t0;
+    return r;
+}
+
+void refine_inputs_free(refine_inputs *in)
+{
+    if (!in) return;
+    for (size_t f = 0; in->obs && f < in->frames; f++) tw_obs_free(&in->obs[f]);
+    for (size_t e = 0; in->held && e < in->frames * in->n_held; e++) tw_obs_free(&in->held[e]);
+    free(in->obs);
+    free(in->held);
+    for (uint32_t w = 0; in->rho && w < in->view_count; w++) tw_csr_free(&in->rho[w]);
+    free(in->rho);
+    free(in->rho_ptr);
+    tw_csr_free(&in->v);
+    for (size_t f = 0; in->truth_level && f < in->frames; f++) free(in->truth_level[f]);
+    for (size_t f = 0; in->truth_fine && f < in->frames; f++) free(in->truth_fine[f]);
+    free(in->truth_level);
+    free(in->truth_fine);
+    tw_family_destroy(in->haar_family);
+    tw_tensor_release(in->tensor);
+    tw_scene_release(in->scene);
+    memset(in, 0, sizeof *in);
+}

@@ -1,0 +1,93 @@
+/* refine_light.c — the recovered light read back as texels and images.
+ *
+ * Reading a coefficient list at another level.  The kept coefficients define the function
+ * Σ_j L_j Ψ_j per face.  In the PyWavelets layout the level-L' coefficient array's top-left
+ * 2^L × 2^L block is the level-L array (coarse blocks first), so placing the level-L list in
+ * a zeroed 2^L' array and synthesising it (tw_dwt2_reconstruct) gives that same function's
+ * texel values at level L' ≥ L: exact texel averages for Haar, the finer scaling
+ * coefficients (times 2^L') for a smooth family.  For L' < L the finer details are dropped,
+ * which is the orthogonal projection onto the coarser span. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/common/error_internal.h"
+#include "io/envmap.h"
+#include "solver/cli/refine_cmd_internal.h"
+#include "triwave/dwt.h"
+
+tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
+                              float *texels, tw_error *err)
+{
+    unsigned L = r->dom.level, faces = tw_domain_faces(&r->dom);
+    size_t n = (size_t)1 << L, nt = (size_t)1 << level, n2 = n * n, nt2 = nt * nt;
+    double *a = calloc(3 * nt2, sizeof *a);
+    double *work = malloc((tw_dwt_work_size(level) + 1) * sizeof *work);
+    if (!a || !work) {
+        free(a), free(work);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the light at level "
+                            "%u", level);
+    }
+    tw_result res = TW_OK;
+    size_t k = 0;
+    for (unsigned f = 0; f < faces && res == TW_OK; f++) {
+        memset(a, 0, 3 * nt2 * sizeof *a);
+        for (; k < r->n && r->index[k] / n2 == f; k++) {
+            size_t b = r->index[k] % n2, row = b / n, col = b % n;
+            if (row >= nt || col >= nt) continue;
+            for (int c = 0; c < 3; c++) a[c * nt2 + row * nt + col] = r->coef[3 * k + c];
+        }
+        for (int c = 0; c < 3 && res == TW_OK; c++)
+            res = tw_dwt2_reconstruct(fam, a + c * nt2, level, work);
+        for (size_t p = 0; p < nt2 && res == TW_OK; p++)
+            for (int c = 0; c < 3; c++)
+                texels[3 * (f * nt2 + p) + c] = (float)a[c * nt2 + p];
+    }
+    free(a);
+    free(work);
+    if (res != TW_OK)
+        return tw_error_set(err, res, "light synthesis at level %u failed", level);
+    return TW_OK;
+}
+
+void refine_latlong(const tw_domain *dom, const float *texels, int width, float *rgb)
+{
+    enum { SUB = 4 };
+    int height = width / 2;
+    for (int y = 0; y < height; y++)
+        for (int x = 0; x < width; x++) {
+            double acc[3] = {0, 0, 0}, wsum = 0;
+            for (int j = 0; j < SUB; j++)
+                for (int i = 0; i < SUB; i++) {
+                    double dir[3];
+                    tw_envmap_dir(TW_ENVMAP_LATLONG, width, height, x + (i + 0.5) / SUB,
+                                  y + (j + 0.5) / SUB, dir);
+                    /* dω ∝ cos(latitude) dx dy; +Y is up */
+                    double w = sqrt(fmax(0.0, 1.0 - dir[1] * dir[1]));
+                    size_t t = tw_domain_texel_of_dir(dom, dir);
+                    for (int c = 0; c < 3; c++) acc[c] += w * texels[3 * t + c];
+                    wsum += w;
+                }
+            for (int c = 0; c < 3; c++)
+                rgb[3 * ((size_t)y * (size_t)width + (size_t)x) + c] =
+                    (float)(wsum > 0 ? acc[c] / wsum : 0);
+        }
+}
+
+double refine_light_error(const tw_domain *dom, const float *a, const float *b)
+{
+    unsigned faces = tw_domain_faces(dom), n = tw_domain_side(dom);
+    double num = 0, den = 0;
+    size_t t = 0;
+    for (unsigned f = 0; f < faces; f++)
+        for (unsigned row = 0; row < n; row++)
+            for (unsigned col = 0; col < n; col++, t++) {
+                double om = tw_domain_texel_solid_angle(dom, f, row, col);
+                for (int c = 0; c < 3; c++) {
+                    double d = (double)a[3 * t + c] - (double)b[3 * t + c];
+                    num += om * d * d;
+                    den += om * (double)b[3 * t + c] * (double)b[3 * t + c];
+                }
+            }
+    return den > 0 ? sqrt(num / den) : sqrt(num);
+}

@@ -1,0 +1,204 @@
+/* refine_output.c — what twsolve refine writes, staged so that a run writes all of it or
+ * nothing: the lat-long light (float EXR, ENVMAP_LATLONG) and its PNG preview, the light on
+ * the scene's domain, the truth | recovery | error strip, and the coefficient file.
+ *
+ * The coefficient file is a triwave container of kind TW_FILE_LIGHT:
+ *   block 0x0301 key 0: u32 domain-wide light indices face·N² + b, ascending (n entries);
+ *   block 0x0302 key 0: f64 RGB coefficients, interleaved (3·n entries);
+ *   metadata light.domain (cube | octa), light.level, light.family, light.count,
+ *   light.method, light.tol, light.tol_reason, light.lambda, light.rank, light.cond,
+ *   light.residual, light.sigma, light.frame (−1 without frames), light.scene. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "format/common/error_internal.h"
+#include "io/envmap.h"
+#include "solver/cli/refine_cmd_internal.h"
+#include "triwave/container.h"
+
+enum { REFINE_BLOCK_INDEX = 0x0301, REFINE_BLOCK_RGB = 0x0302 };
+
+/* ---- staging ------------------------------------------------------------------------ */
+
+tw_result refine_stage_add(refine_stage *st, const char *path, const char **temp,
+                           tw_error *err)
+{
+    for (size_t i = 0; i < st->n; i++)
+        if (!strcmp(st->final[i], path))
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "output %s is named twice",
+                                path);
+    if (st->n == st->cap) {
+        size_t cap = st->cap ? 2 * st->cap : 8;
+        char **f = realloc(st->final, cap * sizeof *f);
+        if (f) st->final = f;
+        char **t = realloc(st->temp, cap * sizeof *t);
+        if (t) st->temp = t;
+        if (!f || !t) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
+        st->cap = cap;
+    }
+    /* the staging name keeps the extension: the image writers choose the format by it */
+    const char *dot = strrchr(path, '.'), *slash = strrchr(path, '/');
+    const char *ext = dot && (!slash || dot > slash) ? dot : "";
+    size_t n = strlen(path) + strlen(ext) + 40;
+    char *f = strdup(path), *t = malloc(n);
+    if (!f || !t) {
+        free(f), free(t);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
+    }
+    snprintf(t, n, "%s.part%ld%s", path, (long)getpid(), ext);
+    st->final[st->n] = f;
+    st->temp[st->n] = t;
+    *temp = t;
+    st->n++;
+    return TW_OK;
+}
+
+tw_result refine_stage_commit(refine_stage *st, tw_error *err)
+{
+    for (size_t i = 0; i < st->n; i++) {
+        if (rename(st->temp[i], st->final[i]) != 0) {
+            tw_result r = tw_error_set(err, TW_ERR_IO, "cannot rename %s to %s", st->temp[i],
+                                       st->final[i]);
+            for (size_t j = i; j < st->n; j++) remove(st->temp[j]);
+            st->n = 0;
+            return r;
+        }
+        free(st->temp[i]);
+        st->temp[i] = NULL;
+    }
+    return TW_OK;
+}
+
+void refine_stage_free(refine_stage *st)
+{
+    for (size_t i = 0; i < st->n; i++) {
+        if (st->temp[i]) remove(st->temp[i]);
+        free(st->temp[i]);
+        free(st->final[i]);
+    }
+    free(st->temp);
+    free(st->final);
+    memset(st, 0, sizeof *st);
+}
+
+/* ---- coefficient file --------------------------------------------------------------- */
+
+tw_result refine_write_coeffs(const char *path, const tw_refine_result *r,
+                              const tw_family *fam, const refine_coeff_meta *meta,
+                              tw_error *err)
+{
+    tw_container_write_options opt = {.size = sizeof opt, .file_kind = TW_FILE_LIGHT};
+    tw_container_writer *w = NULL;
+    tw_result res = tw_container_writer_create(path, &opt, &w, err);
+    if (res == TW_OK)
+        res = tw_container_writer_add_block(w, REFINE_BLOCK_INDEX, 0, TW_ELEM_U32, r->n,
+                                            r->index, TW_HINT_SORTED, err);
+    if (res == TW_OK)
+        res = tw_container_writer_add_block(w, REFINE_BLOCK_RGB, 0, TW_ELEM_F64, 3 * r->n,
+                                            r->coef, TW_HINT_FLOAT, err);
+    const struct { const char *k; const char *v; } strs[] = {
+        {"light.domain", tw_domain_kind_name(r->dom.kind)},
+        {"light.family", tw_family_name(fam)},
+        {"light.method", meta->method},
+        {"light.scene", meta->scene},
+        {"light.tol_reason", r->tol_reason}};
+    for (size_t i = 0; i < sizeof strs / sizeof *strs && res == TW_OK; i++)
+        res = tw_container_writer_set_string(w, strs[i].k, strs[i].v, err);
+    const struct { const char *k; int64_t v; } ints[] = {
+        {"light.level", r->dom.level}, {"light.count", (int64_t)r->n},
+        {"light.rank", (int64_t)r->rank}, {"light.frame", meta->frame}};
+    for (size_t i = 0; i < sizeof ints / sizeof *ints && res == TW_OK; i++)
+        res = tw_container_writer_set_i64(w, ints[i].k, ints[i].v, err);
+    const struct { const char *k; double v; } dbls[] = {
+        {"light.tol", r->tol}, {"light.lambda", r->lambda}, {"light.cond", r->cond},
+        {"light.residual", r->residual}, {"light.sigma", r->sigma}};
+    for (size_t i = 0; i < sizeof dbls / sizeof *dbls && res == TW_OK; i++)
+        res = tw_container_writer_set_f64(w, dbls[i].k, dbls[i].v, err);
+    if (res == TW_OK) res = tw_container_writer_finish(w, err);
+    tw_container_writer_destroy(w);
+    return res;
+}
+
+/* ---- images ------------------------------------------------------------------------- */
+
+/* Writes the light texels (level of dom) as the domain image at path. */
+static tw_result refine_write_domain(const char *path, const tw_domain *dom,
+                                     const float *texels, tw_error *err)
+{
+    size_t n = 3 * tw_domain_texels(dom);
+    double *rgb = malloc(n * sizeof *rgb);
+    if (!rgb) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
+    for (size_t i = 0; i < n; i++) rgb[i] = texels[i];
+    tw_image img = {0};
+    tw_result r = tw_envmap_domain_image(dom, rgb, &img, err);
+    free(rgb);
+    if (r == TW_OK) r = tw_image_write(path, &img, err);
+    tw_image_free(&img);
+    return r;
+}
+
+/* Writes the truth | recovery | |error| strip (3W × W/2 PNG) from two lat-long images. */
+static tw_result refine_write_strip(const char *path, const float *truth, const float *rec,
+                                    int w, double exposure, tw_error *err)
+{
+    int h = w / 2;
+    float *s = malloc((size_t)9 * (size_t)w * (size_t)h * sizeof *s);
+    if (!s) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the strip");
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++)
+            for (int c = 0; c < 3; c++) {
+                size_t i = 3 * ((size_t)y * (size_t)w + (size_t)x) + (size_t)c;
+                size_t row = (size_t)y * 3 * (size_t)w;
+                s[3 * (row + (size_t)x) + (size_t)c] = truth[i];
+                s[3 * (row + (size_t)w + (size_t)x) + (size_t)c] = rec[i];
+                float d = truth[i] - rec[i];
+                s[3 * (row + 2 * (size_t)w + (size_t)x) + (size_t)c] = d < 0 ? -d : d;
+            }
+    tw_result r = tw_image_write_png(path, s, 3 * w, h, exposure, err);
+    free(s);
+    return r;
+}
+
+tw_result refine_write_frame(const refine_args *a, const refine_inputs *in,
+                             const tw_refine_result *r, const float *texels,
+                             const refine_frame_out *fo, const refine_coeff_meta *meta,
+                             tw_error *err)
+{
+    tw_result res = TW_OK;
+    if (fo->domain_image) res = refine_write_domain(fo->domain_image, &r->dom, texels, err);
+    if (res == TW_OK && fo->coeffs)
+        res = refine_write_coeffs(fo->coeffs, r, in->light_family, meta, err);
+    if (res != TW_OK || !fo->exr) return res;
+    int w = (int)a->width, h = w / 2;
+    tw_domain fine;
+    tw_domain_init(&fine, r->dom.kind, in->fine_level);
+    size_t npx = (size_t)w * (size_t)h;
+    float *ft = malloc(3 * tw_domain_texels(&fine) * sizeof *ft);
+    float *img = malloc(3 * npx * sizeof *img), *tru = NULL;
+    if (!ft || !img) {
+        res = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the light image");
+        goto done;
+    }
+    res = refine_light_texels(r, in->light_family, in->fine_level, ft, err);
+    if (res != TW_OK) goto done;
+    refine_latlong(&fine, ft, w, img);
+    res = tw_image_write_exr(fo->exr, img, w, h, TW_EXR_FLOAT, TW_ENVMAP_LATLONG, err);
+    if (res == TW_OK) res = tw_image_write_png(fo->png, img, w, h, a->exposure, err);
+    if (res == TW_OK && fo->strip) {
+        tru = malloc(3 * npx * sizeof *tru);
+        if (!tru) {
+            res = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the strip");
+            goto done;
+        }
+        size_t f = meta->frame < 0 ? 0 : (size_t)meta->frame;
+        refine_latlong(&fine, in->truth_fine[f], w, tru);
+        res = refine_write_strip(fo->strip, tru, img, w, a->exposure, err);
+    }
+done:
+    free(ft);
+    free(img);
+    free(tru);
+    return res;
+}
