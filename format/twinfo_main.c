@@ -149,7 +149,8 @@ static void twinfo_num(double v)
 /* Returns a static name of a file kind. */
 static const char *twinfo_kind(uint32_t k)
 {
-    return k == TW_FILE_TENSOR ? "tensor" : k == TW_FILE_SCENE ? "scene" : "unknown";
+    return k == TW_FILE_TENSOR ? "tensor" : k == TW_FILE_SCENE ? "scene"
+         : k == TW_FILE_LIGHT ? "light" : "unknown";
 }
 
 /* Prints one metadata value (text mode, or JSON when json). */
@@ -239,6 +240,27 @@ static void twinfo_scene_views(const char *path, int json)
     tw_scene_release(s);
 }
 
+/* Prints the summary line of a light coefficient file (twsolve refine --coeffs): what the
+ * list holds and how it was found, from its metadata. */
+static void twinfo_light(tw_container *c)
+{
+    const char *dom = "?", *fam = "?", *method = "?", *reason = "";
+    int64_t level = -1, count = -1, rank = -1;
+    double tol = 0, residual = 0;
+    tw_container_meta_string(c, "light.domain", &dom, NULL);
+    tw_container_meta_string(c, "light.family", &fam, NULL);
+    tw_container_meta_string(c, "light.method", &method, NULL);
+    tw_container_meta_string(c, "light.tol_reason", &reason, NULL);
+    tw_container_meta_i64(c, "light.level", &level, NULL);
+    tw_container_meta_i64(c, "light.count", &count, NULL);
+    tw_container_meta_i64(c, "light.rank", &rank, NULL);
+    tw_container_meta_f64(c, "light.tol", &tol, NULL);
+    tw_container_meta_f64(c, "light.residual", &residual, NULL);
+    printf("light:     %" PRId64 " coefficients of a %s L = %" PRId64 " light, family %s; "
+           "method %s, rank %" PRId64 ", tolerance %.6g (%s), residual %.6g\n", count, dom,
+           level, fam, method, rank, tol, reason, residual);
+}
+
 /* Prints the key of a tensor block as "levels l0 l1 l2 types t0 t1 t2". */
 static void twinfo_key(const tw_tensor_block_key *k, char *buf, size_t n)
 {
@@ -267,6 +289,7 @@ static void twinfo_text(tw_container *c, tw_tensor *t, const twinfo_opts *o)
         putchar('\n');
     }
     if (tw_container_file_kind(c) == TW_FILE_SCENE) twinfo_scene_views(o->path, 0);
+    if (tw_container_file_kind(c) == TW_FILE_LIGHT) twinfo_light(c);
     if (t) {
         const char *form = tw_tensor_get_form(t) == TW_TENSOR_SEPARABLE ? "separable" : "materialized";
         unsigned sym = tw_tensor_symmetry(t);

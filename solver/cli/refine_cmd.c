@@ -102,6 +102,7 @@ typedef struct refine_run {
     tw_system_desc desc;           /* what it borrows */
     float *texels;                 /* the light at its level (one frame at a time) */
     float *fine;                   /* the light at the fine level (truth errors) */
+    const char *trace_temp;        /* staging name of --trace, or NULL */
 } refine_run;
 
 /* Allocates the per-frame arrays and names every output. */
@@ -120,6 +121,7 @@ static tw_result refine_plan(const refine_args *a, refine_run *run, tw_error *er
     tw_result r = TW_OK;
     for (size_t f = 0; f < frames && r == TW_OK; f++)
         r = refine_plan_frame(a, f, &run->stage, &run->fo[f], err);
+    if (r == TW_OK && a->trace) r = refine_stage_add(&run->stage, a->trace, &run->trace_temp, err);
     return r;
 }
 
@@ -162,7 +164,7 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
     tw_progress_finish(&prog.bar);
     if (r != TW_OK) return r;
     tw_colsrc_get_stats(run->cs, &rep->cols);
-    r = tw_refine_texels(&run->res[f], in->light_family, run->texels, err);
+    r = refine_light_texels(&run->res[f], in->light_family, dom->level, run->texels, err);
     for (size_t h = 0; h < a->n_held && r == TW_OK; h++) {
         double secs = 0;
         r = refine_heldout_error(in, &run->res[f], a->held[h], &in->held[f * a->n_held + h],
@@ -185,11 +187,9 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
 }
 
 /* Writes the trace CSV under its staging name. */
-static tw_result refine_write_trace(const refine_args *a, refine_run *run, tw_error *err)
+static tw_result refine_write_trace(refine_run *run, tw_error *err)
 {
-    const char *temp;
-    tw_result r = refine_stage_add(&run->stage, a->trace, &temp, err);
-    if (r != TW_OK) return r;
+    const char *temp = run->trace_temp;
     FILE *fp = fopen(temp, "w");
     if (!fp) return tw_error_set(err, TW_ERR_IO, "cannot write %s", temp);
     refine_trace_csv(fp, run->rep, run->in.frames);
@@ -268,7 +268,7 @@ int twsolve_cmd_refine(int argc, char **argv)
     }
     for (size_t f = 0; r == TW_OK && f < run.in.frames; f++)
         r = refine_frame(&a, threads, &run, f, &err);
-    if (r == TW_OK && a.trace) r = refine_write_trace(&a, &run, &err);
+    if (r == TW_OK && a.trace) r = refine_write_trace(&run, &err);
     if (r == TW_OK) r = refine_stage_commit(&run.stage, &err);
     int rc = TW_EXIT_OK;
     if (r == TW_OK) {

@@ -155,7 +155,8 @@ typedef struct refine_stage {
 } refine_stage;
 
 /* Registers `path` and writes its staging name into *temp (borrowed, valid until the stage
- * is freed).  TW_ERR_INVALID_ARGUMENT when the same final name is staged twice. */
+ * is freed).  TW_ERR_INVALID_ARGUMENT when the same final name is staged twice, TW_ERR_IO
+ * when its directory is missing or not writable (checked before anything is computed). */
 tw_result refine_stage_add(refine_stage *st, const char *path, const char **temp,
                            tw_error *err);
 

@@ -16,63 +16,6 @@
  * function on a grid 8× finer per side), capped at this level. */
 enum { REFINE_FINE_LEVELS = 3, REFINE_FINE_MAX = 10 };
 
-/* Loads every chunk of ρ̃ of view `view` into one CSR (rows = vertices, sorted rows). */
-static tw_result refine_load_rho(tw_scene *s, uint32_t view, size_t rows, tw_csr *out,
-                                 tw_error *err)
-{
-    memset(out, 0, sizeof *out);
-    size_t cap = 1024, o = 0, v = 0;
-    out->off = malloc((rows + 1) * sizeof *out->off);
-    out->idx = malloc(cap * sizeof *out->idx);
-    out->val = malloc(cap * sizeof *out->val);
-    if (!out->off || !out->idx || !out->val) goto oom;
-    out->rows = rows;
-    out->off[0] = 0;
-    uint64_t chunks = tw_scene_chunk_count(s);
-    for (uint64_t c = 0; c < chunks; c++) {
-        tw_scene_coeffs k;
-        tw_result r = tw_scene_load_rho(s, view, c, &k, err);
-        if (r != TW_OK) {
-            tw_csr_free(out);
-            return r;
-        }
-        size_t n = (size_t)k.offsets[k.vertex_count];
-        if (k.first_vertex != v || v + k.vertex_count > rows) {
-            tw_scene_coeffs_free(&k);
-            tw_csr_free(out);
-            return tw_error_set(err, TW_ERR_CORRUPT, "scene: rho chunk %llu of view %u does "
-                                "not continue vertex %zu", (unsigned long long)c, view, v);
-        }
-        if (o + n > cap) {
-            while (o + n > cap) cap *= 2;
-            uint32_t *ni = realloc(out->idx, cap * sizeof *ni);
-            if (ni) out->idx = ni;
-            float *nv = realloc(out->val, cap * sizeof *nv);
-            if (nv) out->val = nv;
-            if (!ni || !nv) {
-                tw_scene_coeffs_free(&k);
-                goto oom;
-            }
-        }
-        memcpy(out->idx + o, k.index, n * sizeof *out->idx);
-        memcpy(out->val + o, k.value, n * sizeof *out->val);
-        for (uint32_t i = 0; i < k.vertex_count; i++) out->off[v + i + 1] = o + k.offsets[i + 1];
-        o += n;
-        v += k.vertex_count;
-        tw_scene_coeffs_free(&k);
-    }
-    if (v != rows) {
-        tw_csr_free(out);
-        return tw_error_set(err, TW_ERR_CORRUPT, "scene: rho chunks of view %u hold %zu of "
-                            "%zu vertices", view, v, rows);
-    }
-    return TW_OK;
-oom:
-    tw_csr_free(out);
-    return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "scene: out of memory for the rho rows of "
-                        "view %u", view);
-}
-
 /* Fills *c with `rows` empty rows. */
 static tw_result refine_empty_rows(size_t rows, tw_csr *c, tw_error *err)
 {
@@ -167,7 +110,7 @@ static tw_result refine_load_rows(const refine_args *a, refine_inputs *in, tw_er
         for (size_t i = 0; i < a->n_views; i++)
             used |= a->views[i] == w && refine_held_index(a, w) < 0;
         if (used) {
-            r = refine_load_rho(in->scene, w, nv, &full, err);
+            r = tw_scene_load_rho_all(in->scene, w, &full, err);
             if (r == TW_OK) r = tw_csr_truncate(&full, (size_t)a->budget_rho, &in->rho[w], err);
             tw_csr_free(&full);
         } else {

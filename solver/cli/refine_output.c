@@ -38,8 +38,13 @@ tw_result refine_stage_add(refine_stage *st, const char *path, const char **temp
         if (!f || !t) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
         st->cap = cap;
     }
-    /* the staging name keeps the extension: the image writers choose the format by it */
     const char *dot = strrchr(path, '.'), *slash = strrchr(path, '/');
+    char dir[4096];
+    snprintf(dir, sizeof dir, "%.*s", slash ? (int)(slash - path) + 1 : 1, slash ? path : ".");
+    if (access(dir, W_OK) != 0)
+        return tw_error_set(err, TW_ERR_IO, "output %s: directory %s is missing or not "
+                            "writable", path, dir);
+    /* the staging name keeps the extension: the image writers choose the format by it */
     const char *ext = dot && (!slash || dot > slash) ? dot : "";
     size_t n = strlen(path) + strlen(ext) + 40;
     char *f = strdup(path), *t = malloc(n);
