@@ -3,7 +3,10 @@
 # of data/demo/ three ways (Haar; coif2; Haar visibility with coif2 BRDF and light), generate
 # the matching tensors, relight under the bundled CC0 studio map (Poly Haven) by the Haar closed form,
 # the tensor files and the wavelet-free reference, and print an error/time table.  Needs
-# nothing outside the repository; outputs stay in $B/demo/.  About a minute on 2 cores.
+# nothing outside the repository; outputs stay in $B/demo/.  Then the inverse: bake the
+# scene with four views, observe three of them with 1 % noise through the reference path,
+# recover the light with twsolve refine and print the error of re-rendering the fourth.
+# About two minutes on 2 cores.
 set -eu
 B=${B:-build}
 OUT=$B/demo
@@ -53,6 +56,23 @@ say "error against the reference and time per vertex (twsolve bench)"
   --run "$OUT/scene-haar-coif2.tws:$OUT/haar-coif2.twt" \
   --budget-v 16,64,0 --budget-rho 16,64,0 --budget-l 64,256,0 \
   --csv "$OUT/bench.csv" --table "$OUT/bench.md" --svg "$OUT/bench.svg"
+say "inverse: bake 4 views (haar), observe views 0-2 with 1% noise by the reference path"
+"$B/twgen" scene "$MESH" --domain cube --res $RES --family-v haar --family-rho haar \
+  --brdf $BRDF --camera "$CAM" --camera 4.6,1.4,4.6:0,1.1,0 --camera -4.6,1.4,4.6:0,1.1,0 \
+  --camera 0,3.2,-6:0,1.1,0 --rays-per-texel 4 --keep $KEEP -q -o "$OUT/scene-views.tws"
+OBS=""
+for v in 0 1 2 3; do
+  "$B/twsolve" render --path reference --scene "$OUT/scene-views.tws" --light "$LIGHT" \
+    --view $v --noise 0.01:$v --width 256 --height 256 -q -o "$OUT/observed-v$v.exr"
+  OBS="$OBS${OBS:+,}$OUT/observed-v$v.exr"
+done
+
+say "inverse: twsolve refine (rank-revealing refinement, Haar closed form; view 3 held out)"
+"$B/twsolve" refine --scene "$OUT/scene-views.tws" --observed "$OBS" --held-out 3 \
+  --image-width 256 --image-height 256 --truth "$LIGHT" --exposure -2 \
+  -o "$OUT/recovered.exr" --coeffs "$OUT/recovered.twl" --trace "$OUT/refine.csv"
+
 echo
 echo "demo: done in $(( $(date +%s) - start )) s; outputs in $OUT (reference.png, haar-tree.png,"
-echo "      coif2.png, haar-coif2.png, bench.csv, bench.md, bench.svg)"
+echo "      coif2.png, haar-coif2.png, bench.csv, bench.md, bench.svg, recovered.png,"
+echo "      recovered_truth.png (truth | recovery | error), recovered.twl, refine.csv)"

@@ -1,0 +1,483 @@
+/* test_refine_cli.c — `twsolve refine` end to end on a scene baked here: a unit sphere under
+ * a floating disk (self-shadowing occluder), GGX 0.3 gloss, 4 views, haar V and ρ̃ on a
+ * 6 × 8 × 8 cube with reference visibility at 6 × 16 × 16.  The observations are what a
+ * camera sees: `twsolve render --path reference --view K --noise R:SEED` (finer visibility,
+ * BRDF evaluated directly — never the wavelet model's own output).  Checked:
+ *   - the recovered light (Haar closed form, and the tensor path with an exact Haar tensor)
+ *     re-renders the held-out view within a bound derived from the noise and the forward
+ *     error of the wavelet model (computed here from two renders of the true light), and
+ *     beats the light of the roots alone; closed form and tensor path agree;
+ *   - every refusal: exit status, message, and no output file;
+ *   - --coeffs readable by twinfo (kind light, the count of --json), --trace rows = steps;
+ *   - --frames 2: one light per frame, frame 1 warm-started (its first step starts from frame
+ *     0's tree) and building no more columns than frame 0. */
+#include "tests/harness.h"
+
+#include <unistd.h>
+
+#include "tests/render_tensor_util.h"
+
+static char dir[256], tw_gen[1024], tw_solve[1024], tw_info[1024];
+
+enum { IMG = 192 };          /* observation image side (pixels) */
+static const double NOISE = 0.01; /* relative noise of the observations (render --noise) */
+
+/* Runs a shell command with stdout and stderr appended to the log; returns its exit status
+ * (or −1). */
+static int run(const char *cmd)
+{
+    return th_run("%.6000s >>%.256s/log.txt 2>&1", cmd, dir);
+}
+
+/* Runs a command with stdout to DIR/out.txt and stderr to DIR/err.txt; returns its exit
+ * status (or −1). */
+static int run_io(const char *cmd)
+{
+    char full[8192];
+    snprintf(full, sizeof full, "%s >%s/out.txt 2>%s/err.txt", cmd, dir, dir);
+    int r = system(full);
+    return r == -1 ? -1 : WEXITSTATUS(r);
+}
+
+/* Returns DIR/name in one of 8 rotating buffers. */
+static const char *at(const char *name)
+{
+    static char buf[8][600];
+    static int slot;
+    char *p = buf[slot++ & 7];
+    snprintf(p, sizeof buf[0], "%s/%s", dir, name);
+    return p;
+}
+
+/* Returns 1 when path exists. */
+static int exists(const char *path)
+{
+    return access(path, F_OK) == 0;
+}
+
+/* Writes the test mesh: a UV sphere of radius 1 (rings × segs) and, above it, a disk of
+ * radius 0.9 at height 1.5, off-centre by 0.4 in x, facing down (it shadows the sphere's
+ * top from most of the upper hemisphere and is itself observed). */
+static void write_mesh(const char *path, int rings, int segs)
+{
+    FILE *fp = fopen(path, "w");
+    fprintf(fp, "v 0 1 0\n");
+    for (int r = 1; r < rings; r++)
+        for (int s = 0; s < segs; s++) {
+            double th = M_PI * r / rings, ph = 2 * M_PI * s / segs;
+            fprintf(fp, "v %.9f %.9f %.9f\n", sin(th) * cos(ph), cos(th), sin(th) * sin(ph));
+        }
+    fprintf(fp, "v 0 -1 0\n");
+    int south = 2 + (rings - 1) * segs;
+    for (int s = 0; s < segs; s++) fprintf(fp, "f 1 %d %d\n", 2 + (s + 1) % segs, 2 + s);
+    for (int r = 0; r < rings - 2; r++)
+        for (int s = 0; s < segs; s++) {
+            int a = 2 + r * segs + s, b = 2 + r * segs + (s + 1) % segs;
+            fprintf(fp, "f %d %d %d\nf %d %d %d\n", a, b, b + segs, a, b + segs, a + segs);
+        }
+    for (int s = 0; s < segs; s++) {
+        int base = 2 + (rings - 2) * segs;
+        fprintf(fp, "f %d %d %d\n", base + s, base + (s + 1) % segs, south);
+    }
+    int c = south + 1, ring = 16;
+    fprintf(fp, "v 0.4 1.5 0\n");
+    for (int s = 0; s < ring; s++) {
+        double ph = 2 * M_PI * s / ring;
+        fprintf(fp, "v %.9f 1.5 %.9f\n", 0.4 + 0.9 * cos(ph), 0.9 * sin(ph));
+    }
+    for (int s = 0; s < ring; s++) fprintf(fp, "f %d %d %d\n", c, c + 1 + s, c + 1 + (s + 1) % ring);
+    fclose(fp);
+}
+
+/* Writes a 64 × 32 lat-long PFM: a sky brighter towards +Y and a warm blob of peak `blob`
+ * around direction (bx, by, bz) (directions by OpenEXR's lat-long axes are not needed: the
+ * same file feeds the observations and the truth). */
+static void write_light(const char *path, double blob, double bx, double by, double bz)
+{
+    FILE *fp = fopen(path, "wb");
+    int w = 64, h = 32;
+    fprintf(fp, "PF\n%d %d\n-1.0\n", w, h);
+    for (int y = h - 1; y >= 0; y--) /* PFM rows run bottom to top */
+        for (int x = 0; x < w; x++) {
+            double th = M_PI * (y + 0.5) / h, ph = 2 * M_PI * (x + 0.5) / w;
+            double d[3] = {sin(th) * sin(ph), cos(th), sin(th) * cos(ph)};
+            double sky = 0.3 + 0.3 * fmax(d[1], 0);
+            double e = (d[0] - bx) * (d[0] - bx) + (d[1] - by) * (d[1] - by) +
+                       (d[2] - bz) * (d[2] - bz);
+            double b = blob * exp(-e / 0.08);
+            float px[3] = {(float)(sky + b), (float)(sky + 0.6 * b), (float)(1.2 * sky + 0.2 * b)};
+            fwrite(px, 4, 3, fp);
+        }
+    fclose(fp);
+}
+
+/* Writes a IMG × IMG colour PFM of constant value 0.5 with a NaN in pixel (7, 5) green. */
+static void write_nan_image(const char *path)
+{
+    FILE *fp = fopen(path, "wb");
+    fprintf(fp, "PF\n%d %d\n-1.0\n", IMG, IMG);
+    for (int i = 0; i < IMG * IMG * 3; i++) {
+        float v = i == 3 * ((IMG - 1 - 5) * IMG + 7) + 1 ? NAN : 0.5f;
+        fwrite(&v, 4, 1, fp);
+    }
+    fclose(fp);
+}
+
+/* Writes a per-vertex PLY of n vertices with red green blue 0.5 and mask 0 everywhere. */
+static void write_masked_ply(const char *path, size_t n)
+{
+    FILE *fp = fopen(path, "w");
+    fprintf(fp, "ply\nformat ascii 1.0\nelement vertex %zu\nproperty float red\n"
+                "property float green\nproperty float blue\nproperty uchar mask\nend_header\n", n);
+    for (size_t v = 0; v < n; v++) fprintf(fp, "0.5 0.5 0.5 0\n");
+    fclose(fp);
+}
+
+/* Reads red green blue of a PLY written by twsolve render --vertices; returns the count. */
+static size_t read_ply(const char *path, double **rgb)
+{
+    FILE *fp = fopen(path, "r");
+    char line[512];
+    size_t n = 0;
+    *rgb = NULL;
+    if (!fp) return 0;
+    while (fgets(line, sizeof line, fp)) {
+        sscanf(line, "element vertex %zu", &n);
+        if (!strncmp(line, "end_header", 10)) break;
+    }
+    *rgb = calloc(3 * (n ? n : 1), sizeof **rgb);
+    for (size_t v = 0; v < n; v++) {
+        double x, y, z;
+        if (fscanf(fp, "%lf %lf %lf %lf %lf %lf", &x, &y, &z, &(*rgb)[3 * v],
+                   &(*rgb)[3 * v + 1], &(*rgb)[3 * v + 2]) != 6) {
+            n = v;
+            break;
+        }
+    }
+    fclose(fp);
+    return n;
+}
+
+/* Returns the number after the first `key` at or after s (NAN when absent). */
+static double json_num(const char *s, const char *key)
+{
+    const char *p = s ? strstr(s, key) : NULL;
+    return p ? strtod(p + strlen(key), NULL) : NAN;
+}
+
+/* Counts the occurrences of needle in s. */
+static size_t count_of(const char *s, const char *needle)
+{
+    size_t n = 0;
+    for (const char *p = s ? strstr(s, needle) : NULL; p; p = strstr(p + 1, needle)) n++;
+    return n;
+}
+
+/* Expands DIR in a template into out. */
+static void expand(const char *tmpl, char *out, size_t n)
+{
+    size_t o = 0;
+    for (const char *q = tmpl; *q && o + 300 < n; q++) {
+        if (!strncmp(q, "DIR", 3)) o += (size_t)snprintf(out + o, n - o, "%s", dir), q += 2;
+        else out[o++] = *q;
+    }
+    out[o] = 0;
+}
+
+/* Renders view `view` of DIR/s.tws under `light` by the reference path with noise into
+ * image `img` (and, noise-free when noise < 0, per-vertex radiance into `ply`). */
+static int render_obs(const char *light, int view, double noise, int seed, const char *img,
+                      const char *ply)
+{
+    char cmd[4096], n[64] = "";
+    if (noise >= 0) snprintf(n, sizeof n, "--noise %g:%d", noise, seed);
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s --light %s --view %d %s "
+             "--width %d --height %d --threads 2 -q %s%s %s%s", tw_solve, at("s.tws"), light,
+             view, n, IMG, IMG, img ? "-o " : "", img ? img : "", ply ? "--vertices " : "",
+             ply ? ply : "");
+    return run(cmd);
+}
+
+/* The common flags of a refine run on the 4-view scene: views 0-2 solve, 3 is held out. */
+static void refine_cmd(char *cmd, size_t n, const char *extra)
+{
+    snprintf(cmd, n, "%s refine --scene %s --observed %s,%s,%s,%s --held-out 3 "
+             "--image-width %d --image-height %d --threads 2 %s", tw_solve, at("s.tws"),
+             at("v0.exr"), at("v1.exr"), at("v2.exr"), at("v3.exr"), IMG, IMG, extra);
+}
+
+/* Measures the floor of the held-out error: the wavelet model's forward error on view 3
+ * under the true light (Haar closed form against the noise-free reference path). */
+static double model_error(void)
+{
+    char cmd[4096];
+    snprintf(cmd, sizeof cmd, "%s render --path haar --scene %s --light %s --view 3 "
+             "--vertices %s -q", tw_solve, at("s.tws"), at("light.pfm"), at("model3.ply"));
+    CHECK(run(cmd) == 0, "render --path haar --view 3");
+    CHECK(render_obs(at("light.pfm"), 3, -1, 0, NULL, at("ref3.ply")) == 0,
+          "render --path reference --view 3");
+    double *a = NULL, *b = NULL;
+    size_t na = read_ply(at("model3.ply"), &a), nb = read_ply(at("ref3.ply"), &b);
+    double num = 0, den = 0;
+    for (size_t e = 0; na == nb && e < 3 * na; e++) {
+        num += (a[e] - b[e]) * (a[e] - b[e]);
+        den += b[e] * b[e];
+    }
+    free(a);
+    free(b);
+    CHECK(na > 0 && na == nb, "model and reference PLYs (%zu, %zu vertices)", na, nb);
+    return den > 0 ? sqrt(num / den) : 1;
+}
+
+/* Reads a light coefficient file's coefficients (3·n doubles, malloc'd); returns n. */
+static size_t read_coeffs(const char *path, uint32_t **idx, double **coef)
+{
+    tw_container *c = NULL;
+    *idx = NULL, *coef = NULL;
+    if (tw_container_open(path, NULL, &c, NULL) != TW_OK) return 0;
+    size_t bi, bc, n = 0;
+    tw_container_block_info ii, ic;
+    if (tw_container_find(c, 0x0301, 0, &bi) == TW_OK &&
+        tw_container_find(c, 0x0302, 0, &bc) == TW_OK &&
+        tw_container_block_info_at(c, bi, &ii) == TW_OK &&
+        tw_container_block_info_at(c, bc, &ic) == TW_OK && ic.count == 3 * ii.count) {
+        n = (size_t)ii.count;
+        *idx = malloc((n ? n : 1) * sizeof **idx);
+        *coef = malloc(3 * (n ? n : 1) * sizeof **coef);
+        if (tw_container_block_read(c, bi, *idx, NULL) != TW_OK ||
+            tw_container_block_read(c, bc, *coef, NULL) != TW_OK)
+            n = 0;
+    }
+    tw_container_release(c);
+    return n;
+}
+
+/* Refines by the closed form and the tensor path, checks the held-out bound, the outputs,
+ * twinfo and the trace. */
+static void test_recovery(double floor_model)
+{
+    char cmd[8192], extra[2048];
+    /* Bound: the held-out images carry noise of σ = NOISE × mean, i.e. at most NOISE of
+     * their RMS; a light that explains the solve views to the model's accuracy re-renders
+     * a new view with about the model's forward error on top.  Twice their sum leaves room
+     * for what three views cannot pin down; a light of the roots alone (one constant per
+     * face) must do clearly worse than the refined one. */
+    double bound = 2 * (floor_model + NOISE);
+    snprintf(extra, sizeof extra, "-o %s --coeffs %s --domain-image %s --truth %s --trace %s "
+             "--json", at("haar.exr"), at("haar.twl"), at("haar_cube.exr"), at("light.pfm"),
+             at("haar.csv"));
+    refine_cmd(cmd, sizeof cmd, extra);
+    int rc = run_io(cmd);
+    char *js = (char *)th_slurp(at("out.txt"), NULL);
+    CHECK(rc == 0 && js, "refine (haar closed form) ran: exit %d", rc);
+    double held = json_num(js, "\"rel_rms\": ");
+    CHECK(held <= bound, "haar closed form: held-out view 3 error %.4g <= %.4g (2 x (model "
+          "%.4g + noise %.2g))", held, bound, floor_model, NOISE);
+    printf("held-out view 3: haar closed form %.4f (bound %.4f, model floor %.4f)\n", held,
+           bound, floor_model);
+    CHECK(exists(at("haar.exr")) && exists(at("haar.png")) && exists(at("haar_cube.exr")) &&
+          exists(at("haar_truth.png")), "light EXR, PNG preview, domain image, truth strip");
+    double ncoef = json_num(js, "\"coefficients\": ");
+    size_t steps = count_of(js, "\"step\": ");
+    CHECK(json_num(js, "\"light_error_level\": ") >= 0, "json reports the light error");
+    /* --trace: a header and one row per step */
+    char *csv = (char *)th_slurp(at("haar.csv"), NULL);
+    size_t rows = count_of(csv, "\n");
+    CHECK(csv && steps > 0 && rows == steps + 1, "trace has %zu lines for %zu steps", rows,
+          steps);
+    free(csv);
+    /* --coeffs: twinfo names the kind and the count */
+    snprintf(cmd, sizeof cmd, "%s %s", tw_info, at("haar.twl"));
+    rc = run_io(cmd);
+    char *info = (char *)th_slurp(at("out.txt"), NULL), want[64];
+    snprintf(want, sizeof want, "light:     %.0f coefficients", ncoef);
+    CHECK(rc == 0 && info && strstr(info, "kind light") && strstr(info, want),
+          "twinfo reads the coefficient file ('%s'): %s", want, info ? info : "");
+    free(info);
+    snprintf(cmd, sizeof cmd, "%s --verify -q %s", tw_info, at("haar.twl"));
+    CHECK(run(cmd) == 0, "twinfo --verify accepts the coefficient file");
+    free(js);
+
+    /* the light of the roots alone (--max-coeffs 6: the six face averages) */
+    refine_cmd(cmd, sizeof cmd, "--max-coeffs 6 --json");
+    rc = run_io(cmd);
+    js = (char *)th_slurp(at("out.txt"), NULL);
+    double roots = json_num(js, "\"rel_rms\": ");
+    CHECK(rc == 0 && roots > 1.5 * held, "roots alone re-render view 3 with %.4g, refined %.4g",
+          roots, held);
+    free(js);
+
+    /* the tensor path with an exact Haar tensor gives the same light */
+    snprintf(extra, sizeof extra, "--tensor %s --coeffs %s --json", at("h.twt"), at("tens.twl"));
+    refine_cmd(cmd, sizeof cmd, extra);
+    rc = run_io(cmd);
+    js = (char *)th_slurp(at("out.txt"), NULL);
+    double held_t = json_num(js, "\"rel_rms\": ");
+    CHECK(rc == 0 && held_t <= bound, "tensor path: held-out error %.4g <= %.4g", held_t, bound);
+    CHECK(js && strstr(js, "\"path\": \"tensor\"") && json_num(js, "\"bytes_decoded\": ") > 0,
+          "tensor path reports the bytes it decoded");
+    free(js);
+    uint32_t *ia, *ib;
+    double *ca, *cb;
+    size_t na = read_coeffs(at("haar.twl"), &ia, &ca), nb = read_coeffs(at("tens.twl"), &ib, &cb);
+    /* same system to rounding (the tensor holds the Haar C_ijk exactly in float64): the same
+     * kept set, coefficients equal to 1e-6 of the largest */
+    double worst = 0, big = 0;
+    int same = na > 0 && na == nb;
+    for (size_t k = 0; same && k < na; k++) {
+        same = ia[k] == ib[k];
+        for (int c = 0; c < 3; c++) {
+            worst = fmax(worst, fabs(ca[3 * k + c] - cb[3 * k + c]));
+            big = fmax(big, fabs(ca[3 * k + c]));
+        }
+    }
+    CHECK(same && worst <= 1e-6 * big, "closed form = tensor path: %zu / %zu coefficients, max "
+          "difference %.3g of %.3g", na, nb, worst, big);
+    printf("held-out view 3: tensor path %.4f; closed form vs tensor max diff %.3g\n", held_t,
+           worst);
+    free(ia), free(ib), free(ca), free(cb);
+}
+
+/* Every refusal: exit status, the message, and no output file. */
+static void test_refusals(void)
+{
+    write_nan_image(at("nan.pfm"));
+    write_masked_ply(at("masked.ply"), 2 + 15 * 28 + 17);
+    char obs[2048];
+    snprintf(obs, sizeof obs, "--observed DIR/v0.exr,DIR/v1.exr,DIR/v2.exr,DIR/v3.exr "
+             "--image-width %d --image-height %d", IMG, IMG);
+    struct { const char *args; int want; const char *msg; } bad[] = {
+        {"--observed DIR/v0.exr,DIR/v1.exr --image-width 100 --image-height 100", 1, "v0.exr"},
+        {"--observed DIR/v0.exr,DIR/v1.exr --views 0,7 --image-width IMGW --image-height IMGW", 2,
+         "view 7"},
+        {"--observed DIR/v0.exr,DIR/nan.pfm --image-width IMGW --image-height IMGW", 1, "nan.pfm"},
+        {"OBS --tensor DIR/c.twt", 1, "does not fit"},
+        {"--observed-vertices DIR/masked.ply", 1, "every observation is masked out"},
+        {"OBS --held-out 0,1,2,3", 2, "no view for the solve"},
+        {"OBS --held-out 5", 2, "--held-out view 5"},
+        {"OBS --views 0,1", 2, "4 inputs but 2 --views"},
+        {"OBS --method newton", 2, "newton"},
+        {"OBS --rank-tol -1", 2, "--rank-tol"},
+        {"--observed DIR/missing.exr", 1, "missing.exr"},
+        {"OBS --frames 2", 2, "--frames"},
+        {"OBS -o DIR/nodir/light.exr", 1, "nodir"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
+        char t1[2048], t2[2048], args[4096], cmd[8192];
+        /* OBS and IMGW stand for the usual inputs and image size */
+        const char *o = strstr(bad[i].args, "OBS");
+        snprintf(t1, sizeof t1, "%s%s", o ? obs : "", o ? o + 3 : bad[i].args);
+        char *w;
+        while ((w = strstr(t1, "IMGW"))) {
+            snprintf(t2, sizeof t2, "%.*s%d%s", (int)(w - t1), t1, IMG, w + 4);
+            strcpy(t1, t2);
+        }
+        expand(t1, args, sizeof args);
+        const char *outs = strstr(args, " -o ") ? "" : "-o DIR/bad.exr";
+        char outx[700];
+        expand(outs, outx, sizeof outx);
+        snprintf(cmd, sizeof cmd, "%s refine --scene %s %s %s --coeffs %s --trace %s --json",
+                 tw_solve, at("s.tws"), args, outx, at("bad.twl"), at("bad.csv"));
+        int r = run_io(cmd);
+        char *msg = (char *)th_slurp(at("err.txt"), NULL);
+        CHECK(r == bad[i].want, "refusal %zu: exit %d, want %d (%s)", i, r, bad[i].want, args);
+        CHECK(msg && strstr(msg, bad[i].msg), "refusal %zu: message names '%s': %s", i,
+              bad[i].msg, msg ? msg : "");
+        CHECK(!exists(at("bad.exr")) && !exists(at("bad.png")) && !exists(at("bad.twl")) &&
+              !exists(at("bad.csv")), "refusal %zu: no output file", i);
+        free(msg);
+    }
+    /* a run with nothing to write, and no tensor for a non-Haar scene: usage errors */
+    char cmd[8192];
+    snprintf(cmd, sizeof cmd, "%s refine --scene %s --observed %s", tw_solve, at("s.tws"),
+             at("v0.exr"));
+    CHECK(run_io(cmd) == 2, "refine with nothing to write: exit 2");
+    snprintf(cmd, sizeof cmd, "%s refine --scene %s --observed %s --image-width %d "
+             "--image-height %d --json", tw_solve, at("sc.tws"), at("v0.exr"), IMG, IMG);
+    int r = run_io(cmd);
+    char *msg = (char *)th_slurp(at("err.txt"), NULL);
+    CHECK(r == 2 && msg && strstr(msg, "without --tensor"), "coif2 scene without --tensor: exit "
+          "%d, %s", r, msg ? msg : "");
+    free(msg);
+}
+
+/* Two frames under two lights: one light per frame, warm start, columns reused. */
+static void test_frames(void)
+{
+    write_light(at("light_b.pfm"), 4.0, -0.5, 0.6, 0.6);
+    const char *lights[2] = {at("light.pfm"), at("light_b.pfm")};
+    for (int f = 0; f < 2; f++)
+        for (int v = 0; v < 3; v++) {
+            char img[64];
+            snprintf(img, sizeof img, "f%03d_v%d.exr", f, v);
+            CHECK(render_obs(lights[f], v, NOISE, 100 + 10 * f + v, at(img), NULL) == 0,
+                  "frame %d view %d observation", f, v);
+        }
+    char cmd[8192];
+    snprintf(cmd, sizeof cmd, "%s refine --scene %s --frames 2 --observed '%s/f%%03d_v%%d.exr' "
+             "--views 0,1,2 --image-width %d --image-height %d -o %s --trace %s --json "
+             "--threads 2", tw_solve, at("s.tws"), dir, IMG, IMG, at("seq.exr"), at("seq.csv"));
+    int rc = run_io(cmd);
+    char *js = (char *)th_slurp(at("out.txt"), NULL);
+    CHECK(rc == 0 && js, "refine --frames 2 ran (exit %d)", rc);
+    CHECK(exists(at("seq_f000.exr")) && exists(at("seq_f001.exr")) && exists(at("seq_f001.png")),
+          "one light per frame: seq_f000.exr, seq_f001.exr");
+    const char *f1 = js ? strstr(js, "\"frame\": 1") : NULL;
+    double built0 = json_num(js, "\"columns_built\": "), built1 = json_num(f1, "\"columns_built\": ");
+    CHECK(f1 && built1 - built0 <= built0, "frame 1 builds %.0f new columns, frame 0 %.0f",
+          built1 - built0, built0);
+    /* frame 0's final rank is where frame 1's first step starts */
+    double rank0 = json_num(js, "\"rank\": ");
+    double start1 = json_num(f1 ? strstr(f1, "\"steps\": ") : NULL, "\"rank\": ");
+    CHECK(f1 && start1 >= rank0, "frame 1 starts from frame 0's tree: first step rank %.0f, "
+          "frame 0 final %.0f", start1, rank0);
+    printf("frames: first %.3f s, later %.3f s; columns built %.0f then %.0f more\n",
+           json_num(js, "\"first_frame_seconds\": "), json_num(js, "\"later_frame_seconds\": "),
+           built0, built1 - built0);
+    char *csv = (char *)th_slurp(at("seq.csv"), NULL);
+    CHECK(csv && count_of(csv, "\n") == count_of(js, "\"step\": ") + 1,
+          "sequence trace: one row per step of both frames");
+    free(csv);
+    free(js);
+}
+
+int main(void)
+{
+    const char *root = getenv("TW_REPO_ROOT"), *b = getenv("B");
+    snprintf(tw_gen, sizeof tw_gen, "%s/%s/twgen", root ? root : ".", b ? b : "build");
+    snprintf(tw_solve, sizeof tw_solve, "%s/%s/twsolve", root ? root : ".", b ? b : "build");
+    snprintf(tw_info, sizeof tw_info, "%s/%s/twinfo", root ? root : ".", b ? b : "build");
+    snprintf(dir, sizeof dir, "/tmp/tw_test_refine_cli.%d", (int)getpid());
+    mkdir(dir, 0700);
+    write_mesh(at("mesh.obj"), 16, 28);
+    write_light(at("light.pfm"), 3.0, 0.6, 0.7, 0.3);
+    char cmd[4096];
+    const char *cams = "--camera 0,0.5,4:0,0.3,0 --camera 4,0.5,0:0,0.3,0 "
+                       "--camera 0,0.5,-4:0,0.3,0 --camera -2.8,2,2.8:0,0.3,0";
+    snprintf(cmd, sizeof cmd, "%s scene %s --domain cube --res 8 --family-v haar --family-rho "
+             "haar --brdf ggx:0.3 %s --rays-per-texel 16 --reference-level 4 -q -o %s", tw_gen,
+             at("mesh.obj"), cams, at("s.tws"));
+    CHECK(run(cmd) == 0, "bake: %s", cmd);
+    snprintf(cmd, sizeof cmd, "%s scene %s --domain cube --res 8 --family-v coif2 --family-rho "
+             "coif2 --brdf ggx:0.3 %s --rays-per-texel 4 --reference-level 0 -q -o %s", tw_gen,
+             at("mesh.obj"), cams, at("sc.tws"));
+    CHECK(run(cmd) == 0, "bake coif2: %s", cmd);
+    free(make_tensor(dir, "h.twt", "haar", 3, TW_TENSOR_SEPARABLE));
+    free(make_tensor(dir, "c.twt", "coif2", 3, TW_TENSOR_SEPARABLE));
+    for (int v = 0; v < 4; v++) {
+        char img[32];
+        snprintf(img, sizeof img, "v%d.exr", v);
+        CHECK(render_obs(at("light.pfm"), v, NOISE, 7 + v, at(img), NULL) == 0,
+              "observation of view %d", v);
+    }
+    double floor_model = model_error();
+    printf("wavelet model's forward error on view 3 (haar L=3 vs reference L=4): %.4f\n",
+           floor_model);
+    test_recovery(floor_model);
+    test_refusals();
+    test_frames();
+    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
+    if (!th_fail_count) system(cmd);
+    else printf("kept %s for inspection\n", dir);
+    return th_finish("test_refine_cli");
+}
