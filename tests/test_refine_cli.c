@@ -33,8 +33,8 @@ static int run(const char *cmd)
  * status (or −1). */
 static int run_io(const char *cmd)
 {
-    char full[8192];
-    snprintf(full, sizeof full, "%s >%s/out.txt 2>%s/err.txt", cmd, dir, dir);
+    char full[8600];
+    snprintf(full, sizeof full, "%.8000s >%s/out.txt 2>%s/err.txt", cmd, dir, dir);
     int r = system(full);
     return r == -1 ? -1 : WEXITSTATUS(r);
 }
@@ -202,7 +202,7 @@ static int render_obs(const char *light, int view, double noise, int seed, const
 static void refine_cmd(char *cmd, size_t n, const char *extra)
 {
     snprintf(cmd, n, "%s refine --scene %s --observed %s,%s,%s,%s --held-out 3 "
-             "--image-width %d --image-height %d --threads 2 %s", tw_solve, at("s.tws"),
+             "--image-width %d --image-height %d --clamp-negative --threads 2 %s", tw_solve, at("s.tws"),
              at("v0.exr"), at("v1.exr"), at("v2.exr"), at("v3.exr"), IMG, IMG, extra);
 }
 
@@ -244,8 +244,8 @@ static size_t read_coeffs(const char *path, uint32_t **idx, double **coef)
         n = (size_t)ii.count;
         *idx = malloc((n ? n : 1) * sizeof **idx);
         *coef = malloc(3 * (n ? n : 1) * sizeof **coef);
-        if (tw_container_block_read(c, bi, *idx, NULL) != TW_OK ||
-            tw_container_block_read(c, bc, *coef, NULL) != TW_OK)
+        if (tw_container_block_read(c, bi, *idx, n * sizeof **idx, NULL) != TW_OK ||
+            tw_container_block_read(c, bc, *coef, 3 * n * sizeof **coef, NULL) != TW_OK)
             n = 0;
     }
     tw_container_release(c);
@@ -345,9 +345,11 @@ static void test_refusals(void)
     write_masked_ply(at("masked.ply"), 2 + 15 * 28 + 17);
     char obs[2048];
     snprintf(obs, sizeof obs, "--observed DIR/v0.exr,DIR/v1.exr,DIR/v2.exr,DIR/v3.exr "
-             "--image-width %d --image-height %d", IMG, IMG);
+             "--image-width %d --image-height %d --clamp-negative", IMG, IMG);
     struct { const char *args; int want; const char *msg; } bad[] = {
         {"--observed DIR/v0.exr,DIR/v1.exr --image-width 100 --image-height 100", 1, "v0.exr"},
+        {"--observed DIR/v0.exr,DIR/v1.exr,DIR/v2.exr --image-width IMGW --image-height IMGW", 1,
+         "negative"},
         {"--observed DIR/v0.exr,DIR/v1.exr --views 0,7 --image-width IMGW --image-height IMGW", 2,
          "view 7"},
         {"--observed DIR/v0.exr,DIR/nan.pfm --image-width IMGW --image-height IMGW", 1, "nan.pfm"},
@@ -405,7 +407,9 @@ static void test_refusals(void)
 static void test_frames(void)
 {
     write_light(at("light_b.pfm"), 4.0, -0.5, 0.6, 0.6);
-    const char *lights[2] = {at("light.pfm"), at("light_b.pfm")};
+    char lights[2][600];
+    snprintf(lights[0], sizeof lights[0], "%s", at("light.pfm"));
+    snprintf(lights[1], sizeof lights[1], "%s", at("light_b.pfm"));
     for (int f = 0; f < 2; f++)
         for (int v = 0; v < 3; v++) {
             char img[64];
@@ -415,7 +419,7 @@ static void test_frames(void)
         }
     char cmd[8192];
     snprintf(cmd, sizeof cmd, "%s refine --scene %s --frames 2 --observed '%s/f%%03d_v%%d.exr' "
-             "--views 0,1,2 --image-width %d --image-height %d -o %s --trace %s --json "
+             "--views 0,1,2 --image-width %d --image-height %d --clamp-negative -o %s --trace %s --json "
              "--threads 2", tw_solve, at("s.tws"), dir, IMG, IMG, at("seq.exr"), at("seq.csv"));
     int rc = run_io(cmd);
     char *js = (char *)th_slurp(at("out.txt"), NULL);
