@@ -56,10 +56,12 @@ say "error against the reference and time per vertex (twsolve bench)"
   --run "$OUT/scene-haar-coif2.tws:$OUT/haar-coif2.twt" \
   --budget-v 16,64,0 --budget-rho 16,64,0 --budget-l 64,256,0 \
   --csv "$OUT/bench.csv" --table "$OUT/bench.md" --svg "$OUT/bench.svg"
-say "inverse: bake 4 views (haar), observe views 0-2 with 1% noise by the reference path"
-"$B/twgen" scene "$MESH" --domain cube --res $RES --family-v haar --family-rho haar \
+# The inverse runs at 6 × 8 × 8 (384 light coefficients, reference at 6 × 16 × 16): four
+# cameras, three observed, the fourth (from behind and above) held out.
+say "inverse: bake 4 views (haar, res 8), observe views 0-2 and 3 with 1% noise (reference path)"
+"$B/twgen" scene "$MESH" --domain cube --res 8 --family-v haar --family-rho haar \
   --brdf $BRDF --camera "$CAM" --camera 4.6,1.4,4.6:0,1.1,0 --camera -4.6,1.4,4.6:0,1.1,0 \
-  --camera 0,3.2,-6:0,1.1,0 --rays-per-texel 4 --keep $KEEP -q -o "$OUT/scene-views.tws"
+  --camera 0,3.2,-6:0,1.1,0 --rays-per-texel 16 -q -o "$OUT/scene-views.tws"
 OBS=""
 for v in 0 1 2 3; do
   "$B/twsolve" render --path reference --scene "$OUT/scene-views.tws" --light "$LIGHT" \
@@ -69,7 +71,7 @@ done
 
 say "inverse: twsolve refine (rank-revealing refinement, Haar closed form; view 3 held out)"
 "$B/twsolve" refine --scene "$OUT/scene-views.tws" --observed "$OBS" --held-out 3 \
-  --image-width 256 --image-height 256 --truth "$LIGHT" --exposure -2 \
+  --image-width 256 --image-height 256 --clamp-negative --truth "$LIGHT" --exposure -2 \
   -o "$OUT/recovered.exr" --coeffs "$OUT/recovered.twl" --trace "$OUT/refine.csv"
 
 echo
