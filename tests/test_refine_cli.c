@@ -229,6 +229,40 @@ static double model_error(void)
     return den > 0 ? sqrt(num / den) : 1;
 }
 
+/* render --noise R:SEED: the noisy PLY minus the clean one has the standard deviation the
+ * render reports (σ = R × mean radiance of the visible vertices), over the ~1,300 values of
+ * the vertices; a χ² estimate of σ from n samples has relative spread 1/√(2n) ≈ 2 %, so 10 %
+ * is 5 standard deviations; the same seed gives the same file. */
+static void test_noise(void)
+{
+    char cmd[4096];
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s --light %s --view 2 "
+             "--noise 0.05:3 --vertices %s --json", tw_solve, at("s.tws"), at("light.pfm"),
+             at("noisy2.ply"));
+    int rc = run_io(cmd);
+    char *js = (char *)th_slurp(at("out.txt"), NULL);
+    double sigma = json_num(js, "\"noise_sigma\": ");
+    free(js);
+    CHECK(rc == 0 && sigma > 0, "render --noise reports sigma %.4g", sigma);
+    CHECK(render_obs(at("light.pfm"), 2, -1, 0, NULL, at("clean2.ply")) == 0, "clean view 2");
+    double *a = NULL, *b = NULL;
+    size_t na = read_ply(at("noisy2.ply"), &a), nb = read_ply(at("clean2.ply"), &b);
+    double ss = 0;
+    for (size_t e = 0; na == nb && e < 3 * na; e++) ss += (a[e] - b[e]) * (a[e] - b[e]);
+    double est = na ? sqrt(ss / (3.0 * (double)na)) : 0;
+    CHECK(na > 0 && na == nb && fabs(est / sigma - 1) < 0.1, "noise std %.4g vs sigma %.4g",
+          est, sigma);
+    free(a);
+    free(b);
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s --light %s --view 2 "
+             "--noise 0.05:3 --vertices %s -q", tw_solve, at("s.tws"), at("light.pfm"),
+             at("noisy2b.ply"));
+    CHECK(run(cmd) == 0, "second noisy render");
+    char *s1 = (char *)th_slurp(at("noisy2.ply"), NULL), *s2 = (char *)th_slurp(at("noisy2b.ply"), NULL);
+    CHECK(s1 && s2 && !strcmp(s1, s2), "render --noise: the same seed gives the same file");
+    free(s1), free(s2);
+}
+
 /* Reads a light coefficient file's coefficients (3·n doubles, malloc'd); returns n. */
 static size_t read_coeffs(const char *path, uint32_t **idx, double **coef)
 {
@@ -474,6 +508,7 @@ int main(void)
         CHECK(render_obs(at("light.pfm"), v, NOISE, 7 + v, at(img), NULL) == 0,
               "observation of view %d", v);
     }
+    test_noise();
     double floor_model = model_error();
     printf("wavelet model's forward error on view 3 (haar L=3 vs reference L=4): %.4f\n",
            floor_model);
