@@ -1,12 +1,16 @@
 /* test_refine_cli.c — `twsolve refine` end to end on a scene baked here: a unit sphere under
  * a floating disk (self-shadowing occluder), GGX 0.3 gloss, 4 views, haar V and ρ̃ on a
- * 6 × 8 × 8 cube with reference visibility at 6 × 16 × 16.  The observations are what a
- * camera sees: `twsolve render --path reference --view K --noise R:SEED` (finer visibility,
- * BRDF evaluated directly — never the wavelet model's own output).  Checked:
+ * 6 × 8 × 8 cube with reference visibility at 6 × 16 × 16.  The observations come from
+ * `twsolve render --path reference --view K --noise R:SEED` (finer visibility, BRDF
+ * evaluated directly — never the wavelet model's own output): per-vertex PLYs masked to the
+ * vertices the view's camera sees (the observation z-buffer, solver/observe), and images.
+ * Checked:
  *   - the recovered light (Haar closed form, and the tensor path with an exact Haar tensor)
  *     re-renders the held-out view within a bound derived from the noise and the forward
- *     error of the wavelet model (computed here from two renders of the true light), and
- *     beats the light of the roots alone; closed form and tensor path agree;
+ *     error of the wavelet model (computed here from two renders of the true light), a bound
+ *     that least squares on all 384 coefficients (overfit) and the roots alone both miss;
+ *     closed form and tensor path agree; from images, within that bound widened by the
+ *     image sampling error measured here;
  *   - every refusal: exit status, message, and no output file;
  *   - --coeffs readable by twinfo (kind light, the count of --json), --trace rows = steps;
  *   - --frames 2: one light per frame, frame 1 warm-started (its first step starts from frame
@@ -15,6 +19,7 @@
 
 #include <unistd.h>
 
+#include "solver/observe/obs_internal.h"
 #include "tests/render_tensor_util.h"
 
 static char dir[256], tw_gen[1024], tw_solve[1024], tw_info[1024];
@@ -198,12 +203,67 @@ static int render_obs(const char *light, int view, double noise, int seed, const
     return run(cmd);
 }
 
-/* The common flags of a refine run on the 4-view scene: views 0-2 solve, 3 is held out. */
+/* Rewrites the PLY `in` written by twsolve render --vertices as an observation PLY `out`
+ * (red green blue mask) whose mask is 1 exactly on the vertices view `view` of the scene
+ * shows in an IMG × IMG image (tw_obs_visible_pixels); returns the count of them. */
+static size_t mask_ply(tw_scene *sc, unsigned view, const char *in, const char *out)
+{
+    double *rgb = NULL;
+    size_t n = read_ply(in, &rgb), vis = 0;
+    int64_t *px = malloc((n ? n : 1) * sizeof *px);
+    if (tw_obs_visible_pixels(sc, view, IMG, IMG, px, NULL) != TW_OK) n = 0;
+    FILE *fp = fopen(out, "w");
+    fprintf(fp, "ply\nformat ascii 1.0\nelement vertex %zu\nproperty float red\n"
+                "property float green\nproperty float blue\nproperty uchar mask\nend_header\n", n);
+    for (size_t v = 0; v < n; v++) {
+        fprintf(fp, "%.9g %.9g %.9g %d\n", rgb[3 * v], rgb[3 * v + 1], rgb[3 * v + 2], px[v] >= 0);
+        vis += px[v] >= 0;
+    }
+    fclose(fp);
+    free(rgb);
+    free(px);
+    return vis;
+}
+
+/* The common flags of a refine run on the 4-view scene: views 0-2 solve, 3 is held out;
+ * the inputs are the masked per-vertex observations (images when `images`). */
+static void refine_cmd_obs(char *cmd, size_t n, int images, const char *extra)
+{
+    const char *e = images ? "exr" : "ply";
+    char o[4][64];
+    for (int v = 0; v < 4; v++) snprintf(o[v], sizeof o[v], "%s%d.%s", images ? "v" : "m", v, e);
+    snprintf(cmd, n, "%s refine --scene %s %s %s,%s,%s,%s --held-out 3 --image-width %d "
+             "--image-height %d --clamp-negative --threads 2 %s", tw_solve, at("s.tws"),
+             images ? "--observed" : "--observed-vertices", at(o[0]), at(o[1]), at(o[2]),
+             at(o[3]), IMG, IMG, extra);
+}
+
+/* refine_cmd_obs on the per-vertex observations. */
 static void refine_cmd(char *cmd, size_t n, const char *extra)
 {
-    snprintf(cmd, n, "%s refine --scene %s --observed %s,%s,%s,%s --held-out 3 "
-             "--image-width %d --image-height %d --clamp-negative --threads 2 %s", tw_solve, at("s.tws"),
-             at("v0.exr"), at("v1.exr"), at("v2.exr"), at("v3.exr"), IMG, IMG, extra);
+    refine_cmd_obs(cmd, n, 0, extra);
+}
+
+/* Returns the relative RMS error of image view 3 sampled at its visible vertices (the
+ * observation reader) against the noise-free reference radiance of those vertices: what
+ * reading a vertex's radiance from a Gouraud-shaded image costs (silhouette vertices take
+ * the colour of the triangles beside them). */
+static double image_sampling_error(tw_scene *sc)
+{
+    tw_obs img = {0};
+    tw_obs_read_opts ro = {.width = IMG, .height = IMG, .clamp_negative = 1};
+    double *ref = NULL, num = 0, den = 0;
+    size_t n = read_ply(at("ref3.ply"), &ref);
+    CHECK(tw_obs_read_image(sc, 3, at("v3c.exr"), &ro, &img, NULL, NULL) == TW_OK && n > 0,
+          "read the clean image of view 3");
+    for (size_t x = 0; x < img.count && n; x++)
+        for (int c = 0; c < 3; c++) {
+            double r = ref[3 * (size_t)img.vertex[x] + c], d = img.rgb[3 * x + c] - r;
+            num += d * d, den += r * r;
+        }
+    tw_obs_free(&img);
+    free(ref);
+    return den > 0 ? sqrt(num / den) : 1;
 }
 
 /* Measures the floor of the held-out error: the wavelet model's forward error on view 3
@@ -287,16 +347,18 @@ static size_t read_coeffs(const char *path, uint32_t **idx, double **coef)
 }
 
 /* Refines by the closed form and the tensor path, checks the held-out bound, the outputs,
- * twinfo and the trace. */
-static void test_recovery(double floor_model)
+ * twinfo and the trace; then the same from images. */
+static void test_recovery(double floor_model, double floor_image)
 {
     char cmd[8192], extra[2048];
-    /* Bound: the held-out images carry noise of σ = NOISE × mean, i.e. at most NOISE of
-     * their RMS; a light that explains the solve views to the model's accuracy re-renders
-     * a new view with about the model's forward error on top.  Twice their sum leaves room
-     * for what three views cannot pin down; a light of the roots alone (one constant per
-     * face) must do clearly worse than the refined one. */
-    double bound = 2 * (floor_model + NOISE);
+    /* Bound.  The held-out inputs carry noise of σ = NOISE × mean radiance, at most NOISE of
+     * their RMS, and the wavelet model misses the reference by floor_model (measured above)
+     * even under the true light: no light re-renders view 3 better than about
+     * f = sqrt(floor_model² + NOISE²).  Directions view 3 sees that views 0-2 constrain
+     * less add to it; measured (rank 2.6 %, tikhonov 1.8 %, f ≈ 1.1 %), 3 f bounds a
+     * well-regularised light while plain least squares on all 384 coefficients
+     * (cond ≈ 4e4, 76 %) and the six face averages (roots alone) fall outside it. */
+    double f = sqrt(floor_model * floor_model + NOISE * NOISE), bound = 3 * f;
     snprintf(extra, sizeof extra, "-o %s --coeffs %s --domain-image %s --truth %s --trace %s "
              "--json", at("haar.exr"), at("haar.twl"), at("haar_cube.exr"), at("light.pfm"),
              at("haar.csv"));
@@ -305,8 +367,8 @@ static void test_recovery(double floor_model)
     char *js = (char *)th_slurp(at("out.txt"), NULL);
     CHECK(rc == 0 && js, "refine (haar closed form) ran: exit %d", rc);
     double held = json_num(js, "\"rel_rms\": ");
-    CHECK(held <= bound, "haar closed form: held-out view 3 error %.4g <= %.4g (2 x (model "
-          "%.4g + noise %.2g))", held, bound, floor_model, NOISE);
+    CHECK(held <= bound, "haar closed form: held-out view 3 error %.4g <= %.4g (3 x sqrt(model "
+          "%.4g^2 + noise %.2g^2))", held, bound, floor_model, NOISE);
     printf("held-out view 3: haar closed form %.4f (bound %.4f, model floor %.4f)\n", held,
            bound, floor_model);
     CHECK(exists(at("haar.exr")) && exists(at("haar.png")) && exists(at("haar_cube.exr")) &&
@@ -332,14 +394,18 @@ static void test_recovery(double floor_model)
     CHECK(run(cmd) == 0, "twinfo --verify accepts the coefficient file");
     free(js);
 
-    /* the light of the roots alone (--max-coeffs 6: the six face averages) */
-    refine_cmd(cmd, sizeof cmd, "--max-coeffs 6 --json");
-    rc = run_io(cmd);
-    js = (char *)th_slurp(at("out.txt"), NULL);
-    double roots = json_num(js, "\"rel_rms\": ");
-    CHECK(rc == 0 && roots > 1.5 * held, "roots alone re-render view 3 with %.4g, refined %.4g",
-          roots, held);
-    free(js);
+    /* the bound discriminates: the roots alone and the overfit full solve both miss it */
+    const char *worse[2] = {"--max-coeffs 6 --json", "--method full --json"};
+    for (int w = 0; w < 2; w++) {
+        refine_cmd(cmd, sizeof cmd, worse[w]);
+        rc = run_io(cmd);
+        js = (char *)th_slurp(at("out.txt"), NULL);
+        double e = json_num(js, "\"rel_rms\": ");
+        CHECK(rc == 0 && e > bound, "%s: held-out error %.4g above the bound %.4g", worse[w], e,
+              bound);
+        printf("held-out view 3: %s %.4f\n", worse[w], e);
+        free(js);
+    }
 
     /* the tensor path with an exact Haar tensor gives the same light */
     snprintf(extra, sizeof extra, "--tensor %s --coeffs %s --json", at("h.twt"), at("tens.twl"));
@@ -370,6 +436,19 @@ static void test_recovery(double floor_model)
     printf("held-out view 3: tensor path %.4f; closed form vs tensor max diff %.3g\n", held_t,
            worst);
     free(ia), free(ib), free(ca), free(cb);
+
+    /* from images: the held-out view's own samples are off by floor_image, so the bound
+     * widens to 3 sqrt(f² + floor_image²) */
+    double bound_img = 3 * sqrt(f * f + floor_image * floor_image);
+    refine_cmd_obs(cmd, sizeof cmd, 1, "--json");
+    rc = run_io(cmd);
+    js = (char *)th_slurp(at("out.txt"), NULL);
+    double held_i = json_num(js, "\"rel_rms\": ");
+    CHECK(rc == 0 && held_i <= bound_img, "from images: held-out error %.4g <= %.4g (image "
+          "sampling %.4g)", held_i, bound_img, floor_image);
+    printf("held-out view 3 from images: %.4f (bound %.4f, image sampling error %.4f)\n",
+           held_i, bound_img, floor_image);
+    free(js);
 }
 
 /* Every refusal: exit status, the message, and no output file. */
@@ -438,7 +517,7 @@ static void test_refusals(void)
 }
 
 /* Two frames under two lights: one light per frame, warm start, columns reused. */
-static void test_frames(void)
+static void test_frames(tw_scene *sc)
 {
     write_light(at("light_b.pfm"), 4.0, -0.5, 0.6, 0.6);
     char lights[2][600];
@@ -446,13 +525,15 @@ static void test_frames(void)
     snprintf(lights[1], sizeof lights[1], "%s", at("light_b.pfm"));
     for (int f = 0; f < 2; f++)
         for (int v = 0; v < 3; v++) {
-            char img[64];
-            snprintf(img, sizeof img, "f%03d_v%d.exr", f, v);
-            CHECK(render_obs(lights[f], v, NOISE, 100 + 10 * f + v, at(img), NULL) == 0,
+            char ply[64], m[64];
+            snprintf(ply, sizeof ply, "fn%03d_v%d.ply", f, v);
+            snprintf(m, sizeof m, "f%03d_v%d.ply", f, v);
+            CHECK(render_obs(lights[f], v, NOISE, 100 + 10 * f + v, NULL, at(ply)) == 0,
                   "frame %d view %d observation", f, v);
+            if (sc) mask_ply(sc, (unsigned)v, at(ply), at(m));
         }
     char cmd[8192];
-    snprintf(cmd, sizeof cmd, "%s refine --scene %s --frames 2 --observed '%s/f%%03d_v%%d.exr' "
+    snprintf(cmd, sizeof cmd, "%s refine --scene %s --frames 2 --observed-vertices '%s/f%%03d_v%%d.ply' "
              "--views 0,1,2 --image-width %d --image-height %d --clamp-negative -o %s --trace %s --json "
              "--threads 2", tw_solve, at("s.tws"), dir, IMG, IMG, at("seq.exr"), at("seq.csv"));
     int rc = run_io(cmd);
@@ -464,11 +545,11 @@ static void test_frames(void)
     double built0 = json_num(js, "\"columns_built\": "), built1 = json_num(f1, "\"columns_built\": ");
     CHECK(f1 && built1 - built0 <= built0, "frame 1 builds %.0f new columns, frame 0 %.0f",
           built1 - built0, built0);
-    /* frame 0's final rank is where frame 1's first step starts */
-    double rank0 = json_num(js, "\"rank\": ");
-    double start1 = json_num(f1 ? strstr(f1, "\"steps\": ") : NULL, "\"rank\": ");
-    CHECK(f1 && start1 >= rank0, "frame 1 starts from frame 0's tree: first step rank %.0f, "
-          "frame 0 final %.0f", start1, rank0);
+    /* frame 1's first step offers frame 0's whole tree (the warm start) */
+    double kept0 = json_num(js, "\"coefficients\": ");
+    double start1 = json_num(f1 ? strstr(f1, "\"steps\": ") : NULL, "\"offered\": ");
+    CHECK(f1 && kept0 > 6 && start1 >= kept0, "frame 1 starts from frame 0's tree: its first "
+          "step offers %.0f, frame 0 kept %.0f", start1, kept0);
     printf("frames: first %.3f s, later %.3f s; columns built %.0f then %.0f more\n",
            json_num(js, "\"first_frame_seconds\": "), json_num(js, "\"later_frame_seconds\": "),
            built0, built1 - built0);
@@ -502,19 +583,28 @@ int main(void)
     CHECK(run(cmd) == 0, "bake coif2: %s", cmd);
     free(make_tensor(dir, "h.twt", "haar", 3, TW_TENSOR_SEPARABLE));
     free(make_tensor(dir, "c.twt", "coif2", 3, TW_TENSOR_SEPARABLE));
-    for (int v = 0; v < 4; v++) {
-        char img[32];
+    tw_scene *sc = NULL;
+    CHECK(tw_scene_open(at("s.tws"), &sc, NULL) == TW_OK, "open the baked scene");
+    for (int v = 0; v < 4 && sc; v++) {
+        char img[32], ply[32], m[32];
         snprintf(img, sizeof img, "v%d.exr", v);
-        CHECK(render_obs(at("light.pfm"), v, NOISE, 7 + v, at(img), NULL) == 0,
+        snprintf(ply, sizeof ply, "n%d.ply", v);
+        snprintf(m, sizeof m, "m%d.ply", v);
+        CHECK(render_obs(at("light.pfm"), v, NOISE, 7 + v, at(img), at(ply)) == 0,
               "observation of view %d", v);
+        size_t vis = mask_ply(sc, (unsigned)v, at(ply), at(m));
+        CHECK(vis > 100, "view %d shows %zu vertices", v, vis);
     }
     test_noise();
     double floor_model = model_error();
-    printf("wavelet model's forward error on view 3 (haar L=3 vs reference L=4): %.4f\n",
-           floor_model);
-    test_recovery(floor_model);
+    CHECK(render_obs(at("light.pfm"), 3, -1, 0, at("v3c.exr"), NULL) == 0, "clean image 3");
+    double floor_image = sc ? image_sampling_error(sc) : 1;
+    printf("wavelet model's forward error on view 3 (haar L=3 vs reference L=4): %.4f; image "
+           "sampling error %.4f\n", floor_model, floor_image);
+    test_recovery(floor_model, floor_image);
     test_refusals();
-    test_frames();
+    test_frames(sc);
+    tw_scene_release(sc);
     snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
     if (!th_fail_count) system(cmd);
     else printf("kept %s for inspection\n", dir);
