@@ -12,7 +12,6 @@
 #include "solver/eval_internal.h"
 #include "solver/job_internal.h"
 #include "solver/light_internal.h"
-#include "solver/observe/obs_internal.h"
 #include "solver/cli/reference_run_internal.h"
 #include "solver/raster_internal.h"
 #include "triwave/scene.h"
@@ -29,7 +28,7 @@ static void render_usage(FILE *fp)
         "  --tensor FILE       tensor file (twgen tensor); needed by --path tensor\n"
         "  --path P            tensor | haar | reference (default: tensor with --tensor,\n"
         "                      else haar)\n"
-        "  -o FILE.exr         image from the view's camera (float EXR) + FILE.png preview\n"
+        "  -o FILE.exr         image from the scene's camera (float EXR) + FILE.png preview\n"
         "  --vertices FILE.ply per-vertex radiance: float x y z red green blue + faces\n"
         "  --budget-l N        keep the N light coefficients of largest RGB norm over the\n"
         "                      whole domain (0 = all, default)\n"
@@ -40,9 +39,6 @@ static void render_usage(FILE *fp)
         "                      the file holds)\n"
         "  --mem-mb N          tensor path: memory cap of the light contraction (1024)\n"
         "  --ref-sub S         reference path: S x S sample points per texel (1)\n"
-        "  --view K            the scene's view K: its camera and rho (default 0)\n"
-        "  --noise R[:SEED]    add Gaussian noise of sigma R x the mean radiance of the\n"
-        "                      vertices the view's image shows (seeded, default seed 1)\n"
         "  --width W --height H  image size (512 x 512)\n"
         "  --exposure E        PNG preview exposure in stops: value·2^E (0)\n"
         "  --clamp-negative    clamp negative light pixels to 0 instead of failing\n"
@@ -65,9 +61,6 @@ typedef struct render_args {
     long width, height;       /* image size */
     double exposure;          /* PNG exposure */
     int clamp;                /* --clamp-negative */
-    long view;                /* --view */
-    double noise;             /* --noise R (< 0: none) */
-    long noise_seed;          /* its seed */
     long threads;             /* --threads */
     int json, quiet, verbose; /* output switches */
 } render_args;
@@ -78,7 +71,6 @@ static int render_parse(int argc, char **argv, render_args *a)
     static const char *prog = "twsolve render";
     memset(a, 0, sizeof *a);
     a->mem_mb = 1024, a->ref_sub = 1, a->width = 512, a->height = 512, a->exposure = 0;
-    a->noise = -1, a->noise_seed = 1;
     for (int i = 1; i < argc; i++) {
         const char *f = argv[i];
         const char *val = i + 1 < argc ? argv[i + 1] : NULL;
@@ -147,19 +139,6 @@ static int render_parse(int argc, char **argv, render_args *a)
             NEED_VAL();
             if (tw_cli_parse_long(prog, f, val, 0, 4096, &a->threads)) return -1;
         }
-        else if (!strcmp(f, "--view")) {
-            NEED_VAL();
-            if (tw_cli_parse_long(prog, f, val, 0, TW_SCENE_MAX_VIEWS - 1, &a->view)) return -1;
-        }
-        else if (!strcmp(f, "--noise")) {
-            NEED_VAL();
-            char num[64];
-            const char *colon = strchr(val, ':');
-            snprintf(num, sizeof num, "%.*s", colon ? (int)(colon - val) : 63, val);
-            if (tw_cli_parse_double(prog, f, num, 0, 100, &a->noise) ||
-                (colon && tw_cli_parse_long(prog, f, colon + 1, 0, 1L << 62, &a->noise_seed)))
-                return -1;
-        }
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
         else if (!strcmp(f, "-q") || !strcmp(f, "--quiet")) a->quiet = 1;
@@ -210,8 +189,6 @@ typedef struct render_state {
     size_t nv;                /* vertices */
     double *rgb;              /* 3·nv per-vertex radiance */
     tw_render_stats st;       /* what the render measured */
-    tw_scene_view view;       /* the view rendered */
-    double sigma;             /* noise sigma added (0: none) */
 } render_state;
 
 /* Opens the scene (and the tensor, checked against it) and allocates the output; fills *rs.
@@ -224,8 +201,6 @@ static tw_result render_open(const render_args *a, render_state *rs, tw_error *e
     if (tw_scene_get_info(rs->scene, &rs->info) != TW_OK)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: cannot read scene info", a->scene);
     rs->nv = (size_t)rs->info.vertex_count;
-    r = tw_scene_get_view(rs->scene, (uint32_t)a->view, &rs->view, err);
-    if (r != TW_OK) return r;
     if (a->path == TW_PATH_TENSOR) {
         r = tw_tensor_open(a->tensor, NULL, &rs->tensor, err);
         if (r != TW_OK) return r;
@@ -249,7 +224,7 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
     tw_csr v0 = {0}, r0 = {0}, v = {0}, rho = {0};
     tw_result r = tw_light_load_texels(a->light, &rs->info.domain, a->clamp, &texels, err);
     if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_V, &v0, err);
-    if (r == TW_OK) r = tw_scene_load_rho_all(rs->scene, (uint32_t)a->view, &r0, err);
+    if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_RHO, &r0, err);
     if (r == TW_OK) r = tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
     if (r == TW_OK) r = tw_csr_truncate(&r0, (size_t)a->budget_rho, &rho, err);
     if (r == TW_OK) {
@@ -275,8 +250,7 @@ static tw_result render_reference(const render_args *a, unsigned threads, render
 {
     double secs = 0;
     tw_ref_run q = {.light = a->light, .clamp_negative = a->clamp, .sub = (unsigned)a->ref_sub,
-                    .eye = rs->view.eye, .stride = 1, .threads = threads,
-                    .quiet = a->quiet || a->json};
+                    .stride = 1, .threads = threads, .quiet = a->quiet || a->json};
     tw_result r = tw_ref_run_scene(rs->scene, &rs->info, a->scene, &q, rs->rgb, &secs, err);
     rs->st.evaluated = rs->nv;
     rs->st.eval_seconds = secs;
@@ -295,14 +269,14 @@ static tw_result render_image(const render_args *a, const render_state *rs, tw_e
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the image");
     } else {
         strcpy(png + strlen(png) - 4, ".png");
-        const tw_scene_view *in = &rs->view;
+        const tw_scene_info *in = &rs->info;
         tw_camera cam = {{in->eye[0], in->eye[1], in->eye[2]},
                          {in->target[0], in->target[1], in->target[2]},
                          {in->up[0], in->up[1], in->up[2]}, in->fov_deg};
         const float bg[3] = {0, 0, 0};
         r = tw_raster_render(&cam, (unsigned)a->width, (unsigned)a->height,
                              tw_scene_positions(rs->scene), rs->rgb, rs->nv,
-                             tw_scene_triangles(rs->scene), (size_t)rs->info.triangle_count, bg,
+                             tw_scene_triangles(rs->scene), (size_t)in->triangle_count, bg,
                              image, NULL, err);
         if (r == TW_OK)
             r = tw_image_save(a->out, png, image, (unsigned)a->width, (unsigned)a->height,
@@ -310,27 +284,6 @@ static tw_result render_image(const render_args *a, const render_state *rs, tw_e
     }
     free(png);
     free(image);
-    return r;
-}
-
-/* Adds the --noise of a (σ = R × the mean radiance of the vertices the view's image shows)
- * to rs->rgb and records σ. */
-static tw_result render_noise(const render_args *a, render_state *rs, tw_error *err)
-{
-    int64_t *pixel = malloc((rs->nv ? rs->nv : 1) * sizeof *pixel);
-    uint8_t *mask = malloc(rs->nv ? rs->nv : 1);
-    tw_result r = TW_OK;
-    if (!pixel || !mask)
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu vertices", rs->nv);
-    if (r == TW_OK)
-        r = tw_obs_visible_pixels(rs->scene, (uint32_t)a->view, (unsigned)a->width,
-                                  (unsigned)a->height, pixel, err);
-    if (r == TW_OK) {
-        for (size_t v = 0; v < rs->nv; v++) mask[v] = pixel[v] >= 0;
-        rs->sigma = tw_obs_add_noise(rs->rgb, rs->nv, mask, a->noise, (uint64_t)a->noise_seed);
-    }
-    free(pixel);
-    free(mask);
     return r;
 }
 
@@ -358,15 +311,14 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                "\"eval_seconds\": %.6f, \"eval_cpu_seconds\": %.6f, \"seconds_per_vertex\": %.9g, "
                "\"vertex_evals_per_second\": %.6g, \"tensor_entries_visited\": %llu, "
                "\"tensor_entries_used\": %llu, \"cells\": %llu, \"bytes_decompressed\": %llu, "
-               "\"tensor_file_bytes\": %llu, \"view\": %ld, \"noise_sigma\": %.9g, "
-               "\"total_seconds\": %.6f}\n",
+               "\"tensor_file_bytes\": %llu, \"total_seconds\": %.6f}\n",
                rs->nv, threads, tw_domain_kind_name(in->domain.kind), in->domain.level,
                in->family_v, in->family_rho, st->light_kept, (unsigned long long)st->nnz_v,
                (unsigned long long)st->nnz_rho, st->setup_seconds, st->eval_seconds,
                st->eval_cpu_seconds, per_vertex, per_vertex > 0 ? 1.0 / per_vertex : 0,
                (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
                (unsigned long long)st->cells, (unsigned long long)dec, (unsigned long long)fsz,
-               a->view, rs->sigma, total);
+               total);
         return;
     }
     if (a->quiet) return;
@@ -414,7 +366,6 @@ int twsolve_cmd_render(int argc, char **argv)
     if (r == TW_OK)
         r = a.path == TW_PATH_REFERENCE ? render_reference(&a, threads, &rs, &err)
                                         : render_wavelet(&a, threads, &rs, &err);
-    if (r == TW_OK && a.noise > 0) r = render_noise(&a, &rs, &err);
     if (r == TW_OK && a.ply)
         r = tw_ply_write(a.ply, tw_scene_positions(rs.scene), rs.rgb, rs.nv,
                          tw_scene_triangles(rs.scene), (size_t)rs.info.triangle_count, &err);
