@@ -2,8 +2,8 @@
  * a floating disk (self-shadowing occluder), GGX 0.3 gloss, 4 views, haar V and ρ̃ on a
  * 6 × 8 × 8 cube with reference visibility at 6 × 16 × 16.  The observations come from
  * `twsolve render --path reference --view K --noise R:SEED` (finer visibility, BRDF
- * evaluated directly — never the wavelet model's own output): per-vertex PLYs masked to the
- * vertices the view's camera sees (the observation z-buffer, solver/observe), and images.
+ * evaluated directly — never the wavelet model's own output): per-vertex PLYs, masked by
+ * render to the vertices the view's camera sees (the observation z-buffer), and images.
  * Checked:
  *   - the recovered light (Haar closed form, and the tensor path with an exact Haar tensor)
  *     re-renders the held-out view within a bound derived from the noise and the forward
@@ -138,26 +138,29 @@ static void write_masked_ply(const char *path, size_t n)
     fclose(fp);
 }
 
-/* Reads red green blue of a PLY written by twsolve render --vertices; returns the count. */
+/* Reads red green blue of a PLY written by twsolve render --vertices (x y z red green blue
+ * [mask] per vertex); returns the count. */
 static size_t read_ply(const char *path, double **rgb)
 {
     FILE *fp = fopen(path, "r");
     char line[512];
-    size_t n = 0;
+    size_t n = 0, props = 0;
+    int in_vertex = 0;
     *rgb = NULL;
     if (!fp) return 0;
     while (fgets(line, sizeof line, fp)) {
-        sscanf(line, "element vertex %zu", &n);
+        if (sscanf(line, "element vertex %zu", &n) == 1) in_vertex = 1;
+        else if (!strncmp(line, "element", 7)) in_vertex = 0;
+        else if (in_vertex && !strncmp(line, "property", 8)) props++;
         if (!strncmp(line, "end_header", 10)) break;
     }
     *rgb = calloc(3 * (n ? n : 1), sizeof **rgb);
-    for (size_t v = 0; v < n; v++) {
-        double x, y, z;
-        if (fscanf(fp, "%lf %lf %lf %lf %lf %lf", &x, &y, &z, &(*rgb)[3 * v],
-                   &(*rgb)[3 * v + 1], &(*rgb)[3 * v + 2]) != 6) {
-            n = v;
-            break;
-        }
+    for (size_t v = 0; v < n && props >= 6 && props <= 8; v++) {
+        double x[8];
+        for (size_t k = 0; k < props; k++)
+            if (fscanf(fp, "%lf", &x[k]) != 1) n = v;
+        if (n == v) break;
+        for (int c = 0; c < 3; c++) (*rgb)[3 * v + c] = x[3 + c];
     }
     fclose(fp);
     return n;
@@ -201,28 +204,6 @@ static int render_obs(const char *light, int view, double noise, int seed, const
              view, n, IMG, IMG, img ? "-o " : "", img ? img : "", ply ? "--vertices " : "",
              ply ? ply : "");
     return run(cmd);
-}
-
-/* Rewrites the PLY `in` written by twsolve render --vertices as an observation PLY `out`
- * (red green blue mask) whose mask is 1 exactly on the vertices view `view` of the scene
- * shows in an IMG × IMG image (tw_obs_visible_pixels); returns the count of them. */
-static size_t mask_ply(tw_scene *sc, unsigned view, const char *in, const char *out)
-{
-    double *rgb = NULL;
-    size_t n = read_ply(in, &rgb), vis = 0;
-    int64_t *px = malloc((n ? n : 1) * sizeof *px);
-    if (tw_obs_visible_pixels(sc, view, IMG, IMG, px, NULL) != TW_OK) n = 0;
-    FILE *fp = fopen(out, "w");
-    fprintf(fp, "ply\nformat ascii 1.0\nelement vertex %zu\nproperty float red\n"
-                "property float green\nproperty float blue\nproperty uchar mask\nend_header\n", n);
-    for (size_t v = 0; v < n; v++) {
-        fprintf(fp, "%.9g %.9g %.9g %d\n", rgb[3 * v], rgb[3 * v + 1], rgb[3 * v + 2], px[v] >= 0);
-        vis += px[v] >= 0;
-    }
-    fclose(fp);
-    free(rgb);
-    free(px);
-    return vis;
 }
 
 /* The common flags of a refine run on the 4-view scene: views 0-2 solve, 3 is held out;
@@ -517,7 +498,7 @@ static void test_refusals(void)
 }
 
 /* Two frames under two lights: one light per frame, warm start, columns reused. */
-static void test_frames(tw_scene *sc)
+static void test_frames(void)
 {
     write_light(at("light_b.pfm"), 4.0, -0.5, 0.6, 0.6);
     char lights[2][600];
@@ -525,12 +506,10 @@ static void test_frames(tw_scene *sc)
     snprintf(lights[1], sizeof lights[1], "%s", at("light_b.pfm"));
     for (int f = 0; f < 2; f++)
         for (int v = 0; v < 3; v++) {
-            char ply[64], m[64];
-            snprintf(ply, sizeof ply, "fn%03d_v%d.ply", f, v);
-            snprintf(m, sizeof m, "f%03d_v%d.ply", f, v);
+            char ply[64];
+            snprintf(ply, sizeof ply, "f%03d_v%d.ply", f, v);
             CHECK(render_obs(lights[f], v, NOISE, 100 + 10 * f + v, NULL, at(ply)) == 0,
                   "frame %d view %d observation", f, v);
-            if (sc) mask_ply(sc, (unsigned)v, at(ply), at(m));
         }
     char cmd[8192];
     snprintf(cmd, sizeof cmd, "%s refine --scene %s --frames 2 --observed-vertices '%s/f%%03d_v%%d.ply' "
@@ -586,14 +565,11 @@ int main(void)
     tw_scene *sc = NULL;
     CHECK(tw_scene_open(at("s.tws"), &sc, NULL) == TW_OK, "open the baked scene");
     for (int v = 0; v < 4 && sc; v++) {
-        char img[32], ply[32], m[32];
+        char img[32], ply[32];
         snprintf(img, sizeof img, "v%d.exr", v);
-        snprintf(ply, sizeof ply, "n%d.ply", v);
-        snprintf(m, sizeof m, "m%d.ply", v);
+        snprintf(ply, sizeof ply, "m%d.ply", v);
         CHECK(render_obs(at("light.pfm"), v, NOISE, 7 + v, at(img), at(ply)) == 0,
               "observation of view %d", v);
-        size_t vis = mask_ply(sc, (unsigned)v, at(ply), at(m));
-        CHECK(vis > 100, "view %d shows %zu vertices", v, vis);
     }
     test_noise();
     double floor_model = model_error();
@@ -603,7 +579,7 @@ int main(void)
            "sampling error %.4f\n", floor_model, floor_image);
     test_recovery(floor_model, floor_image);
     test_refusals();
-    test_frames(sc);
+    test_frames();
     tw_scene_release(sc);
     snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
     if (!th_fail_count) system(cmd);
