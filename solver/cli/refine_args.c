@@ -36,6 +36,7 @@ void refine_usage(FILE *fp)
         "  --max-coeffs N        stop at N kept coefficients (0 = no cap, default)\n"
         "  --rank-tol T|auto|kfold  rank tolerance: a number, auto (discrepancy principle,\n"
         "                        default) or kfold (k-fold validation, --kfold K, default 5)\n"
+        "  --rank-tol-sigma T    the tolerance relative to sigma_max (default: as --rank-tol)\n"
         "  --noise-sigma S       absolute noise sigma of the observations (default: estimated)\n"
         "  --noise-rel R         sigma = R x the mean observed radiance (as render --noise R)\n"
         "  --lambda X|auto       tikhonov: the penalty, or auto (GCV / discrepancy; default)\n"
@@ -295,6 +296,7 @@ static const refine_flag refine_flags[] = {
     RF("--mem-mb", 'l', 1, 1L << 20, mem_mb),
     RF("--grad-steps", 'l', 1, 10000000, grad_steps),
     RF("--threads", 'l', 0, 4096, threads),
+    RF("--rank-tol-sigma", 'd', 0, 1, rank_tol_sigma),
     RF("--noise-sigma", 'd', 0, 1e30, noise_sigma),
     RF("--noise-rel", 'd', 0, 100, noise_rel),
     RF("--eps", 'd', 0, 1e30, eps),

@@ -149,6 +149,7 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
     tw_progress_start(&prog.bar, label, refine_possible(a, dom, max_level), a->quiet || a->json);
     tw_refine_opts o = {.method = a->method, .max_level = max_level,
                         .max_coeffs = (size_t)a->max_coeffs, .rank_tol = a->rank_tol,
+                        .rank_tol_sigma = a->rank_tol_sigma,
                         .tol_rule = a->tol_rule, .kfold = (unsigned)a->kfold,
                         .noise_sigma = in->sigma, .lambda = a->lambda, .nonneg = a->nonneg,
                         .grad_steps = (unsigned)a->grad_steps, .grad_lr = a->grad_lr,

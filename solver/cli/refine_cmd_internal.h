@@ -48,6 +48,7 @@ typedef struct refine_args {
     long max_level;                      /* −1: the deepest the domain allows */
     long max_coeffs;                     /* 0: no cap */
     double rank_tol;                     /* --rank-tol T */
+    double rank_tol_sigma;               /* --rank-tol-sigma T (0: the same as τ) */
     tw_tol_rule tol_rule;                /* fixed / auto (discrepancy) / kfold */
     long kfold;                          /* folds */
     double noise_sigma;                  /* absolute σ, < 0 unknown */
