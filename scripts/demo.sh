@@ -57,7 +57,9 @@ say "error against the reference and time per vertex (twsolve bench)"
   --budget-v 16,64,0 --budget-rho 16,64,0 --budget-l 64,256,0 \
   --csv "$OUT/bench.csv" --table "$OUT/bench.md" --svg "$OUT/bench.svg"
 # The inverse runs at 6 × 8 × 8 (384 light coefficients, reference at 6 × 16 × 16): four
-# cameras, three observed, the fourth (from behind and above) held out.
+# cameras, three observed, the fourth (from behind and above) held out.  The images are
+# 1024² because reading a vertex's radiance off a Gouraud-shaded image of the thin tube
+# costs ~14 % at 256² and ~7 % at 1024² (against ~4 % of noise and model error).
 say "inverse: bake 4 views (haar, res 8), observe views 0-2 and 3 with 1% noise (reference path)"
 "$B/twgen" scene "$MESH" --domain cube --res 8 --family-v haar --family-rho haar \
   --brdf $BRDF --camera "$CAM" --camera 4.6,1.4,4.6:0,1.1,0 --camera -4.6,1.4,4.6:0,1.1,0 \
@@ -65,13 +67,13 @@ say "inverse: bake 4 views (haar, res 8), observe views 0-2 and 3 with 1% noise 
 OBS=""
 for v in 0 1 2 3; do
   "$B/twsolve" render --path reference --scene "$OUT/scene-views.tws" --light "$LIGHT" \
-    --view $v --noise 0.01:$v --width 256 --height 256 -q -o "$OUT/observed-v$v.exr"
+    --view $v --noise 0.01:$v --width 1024 --height 1024 -q -o "$OUT/observed-v$v.exr"
   OBS="$OBS${OBS:+,}$OUT/observed-v$v.exr"
 done
 
 say "inverse: twsolve refine (rank-revealing refinement, Haar closed form; view 3 held out)"
 "$B/twsolve" refine --scene "$OUT/scene-views.tws" --observed "$OBS" --held-out 3 \
-  --image-width 256 --image-height 256 --clamp-negative --truth "$LIGHT" --exposure -2 \
+  --image-width 1024 --image-height 1024 --clamp-negative --truth "$LIGHT" --exposure -2 \
   -o "$OUT/recovered.exr" --coeffs "$OUT/recovered.twl" --trace "$OUT/refine.csv"
 
 echo
