@@ -75,8 +75,13 @@ say "inverse: twsolve refine (rank-revealing refinement, Haar closed form; view 
 "$B/twsolve" refine --scene "$OUT/scene-views.tws" --observed "$OBS" --held-out 3 \
   --image-width 1024 --image-height 1024 --clamp-negative --truth "$LIGHT" --exposure -2 \
   -o "$OUT/recovered.exr" --coeffs "$OUT/recovered.twl" --trace "$OUT/refine.csv"
+say "inverse: the same with --nonneg (a physical light: no negative texels)"
+"$B/twsolve" refine --scene "$OUT/scene-views.tws" --observed "$OBS" --held-out 3 \
+  --image-width 1024 --image-height 1024 --clamp-negative --truth "$LIGHT" --exposure -2 \
+  --nonneg -o "$OUT/recovered-nonneg.exr"
 
 echo
 echo "demo: done in $(( $(date +%s) - start )) s; outputs in $OUT (reference.png, haar-tree.png,"
 echo "      coif2.png, haar-coif2.png, bench.csv, bench.md, bench.svg, recovered.png,"
-echo "      recovered_truth.png (truth | recovery | error), recovered.twl, refine.csv)"
+echo "      recovered_truth.png (truth | recovery | error), recovered.twl, refine.csv,"
+echo "      recovered-nonneg_truth.png)"
