@@ -24,13 +24,18 @@ static void refine_frame_name(const refine_args *a, const char *path, size_t f, 
                               size_t n)
 {
     long v = (long)f;
-    if (!a->frames || refine_pattern(path, &v, 1, buf, n) == 1) {
-        if (!a->frames) snprintf(buf, n, "%s", path);
+    char tmp[4200];
+    if (!a->frames) {
+        snprintf(buf, n, "%s", path);
         return;
     }
-    const char *dot = strrchr(path, '.'), *slash = strrchr(path, '/');
-    size_t stem = dot && (!slash || dot > slash) ? (size_t)(dot - path) : strlen(path);
-    snprintf(buf, n, "%.*s_f%03zu%s", (int)stem, path, f, path + stem);
+    if (refine_pattern(path, &v, 1, tmp, sizeof tmp) == 1) {
+        snprintf(buf, n, "%s", tmp);
+        return;
+    }
+    const char *dot = strrchr(tmp, '.'), *slash = strrchr(tmp, '/');
+    size_t stem = dot && (!slash || dot > slash) ? (size_t)(dot - tmp) : strlen(tmp);
+    snprintf(buf, n, "%.*s_f%03zu%s", (int)stem, tmp, f, tmp + stem);
 }
 
 /* Stages one output name (the final name derived by refine_frame_name, with `swap_ext`
