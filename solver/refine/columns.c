@@ -40,7 +40,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/tensor.h"
@@ -591,11 +591,11 @@ static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, 
     uint8_t lmin = 255, lmax = 0, mask = 0;
     for (size_t b = 0; b < n2; b++) {
         if (!used[b]) continue;
-        uint8_t type, level;
-        if (tw_tensor_face_index_split(L, (uint32_t)b, &type, &level, NULL, NULL, NULL, NULL))
-            continue;
-        if (level < lmin) lmin = level;
-        if (level > lmax) lmax = level;
+        unsigned type, level;
+        uint64_t tv, tu;
+        if (tw_basis2_decode(L, b, &level, &type, &tv, &tu) != TW_OK) continue;
+        if (level < lmin) lmin = (uint8_t)level;
+        if (level > lmax) lmax = (uint8_t)level;
         mask |= (uint8_t)(1u << type);
     }
     if (!mask) lmin = lmax = 0;
@@ -616,10 +616,10 @@ static int block_selected(const tw_tensor_block_key *k, const tw_tensor_select *
             continue;
         }
         /* 1D: φ is a factor of aa, ad (v), da (u); ψ of ad (u), da (v), dd */
-        unsigned m = k->type[s] == TW_FACTOR_PHI ? (1u << TW_BLOCK_AA | 1u << TW_BLOCK_AD |
-                                                    1u << TW_BLOCK_DA)
-                                                 : (1u << TW_BLOCK_AD | 1u << TW_BLOCK_DA |
-                                                    1u << TW_BLOCK_DD);
+        unsigned m = k->type[s] == TW_BASIS_PHI ? (1u << TW_BASIS_AA | 1u << TW_BASIS_AD |
+                                                   1u << TW_BASIS_DA)
+                                                : (1u << TW_BASIS_AD | 1u << TW_BASIS_DA |
+                                                   1u << TW_BASIS_DD);
         if (!(sel->type_mask[s] & m)) return 0;
     }
     return 1;

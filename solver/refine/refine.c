@@ -41,8 +41,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
+#include "solver/refine/gradient_internal.h"
 #include "solver/refine/methods_internal.h"
 #include "solver/refine/rank_internal.h"
 
@@ -636,7 +637,7 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
         r = tw_refine_dense(cs, opts, res, err);
         break;
     case TW_REFINE_GRADIENT:
-        r = tw_refine_gradient(cs, opts, res, err);
+        r = tw_refine_gradient(d, cs, opts, NULL, res, err);
         break;
     default:
         r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: unknown method %d",

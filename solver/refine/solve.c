@@ -23,7 +23,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/refine/methods_internal.h"
 #include "triwave/dwt.h"
