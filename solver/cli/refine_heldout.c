@@ -4,17 +4,11 @@
  * radiance that view's input gave at its visible, unmasked vertices. */
 #include <stdlib.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
 #include "solver/eval_internal.h"
 #include "solver/reference_internal.h"
-
-/* Advances the progress bar `bar` to `done` vertices (tw_ref_progress_fn). */
-static void heldout_progress(void *bar, size_t done)
-{
-    tw_progress_update((tw_progress *)bar, (uint64_t)done);
-}
 
 tw_result refine_heldout_error(const refine_inputs *in, const tw_refine_result *r,
                                unsigned view, const tw_obs *ho, unsigned threads, int quiet,
@@ -44,7 +38,7 @@ tw_result refine_heldout_error(const refine_inputs *in, const tw_refine_result *
         snprintf(label, sizeof label, "held-out view %u", view);
         tw_progress_start(&bar, label, nv, quiet);
         tw_ref_job job = {.grid = &grid, .light = light, .eye = sv.eye, .stride = 1,
-                          .threads = threads, .progress = heldout_progress,
+                          .threads = threads, .progress = tw_progress_callback,
                           .progress_user = &bar};
         res = tw_render_reference(in->scene, &job, rgb, seconds, err);
         tw_progress_finish(&bar);

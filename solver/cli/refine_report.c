@@ -4,7 +4,7 @@
 #include <math.h>
 #include <stdio.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
 
 /* Prints a double as JSON (null for NaN/Inf). */
