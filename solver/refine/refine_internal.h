@@ -78,6 +78,13 @@ tw_result tw_colsrc_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *
 /* Copies the builder's counters into *st. */
 void tw_colsrc_get_stats(const tw_colsrc *cs, tw_colsrc_stats *st);
 
+/* Returns the light's family (slot 1 of the tensor, or haar for the closed form; borrowed,
+ * valid while cs lives). */
+const tw_family *tw_colsrc_light_family(const tw_colsrc *cs);
+
+/* Returns the description cs was created from (borrowed copy inside cs). */
+const tw_system_desc *tw_colsrc_desc(const tw_colsrc *cs);
+
 /* Frees the builder; NULL is fine. */
 void tw_colsrc_destroy(tw_colsrc *cs);
 
@@ -129,6 +136,8 @@ typedef struct tw_refine_opts {
     unsigned max_level;       /* deepest node level offered, < L (the finest wavelets) */
     size_t max_coeffs;        /* stop at this many kept coefficients (0: no cap) */
     double rank_tol;          /* τ for TW_TOL_FIXED, relative (refine.c documents to what) */
+    double rank_tol_sigma;    /* τ_σ, the tolerance relative to σ_max (refine.c); 0: the same
+                                 as τ (also when τ is chosen automatically) */
     tw_tol_rule tol_rule;     /* how τ is chosen */
     unsigned kfold;           /* folds of TW_TOL_KFOLD (default 5) */
     double noise_sigma;       /* absolute σ of the observations; < 0 unknown (estimated) */
