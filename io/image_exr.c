@@ -1,13 +1,13 @@
 /* image_exr.c — OpenEXR input and output through OpenEXRCore's C API only.
  *
  * Reading: part 0 of the file, scanline or tiled (level 0 of mip/rip-maps), channels R,G,B
- * (A ignored) or Y, any pixel type (half/float decode to float; uint is decoded as uint32 and
+ * (and A into tw_image.alpha) or Y, any pixel type (half/float decode to float; uint is decoded as uint32 and
  * converted), any compression the library decodes.  The library's default stderr error
  * printer is replaced by a handler that keeps the last message per thread, so it becomes part
  * of our tw_error message instead.  Chunk reconstruction is disabled: a truncated or damaged
  * file is an error, never silently patched.
  *
- * Writing: one scanline part, RGB half or float, ZIP, through a custom write function onto
+ * Writing: one scanline part, RGB or RGBA, half or float, ZIP, through a custom write function onto
  * the temporary of format/common/atomic_internal.h, then fsync + rename. */
 #include <errno.h>
 #include <math.h>
@@ -71,6 +71,78 @@ static int is_dwa(int c)
     return c == EXR_COMPRESSION_DWAA || c == EXR_COMPRESSION_DWAB;
 }
 
+/* Returns the largest factor by which a chunk of compression c can expand (unpacked bytes per
+ * packed byte), from each codec's densest code: none 1; RLE 64 (a 2-byte run record yields at
+ * most 128 bytes); ZIP/ZIPS 1032 (deflate's limit: a 258-byte match in 2 bits); PXR24 1376
+ * (deflate of 24-bit floats, 4/3 of that); B44/B44A 11 (a flat 4×4 block of halves, 32
+ * bytes, in 3); PIZ 512 (Huffman with run codes: 255 16-bit values in 9 bits, 453); DWAA/DWAB
+ * 2^16 (a flat 8×8 block of halves, 128 bytes, is a DC value and an end-of-block code, 4 bytes,
+ * then deflated: 33,000).  0 means no bound is known. */
+static double exr_max_expansion(int c)
+{
+    switch (c) {
+    case EXR_COMPRESSION_NONE: return 1;
+    case EXR_COMPRESSION_RLE: return 64;
+    case EXR_COMPRESSION_ZIPS:
+    case EXR_COMPRESSION_ZIP: return 1032;
+    case EXR_COMPRESSION_PXR24: return 1376;
+    case EXR_COMPRESSION_B44:
+    case EXR_COMPRESSION_B44A: return 11;
+    case EXR_COMPRESSION_PIZ: return 512;
+    case EXR_COMPRESSION_DWAA:
+    case EXR_COMPRESSION_DWAB: return 65536;
+    default: return 0;
+    }
+}
+
+/* Checks one chunk's table entry before anything is allocated: its packed bytes (which lie in
+ * the file, OpenEXRCore checked) must be able to expand to its pixels; returns TW_OK or
+ * TW_ERR_CORRUPT naming the chunk. */
+static tw_result exr_check_chunk(const char *path, const exr_chunk_info_t *ci, tw_error *err)
+{
+    double ratio = exr_max_expansion(ci->compression);
+    /* 4 KiB of slack covers the codecs' fixed headers on tiny chunks */
+    if (ratio > 0 && (double)ci->unpacked_size > ratio * (double)ci->packed_size + 4096.0)
+        return tw_error_set(err, TW_ERR_CORRUPT,
+                            "%s: chunk %d holds %llu bytes but claims %llu bytes of %s pixels "
+                            "(more than that compression can expand to: truncated or corrupt)",
+                            path, ci->idx, (unsigned long long)ci->packed_size,
+                            (unsigned long long)ci->unpacked_size,
+                            compression_name(ci->compression));
+    return TW_OK;
+}
+
+/* Walks every chunk of part 0 (scanline blocks from dw.min.y in steps of spc, or the level-0
+ * tiles of tw × th) and checks each with exr_check_chunk, so a small file that claims a huge
+ * image is refused before its pixels are allocated. */
+static tw_result exr_check_chunks(exr_context_t ctxt, const char *path, exr_storage_t storage,
+                                  const exr_attr_box2i_t *dw, int32_t spc, int32_t tw,
+                                  int32_t th, tw_error *err)
+{
+    long long w = (long long)dw->max.x - dw->min.x + 1, h = (long long)dw->max.y - dw->min.y + 1;
+    exr_chunk_info_t ci;
+    exr_result_t rv;
+    if (storage == EXR_STORAGE_SCANLINE) {
+        for (long long y = dw->min.y; y <= dw->max.y; y += spc) {
+            rv = exr_read_scanline_chunk_info(ctxt, 0, (int)y, &ci);
+            if (rv != EXR_ERR_SUCCESS)
+                return exr_fail(err, TW_ERR_CORRUPT, path, "missing or damaged scanline chunk", rv);
+            tw_result r = exr_check_chunk(path, &ci, err);
+            if (r != TW_OK) return r;
+        }
+        return TW_OK;
+    }
+    for (long long ty = 0; ty * th < h; ty++)
+        for (long long tx = 0; tx * tw < w; tx++) {
+            rv = exr_read_tile_chunk_info(ctxt, 0, (int)tx, (int)ty, 0, 0, &ci);
+            if (rv != EXR_ERR_SUCCESS)
+                return exr_fail(err, TW_ERR_CORRUPT, path, "missing or damaged tile", rv);
+            tw_result r = exr_check_chunk(path, &ci, err);
+            if (r != TW_OK) return r;
+        }
+    return TW_OK;
+}
+
 /* Decodes one chunk covering image rect (x0, y0, w, h) (data-window relative). */
 static tw_result decode_chunk(exr_context_t ctxt, const char *path, tw_image *img,
                               exr_decode_pipeline_t *dec, int *dec_ready,
@@ -95,6 +167,15 @@ static tw_result decode_chunk(exr_context_t ctxt, const char *path, tw_image *im
     for (int c = 0; c < dec->channel_count; c++) {
         exr_coding_channel_info_t *ch = &dec->channels[c];
         int s = slot_of(ch->channel_name, grey);
+        if (s < 0 && img->alpha && strcmp(ch->channel_name, "A") == 0) {
+            ch->decode_to_ptr = (uint8_t *)(img->alpha + (size_t)y0 * (size_t)img->width +
+                                            (size_t)x0);
+            ch->user_pixel_stride = (int32_t)sizeof(float);
+            ch->user_line_stride = (int32_t)sizeof(float) * img->width;
+            ch->user_bytes_per_element = 4;
+            ch->user_data_type = ch->data_type == EXR_PIXEL_UINT ? EXR_PIXEL_UINT : EXR_PIXEL_FLOAT;
+            continue;
+        }
         if (s < 0) {
             ch->decode_to_ptr = NULL;
             continue;
@@ -186,10 +267,33 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
     for (int c = 0; c < chl->num_channels; c++)
         if (strcmp(chl->entries[c].name.str, "A") == 0 && nused == 3) nused = 4;
     long long w = (long long)dw.max.x - dw.min.x + 1, h = (long long)dw.max.y - dw.min.y + 1;
+    int32_t spc = 0, tw = 0, th = 0, lw = 0, lh = 0;
+    if (storage == EXR_STORAGE_SCANLINE) {
+        rv = exr_get_scanlines_per_chunk(ctxt, 0, &spc);
+        if (rv != EXR_ERR_SUCCESS || spc < 1) {
+            r = exr_fail(err, TW_ERR_CORRUPT, path, "bad scanlines per chunk", rv);
+            goto done;
+        }
+    } else if (exr_get_tile_sizes(ctxt, 0, 0, 0, &tw, &th) != EXR_ERR_SUCCESS ||
+               exr_get_level_sizes(ctxt, 0, 0, 0, &lw, &lh) != EXR_ERR_SUCCESS || tw < 1 ||
+               th < 1 || lw != w || lh != h) {
+        r = exr_fail(err, TW_ERR_CORRUPT, path, "bad tile description", EXR_ERR_INVALID_ATTR);
+        goto done;
+    }
+    r = exr_check_chunks(ctxt, path, storage, &dw, spc, tw, th, err);
+    if (r != TW_OK) goto done;
     r = tw_image_alloc(img, path, w, h, err);
     if (r != TW_OK) goto done;
     memset(img->rgb, 0, (size_t)img->width * (size_t)img->height * 3 * sizeof(float));
     img->source_channels = nused;
+    if (nused == 4) {
+        img->alpha = calloc((size_t)img->width * (size_t)img->height, sizeof *img->alpha);
+        if (!img->alpha) {
+            r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: cannot allocate the alpha channel",
+                             path);
+            goto done;
+        }
+    }
     /* The envmap attribute, if any. */
     exr_envmap_t em;
     rv = exr_attr_get_envmap(ctxt, 0, "envmap", &em);
@@ -200,12 +304,6 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
     }
     exr_last_message[0] = '\0';
     if (storage == EXR_STORAGE_SCANLINE) {
-        int32_t spc = 0;
-        rv = exr_get_scanlines_per_chunk(ctxt, 0, &spc);
-        if (rv != EXR_ERR_SUCCESS || spc < 1) {
-            r = exr_fail(err, TW_ERR_CORRUPT, path, "bad scanlines per chunk", rv);
-            goto done;
-        }
         for (long long y = dw.min.y; y <= dw.max.y; y += spc) {
             exr_chunk_info_t ci;
             rv = exr_read_scanline_chunk_info(ctxt, 0, (int)y, &ci);
@@ -220,13 +318,6 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
             if (r != TW_OK) goto done;
         }
     } else {
-        int32_t tw = 0, th = 0, lw = 0, lh = 0;
-        if (exr_get_tile_sizes(ctxt, 0, 0, 0, &tw, &th) != EXR_ERR_SUCCESS ||
-            exr_get_level_sizes(ctxt, 0, 0, 0, &lw, &lh) != EXR_ERR_SUCCESS || tw < 1 ||
-            th < 1 || lw != img->width || lh != img->height) {
-            r = exr_fail(err, TW_ERR_CORRUPT, path, "bad tile description", EXR_ERR_INVALID_ATTR);
-            goto done;
-        }
         for (int ty = 0; (long long)ty * th < lh; ty++)
             for (int tx = 0; (long long)tx * tw < lw; tx++) {
                 exr_chunk_info_t ci;
@@ -247,6 +338,14 @@ tw_result tw_exr_read(const char *path, tw_image *img, tw_error *err)
         if (slot_of(chl->entries[c].name.str, grey) >= 0 &&
             chl->entries[c].pixel_type == EXR_PIXEL_UINT)
             any_uint = 1;
+    for (int c = 0; img->alpha && c < chl->num_channels; c++)
+        if (strcmp(chl->entries[c].name.str, "A") == 0 &&
+            chl->entries[c].pixel_type == EXR_PIXEL_UINT)
+            for (size_t i = 0; i < (size_t)img->width * (size_t)img->height; i++) {
+                uint32_t u;
+                memcpy(&u, &img->alpha[i], 4);
+                img->alpha[i] = (float)u;
+            }
     if (any_uint) {
         size_t n = (size_t)img->width * (size_t)img->height;
         for (int c = 0; c < chl->num_channels; c++) {
@@ -297,9 +396,10 @@ static int64_t exr_write_to_temp(exr_const_context_t ctxt, void *userdata, const
     return (int64_t)sz;
 }
 
-/* Writes an RGB EXR via a temporary and rename; see envmap.h. */
-tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int height,
-                             tw_exr_pixel pixel, tw_envmap_layout layout, tw_error *err)
+/* Writes an RGB (alpha NULL) or RGBA EXR via a temporary and rename. */
+static tw_result exr_write(const char *path, const float *rgb, const float *alpha, int width,
+                           int height, tw_exr_pixel pixel, tw_envmap_layout layout,
+                           tw_error *err)
 {
     if (!rgb || width < 1 || height < 1 || (pixel != TW_EXR_HALF && pixel != TW_EXR_FLOAT))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: bad image for EXR output", path);
@@ -322,6 +422,8 @@ tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int 
     static const char *names[3] = {"R", "G", "B"};
     for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
         rv = exr_add_channel(ctxt, part, names[c], pt, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
+    if (rv == EXR_ERR_SUCCESS && alpha)
+        rv = exr_add_channel(ctxt, part, "A", pt, EXR_PERCEPTUALLY_LINEAR, 1, 1);
     if (rv == EXR_ERR_SUCCESS && layout != TW_ENVMAP_UNKNOWN)
         rv = exr_attr_set_envmap(ctxt, part, "envmap",
                                  layout == TW_ENVMAP_CUBE ? EXR_ENVMAP_CUBE : EXR_ENVMAP_LATLONG);
@@ -339,9 +441,16 @@ tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int 
         for (int c = 0; c < enc.channel_count; c++) {
             exr_coding_channel_info_t *ch = &enc.channels[c];
             int s = slot_of(ch->channel_name, 0);
-            ch->encode_from_ptr = (const uint8_t *)(rgb + 3 * (size_t)ci.start_y * (size_t)width + s);
-            ch->user_pixel_stride = 3 * (int32_t)sizeof(float);
-            ch->user_line_stride = 3 * (int32_t)sizeof(float) * width;
+            if (s < 0) { /* the A channel */
+                ch->encode_from_ptr = (const uint8_t *)(alpha + (size_t)ci.start_y * (size_t)width);
+                ch->user_pixel_stride = (int32_t)sizeof(float);
+                ch->user_line_stride = (int32_t)sizeof(float) * width;
+            } else {
+                ch->encode_from_ptr =
+                    (const uint8_t *)(rgb + 3 * (size_t)ci.start_y * (size_t)width + s);
+                ch->user_pixel_stride = 3 * (int32_t)sizeof(float);
+                ch->user_line_stride = 3 * (int32_t)sizeof(float) * width;
+            }
             ch->user_bytes_per_element = 4;
             ch->user_data_type = EXR_PIXEL_FLOAT;
         }
@@ -357,4 +466,18 @@ tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int 
         return TW_ERR_IO;
     }
     return tw_atomic_commit(&af, err);
+}
+
+/* Writes an RGB EXR; see envmap.h. */
+tw_result tw_image_write_exr(const char *path, const float *rgb, int width, int height,
+                             tw_exr_pixel pixel, tw_envmap_layout layout, tw_error *err)
+{
+    return exr_write(path, rgb, NULL, width, height, pixel, layout, err);
+}
+
+/* Writes an RGBA EXR; see envmap.h. */
+tw_result tw_image_write_exr_rgba(const char *path, const float *rgb, const float *alpha,
+                                  int width, int height, tw_exr_pixel pixel, tw_error *err)
+{
+    return exr_write(path, rgb, alpha, width, height, pixel, TW_ENVMAP_UNKNOWN, err);
 }

@@ -113,8 +113,8 @@ enum { TW_HAAR_AUTO = 0, TW_HAAR_PORTABLE = 1, TW_HAAR_AVX2 = 2 };
 void tw_haar_eval_with(int kernel, const tw_haar_light *h, const tw_haar_rows *v,
                        const tw_haar_rows *rho, size_t row, double out[3]);
 
-/* Returns the name of the kernel tw_haar_eval runs on this CPU at every L ("avx2" or
- * "portable"). */
+/* Returns the name of the kernel tw_haar_eval runs at every L ("avx2" or "portable"): the
+ * CPU's best, or "portable" when TW_KERNELS=portable (format/common/kernels_internal.h). */
 const char *tw_haar_kernel(void);
 
 #endif

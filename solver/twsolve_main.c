@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "cli/cli_internal.h"
+#include "format/common/atomic_internal.h"
 #include "solver/cli/commands_internal.h"
 #include "triwave/common.h"
 
@@ -16,6 +17,7 @@ typedef struct twsolve_command {
 static const twsolve_command twsolve_commands[] = {
     {"render", twsolve_cmd_render, "relight a baked scene under an environment map"},
     {"bench", twsolve_cmd_bench, "error against run time across families and budgets"},
+    {"refine", twsolve_cmd_refine, "recover the environment light from observed views"},
 };
 
 /* Prints the top-level usage to fp. */
@@ -31,6 +33,7 @@ static void twsolve_usage(FILE *fp)
 /* Dispatches argv[1] to its subcommand; returns its exit status. */
 int main(int argc, char **argv)
 {
+    tw_atomic_install_signal_cleanup(); /* no temporary survives SIGINT/SIGTERM/SIGHUP */
     if (argc < 2) {
         twsolve_usage(stderr);
         return TW_EXIT_USAGE;

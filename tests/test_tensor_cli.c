@@ -3,15 +3,23 @@
  * byte-identical, batch runs with manifest and verified reruns, both storage forms answering
  * the same queries through the reader, the stored prune report against a brute-force split
  * of an ε = 0 file, and every bad flag refused with exit status 2. */
+#include <dirent.h>
+#include <float.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
+#include "precompute/cli/family_arg_internal.h"
+#include "precompute/tensor/connection_internal.h"
+#include "precompute/tensor/factor_internal.h"
 #include "tests/harness.h"
+#include "tests/lapack_tol.h"
 #include "tests/ref_cascade.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
@@ -159,6 +167,9 @@ static void test_report_and_forms(void)
     }
     printf("separable vs materialized: %zu nonzero of 20000 random lookups, max difference %.2e\n",
            nonzero, worst);
+    /* Both forms are built from the same Λ solved on this machine (no LAPACK difference between
+     * them); they differ only by the scalar rounding of the 1D products, a few ulps of
+     * max|C| ≈ 8 at L = 4 (ulp 1.8e-15).  1e-14 is 5 such ulps. */
     CHECK(worst < 1e-14, "separable and materialized files disagree by %g", worst);
     CHECK(nonzero > 100, "too few nonzero lookups (%zu) for the comparison to mean much", nonzero);
 out:
@@ -251,6 +262,7 @@ static void test_mixed_forms(const char *fams)
                 }
         printf("%s L=3: separable vs materialized over 22x64x64 lookups: %zu nonzero, max "
                "difference %.2e\n", fams, nz, worst);
+        /* same Λ in both forms, scalar products only: a few ulps of max|C| ≤ 4 (see above) */
         CHECK(worst < 1e-14 && nz > 1000, "%s: forms differ by %g (%zu nonzero)", fams, worst, nz);
         CHECK(tw_tensor_verify(m, &err) == TW_OK, "%s verify: %s", fams, err.message);
         /* the placement is recorded for mixed triples (docs/CONVENTIONS.md) */
@@ -266,24 +278,56 @@ static void test_mixed_forms(const char *fams)
 }
 
 /* Single-family tensors are unchanged by the centroid placement (τ = 0): every value equals
- * (to 1e-15) the golden made by twgen 0.1.0 before the placement existed (tests/data/golden/
- * tensor_*_before_placement.twt, L = 3, ε = 0, OpenBLAS on one thread as in `make check`),
- * and on the machine that made them the files are byte-identical (printed, not asserted:
- * LAPACK's last bits may differ between CPUs). */
-static void test_single_family_unchanged(const char *args, const char *golden)
+ * the golden made by twgen 0.1.0 before the placement existed (tests/data/golden/
+ * tensor_*_before_placement.twt, L = 3, ε = 0, made on another CPU and BLAS kernel) to the
+ * rounding bound of the computation, not to its last bits.
+ *
+ * Tolerance, per value, absolute:  2 · M · (t_LU + 3·L·N·u) + F · M, where
+ *   M     = max|C_2D| of the golden (= max|C_1D|², a 2D value is a product of two 1D factors,
+ *           hence the leading 2: their relative errors add);
+ *   t_LU  = th_lapack_tolerance(n, rcond) (tests/lapack_tol.h), the relative forward error of
+ *           the connection coefficients Λ that differs between BLAS kernels; n and rcond come
+ *           from solving the family's own system here with tw_cc3_compute, as twgen does;
+ *   3·L·N·u: lifting each of the three slots through L levels by the N-tap synthesis filter
+ *           (N-term sums, u = 2^-53 each term);
+ *   F · M = TW_FACTOR_FLOOR · max|C_1D| · max|C_1D|: a 1D value at the noise floor may be kept
+ *           on one CPU and zeroed on another, which moves a 2D value by up to the floor times
+ *           the other factor.
+ * With these numbers the bound is 1.4e-12 (db2) and 6.6e-12 (coif2); an AMD EPYC with OpenBLAS's
+ * Haswell kernels differs from the goldens by 4e-15 and 2.2e-15.  A placement that moved the single-family case (τ ≠ 0)
+ * changes values by more than 1e-4.  Byte identity is asserted only for Haar, whose system has
+ * one unknown (Λ = 1 exactly) and whose lifting is scalar C code, the same on every x86-64 CPU;
+ * for the others it is printed. */
+static void test_single_family_unchanged(const char *family, const char *extra, const char *golden)
 {
     const char *root = getenv("TW_REPO_ROOT");
+    const unsigned L = 3;
     char gp[2048], np[1100];
     snprintf(gp, sizeof gp, "%s/tests/data/golden/%s", root ? root : ".", golden);
     snprintf(np, sizeof np, "%s/single.twt", g_dir);
-    CHECK(th_run("%s tensor %s --threads 1 -q -o %s", g_twgen, args, np) == 0, "twgen %s", args);
+    CHECK(th_run("%s tensor --family %s --levels %u %s --threads 1 -q -o %s", g_twgen, family, L,
+                 extra, np) == 0, "twgen %s %s", family, extra);
+    tw_family *f = NULL;
+    tw_error err;
+    tw_cc3 cc = {0};
+    if (tw_family_create(family, &f, &err) != TW_OK ||
+        tw_cc3_compute(tw_family_rec_lo(f), tw_family_length(f), tw_family_rec_lo(f),
+                       tw_family_length(f), tw_family_rec_lo(f), tw_family_length(f), &cc,
+                       &err) != TW_OK) {
+        CHECK(0, "%s: connection system: %s", family, err.message);
+        tw_family_destroy(f);
+        return;
+    }
+    const double u = DBL_EPSILON / 2, t_lu = th_lapack_tolerance(cc.unknowns, cc.rcond);
+    const double N = (double)tw_family_length(f);
+    tw_family_destroy(f);
+    tw_cc3_free(&cc);
     size_t na = 0, nb = 0;
     unsigned char *a = th_slurp(gp, &na), *b = th_slurp(np, &nb);
     CHECK(a != NULL, "golden %s missing", gp);
     int same = a && b && na == nb && !memcmp(a, b, na);
     tw_tensor *tg = NULL, *tn = NULL;
-    tw_error err;
-    double worst = 0.0;
+    double worst = 0.0, big = 0.0;
     size_t nz = 0;
     if (tw_tensor_open(gp, NULL, &tg, &err) == TW_OK && tw_tensor_open(np, NULL, &tn, &err) == TW_OK) {
         for (uint32_t i = 0; i < 64; i++)
@@ -294,16 +338,22 @@ static void test_single_family_unchanged(const char *args, const char *golden)
                     tw_tensor_get(tn, i, j, k, &y, &err);
                     nz += x != 0;
                     worst = fmax(worst, fabs(x - y));
+                    big = fmax(big, fabs(x));
                 }
     } else {
         CHECK(0, "open %s / %s: %s", gp, np, err.message);
     }
     tw_tensor_release(tg);
     tw_tensor_release(tn);
-    printf("single family %s: %zu nonzero lookups, max |new - pre-placement| = %.1e, file "
-           "byte-identical: %s\n", args, nz, worst, same ? "yes" : "no");
-    CHECK(nz > 1000 && worst <= 1e-15, "%s: values differ from the pre-placement golden %s by %g",
-          args, golden, worst);
+    double tol = 2.0 * big * (t_lu + 3.0 * L * N * u) + TW_FACTOR_FLOOR * big;
+    printf("single family %s %s: %zu nonzero lookups, max |C| %.3f, max |new - pre-placement| = "
+           "%.1e (bound %.1e), file byte-identical: %s\n", family, extra, nz, big, worst, tol,
+           same ? "yes" : "no");
+    CHECK(nz > 1000 && worst <= tol, "%s: values differ from the pre-placement golden %s by %g > %g",
+          family, golden, worst, tol);
+    if (N == 2)
+        CHECK(same, "%s: file differs from the pre-placement golden %s (Haar is exact)", family,
+              golden);
     free(a);
     free(b);
 }
@@ -483,6 +533,64 @@ static void test_custom_filter(void)
     tw_tensor_release(b);
 }
 
+/* Runs `twgen ARGS` in the scratch directory; returns the exit status and the first line of
+ * stderr in msg[cap]. */
+static int run_msg(char *msg, size_t cap, const char *args)
+{
+    int rc = th_run("cd %s && %s %s >/dev/null 2>%s/err.txt", g_dir, g_twgen, args, g_dir);
+    char p[1100];
+    snprintf(p, sizeof p, "%s/err.txt", g_dir);
+    msg[0] = 0;
+    FILE *fp = fopen(p, "r");
+    if (fp) {
+        if (!fgets(msg, (int)cap, fp)) msg[0] = 0;
+        fclose(fp);
+    }
+    msg[strcspn(msg, "\n")] = 0;
+    return rc;
+}
+
+/* An unusable family is a usage error found before anything is created: exit 2, a message
+ * naming the flag and the value (never the output), no file, no --outdir folder, no manifest;
+ * the same words from twgen tensor and twgen scene. */
+static void test_family_checked_first(void)
+{
+    char list[512];
+    twgen_family_builtin_list(list, sizeof list);
+    /* the built-in families are PyWavelets' orthogonal ones: haar, db1-20, sym2-20, coif1-5 */
+    CHECK(!strcmp(list, "haar, db1..db20, sym2..sym20, coif1..coif5"), "built-in list '%s'", list);
+    char msg[1024], path[1200];
+    struct stat st;
+    const struct { const char *args, *flag, *value; } cases[] = {
+        {"tensor --family nosuch --levels 3 -o x.twt", "--family", "nosuch"},
+        {"tensor --family haar,nosuch,haar --levels 3 -o x.twt", "--family", "nosuch"},
+        {"tensor --family haar,nosuch --levels 3 --outdir newdir", "--family", "nosuch"},
+        {"tensor --family coif4:coif6 --levels 3 --outdir newdir", "--family", "coif6"},
+        {"tensor --family db2+sym4+nosuch --levels 2:3 --outdir newdir", "--family", "nosuch"},
+        {"scene m.obj -o x.twt --family-v nosuch", "--family-v", "nosuch"},
+        {"scene m.obj -o x.twt --family-rho nosuch", "--family-rho", "nosuch"},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        int rc = run_msg(msg, sizeof msg, cases[c].args);
+        char expect[600];
+        snprintf(expect, sizeof expect, "twgen %s: %s: unknown family '%s' (built-ins: %s; or a "
+                 "filter file)", cases[c].args[0] == 't' ? "tensor" : "scene", cases[c].flag,
+                 cases[c].value, "haar, db1..db20, sym2..sym20, coif1..coif5");
+        CHECK(rc == 2 && !strcmp(msg, expect), "'twgen %s': exit %d, message '%s' (want 2, '%s')",
+              cases[c].args, rc, msg, expect);
+        snprintf(path, sizeof path, "%s/x.twt", g_dir);
+        CHECK(stat(path, &st) != 0, "'twgen %s' created %s", cases[c].args, path);
+        snprintf(path, sizeof path, "%s/newdir", g_dir);
+        CHECK(stat(path, &st) != 0, "'twgen %s' created %s", cases[c].args, path);
+    }
+    /* a filter file that exists but is not orthonormal: the reader's reason, exit 2 */
+    th_run("printf '1\\n1\\n' > %s/bad.filter", g_dir);
+    int rc = run_msg(msg, sizeof msg, "tensor --family bad.filter --levels 2 --outdir newdir");
+    snprintf(path, sizeof path, "%s/newdir", g_dir);
+    CHECK(rc == 2 && !strncmp(msg, "twgen tensor: --family: bad.filter", 34) && stat(path, &st) != 0,
+          "bad filter file: exit %d, message '%s'", rc, msg);
+}
+
 /* Bad flags: a message naming the flag and exit status 2. */
 static void test_bad_flags(void)
 {
@@ -516,14 +624,90 @@ static void test_bad_flags(void)
         }
         CHECK(rc == 2 && strlen(msg) > 10, "'twgen %s' gave exit %d, message '%s'", bad[i], rc, msg);
     }
-    CHECK(th_run("%s tensor --family nosuchfamily --levels 3 -o %s/x.twt 2>/dev/null", g_twgen, g_dir) == 1,
-          "unknown family must fail with 1");
-    char p[1100];
-    struct stat st;
-    snprintf(p, sizeof p, "%s/x.twt", g_dir);
-    CHECK(stat(p, &st) != 0, "failed run left %s", p);
     CHECK(th_run("%s tensor --help >/dev/null", g_twgen) == 0, "tensor --help");
     CHECK(th_run("%s merge --help >/dev/null", g_twgen) == 0, "merge --help");
+}
+
+/* Counts the entries of dir whose name contains ".tmp." (-1 if dir is unreadable). */
+static int count_temps(const char *dir)
+{
+    DIR *d = opendir(dir);
+    if (!d) return -1;
+    int n = 0;
+    for (struct dirent *de; (de = readdir(d));) n += strstr(de->d_name, ".tmp.") != NULL;
+    closedir(d);
+    return n;
+}
+
+/* Starts twgen ARGS (NULL-terminated) with TW_ATOMIC_TEST_HOLD=hold, waits until its
+ * temporary exists in dir (at most 300 s), sends sig, and returns its wait status (-1 when the
+ * temporary never appeared; the child is then killed). */
+static int signal_twgen(const char *dir, const char *hold, int sig, const char *const *args)
+{
+    char *argv[32];
+    int argc = 0;
+    argv[argc++] = g_twgen;
+    for (; *args && argc < 31; args++) argv[argc++] = (char *)*args;
+    argv[argc] = NULL;
+    fflush(NULL);
+    pid_t pid = fork();
+    if (pid == 0) {
+        /* a shell may have started this test with SIGINT ignored, which twgen would keep */
+        signal(SIGINT, SIG_DFL);
+        signal(SIGTERM, SIG_DFL);
+        signal(SIGHUP, SIG_DFL);
+        setenv("TW_ATOMIC_TEST_HOLD", hold, 1);
+        execv(g_twgen, argv);
+        _exit(127);
+    }
+    int status = -1, seen = 0;
+    for (int ms = 0; ms < 300000 && !seen; ms += 5) {
+        seen = count_temps(dir) > 0;
+        if (!seen) {
+            if (waitpid(pid, &status, WNOHANG) == pid) return -1;
+            nanosleep(&(struct timespec){0, 5000000}, NULL);
+        }
+    }
+    kill(pid, seen ? sig : SIGKILL);
+    waitpid(pid, &status, 0);
+    return seen ? status : -1;
+}
+
+/* twgen tensor and twgen scene, signalled while their output's temporary exists (just created,
+ * or complete before its rename), end by that signal and leave neither it nor the output. */
+static void test_signal_no_temporary(void)
+{
+    char dir[1100], out[1200], mesh[1200];
+    snprintf(dir, sizeof dir, "%s/sig", g_dir);
+    snprintf(mesh, sizeof mesh, "%s/sig_mesh.obj", g_dir);
+    FILE *fp = fopen(mesh, "w");
+    if (!fp) {
+        CHECK(0, "cannot write %s", mesh);
+        return;
+    }
+    fputs("v 0 0 0\nv 1 0 0\nv 1 0 -1\nv 0 0 -1\nv 0.5 0.5 -0.5\nf 1 2 5\nf 2 3 5\nf 3 4 5\n"
+          "f 4 1 5\nf 1 4 3 2\n", fp);
+    fclose(fp);
+    const struct { const char *hold; int sig; int scene; } cases[] = {
+        {"open", SIGTERM, 0}, {"commit", SIGINT, 0}, {"commit", SIGHUP, 0},
+        {"open", SIGINT, 1}, {"commit", SIGTERM, 1},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        th_run("rm -rf %s && mkdir -p %s", dir, dir);
+        snprintf(out, sizeof out, "%s/%s", dir, cases[c].scene ? "s.tws" : "t.twt");
+        const char *tensor[] = {"tensor", "--family", "coif2", "--levels", "4", "-q", "-o", out, NULL};
+        const char *scene[] = {"scene", mesh, "-o", out, "--res", "4", "-q", NULL};
+        int st = signal_twgen(dir, cases[c].hold, cases[c].sig, cases[c].scene ? scene : tensor);
+        struct stat sb;
+        CHECK(st != -1 && WIFSIGNALED(st) && WTERMSIG(st) == cases[c].sig,
+              "twgen %s held at %s, signal %d: status %#x (want death by that signal)",
+              cases[c].scene ? "scene" : "tensor", cases[c].hold, cases[c].sig, (unsigned)st);
+        CHECK(count_temps(dir) == 0 && stat(out, &sb) != 0,
+              "twgen %s held at %s, signal %d: %d temporaries left, output %s",
+              cases[c].scene ? "scene" : "tensor", cases[c].hold, cases[c].sig, count_temps(dir),
+              stat(out, &sb) == 0 ? "present" : "absent");
+    }
+    th_run("rm -rf %s", dir);
 }
 
 int main(void)
@@ -548,11 +732,12 @@ int main(void)
     test_mixed_forms("coif1,db2,coif1");
     test_end_to_end("db4", "db4", "db4", "db4");
     test_end_to_end("sym4,coif2,db4", "sym4", "coif2", "db4");
-    test_single_family_unchanged("--family db2 --levels 3", "tensor_db2_L3_before_placement.twt");
-    test_single_family_unchanged("--family coif2 --levels 3", "tensor_coif2_L3_before_placement.twt");
-    test_single_family_unchanged("--family haar --levels 3 --materialize",
-                                 "tensor_haar_L3_m_before_placement.twt");
+    test_single_family_unchanged("db2", "", "tensor_db2_L3_before_placement.twt");
+    test_single_family_unchanged("coif2", "", "tensor_coif2_L3_before_placement.twt");
+    test_single_family_unchanged("haar", "--materialize", "tensor_haar_L3_m_before_placement.twt");
     test_bad_flags();
+    test_family_checked_first();
+    test_signal_no_temporary();
     th_run("rm -rf %s", g_dir);
     return th_finish("test_tensor_cli");
 }

@@ -7,7 +7,11 @@
  * canonical part, and compares every lookup and every iterated entry with the formula;
  * face indices are split with tw_basis2_decode, which test_basis checks index by index
  * against a table built from the layout's block rectangles.
- * TW_WRITE_GOLDEN=1 rewrites tests/data/golden/haar_L2.tw from haar_L2.txt. */
+ * TW_WRITE_GOLDEN=1 rewrites tests/data/golden/haar_L2.tw from haar_L2.txt.
+ *
+ * Exact comparisons and the 1e-15 bound on separable products are CPU-independent: stored
+ * values come back bit for bit (or as (double)(float) for f32), and a separable lookup is one
+ * rounded product of two stored doubles, as in the formula here. */
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
