@@ -8,7 +8,8 @@
 #                clock); internal, never part of libtriwave.
 #   io/          image and mesh readers (OpenEXRCore, stb_image, PFM, OBJ, PLY); internal.
 #   precompute/  twgen: tensor generator and scene bake (LAPACKE, Embree, OpenMP); internal.
-#   solver/      twsolve: forward rendering (OpenMP; never Embree).
+#   solver/      twsolve: forward rendering and inverse rendering by refinement (LAPACKE,
+#                OpenMP; never Embree).
 #   tests/       one program per module (tests/test_*.c), run by `make check`.
 #   bench/       benchmarks (bench/bench_*.c), run by `make bench`.
 #   fuzz/        libFuzzer harnesses (fuzz/fuzz_*.c), run by `make fuzz`.
