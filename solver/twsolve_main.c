@@ -17,6 +17,7 @@ static const twsolve_command twsolve_commands[] = {
     {"render", twsolve_cmd_render, "relight a baked scene under an environment map"},
     {"bench", twsolve_cmd_bench, "error against run time across families and budgets"},
     {"refine", twsolve_cmd_refine, "recover the environment light from observed views"},
+    {"bench-refine", twsolve_cmd_bench_refine, "inverse rendering: error against time"},
 };
 
 /* Prints the top-level usage to fp. */
