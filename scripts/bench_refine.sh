@@ -14,9 +14,13 @@
 # Usage: scripts/bench_refine.sh [OUTDIR]      (default build/bench-refine)
 # Environment: B (build dir), RES (texels per face side: 8 → L = 3), MESHES, LIGHTS,
 #   PAIRS ("V-family:rho-family"; the light takes the ρ family), NOISE, METHODS, RAYS,
+#   KEEP (V and ρ̃ coefficients kept per vertex, the same budget for every family: 48),
 #   TEPS (ε of the generated tensors), FLAGS (extra bench-refine flags).
-# Outputs: OUTDIR/refine.csv, refine.md (tables and verdicts), refine.svg (plot),
-#   refine-figure1.png (the seed's Figure 1), and the baked files.  Needs ../shared/data.
+#   GRAD (gradient: Adam steps at most, 1000), FIGURE (1: draw Figure 1, default; 0: not).
+# Outputs, named after the first mesh M: OUTDIR/refine-M.csv, refine-M.md (tables and
+#   verdicts), refine-M.svg (plot), refine-M-figure1.png (the seed's Figure 1: the rank
+#   method's light after each step at 1 % noise under the first map, one row per family),
+#   and the baked files.  Needs ../shared/data.
 set -eu
 B=${B:-build}
 OUT=${1:-$B/bench-refine}
@@ -29,7 +33,10 @@ PAIRS=${PAIRS:-"haar:haar coif2:coif2 haar:coif2"}
 NOISE=${NOISE:-0,0.01,0.05}
 METHODS=${METHODS:-rank,magnitude,full,tikhonov,gradient}
 RAYS=${RAYS:-16}
+KEEP=${KEEP:-48}
 TEPS=${TEPS:-1e-6}
+GRAD=${GRAD:-1000}
+FIGURE=${FIGURE:-1}
 [ -d "$DATA" ] || { echo "bench_refine.sh: $DATA not found (set TW_SHARED_DATA)" >&2; exit 1; }
 mkdir -p "$OUT"
 
@@ -73,11 +80,11 @@ for mesh in $MESHES; do
   [ -f "$obj" ] || prepare "$mesh" "$obj" "$cams"
   for pair in $PAIRS; do
     fv=${pair%%:*}; fr=${pair##*:}
-    scene="$OUT/$m-$fv-$fr-L$L.tws"
+    scene="$OUT/$m-$fv-$fr-L$L-k$KEEP.tws"
     if [ ! -f "$scene" ]; then
       echo "== bake $scene" >&2
       "$B/twgen" scene "$obj" --domain cube --res "$RES" --family-v "$fv" --family-rho "$fr" \
-        --brdf ggx:0.3 --cameras "$cams" --rays-per-texel "$RAYS" --reference-level $((L + 1)) \
+        --brdf ggx:0.3 --cameras "$cams" --keep "$KEEP" --rays-per-texel "$RAYS" --reference-level $((L + 1)) \
         -q -o "$scene"
     fi
     if [ "$fv:$fr" = "haar:haar" ]; then runs="$runs --run $scene:haar"; continue; fi
@@ -92,7 +99,11 @@ for mesh in $MESHES; do
 done
 lights=""
 for l in $LIGHTS; do lights="$lights --light $l"; done
+first=$(basename "${MESHES%% *}"); first=${first%.*}
+tag="$OUT/refine-$first"
+fig=""
+if [ "$FIGURE" = 1 ]; then fig="--figure $tag-figure1.png --figure-noise 0.01"; fi
 # shellcheck disable=SC2086
 "$B/twsolve" bench-refine ${FLAGS:-} $runs $lights --noise "$NOISE" --methods "$METHODS" \
-  --held-out 1,5 --figure "$OUT/refine-figure1.png" --figure-noise 0.01 \
-  --csv "$OUT/refine.csv" --table "$OUT/refine.md" --svg "$OUT/refine.svg"
+  --held-out 1,5 --grad-steps "$GRAD" --grad-every 250 $fig \
+  --csv "$tag.csv" --table "$tag.md" --svg "$tag.svg"

@@ -572,7 +572,7 @@ static tw_result brf_solve(const brf_args *a, brf_scene *s, tw_refine_method m, 
     res->seconds = tw_now_seconds() - t0 - p.seconds;
     res->t_solve = res->t_solve > p.seconds ? res->t_solve - p.seconds : 0;
     size_t run = 0; /* the Adam steps run, from the reason the gradient records */
-    if (sscanf(res->tol_reason, "gradient: Adam; %zu of", &run) == 1) res->steps = run;
+    if (sscanf(res->tol_reason, "gradient: Adam, %zu of", &run) == 1) res->steps = run;
     if (r == TW_OK && p.failed)
         r = tw_error_set(err, TW_ERR_IO, "gradient: a held-out probe render failed");
     return r;
