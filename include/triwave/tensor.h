@@ -5,9 +5,11 @@
  * F2, F3.  Two storage forms:
  *   - separable: 1D factor blocks (dims 1).  Every 2D basis function is a(v)·b(u) with 1D
  *     factors of one level, so C_2D(i,j,k) = C_1D(v_i,v_j,v_k) · C_1D(u_i,u_j,u_k).  A 1D
- *     block key holds (type, level) per slot (type 0 = φ, 1 = ψ); entries are translates.
- *   - materialized: 2D blocks (dims 2).  A key holds (2D block type, level) per slot (0 = aa
- *     (b = 0, level 0), 1 = ad, 2 = da, 3 = dd); entries are face indices.
+ *     block key holds (type, level) per slot (type TW_BASIS_PHI or TW_BASIS_PSI); entries
+ *     are translates.
+ *   - materialized: 2D blocks (dims 2).  A key holds (2D block type, level) per slot
+ *     (TW_BASIS_AA (b = 0, level 0), _AD, _DA, _DD); entries are face indices.
+ * tw_basis2_decode (basis.h) splits a face index into its level, 2D type and translates.
  *
  * Symmetry.  Slots whose families have identical filters may be permuted; the file stores
  * only canonical entries (docs/FORMAT.md §Symmetry) and readers expand:
@@ -27,6 +29,7 @@
 #ifndef TRIWAVE_TENSOR_H
 #define TRIWAVE_TENSOR_H
 
+#include "triwave/basis.h"
 #include "triwave/common.h"
 #include "triwave/container.h"
 #include "triwave/family.h"
@@ -45,14 +48,11 @@ enum {
     TW_SYM_IK = 4  /* F1 == F3 */
 };
 
-/* Block types of a 2D (materialized) block slot. */
-enum { TW_BLOCK_AA = 0, TW_BLOCK_AD = 1, TW_BLOCK_DA = 2, TW_BLOCK_DD = 3 };
-/* Function types of a 1D factor block slot. */
-enum { TW_FACTOR_PHI = 0, TW_FACTOR_PSI = 1 };
-
+/* A block key's type of a slot is a basis.h value, stored in the file as it is:
+ * dims 1: TW_BASIS_PHI / TW_BASIS_PSI; dims 2: TW_BASIS_AA / AD / DA / DD. */
 typedef struct tw_tensor_block_key {
     uint8_t dims;     /* 1 = 1D factor block (separable form), 2 = 2D block (materialized) */
-    uint8_t type[3];  /* dims 1: 0 = φ, 1 = ψ; dims 2: 0 = aa, 1 = ad, 2 = da, 3 = dd */
+    uint8_t type[3];  /* dims 1: TW_BASIS_PHI/PSI; dims 2: TW_BASIS_AA/AD/DA/DD */
     uint8_t level[3]; /* level of slot i, j, k: 0..L-1 */
 } tw_tensor_block_key;
 
@@ -62,13 +62,6 @@ TW_API uint64_t tw_tensor_block_key_pack(const tw_tensor_block_key *k);
 
 /* Unpacks v (bits above 55 must be 0) into *k; returns TW_ERR_RANGE if v cannot be a key. */
 TW_API tw_result tw_tensor_block_key_unpack(uint64_t v, tw_tensor_block_key *k);
-
-/* Splits a face index b (< 4^L) into 2D block type, level and the v/u 1D factors:
- * factor (type, translate) per axis; any output pointer may be NULL.  TW_ERR_RANGE if
- * b >= 4^L or L > 15. */
-TW_API tw_result tw_tensor_face_index_split(unsigned L, uint32_t b, uint8_t *type2d,
-                                            uint8_t *level, uint8_t vf[2], uint32_t *vt,
-                                            uint8_t uf[2], uint32_t *ut);
 
 typedef struct tw_prune_stats {
     uint64_t kept;            /* entries stored */
@@ -227,7 +220,8 @@ typedef struct tw_tensor_select {
 /* Fills *s to select every block. */
 TW_API void tw_tensor_select_all(tw_tensor_select *s);
 
-/* Called once per visited entry with face indices and value; return nonzero to stop. */
+/* Called once per visited entry with face indices and value; return 0 to go on, nonzero to
+ * stop the iteration (which then returns TW_STOPPED). */
 typedef int (*tw_tensor_visit_fn)(void *user, uint32_t i, uint32_t j, uint32_t k, double value);
 
 enum {
@@ -237,22 +231,19 @@ enum {
 
 /* Visits the 2D entries of the selected blocks (sel NULL = all) for either form; for the
  * separable form products with |C| <= ε are skipped.  Order: block by block (key order of
- * the stored blocks), unspecified inside.  Returns TW_OK, or TW_ERR_INVALID_ARGUMENT when
- * stopped by the callback, or a decode error. */
+ * the stored blocks), unspecified inside.  Returns TW_OK after the last entry, TW_STOPPED as
+ * soon as the callback returns nonzero (no entry is visited after that one),
+ * TW_ERR_INVALID_ARGUMENT for a NULL callback, or a decode error. */
 TW_API tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                    tw_tensor_visit_fn fn, void *user, tw_error *err);
 
-/* Progress of an iteration: `done` of `total` units of work.  A unit is one stored entry of a
- * materialized block, or one factor pair of a separable 2D block (an upper bound of the
- * products visited); total is fixed before the first call, done only grows and ends equal to
- * total.  Called from the iterating thread after each block. */
-typedef void (*tw_tensor_progress_fn)(void *user, uint64_t done, uint64_t total);
-
-/* tw_tensor_foreach with a progress callback (progress NULL: none), for tools that report
- * progress on long dumps. */
+/* tw_tensor_foreach with a progress callback (common.h; NULL: none), for tools that report
+ * progress on long dumps.  A unit of work is one stored entry of a materialized block, or one
+ * factor pair of a separable 2D block (an upper bound of the products visited); progress is
+ * called after each block.  A nonzero return from either callback stops with TW_STOPPED. */
 TW_API tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select *sel, int mode,
                                             tw_tensor_visit_fn fn, void *user,
-                                            tw_tensor_progress_fn progress, void *progress_user,
+                                            tw_progress_fn progress, void *progress_user,
                                             tw_error *err);
 
 /* Returns the decoded bytes delivered so far by this tensor's container (thread-safe).  It
