@@ -11,7 +11,7 @@
 #include <string.h>
 #include <sys/resource.h>
 
-#include "format/common/cli_internal.h"
+#include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/commands_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
@@ -24,13 +24,18 @@ static void refine_frame_name(const refine_args *a, const char *path, size_t f, 
                               size_t n)
 {
     long v = (long)f;
-    if (!a->frames || refine_pattern(path, &v, 1, buf, n) == 1) {
-        if (!a->frames) snprintf(buf, n, "%s", path);
+    char tmp[4200];
+    if (!a->frames) {
+        snprintf(buf, n, "%s", path);
         return;
     }
-    const char *dot = strrchr(path, '.'), *slash = strrchr(path, '/');
-    size_t stem = dot && (!slash || dot > slash) ? (size_t)(dot - path) : strlen(path);
-    snprintf(buf, n, "%.*s_f%03zu%s", (int)stem, path, f, path + stem);
+    if (refine_pattern(path, &v, 1, tmp, sizeof tmp) == 1) {
+        snprintf(buf, n, "%s", tmp);
+        return;
+    }
+    const char *dot = strrchr(tmp, '.'), *slash = strrchr(tmp, '/');
+    size_t stem = dot && (!slash || dot > slash) ? (size_t)(dot - tmp) : strlen(tmp);
+    snprintf(buf, n, "%.*s_f%03zu%s", (int)stem, tmp, f, tmp + stem);
 }
 
 /* Stages one output name (the final name derived by refine_frame_name, with `swap_ext`
@@ -149,6 +154,7 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
     tw_progress_start(&prog.bar, label, refine_possible(a, dom, max_level), a->quiet || a->json);
     tw_refine_opts o = {.method = a->method, .max_level = max_level,
                         .max_coeffs = (size_t)a->max_coeffs, .rank_tol = a->rank_tol,
+                        .rank_tol_sigma = a->rank_tol_sigma,
                         .tol_rule = a->tol_rule, .kfold = (unsigned)a->kfold,
                         .noise_sigma = in->sigma, .lambda = a->lambda, .nonneg = a->nonneg,
                         .grad_steps = (unsigned)a->grad_steps, .grad_lr = a->grad_lr,

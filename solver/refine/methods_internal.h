@@ -1,5 +1,5 @@
 /* methods_internal.h — what the refinement driver (refine.c) shares with the dense solvers
- * and the non-negative solve (solve.c) and the gradient baseline (gradient.c). */
+ * and the non-negative solve (solve.c). */
 #ifndef TW_SOLVER_REFINE_METHODS_INTERNAL_H
 #define TW_SOLVER_REFINE_METHODS_INTERNAL_H
 
