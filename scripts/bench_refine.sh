@@ -11,6 +11,7 @@
 # reference path plus seeded noise (what `twsolve render --path reference --view K --noise
 # R:SEED` writes), refines with every method and measures held-out views.
 #
+# The maps' negative pixels (studio.exr's lossy DWA gives -3e-6) are clamped to 0.
 # Usage: scripts/bench_refine.sh [OUTDIR]      (default build/bench-refine)
 # Environment: B (build dir), RES (texels per face side: 8 → L = 3), MESHES, LIGHTS,
 #   PAIRS ("V-family:rho-family"; the light takes the ρ family), NOISE, METHODS, RAYS,
@@ -105,5 +106,5 @@ fig=""
 if [ "$FIGURE" = 1 ]; then fig="--figure $tag-figure1.png --figure-noise 0.01"; fi
 # shellcheck disable=SC2086
 "$B/twsolve" bench-refine ${FLAGS:-} $runs $lights --noise "$NOISE" --methods "$METHODS" \
-  --held-out 1,5 --grad-steps "$GRAD" --grad-every 250 $fig \
+  --held-out 1,5 --clamp-negative --grad-steps "$GRAD" --grad-every 250 $fig \
   --csv "$tag.csv" --table "$tag.md" --svg "$tag.svg"

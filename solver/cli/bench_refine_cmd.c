@@ -62,6 +62,7 @@ static void brf_usage(FILE *fp)
         "                      run of the first run's mesh, under --figure-light K (0) at\n"
         "                      --figure-noise R (the first noise level)\n"
         "  --csv FILE --table FILE.md --svg FILE   outputs (atomic)\n"
+        "  --clamp-negative    clamp negative pixels of the maps to 0 instead of failing\n"
         "  --mem-mb N          memory cap of the solver and the column builder (2048)\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  -q                  quiet\n"
@@ -91,6 +92,7 @@ typedef struct brf_args {
     long figure_light;
     double figure_noise;                 /* < 0: the first noise level */
     int quiet;
+    int clamp;                           /* --clamp-negative */
 } brf_args;
 
 /* Parses a comma list of doubles in [lo, hi] (or longs when out_l is set); returns the
@@ -171,8 +173,9 @@ static int brf_parse(int argc, char **argv, brf_args *a)
     for (int i = 1; i < argc; i++) {
         const char *f = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(f, "--help") || !strcmp(f, "-h")) return 1;
-        if (!strcmp(f, "-q")) {
-            a->quiet = 1;
+        if (!strcmp(f, "-q") || !strcmp(f, "--clamp-negative")) {
+            if (f[1] == 'q') a->quiet = 1;
+            else a->clamp = 1;
             continue;
         }
         if (!val) {
@@ -432,13 +435,13 @@ static void brf_truth_free(brf_truth *t)
     memset(t, 0, sizeof *t);
 }
 
-/* Loads the map at both levels, renders every view under it and fills s->hobs.rgb. */
-static tw_result brf_truth_make(brf_scene *s, const char *light, unsigned threads,
+/* Loads the map at both levels (negative pixels clamped when clamp), renders every view under it and fills s->hobs.rgb. */
+static tw_result brf_truth_make(brf_scene *s, const char *light, int clamp, unsigned threads,
                                 brf_truth *t, tw_error *err)
 {
     memset(t, 0, sizeof *t);
-    tw_result r = tw_light_load_texels(light, &s->rd, 0, &t->ref, err);
-    if (r == TW_OK) r = tw_light_load_texels(light, &s->info.domain, 0, &t->lvl, err);
+    tw_result r = tw_light_load_texels(light, &s->rd, clamp, &t->ref, err);
+    if (r == TW_OK) r = tw_light_load_texels(light, &s->info.domain, clamp, &t->lvl, err);
     if (r != TW_OK) return r;
     t->clean = malloc((size_t)s->views * 3 * s->nv * sizeof *t->clean);
     float *up = malloc(3 * s->nrt * sizeof *up);
@@ -737,7 +740,7 @@ static int brf_execute(const brf_args *a)
         double *tmp = malloc(3 * (s.nv ? s.nv : 1) * sizeof *tmp);
         for (size_t li = 0; li < a->nlight && r == TW_OK; li++) {
             brf_truth t;
-            r = tmp ? brf_truth_make(&s, a->light[li], threads, &t, &err)
+            r = tmp ? brf_truth_make(&s, a->light[li], a->clamp, threads, &t, &err)
                     : tw_error_set(&err, TW_ERR_OUT_OF_MEMORY, "out of memory");
             for (size_t ni = 0; ni < a->nnoise && r == TW_OK; ni++) {
                 brf_observe(&s, &t, a->noise[ni], a->seed, tmp);
