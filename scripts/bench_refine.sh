@@ -15,7 +15,8 @@
 # Usage: scripts/bench_refine.sh [OUTDIR]      (default build/bench-refine)
 # Environment: B (build dir), RES (texels per face side: 8 → L = 3), MESHES, LIGHTS,
 #   PAIRS ("V-family:rho-family"; the light takes the ρ family), NOISE, METHODS, RAYS,
-#   KEEP (V and ρ̃ coefficients kept per vertex, the same budget for every family: 48),
+#   KEEP (V and ρ̃ coefficients kept per vertex, the same budget for every family: 48;
+#   0 keeps every stored coefficient),
 #   TEPS (ε of the generated tensors), FLAGS (extra bench-refine flags).
 #   GRAD (gradient: Adam steps at most, 1000), FIGURE (1: draw Figure 1, default; 0: not).
 # Outputs, named after the first mesh M: OUTDIR/refine-M.csv, refine-M.md (tables and
@@ -74,6 +75,8 @@ prepare() {
     }' "$1"
 }
 
+keep=""
+if [ "$KEEP" != 0 ]; then keep="--keep $KEEP"; fi
 runs=""
 for mesh in $MESHES; do
   m=$(basename "$mesh"); m=${m%.*}
@@ -85,7 +88,7 @@ for mesh in $MESHES; do
     if [ ! -f "$scene" ]; then
       echo "== bake $scene" >&2
       "$B/twgen" scene "$obj" --domain cube --res "$RES" --family-v "$fv" --family-rho "$fr" \
-        --brdf ggx:0.3 --cameras "$cams" --keep "$KEEP" --rays-per-texel "$RAYS" --reference-level $((L + 1)) \
+        --brdf ggx:0.3 --cameras "$cams" $keep --rays-per-texel "$RAYS" --reference-level $((L + 1)) \
         -q -o "$scene"
     fi
     if [ "$fv:$fr" = "haar:haar" ]; then runs="$runs --run $scene:haar"; continue; fi
