@@ -178,6 +178,16 @@ static int brf_parse(int argc, char **argv, brf_args *a)
             else a->clamp = 1;
             continue;
         }
+        static const char *valued[] = {"--run", "--light", "--noise", "--methods", "--held-out",
+            "--max-level", "--rank-tol", "--grad-steps", "--grad-every", "--image", "--seed",
+            "--figure", "--figure-light", "--figure-noise", "--csv", "--table", "--svg",
+            "--mem-mb", "--threads"};
+        size_t k = 0, nvalued = sizeof valued / sizeof *valued;
+        while (k < nvalued && strcmp(f, valued[k])) k++;
+        if (k == nvalued) {
+            fprintf(stderr, "%s: unknown option '%s'\n", brf_prog, f);
+            return -1;
+        }
         if (!val) {
             fprintf(stderr, "%s: %s needs a value\n", brf_prog, f);
             return -1;
