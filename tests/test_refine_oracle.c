@@ -22,8 +22,11 @@
  *      views (reference path of the recovered light against the clean truth) within 1.5×
  *      of each other.  The recovered light is read as the pipeline reads any light: its
  *      texel values at level L, constant over each texel at the reference level.
+ *   5. The rank refinement (τ by the discrepancy principle, σ estimated: twsolve refine's
+ *      default) on the same observations re-renders the held-out views within 1.5× of
+ *      full least squares on the oracle (the issue's accuracy target).
  * Checks 1-3 run for the Haar closed form, a coif2 tensor and the haar-V mix
- * (haar,coif2,coif2); check 4 is asserted for the first two and printed for the mix: its
+ * (haar,coif2,coif2); checks 4 and 5 are asserted for the first two and printed for the mix: its
  * light is a centroid-placed coif2 function, which per-texel constants at 4×4 texels per
  * face read with an error of their own (measured 1.76×, 4.6 % against 2.6 %).
  * The level is 6×4×4 (reference 6×8×8) with ~2,100 observations: at 6×8×8 the same test
@@ -477,6 +480,34 @@ static void check_system(const char *name, const char *scene_path, tw_tensor *t,
         CHECK(ratio <= 1.5, "%s: held-out errors within 1.5x (%.4f vs %.4f)", name, ho_t, ho_m);
     else
         printf("%s: ratio not asserted (see the header)\n", name);
+    /* (5): the refinement itself (rank method, τ by the discrepancy principle with σ
+     * estimated, as twsolve refine runs by default) on the solve rows of the same data */
+    tw_obs so = {.count = o->solve, .cap = o->solve, .vertex = o->obs.vertex,
+                 .view = o->obs.view, .rgb = b};
+    tw_system_desc d = {.dom = o->dom, .v = &v, .rho = rp, .views = ORC_VIEWS, .obs = &so,
+                        .tensor = t, .cap_bytes = (size_t)256 << 20, .threads = ORC_THREADS};
+    tw_colsrc *cs = NULL;
+    CHECK(tw_colsrc_create(&d, &cs, &err) == TW_OK, "colsrc: %s", err.message);
+    tw_refine_opts ro = {.method = TW_REFINE_RANK, .max_level = ORC_L - 1,
+                         .tol_rule = TW_TOL_DISCREPANCY, .kfold = 5, .noise_sigma = -1,
+                         .lambda = -1, .threads = ORC_THREADS};
+    tw_refine_result rr = {0};
+    tw_result rc = cs ? tw_refine_run(cs, &ro, &rr, &err) : TW_ERR_INVALID_ARGUMENT;
+    CHECK(rc == TW_OK, "%s: refine: %s", name, err.message);
+    if (rc == TW_OK && tw_refine_texels(&rr, fam, tex, &err) == TW_OK) {
+        lr = upsample(o, tex);
+        ref_obs(s, o, lr, ho);
+        free(lr);
+        double ho_r = dist(ho + 3 * o->solve, clean + 3 * o->solve, 3 * held) /
+                      dist(clean + 3 * o->solve, NULL, 3 * held);
+        printf("%s: rank refinement keeps %zu of %zu (tau %g): held-out %.4f, %.3f x the "
+               "oracle's\n", name, rr.n, nt, rr.tol, ho_r, ho_r / ho_t);
+        if (assert_ratio)
+            CHECK(ho_r <= 1.5 * ho_t, "%s: refinement's held-out %.4f within 1.5x the "
+                  "oracle's least squares %.4f", name, ho_r, ho_t);
+    }
+    tw_refine_result_free(&rr);
+    tw_colsrc_destroy(cs);
     free(truth), free(b), free(clean), free(lt), free(cm), free(ho), free(coef), free(work),
         free(face), free(tex);
     free(l), free(ref), free(fwd), free(tl), free(ml), free(MP);
