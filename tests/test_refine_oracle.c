@@ -33,7 +33,11 @@
  * bed has 690 observations for 384 unknowns (cond 7.5e3) and full least squares overfits
  * the noise, where 1.5× says nothing about the pipeline; enough observations there would
  * take minutes of reference renders.
- * Needs build/twgen (run from the repository root as make check does). */
+ * Last, `twsolve bench-refine` on the Haar scene: its observation counts are the oracle's,
+ * a constant map read at L re-renders the held-out views as the reference does (to the map
+ * resampler's float rounding), its outputs are written,
+ * and bad requests are refused without output.
+ * Needs build/twgen and build/twsolve (run from the repository root as make check does). */
 #include "tests/harness.h"
 
 #include <cblas.h>
@@ -517,12 +521,75 @@ static void check_system(const char *name, const char *scene_path, tw_tensor *t,
     tw_scene_release(s);
 }
 
+/* ---- the bench command on the oracle's scene ---------------------------------------- */
+
+/* Runs `twsolve bench-refine` on the Haar scene under a constant light: its observation
+ * counts are the oracle's (same visibility test, same image size), the true map read at L
+ * re-renders the held-out views as at the reference level (a constant is the same at every
+ * level), every
+ * output is written, and bad requests are refused without output. */
+static void check_bench(const char *twsolve, const char *scene, const oracle *o)
+{
+    char pfm[600], csv[600], cmd[4096];
+    snprintf(pfm, sizeof pfm, "%s/one.pfm", dir);
+    FILE *fp = fopen(pfm, "wb");
+    fprintf(fp, "PF\n64 32\n-1.0\n");
+    for (int i = 0; i < 64 * 32 * 3; i++) {
+        float one = 1.0f;
+        fwrite(&one, 4, 1, fp);
+    }
+    fclose(fp);
+    snprintf(csv, sizeof csv, "%s/b.csv", dir);
+    snprintf(cmd, sizeof cmd, "%s bench-refine --run %s:haar --light %s --noise 0 --methods "
+             "rank,full --held-out 6,7 --image %d --threads %d --figure %s/f.png --csv %s "
+             "--table %s/b.md --svg %s/b.svg -q > %s/b.out 2>&1", twsolve, scene, pfm, ORC_IMG,
+             ORC_THREADS, dir, csv, dir, dir, dir);
+    CHECK(th_run("%s", cmd) == 0, "bench-refine ran: %s", cmd);
+    char *text = (char *)th_slurp(csv, NULL);
+    CHECK(text != NULL, "bench-refine wrote its CSV");
+    size_t rows = 0, obs = 0, held = 0;
+    double truth_l = -1;
+    for (char *line = text ? strchr(text, '\n') : NULL; line && line[1]; line = strchr(line + 1, '\n')) {
+        /* mesh,light,family,method,level,unknowns,observations,held_rows,noise,heldout,
+         * heldout_truth_level,... */
+        char *f = line + 1;
+        for (int k = 0; k < 6; k++) f = strchr(f, ',') + 1;
+        sscanf(f, "%zu,%zu,%*[^,],%*[^,],%lf", &obs, &held, &truth_l);
+        rows++;
+    }
+    CHECK(rows == 2, "two rows (rank, full): %zu", rows);
+    CHECK(obs == o->solve && held == o->obs.count - o->solve,
+          "observations %zu / %zu held out, the oracle's %zu / %zu", obs, held, o->solve,
+          o->obs.count - o->solve);
+    /* a constant is the same at every level; what remains is the map resampler's float
+     * area weighting (sums over the ~100 lat-long pixels of each coarse texel, each weight
+     * rounded at 6e-8 relative): 2e-4 leaves room for those sums */
+    CHECK(truth_l >= 0 && truth_l < 2e-4, "a constant map read at L re-renders the reference "
+          "(%g)", truth_l);
+    char f2[600];
+    snprintf(f2, sizeof f2, "%s/f.png", dir);
+    struct stat st;
+    CHECK(stat(f2, &st) == 0 && st.st_size > 100, "Figure 1 written");
+    snprintf(f2, sizeof f2, "%s/b.svg", dir);
+    CHECK(stat(f2, &st) == 0, "SVG written");
+    free(text);
+    /* refusals: a view the scene lacks (exit 1), an unknown method (exit 2); no CSV */
+    remove(csv);
+    int rc = th_run("%s bench-refine --run %s:haar --light %s --held-out 9 --csv %s -q "
+                    ">/dev/null 2>&1", twsolve, scene, pfm, csv);
+    CHECK(rc == 1 && stat(csv, &st) != 0, "--held-out 9 refused (exit %d), no CSV", rc);
+    rc = th_run("%s bench-refine --run %s:haar --light %s --methods rank,newton --csv %s "
+                ">/dev/null 2>&1", twsolve, scene, pfm, csv);
+    CHECK(rc == 2 && stat(csv, &st) != 0, "--methods newton refused (exit %d), no CSV", rc);
+}
+
 int main(void)
 {
     uint64_t seed = th_seed();
     const char *root = getenv("TW_REPO_ROOT"), *bdir = getenv("B");
-    char twgen[1024];
+    char twgen[1024], twsolve[1024];
     snprintf(twgen, sizeof twgen, "%s/%s/twgen", root ? root : ".", bdir ? bdir : "build");
+    snprintf(twsolve, sizeof twsolve, "%s/%s/twsolve", root ? root : ".", bdir ? bdir : "build");
     snprintf(dir, sizeof dir, "/tmp/tw_test_refine_oracle.%d", (int)getpid());
     mkdir(dir, 0700);
     char mesh[512], cams[512];
@@ -546,6 +613,7 @@ int main(void)
     printf("oracle: %zu observations (%zu in the solve views), T %zu x %zu from %zu reference "
            "renders\n", o.obs.count, o.solve, o.obs.count, o.nt, (o.nt + 2) / 3 * ORC_VIEWS);
     check_system("haar/haar closed form", path, NULL, &o, 1, &seed);
+    check_bench(twsolve, path, &o);
     static const char *tensors[2][3] = {{"coif2", "coif2", "coif2/coif2/coif2 tensor"},
                                         {"haar,coif2,coif2", "haar-coif2", "haar/coif2/coif2 tensor"}};
     for (int k = 0; k < 2; k++) {
