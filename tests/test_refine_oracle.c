@@ -562,8 +562,8 @@ static void check_bench(const char *twsolve, const char *scene, const oracle *o)
           "observations %zu / %zu held out, the oracle's %zu / %zu", obs, held, o->solve,
           o->obs.count - o->solve);
     /* a constant is the same at every level; what remains is the map resampler's float
-     * area weighting (sums over the ~100 lat-long pixels of each coarse texel, each weight
-     * rounded at 6e-8 relative): 2e-4 leaves room for those sums */
+     * area weighting (each texel a float-weighted mean of the pixels it overlaps, at both
+     * levels): 2e-4 is the room of ~3,000 float roundings (6e-8 each) */
     CHECK(truth_l >= 0 && truth_l < 2e-4, "a constant map read at L re-renders the reference "
           "(%g)", truth_l);
     char f2[600];
