@@ -197,15 +197,15 @@ bench: all $(BENCH_BIN)
 	@B=$(B) sh scripts/run_bench.sh $(BENCH_BIN)
 
 # The inverse-rendering sweep of docs/RESULTS.md "Inverse rendering" (needs ../shared/data;
-# not part of check): the bunny under three maps at 0, 1 and 5 % noise with Figure 1, the
-# dragon at 1 %, rank / full / tikhonov on three family sets; the bunny under grace at 1 %
+# not part of check): the bunny and the dragon under three maps at 0, 1 and 5 % noise,
+# rank / full / tikhonov on three family sets, with Figure 1; the bunny under grace at 1 %
 # with all five methods.
 .PHONY: bench-refine
 BRF_MESH := ../shared/data/meshes/stanford
 bench-refine: all
 	@B=$(B) METHODS=rank,full,tikhonov MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
 	  sh scripts/bench_refine.sh $(B)/bench-refine
-	@B=$(B) METHODS=rank,full,tikhonov NOISE=0.01 FIGURE=0 MESHES=$(BRF_MESH)/dragon_vrip_res4.ply \
+	@B=$(B) METHODS=rank,full,tikhonov FIGURE=0 MESHES=$(BRF_MESH)/dragon_vrip_res4.ply \
 	  sh scripts/bench_refine.sh $(B)/bench-refine
 	@B=$(B) NOISE=0.01 FIGURE=0 MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
 	  LIGHTS=../shared/data/envmaps/pbrt_v2/grace_latlong.exr \
