@@ -359,6 +359,21 @@ static void test_haar_vs_tensor(const char *dir, uint64_t *st)
         CHECK(tw_colsrc_columns(cs, &bad, 1, two, &err) == TW_ERR_INVALID_ARGUMENT &&
                   strstr(err.message, "384"),
               "index out of range refused: %s", err.message);
+        /* built columns are kept: asking again (as the next frame of a sequence does) serves
+         * the same bits without decoding a block */
+        double *again = malloc(2 * m * sizeof *again);
+        tw_colsrc_stats before, after;
+        tw_colsrc_get_stats(cs, &before);
+        CHECK(again && tw_colsrc_columns(cs, j, 2, again, NULL) == TW_OK, "columns again");
+        tw_colsrc_get_stats(cs, &after);
+        CHECK(again && !memcmp(again, two, 2 * m * sizeof *two), "kept columns: same bits");
+        CHECK(after.columns_reused == before.columns_reused + 2 &&
+                  after.blocks_read == before.blocks_read &&
+                  after.bytes_decoded == before.bytes_decoded,
+              "kept columns: %llu reused, %llu blocks read after %llu",
+              (unsigned long long)(after.columns_reused - before.columns_reused),
+              (unsigned long long)after.blocks_read, (unsigned long long)before.blocks_read);
+        free(again);
         free(two);
         tw_colsrc_destroy(cs);
         tw_tensor_release(t);

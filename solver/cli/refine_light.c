@@ -1,12 +1,14 @@
 /* refine_light.c — the recovered light read back as texels and images.
  *
- * Reading a coefficient list at another level.  The kept coefficients define the function
- * Σ_j L_j Ψ_j per face.  In the PyWavelets layout the level-L' coefficient array's top-left
- * 2^L × 2^L block is the level-L array (coarse blocks first), so placing the level-L list in
- * a zeroed 2^L' array and synthesising it (tw_dwt2_reconstruct) gives that same function's
- * texel values at level L' ≥ L: exact texel averages for Haar, the finer scaling
- * coefficients (times 2^L') for a smooth family.  For L' < L the finer details are dropped,
- * which is the orthogonal projection onto the coarser span. */
+ * Reading a coefficient list at another level L'.  The model reads a light the way it was
+ * projected: texel t of level L ↔ scaling coefficient t (tw_dwt2_project /
+ * tw_dwt2_reconstruct), so the recovered light's texel values are its level-L synthesis.
+ * For L' > L each level-L texel value is repeated over the 4^(L'−L) finer texels it covers.
+ * (Synthesising the list in a zero-padded level-L' array would place a smooth family's finer
+ * scaling functions instead, whose centroids sit away from the texel centres the coarse
+ * level assigns — about 3.5 finer texels for coif2 three levels down — and so misplace the
+ * light against the reference path's visibility; for Haar both readings agree.)  For L' < L
+ * the finer details are dropped, the orthogonal projection onto the coarser span. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -16,35 +18,54 @@
 #include "solver/cli/refine_cmd_internal.h"
 #include "triwave/dwt.h"
 
+/* Synthesises face f of r's list at level `level` ≤ L (details finer than it dropped) into
+ * out[3·p + c], p < 4^level; a and work are scratch of 3·4^level and tw_dwt_work_size. */
+static tw_result face_texels(const tw_refine_result *r, const tw_family *fam, unsigned f,
+                             unsigned level, size_t *k, double *a, double *work, float *out)
+{
+    size_t n = (size_t)1 << r->dom.level, nt = (size_t)1 << level, n2 = n * n, nt2 = nt * nt;
+    memset(a, 0, 3 * nt2 * sizeof *a);
+    for (; *k < r->n && r->index[*k] / n2 == f; (*k)++) {
+        size_t b = r->index[*k] % n2, row = b / n, col = b % n;
+        if (row >= nt || col >= nt) continue;
+        for (int c = 0; c < 3; c++) a[c * nt2 + row * nt + col] = r->coef[3 * *k + c];
+    }
+    tw_result res = TW_OK;
+    for (int c = 0; c < 3 && res == TW_OK; c++)
+        res = tw_dwt2_reconstruct(fam, a + c * nt2, level, work);
+    for (size_t p = 0; p < nt2 && res == TW_OK; p++)
+        for (int c = 0; c < 3; c++) out[3 * p + c] = (float)a[c * nt2 + p];
+    return res;
+}
+
 tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
                               float *texels, tw_error *err)
 {
     unsigned L = r->dom.level, faces = tw_domain_faces(&r->dom);
-    size_t n = (size_t)1 << L, nt = (size_t)1 << level, n2 = n * n, nt2 = nt * nt;
-    double *a = calloc(3 * nt2, sizeof *a);
-    double *work = malloc((tw_dwt_work_size(level) + 1) * sizeof *work);
-    if (!a || !work) {
-        free(a), free(work);
+    unsigned syn = level < L ? level : L;
+    size_t ns = (size_t)1 << syn, ns2 = ns * ns, nt = (size_t)1 << level, nt2 = nt * nt;
+    size_t rep = nt / ns;
+    double *a = calloc(3 * ns2, sizeof *a);
+    double *work = malloc((tw_dwt_work_size(syn) + 1) * sizeof *work);
+    float *face = malloc(3 * ns2 * sizeof *face);
+    if (!a || !work || !face) {
+        free(a), free(work), free(face);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the light at level "
                             "%u", level);
     }
     tw_result res = TW_OK;
     size_t k = 0;
     for (unsigned f = 0; f < faces && res == TW_OK; f++) {
-        memset(a, 0, 3 * nt2 * sizeof *a);
-        for (; k < r->n && r->index[k] / n2 == f; k++) {
-            size_t b = r->index[k] % n2, row = b / n, col = b % n;
-            if (row >= nt || col >= nt) continue;
-            for (int c = 0; c < 3; c++) a[c * nt2 + row * nt + col] = r->coef[3 * k + c];
-        }
-        for (int c = 0; c < 3 && res == TW_OK; c++)
-            res = tw_dwt2_reconstruct(fam, a + c * nt2, level, work);
-        for (size_t p = 0; p < nt2 && res == TW_OK; p++)
-            for (int c = 0; c < 3; c++)
-                texels[3 * (f * nt2 + p) + c] = (float)a[c * nt2 + p];
+        res = face_texels(r, fam, f, syn, &k, a, work, face);
+        for (size_t y = 0; y < nt && res == TW_OK; y++)
+            for (size_t x = 0; x < nt; x++)
+                for (int c = 0; c < 3; c++)
+                    texels[3 * (f * nt2 + y * nt + x) + c] =
+                        face[3 * ((y / rep) * ns + x / rep) + c];
     }
     free(a);
     free(work);
+    free(face);
     if (res != TW_OK)
         return tw_error_set(err, res, "light synthesis at level %u failed", level);
     return TW_OK;

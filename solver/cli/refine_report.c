@@ -71,10 +71,12 @@ static void json_frame(const refine_args *a, const refine_frame_report *f)
     json_num(r->negative_energy);
     printf(", \"seconds\": %.6f, \"solver_seconds\": %.6f, \"t_columns\": %.6f, "
            "\"t_rank\": %.6f, \"t_solve\": %.6f, \"mem_bytes\": %zu,\n    \"columns_built\": "
-           "%llu, \"column_seconds\": %.6f, \"blocks_read\": %llu, \"blocks_total\": %llu, "
+           "%llu, \"columns_reused\": %llu, \"column_seconds\": %.6f, \"blocks_read\": %llu, "
+           "\"blocks_total\": %llu, "
            "\"bytes_compressed\": %llu, \"bytes_decoded\": %llu", f->seconds, r->seconds,
            r->t_columns, r->t_rank, r->t_solve, r->mem_bytes,
-           (unsigned long long)f->cols.columns, f->cols.seconds,
+           (unsigned long long)f->cols.columns, (unsigned long long)f->cols.columns_reused,
+           f->cols.seconds,
            (unsigned long long)f->cols.blocks_read, (unsigned long long)f->cols.blocks_total,
            (unsigned long long)f->cols.bytes_compressed,
            (unsigned long long)f->cols.bytes_decoded);

@@ -64,6 +64,9 @@ struct tw_colsrc {
     uint32_t *ridx;          /* Haar path: light indices of the rows' nonzeros (owned) */
     double *rval;            /* Haar path: their values (owned) */
     size_t nblocks;          /* blocks in the tensor */
+    double **kept;           /* tensor path: faces·n2 built columns (count doubles each) or
+                                NULL, kept while kept_bytes stays within d.cap_bytes (owned) */
+    size_t kept_bytes;       /* bytes held by kept */
     tw_colsrc_stats st;      /* counters */
 };
 
@@ -174,6 +177,9 @@ const tw_system_desc *tw_colsrc_desc(const tw_colsrc *cs)
 void tw_colsrc_destroy(tw_colsrc *cs)
 {
     if (!cs) return;
+    if (cs->kept)
+        for (size_t c = 0; c < (size_t)cs->faces * cs->n2; c++) free(cs->kept[c]);
+    free(cs->kept);
     tw_family_destroy(cs->haar);
     free(cs->row_of);
     free(cs->col_of);
@@ -818,6 +824,71 @@ static int pos_cmp(const void *pa, const void *pb)
     return (a > b) - (a < b);
 }
 
+/* Builds the tensor path's columns of the n indices j into cols (sorted by face index for
+ * the block walk). */
+static tw_result tensor_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
+                                tw_error *err)
+{
+    size_t *pos = malloc(n * sizeof *pos);
+    if (!pos) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
+    for (size_t p = 0; p < n; p++) pos[p] = p;
+    /* qsort is not reentrant with a context; callers do not build columns concurrently
+     * on one process-wide sort, so the statics are set under a critical section */
+#pragma omp critical(tw_colsrc_sort)
+    {
+        sort_j = j;
+        sort_n2 = cs->n2;
+        qsort(pos, n, sizeof *pos, pos_cmp);
+    }
+    tw_result r = tensor_batch(cs, j, pos, n, cols, err);
+    free(pos);
+    return r;
+}
+
+/* Tensor path with the cache of built columns: copies the kept ones, builds the others in
+ * one batch and keeps them while the cache fits d.cap_bytes. */
+static tw_result tensor_columns_cached(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
+                                       tw_error *err)
+{
+    size_t count = cs->d.obs->count, bytes = count * sizeof(double);
+    if (!cs->kept && !(cs->kept = calloc((size_t)cs->faces * cs->n2, sizeof *cs->kept)))
+        return tensor_columns(cs, j, n, cols, err);
+    uint32_t *miss = malloc(n * sizeof *miss);
+    size_t *at = malloc(n * sizeof *at);
+    size_t nm = 0;
+    if (!miss || !at) {
+        free(miss), free(at);
+        return tensor_columns(cs, j, n, cols, err);
+    }
+    for (size_t p = 0; p < n; p++) {
+        if (cs->kept[j[p]]) {
+            memcpy(cols + p * count, cs->kept[j[p]], bytes);
+            cs->st.columns_reused++;
+        } else {
+            miss[nm] = j[p];
+            at[nm++] = p;
+        }
+    }
+    tw_result r = TW_OK;
+    if (nm) {
+        double *built = malloc(nm * bytes + 1);
+        r = built ? tensor_columns(cs, miss, nm, built, err)
+                  : tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory for %zu "
+                                 "columns of %zu observations", nm, count);
+        for (size_t q = 0; r == TW_OK && q < nm; q++) {
+            memcpy(cols + at[q] * count, built + q * count, bytes);
+            if (cs->kept[miss[q]] || cs->kept_bytes + bytes > cs->d.cap_bytes) continue;
+            if ((cs->kept[miss[q]] = malloc(bytes + 1))) {
+                memcpy(cs->kept[miss[q]], built + q * count, bytes);
+                cs->kept_bytes += bytes;
+            }
+        }
+        free(built);
+    }
+    free(miss), free(at);
+    return r;
+}
+
 tw_result tw_colsrc_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
                             tw_error *err)
 {
@@ -828,24 +899,8 @@ tw_result tw_colsrc_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
                                 "columns: light index %u >= %zu (faces·N²)", j[p], limit);
     if (n == 0) return TW_OK;
-    tw_result r;
-    if (!cs->d.tensor) {
-        r = haar_columns(cs, j, n, cols, err);
-    } else {
-        size_t *pos = malloc(n * sizeof *pos);
-        if (!pos) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
-        for (size_t p = 0; p < n; p++) pos[p] = p;
-        /* qsort is not reentrant with a context; callers do not build columns concurrently
-         * on one process-wide sort, so the statics are set under a critical section */
-#pragma omp critical(tw_colsrc_sort)
-        {
-            sort_j = j;
-            sort_n2 = cs->n2;
-            qsort(pos, n, sizeof *pos, pos_cmp);
-        }
-        r = tensor_batch(cs, j, pos, n, cols, err);
-        free(pos);
-    }
+    tw_result r = cs->d.tensor ? tensor_columns_cached(cs, j, n, cols, err)
+                               : haar_columns(cs, j, n, cols, err);
     if (r == TW_OK) {
         cs->st.columns += n;
         cs->st.seconds += tw_now_seconds() - t0;

@@ -57,6 +57,7 @@ typedef struct tw_colsrc tw_colsrc;
 /* What the column builder has done so far. */
 typedef struct tw_colsrc_stats {
     uint64_t columns;              /* columns built */
+    uint64_t columns_reused;       /* of which served from the cache of built columns */
     double seconds;                /* time spent building them */
     uint64_t blocks_read;          /* tensor blocks decoded (each counted once) */
     uint64_t bytes_compressed;     /* compressed bytes of those blocks */
@@ -71,7 +72,10 @@ tw_result tw_colsrc_create(const tw_system_desc *d, tw_colsrc **out, tw_error *e
 
 /* Fills cols[c·count + x] = M_x,j[c] for the n light indices j[0..n) (domain-wide), count =
  * d->obs->count; decodes only the tensor blocks whose slot-2 (level, type) those indices
- * have.  TW_ERR_INVALID_ARGUMENT names an index ≥ faces·N². */
+ * have.  Tensor path: every column built is kept (up to d->cap_bytes of columns, first come)
+ * and served again without touching the tensor, so the frames of a sequence, whose
+ * observations share their (vertex, view) pairs, compute each column once.
+ * TW_ERR_INVALID_ARGUMENT names an index ≥ faces·N². */
 tw_result tw_colsrc_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *cols,
                             tw_error *err);
 
