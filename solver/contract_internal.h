@@ -21,6 +21,17 @@ struct tw_tensor;
  * 32-byte load for the vector kernel. */
 #define TW_M_CELL 4
 
+/* What a contraction reads from the tensor file: the stored blocks its selections name, each
+ * counted once however many passes read it, with their sizes from tw_tensor_block_info_at.
+ * Computed from the selections, so it is what the contraction needs whatever the tensor
+ * handle has cached. */
+typedef struct tw_contract_reads {
+    uint64_t blocks;         /* distinct stored blocks the contraction decodes */
+    uint64_t blocks_total;   /* stored blocks in the file */
+    uint64_t stored_bytes;   /* their bytes in the file (compressed streams) */
+    uint64_t decoded_bytes;  /* their bytes once decoded */
+} tw_contract_reads;
+
 typedef struct tw_contracted {
     unsigned faces;       /* faces of the domain */
     unsigned level;       /* L */
@@ -35,6 +46,7 @@ typedef struct tw_contracted {
     uint64_t used;        /* entries that contributed */
     unsigned passes;      /* passes over the tensor (face groups) */
     double seconds;       /* contraction wall time */
+    tw_contract_reads reads; /* the blocks the contraction read */
 } tw_contracted;
 
 /* Contracts `light` (coefficients in the tensor's F2) with tensor t for the index sets used
@@ -46,6 +58,13 @@ typedef struct tw_contracted {
 tw_result tw_contract_light(struct tw_tensor *t, const tw_light *light, const tw_csr *v,
                             const tw_csr *rho, double eps, size_t cap_bytes,
                             tw_contracted *out, tw_error *err);
+
+/* Fills *out with the blocks tw_contract_light would read for these index sets, light and cap
+ * (the same face groups and selections) without decoding any; fails as tw_contract_light
+ * does on a level mismatch or a face over the cap. */
+tw_result tw_contract_plan_reads(struct tw_tensor *t, const tw_light *light, const tw_csr *v,
+                                 const tw_csr *rho, size_t cap_bytes, tw_contract_reads *out,
+                                 tw_error *err);
 
 /* Frees the contraction; NULL or zeroed is fine. */
 void tw_contracted_free(tw_contracted *m);

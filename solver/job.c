@@ -130,6 +130,11 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
                                   q->plan_rho ? q->plan_rho : q->rho, q->eps, q->cap_bytes, cp,
                                   err);
         plan.tensor = cp;
+        if (r == TW_OK && (cp != &con || q->plan_v || q->plan_rho))
+            r = tw_contract_plan_reads(q->tensor, &light, q->v, q->rho, q->cap_bytes, &st->reads,
+                                       err);
+        else
+            st->reads = cp->reads;
         st->tensor_visited = cp->visited;
         st->tensor_used = cp->used;
         st->m_rows = cp->rows;

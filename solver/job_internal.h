@@ -53,6 +53,9 @@ typedef struct tw_render_stats {
     uint64_t tensor_used;         /* of which contributed */
     size_t m_rows, m_cols;        /* size of the contracted M per face */
     unsigned passes;              /* passes over the tensor */
+    tw_contract_reads reads;      /* tensor path: the blocks a contraction of this request's
+                                     own V and ρ̃ sets reads (also when a shared contraction
+                                     built for supersets was reused) */
 } tw_render_stats;
 
 /* Checks that a tensor fits a scene: same L, F1 = V family, F3 = ρ̃ family (filters compared);

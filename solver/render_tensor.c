@@ -75,6 +75,97 @@ static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, 
     sel->type_mask[s] = mask;
 }
 
+/* Marks in ul (n2 bytes) the face indices whose light coefficient is nonzero on some face of
+ * [f0, f1), and narrows *sel to the blocks that can meet the used V (uv), light and ρ̃ (ur)
+ * sets of that group of faces; returns 1 when the selection can take any block. */
+static int group_select(const tw_light *light, unsigned f0, unsigned f1, const uint8_t *uv,
+                        const uint8_t *ur, uint8_t *ul, size_t n2, unsigned L,
+                        tw_tensor_select *sel)
+{
+    memset(ul, 0, n2);
+    for (unsigned f = f0; f < f1; f++)
+        for (size_t b = 0; b < n2; b++) {
+            const double *c = light->coef + 3 * (f * n2 + b);
+            if (c[0] != 0 || c[1] != 0 || c[2] != 0) ul[b] = 1;
+        }
+    tw_tensor_select_all(sel);
+    narrow_slot(sel, 0, uv, n2, L);
+    narrow_slot(sel, 1, ul, n2, L);
+    narrow_slot(sel, 2, ur, n2, L);
+    return sel->type_mask[0] && sel->type_mask[1] && sel->type_mask[2];
+}
+
+/* Returns the faces per pass: as many as fit cap_bytes at per_face bytes each (≥ 1). */
+static unsigned face_group(size_t per_face, size_t cap_bytes, unsigned faces)
+{
+    size_t group = per_face ? cap_bytes / per_face : faces;
+    if (group < 1) group = 1;
+    return group > faces ? faces : (unsigned)group;
+}
+
+/* Fills *out from the blocks marked in marks (tw_tensor_block_count entries). */
+static tw_result reads_sum(const tw_tensor *t, const uint8_t *marks, tw_contract_reads *out,
+                           tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    out->blocks_total = tw_tensor_block_count(t);
+    for (size_t b = 0; b < out->blocks_total; b++) {
+        if (!marks[b]) continue;
+        tw_tensor_block_info bi;
+        tw_result r = tw_tensor_block_info_at(t, b, &bi);
+        if (r != TW_OK) return tw_error_set(err, r, "contract: block %zu: no block info", b);
+        out->blocks++;
+        out->stored_bytes += bi.stored_bytes;
+        out->decoded_bytes += bi.decoded_bytes;
+    }
+    return TW_OK;
+}
+
+/* The index sets of a contraction: face indices used by V (uv) and ρ̃ (ur), their counts, and
+ * a light scratch (ul), each n2 bytes (owned; contract_sets_free). */
+typedef struct contract_sets {
+    uint8_t *uv, *ur, *ul;
+    size_t rows, cols;
+} contract_sets;
+
+/* Frees the sets. */
+static void contract_sets_free(contract_sets *u)
+{
+    free(u->uv);
+    free(u->ur);
+    free(u->ul);
+}
+
+/* Marks the face indices v and rho use; TW_ERR_OUT_OF_MEMORY when the sets cannot be made. */
+static tw_result contract_sets_make(const tw_csr *v, const tw_csr *rho, size_t n2,
+                                    contract_sets *u, tw_error *err)
+{
+    memset(u, 0, sizeof *u);
+    u->uv = calloc(n2, 1), u->ur = calloc(n2, 1), u->ul = calloc(n2, 1);
+    if (!u->uv || !u->ur || !u->ul) {
+        contract_sets_free(u);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory");
+    }
+    mark_used(v, n2, u->uv);
+    mark_used(rho, n2, u->ur);
+    for (size_t b = 0; b < n2; b++) {
+        u->rows += u->uv[b];
+        u->cols += u->ur[b];
+    }
+    return TW_OK;
+}
+
+/* TW_ERR_OUT_OF_MEMORY naming the size when one face of M exceeds the cap, else TW_OK. */
+static tw_result check_cap(const contract_sets *u, size_t cap_bytes, tw_error *err)
+{
+    size_t per_face = u->rows * u->cols * TW_M_CELL * sizeof(double);
+    if (per_face <= cap_bytes) return TW_OK;
+    return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
+                        "contract: M for one face needs %zu bytes (%zu × %zu × RGB+pad) over the "
+                        "cap of %zu; lower the V/ρ budgets", per_face, u->rows, u->cols,
+                        cap_bytes);
+}
+
 tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v,
                             const tw_csr *rho, double eps, size_t cap_bytes,
                             tw_contracted *out, tw_error *err)
@@ -90,28 +181,22 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
     out->faces = faces;
     out->level = L;
     out->n2 = n2;
+    contract_sets u;
+    tw_result r = contract_sets_make(v, rho, n2, &u, err);
+    if (r != TW_OK) return r;
     out->row_of = malloc(n2 * sizeof *out->row_of);
     out->col_of = malloc(n2 * sizeof *out->col_of);
-    uint8_t *uv = calloc(n2, 1), *ur = calloc(n2, 1), *ul = calloc(n2, 1);
-    tw_result r = TW_OK;
-    if (!out->row_of || !out->col_of || !uv || !ur || !ul) {
+    uint8_t *marks = calloc(tw_tensor_block_count(t) + 1, 1);
+    if (!out->row_of || !out->col_of || !marks) {
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory");
         goto done;
     }
-    mark_used(v, n2, uv);
-    mark_used(rho, n2, ur);
     for (size_t b = 0; b < n2; b++) {
-        out->row_of[b] = uv[b] ? (int32_t)out->rows++ : -1;
-        out->col_of[b] = ur[b] ? (int32_t)out->cols++ : -1;
+        out->row_of[b] = u.uv[b] ? (int32_t)out->rows++ : -1;
+        out->col_of[b] = u.ur[b] ? (int32_t)out->cols++ : -1;
     }
+    if ((r = check_cap(&u, cap_bytes, err)) != TW_OK) goto done;
     size_t per_face = out->rows * out->cols * TW_M_CELL * sizeof(double);
-    if (per_face > cap_bytes) {
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
-                         "contract: M for one face needs %zu bytes (%zu × %zu × RGB+pad) over the "
-                         "cap of %zu; lower the V/ρ budgets", per_face, out->rows, out->cols,
-                         cap_bytes);
-        goto done;
-    }
     /* 64-byte aligned, so no 32-byte cell straddles a cache line */
     size_t mbytes = per_face ? faces * per_face : sizeof(double);
     void *mem = NULL;
@@ -122,25 +207,15 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
                          faces * per_face);
         goto done;
     }
-    if (per_face == 0) goto done;
-    unsigned group = (unsigned)(cap_bytes / per_face);
-    if (group > faces) group = faces;
+    if (per_face == 0) goto sum;
+    unsigned group = face_group(per_face, cap_bytes, faces);
     for (unsigned f0 = 0; f0 < faces; f0 += group) {
         unsigned f1 = f0 + group < faces ? f0 + group : faces;
-        memset(ul, 0, n2);
-        for (unsigned f = f0; f < f1; f++)
-            for (size_t b = 0; b < n2; b++) {
-                const double *c = light->coef + 3 * (f * n2 + b);
-                if (c[0] != 0 || c[1] != 0 || c[2] != 0) ul[b] = 1;
-            }
         tw_tensor_select sel;
-        tw_tensor_select_all(&sel);
-        narrow_slot(&sel, 0, uv, n2, L);
-        narrow_slot(&sel, 1, ul, n2, L);
-        narrow_slot(&sel, 2, ur, n2, L);
-        contract_ctx ctx = {out, light->coef, ul, f0, f1,
+        contract_ctx ctx = {out, light->coef, u.ul, f0, f1,
                             out->m + (size_t)f0 * out->rows * out->cols * TW_M_CELL, 0, 0, eps};
-        if (sel.type_mask[0] && sel.type_mask[1] && sel.type_mask[2]) {
+        if (group_select(light, f0, f1, u.uv, u.ur, u.ul, n2, L, &sel)) {
+            tw_tensor_select_blocks(t, &sel, TW_FOREACH_ALL, marks);
             r = tw_tensor_foreach(t, &sel, TW_FOREACH_ALL, contract_visit, &ctx, err);
             if (r != TW_OK) goto done;
         }
@@ -148,12 +223,46 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
         out->used += ctx.used;
         out->passes++;
     }
+sum:
+    r = reads_sum(t, marks, &out->reads, err);
 done:
-    free(uv);
-    free(ur);
-    free(ul);
+    contract_sets_free(&u);
+    free(marks);
     if (r != TW_OK) tw_contracted_free(out);
     else out->seconds = tw_now_seconds() - t0;
+    return r;
+}
+
+tw_result tw_contract_plan_reads(tw_tensor *t, const tw_light *light, const tw_csr *v,
+                                 const tw_csr *rho, size_t cap_bytes, tw_contract_reads *out,
+                                 tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    unsigned L = light->dom.level, faces = light->faces;
+    size_t n2 = (size_t)light->side * light->side;
+    if (tw_tensor_levels(t) != L)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "tensor has L = %u but the scene and light have L = %u",
+                            tw_tensor_levels(t), L);
+    contract_sets u;
+    tw_result r = contract_sets_make(v, rho, n2, &u, err);
+    if (r != TW_OK) return r;
+    uint8_t *marks = calloc(tw_tensor_block_count(t) + 1, 1);
+    if (!marks) r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory");
+    if (r == TW_OK) r = check_cap(&u, cap_bytes, err);
+    size_t per_face = u.rows * u.cols * TW_M_CELL * sizeof(double);
+    if (r == TW_OK && per_face) {
+        unsigned group = face_group(per_face, cap_bytes, faces);
+        for (unsigned f0 = 0; f0 < faces; f0 += group) {
+            unsigned f1 = f0 + group < faces ? f0 + group : faces;
+            tw_tensor_select sel;
+            if (group_select(light, f0, f1, u.uv, u.ur, u.ul, n2, L, &sel))
+                tw_tensor_select_blocks(t, &sel, TW_FOREACH_ALL, marks);
+        }
+    }
+    if (r == TW_OK) r = reads_sum(t, marks, out, err);
+    contract_sets_free(&u);
+    free(marks);
     return r;
 }
 

@@ -223,6 +223,46 @@ int main(void)
         CHECK(furnace_rows == 2, "bench: %d unbudgeted rows", furnace_rows);
     }
     free(s1);
+    /* two rows of one (light budget, ε) group with the same selection (V budget 0 twice):
+     * each reports the blocks its own contraction needs, not what the first row left in the
+     * handle's cache, so both carry the same nonzero counts; the compressed bytes are a part
+     * of the file.  Fields: 22 blocks_read, 23 blocks_total, 24 bytes_compressed,
+     * 25 bytes_decompressed, 26 tensor_bytes. */
+    snprintf(cmd, sizeof cmd, "%s bench -q --light %s --run %s/s.tws:%s/h.twt --budget-v 0,0 "
+             "--min-seconds 0 --csv %s/b2.csv", tw_solve, p2, dir, dir, dir);
+    CHECK(run(cmd) == 0, "bench ran: %s", cmd);
+    snprintf(a, sizeof a, "%s/b2.csv", dir);
+    s1 = (char *)th_slurp(a, NULL);
+    {
+        unsigned long long got[2][5] = {{0}};
+        int nrow = -1;
+        for (char *line = s1 ? strtok(s1, "\n") : NULL; line; line = strtok(NULL, "\n"), nrow++) {
+            char *f[32];
+            int nf = 0;
+            for (char *c = line; nf < 32;) {
+                f[nf++] = c;
+                c = strchr(c, ',');
+                if (!c) break;
+                *c++ = 0;
+            }
+            if (nrow < 0) {
+                CHECK(nf == 29 && !strcmp(f[22], "blocks_read") && !strcmp(f[24], "bytes_compressed") &&
+                      !strcmp(f[25], "bytes_decompressed") && !strcmp(f[26], "tensor_bytes"),
+                      "bench CSV header names the read columns (%d fields)", nf);
+                continue;
+            }
+            if (nrow < 2 && nf == 29)
+                for (int k = 0; k < 5; k++) got[nrow][k] = strtoull(f[22 + k], NULL, 10);
+        }
+        CHECK(nrow == 2, "bench: two rows for --budget-v 0,0 (%d)", nrow);
+        for (int k = 0; k < 4; k++)
+            CHECK(got[0][k] > 0 && got[0][k] == got[1][k], "bench: same selection, same reads "
+                  "(field %d: %llu and %llu)", 22 + k, got[0][k], got[1][k]);
+        CHECK(got[0][0] <= got[0][1], "bench: %llu of %llu blocks read", got[0][0], got[0][1]);
+        CHECK(got[0][2] <= got[0][4], "bench: compressed bytes %llu within the file (%llu)",
+              got[0][2], got[0][4]);
+    }
+    free(s1);
     snprintf(a, sizeof a, "%s/b.svg", dir);
     s1 = (char *)th_slurp(a, NULL);
     CHECK(s1 && !strncmp(s1, "<?xml", 5) && strstr(s1, "</svg>") && strstr(s1, "<polyline"),

@@ -376,3 +376,49 @@ tw_result tw_tensor_foreach(tw_tensor *t, const tw_tensor_select *sel, int mode,
 {
     return tw_tensor_foreach_progress(t, sel, mode, fn, user, NULL, NULL, err);
 }
+
+/* Marks the stored 1D factor blocks a separable 2D factor (types ty, levels lv per slot) is
+ * expanded from: one per permutation the symmetry allows, as tw_ti_expanded reads them. */
+static void tw_ti_mark_factor(const tw_tensor *t, const unsigned ty[3], const unsigned lv[3],
+                              uint8_t *marks)
+{
+    int grp[6], ng = tw_ti_group(t->sym, grp);
+    for (int g = 0; g < ng; g++) {
+        const int *p = tw_ti_perm[grp[g]];
+        tw_tensor_block_key k = {1, {0, 0, 0}, {0, 0, 0}};
+        for (int s = 0; s < 3; s++) {
+            k.type[s] = (uint8_t)ty[p[s]];
+            k.level[s] = (uint8_t)lv[p[s]];
+        }
+        const tw_tblock *blk = tw_tensor_block_by_packed(t, tw_tensor_block_key_pack(&k));
+        if (blk && blk->entries) marks[blk - t->blocks] = 1;
+    }
+}
+
+/* Marks the stored blocks tw_tensor_foreach(t, sel, mode) decodes; see tensor.h. */
+void tw_tensor_select_blocks(const tw_tensor *t, const tw_tensor_select *sel, int mode,
+                             uint8_t *marks)
+{
+    tw_tensor_select all;
+    if (!sel) {
+        tw_tensor_select_all(&all);
+        sel = &all;
+    }
+    if (t->form == TW_TENSOR_MATERIALIZED) {
+        int grp[6], use[6];
+        int ng = mode == TW_FOREACH_ALL ? tw_ti_group(t->sym, grp) : (grp[0] = 0, 1);
+        for (size_t b = 0; b < t->nblocks; b++)
+            if (t->blocks[b].entries && tw_ti_block_use(&t->blocks[b], sel, ng, grp, use))
+                marks[b] = 1;
+        return;
+    }
+    unsigned ncombo = 1 + 3 * t->L;
+    for (unsigned c = 0; c < ncombo * ncombo * ncombo; c++) {
+        unsigned cc[3] = {c / (ncombo * ncombo), c / ncombo % ncombo, c % ncombo};
+        unsigned ty[3], lv[3], vty[3], uty[3];
+        tw_ti_combo(cc, ty, lv, vty, uty);
+        if (!tw_ti_selected(sel, ty, lv)) continue;
+        tw_ti_mark_factor(t, vty, lv, marks);
+        tw_ti_mark_factor(t, uty, lv, marks);
+    }
+}

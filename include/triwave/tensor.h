@@ -260,6 +260,16 @@ TW_API tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select
  * load, lookup that misses the chunk cache, and iteration adds what it decoded. */
 TW_API uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t);
 
+/* Sets marks[b] = 1 (b < tw_tensor_block_count; other marks are left as they are) for every
+ * stored block with entries that tw_tensor_foreach(t, sel, mode, ...) decodes (sel NULL =
+ * all): for the materialized form the 2D blocks the selection takes under some permutation
+ * the mode visits, for the separable form the 1D factor blocks of every selected 2D block.
+ * Computed from the selection alone, whatever the handle's caches already hold; calls
+ * accumulate, so a union of selections marks each block once.  Sizes per block:
+ * tw_tensor_block_info_at (stored_bytes, decoded_bytes). */
+TW_API void tw_tensor_select_blocks(const tw_tensor *t, const tw_tensor_select *sel, int mode,
+                                    uint8_t *marks);
+
 /* Checks the container (tw_container_verify) and the tensor invariants of every block:
  * indices in range, inside the key's blocks, sorted, unique, canonical; values finite and
  * nonzero; entry counts matching the index. */

@@ -11,6 +11,7 @@
 
 #include "format/common/atomic_internal.h"
 #include "format/common/cli_internal.h"
+#include "format/common/error_internal.h"
 #include "solver/cli/bench_plot_internal.h"
 #include "solver/cli/commands_internal.h"
 #include "solver/cli/reference_run_internal.h"
@@ -188,16 +189,18 @@ static int write_csv(const char *path, const bench_row *rows, size_t n, tw_error
     fprintf(af.fp, "mesh,light,label,path,family_v,family_l,family_rho,level,budget_v,"
                    "budget_rho,budget_l,eps,vertices,mean_nnz_v,mean_nnz_rho,light_kept,"
                    "setup_s,eval_s,us_per_vertex,cpu_us_per_vertex,mevals_per_s_per_core,rel_rms,"
-                   "bytes_decompressed,tensor_bytes,threads,mean_cells\n");
+                   "blocks_read,blocks_total,bytes_compressed,bytes_decompressed,tensor_bytes,"
+                   "threads,mean_cells\n");
     for (size_t i = 0; i < n; i++) {
         const bench_row *r = &rows[i];
         fprintf(af.fp, "%s,%s,%s,%s,%s,%s,%s,%u,%ld,%ld,%ld,%g,%zu,%.2f,%.2f,%zu,%.6f,%.6f,"
-                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%u,%.1f\n", r->mesh, r->light, r->label, r->path,
-                r->fv, r->fl, r->fr, r->level, r->bv, r->br, r->bl, r->eps, r->vertices,
-                r->nnz_v, r->nnz_rho, r->light_kept, r->setup_s, r->eval_s, r->us_per_vertex, r->cpu_us,
-                r->cpu_us > 0 ? 1.0 / r->cpu_us : 0.0, r->err,
-                (unsigned long long)r->bytes_dec, (unsigned long long)r->tensor_bytes,
-                r->threads, r->cells);
+                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%llu,%llu,%llu,%u,%.1f\n", r->mesh, r->light,
+                r->label, r->path, r->fv, r->fl, r->fr, r->level, r->bv, r->br, r->bl, r->eps,
+                r->vertices, r->nnz_v, r->nnz_rho, r->light_kept, r->setup_s, r->eval_s,
+                r->us_per_vertex, r->cpu_us, r->cpu_us > 0 ? 1.0 / r->cpu_us : 0.0, r->err,
+                (unsigned long long)r->blocks, (unsigned long long)r->blocks_total,
+                (unsigned long long)r->bytes_comp, (unsigned long long)r->bytes_dec,
+                (unsigned long long)r->tensor_bytes, r->threads, r->cells);
     }
     return tw_atomic_commit(&af, err) == TW_OK ? 0 : -1;
 }
@@ -230,191 +233,285 @@ int twsolve_cmd_bench(int argc, char **argv)
     return rc;
 }
 
+/* The sweep's state: the flags, the rows measured so far and the cached references. */
+typedef struct bench_sweep {
+    const bench_args *a;
+    unsigned threads;                    /* worker threads */
+    bench_row *rows;                     /* cap rows */
+    size_t nrows, cap;
+    bench_ref refs[BENCH_MAX_RUNS * BENCH_MAX_LIGHTS];
+    size_t nrefs;
+} bench_sweep;
+
+/* One opened run: scene, tensor (NULL: Haar path), its full V and ρ̃ rows, and names. */
+typedef struct bench_open {
+    const bench_run *run;
+    tw_scene *scene;
+    tw_tensor *tensor;
+    tw_scene_info info;
+    tw_csr v0, r0;       /* every stored coefficient */
+    size_t nv;           /* vertices */
+    const char *fl;      /* light family name */
+    char label[200];     /* "V/L/ρ̃ families", " (tree)" for the Haar path */
+} bench_open;
+
+/* One light of a run: its texels, the reference and the largest budgeted rows. */
+typedef struct bench_lit {
+    size_t li;           /* light number */
+    const double *ref;   /* reference RGB (borrowed from the sweep's cache) */
+    float *tex;          /* light texels (owned) */
+    double *rgb;         /* render output, 3·vertices (owned) */
+    tw_csr vmax, rmax;   /* tensor path: rows at the largest V and ρ̃ budgets (owned) */
+} bench_lit;
+
+/* Opens run->scene (and its tensor) and loads every V and ρ̃ row into *o; 0 or -1 with err. */
+static int bench_open_run(const bench_run *run, bench_open *o, tw_error *err)
+{
+    *o = (bench_open){.run = run, .info = {.size = sizeof o->info}};
+    if (tw_scene_open(run->scene, &o->scene, err) != TW_OK ||
+        tw_scene_get_info(o->scene, &o->info) != TW_OK)
+        return -1;
+    if (run->tensor && tw_tensor_open(run->tensor, NULL, &o->tensor, err) != TW_OK) return -1;
+    if (tw_scene_load_all(o->scene, TW_SCENE_V, &o->v0, err) != TW_OK ||
+        tw_scene_load_all(o->scene, TW_SCENE_RHO, &o->r0, err) != TW_OK)
+        return -1;
+    o->nv = (size_t)o->info.vertex_count;
+    o->fl = o->tensor ? tw_family_name(tw_tensor_family(o->tensor, 1)) : "haar";
+    snprintf(o->label, sizeof o->label, "%.60s/%.60s/%.60s%s", o->info.family_v, o->fl,
+             o->info.family_rho, o->tensor ? "" : " (tree)");
+    return 0;
+}
+
+/* Releases what bench_open_run opened and loaded. */
+static void bench_close_run(bench_open *o)
+{
+    tw_csr_free(&o->v0);
+    tw_csr_free(&o->r0);
+    tw_tensor_release(o->tensor);
+    tw_scene_release(o->scene);
+}
+
+/* Returns the reference of run o under light li, computed on first use and cached per mesh
+ * identity (source, vertices, L_ref, BRDF, eye, seed, rays) and light; NULL with err. */
+static const double *bench_reference(bench_sweep *sw, const bench_open *o, size_t li,
+                                     tw_error *err)
+{
+    const bench_args *a = sw->a;
+    const tw_scene_info *in = &o->info;
+    char key[768];
+    snprintf(key, sizeof key, "%s|%zu|%u|%s|%.9g,%.9g,%.9g|%llu|%u", in->source, o->nv,
+             in->reference_level, in->brdf.spec, in->eye[0], in->eye[1], in->eye[2],
+             (unsigned long long)in->seed, in->rays_per_texel);
+    for (size_t k = 0; k < sw->nrefs; k++)
+        if (sw->refs[k].light == li && !strcmp(sw->refs[k].key, key)) return sw->refs[k].rgb;
+    double secs = 0, *ref = calloc(3 * (o->nv ? o->nv : 1), sizeof *ref);
+    if (!ref) {
+        tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the reference");
+        return NULL;
+    }
+    tw_ref_run rq = {.light = a->light[li], .clamp_negative = a->clamp, .sub = (unsigned)a->ref_sub,
+                     .stride = (size_t)a->stride, .threads = sw->threads, .quiet = a->quiet};
+    if (tw_ref_run_scene(o->scene, in, o->run->scene, &rq, ref, &secs, err) != TW_OK) {
+        free(ref);
+        return NULL;
+    }
+    if (!a->quiet)
+        fprintf(stderr, "twsolve bench: reference %s under %s: %.2f s (%zu vertices)\n",
+                base_name(o->run->scene), base_name(a->light[li]), secs,
+                (o->nv + (size_t)a->stride - 1) / (size_t)a->stride);
+    bench_ref *r = &sw->refs[sw->nrefs++];
+    r->light = li;
+    snprintf(r->key, sizeof r->key, "%s", key);
+    r->rgb = ref;
+    return ref;
+}
+
+/* Returns the largest of n budgets, 0 (= all stored) when any is 0. */
+static long budget_max(const long *b, size_t n)
+{
+    long m = 1;
+    for (size_t k = 0; k < n; k++) {
+        if (b[k] == 0) return 0;
+        if (b[k] > m) m = b[k];
+    }
+    return m;
+}
+
+/* Frees a light's buffers. */
+static void bench_lit_free(bench_lit *l)
+{
+    tw_csr_free(&l->vmax);
+    tw_csr_free(&l->rmax);
+    free(l->rgb);
+    free(l->tex);
+}
+
+/* Prepares light li of run o: reference, texels, output buffer and, for the tensor path, the
+ * rows at the largest budgets the shared contraction is built for; 0 or -1 with err. */
+static int bench_lit_open(bench_sweep *sw, const bench_open *o, size_t li, bench_lit *l,
+                          tw_error *err)
+{
+    const bench_args *a = sw->a;
+    *l = (bench_lit){.li = li};
+    if (!(l->ref = bench_reference(sw, o, li, err))) return -1;
+    if (tw_light_load_texels(a->light[li], &o->info.domain, a->clamp, &l->tex, err) != TW_OK)
+        return -1;
+    if (!(l->rgb = calloc(3 * (o->nv ? o->nv : 1), sizeof *l->rgb))) {
+        tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the output");
+        return -1;
+    }
+    if (o->tensor &&
+        (tw_csr_truncate(&o->v0, (size_t)budget_max(a->bv, a->nbv), &l->vmax, err) != TW_OK ||
+         tw_csr_truncate(&o->r0, (size_t)budget_max(a->br, a->nbr), &l->rmax, err) != TW_OK))
+        return -1;
+    return 0;
+}
+
+/* Fills row *w from one finished render of run o under light l. */
+static void bench_fill_row(const bench_sweep *sw, const bench_open *o, const bench_lit *l,
+                           const tw_render_request *q, long bv, long br, long bl,
+                           const tw_render_stats *st, bench_row *w)
+{
+    const bench_args *a = sw->a;
+    double n = (double)st->evaluated;
+    *w = (bench_row){.level = o->info.domain.level, .bv = bv, .br = br, .bl = bl, .eps = q->eps,
+                     .vertices = st->evaluated, .light_kept = st->light_kept,
+                     .setup_s = st->setup_seconds, .eval_s = st->eval_seconds,
+                     .threads = sw->threads};
+    snprintf(w->mesh, sizeof w->mesh, "%.127s", base_name(o->info.source));
+    snprintf(w->light, sizeof w->light, "%.127s", base_name(a->light[l->li]));
+    snprintf(w->label, sizeof w->label, "%.199s", o->label);
+    snprintf(w->path, sizeof w->path, "%s", o->tensor ? "tensor" : "haar");
+    snprintf(w->fv, sizeof w->fv, "%.63s", o->info.family_v);
+    snprintf(w->fl, sizeof w->fl, "%.63s", o->fl);
+    snprintf(w->fr, sizeof w->fr, "%.63s", o->info.family_rho);
+    if (n > 0) {
+        w->nnz_v = (double)st->nnz_v / n;
+        w->nnz_rho = (double)st->nnz_rho / n;
+        w->cells = (double)st->cells / n;
+        w->us_per_vertex = 1e6 * st->eval_seconds / n;
+        w->cpu_us = 1e6 * st->eval_cpu_seconds / n;
+    }
+    w->err = tw_relative_rms(l->rgb, l->ref, o->nv, (size_t)a->stride);
+    w->blocks = st->reads.blocks;
+    w->blocks_total = st->reads.blocks_total;
+    w->bytes_comp = st->reads.stored_bytes;
+    w->bytes_dec = st->reads.decoded_bytes;
+    w->tensor_bytes = o->tensor ? bench_file_size(o->run->tensor) : 0;
+}
+
+/* Measures one configuration (budgets bv, br, light budget bl, ε eps) of run o under light
+ * l, sharing the contraction *shared of its (bl, ε) group; appends a row, or reports and
+ * skips a configuration the render refuses.  0, or -1 with err when the rows cannot be cut. */
+static int bench_measure(bench_sweep *sw, const bench_open *o, bench_lit *l, long bv, long br,
+                         long bl, double eps, tw_contracted *shared, tw_error *err)
+{
+    const bench_args *a = sw->a;
+    tw_csr v = {0}, rho = {0};
+    if (tw_csr_truncate(&o->v0, (size_t)bv, &v, err) != TW_OK ||
+        tw_csr_truncate(&o->r0, (size_t)br, &rho, err) != TW_OK) {
+        tw_csr_free(&v);
+        return -1;
+    }
+    int tp = o->tensor != NULL;
+    tw_render_request q = {.path = tp ? TW_PATH_TENSOR : TW_PATH_HAAR, .info = &o->info,
+                           .v = &v, .rho = &rho, .tensor = o->tensor, .texels = l->tex,
+                           .budget_l = (size_t)bl, .eps = tp ? eps : 0,
+                           .cap_bytes = (size_t)a->mem_mb << 20, .stride = 1,
+                           .threads = sw->threads, .min_seconds = a->min_seconds,
+                           .reuse = tp ? shared : NULL, .plan_v = tp ? &l->vmax : NULL,
+                           .plan_rho = tp ? &l->rmax : NULL};
+    tw_render_stats st;
+    tw_error e2;
+    if (tw_render_run(&q, l->rgb, &st, &e2) != TW_OK) {
+        fprintf(stderr, "twsolve bench: %s budgets v %ld rho %ld l %ld: %s (skipped)\n",
+                o->label, bv, br, bl, e2.message);
+    } else {
+        bench_row *w = &sw->rows[sw->nrows++];
+        bench_fill_row(sw, o, l, &q, bv, br, bl, &st, w);
+        if (!a->quiet)
+            fprintf(stderr, "  %-28s %-10s v %4ld rho %4ld l %5ld eps %-7g err %.4f  %.3g CPU "
+                    "us/vertex (wall %.3g)  setup %.2f s\n", o->label, w->light, w->bv, w->br,
+                    w->bl, w->eps, w->err, w->cpu_us, w->us_per_vertex, w->setup_s);
+    }
+    tw_csr_free(&v);
+    tw_csr_free(&rho);
+    return 0;
+}
+
+/* Measures every budget of run o under light li.  M depends on the light, its budget and ε
+ * only, so it is built once per (light budget, ε) for the largest V and ρ̃ budgets and reused
+ * for every smaller one (top-n sets are nested).  0, or -1 with err. */
+static int bench_light(bench_sweep *sw, const bench_open *o, size_t li, tw_error *err)
+{
+    const bench_args *a = sw->a;
+    bench_lit l;
+    int rc = bench_lit_open(sw, o, li, &l, err);
+    for (size_t il = 0; il < a->nbl && !rc; il++)
+        for (size_t ie = 0; ie < (o->tensor ? a->neps : 1) && !rc; ie++) {
+            tw_contracted shared = {0};
+            for (size_t iv = 0; iv < a->nbv && !rc; iv++)
+                for (size_t ir = 0; ir < a->nbr && !rc; ir++)
+                    rc = bench_measure(sw, o, &l, a->bv[iv], a->br[ir], a->bl[il], a->eps[ie],
+                                       &shared, err);
+            tw_contracted_free(&shared);
+        }
+    bench_lit_free(&l);
+    return rc;
+}
+
+/* Measures every light and budget of run ri; 0, or -1 after reporting the failure. */
+static int bench_run_one(bench_sweep *sw, size_t ri)
+{
+    const bench_run *run = &sw->a->run[ri];
+    tw_error err = {0};
+    bench_open o;
+    int rc = bench_open_run(run, &o, &err);
+    for (size_t li = 0; li < sw->a->nlight && !rc; li++) rc = bench_light(sw, &o, li, &err);
+    if (rc)
+        fprintf(stderr, "twsolve bench: %s: %s\n", run->scene,
+                err.message[0] ? err.message : "failed");
+    bench_close_run(&o);
+    return rc;
+}
+
+/* Prints the summary table and writes the requested outputs; 0, or -1 after reporting. */
+static int bench_write_outputs(const bench_sweep *sw)
+{
+    const bench_args *a = sw->a;
+    tw_error err = {0};
+    bench_print_table(stdout, sw->rows, sw->nrows);
+    if ((a->csv && write_csv(a->csv, sw->rows, sw->nrows, &err)) ||
+        (a->table && bench_write_table(a->table, sw->rows, sw->nrows, &err)) ||
+        (a->svg && bench_write_svg(a->svg, sw->rows, sw->nrows, &err))) {
+        fprintf(stderr, "twsolve bench: %s\n", err.message);
+        return -1;
+    }
+    return 0;
+}
+
 /* Runs the sweep described by *args; returns the exit status. */
 static int bench_execute(const bench_args *args)
 {
-    bench_args a = *args;
-    unsigned threads = tw_cli_threads(a.threads);
-    tw_error err;
-    memset(&err, 0, sizeof err);
-    int status = TW_EXIT_FAILURE;
-    size_t cap = (size_t)a.nrun * a.nlight * a.nbv * a.nbr * a.nbl * a.neps;
+    const bench_args *a = args;
+    size_t cap = a->nrun * a->nlight * a->nbv * a->nbr * a->nbl * a->neps;
+    bench_sweep *sw = calloc(1, sizeof *sw);
     bench_row *rows = calloc(cap ? cap : 1, sizeof *rows);
-    bench_ref refs[BENCH_MAX_RUNS * BENCH_MAX_LIGHTS];
-    size_t nrefs = 0, nrows = 0;
-    if (!rows) {
+    if (!sw || !rows) {
         fprintf(stderr, "twsolve bench: out of memory\n");
+        free(sw);
+        free(rows);
         return TW_EXIT_FAILURE;
     }
-    for (size_t ri = 0; ri < a.nrun; ri++) {
-        const bench_run *run = &a.run[ri];
-        tw_scene *scene = NULL;
-        tw_tensor *tensor = NULL;
-        tw_csr v0 = {0}, r0 = {0};
-        tw_scene_info info;
-        memset(&info, 0, sizeof info);
-        info.size = sizeof info;
-        if (tw_scene_open(run->scene, &scene, &err) != TW_OK ||
-            tw_scene_get_info(scene, &info) != TW_OK)
-            goto run_fail;
-        if (run->tensor && tw_tensor_open(run->tensor, NULL, &tensor, &err) != TW_OK)
-            goto run_fail;
-        if (tw_scene_load_all(scene, TW_SCENE_V, &v0, &err) != TW_OK ||
-            tw_scene_load_all(scene, TW_SCENE_RHO, &r0, &err) != TW_OK)
-            goto run_fail;
-        size_t nv = (size_t)info.vertex_count;
-        const char *fl = tensor ? tw_family_name(tw_tensor_family(tensor, 1)) : "haar";
-        char label[200];
-        snprintf(label, sizeof label, "%.60s/%.60s/%.60s%s", info.family_v, fl, info.family_rho,
-                 tensor ? "" : " (tree)");
-        for (size_t li = 0; li < a.nlight; li++) {
-            /* reference, cached per mesh identity and light */
-            char key[768];
-            snprintf(key, sizeof key, "%s|%zu|%u|%s|%.9g,%.9g,%.9g|%llu|%u", info.source, nv,
-                     info.reference_level, info.brdf.spec, info.eye[0], info.eye[1],
-                     info.eye[2], (unsigned long long)info.seed, info.rays_per_texel);
-            double *ref = NULL;
-            for (size_t k = 0; k < nrefs; k++)
-                if (refs[k].light == li && !strcmp(refs[k].key, key)) ref = refs[k].rgb;
-            if (!ref) {
-                double secs = 0;
-                ref = calloc(3 * (nv ? nv : 1), sizeof *ref);
-                if (!ref) goto run_fail;
-                tw_ref_run rq = {.light = a.light[li], .clamp_negative = a.clamp,
-                                 .sub = (unsigned)a.ref_sub, .stride = (size_t)a.stride,
-                                 .threads = threads, .quiet = a.quiet};
-                tw_result rr = tw_ref_run_scene(scene, &info, run->scene, &rq, ref, &secs, &err);
-                if (rr != TW_OK) {
-                    free(ref);
-                    goto run_fail;
-                }
-                if (!a.quiet)
-                    fprintf(stderr, "twsolve bench: reference %s under %s: %.2f s (%zu vertices)\n",
-                            base_name(run->scene), base_name(a.light[li]), secs,
-                            (nv + (size_t)a.stride - 1) / (size_t)a.stride);
-                refs[nrefs].light = li;
-                snprintf(refs[nrefs].key, sizeof refs[nrefs].key, "%s", key);
-                refs[nrefs].rgb = ref;
-                nrefs++;
-            }
-            float *tex = NULL;
-            if (tw_light_load_texels(a.light[li], &info.domain, a.clamp, &tex, &err) != TW_OK)
-                goto run_fail;
-            double *rgb = calloc(3 * (nv ? nv : 1), sizeof *rgb);
-            if (!rgb) {
-                free(tex);
-                goto run_fail;
-            }
-            /* M depends on the light, its budget and ε only: build it once per (l, ε) for
-             * the largest V and ρ budgets and reuse it for every smaller one (top-n sets
-             * are nested) */
-            long maxv = 1, maxr = 1; /* 0 (= all stored) beats every count */
-            for (size_t k = 0; k < a.nbv; k++)
-                if (maxv && (a.bv[k] == 0 || a.bv[k] > maxv)) maxv = a.bv[k];
-            for (size_t k = 0; k < a.nbr; k++)
-                if (maxr && (a.br[k] == 0 || a.br[k] > maxr)) maxr = a.br[k];
-            tw_csr vmax = {0}, rmax = {0};
-            if (tensor && (tw_csr_truncate(&v0, (size_t)maxv, &vmax, &err) != TW_OK ||
-                           tw_csr_truncate(&r0, (size_t)maxr, &rmax, &err) != TW_OK)) {
-                tw_csr_free(&vmax);
-                free(rgb), free(tex);
-                goto run_fail;
-            }
-            for (size_t il = 0; il < a.nbl; il++)
-                for (size_t ie = 0; ie < (tensor ? a.neps : 1); ie++) {
-                    tw_contracted shared;
-                    memset(&shared, 0, sizeof shared);
-                    for (size_t iv = 0; iv < a.nbv; iv++)
-                        for (size_t ir = 0; ir < a.nbr; ir++) {
-                            tw_csr v = {0}, rho = {0};
-                            if (tw_csr_truncate(&v0, (size_t)a.bv[iv], &v, &err) != TW_OK ||
-                                tw_csr_truncate(&r0, (size_t)a.br[ir], &rho, &err) != TW_OK) {
-                                tw_csr_free(&v);
-                                tw_contracted_free(&shared);
-                                tw_csr_free(&vmax), tw_csr_free(&rmax);
-                                free(rgb), free(tex);
-                                goto run_fail;
-                            }
-                            tw_render_request q = {tensor ? TW_PATH_TENSOR : TW_PATH_HAAR,
-                                                   &info, &v, &rho, tensor, tex,
-                                                   (size_t)a.bl[il], 0, tensor ? a.eps[ie] : 0,
-                                                   (size_t)a.mem_mb << 20, 1, threads,
-                                                   a.min_seconds, tensor ? &shared : NULL,
-                                                   tensor ? &vmax : NULL, tensor ? &rmax : NULL};
-                            tw_render_stats st;
-                            uint64_t dec0 = tensor ? tw_tensor_bytes_decompressed(tensor) : 0;
-                            tw_error e2;
-                            if (tw_render_run(&q, rgb, &st, &e2) != TW_OK) {
-                                fprintf(stderr, "twsolve bench: %s budgets v %ld rho %ld l %ld: "
-                                        "%s (skipped)\n", label, a.bv[iv], a.br[ir], a.bl[il],
-                                        e2.message);
-                                tw_csr_free(&v);
-                                tw_csr_free(&rho);
-                                continue;
-                            }
-                            bench_row *row = &rows[nrows++];
-                            snprintf(row->mesh, sizeof row->mesh, "%.127s", base_name(info.source));
-                            snprintf(row->light, sizeof row->light, "%.127s", base_name(a.light[li]));
-                            snprintf(row->label, sizeof row->label, "%.199s", label);
-                            snprintf(row->path, sizeof row->path, "%s", tensor ? "tensor" : "haar");
-                            snprintf(row->fv, sizeof row->fv, "%.63s", info.family_v);
-                            snprintf(row->fl, sizeof row->fl, "%.63s", fl);
-                            snprintf(row->fr, sizeof row->fr, "%.63s", info.family_rho);
-                            row->level = info.domain.level;
-                            row->bv = a.bv[iv], row->br = a.br[ir], row->bl = a.bl[il];
-                            row->eps = q.eps;
-                            row->vertices = st.evaluated;
-                            row->nnz_v = st.evaluated ? (double)st.nnz_v / st.evaluated : 0;
-                            row->nnz_rho = st.evaluated ? (double)st.nnz_rho / st.evaluated : 0;
-                            row->cells = st.evaluated ? (double)st.cells / st.evaluated : 0;
-                            row->light_kept = st.light_kept;
-                            row->setup_s = st.setup_seconds;
-                            row->eval_s = st.eval_seconds;
-                            row->us_per_vertex = st.evaluated ? 1e6 * st.eval_seconds / st.evaluated : 0;
-                            row->cpu_us = st.evaluated ? 1e6 * st.eval_cpu_seconds / st.evaluated : 0;
-                            row->err = tw_relative_rms(rgb, ref, nv, (size_t)a.stride);
-                            row->bytes_dec = tensor ? tw_tensor_bytes_decompressed(tensor) - dec0 : 0;
-                            row->tensor_bytes = tensor ? bench_file_size(run->tensor) : 0;
-                            row->threads = threads;
-                            if (!a.quiet)
-                                fprintf(stderr, "  %-28s %-10s v %4ld rho %4ld l %5ld eps %-7g "
-                                        "err %.4f  %.3g CPU us/vertex (wall %.3g)  setup %.2f s\n",
-                                        label, row->light, row->bv, row->br, row->bl, row->eps,
-                                        row->err, row->cpu_us, row->us_per_vertex, row->setup_s);
-                            tw_csr_free(&v);
-                            tw_csr_free(&rho);
-                        }
-                    tw_contracted_free(&shared);
-                }
-            tw_csr_free(&vmax);
-            tw_csr_free(&rmax);
-            free(rgb);
-            free(tex);
-        }
-        tw_csr_free(&v0);
-        tw_csr_free(&r0);
-        tw_tensor_release(tensor);
-        tw_scene_release(scene);
-        continue;
-    run_fail:
-        fprintf(stderr, "twsolve bench: %s: %s\n", run->scene,
-                err.message[0] ? err.message : "failed");
-        tw_csr_free(&v0);
-        tw_csr_free(&r0);
-        tw_tensor_release(tensor);
-        tw_scene_release(scene);
-        goto out;
-    }
-    bench_print_table(stdout, rows, nrows);
-    if (a.csv && write_csv(a.csv, rows, nrows, &err)) goto fail_msg;
-    if (a.table && bench_write_table(a.table, rows, nrows, &err)) goto fail_msg;
-    if (a.svg && bench_write_svg(a.svg, rows, nrows, &err)) goto fail_msg;
-    status = TW_EXIT_OK;
-    goto out;
-fail_msg:
-    fprintf(stderr, "twsolve bench: %s\n", err.message);
-out:
-    for (size_t k = 0; k < nrefs; k++) free(refs[k].rgb);
+    sw->a = a;
+    sw->threads = tw_cli_threads(a->threads);
+    sw->rows = rows;
+    sw->cap = cap;
+    int rc = 0;
+    for (size_t ri = 0; ri < a->nrun && !rc; ri++) rc = bench_run_one(sw, ri);
+    if (!rc) rc = bench_write_outputs(sw);
+    for (size_t k = 0; k < sw->nrefs; k++) free(sw->refs[k].rgb);
     free(rows);
-    return status;
+    free(sw);
+    return rc ? TW_EXIT_FAILURE : TW_EXIT_OK;
 }

@@ -28,7 +28,11 @@ typedef struct bench_row {
     double cpu_us;         /* CPU microseconds per vertex (summed over threads): what one
                               core spends; robust when other processes load the machine */
     double err;            /* relative RMS error against the reference */
-    uint64_t bytes_dec;    /* tensor bytes decompressed by this configuration */
+    uint64_t blocks;       /* tensor path: stored blocks this configuration's contraction
+                              decodes (computed from its selection, not from a cache) */
+    uint64_t blocks_total; /* stored blocks in the tensor file */
+    uint64_t bytes_comp;   /* their compressed bytes read from the file */
+    uint64_t bytes_dec;    /* their decoded bytes */
     uint64_t tensor_bytes; /* tensor file size */
     unsigned threads;      /* threads of the vertex loop */
 } bench_row;
