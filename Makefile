@@ -59,7 +59,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-examples check-run demo bench asan fuzz install uninstall clean
+.PHONY: all deps check check-examples check-run demo bench bench-results asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -165,6 +165,11 @@ demo: all
 
 bench: all $(BENCH_BIN)
 	@B=$(B) sh scripts/run_bench.sh $(BENCH_BIN)
+
+# the headline numbers of docs/RESULTS.md: median and range over ROUNDS (5) runs, same-run
+# ratios (scripts/bench_repeat.sh; SETS= picks some, e.g. SETS=forward-l6)
+bench-results: all $(BENCH_BIN)
+	@B=$(B) ROUNDS=$${ROUNDS:-5} sh scripts/bench_repeat.sh $(SETS)
 
 asan:
 	$(MAKE) B=build-asan CFLAGS="-O1 -g -fno-omit-frame-pointer" \
