@@ -243,38 +243,68 @@ typedef struct bench_sweep {
     size_t nrefs;
 } bench_sweep;
 
-/* One opened run: scene, tensor (NULL: Haar path), its full V and ρ̃ rows, and names. */
+/* One opened run: scene, tensor (NULL: Haar path), its V and ρ̃ rows cut to every budget
+ * (once: the cut sorts every row, and does not depend on the light), and names. */
 typedef struct bench_open {
     const bench_run *run;
     tw_scene *scene;
     tw_tensor *tensor;
     tw_scene_info info;
-    tw_csr v0, r0;       /* every stored coefficient */
+    tw_csr vb[BENCH_MAX_LIST], rb[BENCH_MAX_LIST]; /* rows at budget bv[i], br[i] */
+    size_t ivmax, irmax; /* the largest budgets (the shared contraction covers their sets) */
     size_t nv;           /* vertices */
     const char *fl;      /* light family name */
     char label[200];     /* "V/L/ρ̃ families", " (tree)" for the Haar path */
 } bench_open;
 
-/* One light of a run: its texels, the reference and the largest budgeted rows. */
+/* One light of a run: its texels, the reference and the output buffer. */
 typedef struct bench_lit {
     size_t li;           /* light number */
     const double *ref;   /* reference RGB (borrowed from the sweep's cache) */
     float *tex;          /* light texels (owned) */
     double *rgb;         /* render output, 3·vertices (owned) */
-    tw_csr vmax, rmax;   /* tensor path: rows at the largest V and ρ̃ budgets (owned) */
 } bench_lit;
 
-/* Opens run->scene (and its tensor) and loads every V and ρ̃ row into *o; 0 or -1 with err. */
-static int bench_open_run(const bench_run *run, bench_open *o, tw_error *err)
+/* Returns the index of the largest of n budgets; a 0 (= all stored) beats every count. */
+static size_t budget_largest(const long *b, size_t n)
+{
+    size_t m = 0;
+    for (size_t k = 0; k < n; k++) {
+        if (b[k] == 0) return k;
+        if (b[k] > b[m]) m = k;
+    }
+    return m;
+}
+
+/* Cuts the stored rows of `which` (TW_SCENE_V or TW_SCENE_RHO) of scene s to each of the n
+ * budgets into out[]; 0 or -1 with err. */
+static int load_budgets(tw_scene *s, int which, const long *budget, size_t n, tw_csr *out,
+                        tw_error *err)
+{
+    tw_csr all = {0};
+    if (tw_scene_load_all(s, which, &all, err) != TW_OK) return -1;
+    int rc = 0;
+    for (size_t k = 0; k < n && !rc; k++)
+        if (tw_csr_truncate(&all, (size_t)budget[k], &out[k], err) != TW_OK) rc = -1;
+    tw_csr_free(&all);
+    return rc;
+}
+
+/* Opens run->scene (and its tensor) and cuts its V and ρ̃ rows to every budget of a into *o;
+ * 0 or -1 with err. */
+static int bench_open_run(const bench_args *a, const bench_run *run, bench_open *o,
+                          tw_error *err)
 {
     *o = (bench_open){.run = run, .info = {.size = sizeof o->info}};
     if (tw_scene_open(run->scene, &o->scene, err) != TW_OK ||
         tw_scene_get_info(o->scene, &o->info) != TW_OK)
         return -1;
     if (run->tensor && tw_tensor_open(run->tensor, NULL, &o->tensor, err) != TW_OK) return -1;
-    if (tw_scene_load_all(o->scene, TW_SCENE_V, &o->v0, err) != TW_OK ||
-        tw_scene_load_all(o->scene, TW_SCENE_RHO, &o->r0, err) != TW_OK)
+    if (load_budgets(o->scene, TW_SCENE_V, a->bv, a->nbv, o->vb, err) ||
+        load_budgets(o->scene, TW_SCENE_RHO, a->br, a->nbr, o->rb, err))
         return -1;
+    o->ivmax = budget_largest(a->bv, a->nbv);
+    o->irmax = budget_largest(a->br, a->nbr);
     o->nv = (size_t)o->info.vertex_count;
     o->fl = o->tensor ? tw_family_name(tw_tensor_family(o->tensor, 1)) : "haar";
     snprintf(o->label, sizeof o->label, "%.60s/%.60s/%.60s%s", o->info.family_v, o->fl,
@@ -285,8 +315,10 @@ static int bench_open_run(const bench_run *run, bench_open *o, tw_error *err)
 /* Releases what bench_open_run opened and loaded. */
 static void bench_close_run(bench_open *o)
 {
-    tw_csr_free(&o->v0);
-    tw_csr_free(&o->r0);
+    for (size_t k = 0; k < BENCH_MAX_LIST; k++) {
+        tw_csr_free(&o->vb[k]);
+        tw_csr_free(&o->rb[k]);
+    }
     tw_tensor_release(o->tensor);
     tw_scene_release(o->scene);
 }
@@ -326,28 +358,14 @@ static const double *bench_reference(bench_sweep *sw, const bench_open *o, size_
     return ref;
 }
 
-/* Returns the largest of n budgets, 0 (= all stored) when any is 0. */
-static long budget_max(const long *b, size_t n)
-{
-    long m = 1;
-    for (size_t k = 0; k < n; k++) {
-        if (b[k] == 0) return 0;
-        if (b[k] > m) m = b[k];
-    }
-    return m;
-}
-
 /* Frees a light's buffers. */
 static void bench_lit_free(bench_lit *l)
 {
-    tw_csr_free(&l->vmax);
-    tw_csr_free(&l->rmax);
     free(l->rgb);
     free(l->tex);
 }
 
-/* Prepares light li of run o: reference, texels, output buffer and, for the tensor path, the
- * rows at the largest budgets the shared contraction is built for; 0 or -1 with err. */
+/* Prepares light li of run o: reference, texels and output buffer; 0 or -1 with err. */
 static int bench_lit_open(bench_sweep *sw, const bench_open *o, size_t li, bench_lit *l,
                           tw_error *err)
 {
@@ -360,10 +378,6 @@ static int bench_lit_open(bench_sweep *sw, const bench_open *o, size_t li, bench
         tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the output");
         return -1;
     }
-    if (o->tensor &&
-        (tw_csr_truncate(&o->v0, (size_t)budget_max(a->bv, a->nbv), &l->vmax, err) != TW_OK ||
-         tw_csr_truncate(&o->r0, (size_t)budget_max(a->br, a->nbr), &l->rmax, err) != TW_OK))
-        return -1;
     return 0;
 }
 
@@ -400,27 +414,23 @@ static void bench_fill_row(const bench_sweep *sw, const bench_open *o, const ben
     w->tensor_bytes = o->tensor ? bench_file_size(o->run->tensor) : 0;
 }
 
-/* Measures one configuration (budgets bv, br, light budget bl, ε eps) of run o under light
- * l, sharing the contraction *shared of its (bl, ε) group; appends a row, or reports and
- * skips a configuration the render refuses.  0, or -1 with err when the rows cannot be cut. */
-static int bench_measure(bench_sweep *sw, const bench_open *o, bench_lit *l, long bv, long br,
-                         long bl, double eps, tw_contracted *shared, tw_error *err)
+/* Measures one configuration (budgets bv[iv], br[ir], light budget bl, ε eps) of run o under
+ * light l, sharing the contraction *shared of its (bl, ε) group; appends a row, or reports
+ * and skips a configuration the render refuses. */
+static void bench_measure(bench_sweep *sw, const bench_open *o, bench_lit *l, size_t iv,
+                          size_t ir, long bl, double eps, tw_contracted *shared)
 {
     const bench_args *a = sw->a;
-    tw_csr v = {0}, rho = {0};
-    if (tw_csr_truncate(&o->v0, (size_t)bv, &v, err) != TW_OK ||
-        tw_csr_truncate(&o->r0, (size_t)br, &rho, err) != TW_OK) {
-        tw_csr_free(&v);
-        return -1;
-    }
+    long bv = a->bv[iv], br = a->br[ir];
     int tp = o->tensor != NULL;
     tw_render_request q = {.path = tp ? TW_PATH_TENSOR : TW_PATH_HAAR, .info = &o->info,
-                           .v = &v, .rho = &rho, .tensor = o->tensor, .texels = l->tex,
+                           .v = &o->vb[iv], .rho = &o->rb[ir], .tensor = o->tensor,
+                           .texels = l->tex,
                            .budget_l = (size_t)bl, .eps = tp ? eps : 0,
                            .cap_bytes = (size_t)a->mem_mb << 20, .stride = 1,
                            .threads = sw->threads, .min_seconds = a->min_seconds,
-                           .reuse = tp ? shared : NULL, .plan_v = tp ? &l->vmax : NULL,
-                           .plan_rho = tp ? &l->rmax : NULL};
+                           .reuse = tp ? shared : NULL, .plan_v = tp ? &o->vb[o->ivmax] : NULL,
+                           .plan_rho = tp ? &o->rb[o->irmax] : NULL};
     tw_render_stats st;
     tw_error e2;
     if (tw_render_run(&q, l->rgb, &st, &e2) != TW_OK) {
@@ -434,9 +444,6 @@ static int bench_measure(bench_sweep *sw, const bench_open *o, bench_lit *l, lon
                     "us/vertex (wall %.3g)  setup %.2f s\n", o->label, w->light, w->bv, w->br,
                     w->bl, w->eps, w->err, w->cpu_us, w->us_per_vertex, w->setup_s);
     }
-    tw_csr_free(&v);
-    tw_csr_free(&rho);
-    return 0;
 }
 
 /* Measures every budget of run o under light li.  M depends on the light, its budget and ε
@@ -450,10 +457,9 @@ static int bench_light(bench_sweep *sw, const bench_open *o, size_t li, tw_error
     for (size_t il = 0; il < a->nbl && !rc; il++)
         for (size_t ie = 0; ie < (o->tensor ? a->neps : 1) && !rc; ie++) {
             tw_contracted shared = {0};
-            for (size_t iv = 0; iv < a->nbv && !rc; iv++)
-                for (size_t ir = 0; ir < a->nbr && !rc; ir++)
-                    rc = bench_measure(sw, o, &l, a->bv[iv], a->br[ir], a->bl[il], a->eps[ie],
-                                       &shared, err);
+            for (size_t iv = 0; iv < a->nbv; iv++)
+                for (size_t ir = 0; ir < a->nbr; ir++)
+                    bench_measure(sw, o, &l, iv, ir, a->bl[il], a->eps[ie], &shared);
             tw_contracted_free(&shared);
         }
     bench_lit_free(&l);
@@ -466,7 +472,7 @@ static int bench_run_one(bench_sweep *sw, size_t ri)
     const bench_run *run = &sw->a->run[ri];
     tw_error err = {0};
     bench_open o;
-    int rc = bench_open_run(run, &o, &err);
+    int rc = bench_open_run(sw->a, run, &o, &err);
     for (size_t li = 0; li < sw->a->nlight && !rc; li++) rc = bench_light(sw, &o, li, &err);
     if (rc)
         fprintf(stderr, "twsolve bench: %s: %s\n", run->scene,
