@@ -160,7 +160,7 @@ def logs(set_name, d, out_csv):
     for p in paths:
         seen, lines = {}, []
         for line in open(p, encoding="utf-8", errors="replace").read().splitlines():
-            tmpl = NUM.sub("#", line)
+            tmpl = re.sub(r"\s+", " ", NUM.sub("#", line))  # padding follows the widths
             n = seen.get(tmpl, 0)
             seen[tmpl] = n + 1
             lines.append(((tmpl, n), NUM.findall(line), line))
@@ -180,6 +180,9 @@ def logs(set_name, d, out_csv):
         parts = NUM.split(line)
         text = parts[0]
         for i, tok in enumerate(nums):
+            if all(o[i] == tok for o in others):  # the same in every round: verbatim
+                text += tok + parts[i + 1]
+                continue
             vals = [float(o[i].replace(",", "")) for o in others]
             dec = len(tok.split(".")[1]) if "." in tok and "e" not in tok.lower() else 0
             fmt = "%.*g" if "e" in tok.lower() else "%.*f"
