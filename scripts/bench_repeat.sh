@@ -12,6 +12,7 @@
 #   forward-l6     2,503-vertex bunny at 6×64×64: Haar tree (1 and 2 threads) and haar-V
 #                  with coif2-L/ρ̃ (the mix); both lights
 #   forward-l5     the same bunny at 6×32×32: Haar tree and the six single families + the mix
+#   forward-small-rho  the same bunny at L = 5, Haar tree and the mix at ρ̃ budgets 4…128
 #   forward-large  36k bunny and dragon at 6×32×32: Haar tree, coif2, the mix
 #   dwt container tensor render bake   the bench/bench_*.c programs (their own tables;
 #                  tensor adds the materialized coif2 L = 6 ε = 1e-6 f32 file, timed)
@@ -27,7 +28,7 @@ UFFIZI=$DATA/envmaps/debevec_probulator/uffizi.hdr
 BUNNY=$DATA/meshes/stanford/bunny_probulator_2503v.obj
 BUNNY36K=$DATA/meshes/stanford/stanford-bunny_35947v.obj
 DRAGON=$DATA/meshes/stanford/dragon_vrip_res3.ply
-SETS=${*:-"forward-l6 forward-l5 forward-large dwt container tensor render bake"}
+SETS=${*:-"forward-l6 forward-l5 forward-small-rho forward-large dwt container tensor render bake"}
 [ -d "$DATA" ] || { echo "bench_repeat.sh: $DATA not found (set TW_SHARED_DATA)" >&2; exit 1; }
 export OPENBLAS_NUM_THREADS=1 TW_REPO_ROOT="$(pwd)"
 mkdir -p "$OUT"
@@ -102,6 +103,15 @@ run_set() {
       # shellcheck disable=SC2086
       bench "$dir" "round-$r" --threads 1 $runs --budget-v 16,64,256 --budget-rho 16,64,256 \
         --budget-l 0
+    done ;;
+  forward-small-rho)
+    runs="--run $(scene "$BUNNY" 32 haar haar):haar"
+    runs="$runs --run $(scene "$BUNNY" 32 haar coif2):$(tensor haar,coif2,coif2 5 1e-4)"
+    for r in $(seq "$ROUNDS"); do
+      echo "== $set_name round $r/$ROUNDS ($(cut -d' ' -f1 /proc/loadavg))" >&2
+      # shellcheck disable=SC2086
+      bench "$dir" "round-$r" --threads 1 $runs --budget-v 64,256,1024 \
+        --budget-rho 4,8,16,32,64,128 --budget-l 0
     done ;;
   forward-large)
     runs=""
