@@ -67,7 +67,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-exports check-portable check-examples check-run demo bench asan fuzz install uninstall clean
+.PHONY: all deps check check-exports check-portable check-examples check-run demo bench bench-results bench-refine asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -217,7 +217,6 @@ bench: all $(BENCH_BIN)
 # not part of check): the bunny and the dragon under three maps at 0, 1 and 5 % noise,
 # rank / full / tikhonov on three family sets, with Figure 1; the bunny under grace at 1 %
 # with all five methods.
-.PHONY: bench-refine
 BRF_MESH := ../shared/data/meshes/stanford
 bench-refine: all
 	@B=$(B) METHODS=rank,full,tikhonov MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
@@ -227,6 +226,11 @@ bench-refine: all
 	@B=$(B) NOISE=0.01 FIGURE=0 MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
 	  LIGHTS=../shared/data/envmaps/pbrt_v2/grace_latlong.exr \
 	  sh scripts/bench_refine.sh $(B)/bench-refine-methods
+
+# the headline numbers of docs/RESULTS.md: median and range over ROUNDS (5) runs, same-run
+# ratios (scripts/bench_repeat.sh; SETS= picks some, e.g. SETS=forward-l6)
+bench-results: all $(BENCH_BIN)
+	@B=$(B) ROUNDS=$${ROUNDS:-5} sh scripts/bench_repeat.sh $(SETS)
 
 asan:
 	$(MAKE) B=build-asan CFLAGS="-O1 -g -fno-omit-frame-pointer" \
