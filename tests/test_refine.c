@@ -686,11 +686,20 @@ static void test_rank_known(uint64_t *st)
         double delta = rel * na / sqrt(1 - rel * rel);
         for (size_t x = 0; x < m; x++) K[k * m + x] = a[x] + delta * e[x];
     }
+    /* the 0.5τ one first, alone in its batch against span(a, b, c): its residual is 0.25 of
+     * the scaled threshold, a positive first pivot, which dpstrf itself never tests */
+    double *half = malloc(m * sizeof *half);
+    memcpy(half, K + m, m * sizeof *half);
+    tw_rank_offer(&rk, K + m, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
+    CHECK(nacc == 0, "relative residual τ/2 is rejected");
     tw_rank_offer(&rk, K, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
     CHECK(nacc == 1, "relative residual 2τ is kept");
-    for (size_t x = 0; x < m; x++) K[x] = K[m + x]; /* the 0.5τ one, against 4 kept columns */
+    /* the 0.5τ column again, now in the span of the kept ones (a and a + 2τ-e): residual 0
+     * up to cancellation noise of either sign */
+    memcpy(K, half, m * sizeof *half);
+    free(half);
     tw_rank_offer(&rk, K, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
-    CHECK(nacc == 0, "relative residual τ/2 is rejected");
+    CHECK(nacc == 0, "a column in the span of the kept ones is rejected");
     memset(K, 0, m * sizeof *K);
     tw_rank_offer(&rk, K, 1, tau, 1e-12, 0, kept, order, &nacc, NULL);
     CHECK(nacc == 0, "a zero column is rejected");

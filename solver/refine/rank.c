@@ -194,7 +194,11 @@ tw_result tw_rank_offer(tw_rank *rk, double *K, size_t k, double tau, double tau
         res = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "rank: dpstrf argument %d", (int)-info);
         goto done;
     }
-    /* dpstrf stops at the first pivot <= tol, so every pivot before rank is above it */
+    /* dpstrf stops at the first pivot <= tol after the first one; the first pivot (the
+     * largest) it checks only against 0 (LAPACK's dpstf2 tests tol for j > 1), so a
+     * dependent column whose cancellation noise lands above 0 would pass: test it here.
+     * U₁₁ = √pivot, and a pivot passes when above 1 (the scaled test). */
+    if (rank > 0 && !(S[0] * S[0] > 1.0)) rank = 0;
     size_t acc = (size_t)rank;
     if (max_accept && acc > max_accept) acc = max_accept;
     size_t cap = rk->cap;
