@@ -75,4 +75,12 @@ void tw_contracted_free(tw_contracted *m);
 uint64_t tw_contracted_cells(const tw_contracted *m, const uint32_t *vi, size_t nv,
                              const uint32_t *ri, size_t nr);
 
+struct tw_tensor_select;
+
+/* Narrows slot s of a tensor block selection to the levels and 2D types of the face indices
+ * b < n2 flagged in used (tw_basis2_decode at level L); none flagged selects nothing in that
+ * slot.  The test every caller that decodes only the blocks a set can touch applies. */
+void tw_contract_narrow_slot(struct tw_tensor_select *sel, unsigned s, const uint8_t *used,
+                             size_t n2, unsigned L);
+
 #endif

@@ -55,9 +55,9 @@ static void mark_used(const tw_csr *c, size_t n2, uint8_t *used)
     for (size_t e = 0; e < total; e++) used[c->idx[e] % n2] = 1;
 }
 
-/* Narrows slot s of sel to the levels and 2D types of the face indices marked in used. */
-static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, size_t n2,
-                        unsigned L)
+/* Narrows slot s of sel; see contract_internal.h. */
+void tw_contract_narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used,
+                             size_t n2, unsigned L)
 {
     uint8_t lmin = 255, lmax = 0, mask = 0;
     for (size_t b = 0; b < n2; b++) {
@@ -89,9 +89,9 @@ static int group_select(const tw_light *light, unsigned f0, unsigned f1, const u
             if (c[0] != 0 || c[1] != 0 || c[2] != 0) ul[b] = 1;
         }
     tw_tensor_select_all(sel);
-    narrow_slot(sel, 0, uv, n2, L);
-    narrow_slot(sel, 1, ul, n2, L);
-    narrow_slot(sel, 2, ur, n2, L);
+    tw_contract_narrow_slot(sel, 0, uv, n2, L);
+    tw_contract_narrow_slot(sel, 1, ul, n2, L);
+    tw_contract_narrow_slot(sel, 2, ur, n2, L);
     return sel->type_mask[0] && sel->type_mask[1] && sel->type_mask[2];
 }
 

@@ -46,6 +46,7 @@
 
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
+#include "solver/contract_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/tensor.h"
 
@@ -603,26 +604,6 @@ static int gathered_pair_cmp(const void *pa, const void *pb)
     return (a->slot > b->slot) - (a->slot < b->slot);
 }
 
-/* Narrows slot s of sel to the levels and 2D types of the face indices flagged in used. */
-static void narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used, size_t n2,
-                        unsigned L)
-{
-    uint8_t lmin = 255, lmax = 0, mask = 0;
-    for (size_t b = 0; b < n2; b++) {
-        if (!used[b]) continue;
-        unsigned type, level;
-        uint64_t tv, tu;
-        if (tw_basis2_decode(L, b, &level, &type, &tv, &tu) != TW_OK) continue;
-        if (level < lmin) lmin = (uint8_t)level;
-        if (level > lmax) lmax = (uint8_t)level;
-        mask |= (uint8_t)(1u << type);
-    }
-    if (!mask) lmin = lmax = 0;
-    sel->level_min[s] = lmin;
-    sel->level_max[s] = lmax;
-    sel->type_mask[s] = mask;
-}
-
 /* Returns 1 when stored block key k can hold entries of a 2D block that sel selects (2D
  * keys directly; a 1D factor block when its per-slot (type, level) is a factor of a
  * selected 2D (type, level)). */
@@ -752,9 +733,9 @@ static tw_result tensor_batch(tw_colsrc *cs, const uint32_t *j, const size_t *po
     }
     tw_tensor_select sel;
     tw_tensor_select_all(&sel);
-    narrow_slot(&sel, 0, cs->uv, n2, cs->L);
-    narrow_slot(&sel, 1, ul, n2, cs->L);
-    narrow_slot(&sel, 2, cs->ur, n2, cs->L);
+    tw_contract_narrow_slot(&sel, 0, cs->uv, n2, cs->L);
+    tw_contract_narrow_slot(&sel, 1, ul, n2, cs->L);
+    tw_contract_narrow_slot(&sel, 2, cs->ur, n2, cs->L);
     free(ul);
     size_t per_thread = ((size_t)cs->faces * cs->cols + nslots * cs->faces) * sizeof(double);
     size_t budget = cs->d.cap_bytes > per_thread ? cs->d.cap_bytes - per_thread : 0;
