@@ -39,6 +39,7 @@
  * and bad requests are refused without output.
  * Needs build/twgen and build/twsolve (run from the repository root as make check does). */
 #include "tests/harness.h"
+#include "tests/obj_sphere.h"
 
 #include <cblas.h>
 #include <lapacke.h>
@@ -64,29 +65,7 @@ static char dir[256];
 static void write_mesh(const char *path, int rings, int segs)
 {
     FILE *fp = fopen(path, "w");
-    fprintf(fp, "v 0 1 0\nvn 0 1 0\n");
-    for (int r = 1; r < rings; r++)
-        for (int s = 0; s < segs; s++) {
-            double th = M_PI * r / rings, ph = 2 * M_PI * s / segs;
-            double x = sin(th) * cos(ph), y = cos(th), z = sin(th) * sin(ph);
-            fprintf(fp, "v %.9f %.9f %.9f\nvn %.9f %.9f %.9f\n", x, y, z, x, y, z);
-        }
-    fprintf(fp, "v 0 -1 0\nvn 0 -1 0\n");
-    int south = 2 + (rings - 1) * segs;
-    for (int s = 0; s < segs; s++) {
-        int p = 2 + (s + 1) % segs, q = 2 + s;
-        fprintf(fp, "f 1//1 %d//%d %d//%d\n", p, p, q, q);
-    }
-    for (int r = 0; r < rings - 2; r++)
-        for (int s = 0; s < segs; s++) {
-            int a = 2 + r * segs + s, b = 2 + r * segs + (s + 1) % segs;
-            fprintf(fp, "f %d//%d %d//%d %d//%d %d//%d\n", a, a, b, b, b + segs, b + segs,
-                    a + segs, a + segs);
-        }
-    for (int s = 0; s < segs; s++) {
-        int base = 2 + (rings - 2) * segs, p = base + s, q = base + (s + 1) % segs;
-        fprintf(fp, "f %d//%d %d//%d %d//%d\n", p, p, q, q, south, south);
-    }
+    int south = th_obj_sphere(fp, rings, segs);
     int base = south + 1; /* 1-based index of the plate's first vertex */
     fprintf(fp, "vn 0 1 0\n");
     int nvn = south + 1;
