@@ -247,6 +247,34 @@ static void test_views_and_noise(const char *sphere)
           "sigma^2 = %.4f", v2 / (sigma * sigma));
     printf("render --noise 0.05:7, view 1: sigma %.4g over %zu seen vertices, residual mean "
            "%.2e, sd/sigma %.4f (N = %zu)\n", sigma, seen, m, sqrt(v2) / sigma, N);
+    /* negative outputs: counted and reported; --clamp-output sets exactly those to 0 */
+    size_t neg = 0;
+    double vmin = 0;
+    for (size_t i = 0; i < N; i++)
+        if (noisy[i] < 0) neg++, vmin = fmin(vmin, noisy[i]);
+    CHECK(neg > 0 && json_number(js, "negative_outputs") == (double)neg &&
+              fabs(json_number(js, "min_output") - vmin) <= 1e-6 * fabs(vmin) &&
+              json_number(js, "clamped_outputs") == 0,
+          "--json counts the %zu negative outputs (minimum %.6g)", neg, vmin);
+    snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
+             "%s/grad.pfm --noise 0.05:7 --width 64 --height 48 --vertices %s/clamped.ply "
+             "--clamp-output --json > %s/clamped.json 2>>%s/log.txt", tw_solve, dir, dir, dir,
+             dir, dir);
+    CHECK(system(cmd) == 0, "render --clamp-output: %s", cmd);
+    double *cl = NULL;
+    int *clmask = NULL;
+    snprintf(a, sizeof a, "%s/clamped.ply", dir);
+    size_t ncl = read_ply_masked(a, &cl, &clmask);
+    size_t bad_cl = 0;
+    for (size_t i = 0; cl && ncl == nn && i < N; i++)
+        bad_cl += noisy[i] < 0 ? cl[i] != 0 : cl[i] != noisy[i];
+    snprintf(a, sizeof a, "%s/clamped.json", dir);
+    char *jsc = (char *)th_slurp(a, NULL);
+    CHECK(ncl == nn && bad_cl == 0 && json_number(jsc, "clamped_outputs") == (double)neg &&
+              json_number(jsc, "negative_outputs") == (double)neg,
+          "--clamp-output: the %zu negatives become 0, nothing else changes (%zu differ)", neg,
+          bad_cl);
+    free(cl), free(clmask), free(jsc);
     /* determinism: the same seed gives the same bytes, another seed other values */
     snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
              "%s/grad.pfm --noise 0.05:7 --width 64 --height 48 --vertices %s/noisy2.ply "

@@ -54,6 +54,8 @@ static void render_usage(FILE *fp)
         "  --width W --height H  image size (512 x 512)\n"
         "  --exposure E        PNG preview exposure in stops: value·2^E (0)\n"
         "  --clamp-negative    clamp negative light pixels to 0 instead of failing\n"
+        "  --clamp-output      clamp negative output radiance to 0 (counted in --json);\n"
+        "                      without it negative outputs are kept and reported\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  --json              print a JSON summary on stdout\n"
         "At least one of -o, --vertices and --json is required.\n"
@@ -73,6 +75,7 @@ typedef struct render_args {
     long width, height;       /* image size */
     double exposure;          /* PNG exposure */
     int clamp;                /* --clamp-negative */
+    int clamp_output;         /* --clamp-output */
     long threads;             /* --threads */
     int json, quiet, verbose; /* output switches */
     long view;                /* --view */
@@ -193,6 +196,7 @@ static int render_parse(int argc, char **argv, render_args *a)
             if (parse_noise(prog, val, a)) return -1;
         }
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
+        else if (!strcmp(f, "--clamp-output")) a->clamp_output = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
         else if (!strcmp(f, "-q") || !strcmp(f, "--quiet")) a->quiet = 1;
         else if (!strcmp(f, "-v") || !strcmp(f, "--verbose")) a->verbose = 1;
@@ -248,6 +252,9 @@ typedef struct render_state {
     double noise_sigma;       /* --noise: the σ added (0 without --noise) */
     size_t noise_negative;    /* --noise: values below 0 afterwards */
     uint8_t *seen;            /* --noise: nv flags, 1 where the view sees the vertex */
+    size_t negative;          /* output values (vertex × channel) below 0, before clamping */
+    double min_output;        /* the smallest output value (0 when there are none) */
+    size_t clamped;           /* --clamp-output: values set to 0 */
 } render_state;
 
 /* Opens the scene (and the tensor, checked against it) and allocates the output; fills *rs.
@@ -357,6 +364,19 @@ static tw_result render_noise(const render_args *a, render_state *rs, tw_error *
     return r;
 }
 
+/* Counts the negative output values (truncated high-order wavelets ring; noise crosses 0)
+ * and their minimum, and with --clamp-output sets them to 0. */
+static void render_negatives(const render_args *a, render_state *rs)
+{
+    rs->min_output = 0;
+    for (size_t i = 0; i < 3 * rs->nv; i++) {
+        if (!(rs->rgb[i] < 0)) continue;
+        rs->negative++;
+        if (rs->rgb[i] < rs->min_output) rs->min_output = rs->rgb[i];
+        if (a->clamp_output) rs->rgb[i] = 0, rs->clamped++;
+    }
+}
+
 /* Rasterizes the per-vertex radiance from the view's camera and writes a->out (EXR) and
  * the PNG preview next to it. */
 static tw_result render_image(const render_args *a, const render_state *rs, tw_error *err)
@@ -426,10 +446,17 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                    (unsigned long long)a->noise_seed, rs->noise_seen, rs->noise_mean,
                    rs->noise_negative);
         else printf("\"noise\": null, ");
-        printf("\"noise_sigma\": %.9g, \"total_seconds\": %.6f}\n", rs->noise_sigma, total);
-        return;
+        printf("\"noise_sigma\": %.9g, \"negative_outputs\": %zu, \"min_output\": %.9g, "
+               "\"clamped_outputs\": %zu, \"total_seconds\": %.6f}\n", rs->noise_sigma,
+               rs->negative, rs->min_output, rs->clamped, total);
     }
     if (a->quiet) return;
+    if (rs->negative)
+        fprintf(stderr, "twsolve render: warning: %zu of %zu output values are negative "
+                "(minimum %.6g)%s\n", rs->negative, 3 * rs->nv, rs->min_output,
+                a->clamp_output ? "; clamped to 0 (--clamp-output)"
+                                : "; kept as computed (--clamp-output clamps them)");
+    if (a->json) return;
     fprintf(stderr, "twsolve render: %s path, %zu vertices, setup %.3f s, vertices %.3f s "
             "(%.3g us/vertex, %.3g M evals/s)\n", pname[a->path], rs->nv, st->setup_seconds,
             st->eval_seconds, per_vertex * 1e6, per_vertex > 0 ? 1e-6 / per_vertex : 0);
@@ -481,6 +508,7 @@ int twsolve_cmd_render(int argc, char **argv)
         r = a.path == TW_PATH_REFERENCE ? render_reference(&a, threads, &rs, &err)
                                         : render_wavelet(&a, threads, &rs, &err);
     if (r == TW_OK && a.noise) r = render_noise(&a, &rs, &err);
+    if (r == TW_OK) render_negatives(&a, &rs);
     if (r == TW_OK && a.ply)
         r = tw_ply_write_masked(a.ply, tw_scene_positions(rs.scene), rs.rgb, rs.seen, rs.nv,
                                 tw_scene_triangles(rs.scene), (size_t)rs.info.triangle_count,
