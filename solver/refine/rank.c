@@ -89,7 +89,8 @@ static tw_result rank_reserve(tw_rank *rk, size_t need, size_t extra, tw_error *
     }
     rk->scale = scale;
     for (size_t c = 0; c < rk->n; c++) memcpy(r + c * cap, rk->r + c * rk->cap, (c + 1) * sizeof *r);
-    for (int ch = 0; ch < 3; ch++) memcpy(atb + ch * cap, rk->atb + ch * rk->cap, rk->n * sizeof *atb);
+    for (int ch = 0; ch < 3 && rk->n; ch++)
+        memcpy(atb + ch * cap, rk->atb + ch * rk->cap, rk->n * sizeof *atb);
     free(rk->r);
     free(rk->atb);
     rk->r = r;
