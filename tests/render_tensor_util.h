@@ -81,4 +81,41 @@ static char *make_tensor(const char *dir, const char *name, const char *families
     return out;
 }
 
+/* Draws `rows` rows of n distinct sorted indices below count (n is cut to count), values
+ * coarse-biased in [−1, 1]/(1 + level) of the face index's level at L; fills *c (owned
+ * arrays, tw_csr_free). */
+static inline void random_rows(tw_csr *c, size_t rows, size_t n, size_t count, unsigned L,
+                               uint64_t *st)
+{
+    size_t n2 = (size_t)1 << (2 * L);
+    if (n > count) n = count;
+    c->rows = rows;
+    c->off = malloc((rows + 1) * sizeof *c->off);
+    c->idx = malloc(rows * n * sizeof *c->idx);
+    c->val = malloc(rows * n * sizeof *c->val);
+    for (size_t r = 0; r < rows; r++) {
+        c->off[r] = r * n;
+        uint32_t *ix = c->idx + r * n;
+        size_t m = 0;
+        while (m < n) {
+            uint32_t x = (uint32_t)(th_rand_u64(st) % count);
+            int dup = 0;
+            for (size_t e = 0; e < m; e++) dup |= ix[e] == x;
+            if (!dup) ix[m++] = x;
+        }
+        for (size_t a = 1; a < n; a++)
+            for (size_t b = a; b > 0 && ix[b - 1] > ix[b]; b--) {
+                uint32_t t = ix[b];
+                ix[b] = ix[b - 1];
+                ix[b - 1] = t;
+            }
+        for (size_t e = 0; e < n; e++) {
+            unsigned b = (unsigned)(ix[e] % n2), row = b >> L, col = b & ((1u << L) - 1);
+            unsigned lev = row > col ? row : col;
+            c->val[r * n + e] = (float)((2 * th_rand_unit(st) - 1) / (1.0 + lev));
+        }
+    }
+    c->off[rows] = rows * n;
+}
+
 #endif

@@ -33,41 +33,6 @@ typedef struct sys {
     tw_obs obs;         /* observations */
 } sys;
 
-/* Draws `rows` rows of n distinct sorted indices below count, values coarse-biased in
- * [−1, 1]/(1 + level) (positive_first: the φ0 of each touched face gets |value| + 1). */
-static void rand_rows(tw_csr *c, size_t rows, size_t n, size_t count, unsigned L, uint64_t *st)
-{
-    size_t n2 = (size_t)1 << (2 * L);
-    if (n > count) n = count;
-    c->rows = rows;
-    c->off = malloc((rows + 1) * sizeof *c->off);
-    c->idx = malloc(rows * n * sizeof *c->idx);
-    c->val = malloc(rows * n * sizeof *c->val);
-    for (size_t r = 0; r < rows; r++) {
-        c->off[r] = r * n;
-        uint32_t *ix = c->idx + r * n;
-        size_t m = 0;
-        while (m < n) {
-            uint32_t x = (uint32_t)(th_rand_u64(st) % count);
-            int dup = 0;
-            for (size_t e = 0; e < m; e++) dup |= ix[e] == x;
-            if (!dup) ix[m++] = x;
-        }
-        for (size_t a = 1; a < n; a++)
-            for (size_t b = a; b > 0 && ix[b - 1] > ix[b]; b--) {
-                uint32_t t = ix[b];
-                ix[b] = ix[b - 1];
-                ix[b - 1] = t;
-            }
-        for (size_t e = 0; e < n; e++) {
-            unsigned b = (unsigned)(ix[e] % n2), row = b >> L, col = b & ((1u << L) - 1);
-            unsigned lev = row > col ? row : col;
-            c->val[r * n + e] = (float)((2 * th_rand_unit(st) - 1) / (1.0 + lev));
-        }
-    }
-    c->off[rows] = rows * n;
-}
-
 /* Builds a system on the cube at level L: verts vertices, `views` views, rows of nv / nr
  * entries, one observation per (vertex, view) with random RGB. */
 static sys sys_make(unsigned L, size_t verts, unsigned views, size_t nv, size_t nr, uint64_t *st)
@@ -78,9 +43,9 @@ static sys sys_make(unsigned L, size_t verts, unsigned views, size_t nv, size_t 
     s.count = tw_domain_texels(&s.dom);
     s.verts = verts;
     s.views = views;
-    rand_rows(&s.v, verts, nv, s.count, L, st);
+    random_rows(&s.v, verts, nv, s.count, L, st);
     for (unsigned w = 0; w < views; w++) {
-        rand_rows(&s.rho[w], verts, nr, s.count, L, st);
+        random_rows(&s.rho[w], verts, nr, s.count, L, st);
         s.rp[w] = &s.rho[w];
     }
     size_t m = verts * views;

@@ -25,38 +25,6 @@ typedef struct synth {
     float *tex;      /* light texels, 3·count */
 } synth;
 
-/* Draws `rows` rows of nv / nr distinct sorted indices with coarse-biased values. */
-static void synth_rows(tw_csr *c, size_t rows, size_t n, size_t count, unsigned L,
-                       uint64_t *st)
-{
-    size_t n2 = (size_t)1 << (2 * L);
-    c->rows = rows;
-    c->off = malloc((rows + 1) * sizeof *c->off);
-    c->idx = malloc(rows * n * sizeof *c->idx);
-    c->val = malloc(rows * n * sizeof *c->val);
-    for (size_t r = 0; r < rows; r++) {
-        c->off[r] = r * n;
-        uint32_t *ix = c->idx + r * n;
-        size_t m = 0;
-        while (m < n) {
-            uint32_t x = (uint32_t)(th_rand_u64(st) % count);
-            int dup = 0;
-            for (size_t e = 0; e < m; e++) dup |= ix[e] == x;
-            if (!dup) ix[m++] = x;
-        }
-        for (size_t a = 1; a < n; a++)
-            for (size_t b = a; b > 0 && ix[b - 1] > ix[b]; b--) {
-                uint32_t t = ix[b]; ix[b] = ix[b - 1]; ix[b - 1] = t;
-            }
-        for (size_t e = 0; e < n; e++) {
-            unsigned b = (unsigned)(ix[e] % n2), row = b >> L, col = b & ((1u << L) - 1);
-            unsigned lev = row > col ? row : col;
-            c->val[r * n + e] = (float)((2 * th_rand_unit(st) - 1) / (1.0 + lev));
-        }
-    }
-    c->off[rows] = rows * n;
-}
-
 /* Builds a synthetic set on `dom` with rows × n entries and a random positive light. */
 static synth synth_make(tw_domain_kind kind, unsigned L, size_t rows, size_t n, uint64_t *st)
 {
@@ -64,8 +32,8 @@ static synth synth_make(tw_domain_kind kind, unsigned L, size_t rows, size_t n, 
     tw_domain_init(&s.dom, kind, L);
     s.count = tw_domain_texels(&s.dom);
     if (n > s.count) n = s.count;
-    synth_rows(&s.v, rows, n, s.count, L, st);
-    synth_rows(&s.rho, rows, n, s.count, L, st);
+    random_rows(&s.v, rows, n, s.count, L, st);
+    random_rows(&s.rho, rows, n, s.count, L, st);
     s.tex = malloc(3 * s.count * sizeof *s.tex);
     for (size_t t = 0; t < 3 * s.count; t++) s.tex[t] = (float)(0.2 + th_rand_unit(st));
     return s;
