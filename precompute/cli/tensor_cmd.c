@@ -11,6 +11,7 @@
 
 #include "format/common/atomic_internal.h"
 #include "cli/cli_internal.h"
+#include "cli/shard_internal.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/cli/family_arg_internal.h"
 #include "precompute/tensor/run_internal.h"
@@ -35,8 +36,12 @@ static void tc_usage(FILE *fp)
           "  --materialize     store 2D blocks (default: separable 1D factor blocks)\n"
           "  --precision P     f64 (default) or f32\n"
           "  --threads N       worker threads (0 = all cores; default 0); output is identical\n"
-          "  --shard I/N       make part I (0-based) of N; join with twgen merge\n"
-          "  -o FILE           output file (single job)\n"
+          "  --shard K/N       make part K (0-based) of N; join with twgen merge\n"
+          "  --shard auto      take K/N from the launcher: a Slurm array, Open MPI or PMI\n"
+          "  --shard auto:N    the same, checked against N; GNU parallel (PARALLEL_SEQ) needs\n"
+          "                    it (docs/CLUSTER.md)\n"
+          "  -o FILE           output file (single job); with --shard a %d in FILE becomes K\n"
+          "                    (needed with auto)\n"
           "  --outdir DIR      batch output directory (created); writes DIR/manifest.json\n"
           "  --json            print a JSON summary on stdout\n"
           "  -q, -v            quiet (no progress, no summary) / verbose\n"
@@ -65,6 +70,8 @@ typedef struct tc_args {
     long threads;             /* --threads */
     uint32_t shard_index;     /* --shard */
     uint32_t shard_count;
+    char shard_source[64];    /* "explicit", the launchers of --shard auto, "" without */
+    char out_name[PATH_MAX];  /* -o with its %d replaced by the part (--shard) */
     int json, quiet, verbose; /* flags */
 } tc_args;
 
@@ -198,10 +205,11 @@ static void tc_json(FILE *fp, const char *file, const tc_config *c, const tc_arg
     }
     fprintf(fp, "], \"levels\": %u, \"eps\": %.17g, \"form\": \"%s\", \"precision\": \"%s\", "
                 "\"entries\": %llu, \"bytes\": %llu, \"seconds\": %.3f, \"status\": \"%s\", "
-                "\"shard\": [%u, %u], \"prune_2d\": ",
+                "\"shard\": [%u, %u], \"shard_source\": \"%s\", \"prune_2d\": ",
             c->levels, c->eps, a->materialize ? "materialized" : "separable",
             a->precision == TW_PRECISION_F32 ? "f32" : "f64", (unsigned long long)o->entries,
-            (unsigned long long)o->bytes, o->seconds, status, a->shard_index, a->shard_count);
+            (unsigned long long)o->bytes, o->seconds, status, a->shard_index, a->shard_count,
+            a->shard_source[0] ? a->shard_source : "none");
     if (o->stored_prune[0]) fputs(o->stored_prune, fp);
     else tw_tensor_json_stats(fp, &o->gen.total_2d);
     fputc('}', fp);
@@ -347,26 +355,6 @@ static int tc_batch(const tc_args *a, const tc_config *cfg, size_t ncfg)
     return status;
 }
 
-/* Parses "I/N" for --shard; 0 or -1 with a message. */
-static int tc_parse_shard(const char *s, uint32_t *i, uint32_t *n)
-{
-    char buf[64];
-    long a, b;
-    snprintf(buf, sizeof buf, "%s", s ? s : "");
-    char *sl = strchr(buf, '/');
-    if (!sl) {
-        fprintf(stderr, "twgen tensor: --shard: '%s' is not I/N\n", s ? s : "(missing)");
-        return -1;
-    }
-    *sl = 0;
-    if (tw_cli_parse_long("twgen tensor", "--shard (N)", sl + 1, 1, 1 << 20, &b) ||
-        tw_cli_parse_long("twgen tensor", "--shard (I)", buf, 0, b - 1, &a))
-        return -1;
-    *i = (uint32_t)a;
-    *n = (uint32_t)b;
-    return 0;
-}
-
 /* Returns 1 when flag o takes a value (the next argument). */
 static int tc_takes_value(const char *o)
 {
@@ -374,6 +362,27 @@ static int tc_takes_value(const char *o)
                                              "--precision", "--threads", "--shard"};
     for (size_t k = 0; k < sizeof with_value / sizeof with_value[0]; k++)
         if (!strcmp(o, with_value[k])) return 1;
+    return 0;
+}
+
+/* With --shard, replaces a->out by its name for this part (its %d expanded); 0, or 2 after a
+ * message for a pattern that is not one, or --shard auto without %d (every part would
+ * write the same file). */
+static int tc_out_name(tc_args *a)
+{
+    if (!a->shard_source[0]) return 0;
+    int r = tw_shard_name(a->out, a->shard_index, a->out_name, sizeof a->out_name);
+    if (r < 0) {
+        fprintf(stderr, "twgen tensor: -o '%s': with --shard the name may hold one %%d (the "
+                "part) and %%%% (a literal %%), no other %%\n", a->out);
+        return TW_EXIT_USAGE;
+    }
+    if (r == 0 && strcmp(a->shard_source, "explicit")) {
+        fprintf(stderr, "twgen tensor: -o '%s': with --shard auto the name needs %%d for the "
+                "part (e.g. -o part%%d.twt), or every part would write the same file\n", a->out);
+        return TW_EXIT_USAGE;
+    }
+    a->out = a->out_name;
     return 0;
 }
 
@@ -417,7 +426,11 @@ static int tc_parse_args(int argc, char **argv, tc_args *a)
             if (tw_cli_parse_long("twgen tensor", "--threads", val, 0, 1024, &a->threads))
                 return TW_EXIT_USAGE;
         } else if (!strcmp(o, "--shard")) {
-            if (tc_parse_shard(val, &a->shard_index, &a->shard_count)) return TW_EXIT_USAGE;
+            tw_shard sh;
+            if (tw_shard_parse("twgen tensor", val, &sh)) return TW_EXIT_USAGE;
+            a->shard_index = sh.index;
+            a->shard_count = sh.count;
+            memcpy(a->shard_source, sh.source, sizeof a->shard_source);
         } else if (!strcmp(o, "--json")) {
             a->json = 1;
         } else if (!strcmp(o, "-q")) {
@@ -438,7 +451,7 @@ static int tc_parse_args(int argc, char **argv, tc_args *a)
         fprintf(stderr, "twgen tensor: give exactly one of -o FILE and --outdir DIR\n");
         return TW_EXIT_USAGE;
     }
-    return 0;
+    return a->out ? tc_out_name(a) : 0;
 }
 
 /* Parses --eps E[,E...] (default "0") into eps[*n] (at most cap); 0 or -1 with a message. */
