@@ -173,6 +173,7 @@ $(B)/bench/%: $(B)/bench/%.o $(ALL_ARCHIVES)
 
 # The examples run first so that the test tally is the last line of the output.
 check: all $(TEST_BIN)
+	@sh scripts/deps.sh check
 	@$(MAKE) --no-print-directory check-exports
 	@$(MAKE) --no-print-directory check-examples
 	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)

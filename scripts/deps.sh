@@ -1,7 +1,7 @@
 #!/bin/sh
 # deps.sh — make sure the Debian packages triwave builds and tests with are installed.
 #
-# Usage: scripts/deps.sh [build|fuzz]
+# Usage: scripts/deps.sh [build|check|fuzz]
 # Installs what is missing with apt-get when run as root; otherwise prints the exact
 # command to run and exits 1.  Python packages are needed only to regenerate reference
 # data (scripts/gen_*.py); the C build never needs them.
@@ -9,6 +9,7 @@ set -eu
 need="libzstd-dev libopenexr-dev libembree-dev liblapacke-dev libopenblas-dev libstb-dev pkg-config gcc make"
 case "${1:-build}" in
   fuzz) need="$need clang libclang-rt-14-dev" ;;
+  check) need="$need openmpi-bin parallel" ;; # the launchers tests/test_cluster.c runs
 esac
 missing=""
 for p in $need; do
