@@ -5,6 +5,7 @@
  * names the launcher; every partial, disagreeing or missing environment is refused with a
  * message naming the variables and no output file.  A launcher that is not installed is
  * reported by a SKIP line (scripts/deps.sh installs openmpi-bin and parallel). */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -12,8 +13,10 @@
 #include <unistd.h>
 
 #include "tests/harness.h"
+#include "tests/obj_sphere.h"
 
-static char g_twgen[1024]; /* path of build/twgen */
+static char g_twgen[1024];  /* path of build/twgen */
+static char g_twsolve[1024]; /* path of build/twsolve */
 static char g_dir[1024];   /* scratch directory */
 
 /* The small jobs: one materialized file and a batch of four configurations. */
@@ -231,10 +234,142 @@ static void test_refusals(void)
     CHECK(rc == 2 && access(fixed, F_OK) != 0, "--shard auto without %%d in -o: exit %d", rc);
 }
 
+/* ---- twsolve refine --frames split by --shard ------------------------------------- */
+
+#define FRAMES 4
+
+/* Writes a 32 × 16 lat-long PFM: a sky brighter towards +Y and a blob of peak 3 around
+ * (bx, by, bz) (directions need no convention here: the same file makes the observations). */
+static void write_light(const char *path, double bx, double by, double bz)
+{
+    FILE *fp = fopen(path, "wb");
+    if (!fp) return;
+    int w = 32, h = 16;
+    fprintf(fp, "PF\n%d %d\n-1.0\n", w, h);
+    for (int y = h - 1; y >= 0; y--)
+        for (int x = 0; x < w; x++) {
+            double th = M_PI * (y + 0.5) / h, ph = 2 * M_PI * (x + 0.5) / w;
+            double d[3] = {sin(th) * sin(ph), cos(th), sin(th) * cos(ph)};
+            double e = (d[0] - bx) * (d[0] - bx) + (d[1] - by) * (d[1] - by) +
+                       (d[2] - bz) * (d[2] - bz);
+            double sky = 0.3 + 0.3 * fmax(d[1], 0), b = 3 * exp(-e / 0.1);
+            float px[3] = {(float)(sky + b), (float)(sky + 0.5 * b), (float)(sky + 0.2 * b)};
+            fwrite(px, 4, 3, fp);
+        }
+    fclose(fp);
+}
+
+/* Bakes D/s.tws (a sphere, cube res 4, Haar, two views) and writes the per-vertex
+ * observations D/fFFF_vV.ply of FRAMES frames under lights moving round the sphere;
+ * returns 0 or -1. */
+static int make_frames(void)
+{
+    char p[1200];
+    snprintf(p, sizeof p, "%s/sphere.obj", g_dir);
+    FILE *fp = fopen(p, "w");
+    if (!fp) return -1;
+    th_obj_sphere(fp, 8, 12);
+    fclose(fp);
+    if (th_run("%s scene %s --domain cube --res 4 --brdf ggx:0.3 --camera 0,0.5,4:0,0,0 "
+               "--camera 4,0.5,0:0,0,0 --rays-per-texel 4 --reference-level 0 --threads 1 -q "
+               "-o %s/s.tws", g_twgen, p, g_dir))
+        return -1;
+    for (int f = 0; f < FRAMES; f++) {
+        double a = 2 * M_PI * f / FRAMES;
+        snprintf(p, sizeof p, "%s/light%d.pfm", g_dir, f);
+        write_light(p, 0.8 * cos(a), 0.6, 0.8 * sin(a));
+        for (int v = 0; v < 2; v++)
+            if (th_run("%s render --scene %s/s.tws --light %s --view %d --path haar --threads 1 "
+                       "-q --vertices %s/f%03d_v%d.ply", g_twsolve, g_dir, p, v, g_dir, f, v))
+                return -1;
+    }
+    return 0;
+}
+
+/* The refine command of the frames, writing its lights to D/SUB/light%d.exr. */
+#define REFINE "%s refine --scene %s/s.tws --frames 4 --observed-vertices '%s/f%%03d_v%%d.ply' " \
+               "--views 0,1 --threads 1 -q -o %s/%s/light%%d.exr"
+
+/* Checks that D/SUB holds frame f's light (EXR and PNG) byte-identical to D/one's, for
+ * every frame. */
+static void check_lights(const char *label, const char *sub)
+{
+    for (int f = 0; f < FRAMES; f++)
+        for (int png = 0; png < 2; png++) {
+            char a[1200], b[1200];
+            snprintf(a, sizeof a, "%s/one/light%d.%s", g_dir, f, png ? "png" : "exr");
+            snprintf(b, sizeof b, "%s/%s/light%d.%s", g_dir, sub, f, png ? "png" : "exr");
+            CHECK(same_bytes(a, b), "%s: %s differs from the single-process %s", label, b, a);
+        }
+}
+
+static void test_refine_frames(void)
+{
+    if (make_frames()) {
+        CHECK(0, "bake and observations of the frames");
+        return;
+    }
+    th_run("mkdir -p %s/one %s/warm %s/slurm %s/mpi %s/par %s/bad", g_dir, g_dir, g_dir, g_dir,
+           g_dir, g_dir);
+    CHECK(th_run(REFINE " --independent-frames", g_twsolve, g_dir, g_dir, g_dir, "one") == 0,
+          "single-process refine of 4 frames");
+    CHECK(th_run(REFINE, g_twsolve, g_dir, g_dir, g_dir, "warm") == 0, "warm-started refine");
+    /* Slurm array 0-2 (3 parts of 4 frames: blocks 0 | 1 | 2,3), one task at a time: each
+     * writes its frames only */
+    int only_own = 1;
+    for (int id = 0; id < 3; id++) {
+        CHECK(th_run("SLURM_ARRAY_TASK_ID=%d SLURM_ARRAY_TASK_COUNT=3 " REFINE
+                     " --independent-frames --shard auto --json >%s/slurm/out%d.json", id, g_twsolve, g_dir,
+                     g_dir, g_dir, "slurm", g_dir, id) == 0, "refine Slurm task %d", id);
+        for (int f = 0; f < FRAMES; f++) {
+            char e[1200];
+            snprintf(e, sizeof e, "%s/slurm/light%d.exr", g_dir, f);
+            int lo = id * FRAMES / 3, should = f < (id + 1) * FRAMES / 3;
+            if ((access(e, F_OK) == 0) != should) only_own = 0;
+            (void)lo;
+        }
+    }
+    CHECK(only_own, "each Slurm task wrote the lights of its own frames only");
+    char j[1200];
+    snprintf(j, sizeof j, "%s/slurm/out2.json", g_dir);
+    CHECK(count_in_file(j, "\"shard\": [2, 3], \"shard_source\": \"slurm-array\"") == 1 &&
+          count_in_file(j, "\"frame\": 2") == 1 && count_in_file(j, "\"frame\": 3") == 1 &&
+          count_in_file(j, "\"frames\": 2") == 1, "task 2's --json: part 2 of 3, frames 2 and 3");
+    check_lights("refine, Slurm array", "slurm");
+    if (have("mpirun")) {
+        CHECK(th_run(MPIRUN " " REFINE " --independent-frames --shard auto 2>%s/mpi.err",
+                     g_twsolve, g_dir, g_dir, g_dir, "mpi", g_dir) == 0, "mpirun refine");
+        check_lights("refine, mpirun -np 3", "mpi");
+    } else {
+        printf("SKIP mpirun refine: not installed\n");
+    }
+    if (have("parallel")) {
+        CHECK(th_run("seq 3 | parallel --will-cite -n0 -j 3 " REFINE " --independent-frames "
+                     "--shard auto:3 2>%s/par.err", g_twsolve, g_dir, g_dir, g_dir, "par",
+                     g_dir) == 0, "parallel refine");
+        check_lights("refine, GNU parallel", "par");
+    } else {
+        printf("SKIP parallel refine: not installed\n");
+    }
+    /* the warm start chains frames within a part: a part's first frame starts from the
+     * roots, later ones from the frame before (frame 3 after frame 2 in part 2 of 3, as in
+     * the single run); refusals */
+    CHECK(th_run(REFINE " --shard 0/5 2>/dev/null", g_twsolve, g_dir, g_dir, g_dir, "bad") == 2,
+          "--shard with more parts than frames is refused");
+    CHECK(th_run("%s refine --scene %s/s.tws --observed-vertices %s/f000_v0.ply,%s/f000_v1.ply "
+                 "--shard 0/2 -q --json >/dev/null 2>&1", g_twsolve, g_dir, g_dir, g_dir) == 2,
+          "--shard without --frames is refused");
+    CHECK(th_run(REFINE " --shard 1/2 --trace %s/bad/t.csv 2>/dev/null", g_twsolve, g_dir, g_dir,
+                 g_dir, "bad", g_dir) == 2, "--shard with a --trace without %%d is refused");
+    CHECK(th_run("ls %s/bad/* >/dev/null 2>&1", g_dir) != 0, "refused runs wrote nothing");
+}
+
 int main(void)
 {
     const char *b = getenv("B");
     snprintf(g_twgen, sizeof g_twgen, "%s/%s/twgen",
+             getenv("TW_REPO_ROOT") ? getenv("TW_REPO_ROOT") : ".", b ? b : "build");
+    snprintf(g_twsolve, sizeof g_twsolve, "%s/%s/twsolve",
              getenv("TW_REPO_ROOT") ? getenv("TW_REPO_ROOT") : ".", b ? b : "build");
     snprintf(g_dir, sizeof g_dir, "/tmp/tw_cluster.%d", (int)getpid());
     if (access(g_twgen, X_OK) != 0) {
@@ -253,6 +388,8 @@ int main(void)
     test_slurm();
     test_mpirun();
     test_parallel();
-    th_run("rm -rf %s", g_dir);
+    test_refine_frames();
+    if (!th_fail_count) th_run("rm -rf %s", g_dir);
+    else printf("kept %s for inspection\n", g_dir);
     return th_finish("test_cluster");
 }

@@ -28,6 +28,10 @@ void refine_usage(FILE *fp)
         "                        measure the re-render error (reference path)\n"
         "  --frames F            F frames: each --observed entry is a pattern with the frame\n"
         "                        (%%d, %%03d), or one entry with frame and view ('f%%03d_v%%d.exr')\n"
+        "  --shard K/N|auto|auto:N  refine only part K of N of the frames (a contiguous\n"
+        "                        block; K/N from a launcher with auto, docs/CLUSTER.md)\n"
+        "  --independent-frames  start every frame from the roots (no warm start from the\n"
+        "                        frame before), so its light does not depend on --shard\n"
         "  --image-width W --image-height H  observation image size (512 x 512)\n"
         "  --clamp-negative      clamp negative pixels to 0 instead of refusing them\n"
         "Refinement:\n"
@@ -55,7 +59,8 @@ void refine_usage(FILE *fp)
         "  --coeffs FILE.twl     the kept coefficients as a triwave container (twinfo)\n"
         "  --truth MAP           true light: light errors in --json, and with -o a PNG strip\n"
         "                        truth | recovery | error (FILE_truth.png)\n"
-        "  --trace FILE.csv      one row per refinement step\n"
+        "  --trace FILE.csv      one row per refinement step (with --shard a %%d in FILE\n"
+        "                        becomes K, and is needed)\n"
         "  --json                JSON report on stdout\n"
         "  -q, -v                quiet / a line per step\n"
         "At least one of -o, --coeffs and --json is required.\n"
@@ -190,6 +195,30 @@ static int ends_with(const char *path, const char *ext)
     return n > e && !strcmp(path + n - e, ext);
 }
 
+/* Sets the frame range [frame_lo, frame_hi) of --shard K/N (block K of N contiguous blocks
+ * of the F frames: ⌊K·F/N⌋ … ⌊(K+1)·F/N⌋ − 1) and this part's --trace name; 0 or −1. */
+static int refine_check_shard(refine_args *a)
+{
+    static const char *prog = "twsolve refine";
+    long n = a->shard.count, k = a->shard.index, frames = a->frames ? a->frames : 1;
+    a->frame_lo = k * frames / n;
+    a->frame_hi = (k + 1) * frames / n;
+    if (n == 1) return 0;
+    if (!a->frames)
+        return fprintf(stderr, "%s: --shard splits frames: it needs --frames F\n", prog), -1;
+    if (n > a->frames)
+        return fprintf(stderr, "%s: --shard %ld/%ld: more parts than the %ld frames\n", prog, k,
+                       n, a->frames), -1;
+    if (a->trace) {
+        int t = tw_shard_name(a->trace, a->shard.index, a->trace_name, sizeof a->trace_name);
+        if (t <= 0)
+            return fprintf(stderr, "%s: --trace '%s': with --shard the name needs one %%d (the "
+                           "part; %%%% for a literal %%)\n", prog, a->trace), -1;
+        a->trace = a->trace_name;
+    }
+    return 0;
+}
+
 /* Checks the combination of parsed flags (what needs no file); returns 0 or −1. */
 static int refine_check(refine_args *a)
 {
@@ -229,6 +258,7 @@ static int refine_check(refine_args *a)
                 return fprintf(stderr, "%s: '%s' looks like a pattern: give --frames F\n",
                                prog, a->observed[i]), -1;
     }
+    if (refine_check_shard(a)) return -1;
     if (two && !a->n_views)
         return fprintf(stderr, "%s: a (frame, view) pattern needs --views LIST\n", prog), -1;
     if (a->n_views && !two && a->n_views != a->n_observed)
@@ -304,6 +334,7 @@ static const refine_flag refine_flags[] = {
     RF("--grad-target", 'd', 0, 1e30, grad_target),
     RF("--exposure", 'd', -64, 64, exposure),
     RF("--nonneg", 's', 0, 0, nonneg),
+    RF("--independent-frames", 's', 0, 0, independent),
     RF("--clamp-negative", 's', 0, 0, clamp),
     RF("--json", 's', 0, 0, json),
     RF("-q", 's', 0, 0, quiet),
@@ -346,7 +377,7 @@ static int refine_parse_special(refine_args *a, const char *f, const char *val)
     static const char *prog = "twsolve refine";
     int known = !strcmp(f, "--observed") || !strcmp(f, "--observed-vertices") ||
                 !strcmp(f, "--views") || !strcmp(f, "--held-out") || !strcmp(f, "--method") ||
-                !strcmp(f, "--rank-tol") || !strcmp(f, "--lambda");
+                !strcmp(f, "--rank-tol") || !strcmp(f, "--lambda") || !strcmp(f, "--shard");
     if (!known) return 0;
     if (!val) return fprintf(stderr, "%s: %s needs a value\n", prog, f), -1;
     if (!strcmp(f, "--observed") || !strcmp(f, "--observed-vertices")) {
@@ -362,6 +393,8 @@ static int refine_parse_special(refine_args *a, const char *f, const char *val)
         if (refine_parse_method(val, &a->method)) return -1;
     } else if (!strcmp(f, "--rank-tol")) {
         if (refine_parse_tol(a, val)) return -1;
+    } else if (!strcmp(f, "--shard")) {
+        if (tw_shard_parse(prog, val, &a->shard)) return -1;
     } else if (strcmp(val, "auto") && tw_cli_parse_double(prog, f, val, 0, 1e30, &a->lambda)) {
         return -1;
     }
@@ -373,7 +406,8 @@ int refine_parse(int argc, char **argv, refine_args *a)
     *a = (refine_args){.width = 256, .image_w = 512, .image_h = 512,
                        .method = TW_REFINE_RANK, .max_level = -1, .rank_tol = 0,
                        .tol_rule = TW_TOL_DISCREPANCY, .kfold = 5, .noise_sigma = -1,
-                       .noise_rel = -1, .lambda = -1, .mem_mb = 1024};
+                       .noise_rel = -1, .lambda = -1, .mem_mb = 1024,
+                       .shard = {.count = 1}};
     for (int i = 1; i < argc; i++) {
         const char *f = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(f, "--help") || !strcmp(f, "-h")) return 1;

@@ -124,7 +124,7 @@ static tw_result refine_plan(const refine_args *a, refine_run *run, tw_error *er
     if (!run->fo || !run->res || !run->rep || !run->texels || !run->fine)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu frames", frames);
     tw_result r = TW_OK;
-    for (size_t f = 0; f < frames && r == TW_OK; f++)
+    for (size_t f = (size_t)a->frame_lo; f < (size_t)a->frame_hi && r == TW_OK; f++)
         r = refine_plan_frame(a, f, &run->stage, &run->fo[f], err);
     if (r == TW_OK && a->trace) r = refine_stage_add(&run->stage, a->trace, &run->trace_temp, err);
     return r;
@@ -138,7 +138,8 @@ static uint64_t refine_possible(const refine_args *a, const tw_domain *dom, unsi
     return a->max_coeffs && (uint64_t)a->max_coeffs < n ? (uint64_t)a->max_coeffs : n;
 }
 
-/* Refines frame f (warm-started from frame f − 1), then measures it. */
+/* Refines frame f (warm-started from frame f − 1 when this run refined it, unless
+ * --independent-frames), then measures it. */
 static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run *run,
                               size_t f, tw_error *err)
 {
@@ -158,7 +159,9 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
                         .tol_rule = a->tol_rule, .kfold = (unsigned)a->kfold,
                         .noise_sigma = in->sigma, .lambda = a->lambda, .nonneg = a->nonneg,
                         .grad_steps = (unsigned)a->grad_steps, .grad_lr = a->grad_lr,
-                        .grad_target = a->grad_target, .warm = f ? &run->res[f - 1] : NULL,
+                        .grad_target = a->grad_target,
+                        .warm = f > (size_t)a->frame_lo && !a->independent ? &run->res[f - 1]
+                                                                           : NULL,
                         .threads = threads, .mem_cap = (size_t)a->mem_mb << 20,
                         .on_step = refine_on_step, .user = &prog};
     refine_frame_report *rep = &run->rep[f];
@@ -193,12 +196,12 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
 }
 
 /* Writes the trace CSV under its staging name. */
-static tw_result refine_write_trace(refine_run *run, tw_error *err)
+static tw_result refine_write_trace(const refine_args *a, refine_run *run, tw_error *err)
 {
     const char *temp = run->trace_temp;
     FILE *fp = fopen(temp, "w");
     if (!fp) return tw_error_set(err, TW_ERR_IO, "cannot write %s", temp);
-    refine_trace_csv(fp, run->rep, run->in.frames);
+    refine_trace_csv(fp, run->rep + a->frame_lo, (size_t)(a->frame_hi - a->frame_lo));
     if (fclose(fp) != 0) return tw_error_set(err, TW_ERR_IO, "cannot write %s", temp);
     return TW_OK;
 }
@@ -207,7 +210,7 @@ static tw_result refine_write_trace(refine_run *run, tw_error *err)
 static void refine_summary(const refine_args *a, const refine_run *run, double total)
 {
     if (a->quiet || a->json) return;
-    for (size_t f = 0; f < run->in.frames; f++) {
+    for (size_t f = (size_t)a->frame_lo; f < (size_t)a->frame_hi; f++) {
         const tw_refine_result *r = &run->res[f];
         char fr[32] = "";
         if (a->frames) snprintf(fr, sizeof fr, "frame %zu: ", f);
@@ -272,14 +275,16 @@ int twsolve_cmd_refine(int argc, char **argv)
                                     .threads = threads};
         r = tw_colsrc_create(&run.desc, &run.cs, &err);
     }
-    for (size_t f = 0; r == TW_OK && f < run.in.frames; f++)
+    for (size_t f = (size_t)a.frame_lo; r == TW_OK && f < (size_t)a.frame_hi; f++)
         r = refine_frame(&a, threads, &run, f, &err);
-    if (r == TW_OK && a.trace) r = refine_write_trace(&run, &err);
+    if (r == TW_OK && a.trace) r = refine_write_trace(&a, &run, &err);
     if (r == TW_OK) r = refine_stage_commit(&run.stage, &err);
     int rc = TW_EXIT_OK;
     if (r == TW_OK) {
         double total = tw_now_seconds() - t0;
-        if (a.json) refine_json(&a, &run.in, run.rep, run.in.frames, total, refine_peak_rss());
+        if (a.json)
+            refine_json(&a, &run.in, run.rep + a.frame_lo, (size_t)(a.frame_hi - a.frame_lo),
+                        total, refine_peak_rss());
         refine_summary(&a, &run, total);
         if (fflush(stdout) != 0) rc = TW_EXIT_FAILURE;
     } else {

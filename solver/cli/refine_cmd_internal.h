@@ -17,6 +17,7 @@
 #include <stdint.h>
 #include <stdio.h>
 
+#include "cli/shard_internal.h"
 #include "solver/csr_internal.h"
 #include "solver/observe/obs_internal.h"
 #include "solver/refine/refine_internal.h"
@@ -40,6 +41,10 @@ typedef struct refine_args {
     unsigned held[REFINE_MAX_INPUTS];    /* --held-out views */
     size_t n_held;
     long frames;                         /* --frames F (0: one frame, no patterns) */
+    tw_shard shard;                      /* --shard: this part of the frames (count 1: all) */
+    long frame_lo, frame_hi;             /* the frames this run refines, [lo, hi) */
+    int independent;                     /* --independent-frames: no warm start */
+    char trace_name[4200];               /* --trace with its %d expanded (--shard) */
     const char *out, *domain_image, *coeffs, *truth, *trace; /* outputs (NULL = none) */
     long width;                          /* lat-long width (height width/2) */
     double exposure;                     /* PNG preview exposure, stops */

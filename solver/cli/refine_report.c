@@ -122,8 +122,9 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
            nobs, in->masked, in->clamped);
     if (in->sigma < 0) printf("null");
     else json_num(in->sigma);
-    printf(", \"input_seconds\": %.6f, \"frames\": %zu,\n  \"results\": [", in->seconds,
-           frames);
+    printf(", \"input_seconds\": %.6f, \"frames\": %zu, \"shard\": [%u, %u], \"shard_source\": "
+           "\"%s\",\n  \"results\": [", in->seconds, frames, a->shard.index, a->shard.count,
+           a->shard.source[0] ? a->shard.source : "none");
     for (size_t f = 0; f < frames; f++) {
         printf("%s\n   ", f ? "," : "");
         json_frame(a, &fr[f]);
