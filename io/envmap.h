@@ -52,7 +52,9 @@ typedef struct tw_image {
 
 /* Options for reading; zero-initialize for the defaults. */
 typedef struct tw_image_read_options {
-    int clamp_negative; /* nonzero: clamp negative values to 0 and count them */
+    int clamp_negative;     /* nonzero: clamp negative values to 0 and count them */
+    int latlong_convention; /* tw_envmap_read: a lat-long input's convention
+                               (tw_latlong_convention, io/latlong.h; 0 = openexr) */
 } tw_image_read_options;
 
 /* Pixel type for EXR output. */
@@ -83,7 +85,9 @@ void tw_image_free(tw_image *img);
 
 /* Reads an environment map: tw_image_read, then resolves img->layout (EXR envmap attribute;
  * otherwise 2:1 → lat-long, 1:6 → cube; anything else is TW_ERR_UNSUPPORTED naming the
- * shape), and checks the shape fits the layout. */
+ * shape), and checks the shape fits the layout.  A lat-long map in another convention
+ * (opt->latlong_convention) is rearranged into the openexr one (tw_latlong_convert; its
+ * error for a width that is not a multiple of 4); cube strips are always OpenEXR's. */
 tw_result tw_envmap_read(const char *path, const tw_image_read_options *opt, tw_image *img,
                          tw_error *err);
 

@@ -8,6 +8,7 @@
 
 #include "format/common/error_internal.h"
 #include "io/image_internal.h"
+#include "io/latlong.h"
 
 /* Returns the part of path after its last '/'. */
 const char *tw_path_base(const char *path)
@@ -137,7 +138,13 @@ tw_result tw_envmap_read(const char *path, const tw_image_read_options *opt, tw_
         return tw_error_set(err, TW_ERR_UNSUPPORTED, "%s: a lat-long map %lld pixels wide is "
                             "too small", path, w);
     }
-    return TW_OK;
+    int conv = opt ? opt->latlong_convention : 0;
+    if (img->layout == TW_ENVMAP_LATLONG && conv) {
+        r = tw_latlong_convert(img->rgb, img->width, img->height, (tw_latlong_convention)conv,
+                               1, path, err);
+        if (r != TW_OK) tw_image_free(img);
+    }
+    return r;
 }
 
 /* Returns nonzero when path ends with ext (case-insensitive). */

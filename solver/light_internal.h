@@ -44,4 +44,9 @@ void tw_light_free(tw_light *l);
 tw_result tw_light_load_texels(const char *path, const tw_domain *dom, int clamp_negative,
                                float **texels, tw_error *err);
 
+/* tw_light_load_texels of a lat-long map in convention `latlong` (tw_latlong_convention,
+ * io/latlong.h; 0 = openexr, which tw_light_load_texels uses). */
+tw_result tw_light_load_texels_conv(const char *path, const tw_domain *dom, int clamp_negative,
+                                    int latlong, float **texels, tw_error *err);
+
 #endif

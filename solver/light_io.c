@@ -11,9 +11,15 @@
 tw_result tw_light_load_texels(const char *path, const tw_domain *dom, int clamp_negative,
                                float **texels, tw_error *err)
 {
+    return tw_light_load_texels_conv(path, dom, clamp_negative, 0, texels, err);
+}
+
+tw_result tw_light_load_texels_conv(const char *path, const tw_domain *dom, int clamp_negative,
+                                    int latlong, float **texels, tw_error *err)
+{
     *texels = NULL;
     tw_image img;
-    tw_image_read_options opt = {clamp_negative};
+    tw_image_read_options opt = {.clamp_negative = clamp_negative, .latlong_convention = latlong};
     tw_result r = tw_envmap_read(path, &opt, &img, err);
     if (r != TW_OK) return r;
     size_t n = tw_domain_texels(dom);

@@ -14,6 +14,7 @@
 
 #include "cli/cli_internal.h"
 #include "io/envmap.h"
+#include "io/latlong.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/compaction/compaction_internal.h"
 #include "triwave/dwt.h"
@@ -58,14 +59,15 @@ static double *image_load(const char *path, unsigned max_level, unsigned *L)
     return img;
 }
 
-/* Loads an environment map (lat-long or cube) resampled into the equal-area octahedral
+/* Loads an environment map (lat-long in convention `latlong`, io/latlong.h, or cube) resampled into the equal-area octahedral
  * square of side 2^L (docs/CONVENTIONS.md), as luminance; NULL after printing why. */
-static double *envmap_load(const char *path, unsigned L)
+static double *envmap_load(const char *path, unsigned L, int latlong)
 {
     tw_image im;
     tw_error err;
     tw_domain d;
-    if (tw_envmap_read(path, NULL, &im, &err) != TW_OK) {
+    tw_image_read_options opt = {.latlong_convention = latlong};
+    if (tw_envmap_read(path, &opt, &im, &err) != TW_OK) {
         fprintf(stderr, "twgen compaction: %s\n", err.message);
         return NULL;
     }
@@ -114,6 +116,8 @@ static void usage(FILE *fp)
             "                 largest power-of-two square of side <= 2^L\n"
             "  --envmap FILE  lat-long or cube environment map (EXR/HDR/PFM), resampled into\n"
             "                 the equal-area octahedral square of side 2^L (luminance)\n"
+            "  --latlong-convention C  axes of a lat-long --envmap: openexr (default),\n"
+            "                 mitsuba, blender or pbrt (docs/CONVENTIONS.md)\n"
             "                 default input: a built-in smooth-plus-edges test image, 2^L side\n"
             "  --level L      1..12 (default 8: 256 x 256)\n"
             "  --family LIST  comma-separated names or filter files (default\n"
@@ -140,7 +144,7 @@ int twgen_cmd_compaction(int argc, char **argv)
     const char *input = NULL, *envmap = NULL;
     char famlist[4096] = DEFAULT_FAMILIES;
     long level = 8, threads = 1;
-    int json = 0, quiet = 0, verbose = 0;
+    int json = 0, quiet = 0, verbose = 0, latlong = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         int has_val = i + 1 < argc;
@@ -157,6 +161,14 @@ int twgen_cmd_compaction(int argc, char **argv)
             input = argv[++i];
         } else if (!strcmp(a, "--envmap") && has_val) {
             envmap = argv[++i];
+        } else if (!strcmp(a, "--latlong-convention") && has_val) {
+            tw_latlong_convention c;
+            if (tw_latlong_convention_parse(argv[++i], &c)) {
+                fprintf(stderr, "twgen compaction: --latlong-convention: '%s' is not openexr, "
+                        "mitsuba, blender or pbrt\n", argv[i]);
+                return TW_EXIT_USAGE;
+            }
+            latlong = (int)c;
         } else if (!strcmp(a, "--level") && has_val) {
             if (tw_cli_parse_long("twgen compaction", "--level", argv[++i], 1,
                                   TW_DWT_MAX_LEVEL, &level))
@@ -205,7 +217,7 @@ int twgen_cmd_compaction(int argc, char **argv)
         img = image_load(input, L, &L);
         if (!img) goto done;
     } else if (envmap) {
-        img = envmap_load(envmap, L);
+        img = envmap_load(envmap, L, latlong);
         if (!img) goto done;
     } else {
         img = malloc(((size_t)1 << (2 * L)) * sizeof *img);

@@ -19,7 +19,8 @@ tw_result tw_ref_run_scene(tw_scene *s, const tw_scene_info *info, const char *s
     tw_domain_init(&rd, info->domain.kind, info->reference_level);
     float *texels = NULL;
     tw_ref_grid grid = {0};
-    tw_result r = tw_light_load_texels(q->light, &rd, q->clamp_negative, &texels, err);
+    tw_result r = tw_light_load_texels_conv(q->light, &rd, q->clamp_negative, q->latlong,
+                                            &texels, err);
     if (r == TW_OK) r = tw_ref_grid_create(&rd, q->sub, &grid, err);
     if (r == TW_OK) {
         tw_progress bar;

@@ -13,6 +13,7 @@
 typedef struct tw_ref_run {
     const char *light;     /* environment map path (EXR, HDR, PFM; lat-long or cube) */
     int clamp_negative;    /* clamp negative pixels to 0 instead of failing */
+    int latlong;           /* a lat-long light's convention (io/latlong.h; 0 = openexr) */
     unsigned sub;          /* sample points per texel side, 1..8 */
     const double *eye;     /* view position; NULL: the scene's view 0 */
     size_t stride;         /* every stride-th vertex (0 or 1: all) */

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "cli/cli_internal.h"
+#include "io/latlong.h"
 #include "solver/cli/refine_cmd_internal.h"
 
 void refine_usage(FILE *fp)
@@ -54,6 +55,8 @@ void refine_usage(FILE *fp)
         "  -o FILE.exr           recovered light, lat-long float EXR (+ FILE.png preview);\n"
         "                        with --frames a pattern with %%d, else FILE_f000.exr, ...\n"
         "  --width W             lat-long width (height W/2; default 256)\n"
+        "  --latlong-convention C  axes of -o and of a lat-long --truth: openexr (default),\n"
+        "                        mitsuba, blender or pbrt (docs/CONVENTIONS.md)\n"
         "  --exposure E          PNG preview exposure in stops (0)\n"
         "  --domain-image FILE   the light on the scene's domain (cube strip or octa square)\n"
         "  --coeffs FILE.twl     the kept coefficients as a triwave container (twinfo)\n"
@@ -377,7 +380,8 @@ static int refine_parse_special(refine_args *a, const char *f, const char *val)
     static const char *prog = "twsolve refine";
     int known = !strcmp(f, "--observed") || !strcmp(f, "--observed-vertices") ||
                 !strcmp(f, "--views") || !strcmp(f, "--held-out") || !strcmp(f, "--method") ||
-                !strcmp(f, "--rank-tol") || !strcmp(f, "--lambda") || !strcmp(f, "--shard");
+                !strcmp(f, "--rank-tol") || !strcmp(f, "--lambda") || !strcmp(f, "--shard") ||
+                !strcmp(f, "--latlong-convention");
     if (!known) return 0;
     if (!val) return fprintf(stderr, "%s: %s needs a value\n", prog, f), -1;
     if (!strcmp(f, "--observed") || !strcmp(f, "--observed-vertices")) {
@@ -395,6 +399,12 @@ static int refine_parse_special(refine_args *a, const char *f, const char *val)
         if (refine_parse_tol(a, val)) return -1;
     } else if (!strcmp(f, "--shard")) {
         if (tw_shard_parse(prog, val, &a->shard)) return -1;
+    } else if (!strcmp(f, "--latlong-convention")) {
+        tw_latlong_convention c;
+        if (tw_latlong_convention_parse(val, &c))
+            return fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
+                           "blender or pbrt\n", prog, val), -1;
+        a->latlong = (int)c;
     } else if (strcmp(val, "auto") && tw_cli_parse_double(prog, f, val, 0, 1e30, &a->lambda)) {
         return -1;
     }
@@ -423,6 +433,12 @@ int refine_parse(int argc, char **argv, refine_args *a)
     if (a->width % 2) {
         fprintf(stderr, "twsolve refine: --width %ld: must be even (height = width/2)\n",
                 a->width);
+        return -1;
+    }
+    if (a->width % 4 && (a->latlong == TW_LATLONG_BLENDER || a->latlong == TW_LATLONG_PBRT)) {
+        fprintf(stderr, "twsolve refine: --width %ld: the %s convention needs a multiple of 4 "
+                "(its columns move by a quarter turn)\n", a->width,
+                tw_latlong_convention_name((tw_latlong_convention)a->latlong));
         return -1;
     }
     return refine_check(a);

@@ -44,6 +44,7 @@ typedef struct refine_args {
     tw_shard shard;                      /* --shard: this part of the frames (count 1: all) */
     long frame_lo, frame_hi;             /* the frames this run refines, [lo, hi) */
     int independent;                     /* --independent-frames: no warm start */
+    int latlong;                         /* --latlong-convention of -o and --truth */
     char trace_name[4200];               /* --trace with its %d expanded (--shard) */
     const char *out, *domain_image, *coeffs, *truth, *trace; /* outputs (NULL = none) */
     long width;                          /* lat-long width (height width/2) */

@@ -214,9 +214,11 @@ static tw_result refine_read_truth(const refine_args *a, refine_inputs *in, tw_e
         long val = (long)f;
         const char *path = a->truth;
         if (a->frames && refine_pattern(a->truth, &val, 1, buf, sizeof buf) == 1) path = buf;
-        tw_result r = tw_light_load_texels(path, &in->info.domain, a->clamp,
-                                           &in->truth_level[f], err);
-        if (r == TW_OK) r = tw_light_load_texels(path, &fine, a->clamp, &in->truth_fine[f], err);
+        tw_result r = tw_light_load_texels_conv(path, &in->info.domain, a->clamp, a->latlong,
+                                                &in->truth_level[f], err);
+        if (r == TW_OK)
+            r = tw_light_load_texels_conv(path, &fine, a->clamp, a->latlong, &in->truth_fine[f],
+                                          err);
         if (r != TW_OK) return r;
     }
     return TW_OK;

@@ -15,6 +15,7 @@
 
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
+#include "io/latlong.h"
 #include "solver/cli/refine_cmd_internal.h"
 #include "triwave/container.h"
 
@@ -189,7 +190,11 @@ tw_result refine_write_frame(const refine_args *a, const refine_inputs *in,
     res = refine_light_texels(r, in->light_family, in->fine_level, ft, err);
     if (res != TW_OK) goto done;
     refine_latlong(&fine, ft, w, img);
-    res = tw_image_write_exr(fo->exr, img, w, h, TW_EXR_FLOAT, TW_ENVMAP_LATLONG, err);
+    /* another convention's map is no longer in OpenEXR's axes: no envmap attribute then */
+    res = tw_latlong_convert(img, w, h, (tw_latlong_convention)a->latlong, 0, fo->exr, err);
+    if (res == TW_OK)
+        res = tw_image_write_exr(fo->exr, img, w, h, TW_EXR_FLOAT,
+                                 a->latlong ? TW_ENVMAP_UNKNOWN : TW_ENVMAP_LATLONG, err);
     if (res == TW_OK) res = tw_image_write_png(fo->png, img, w, h, a->exposure, err);
     if (res == TW_OK && fo->strip) {
         tru = malloc(3 * npx * sizeof *tru);
@@ -199,7 +204,8 @@ tw_result refine_write_frame(const refine_args *a, const refine_inputs *in,
         }
         size_t f = meta->frame < 0 ? 0 : (size_t)meta->frame;
         refine_latlong(&fine, in->truth_fine[f], w, tru);
-        res = refine_write_strip(fo->strip, tru, img, w, a->exposure, err);
+        res = tw_latlong_convert(tru, w, h, (tw_latlong_convention)a->latlong, 0, fo->strip, err);
+        if (res == TW_OK) res = refine_write_strip(fo->strip, tru, img, w, a->exposure, err);
     }
 done:
     free(ft);

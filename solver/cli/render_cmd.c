@@ -10,6 +10,7 @@
 
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
+#include "io/latlong.h"
 #include "solver/cli/commands_internal.h"
 #include "solver/eval_internal.h"
 #include "solver/job_internal.h"
@@ -54,6 +55,8 @@ static void render_usage(FILE *fp)
         "  --width W --height H  image size (512 x 512)\n"
         "  --exposure E        PNG preview exposure in stops: value·2^E (0)\n"
         "  --clamp-negative    clamp negative light pixels to 0 instead of failing\n"
+        "  --latlong-convention C  axes of a lat-long --light: openexr (default), mitsuba,\n"
+        "                      blender or pbrt (docs/CONVENTIONS.md)\n"
         "  --clamp-output      clamp negative output radiance to 0 (counted in --json);\n"
         "                      without it negative outputs are kept and reported\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
@@ -75,6 +78,7 @@ typedef struct render_args {
     long width, height;       /* image size */
     double exposure;          /* PNG exposure */
     int clamp;                /* --clamp-negative */
+    int latlong;              /* --latlong-convention (tw_latlong_convention) */
     int clamp_output;         /* --clamp-output */
     long threads;             /* --threads */
     int json, quiet, verbose; /* output switches */
@@ -196,6 +200,16 @@ static int render_parse(int argc, char **argv, render_args *a)
             if (parse_noise(prog, val, a)) return -1;
         }
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
+        else if (!strcmp(f, "--latlong-convention")) {
+            NEED_VAL();
+            tw_latlong_convention c;
+            if (tw_latlong_convention_parse(val, &c)) {
+                fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
+                        "blender or pbrt\n", prog, val);
+                return -1;
+            }
+            a->latlong = (int)c;
+        }
         else if (!strcmp(f, "--clamp-output")) a->clamp_output = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
         else if (!strcmp(f, "-q") || !strcmp(f, "--quiet")) a->quiet = 1;
@@ -293,7 +307,8 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
 {
     float *texels = NULL;
     tw_csr v0 = {0}, r0 = {0}, v = {0}, rho = {0};
-    tw_result r = tw_light_load_texels(a->light, &rs->info.domain, a->clamp, &texels, err);
+    tw_result r = tw_light_load_texels_conv(a->light, &rs->info.domain, a->clamp, a->latlong,
+                                            &texels, err);
     if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_V, &v0, err);
     if (r == TW_OK) r = tw_scene_load_rho_all(rs->scene, (uint32_t)a->view, &r0, err);
     if (r == TW_OK) r = tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
@@ -320,7 +335,7 @@ static tw_result render_reference(const render_args *a, unsigned threads, render
                                   tw_error *err)
 {
     double secs = 0;
-    tw_ref_run q = {.light = a->light, .clamp_negative = a->clamp, .sub = (unsigned)a->ref_sub,
+    tw_ref_run q = {.light = a->light, .clamp_negative = a->clamp, .latlong = a->latlong, .sub = (unsigned)a->ref_sub,
                     .eye = rs->view.eye, .stride = 1, .threads = threads,
                     .quiet = a->quiet || a->json};
     tw_result r = tw_ref_run_scene(rs->scene, &rs->info, a->scene, &q, rs->rgb, &secs, err);
