@@ -11,6 +11,7 @@
 
 #include "format/common/atomic_internal.h"
 #include "cli/cli_internal.h"
+#include "io/latlong.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/bench_plot_internal.h"
 #include "solver/cli/commands_internal.h"
@@ -46,6 +47,8 @@ static void bench_usage(FILE *fp)
         "                      the fastest pass (0.2)\n"
         "  --csv FILE --table FILE.md --svg FILE   outputs (atomic)\n"
         "  --clamp-negative    clamp negative light pixels to 0 instead of failing\n"
+        "  --latlong-convention C  axes of lat-long --light maps: openexr (default),\n"
+        "                      mitsuba, blender or pbrt (docs/CONVENTIONS.md)\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  -q, -v              quiet / verbose\n"
         "Exit status: 0 ok, 1 failure, 2 usage.\n", BENCH_MAX_LIGHTS, BENCH_MAX_RUNS);
@@ -72,6 +75,7 @@ typedef struct bench_args {
     const char *csv, *table, *svg;       /* outputs */
     int quiet, verbose;
     int clamp;                           /* --clamp-negative */
+    int latlong;                         /* --latlong-convention (io/latlong.h) */
 } bench_args;
 
 /* Parses a comma list into longs (dbl NULL: integers in [0, 2^30]) or doubles (lng NULL:
@@ -148,6 +152,14 @@ static int bench_parse(int argc, char **argv, bench_args *a)
             if (tw_cli_parse_long(prog, f, val, 1, 1L << 20, &a->mem_mb)) return -1;
         } else if (!strcmp(f, "--threads")) {
             if (tw_cli_parse_long(prog, f, val, 0, 4096, &a->threads)) return -1;
+        } else if (!strcmp(f, "--latlong-convention")) {
+            tw_latlong_convention c;
+            if (tw_latlong_convention_parse(val, &c)) {
+                fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
+                        "blender or pbrt\n", prog, val);
+                return -1;
+            }
+            a->latlong = (int)c;
         } else if (!strcmp(f, "--csv")) a->csv = val;
         else if (!strcmp(f, "--table")) a->table = val;
         else if (!strcmp(f, "--svg")) a->svg = val;
@@ -341,7 +353,7 @@ static const double *bench_reference(bench_sweep *sw, const bench_open *o, size_
         tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the reference");
         return NULL;
     }
-    tw_ref_run rq = {.light = a->light[li], .clamp_negative = a->clamp, .sub = (unsigned)a->ref_sub,
+    tw_ref_run rq = {.light = a->light[li], .clamp_negative = a->clamp, .latlong = a->latlong, .sub = (unsigned)a->ref_sub,
                      .stride = (size_t)a->stride, .threads = sw->threads, .quiet = a->quiet};
     if (tw_ref_run_scene(o->scene, in, o->run->scene, &rq, ref, &secs, err) != TW_OK) {
         free(ref);
@@ -372,7 +384,8 @@ static int bench_lit_open(bench_sweep *sw, const bench_open *o, size_t li, bench
     const bench_args *a = sw->a;
     *l = (bench_lit){.li = li};
     if (!(l->ref = bench_reference(sw, o, li, err))) return -1;
-    if (tw_light_load_texels(a->light[li], &o->info.domain, a->clamp, &l->tex, err) != TW_OK)
+    if (tw_light_load_texels_conv(a->light[li], &o->info.domain, a->clamp, a->latlong, &l->tex,
+                                  err) != TW_OK)
         return -1;
     if (!(l->rgb = calloc(3 * (o->nv ? o->nv : 1), sizeof *l->rgb))) {
         tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the output");

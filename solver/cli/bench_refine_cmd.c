@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "cli/cli_internal.h"
+#include "io/latlong.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/bench_refine_internal.h"
 #include "solver/cli/commands_internal.h"
@@ -63,6 +64,8 @@ static void brf_usage(FILE *fp)
         "                      --figure-noise R (the first noise level)\n"
         "  --csv FILE --table FILE.md --svg FILE   outputs (atomic)\n"
         "  --clamp-negative    clamp negative pixels of the maps to 0 instead of failing\n"
+        "  --latlong-convention C  axes of lat-long --light maps: openexr (default),\n"
+        "                      mitsuba, blender or pbrt (docs/CONVENTIONS.md)\n"
         "  --mem-mb N          memory cap of the solver and the column builder (2048)\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  -q                  quiet\n"
@@ -93,6 +96,7 @@ typedef struct brf_args {
     double figure_noise;                 /* < 0: the first noise level */
     int quiet;
     int clamp;                           /* --clamp-negative */
+    int latlong;                         /* --latlong-convention (io/latlong.h) */
 } brf_args;
 
 /* Parses a comma list of doubles in [lo, hi] (or longs when out_l is set); returns the
@@ -181,7 +185,7 @@ static int brf_parse(int argc, char **argv, brf_args *a)
         static const char *valued[] = {"--run", "--light", "--noise", "--methods", "--held-out",
             "--max-level", "--rank-tol", "--grad-steps", "--grad-every", "--image", "--seed",
             "--figure", "--figure-light", "--figure-noise", "--csv", "--table", "--svg",
-            "--mem-mb", "--threads"};
+            "--mem-mb", "--threads", "--latlong-convention"};
         size_t k = 0, nvalued = sizeof valued / sizeof *valued;
         while (k < nvalued && strcmp(f, valued[k])) k++;
         if (k == nvalued) {
@@ -195,7 +199,15 @@ static int brf_parse(int argc, char **argv, brf_args *a)
         i++;
         int n = 0;
         if (!strcmp(f, "--run")) n = brf_run(val, a);
-        else if (!strcmp(f, "--light")) {
+        else if (!strcmp(f, "--latlong-convention")) {
+            tw_latlong_convention c;
+            if (tw_latlong_convention_parse(val, &c)) {
+                fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
+                        "blender or pbrt\n", brf_prog, val);
+                return -1;
+            }
+            a->latlong = (int)c;
+        } else if (!strcmp(f, "--light")) {
             if (a->nlight == BRF_MAX) n = -1;
             else a->light[a->nlight++] = val;
         } else if (!strcmp(f, "--noise")) {
@@ -445,13 +457,15 @@ static void brf_truth_free(brf_truth *t)
     memset(t, 0, sizeof *t);
 }
 
-/* Loads the map at both levels (negative pixels clamped when clamp), renders every view under it and fills s->hobs.rgb. */
-static tw_result brf_truth_make(brf_scene *s, const char *light, int clamp, unsigned threads,
-                                brf_truth *t, tw_error *err)
+/* Loads the map (lat-long convention `latlong`) at both levels (negative pixels clamped when
+ * clamp), renders every view under it and fills s->hobs.rgb. */
+static tw_result brf_truth_make(brf_scene *s, const char *light, int clamp, int latlong,
+                                unsigned threads, brf_truth *t, tw_error *err)
 {
     memset(t, 0, sizeof *t);
-    tw_result r = tw_light_load_texels(light, &s->rd, clamp, &t->ref, err);
-    if (r == TW_OK) r = tw_light_load_texels(light, &s->info.domain, clamp, &t->lvl, err);
+    tw_result r = tw_light_load_texels_conv(light, &s->rd, clamp, latlong, &t->ref, err);
+    if (r == TW_OK)
+        r = tw_light_load_texels_conv(light, &s->info.domain, clamp, latlong, &t->lvl, err);
     if (r != TW_OK) return r;
     t->clean = malloc((size_t)s->views * 3 * s->nv * sizeof *t->clean);
     float *up = malloc(3 * s->nrt * sizeof *up);
@@ -750,7 +764,7 @@ static int brf_execute(const brf_args *a)
         double *tmp = malloc(3 * (s.nv ? s.nv : 1) * sizeof *tmp);
         for (size_t li = 0; li < a->nlight && r == TW_OK; li++) {
             brf_truth t;
-            r = tmp ? brf_truth_make(&s, a->light[li], a->clamp, threads, &t, &err)
+            r = tmp ? brf_truth_make(&s, a->light[li], a->clamp, a->latlong, threads, &t, &err)
                     : tw_error_set(&err, TW_ERR_OUT_OF_MEMORY, "out of memory");
             for (size_t ni = 0; ni < a->nnoise && r == TW_OK; ni++) {
                 brf_observe(&s, &t, a->noise[ni], a->seed, tmp);
