@@ -74,7 +74,7 @@ int main(int argc, char **argv)
         else snprintf(path, sizeof path, "%s/%s", root, files[i]);
         tw_image env;
         tw_error err;
-        tw_image_read_options opt = {1};
+        tw_image_read_options opt = {.clamp_negative = 1};
         double tf = time_fread(path);
         double t0 = tw_now_seconds();
         if (tw_envmap_read(path, &opt, &env, &err) != TW_OK) {

@@ -176,7 +176,7 @@ static void test_validation(void)
               strstr(err.message, "(x=0, y=0) channel B") && strstr(err.message, "negative") &&
               strstr(err.message, "clamp"),
           "negative message: %s", err.message);
-    tw_image_read_options opt = {1};
+    tw_image_read_options opt = {.clamp_negative = 1};
     CHECK(tw_image_read(tmp_path("neg.pfm"), &opt, &img, &err) == TW_OK && img.clamped == 2 &&
               img.rgb[9] == 0.0f && img.rgb[2] == 0.0f && img.rgb[0] == 0.5f,
           "clamp_negative clamps and counts (%zu)", img.clamped);
@@ -579,7 +579,7 @@ static void test_hdr_damage(uint64_t *rng)
         memcpy(copy, b, n);
         for (int q = 0; q < 4; q++) copy[th_rand_u64(rng) % n] = (unsigned char)th_rand_u64(rng);
         write_bytes(tmp_path("sd.hdr"), copy, n);
-        tw_image_read_options opt = {1};
+        tw_image_read_options opt = {.clamp_negative = 1};
         if (tw_image_read(tmp_path("sd.hdr"), &opt, &img, &err) == TW_OK) tw_image_free(&img);
         free(copy);
     }
@@ -944,7 +944,7 @@ static void test_shared_files(void)
         if (!p) continue;
         tw_image img;
         tw_error err;
-        tw_image_read_options opt = {1};
+        tw_image_read_options opt = {.clamp_negative = 1};
         tw_result r = tw_envmap_read(p, &opt, &img, &err);
         CHECK(r == TW_OK && img.width == 1024 && img.height == 512 &&
                   img.layout == TW_ENVMAP_LATLONG, "%s: %s", rel, err.message);
