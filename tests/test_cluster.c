@@ -58,10 +58,17 @@ static int count_in_file(const char *path, const char *needle)
     return c;
 }
 
-/* Returns 1 when program `name` is on PATH. */
+/* Returns 1 when launcher `name` is on PATH and can start three processes here (a launcher
+ * that cannot, e.g. for want of a network interface in a container, is reported as a SKIP,
+ * since nothing of ours ran). */
 static int have(const char *name)
 {
-    return th_run("command -v %s >/dev/null 2>&1", name) == 0;
+    if (th_run("command -v %s >/dev/null 2>&1", name) != 0) return 0;
+    int ok = !strcmp(name, "mpirun")
+                 ? th_run(MPIRUN " true >/dev/null 2>&1") == 0
+                 : th_run("seq 3 | parallel --will-cite -n0 -j 3 true >/dev/null 2>&1") == 0;
+    if (!ok) printf("SKIP %s: installed but cannot start 3 processes here\n", name);
+    return ok;
 }
 
 /* Makes the single-process references: D/full.twt and the batch in D/full/. */
@@ -107,7 +114,7 @@ static void check_merged_batch(const char *label, const char *sub)
 static void test_mpirun(void)
 {
     if (!have("mpirun")) {
-        printf("SKIP mpirun: not installed (Debian openmpi-bin; scripts/deps.sh)\n");
+        printf("SKIP mpirun: not usable (Debian openmpi-bin; scripts/deps.sh)\n");
         return;
     }
     CHECK(th_run(MPIRUN " %s " JOB " --json --shard auto -o %s/mpi%%d.twt >%s/mpi.json "
@@ -129,7 +136,7 @@ static void test_mpirun(void)
 static void test_parallel(void)
 {
     if (!have("parallel")) {
-        printf("SKIP parallel: not installed (Debian parallel; scripts/deps.sh)\n");
+        printf("SKIP parallel: not usable (Debian parallel; scripts/deps.sh)\n");
         return;
     }
     CHECK(th_run("seq 3 | parallel --will-cite -n0 -j 3 %s " JOB " --json --shard auto:3 "
@@ -341,7 +348,7 @@ static void test_refine_frames(void)
                      g_twsolve, g_dir, g_dir, g_dir, "mpi", g_dir) == 0, "mpirun refine");
         check_lights("refine, mpirun -np 3", "mpi");
     } else {
-        printf("SKIP mpirun refine: not installed\n");
+        printf("SKIP mpirun refine: not usable\n");
     }
     if (have("parallel")) {
         CHECK(th_run("seq 3 | parallel --will-cite -n0 -j 3 " REFINE " --independent-frames "
@@ -349,7 +356,7 @@ static void test_refine_frames(void)
                      g_dir) == 0, "parallel refine");
         check_lights("refine, GNU parallel", "par");
     } else {
-        printf("SKIP parallel refine: not installed\n");
+        printf("SKIP parallel refine: not usable\n");
     }
     /* the warm start chains frames within a part: a part's first frame starts from the
      * roots, later ones from the frame before (frame 3 after frame 2 in part 2 of 3, as in
