@@ -526,20 +526,19 @@ static int twinfo_dump(tw_tensor *t, const twinfo_opts *o)
             return TW_EXIT_USAGE;
         }
         tw_tensor_select sel;
-        tw_tensor_select_all(&sel);
-        for (int s = 0; s < 3; s++) {
-            sel.level_min[s] = sel.level_max[s] = bi.key.level[s];
-            sel.type_mask[s] = (uint8_t)(1u << bi.key.type[s]);
-        }
+        tw_tensor_select_none(&sel);
+        for (unsigned s = 0; s < 3; s++)
+            tw_tensor_select_add(&sel, s, bi.key.level[s], bi.key.type[s]);
         return twinfo_foreach(t, &sel, o);
     }
+    /* every (level, type) pair of the --level range and --type mask; pairs that cannot
+     * occur (aa above level 0) are refused by tw_tensor_select_add and so left out */
     tw_tensor_select sel;
-    tw_tensor_select_all(&sel);
-    for (int s = 0; s < 3; s++) {
-        sel.level_min[s] = (uint8_t)o->level_min;
-        sel.level_max[s] = (uint8_t)o->level_max;
-        sel.type_mask[s] = (uint8_t)o->type_mask;
-    }
+    tw_tensor_select_none(&sel);
+    for (unsigned s = 0; s < 3; s++)
+        for (long l = o->level_min; l <= o->level_max && l <= 20; l++)
+            for (unsigned ty = TW_BASIS_AA; ty <= TW_BASIS_DD; ty++)
+                if (o->type_mask >> ty & 1) tw_tensor_select_add(&sel, s, (unsigned)l, ty);
     return twinfo_foreach(t, &sel, o);
 }
 

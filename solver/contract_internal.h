@@ -16,7 +16,7 @@ struct tw_tensor;
 /* The light contracted with a tensor, restricted to the basis indices the scene uses:
  * M_f[r][c] = Σ_j C(i_r, j, k_c) L_{f,j} for each face f, row r over the V indices and column
  * c over the ρ̃ indices that occur in any vertex.  Built by one pass over the selected
- * tensor blocks per group of faces that fits the memory cap. */
+ * tensor blocks, each decoded once, serving every group of faces the memory cap makes. */
 /* Doubles per cell of the contracted light: RGB and a zero pad, so a cell is one aligned
  * 32-byte load for the vector kernel. */
 #define TW_M_CELL 4
@@ -44,16 +44,21 @@ typedef struct tw_contracted {
                              ch < 3; the fourth double of a cell is 0 (owned, 64-B aligned) */
     uint64_t visited;     /* tensor entries visited while contracting */
     uint64_t used;        /* entries that contributed */
-    unsigned passes;      /* passes over the tensor (face groups) */
+    unsigned passes;      /* face groups of the memory cap (one read of the tensor serves
+                             them all) */
     double seconds;       /* contraction wall time */
+    double decode_seconds; /* of which decoding tensor chunks (tw_tensor_decode_seconds) */
+    uint64_t bytes_decoded; /* bytes the tensor handle decoded meanwhile (its counter) */
     tw_contract_reads reads; /* the blocks the contraction read */
 } tw_contracted;
 
 /* Contracts `light` (coefficients in the tensor's F2) with tensor t for the index sets used
  * by the V rows `v` and ρ̃ rows `rho` (domain-wide indices); memory of M is capped at
- * cap_bytes per pass (faces are grouped to fit; a single face larger than the cap fails with
- * TW_ERR_OUT_OF_MEMORY naming the size).  Only blocks whose (level, type) per slot can meet
- * the used sets are decompressed.  Entries with |C| <= eps are ignored (eps 0: all that the
+ * cap_bytes per face group (faces are grouped to fit; a single face larger than the cap fails
+ * with TW_ERR_OUT_OF_MEMORY naming the size).  Only blocks whose (level, type) pair in every
+ * slot is one the used sets hold (V in slot 0, the group's nonzero light coefficients in slot
+ * 1, ρ̃ in slot 2, under some permutation the symmetry allows) are decompressed, each once
+ * however many face groups there are.  Entries with |C| <= eps are ignored (eps 0: all that the
  * file holds).  Fills *out (free with tw_contracted_free). */
 tw_result tw_contract_light(struct tw_tensor *t, const tw_light *light, const tw_csr *v,
                             const tw_csr *rho, double eps, size_t cap_bytes,
@@ -77,7 +82,7 @@ uint64_t tw_contracted_cells(const tw_contracted *m, const uint32_t *vi, size_t 
 
 struct tw_tensor_select;
 
-/* Narrows slot s of a tensor block selection to the levels and 2D types of the face indices
+/* Sets slot s of a tensor block selection to the (level, 2D type) pairs of the face indices
  * b < n2 flagged in used (tw_basis2_decode at level L); none flagged selects nothing in that
  * slot.  The test every caller that decodes only the blocks a set can touch applies. */
 void tw_contract_narrow_slot(struct tw_tensor_select *sel, unsigned s, const uint8_t *used,

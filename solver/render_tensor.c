@@ -20,31 +20,41 @@
 typedef struct contract_ctx {
     tw_contracted *m;     /* destination */
     const double *light;  /* light coefficients, 3·faces·n2 */
-    const uint8_t *lnz;   /* n2: 1 when face index j is nonzero on some face of the group */
-    unsigned f0, f1;      /* faces [f0, f1) of this pass */
-    double *block;        /* M of the group: (f1−f0)·rows·cols·3 */
+    const uint8_t *lnz;   /* groups·n2: lnz[g·n2 + j] = 1 when face index j is nonzero on some
+                             face of face group g */
+    unsigned group;       /* faces per group (the last one may hold fewer) */
+    unsigned groups;      /* face groups */
     uint64_t visited;     /* entries seen */
     uint64_t used;        /* entries that contributed */
     double eps;           /* ignore |C| <= eps */
 } contract_ctx;
 
-/* Accumulates one tensor entry into the group's M. */
+/* Accumulates one tensor entry into M of every face group whose light uses index j.  The
+ * faces of a group receive the entries in the order one pass per group would give them (the
+ * entries a group's own selection leaves out have a row, light or column that group does not
+ * use), so the result is that of separate passes, bit for bit. */
 static int contract_visit(void *user, uint32_t i, uint32_t j, uint32_t k, double value)
 {
     contract_ctx *c = user;
     c->visited++;
     int32_t r = c->m->row_of[i], q = c->m->col_of[k];
-    if (r < 0 || q < 0 || !c->lnz[j] || !(value > c->eps || value < -c->eps)) return 0;
-    c->used++;
+    if (r < 0 || q < 0 || !(value > c->eps || value < -c->eps)) return 0;
     size_t n2 = c->m->n2, cell = ((size_t)r * c->m->cols + (size_t)q) * TW_M_CELL;
     size_t stride = c->m->rows * c->m->cols * TW_M_CELL;
-    for (unsigned f = c->f0; f < c->f1; f++) {
-        const double *L = c->light + 3 * ((size_t)f * n2 + j);
-        double *d = c->block + (size_t)(f - c->f0) * stride + cell;
-        d[0] += value * L[0];
-        d[1] += value * L[1];
-        d[2] += value * L[2];
+    int any = 0;
+    for (unsigned g = 0; g < c->groups; g++) {
+        if (!c->lnz[(size_t)g * n2 + j]) continue;
+        any = 1;
+        unsigned f0 = g * c->group, f1 = f0 + c->group < c->m->faces ? f0 + c->group : c->m->faces;
+        for (unsigned f = f0; f < f1; f++) {
+            const double *L = c->light + 3 * ((size_t)f * n2 + j);
+            double *d = c->m->m + (size_t)f * stride + cell;
+            d[0] += value * L[0];
+            d[1] += value * L[1];
+            d[2] += value * L[2];
+        }
     }
+    c->used += (uint64_t)any;
     return 0;
 }
 
@@ -59,28 +69,25 @@ static void mark_used(const tw_csr *c, size_t n2, uint8_t *used)
 void tw_contract_narrow_slot(tw_tensor_select *sel, unsigned s, const uint8_t *used,
                              size_t n2, unsigned L)
 {
-    uint8_t lmin = 255, lmax = 0, mask = 0;
+    sel->pairs[s] = 0;
     for (size_t b = 0; b < n2; b++) {
-        if (!used[b]) continue;
         unsigned type, level;
         uint64_t tv, tu;
-        if (tw_basis2_decode(L, b, &level, &type, &tv, &tu)) continue;
-        if (level < lmin) lmin = (uint8_t)level;
-        if (level > lmax) lmax = (uint8_t)level;
-        mask |= (uint8_t)(1u << type);
+        if (!used[b] || tw_basis2_decode(L, b, &level, &type, &tv, &tu)) continue;
+        tw_tensor_select_add(sel, s, level, type);
     }
-    if (!mask) lmin = lmax = 0; /* nothing used: the empty type mask selects nothing */
-    sel->level_min[s] = lmin;
-    sel->level_max[s] = lmax;
-    sel->type_mask[s] = mask;
+}
+
+/* Returns 1 when sel can take some block (no slot is empty). */
+static int select_any(const tw_tensor_select *sel)
+{
+    return sel->pairs[0] && sel->pairs[1] && sel->pairs[2];
 }
 
 /* Marks in ul (n2 bytes) the face indices whose light coefficient is nonzero on some face of
- * [f0, f1), and narrows *sel to the blocks that can meet the used V (uv), light and ρ̃ (ur)
- * sets of that group of faces; returns 1 when the selection can take any block. */
-static int group_select(const tw_light *light, unsigned f0, unsigned f1, const uint8_t *uv,
-                        const uint8_t *ur, uint8_t *ul, size_t n2, unsigned L,
-                        tw_tensor_select *sel)
+ * [f0, f1), and adds to slot 1 of *sel their (level, type) pairs. */
+static void group_light(const tw_light *light, unsigned f0, unsigned f1, uint8_t *ul,
+                        size_t n2, unsigned L, tw_tensor_select *sel)
 {
     memset(ul, 0, n2);
     for (unsigned f = f0; f < f1; f++)
@@ -88,11 +95,9 @@ static int group_select(const tw_light *light, unsigned f0, unsigned f1, const u
             const double *c = light->coef + 3 * (f * n2 + b);
             if (c[0] != 0 || c[1] != 0 || c[2] != 0) ul[b] = 1;
         }
-    tw_tensor_select_all(sel);
-    tw_contract_narrow_slot(sel, 0, uv, n2, L);
-    tw_contract_narrow_slot(sel, 1, ul, n2, L);
-    tw_contract_narrow_slot(sel, 2, ur, n2, L);
-    return sel->type_mask[0] && sel->type_mask[1] && sel->type_mask[2];
+    tw_tensor_select one;
+    tw_contract_narrow_slot(&one, 1, ul, n2, L);
+    sel->pairs[1] |= one.pairs[1];
 }
 
 /* Returns the faces per pass: as many as fit cap_bytes at per_face bytes each (≥ 1). */
@@ -121,11 +126,15 @@ static tw_result reads_sum(const tw_tensor *t, const uint8_t *marks, tw_contract
     return TW_OK;
 }
 
-/* The index sets of a contraction: face indices used by V (uv) and ρ̃ (ur), their counts, and
- * a light scratch (ul), each n2 bytes (owned; contract_sets_free). */
+/* The index sets of a contraction: face indices used by V (uv) and ρ̃ (ur) (n2 bytes each),
+ * their counts, the face groups of the memory cap, the light's face indices per group (ul,
+ * groups·n2 bytes) and the selection of every block some group needs (owned;
+ * contract_sets_free). */
 typedef struct contract_sets {
     uint8_t *uv, *ur, *ul;
     size_t rows, cols;
+    unsigned group, groups;  /* faces per group, groups (0 when M is empty) */
+    tw_tensor_select sel;    /* V pairs × the union of the groups' light pairs × ρ̃ pairs */
 } contract_sets;
 
 /* Frees the sets. */
@@ -134,25 +143,6 @@ static void contract_sets_free(contract_sets *u)
     free(u->uv);
     free(u->ur);
     free(u->ul);
-}
-
-/* Marks the face indices v and rho use; TW_ERR_OUT_OF_MEMORY when the sets cannot be made. */
-static tw_result contract_sets_make(const tw_csr *v, const tw_csr *rho, size_t n2,
-                                    contract_sets *u, tw_error *err)
-{
-    memset(u, 0, sizeof *u);
-    u->uv = calloc(n2, 1), u->ur = calloc(n2, 1), u->ul = calloc(n2, 1);
-    if (!u->uv || !u->ur || !u->ul) {
-        contract_sets_free(u);
-        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory");
-    }
-    mark_used(v, n2, u->uv);
-    mark_used(rho, n2, u->ur);
-    for (size_t b = 0; b < n2; b++) {
-        u->rows += u->uv[b];
-        u->cols += u->ur[b];
-    }
-    return TW_OK;
 }
 
 /* TW_ERR_OUT_OF_MEMORY naming the size when one face of M exceeds the cap, else TW_OK. */
@@ -166,12 +156,58 @@ static tw_result check_cap(const contract_sets *u, size_t cap_bytes, tw_error *e
                         cap_bytes);
 }
 
+/* Marks the face indices v and rho use, groups the faces to fit cap_bytes per group, marks
+ * each group's light indices and builds the selection.  Only slot 1 differs between groups,
+ * so the union of their selections is one selection whose slot 1 is the union of their light
+ * pairs: it takes exactly the blocks some group needs, and one pass over it serves them all.
+ * Fails with TW_ERR_OUT_OF_MEMORY when the sets cannot be made or a face is over the cap. */
+static tw_result contract_sets_make(const tw_light *light, const tw_csr *v, const tw_csr *rho,
+                                    size_t cap_bytes, contract_sets *u, tw_error *err)
+{
+    unsigned L = light->dom.level, faces = light->faces;
+    size_t n2 = (size_t)light->side * light->side;
+    memset(u, 0, sizeof *u);
+    u->uv = calloc(n2, 1), u->ur = calloc(n2, 1);
+    if (!u->uv || !u->ur) {
+        contract_sets_free(u);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory");
+    }
+    mark_used(v, n2, u->uv);
+    mark_used(rho, n2, u->ur);
+    for (size_t b = 0; b < n2; b++) {
+        u->rows += u->uv[b];
+        u->cols += u->ur[b];
+    }
+    tw_result r = check_cap(u, cap_bytes, err);
+    size_t per_face = u->rows * u->cols * TW_M_CELL * sizeof(double);
+    tw_tensor_select_none(&u->sel);
+    if (r != TW_OK || per_face == 0) {
+        if (r != TW_OK) contract_sets_free(u);
+        return r;
+    }
+    u->group = face_group(per_face, cap_bytes, faces);
+    u->groups = (faces + u->group - 1) / u->group;
+    u->ul = calloc((size_t)u->groups * n2, 1);
+    if (!u->ul) {
+        contract_sets_free(u);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory");
+    }
+    tw_contract_narrow_slot(&u->sel, 0, u->uv, n2, L);
+    tw_contract_narrow_slot(&u->sel, 2, u->ur, n2, L);
+    for (unsigned g = 0; g < u->groups; g++) {
+        unsigned f0 = g * u->group, f1 = f0 + u->group < faces ? f0 + u->group : faces;
+        group_light(light, f0, f1, u->ul + (size_t)g * n2, n2, L, &u->sel);
+    }
+    return TW_OK;
+}
+
 tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v,
                             const tw_csr *rho, double eps, size_t cap_bytes,
                             tw_contracted *out, tw_error *err)
 {
     memset(out, 0, sizeof *out);
-    double t0 = tw_now_seconds();
+    double t0 = tw_now_seconds(), dec0 = tw_tensor_decode_seconds(t);
+    uint64_t bytes0 = tw_tensor_bytes_decompressed(t);
     unsigned L = light->dom.level, faces = light->faces;
     size_t n2 = (size_t)light->side * light->side;
     if (tw_tensor_levels(t) != L)
@@ -182,7 +218,7 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
     out->level = L;
     out->n2 = n2;
     contract_sets u;
-    tw_result r = contract_sets_make(v, rho, n2, &u, err);
+    tw_result r = contract_sets_make(light, v, rho, cap_bytes, &u, err);
     if (r != TW_OK) return r;
     out->row_of = malloc(n2 * sizeof *out->row_of);
     out->col_of = malloc(n2 * sizeof *out->col_of);
@@ -195,7 +231,6 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
         out->row_of[b] = u.uv[b] ? (int32_t)out->rows++ : -1;
         out->col_of[b] = u.ur[b] ? (int32_t)out->cols++ : -1;
     }
-    if ((r = check_cap(&u, cap_bytes, err)) != TW_OK) goto done;
     size_t per_face = out->rows * out->cols * TW_M_CELL * sizeof(double);
     /* 64-byte aligned, so no 32-byte cell straddles a cache line */
     size_t mbytes = per_face ? faces * per_face : sizeof(double);
@@ -207,29 +242,26 @@ tw_result tw_contract_light(tw_tensor *t, const tw_light *light, const tw_csr *v
                          faces * per_face);
         goto done;
     }
-    if (per_face == 0) goto sum;
-    unsigned group = face_group(per_face, cap_bytes, faces);
-    for (unsigned f0 = 0; f0 < faces; f0 += group) {
-        unsigned f1 = f0 + group < faces ? f0 + group : faces;
-        tw_tensor_select sel;
-        contract_ctx ctx = {out, light->coef, u.ul, f0, f1,
-                            out->m + (size_t)f0 * out->rows * out->cols * TW_M_CELL, 0, 0, eps};
-        if (group_select(light, f0, f1, u.uv, u.ur, u.ul, n2, L, &sel)) {
-            tw_tensor_select_blocks(t, &sel, TW_FOREACH_ALL, marks);
-            r = tw_tensor_foreach(t, &sel, TW_FOREACH_ALL, contract_visit, &ctx, err);
-            if (r != TW_OK) goto done;
-        }
-        out->visited += ctx.visited;
-        out->used += ctx.used;
-        out->passes++;
+    out->passes = u.groups;
+    if (u.groups && select_any(&u.sel)) {
+        contract_ctx ctx = {out, light->coef, u.ul, u.group, u.groups, 0, 0, eps};
+        tw_tensor_select_blocks(t, &u.sel, TW_FOREACH_ALL, marks);
+        r = tw_tensor_foreach(t, &u.sel, TW_FOREACH_ALL, contract_visit, &ctx, err);
+        if (r != TW_OK) goto done;
+        out->visited = ctx.visited;
+        out->used = ctx.used;
     }
-sum:
     r = reads_sum(t, marks, &out->reads, err);
 done:
     contract_sets_free(&u);
     free(marks);
-    if (r != TW_OK) tw_contracted_free(out);
-    else out->seconds = tw_now_seconds() - t0;
+    if (r != TW_OK) {
+        tw_contracted_free(out);
+    } else {
+        out->seconds = tw_now_seconds() - t0;
+        out->decode_seconds = tw_tensor_decode_seconds(t) - dec0;
+        out->bytes_decoded = tw_tensor_bytes_decompressed(t) - bytes0;
+    }
     return r;
 }
 
@@ -238,28 +270,18 @@ tw_result tw_contract_plan_reads(tw_tensor *t, const tw_light *light, const tw_c
                                  tw_error *err)
 {
     memset(out, 0, sizeof *out);
-    unsigned L = light->dom.level, faces = light->faces;
-    size_t n2 = (size_t)light->side * light->side;
+    unsigned L = light->dom.level;
     if (tw_tensor_levels(t) != L)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
                             "tensor has L = %u but the scene and light have L = %u",
                             tw_tensor_levels(t), L);
     contract_sets u;
-    tw_result r = contract_sets_make(v, rho, n2, &u, err);
+    tw_result r = contract_sets_make(light, v, rho, cap_bytes, &u, err);
     if (r != TW_OK) return r;
     uint8_t *marks = calloc(tw_tensor_block_count(t) + 1, 1);
     if (!marks) r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "contract: out of memory");
-    if (r == TW_OK) r = check_cap(&u, cap_bytes, err);
-    size_t per_face = u.rows * u.cols * TW_M_CELL * sizeof(double);
-    if (r == TW_OK && per_face) {
-        unsigned group = face_group(per_face, cap_bytes, faces);
-        for (unsigned f0 = 0; f0 < faces; f0 += group) {
-            unsigned f1 = f0 + group < faces ? f0 + group : faces;
-            tw_tensor_select sel;
-            if (group_select(light, f0, f1, u.uv, u.ur, u.ul, n2, L, &sel))
-                tw_tensor_select_blocks(t, &sel, TW_FOREACH_ALL, marks);
-        }
-    }
+    if (r == TW_OK && u.groups && select_any(&u.sel))
+        tw_tensor_select_blocks(t, &u.sel, TW_FOREACH_ALL, marks);
     if (r == TW_OK) r = reads_sum(t, marks, out, err);
     contract_sets_free(&u);
     free(marks);

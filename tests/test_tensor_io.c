@@ -254,25 +254,39 @@ static void test_materialized(const char *fa, const char *fb, const char *fc, un
         CHECK(rc == TW_OK && wrong == 0, "%s: foreach mode %d: %d wrong", name, mode, wrong);
         free(s.v), free(s.c);
     }
-    /* selection: slot 0 at level 1, slot 2 of type dd only */
-    tw_tensor_select sel;
-    tw_tensor_select_all(&sel);
-    sel.level_min[0] = sel.level_max[0] = 1;
-    sel.type_mask[2] = 1u << TW_BASIS_DD;
-    seen s = {nf, calloc(4096, sizeof(double)), calloc(4096, 1)};
-    rc = tw_tensor_foreach(t, &sel, TW_FOREACH_ALL, seen_cb, &s, &err);
-    int wrong = 0;
-    for (uint32_t p = 0; p < 4096; p++) {
-        uint32_t i = p / 256, j = p / 16 % 16, k = p % 16;
-        uint8_t ti, li, tk, lk;
-        block_of(L, i, &ti, &li);
-        block_of(L, k, &tk, &lk);
-        double want = (li == 1 && tk == TW_BASIS_DD) ? ref2(want_sym, i, j, k, salt) : 0;
-        if (prec == TW_PRECISION_F32) want = (double)(float)want;
-        if (want != 0 ? (s.c[p] != 1 || s.v[p] != want) : s.c[p] != 0) wrong++;
+    /* selections: (a) slot 0 at level 1, slot 2 of type dd only; (b) pair sets no level
+     * range × type mask can express: slot 0 {aa, (1, da)}, slot 2 {(0, dd), (1, ad)} */
+    for (int which = 0; which < 2; which++) {
+        tw_tensor_select sel;
+        tw_tensor_select_none(&sel);
+        for (unsigned lv = 0; lv < L; lv++)
+            for (unsigned ty = TW_BASIS_AA; ty <= TW_BASIS_DD; ty++) {
+                int in0 = which ? (ty == TW_BASIS_AA || (lv == 1 && ty == TW_BASIS_DA)) : lv == 1;
+                int in2 = which ? (lv == 0 && ty == TW_BASIS_DD) || (lv == 1 && ty == TW_BASIS_AD)
+                                : ty == TW_BASIS_DD;
+                if (in0) tw_tensor_select_add(&sel, 0, lv, ty);
+                tw_tensor_select_add(&sel, 1, lv, ty);
+                if (in2) tw_tensor_select_add(&sel, 2, lv, ty);
+            }
+        seen s = {nf, calloc(4096, sizeof(double)), calloc(4096, 1)};
+        rc = tw_tensor_foreach(t, &sel, TW_FOREACH_ALL, seen_cb, &s, &err);
+        int wrong = 0;
+        for (uint32_t p = 0; p < 4096; p++) {
+            uint32_t i = p / 256, j = p / 16 % 16, k = p % 16;
+            uint8_t ti, li, tk, lk;
+            block_of(L, i, &ti, &li);
+            block_of(L, k, &tk, &lk);
+            int take = which ? (ti == TW_BASIS_AA || (li == 1 && ti == TW_BASIS_DA)) &&
+                                   ((lk == 0 && tk == TW_BASIS_DD) || (lk == 1 && tk == TW_BASIS_AD))
+                             : li == 1 && tk == TW_BASIS_DD;
+            double want = take ? ref2(want_sym, i, j, k, salt) : 0;
+            if (prec == TW_PRECISION_F32) want = (double)(float)want;
+            if (want != 0 ? (s.c[p] != 1 || s.v[p] != want) : s.c[p] != 0) wrong++;
+        }
+        CHECK(rc == TW_OK && wrong == 0, "%s: selected foreach %c: %d wrong", name, 'a' + which,
+              wrong);
+        free(s.v), free(s.c);
     }
-    CHECK(rc == TW_OK && wrong == 0, "%s: selected foreach: %d wrong", name, wrong);
-    free(s.v), free(s.c);
     CHECK(tw_tensor_verify(t, &err) == TW_OK, "%s: verify: %s", name, err.message);
     tw_tensor_release(t);
 }
@@ -467,8 +481,10 @@ static void test_big(uint64_t *rng)
         /* a level-0 selection decodes the aa block only, never the 2.5 M-entry block */
         uint64_t cs = tw_tensor_bytes_decompressed(t);
         tw_tensor_select sel0;
-        tw_tensor_select_all(&sel0);
-        for (int s = 0; s < 3; s++) sel0.level_max[s] = 0;
+        tw_tensor_select_none(&sel0);
+        for (unsigned s = 0; s < 3; s++)
+            for (unsigned ty = TW_BASIS_AA; ty <= TW_BASIS_DD; ty++)
+                tw_tensor_select_add(&sel0, s, 0, ty);
         size_t n0 = 0;
         tw_tensor_block_info b0;
         tw_tensor_block_info_at(t, 0, &b0);
@@ -871,7 +887,7 @@ static void test_progress(tw_tensor *t, const char *what)
             tw_tensor_select sel;
             tw_tensor_select_all(&sel);
             if (lvl)
-                for (int s = 0; s < 3; s++) sel.level_max[s] = 0;
+                for (unsigned s = 0; s < 3; s++) sel.pairs[s] = 0x0f; /* level 0: bits 0..3 */
             size_t n_plain = 0, n_prog = 0;
             prog_rec r = {.ok = 1};
             tw_error e;

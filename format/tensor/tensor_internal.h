@@ -92,6 +92,7 @@ struct tw_tensor {
     tw_tchunk cache[TW_TENSOR_CACHE_CHUNKS]; /* decoded chunks (n = 0: empty slot) */
     uint64_t stamp;           /* LRU clock */
     tw_texpanded *expanded;   /* (2L)^3 expanded 1D blocks (separable), lazily built */
+    uint64_t decode_ns;       /* nanoseconds spent in tw_tensor_chunk_decode (atomic builtins) */
 };
 
 /* Returns the number of local positions of a slot with this type/level in a dims block. */

@@ -25,22 +25,41 @@ static int tw_ti_group(unsigned sym, int out[6])
     return n;
 }
 
+/* Returns the bit of (level, type) in a slot's pair set; see tensor.h. */
+unsigned tw_tensor_pair_bit(unsigned level, unsigned type)
+{
+    if (type > TW_BASIS_DD || level > 20 || (type == TW_BASIS_AA && level > 0)) return 64;
+    return type == TW_BASIS_AA ? 0 : 1 + 3 * level + type - 1;
+}
+
 /* Fills *s to select everything. */
 void tw_tensor_select_all(tw_tensor_select *s)
 {
-    for (int i = 0; i < 3; i++) {
-        s->level_min[i] = 0;
-        s->level_max[i] = 255;
-        s->type_mask[i] = 0x0f;
-    }
+    for (int i = 0; i < 3; i++) s->pairs[i] = ~(uint64_t)0;
+}
+
+/* Fills *s to select nothing. */
+void tw_tensor_select_none(tw_tensor_select *s)
+{
+    for (int i = 0; i < 3; i++) s->pairs[i] = 0;
+}
+
+/* Adds one pair to one slot; see tensor.h. */
+tw_result tw_tensor_select_add(tw_tensor_select *s, unsigned slot, unsigned level, unsigned type)
+{
+    unsigned bit = tw_tensor_pair_bit(level, type);
+    if (slot > 2 || bit >= 64) return TW_ERR_RANGE;
+    s->pairs[slot] |= (uint64_t)1 << bit;
+    return TW_OK;
 }
 
 /* Returns 1 when the 2D block (types ty, levels lv) is selected. */
 static int tw_ti_selected(const tw_tensor_select *sel, const unsigned ty[3], const unsigned lv[3])
 {
-    for (int s = 0; s < 3; s++)
-        if (lv[s] < sel->level_min[s] || lv[s] > sel->level_max[s] || !(sel->type_mask[s] >> ty[s] & 1))
-            return 0;
+    for (int s = 0; s < 3; s++) {
+        unsigned bit = tw_tensor_pair_bit(lv[s], ty[s]);
+        if (bit >= 64 || !(sel->pairs[s] >> bit & 1)) return 0;
+    }
     return 1;
 }
 

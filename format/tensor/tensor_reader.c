@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "format/common/error_internal.h"
 #include "format/container/container_internal.h"
@@ -320,6 +321,10 @@ const char *tw_tensor_placement(const tw_tensor *t) { return t->placement; }
 const char *tw_tensor_writer_version(const tw_tensor *t) { return t->writer; }
 size_t tw_tensor_block_count(const tw_tensor *t) { return t->nblocks; }
 uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t) { return tw_container_bytes_decompressed(t->c); }
+double tw_tensor_decode_seconds(const tw_tensor *t)
+{
+    return (double)__atomic_load_n(&t->decode_ns, __ATOMIC_RELAXED) * 1e-9;
+}
 
 /* Returns family of a slot. */
 const tw_family *tw_tensor_family(const tw_tensor *t, unsigned slot)
@@ -387,9 +392,45 @@ tw_result tw_tensor_find_block(const tw_tensor *t, const tw_tensor_block_key *ke
 
 /* ---- decoding ----------------------------------------------------------------------- */
 
-/* Decodes one chunk; see tensor_internal.h. */
+/* Returns a monotonic clock in nanoseconds. */
+static uint64_t tw_tr_now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+/* Replaces a container read error in err by one that names the tensor block (number, key,
+ * per-slot levels and types) and chunk, keeping the container's message; returns rc. */
+static tw_result tw_tr_name_block(const tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                  tw_result rc, tw_error *err)
+{
+    if (!err) return rc;
+    char inner[sizeof err->message];
+    snprintf(inner, sizeof inner, "%s", err->message);
+    const tw_tensor_block_key *k = &blk->key;
+    return tw_error_set(err, rc, "tensor block %zu (key %016llx: levels %u,%u,%u, types "
+                        "%u,%u,%u) chunk %u: %s", (size_t)(blk - t->blocks),
+                        (unsigned long long)blk->packed, k->level[0], k->level[1], k->level[2],
+                        k->type[0], k->type[1], k->type[2], chunk, inner);
+}
+
+static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                    uint64_t **keys, double **values, size_t *n, tw_error *err);
+
+/* Decodes one chunk, timing it and naming the block on failure; see tensor_internal.h. */
 tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
                                  uint64_t **keys, double **values, size_t *n, tw_error *err)
+{
+    uint64_t t0 = tw_tr_now_ns();
+    tw_result rc = tw_tr_chunk_decode(t, blk, chunk, keys, values, n, err);
+    __atomic_fetch_add(&t->decode_ns, tw_tr_now_ns() - t0, __ATOMIC_RELAXED);
+    return rc == TW_OK ? rc : tw_tr_name_block(t, blk, chunk, rc, err);
+}
+
+/* Decodes one chunk of blk (no timing, the container's error as it is). */
+static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                    uint64_t **keys, double **values, size_t *n, tw_error *err)
 {
     *keys = NULL;
     *values = NULL;

@@ -209,16 +209,31 @@ TW_API void tw_tensor_block_data_free(tw_tensor_block_data *d);
 TW_API tw_result tw_tensor_get(tw_tensor *t, uint32_t i, uint32_t j, uint32_t k, double *value,
                                tw_error *err);
 
-/* Which 2D blocks an iteration visits: a 2D block (types t0..t2, levels l0..l2) is selected
- * when for every slot s: level_min[s] <= l_s <= level_max[s] and bit t_s of type_mask[s]. */
+/* Which 2D blocks an iteration visits: per slot, the exact set of (level, 2D type) pairs it
+ * accepts, one bit each (tw_tensor_pair_bit).  A 2D block (types t0..t2, levels l0..l2) is
+ * selected when for every slot s the bit of (l_s, t_s) is set in pairs[s]; a slot with no bit
+ * set selects nothing.  Separable files select their 1D factor blocks through the 2D blocks
+ * they are factors of (tw_tensor_select_blocks). */
 typedef struct tw_tensor_select {
-    uint8_t level_min[3]; /* per slot, inclusive */
-    uint8_t level_max[3]; /* per slot, inclusive */
-    uint8_t type_mask[3]; /* per slot, bit t = accept 2D type t (0x0f = all) */
+    uint64_t pairs[3]; /* per slot: bit tw_tensor_pair_bit(level, type) = accept that 2D block */
 } tw_tensor_select;
+
+/* Returns the bit of the 2D block (level, type) in a slot's pair set: aa (level 0 only) is bit
+ * 0, (level l, type AD/DA/DD) is bit 1 + 3l + type − 1, so L levels use bits 0..3L (L <= 10:
+ * 0..30).  Returns 64 (no bit) for a pair that cannot occur: aa above level 0, type > 3, or
+ * level > 20. */
+TW_API unsigned tw_tensor_pair_bit(unsigned level, unsigned type);
 
 /* Fills *s to select every block. */
 TW_API void tw_tensor_select_all(tw_tensor_select *s);
+
+/* Fills *s to select no block (every slot empty); add pairs with tw_tensor_select_add. */
+TW_API void tw_tensor_select_none(tw_tensor_select *s);
+
+/* Adds the pair (level, 2D type) to slot `slot` of *s; TW_ERR_RANGE (nothing changed) for a
+ * slot > 2 or a pair tw_tensor_pair_bit has no bit for. */
+TW_API tw_result tw_tensor_select_add(tw_tensor_select *s, unsigned slot, unsigned level,
+                                      unsigned type);
 
 /* Called once per visited entry with face indices and value; return 0 to go on, nonzero to
  * stop the iteration (which then returns TW_STOPPED). */
@@ -245,6 +260,10 @@ TW_API tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select
                                             tw_tensor_visit_fn fn, void *user,
                                             tw_progress_fn progress, void *progress_user,
                                             tw_error *err);
+
+/* Returns the wall seconds this handle's readers spent decoding stored chunks (block loads,
+ * lookups that miss the chunk cache, iterations), summed over threads (thread-safe). */
+TW_API double tw_tensor_decode_seconds(const tw_tensor *t);
 
 /* Returns the decoded bytes delivered so far by this tensor's container (thread-safe).  It
  * starts at the size of the block index and chunk table read by tw_tensor_open; every block

@@ -604,39 +604,23 @@ static int gathered_pair_cmp(const void *pa, const void *pb)
     return (a->slot > b->slot) - (a->slot < b->slot);
 }
 
-/* Returns 1 when stored block key k can hold entries of a 2D block that sel selects (2D
- * keys directly; a 1D factor block when its per-slot (type, level) is a factor of a
- * selected 2D (type, level)). */
-static int block_selected(const tw_tensor_block_key *k, const tw_tensor_select *sel)
-{
-    for (unsigned s = 0; s < 3; s++) {
-        if (k->level[s] < sel->level_min[s] || k->level[s] > sel->level_max[s]) return 0;
-        if (k->dims == 2) {
-            if (!(sel->type_mask[s] >> k->type[s] & 1)) return 0;
-            continue;
-        }
-        /* 1D: φ is a factor of aa, ad (v), da (u); ψ of ad (u), da (v), dd */
-        unsigned m = k->type[s] == TW_BASIS_PHI ? (1u << TW_BASIS_AA | 1u << TW_BASIS_AD |
-                                                   1u << TW_BASIS_DA)
-                                                : (1u << TW_BASIS_AD | 1u << TW_BASIS_DA |
-                                                   1u << TW_BASIS_DD);
-        if (!(sel->type_mask[s] & m)) return 0;
-    }
-    return 1;
-}
-
-/* Counts, once each, the stored blocks the selection reads. */
+/* Counts, once each, the stored blocks the selection reads (tw_tensor_select_blocks: the
+ * blocks tw_tensor_foreach decodes for it). */
 static void count_blocks(tw_colsrc *cs, const tw_tensor_select *sel)
 {
+    uint8_t *marks = calloc(cs->nblocks + 1, 1);
+    if (!marks) return;
+    tw_tensor_select_blocks(cs->d.tensor, sel, TW_FOREACH_ALL, marks);
     for (size_t b = 0; b < cs->nblocks; b++) {
         tw_tensor_block_info info;
-        if (cs->seen[b] || tw_tensor_block_info_at(cs->d.tensor, b, &info) != TW_OK) continue;
-        if (!block_selected(&info.key, sel)) continue;
+        if (!marks[b] || cs->seen[b] || tw_tensor_block_info_at(cs->d.tensor, b, &info) != TW_OK)
+            continue;
         cs->seen[b] = 1;
         cs->st.blocks_read++;
         cs->st.bytes_compressed += info.stored_bytes;
         cs->st.bytes_decoded += info.decoded_bytes;
     }
+    free(marks);
 }
 
 /* Evaluates the gathered entries for every observation into the columns of the batch
@@ -741,7 +725,7 @@ static tw_result tensor_batch(tw_colsrc *cs, const uint32_t *j, const size_t *po
     size_t budget = cs->d.cap_bytes > per_thread ? cs->d.cap_bytes - per_thread : 0;
     gather_ctx g = {.cs = cs, .slot_of = slot_of, .limit = budget / (2 * sizeof(gathered))};
     tw_result r = TW_OK;
-    if (sel.type_mask[0] && sel.type_mask[1] && sel.type_mask[2]) {
+    if (sel.pairs[0] && sel.pairs[1] && sel.pairs[2]) {
         tw_error e2;
         r = tw_tensor_foreach(cs->d.tensor, &sel, TW_FOREACH_ALL, gather_visit, &g, &e2);
         if (r != TW_OK && !g.overflow && !g.nomem) {
