@@ -140,6 +140,7 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
         st->m_rows = cp->rows;
         st->m_cols = cp->cols;
         st->passes = cp->passes;
+        st->decode_seconds = cp->decode_seconds;
     }
     if (r != TW_OK) goto fail_plan;
     st->setup_seconds = tw_now_seconds() - t0;

@@ -52,7 +52,8 @@ typedef struct tw_render_stats {
     uint64_t tensor_visited;      /* tensor entries visited by the contraction */
     uint64_t tensor_used;         /* of which contributed */
     size_t m_rows, m_cols;        /* size of the contracted M per face */
-    unsigned passes;              /* passes over the tensor */
+    unsigned passes;              /* face groups of the contraction's memory cap */
+    double decode_seconds;        /* tensor path: time the contraction spent decoding blocks */
     tw_contract_reads reads;      /* tensor path: the blocks a contraction of this request's
                                      own V and ρ̃ sets reads (also when a shared contraction
                                      built for supersets was reused) */

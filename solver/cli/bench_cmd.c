@@ -15,6 +15,7 @@
 #include "solver/cli/bench_plot_internal.h"
 #include "solver/cli/commands_internal.h"
 #include "solver/cli/reference_run_internal.h"
+#include "solver/cli/tensor_reads_internal.h"
 #include "solver/eval_internal.h"
 #include "solver/job_internal.h"
 #include "solver/light_internal.h"
@@ -190,17 +191,20 @@ static int write_csv(const char *path, const bench_row *rows, size_t n, tw_error
                    "budget_rho,budget_l,eps,vertices,mean_nnz_v,mean_nnz_rho,light_kept,"
                    "setup_s,eval_s,us_per_vertex,cpu_us_per_vertex,mevals_per_s_per_core,rel_rms,"
                    "blocks_read,blocks_total,bytes_compressed,bytes_decompressed,tensor_bytes,"
-                   "threads,mean_cells\n");
+                   "threads,mean_cells,tensor_bytes_read,tensor_fraction_read,tensor_decode_s\n");
     for (size_t i = 0; i < n; i++) {
         const bench_row *r = &rows[i];
         fprintf(af.fp, "%s,%s,%s,%s,%s,%s,%s,%u,%ld,%ld,%ld,%g,%zu,%.2f,%.2f,%zu,%.6f,%.6f,"
-                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%llu,%llu,%llu,%u,%.1f\n", r->mesh, r->light,
+                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%llu,%llu,%llu,%u,%.1f,%llu,%.6f,%.6f\n", r->mesh, r->light,
                 r->label, r->path, r->fv, r->fl, r->fr, r->level, r->bv, r->br, r->bl, r->eps,
                 r->vertices, r->nnz_v, r->nnz_rho, r->light_kept, r->setup_s, r->eval_s,
                 r->us_per_vertex, r->cpu_us, r->cpu_us > 0 ? 1.0 / r->cpu_us : 0.0, r->err,
                 (unsigned long long)r->blocks, (unsigned long long)r->blocks_total,
                 (unsigned long long)r->bytes_comp, (unsigned long long)r->bytes_dec,
-                (unsigned long long)r->tensor_bytes, r->threads, r->cells);
+                (unsigned long long)r->tensor_bytes, r->threads, r->cells,
+                (unsigned long long)r->bytes_read,
+                r->tensor_bytes ? (double)r->bytes_read / (double)r->tensor_bytes : 0.0,
+                r->decode_s);
     }
     return tw_atomic_commit(&af, err) == TW_OK ? 0 : -1;
 }
@@ -412,6 +416,13 @@ static void bench_fill_row(const bench_sweep *sw, const bench_open *o, const ben
     w->bytes_comp = st->reads.stored_bytes;
     w->bytes_dec = st->reads.decoded_bytes;
     w->tensor_bytes = o->tensor ? bench_file_size(o->run->tensor) : 0;
+    if (o->tensor) {
+        tw_cli_tensor_reads tr;
+        tw_cli_tensor_reads_fill(o->tensor, st->reads.blocks, st->reads.stored_bytes,
+                                 st->reads.decoded_bytes, st->decode_seconds, &tr);
+        w->bytes_read = tr.bytes_read;
+        w->decode_s = tr.decode_seconds;
+    }
 }
 
 /* Measures one configuration (budgets bv[iv], br[ir], light budget bl, ε eps) of run o under

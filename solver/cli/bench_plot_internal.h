@@ -34,6 +34,9 @@ typedef struct bench_row {
     uint64_t bytes_comp;   /* their compressed bytes read from the file */
     uint64_t bytes_dec;    /* their decoded bytes */
     uint64_t tensor_bytes; /* tensor file size */
+    uint64_t bytes_read;   /* bytes_comp + the part of the file every open reads (header,
+                              table, metadata, block index, padding: tensor_reads_internal.h) */
+    double decode_s;       /* seconds the (shared) contraction spent decoding tensor chunks */
     unsigned threads;      /* threads of the vertex loop */
 } bench_row;
 

@@ -6,6 +6,7 @@
 
 #include "cli/cli_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
+#include "solver/cli/tensor_reads_internal.h"
 
 /* Prints a double as JSON (null for NaN/Inf). */
 static void json_num(double v)
@@ -128,9 +129,18 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
         printf("%s\n   ", f ? "," : "");
         json_frame(a, &fr[f]);
     }
+    printf("],\n  ");
+    if (in->tensor && frames) { /* the column builder's counters run over all frames */
+        const tw_colsrc_stats *c = &fr[frames - 1].cols;
+        tw_cli_tensor_reads tr;
+        tw_cli_tensor_reads_fill(in->tensor, c->blocks_read, c->bytes_compressed,
+                                 c->bytes_decoded, c->decode_seconds, &tr);
+        tw_cli_tensor_reads_json(stdout, &tr);
+        printf(", ");
+    }
+    printf("\"first_frame_seconds\": %.6f, \"later_frame_seconds\": ", fr[0].seconds);
     double later = 0;
     for (size_t f = 1; f < frames; f++) later += fr[f].seconds;
-    printf("],\n  \"first_frame_seconds\": %.6f, \"later_frame_seconds\": ", fr[0].seconds);
     if (frames > 1) printf("%.6f", later / (double)(frames - 1));
     else printf("null");
     printf(", \"total_seconds\": %.6f, \"peak_rss_bytes\": %zu}\n", total_seconds, peak_rss);

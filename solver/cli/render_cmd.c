@@ -11,6 +11,7 @@
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/commands_internal.h"
+#include "solver/cli/tensor_reads_internal.h"
 #include "solver/eval_internal.h"
 #include "solver/job_internal.h"
 #include "solver/light_internal.h"
@@ -417,6 +418,10 @@ static void render_report(const render_args *a, unsigned threads, const render_s
     uint64_t dec = rs->tensor ? tw_tensor_bytes_decompressed(rs->tensor) : 0;
     uint64_t fsz = rs->tensor ? file_size(a->tensor) : 0;
     double per_vertex = st->evaluated ? st->eval_seconds / (double)st->evaluated : 0;
+    tw_cli_tensor_reads tr = {0};
+    if (rs->tensor)
+        tw_cli_tensor_reads_fill(rs->tensor, st->reads.blocks, st->reads.stored_bytes,
+                                 st->reads.decoded_bytes, st->decode_seconds, &tr);
     static const char *pname[] = {"", "tensor", "haar", "reference"};
     if (a->json) {
         printf("{\"path\": \"%s\", \"scene\": ", pname[a->path]);
@@ -440,6 +445,10 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
                (unsigned long long)st->cells, (unsigned long long)dec, (unsigned long long)fsz,
                a->view, tw_scene_view_count(rs->scene));
+        if (rs->tensor) {
+            tw_cli_tensor_reads_json(stdout, &tr);
+            printf(", ");
+        }
         if (a->noise)
             printf("\"noise\": {\"rel\": %.9g, \"seed\": %llu, \"seen_vertices\": %zu, "
                    "\"mean\": %.9g, \"negative_values\": %zu}, ", a->noise_rel,
@@ -461,10 +470,13 @@ static void render_report(const render_args *a, unsigned threads, const render_s
             "(%.3g us/vertex, %.3g M evals/s)\n", pname[a->path], rs->nv, st->setup_seconds,
             st->eval_seconds, per_vertex * 1e6, per_vertex > 0 ? 1e-6 / per_vertex : 0);
     if (rs->tensor)
-        fprintf(stderr, "twsolve render: tensor file %llu bytes, %llu bytes decompressed "
-                "(%.1f%%); %llu entries visited, %llu used (M %zu x %zu per face)\n",
-                (unsigned long long)fsz, (unsigned long long)dec,
-                fsz ? 100.0 * (double)dec / (double)fsz : 0.0,
+        fprintf(stderr, "twsolve render: tensor: %llu of %llu blocks, %llu of %llu file bytes "
+                "read (%.1f%%), %llu bytes decoded in %.3f s; %llu entries visited, %llu used "
+                "(M %zu x %zu per face)\n", (unsigned long long)tr.blocks,
+                (unsigned long long)tr.blocks_total, (unsigned long long)tr.bytes_read,
+                (unsigned long long)tr.file_bytes,
+                tr.file_bytes ? 100.0 * (double)tr.bytes_read / (double)tr.file_bytes : 0.0,
+                (unsigned long long)tr.bytes_decoded, tr.decode_seconds,
                 (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
                 st->m_rows, st->m_cols);
     if (a->noise)

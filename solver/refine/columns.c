@@ -727,7 +727,9 @@ static tw_result tensor_batch(tw_colsrc *cs, const uint32_t *j, const size_t *po
     tw_result r = TW_OK;
     if (sel.pairs[0] && sel.pairs[1] && sel.pairs[2]) {
         tw_error e2;
+        double dec0 = tw_tensor_decode_seconds(cs->d.tensor);
         r = tw_tensor_foreach(cs->d.tensor, &sel, TW_FOREACH_ALL, gather_visit, &g, &e2);
+        cs->st.decode_seconds += tw_tensor_decode_seconds(cs->d.tensor) - dec0;
         if (r != TW_OK && !g.overflow && !g.nomem) {
             free(slot_of);
             free(g.e);

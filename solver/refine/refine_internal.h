@@ -62,6 +62,7 @@ typedef struct tw_colsrc_stats {
     uint64_t blocks_read;          /* tensor blocks decoded (each counted once) */
     uint64_t bytes_compressed;     /* compressed bytes of those blocks */
     uint64_t bytes_decoded;        /* their decoded bytes */
+    double decode_seconds;         /* time the tensor reader spent decoding for the builder */
     uint64_t blocks_total;         /* blocks in the tensor file (0 for the Haar path) */
 } tw_colsrc_stats;
 
