@@ -418,9 +418,10 @@ static tw_result tw_tr_name_block(const tw_tensor *t, const tw_tblock *blk, uint
 static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
                                     uint64_t **keys, double **values, size_t *n, tw_error *err);
 
-/* Decodes one chunk, timing it and naming the block on failure; see tensor_internal.h. */
-tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
-                                 uint64_t **keys, double **values, size_t *n, tw_error *err)
+/* tw_tensor_chunk_decode; values NULL decodes the keys only. */
+static tw_result tw_tr_chunk_decode_timed(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                          uint64_t **keys, double **values, size_t *n,
+                                          tw_error *err)
 {
     uint64_t t0 = tw_tr_now_ns();
     tw_result rc = tw_tr_chunk_decode(t, blk, chunk, keys, values, n, err);
@@ -428,12 +429,20 @@ tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t ch
     return rc == TW_OK ? rc : tw_tr_name_block(t, blk, chunk, rc, err);
 }
 
-/* Decodes one chunk of blk (no timing, the container's error as it is). */
+/* Decodes one chunk, timing it and naming the block on failure; see tensor_internal.h. */
+tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                 uint64_t **keys, double **values, size_t *n, tw_error *err)
+{
+    return tw_tr_chunk_decode_timed(t, blk, chunk, keys, values, n, err);
+}
+
+/* Decodes one chunk of blk (no timing, the container's error as it is); values NULL skips
+ * the value stream. */
 static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
                                     uint64_t **keys, double **values, size_t *n, tw_error *err)
 {
     *keys = NULL;
-    *values = NULL;
+    if (values) *values = NULL;
     *n = 0;
     uint64_t g = blk->first_chunk + chunk;
     tw_container_block_info kb, vb;
@@ -441,8 +450,8 @@ static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t
     tw_container_block_info_at(t->c, t->chunk_vals[g], &vb);
     size_t m = (size_t)kb.count;
     uint64_t *k = malloc((m ? m : 1) * sizeof *k);
-    double *v = malloc((m ? m : 1) * sizeof *v);
-    if (!k || !v) {
+    double *v = values ? malloc((m ? m : 1) * sizeof *v) : NULL;
+    if (!k || (values && !v)) {
         free(k);
         free(v);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory decoding a chunk",
@@ -457,7 +466,9 @@ static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t
     } else {
         rc = tw_container_block_read(t->c, t->chunk_keys[g], k, m * 8, err);
     }
-    if (rc == TW_OK && vb.elem == TW_ELEM_F32) {
+    if (!values) {
+        /* keys only */
+    } else if (rc == TW_OK && vb.elem == TW_ELEM_F32) {
         float *f = (float *)(void *)v + m;
         rc = tw_container_block_read(t->c, t->chunk_vals[g], f, m * 4, err);
         for (size_t e = 0; rc == TW_OK && e < m; e++) v[e] = f[e];
@@ -479,7 +490,7 @@ static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t
         return rc;
     }
     *keys = k;
-    *values = v;
+    if (values) *values = v;
     *n = m;
     return TW_OK;
 }
@@ -521,37 +532,37 @@ tw_result tw_tensor_block_load(tw_tensor *t, size_t b, tw_tensor_block_data *out
                                   "(%zu entries)", tw_container_path(t->c), b, n);
     uint32_t *idx = (uint32_t *)(void *)buf;
     double *val = (double *)(void *)(buf + idx_bytes);
+    /* a single raw f64 value stream is lent straight from the map instead of decoded (so its
+     * bytes are counted once, by the view) */
+    const void *view = NULL;
+    if (blk->chunks == 1 && t->precision == TW_PRECISION_F64) {
+        tw_container_block_info vb;
+        tw_container_block_info_at(t->c, t->chunk_vals[blk->first_chunk], &vb);
+        if (vb.codec == TW_CODEC_RAW &&
+            tw_container_block_view(t->c, t->chunk_vals[blk->first_chunk], &view, NULL) != TW_OK)
+            view = NULL;
+    }
     size_t pos = 0;
     for (uint32_t ch = 0; ch < blk->chunks; ch++) {
         uint64_t *k;
-        double *v;
+        double *v = NULL;
         size_t m;
-        tw_result rc = tw_tensor_chunk_decode(t, blk, ch, &k, &v, &m, err);
+        tw_result rc = tw_tr_chunk_decode_timed(t, blk, ch, &k, view ? NULL : &v, &m, err);
         if (rc != TW_OK) {
             free(buf);
             return rc;
         }
         for (size_t e = 0; e < m; e++) tw_tr_unlocal(t, blk, k[e], idx + 3 * (pos + e));
-        memcpy(val + pos, v, m * sizeof *v);
+        if (v) memcpy(val + pos, v, m * sizeof *v);
         pos += m;
         free(k);
         free(v);
     }
     out->n = n;
     out->idx = idx;
-    out->value = val;
+    out->value = view ? view : val;
+    out->value_borrowed = view != NULL;
     out->priv = buf;
-    /* a single raw f64 value stream can be lent straight from the map */
-    if (blk->chunks == 1 && t->precision == TW_PRECISION_F64) {
-        const void *view;
-        tw_container_block_info vb;
-        tw_container_block_info_at(t->c, t->chunk_vals[blk->first_chunk], &vb);
-        if (vb.codec == TW_CODEC_RAW &&
-            tw_container_block_view(t->c, t->chunk_vals[blk->first_chunk], &view, NULL) == TW_OK) {
-            out->value = view;
-            out->value_borrowed = 1;
-        }
-    }
     return TW_OK;
 }
 
