@@ -14,6 +14,8 @@
 #   forward-l5     the same bunny at 6×32×32: Haar tree and the six single families + the mix
 #   forward-small-rho  the same bunny at L = 5, Haar tree and the mix at ρ̃ budgets 4…128
 #   forward-large  36k bunny and dragon at 6×32×32: Haar tree, coif2, the mix
+#   forward-reads  2,503-vertex bunny at 6×64×64 with the materialized coif2 L = 6 ε 1e-6 f32
+#                  tensor, light budget 256: the fraction of the file each V/ρ budget reads
 #   dwt container tensor render bake   the bench/bench_*.c programs (their own tables;
 #                  tensor adds the materialized coif2 L = 6 ε = 1e-6 f32 file, timed)
 # Environment: B (build dir), OUT (default $B/bench-results), ROUNDS (5), TW_SHARED_DATA.
@@ -28,7 +30,7 @@ UFFIZI=$DATA/envmaps/debevec_probulator/uffizi.hdr
 BUNNY=$DATA/meshes/stanford/bunny_probulator_2503v.obj
 BUNNY36K=$DATA/meshes/stanford/stanford-bunny_35947v.obj
 DRAGON=$DATA/meshes/stanford/dragon_vrip_res3.ply
-SETS=${*:-"forward-l6 forward-l5 forward-small-rho forward-large dwt container tensor render bake"}
+SETS=${*:-"forward-l6 forward-l5 forward-small-rho forward-large forward-reads dwt container tensor render bake"}
 [ -d "$DATA" ] || { echo "bench_repeat.sh: $DATA not found (set TW_SHARED_DATA)" >&2; exit 1; }
 export OPENBLAS_NUM_THREADS=1 TW_REPO_ROOT="$(pwd)"
 mkdir -p "$OUT"
@@ -125,6 +127,15 @@ run_set() {
       # shellcheck disable=SC2086
       bench "$dir" "round-$r" --threads 1 --stride 8 $runs --budget-v 64,256 \
         --budget-rho 64,256 --budget-l 0
+    done ;;
+  forward-reads)
+    s=$(scene "$BUNNY" 64 coif2 coif2); t="$OUT/coif2-L6-e1e-6-f32-materialized.twt"
+    [ -f "$t" ] || "$B/twgen" tensor --family coif2 --levels 6 --eps 1e-6 --materialize \
+      --precision f32 -q -o "$t"
+    for r in $(seq "$ROUNDS"); do
+      echo "== $set_name round $r/$ROUNDS ($(cut -d' ' -f1 /proc/loadavg))" >&2
+      bench "$dir" "round-$r" --threads 1 --run "$s:$t" --budget-v 64,128,256 \
+        --budget-rho 64,128,256 --budget-l 256
     done ;;
   dwt | container | tensor | render | bake)
     for r in $(seq "$ROUNDS"); do

@@ -53,7 +53,7 @@ def forward(set_name, d, out_csv):
               "cpu_us_max", "wall_us_median", "wall_us_min", "wall_us_max",
               "wall_mevals_per_s_median", "mean_nnz_v", "mean_nnz_rho", "mean_cells",
               "blocks_read", "blocks_total", "bytes_compressed", "bytes_decompressed",
-              "tensor_bytes", "setup_s_median"]
+              "tensor_bytes", "setup_s_median", "tensor_fraction_read", "tensor_decode_s_median"]
     out = []
     for k in sorted(groups):
         g = groups[k]
@@ -68,7 +68,9 @@ def forward(set_name, d, out_csv):
             "%.4g" % (1 / statistics.median(wall)), g[0]["mean_nnz_v"], g[0]["mean_nnz_rho"],
             g[0]["mean_cells"], g[0]["blocks_read"], g[0]["blocks_total"],
             g[0]["bytes_compressed"], g[0]["bytes_decompressed"], g[0]["tensor_bytes"],
-            "%.3g" % statistics.median(float(r["setup_s"]) for r in g)])))
+            "%.3g" % statistics.median(float(r["setup_s"]) for r in g),
+            g[0].get("tensor_fraction_read", ""),
+            "%.3g" % statistics.median(float(r.get("tensor_decode_s") or 0) for r in g)])))
     with open(out_csv, "w", newline="") as fp:
         w = csv.DictWriter(fp, fieldnames=fields)
         w.writeheader()
@@ -83,15 +85,16 @@ def forward(set_name, d, out_csv):
         if head != last:
             print("\n## %s — %s — %s\n" % head)
             print("| label | threads | V/ρ/L | error | CPU µs/vertex | wall µs/vertex | cells | "
-                  "blocks | compressed B | decoded B |")
-            print("|---|---|---|---|---|---|---|---|---|---|")
+                  "blocks | compressed B | decoded B | file read |")
+            print("|---|---|---|---|---|---|---|---|---|---|---|")
             last = head
         b = lambda x: str(x) if x else "all"
-        print("| %s | %s | %s/%s/%s | %s | %s (%s–%s) | %s (%s–%s) | %s | %s/%s | %s | %s |" % (
+        print("| %s | %s | %s/%s/%s | %s | %s (%s–%s) | %s (%s–%s) | %s | %s/%s | %s | %s | %s |" % (
             o["label"], o["threads"], b(o["budget_v"]), b(o["budget_rho"]), b(o["budget_l"]),
             o["rel_rms"], o["cpu_us_median"], o["cpu_us_min"], o["cpu_us_max"],
             o["wall_us_median"], o["wall_us_min"], o["wall_us_max"], o["mean_cells"],
-            o["blocks_read"], o["blocks_total"], o["bytes_compressed"], o["bytes_decompressed"]))
+            o["blocks_read"], o["blocks_total"], o["bytes_compressed"], o["bytes_decompressed"],
+            o["tensor_fraction_read"] or "—"))
     ratios(set_name, rows, rounds, out_csv)
 
 
