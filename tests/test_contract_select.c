@@ -40,7 +40,8 @@ static void make_light(tw_light *l, unsigned L, int (*keep)(unsigned L, uint32_t
     l->coef = calloc(3 * l->count, sizeof *l->coef);
     for (size_t x = 0; x < l->count; x++) {
         if (!keep(L, (uint32_t)(x % n2))) continue;
-        for (int c = 0; c < 3; c++) l->coef[3 * x + c] = (double)(x / n2 + 1) + (double)(x % n2) / 64 + c;
+        for (int c = 0; c < 3; c++)
+            l->coef[3 * x + c] = (double)(x / n2 + 1) + (double)(x % n2) / 64 + c;
         l->kept++;
     }
 }
@@ -100,6 +101,7 @@ static int rule_range(const tw_tensor_block_key *k)
     return 0;
 }
 
+/* The constructed light decodes exactly the blocks of its pairs, not those of their range. */
 static void test_selection(tw_tensor *t, const tw_csr *v, const tw_csr *rho)
 {
     tw_light l;
@@ -126,6 +128,7 @@ static void test_selection(tw_tensor *t, const tw_csr *v, const tw_csr *rho)
     tw_light_free(&l);
 }
 
+/* Three face groups: each block decoded once, M as with one group. */
 static void test_passes(tw_tensor *t, const tw_csr *v, const tw_csr *rho)
 {
     tw_light l;

@@ -132,11 +132,13 @@ static int used_make(const char *scene, const char *light, tw_tensor *t, used_se
     return ok ? 0 : -1;
 }
 
+/* Frees the flags of u. */
 static void used_free(used_sets *u)
 {
     for (int k = 0; k < 3; k++) free(u->face[k]);
 }
 
+/* The six permutations of three slots. */
 static const int perm6[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
 
 /* Marks in need[] the stored block of the canonical 1D key of factor types ft and levels lv
@@ -206,6 +208,7 @@ typedef struct brute_ctx {
     uint8_t seen[NPAIR][NPAIR][NPAIR];
 } brute_ctx;
 
+/* Marks the block of one entry when it contributes (i in V, j in the light, k in ρ̃). */
 static int brute_visit(void *user, uint32_t i, uint32_t j, uint32_t k, double value)
 {
     (void)value;

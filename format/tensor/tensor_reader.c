@@ -321,6 +321,7 @@ const char *tw_tensor_placement(const tw_tensor *t) { return t->placement; }
 const char *tw_tensor_writer_version(const tw_tensor *t) { return t->writer; }
 size_t tw_tensor_block_count(const tw_tensor *t) { return t->nblocks; }
 uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t) { return tw_container_bytes_decompressed(t->c); }
+/* Returns the decode time so far; see tensor.h. */
 double tw_tensor_decode_seconds(const tw_tensor *t)
 {
     return (double)__atomic_load_n(&t->decode_ns, __ATOMIC_RELAXED) * 1e-9;

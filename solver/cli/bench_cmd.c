@@ -195,8 +195,8 @@ static int write_csv(const char *path, const bench_row *rows, size_t n, tw_error
     for (size_t i = 0; i < n; i++) {
         const bench_row *r = &rows[i];
         fprintf(af.fp, "%s,%s,%s,%s,%s,%s,%s,%u,%ld,%ld,%ld,%g,%zu,%.2f,%.2f,%zu,%.6f,%.6f,"
-                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%llu,%llu,%llu,%u,%.1f,%llu,%.6f,%.6f\n", r->mesh, r->light,
-                r->label, r->path, r->fv, r->fl, r->fr, r->level, r->bv, r->br, r->bl, r->eps,
+                "%.6g,%.6g,%.6g,%.6g,%llu,%llu,%llu,%llu,%llu,%u,%.1f,%llu,%.6f,%.6f\n", r->mesh,
+                r->light, r->label, r->path, r->fv, r->fl, r->fr, r->level, r->bv, r->br, r->bl, r->eps,
                 r->vertices, r->nnz_v, r->nnz_rho, r->light_kept, r->setup_s, r->eval_s,
                 r->us_per_vertex, r->cpu_us, r->cpu_us > 0 ? 1.0 / r->cpu_us : 0.0, r->err,
                 (unsigned long long)r->blocks, (unsigned long long)r->blocks_total,

@@ -3,6 +3,7 @@
 
 #include "triwave/tensor.h"
 
+/* Fills the reads; see tensor_reads_internal.h. */
 void tw_cli_tensor_reads_fill(const tw_tensor *t, uint64_t blocks, uint64_t block_bytes,
                               uint64_t decoded_bytes, double decode_seconds,
                               tw_cli_tensor_reads *r)
@@ -20,6 +21,7 @@ void tw_cli_tensor_reads_fill(const tw_tensor *t, uint64_t blocks, uint64_t bloc
     r->bytes_read = r->block_bytes + r->open_bytes;
 }
 
+/* Prints the reads as JSON; see tensor_reads_internal.h. */
 void tw_cli_tensor_reads_json(FILE *fp, const tw_cli_tensor_reads *r)
 {
     fprintf(fp, "\"tensor_reads\": {\"blocks_needed\": %llu, \"blocks_total\": %llu, "
