@@ -471,6 +471,13 @@ int main(void)
     s1 = (char *)th_slurp(a, NULL);
     CHECK(s1 && strstr(s1, "\"bytes_decompressed\": ") && strstr(s1, "\"tensor_file_bytes\": "),
           "json names bytes decompressed and file size: %s", s1 ? s1 : "(none)");
+    /* the reads: within the file, bytes read = blocks' streams + the rest of the file */
+    double fb = json_number(s1, "file_bytes"), rd = json_number(s1, "bytes_read");
+    CHECK(json_number(s1, "blocks_needed") > 0 && fb == json_number(s1, "tensor_file_bytes") &&
+              rd == json_number(s1, "block_bytes_read") + json_number(s1, "open_bytes") &&
+              rd <= fb && fabs(json_number(s1, "fraction_read") - rd / fb) < 1e-6 &&
+              json_number(s1, "decode_seconds") >= 0,
+          "json: tensor_reads within the file: %s", s1 ? s1 : "(none)");
     const char *cj = s1 ? strstr(s1, "\"cells\": ") : NULL;
     CHECK(cj && strtoull(cj + 9, NULL, 10) > 0, "json: the tensor path counts cells of M: %s",
           s1 ? s1 : "(none)");
@@ -528,13 +535,21 @@ int main(void)
                 *c++ = 0;
             }
             if (nrow < 0) {
-                CHECK(nf == 29 && !strcmp(f[22], "blocks_read") && !strcmp(f[24], "bytes_compressed") &&
-                      !strcmp(f[25], "bytes_decompressed") && !strcmp(f[26], "tensor_bytes"),
+                CHECK(nf == 32 && !strcmp(f[22], "blocks_read") && !strcmp(f[24], "bytes_compressed") &&
+                      !strcmp(f[25], "bytes_decompressed") && !strcmp(f[26], "tensor_bytes") &&
+                      !strcmp(f[29], "tensor_bytes_read") && !strcmp(f[31], "tensor_decode_s"),
                       "bench CSV header names the read columns (%d fields)", nf);
                 continue;
             }
-            if (nrow < 2 && nf == 29)
+            if (nrow < 2 && nf == 32) {
                 for (int k = 0; k < 5; k++) got[nrow][k] = strtoull(f[22 + k], NULL, 10);
+                /* bytes read: the blocks' streams plus the rest of the file, at most all of it */
+                unsigned long long nread = strtoull(f[29], NULL, 10), comp = got[nrow][2];
+                unsigned long long file = got[nrow][4];
+                CHECK(nread > comp && nread <= file && fabs(strtod(f[30], NULL) - (double)nread / file) < 1e-6,
+                      "bench: %llu bytes read of %llu (blocks %llu), fraction %s", nread, file, comp,
+                      f[30]);
+            }
         }
         CHECK(nrow == 2, "bench: two rows for --budget-v 0,0 (%d)", nrow);
         for (int k = 0; k < 4; k++)
