@@ -546,9 +546,10 @@ int main(void)
                 /* bytes read: the blocks' streams plus the rest of the file, at most all of it */
                 unsigned long long nread = strtoull(f[29], NULL, 10), comp = got[nrow][2];
                 unsigned long long file = got[nrow][4];
-                CHECK(nread > comp && nread <= file && fabs(strtod(f[30], NULL) - (double)nread / file) < 1e-6,
-                      "bench: %llu bytes read of %llu (blocks %llu), fraction %s", nread, file, comp,
-                      f[30]);
+                double frac = strtod(f[30], NULL);
+                CHECK(nread > comp && nread <= file && fabs(frac - (double)nread / file) < 1e-6,
+                      "bench: %llu bytes read of %llu (blocks %llu), fraction %s", nread, file,
+                      comp, f[30]);
             }
         }
         CHECK(nrow == 2, "bench: two rows for --budget-v 0,0 (%d)", nrow);
