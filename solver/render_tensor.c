@@ -5,8 +5,9 @@
  * B = Σ_ik V_i ρ̃_k M_ik with M_ik = Σ_j C_ijk L_j.  M is built once per light from the
  * tensor's 2D entries (tw_tensor_foreach, which serves both storage forms: for the separable
  * form it multiplies the 1D factors on the fly), but only for the rows and columns the
- * scene's V and ρ̃ actually use, and only from blocks whose slot (level, type) can meet
- * those sets — the others are never decompressed.  Per vertex the cost is then nV·nρ
+ * scene's V and ρ̃ actually use, and only from blocks whose (level, type) pair in every slot
+ * is one of those sets' pairs — the others are never decompressed, and each selected block is
+ * decoded once however many face groups the memory cap makes.  Per vertex the cost is then nV·nρ
  * multiply-adds per face with dense row lookups, independent of the tensor's density. */
 #include <stdlib.h>
 #include <string.h>
