@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "format/common/error_internal.h"
 #include "format/container/container_internal.h"
@@ -320,6 +321,11 @@ const char *tw_tensor_placement(const tw_tensor *t) { return t->placement; }
 const char *tw_tensor_writer_version(const tw_tensor *t) { return t->writer; }
 size_t tw_tensor_block_count(const tw_tensor *t) { return t->nblocks; }
 uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t) { return tw_container_bytes_decompressed(t->c); }
+/* Returns the decode time so far; see tensor.h. */
+double tw_tensor_decode_seconds(const tw_tensor *t)
+{
+    return (double)__atomic_load_n(&t->decode_ns, __ATOMIC_RELAXED) * 1e-9;
+}
 
 /* Returns family of a slot. */
 const tw_family *tw_tensor_family(const tw_tensor *t, unsigned slot)
@@ -387,12 +393,57 @@ tw_result tw_tensor_find_block(const tw_tensor *t, const tw_tensor_block_key *ke
 
 /* ---- decoding ----------------------------------------------------------------------- */
 
-/* Decodes one chunk; see tensor_internal.h. */
+/* Returns a monotonic clock in nanoseconds. */
+static uint64_t tw_tr_now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+/* Replaces a container read error in err by one that names the tensor block (number, key,
+ * per-slot levels and types) and chunk, keeping the container's message; returns rc. */
+static tw_result tw_tr_name_block(const tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                  tw_result rc, tw_error *err)
+{
+    if (!err) return rc;
+    char inner[sizeof err->message];
+    snprintf(inner, sizeof inner, "%s", err->message);
+    const tw_tensor_block_key *k = &blk->key;
+    return tw_error_set(err, rc, "tensor block %zu (key %016llx: levels %u,%u,%u, types "
+                        "%u,%u,%u) chunk %u: %s", (size_t)(blk - t->blocks),
+                        (unsigned long long)blk->packed, k->level[0], k->level[1], k->level[2],
+                        k->type[0], k->type[1], k->type[2], chunk, inner);
+}
+
+static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                    uint64_t **keys, double **values, size_t *n, tw_error *err);
+
+/* tw_tensor_chunk_decode; values NULL decodes the keys only. */
+static tw_result tw_tr_chunk_decode_timed(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                          uint64_t **keys, double **values, size_t *n,
+                                          tw_error *err)
+{
+    uint64_t t0 = tw_tr_now_ns();
+    tw_result rc = tw_tr_chunk_decode(t, blk, chunk, keys, values, n, err);
+    __atomic_fetch_add(&t->decode_ns, tw_tr_now_ns() - t0, __ATOMIC_RELAXED);
+    return rc == TW_OK ? rc : tw_tr_name_block(t, blk, chunk, rc, err);
+}
+
+/* Decodes one chunk, timing it and naming the block on failure; see tensor_internal.h. */
 tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
                                  uint64_t **keys, double **values, size_t *n, tw_error *err)
 {
+    return tw_tr_chunk_decode_timed(t, blk, chunk, keys, values, n, err);
+}
+
+/* Decodes one chunk of blk (no timing, the container's error as it is); values NULL skips
+ * the value stream. */
+static tw_result tw_tr_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
+                                    uint64_t **keys, double **values, size_t *n, tw_error *err)
+{
     *keys = NULL;
-    *values = NULL;
+    if (values) *values = NULL;
     *n = 0;
     uint64_t g = blk->first_chunk + chunk;
     tw_container_block_info kb, vb;
@@ -400,8 +451,8 @@ tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t ch
     tw_container_block_info_at(t->c, t->chunk_vals[g], &vb);
     size_t m = (size_t)kb.count;
     uint64_t *k = malloc((m ? m : 1) * sizeof *k);
-    double *v = malloc((m ? m : 1) * sizeof *v);
-    if (!k || !v) {
+    double *v = values ? malloc((m ? m : 1) * sizeof *v) : NULL;
+    if (!k || (values && !v)) {
         free(k);
         free(v);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory decoding a chunk",
@@ -416,7 +467,9 @@ tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t ch
     } else {
         rc = tw_container_block_read(t->c, t->chunk_keys[g], k, m * 8, err);
     }
-    if (rc == TW_OK && vb.elem == TW_ELEM_F32) {
+    if (!values) {
+        /* keys only */
+    } else if (rc == TW_OK && vb.elem == TW_ELEM_F32) {
         float *f = (float *)(void *)v + m;
         rc = tw_container_block_read(t->c, t->chunk_vals[g], f, m * 4, err);
         for (size_t e = 0; rc == TW_OK && e < m; e++) v[e] = f[e];
@@ -438,7 +491,7 @@ tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t ch
         return rc;
     }
     *keys = k;
-    *values = v;
+    if (values) *values = v;
     *n = m;
     return TW_OK;
 }
@@ -480,37 +533,37 @@ tw_result tw_tensor_block_load(tw_tensor *t, size_t b, tw_tensor_block_data *out
                                   "(%zu entries)", tw_container_path(t->c), b, n);
     uint32_t *idx = (uint32_t *)(void *)buf;
     double *val = (double *)(void *)(buf + idx_bytes);
+    /* a single raw f64 value stream is lent straight from the map instead of decoded (so its
+     * bytes are counted once, by the view) */
+    const void *view = NULL;
+    if (blk->chunks == 1 && t->precision == TW_PRECISION_F64) {
+        tw_container_block_info vb;
+        tw_container_block_info_at(t->c, t->chunk_vals[blk->first_chunk], &vb);
+        if (vb.codec == TW_CODEC_RAW &&
+            tw_container_block_view(t->c, t->chunk_vals[blk->first_chunk], &view, NULL) != TW_OK)
+            view = NULL;
+    }
     size_t pos = 0;
     for (uint32_t ch = 0; ch < blk->chunks; ch++) {
         uint64_t *k;
-        double *v;
+        double *v = NULL;
         size_t m;
-        tw_result rc = tw_tensor_chunk_decode(t, blk, ch, &k, &v, &m, err);
+        tw_result rc = tw_tr_chunk_decode_timed(t, blk, ch, &k, view ? NULL : &v, &m, err);
         if (rc != TW_OK) {
             free(buf);
             return rc;
         }
         for (size_t e = 0; e < m; e++) tw_tr_unlocal(t, blk, k[e], idx + 3 * (pos + e));
-        memcpy(val + pos, v, m * sizeof *v);
+        if (v) memcpy(val + pos, v, m * sizeof *v);
         pos += m;
         free(k);
         free(v);
     }
     out->n = n;
     out->idx = idx;
-    out->value = val;
+    out->value = view ? view : val;
+    out->value_borrowed = view != NULL;
     out->priv = buf;
-    /* a single raw f64 value stream can be lent straight from the map */
-    if (blk->chunks == 1 && t->precision == TW_PRECISION_F64) {
-        const void *view;
-        tw_container_block_info vb;
-        tw_container_block_info_at(t->c, t->chunk_vals[blk->first_chunk], &vb);
-        if (vb.codec == TW_CODEC_RAW &&
-            tw_container_block_view(t->c, t->chunk_vals[blk->first_chunk], &view, NULL) == TW_OK) {
-            out->value = view;
-            out->value_borrowed = 1;
-        }
-    }
     return TW_OK;
 }
 
