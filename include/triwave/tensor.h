@@ -246,6 +246,22 @@ TW_API tw_result tw_tensor_foreach_progress(tw_tensor *t, const tw_tensor_select
                                             tw_progress_fn progress, void *progress_user,
                                             tw_error *err);
 
+/* Called by tw_tensor_foreach_batch with the number n (1..cap) of entries now in the
+ * caller's workspace (idx[0..3n), value[0..n)); they are overwritten after the call returns.
+ * Return 0 to go on, nonzero to stop (the iteration then returns TW_STOPPED). */
+typedef int (*tw_tensor_batch_fn)(void *user, size_t n);
+
+/* Visits exactly the entries of tw_tensor_foreach(t, sel, mode), in its order, in batches of
+ * at most cap entries written to the caller-owned workspace idx (3·cap face indices i, j, k
+ * per entry) and value (cap values); fn is called once per batch, the last batch may be
+ * shorter, an iteration with no entry never calls it.  Returns TW_OK after the last batch,
+ * TW_STOPPED when fn returns nonzero, TW_ERR_INVALID_ARGUMENT for a NULL tensor, callback
+ * or workspace or cap 0, or a decode error (entries of the batch being filled are then not
+ * delivered).  For bindings whose per-call cost exceeds an entry's. */
+TW_API tw_result tw_tensor_foreach_batch(tw_tensor *t, const tw_tensor_select *sel, int mode,
+                                         uint32_t *idx, double *value, size_t cap,
+                                         tw_tensor_batch_fn fn, void *user, tw_error *err);
+
 /* Returns the decoded bytes delivered so far by this tensor's container (thread-safe).  It
  * starts at the size of the block index and chunk table read by tw_tensor_open; every block
  * load, lookup that misses the chunk cache, and iteration adds what it decoded. */
