@@ -25,6 +25,7 @@ LIBDIR       ?= $(PREFIX)/lib
 INCLUDEDIR   ?= $(PREFIX)/include
 PKGCONFIGDIR ?= $(LIBDIR)/pkgconfig
 DATADIR      ?= $(PREFIX)/share/triwave
+PYTHONDIR    ?= $(PREFIX)/lib/python3/dist-packages
 
 B            ?= build
 CC           ?= cc
@@ -55,6 +56,7 @@ SOL_OBJ      := $(call objs_of,$(call srcs_of,solver))
 TEST_BIN     := $(patsubst tests/%.c,$(B)/tests/%,$(wildcard tests/test_*.c))
 BENCH_BIN    := $(patsubst bench/%.c,$(B)/bench/%,$(wildcard bench/bench_*.c))
 FUZZ_SRC     := $(wildcard fuzz/fuzz_*.c)
+PY_TEST      := python/tests/run_tests.py
 
 LIB_A        := $(B)/libtriwave.a
 LIB_SO       := $(B)/libtriwave.so.$(VERSION)
@@ -175,7 +177,8 @@ $(B)/bench/%: $(B)/bench/%.o $(ALL_ARCHIVES)
 check: all $(TEST_BIN)
 	@$(MAKE) --no-print-directory check-exports
 	@$(MAKE) --no-print-directory check-examples
-	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN)
+	@sh scripts/deps.sh python
+	@B=$(B) sh scripts/run_tests.sh $(TEST_BIN) $(PY_TEST)
 
 # The shared library exports exactly the TW_API functions of the headers; the check must also
 # refuse a header that declares a function the library lacks (so it is known to bite).
@@ -193,7 +196,8 @@ check-exports: $(LIB_SO)
 # (TW_KERNELS=portable), another OpenBLAS core type, glibc's libm without AVX2/FMA
 # (scripts/run_tests.sh --portable says which).
 check-portable: all $(TEST_BIN)
-	@B=$(B) sh scripts/run_tests.sh --portable $(TEST_BIN)
+	@sh scripts/deps.sh python
+	@B=$(B) sh scripts/run_tests.sh --portable $(TEST_BIN) $(PY_TEST)
 
 # docs/examples/ compiled the way a user would: against a staged `make install` through
 # pkg-config, then run on the golden Haar tensor (exact answer known).
@@ -254,6 +258,12 @@ install: all
 	install -m 644 $(B)/triwave.pc $(DESTDIR)$(PKGCONFIGDIR)/
 	install -d $(DESTDIR)$(DATADIR)/brdf
 	install -m 644 data/brdf/merl_abc_fits.csv data/brdf/README.md $(DESTDIR)$(DATADIR)/brdf/
+	install -d $(DESTDIR)$(PYTHONDIR)/triwave
+	install -m 644 python/triwave/*.py $(DESTDIR)$(PYTHONDIR)/triwave/
+	printf '%s\n' '"""Written by make install: where libtriwave.so.0 was installed."""' \
+	  'LIBDIR = "$(LIBDIR)"' > $(DESTDIR)$(PYTHONDIR)/triwave/_install.py
+	@echo "Python module: $(DESTDIR)$(PYTHONDIR)/triwave (if $(PYTHONDIR) is not on sys.path:" \
+	  "PYTHONPATH=$(PYTHONDIR), or a .pth file naming it in site-packages)"
 
 uninstall:
 	rm -rf $(DESTDIR)$(INCLUDEDIR)/triwave
@@ -261,6 +271,7 @@ uninstall:
 	rm -f $(DESTDIR)$(BINDIR)/twgen $(DESTDIR)$(BINDIR)/twsolve $(DESTDIR)$(BINDIR)/twinfo
 	rm -f $(DESTDIR)$(PKGCONFIGDIR)/triwave.pc
 	rm -rf $(DESTDIR)$(DATADIR)
+	rm -rf $(DESTDIR)$(PYTHONDIR)/triwave
 
 clean:
 	rm -rf build build-asan build-fuzz

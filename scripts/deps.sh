@@ -1,14 +1,16 @@
 #!/bin/sh
 # deps.sh — make sure the Debian packages triwave builds and tests with are installed.
 #
-# Usage: scripts/deps.sh [build|fuzz]
+# Usage: scripts/deps.sh [build|fuzz|python]
 # Installs what is missing with apt-get when run as root; otherwise prints the exact
-# command to run and exits 1.  Python packages are needed only to regenerate reference
-# data (scripts/gen_*.py); the C build never needs them.
+# command to run and exits 1.  The C build never needs Python: `python` (run by make check
+# and make check-portable) is Debian's python3 with NumPy, which the Python module
+# (python/triwave) needs, and PyWavelets, which its tests and scripts/gen_*.py compare with.
 set -eu
 need="libzstd-dev libopenexr-dev libembree-dev liblapacke-dev libopenblas-dev libstb-dev pkg-config gcc make"
 case "${1:-build}" in
   fuzz) need="$need clang libclang-rt-14-dev" ;;
+  python) need="python3 python3-numpy python3-pywt" ;;
 esac
 missing=""
 for p in $need; do

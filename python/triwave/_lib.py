@@ -2,8 +2,9 @@
 
 Lookup order (library_path):
   1. the TRIWAVE_LIBRARY environment variable (a path to the .so; an error if it is wrong);
-  2. the installed location: the LIBDIR that ``make install`` wrote into _install.py;
-  3. the build tree this package sits in (python/triwave/ -> build/libtriwave.so.0).
+  2. the installed location: the LIBDIR that ``make install`` wrote into _install.py of
+     the installed copy;
+  3. for the copy in a source tree (no _install.py), that tree's build/libtriwave.so.0.
 The first that exists is loaded once per process; if none does, LibraryNotFoundError names
 every place tried.  The structs below mirror include/triwave/*.h field for field (x86-64
 System V layout: C enums are 4-byte ints).
@@ -195,12 +196,11 @@ def _candidates():
     if env:
         return [("TRIWAVE_LIBRARY", env)]
     try:
-        from . import _install  # written by `make install`
+        from . import _install  # written by `make install` into the installed copy only
         out.append(("installed", os.path.join(_install.LIBDIR, SONAME)))
     except ImportError:
-        pass
-    here = os.path.dirname(os.path.abspath(__file__))
-    out.append(("build tree", os.path.join(here, os.pardir, os.pardir, "build", SONAME)))
+        here = os.path.dirname(os.path.abspath(__file__))
+        out.append(("build tree", os.path.join(here, os.pardir, os.pardir, "build", SONAME)))
     return out
 
 
