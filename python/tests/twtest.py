@@ -1,6 +1,7 @@
 """Shared helpers of the Python tests: where the repository, the build and the C tools are,
 and the C tools' outputs parsed into arrays (the reference the module is compared with)."""
 
+import atexit
 import os
 import shutil
 import subprocess
@@ -73,3 +74,6 @@ def generated(name, *twgen_args):
 
 def cleanup():
     shutil.rmtree(_gen_dir, ignore_errors=True)
+
+
+atexit.register(cleanup)

@@ -9,6 +9,7 @@ stored block with its values viewed on the memory map when they are stored raw.
 """
 
 import ctypes
+import functools
 import json
 from typing import NamedTuple, Tuple
 
@@ -139,29 +140,35 @@ def decode_face_index(L, b):
     return level.astype(np.int64), typ.astype(np.int64)
 
 
+@functools.lru_cache(maxsize=4)
+def _slot_codes(L):
+    """Returns level·4 + type of every face index of level L (uint16, 4^L entries)."""
+    lv, ty = decode_face_index(L, np.arange(1 << (2 * L)))
+    return (lv * 4 + ty).astype(np.uint16)
+
+
 def _group(L, idx, val):
     """Splits entries (idx (n,3), val) into EntryBlocks by 2D block, in key order
-    (tw_tensor_block_key_pack), each keeping the iteration order of its entries."""
+    (tw_tensor_block_key_pack), each keeping the iteration order of its entries.  A slot's
+    code level·4 + type is below 40 (L <= 10), so a block's three codes fit one uint16,
+    which NumPy's stable sort orders by radix sort."""
     if len(val) == 0:
         return []
-    packed = np.zeros(len(val), np.int64)
-    lv_all, ty_all = [], []
-    for s in range(3):
-        lv, ty = decode_face_index(L, idx[:, s])
-        lv_all.append(lv)
-        ty_all.append(ty)
-    for s in range(3):
-        packed |= lv_all[s] << (40 - 8 * s)
-        packed |= ty_all[s] << (16 - 8 * s)
-    order = np.argsort(packed, kind="stable")
-    sp = packed[order]
-    cuts = np.flatnonzero(np.diff(sp)) + 1
+    code = _slot_codes(L)
+    c = [code[idx[:, s]] for s in range(3)]
+    key = (c[0] * 40 + c[1]) * 40 + c[2]
+    order = np.argsort(key, kind="stable")
+    cols = [idx[order, s] for s in range(3)]
+    vals = val[order]
+    sk = key[order]
+    cuts = np.concatenate(([0], np.flatnonzero(np.diff(sk)) + 1, [len(sk)]))
     out = []
-    for seg in np.split(order, cuts):
-        e = seg[0]
-        out.append(EntryBlock(tuple(TYPES_2D[ty_all[s][e]] for s in range(3)),
-                              tuple(int(lv_all[s][e]) for s in range(3)),
-                              idx[seg, 0], idx[seg, 1], idx[seg, 2], val[seg]))
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        codes = [int(c[s][order[a]]) for s in range(3)]
+        levels, types = tuple(x >> 2 for x in codes), tuple(TYPES_2D[x & 3] for x in codes)
+        out.append(EntryBlock(types, levels, cols[0][a:b], cols[1][a:b], cols[2][a:b],
+                              vals[a:b]))
+    out.sort(key=lambda e: (e.levels, [TYPES_2D.index(t) for t in e.types]))
     return out
 
 
