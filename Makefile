@@ -56,7 +56,7 @@ SOL_OBJ      := $(call objs_of,$(call srcs_of,solver))
 TEST_BIN     := $(patsubst tests/%.c,$(B)/tests/%,$(wildcard tests/test_*.c))
 BENCH_BIN    := $(patsubst bench/%.c,$(B)/bench/%,$(wildcard bench/bench_*.c))
 FUZZ_SRC     := $(wildcard fuzz/fuzz_*.c)
-PY_TEST      := python/tests/run_tests.py
+PY_TEST      := python/tests/test_python
 
 LIB_A        := $(B)/libtriwave.a
 LIB_SO       := $(B)/libtriwave.so.$(VERSION)
