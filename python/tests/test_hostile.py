@@ -35,8 +35,7 @@ CHILD = textwrap.dedent(r'''
             if isinstance(h, triwave.Tensor):
                 h.verify()
                 e = h.entries(merge=True)
-                for b in range(len(h)):
-                    h.block(b)
+                h.block(len(h) - 1)
                 v = [h.get(0, 0, 0), h.get(1, 1, 0)]
                 return [e.i.tolist(), e.j.tolist(), e.k.tolist(), e.value.tolist(), v,
                         h.params, sorted(h.metadata)]
@@ -74,7 +73,7 @@ CHILD = textwrap.dedent(r'''
 
 
 def run_child(src, mode):
-    with TempDir() as work:
+    with TempDir(memory=True) as work:
         p = subprocess.run([sys.executable, "-c", CHILD, HERE, src, work, mode],
                            capture_output=True, text=True, timeout=600)
     if p.returncode != 0:

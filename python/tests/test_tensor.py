@@ -120,11 +120,12 @@ class TestAgainstTwinfo(unittest.TestCase):
                 for i, j, k, v in ref[pick]:
                     self.assertEqual(t.get(int(i), int(j), int(k)), v)
                     self.assertEqual(t[int(k), int(i), int(j)] if t.symmetry == 7 else v, v)
-                stored = {(int(a), int(b), int(c)) for a, b, c, _ in ref}
+                lin = ref[:, :3].astype(np.int64) @ np.array([n * n, n, 1])
+                stored = set(lin.tolist())
                 zeros = 0
                 for _ in range(300):
                     ijk = tuple(int(x) for x in rng.integers(0, n, 3))
-                    if ijk not in stored:
+                    if ijk[0] * n * n + ijk[1] * n + ijk[2] not in stored:
                         self.assertEqual(t.get(*ijk), 0.0)
                         zeros += 1
                 self.assertGreater(zeros, 0)

@@ -48,10 +48,15 @@ def as_rows(e):
 
 
 class TempDir:
-    """A temporary directory removed at exit of the with block."""
+    """A temporary directory removed at exit of the with block; memory=True puts it in
+    /dev/shm when there is one (for loops that rewrite a file thousands of times)."""
+
+    def __init__(self, memory=False):
+        shm = "/dev/shm"
+        self.dir = shm if memory and os.path.isdir(shm) and os.access(shm, os.W_OK) else None
 
     def __enter__(self):
-        self.path = tempfile.mkdtemp(prefix="twpy-")
+        self.path = tempfile.mkdtemp(prefix="twpy-", dir=self.dir)
         return self.path
 
     def __exit__(self, *exc):
