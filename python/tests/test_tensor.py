@@ -32,6 +32,9 @@ def tensors():
                                       "1e-7")),
         ("haar,coif2,db2 separable", generated("mix", "--family", "haar,coif2,db2",
                                                "--levels", 3, "--eps", "1e-7")),
+        ("db2 float32 materialized", generated("db2m32", "--family", "db2", "--levels", 2,
+                                               "--eps", "1e-7", "--materialize",
+                                               "--precision", "f32")),
     ]
 
 

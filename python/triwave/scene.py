@@ -88,6 +88,7 @@ def _concat(parts):
 
 
 def _vec(a):
+    """Returns a C double[3] as a tuple of floats."""
     return tuple(float(x) for x in a)
 
 
@@ -105,6 +106,7 @@ class Scene(Handle):
         self._adopt(out.value, L.tw_scene_release, str(path))
 
     def _info(self):
+        """Returns the tw_scene_info struct of the open scene."""
         info = _lib.SceneInfo()
         info.size = ctypes.sizeof(info)
         check(lib().tw_scene_get_info(self._p(), ctypes.byref(info)), what="scene info")
@@ -132,10 +134,12 @@ class Scene(Handle):
 
     @property
     def vertex_count(self):
+        """Vertices of the mesh (rows of V and ρ̃)."""
         return self._info().vertex_count
 
     @property
     def triangle_count(self):
+        """Triangles of the mesh."""
         return self._info().triangle_count
 
     @property
@@ -158,10 +162,12 @@ class Scene(Handle):
 
     @property
     def bytes_decompressed(self):
+        """Bytes decompressed by this handle so far."""
         return lib().tw_scene_bytes_decompressed(self._p())
 
     # ---- mesh (views of the handle's memory) -------------------------------------------
     def _borrow(self, addr, shape, dtype):
+        """Returns a read-only array at addr of the scene's memory that keeps it alive."""
         L = lib()
         return borrowed_array(self._p(), L.tw_scene_retain, L.tw_scene_release, addr, shape,
                               dtype)
@@ -201,6 +207,7 @@ class Scene(Handle):
         return lib().tw_scene_chunk_count(self._p())
 
     def _load(self, signal, view, chunk):
+        """Returns chunk `chunk` of V (signal "v") or of ρ̃ of `view` as a CSR copy."""
         L = lib()
         c = _lib.SceneCoeffs()
         err = _lib.TwError()

@@ -72,12 +72,14 @@ class Entries(NamedTuple):
 
 
 def _key(k):
+    """Returns the BlockKey of a tw_tensor_block_key."""
     names = TYPES_1D if k.dims == 1 else TYPES_2D
     return BlockKey(k.dims, tuple(names[t] if t < len(names) else str(t) for t in k.type),
                     tuple(k.level))
 
 
 def _prune(s):
+    """Returns a tw_prune_stats as a dict."""
     return {"kept": s.kept, "dropped": s.dropped, "kept_energy": s.kept_energy,
             "dropped_energy": s.dropped_energy, "max_dropped": s.max_dropped,
             "max_kept": s.max_kept, "skipped": s.skipped}
@@ -215,8 +217,8 @@ class Tensor(Handle):
         return lib().tw_tensor_eps(self._p())
 
     def _family(self, s):
-        f = lib().tw_tensor_family(self._p(), s)
-        return f
+        """Returns the borrowed tw_family pointer of slot s."""
+        return lib().tw_tensor_family(self._p(), s)
 
     @property
     def families(self):
