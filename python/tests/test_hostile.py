@@ -7,13 +7,11 @@ byte), so a flip is either reported or harmless."""
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
 import unittest
 
-import numpy as np
 
 from twtest import GOLDEN, HERE, TempDir, triwave
 

@@ -16,7 +16,7 @@ BUILD = os.path.join(REPO, os.environ.get("B", "build"))
 GOLDEN = os.path.join(REPO, "tests", "data", "golden")
 sys.path.insert(0, os.path.join(REPO, "python"))
 
-import triwave  # noqa: E402  (after the path above)
+import triwave  # noqa: E402,F401  (after the path above; the tests import it from here)
 
 
 def tool(name, *args, check=True):
