@@ -35,14 +35,11 @@ class TestInstall(unittest.TestCase):
     def setUpClass(cls):
         cls.tmp = TempDir()
         cls.stage = cls.tmp.__enter__()
+        cls.addClassCleanup(cls.tmp.__exit__, None, None, None)  # even if setup fails
         p = subprocess.run(["make", "-s", "--no-print-directory", "-C", REPO, "install",
                             "B=" + os.environ.get("B", "build"), "DESTDIR=" + cls.stage],
                            capture_output=True, text=True)
         cls.make = p
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.__exit__(None, None, None)
 
     def test_installed_files(self):
         self.assertEqual(self.make.returncode, 0, self.make.stderr)

@@ -36,6 +36,7 @@ class TestScene(unittest.TestCase):
     def setUpClass(cls):
         cls.tmp = TempDir()
         d = cls.tmp.__enter__()
+        cls.addClassCleanup(cls.tmp.__exit__, None, None, None)  # even if setup fails
         cls.path = os.path.join(d, "two_views.tws")
         cams = []
         for eye, target, up, fov in CAMERAS:
@@ -46,10 +47,6 @@ class TestScene(unittest.TestCase):
              "--rays-per-texel", 4, "--brdf-samples", 2, "--family-v", "haar", "--family-rho",
              "db2", "--brdf", "ggx:0.3", *cams, "--chunk-vertices", 4, "--seed", 11,
              "--threads", 1, "-q")
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.__exit__(None, None, None)
 
     def test_info_views_and_mesh(self):
         pos, tri = read_obj(MESH)
