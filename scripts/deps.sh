@@ -3,13 +3,16 @@
 #
 # Usage: scripts/deps.sh [build|check|fuzz]
 # Installs what is missing with apt-get when run as root; otherwise prints the exact
-# command to run and exits 1.  Python packages are needed only to regenerate reference
-# data (scripts/gen_*.py); the C build never needs them.
+# command to run and exits 1.  The C build never needs Python.  `check` (make check and
+# make check-portable) adds what the tests run: Open MPI and GNU parallel (test_cluster), and
+# Debian's python3 with NumPy (the python/triwave module) and PyWavelets (its tests and
+# scripts/gen_*.py).
 set -eu
 need="libzstd-dev libopenexr-dev libembree-dev liblapacke-dev libopenblas-dev libstb-dev pkg-config gcc make"
 case "${1:-build}" in
   fuzz) need="$need clang libclang-rt-14-dev" ;;
-  check) need="$need openmpi-bin parallel" ;; # the launchers tests/test_cluster.c runs
+  # make check: the launchers tests/test_cluster.c runs, and Python for python/tests
+  check) need="$need openmpi-bin parallel python3 python3-numpy python3-pywt" ;;
 esac
 missing=""
 for p in $need; do
