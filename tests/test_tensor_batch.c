@@ -104,8 +104,11 @@ static void check_file(const char *rel)
         return;
     }
     tw_tensor_select part;
-    tw_tensor_select_all(&part);
-    for (int s = 0; s < 3; s++) part.level_max[s] = 1, part.type_mask[s] = 0x0b; /* no da */
+    tw_tensor_select_none(&part); /* levels 0 and 1, every type but da */
+    for (unsigned s = 0; s < 3; s++)
+        for (unsigned l = 0; l <= 1; l++)
+            for (unsigned ty = 0; ty < 4; ty++)
+                if (ty != 2) (void)tw_tensor_select_add(&part, s, l, ty);
     const tw_tensor_select *sels[2] = {NULL, &part};
     for (int mode = 0; mode < 2; mode++)
         for (int si = 0; si < 2; si++) {
@@ -142,7 +145,7 @@ static void check_file(const char *rel)
     /* a selection that matches nothing never calls back */
     tw_tensor_select none;
     tw_tensor_select_all(&none);
-    none.level_min[0] = none.level_max[0] = 200;
+    none.pairs[0] = 0;
     batch_ctx c;
     tw_result rc = run_batched(t, &none, TW_FOREACH_ALL, 4, 0, &c, &err);
     CHECK(rc == TW_OK && c.batches == 0, "%s empty selection: rc %d, %zu batches", rel, rc,
