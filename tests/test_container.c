@@ -739,6 +739,42 @@ static uint8_t *small_file(size_t *size)
     return th_slurp(th_tmp("small.tw"), size);
 }
 
+/* An empty block shares its offset with the next stored block (it occupies no bytes); the
+ * layout check must accept that whatever the blocks' order in the sorted table, e.g. the
+ * empty block (kind 3) after a data block (kind 2) written later at the same offset. */
+static void test_empty_block_layout(void)
+{
+    tw_container_write_options o = {sizeof o, TW_FILE_SCENE, 2, 0, 0, 0};
+    tw_container_writer *w;
+    tw_error e;
+    uint32_t data[16] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16};
+    const char *path = th_tmp("empty_mid.tw");
+    CHECK(tw_container_writer_create(path, &o, &w, &e) == TW_OK, "create: %s", e.message);
+    tw_result rc = tw_container_writer_add_block(w, 1, 0, TW_ELEM_U32, 16, data, TW_HINT_RAW, &e);
+    if (rc == TW_OK) rc = tw_container_writer_add_block(w, 3, 0, TW_ELEM_U32, 0, NULL, TW_HINT_NONE, &e);
+    if (rc == TW_OK) rc = tw_container_writer_add_block(w, 2, 0, TW_ELEM_U32, 16, data, TW_HINT_RAW, &e);
+    if (rc == TW_OK) rc = tw_container_writer_finish(w, &e);
+    tw_container_writer_destroy(w);
+    CHECK(rc == TW_OK, "write: %s", e.message);
+    tw_container *c;
+    if (tw_container_open(path, NULL, &c, &e) != TW_OK) {
+        CHECK(0, "open: %s", e.message);
+        return;
+    }
+    tw_container_block_info b2, b3;
+    size_t i2, i3;
+    CHECK(tw_container_find(c, 2, 0, &i2) == TW_OK && tw_container_find(c, 3, 0, &i3) == TW_OK,
+          "find");
+    tw_container_block_info_at(c, i2, &b2);
+    tw_container_block_info_at(c, i3, &b3);
+    CHECK(b3.stored_size == 0 && b3.offset == b2.offset && i3 > i2,
+          "the case under test: empty block %zu at %llu, data block %zu at %llu", i3,
+          (unsigned long long)b3.offset, i2, (unsigned long long)b2.offset);
+    CHECK(tw_container_verify(c, &e) == TW_OK, "verify with an empty block mid-file: %s",
+          e.message);
+    tw_container_release(c);
+}
+
 int main(void)
 {
     uint64_t rng = th_seed();
@@ -748,6 +784,7 @@ int main(void)
     test_kernels(&rng);
     test_round_trip();
     test_writer_errors();
+    test_empty_block_layout();
     test_concurrency();
     test_golden();
     size_t size;

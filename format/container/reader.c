@@ -630,30 +630,35 @@ tw_result tw_container_block_load(tw_container *c, size_t index, const void **da
     return TW_OK;
 }
 
-/* Orders (offset, index) pairs by offset. */
+/* Orders (offset, stored size, index) triples lexicographically. */
 static int tw_ct_off_cmp(const void *a, const void *b)
 {
     const uint64_t *x = a, *y = b;
-    return x[0] < y[0] ? -1 : x[0] > y[0] ? 1 : (x[1] < y[1] ? -1 : x[1] > y[1]);
+    for (int f = 0; f < 3; f++)
+        if (x[f] != y[f]) return x[f] < y[f] ? -1 : 1;
+    return 0;
 }
 
 /* Checks the no-holes layout and zero padding; see container.h. */
 tw_result tw_container_verify_layout(tw_container *c, tw_error *err)
 {
     size_t n = (size_t)c->nblocks;
-    uint64_t *ord = malloc((n ? n : 1) * 2 * sizeof *ord);
+    /* blocks in file order: (offset, stored size, index), so an empty block, which shares its
+     * offset with the next stored block, comes before it */
+    uint64_t *ord = malloc((n ? n : 1) * 3 * sizeof *ord);
     if (!ord) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", c->path);
     for (size_t i = 0; i < n; i++) {
         tw_container_block_info b;
         tw_ct_entry(c, i, &b);
-        ord[2 * i] = b.offset;
-        ord[2 * i + 1] = i;
+        ord[3 * i] = b.offset;
+        ord[3 * i + 1] = b.stored_size;
+        ord[3 * i + 2] = i;
     }
-    qsort(ord, n, 2 * sizeof *ord, tw_ct_off_cmp);
+    qsort(ord, n, 3 * sizeof *ord, tw_ct_off_cmp);
     uint64_t pos = TW_CT_HEADER_SIZE;
     tw_result rc = TW_OK;
     for (size_t r = 0; r < n && rc == TW_OK; r++) {
-        size_t i = (size_t)ord[2 * r + 1];
+        size_t i = (size_t)ord[3 * r + 2];
         tw_container_block_info b;
         tw_ct_entry(c, i, &b);
         if (b.offset != tw_align64(pos))
