@@ -1,6 +1,10 @@
-/* csr.c — per-vertex sparse coefficient sets (CSR): loading a scene signal whole (V, or the
- * ρ̃ of one view), truncation to a per-vertex budget (top-n by magnitude, the nonlinear
- * approximation the bench sweeps) and freeing. */
+/* csr.c — per-vertex sparse coefficient sets (CSR): loading a scene signal (V, or the ρ̃ of
+ * one view), whole or for a vertex range (only the chunks holding it are decoded), cut to a
+ * per-vertex budget as each row is copied, truncation of loaded rows to a budget (top-n by
+ * magnitude, the nonlinear approximation the bench sweeps) and freeing.  A cut selects the
+ * n-th largest magnitude (quickselect) and keeps, in index order, the larger entries and
+ * the lowest-index ties: the entries a sort by (|value| descending, index ascending) would
+ * put first, without sorting (bench/bench_scene_budget.c measures both). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -10,26 +14,64 @@
 
 /* ---- CSR truncation ---------------------------------------------------------------- */
 
-/* A sparse entry while truncating. */
+/* A sparse entry while ordering a row that is not sorted by index. */
 typedef struct csr_entry {
     uint32_t idx; /* basis index */
     float val;    /* value */
 } csr_entry;
-
-/* qsort order: larger |value| first, then lower index. */
-static int csr_mag_cmp(const void *a, const void *b)
-{
-    const csr_entry *x = a, *y = b;
-    float ax = fabsf(x->val), ay = fabsf(y->val);
-    if (ax != ay) return ax > ay ? -1 : 1;
-    return x->idx < y->idx ? -1 : x->idx > y->idx;
-}
 
 /* qsort order: ascending index. */
 static int csr_idx_cmp(const void *a, const void *b)
 {
     const csr_entry *x = a, *y = b;
     return x->idx < y->idx ? -1 : x->idx > y->idx;
+}
+
+/* Returns the value of rank k (0 = largest) of the m >= 1 magnitudes in a, reordering a:
+ * quickselect with a median-of-three pivot and a three-way partition (equal values, which
+ * ties produce, end a round at once). */
+static float csr_select_desc(float *a, size_t m, size_t k)
+{
+    size_t lo = 0, hi = m;
+    for (;;) {
+        if (hi - lo == 1) return a[lo];
+        float x = a[lo], y = a[lo + (hi - lo) / 2], z = a[hi - 1];
+        float p = x < y ? (y < z ? y : (x < z ? z : x)) : (x < z ? x : (y < z ? z : y));
+        size_t lt = lo, i = lo, gt = hi; /* [lo,lt) > p, [lt,i) = p, [gt,hi) < p */
+        while (i < gt) {
+            float t = a[i];
+            if (t > p) a[i++] = a[lt], a[lt++] = t;
+            else if (t < p) a[i] = a[--gt], a[gt] = t;
+            else i++;
+        }
+        if (k < lt) hi = lt;
+        else if (k >= gt) lo = gt;
+        else return p;
+    }
+}
+
+size_t tw_csr_cut_row(const uint32_t *idx, const float *val, size_t m, size_t n, float *scratch,
+                      uint32_t *out_idx, float *out_val)
+{
+    if (!n || m <= n) {
+        memcpy(out_idx, idx, m * sizeof *idx);
+        memcpy(out_val, val, m * sizeof *val);
+        return m;
+    }
+    for (size_t e = 0; e < m; e++) scratch[e] = fabsf(val[e]);
+    float th = csr_select_desc(scratch, m, n - 1);
+    size_t above = 0, o = 0;
+    for (size_t e = 0; e < m; e++) above += fabsf(val[e]) > th;
+    size_t ties = n - above; /* >= 1: th itself has rank n-1 */
+    for (size_t e = 0; e < m; e++) {
+        float a = fabsf(val[e]);
+        if (a > th || (a == th && ties)) {
+            ties -= a == th;
+            out_idx[o] = idx[e];
+            out_val[o++] = val[e];
+        }
+    }
+    return o;
 }
 
 tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *err)
@@ -45,8 +87,11 @@ tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *er
     dst->idx = malloc((total ? total : 1) * sizeof *dst->idx);
     dst->val = malloc((total ? total : 1) * sizeof *dst->val);
     csr_entry *tmp = malloc((widest ? widest : 1) * sizeof *tmp);
-    if (!dst->off || !dst->idx || !dst->val || !tmp) {
-        free(tmp);
+    uint32_t *ti = malloc((widest ? widest : 1) * sizeof *ti);
+    float *tv = malloc((widest ? widest : 1) * sizeof *tv);
+    float *scratch = malloc((widest ? widest : 1) * sizeof *scratch);
+    if (!dst->off || !dst->idx || !dst->val || !tmp || !ti || !tv || !scratch) {
+        free(tmp), free(ti), free(tv), free(scratch);
         tw_csr_free(dst);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "truncate: out of memory (%zu entries)",
                             total);
@@ -55,21 +100,21 @@ tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *er
     size_t o = 0;
     for (size_t v = 0; v < src->rows; v++) {
         size_t a = (size_t)src->off[v], m = (size_t)(src->off[v + 1] - src->off[v]);
-        for (size_t e = 0; e < m; e++) tmp[e] = (csr_entry){src->idx[a + e], src->val[a + e]};
-        size_t keep = m;
-        if (n && m > n) {
-            qsort(tmp, m, sizeof *tmp, csr_mag_cmp);
-            keep = n;
+        const uint32_t *ri = src->idx + a;
+        const float *rv = src->val + a;
+        size_t e = 1;
+        while (e < m && ri[e] > ri[e - 1]) e++;
+        if (e < m) { /* not sorted by index: sort a copy, so ties still go to lower indices */
+            for (e = 0; e < m; e++) tmp[e] = (csr_entry){ri[e], rv[e]};
+            qsort(tmp, m, sizeof *tmp, csr_idx_cmp);
+            for (e = 0; e < m; e++) ti[e] = tmp[e].idx, tv[e] = tmp[e].val;
+            ri = ti, rv = tv;
         }
-        qsort(tmp, keep, sizeof *tmp, csr_idx_cmp);
         dst->off[v] = o;
-        for (size_t e = 0; e < keep; e++, o++) {
-            dst->idx[o] = tmp[e].idx;
-            dst->val[o] = tmp[e].val;
-        }
+        o += tw_csr_cut_row(ri, rv, m, n, scratch, dst->idx + o, dst->val + o);
     }
     dst->off[src->rows] = o;
-    free(tmp);
+    free(tmp), free(ti), free(tv), free(scratch);
     return TW_OK;
 }
 
@@ -85,91 +130,100 @@ void tw_csr_free(tw_csr *c)
     c->rows = 0;
 }
 
-/* Loads every chunk of V (view ignored) or of the ρ̃ of view `view` of scene s into one CSR;
- * the entry arrays start at `total` entries (the info's count, exact for V and view 0) and
- * grow when another view holds more.  exact: the final count must equal total. */
-static tw_result load_rows(tw_scene *s, tw_scene_signal which, uint32_t view, tw_csr *out,
-                           tw_error *err)
+/* Grows the entry arrays of out to hold at least `need` entries (capacity *cap); 0 or -1. */
+static int csr_reserve(tw_csr *out, size_t need, size_t *cap)
+{
+    if (need <= *cap) return 0;
+    size_t nc = *cap ? *cap : 1024;
+    while (nc < need) nc *= 2;
+    uint32_t *ni = realloc(out->idx, nc * sizeof *ni);
+    if (!ni) return -1;
+    out->idx = ni;
+    float *nv = realloc(out->val, nc * sizeof *nv);
+    if (!nv) return -1;
+    out->val = nv;
+    *cap = nc;
+    return 0;
+}
+
+tw_result tw_scene_load_rows(tw_scene *s, tw_scene_signal which, uint32_t view, uint64_t first,
+                             uint64_t end, size_t budget, tw_csr *out, tw_error *err)
 {
     memset(out, 0, sizeof *out);
-    tw_scene_info info;
-    memset(&info, 0, sizeof info);
-    info.size = sizeof info;
-    tw_result r = tw_scene_get_info(s, &info);
-    if (r != TW_OK) return tw_error_set(err, r, "scene: cannot read its info");
-    int exact = which == TW_SCENE_V || view == 0;
-    size_t rows = (size_t)info.vertex_count, total = (size_t)info.nnz[which], cap = total;
+    tw_scene_info info = {.size = sizeof info};
+    if (tw_scene_get_info(s, &info) != TW_OK)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: cannot read its info");
+    if (which == TW_SCENE_RHO && view >= info.view_count)
+        return tw_error_set(err, TW_ERR_RANGE, "scene: view %u of %u views", view,
+                            info.view_count);
+    size_t rows = (size_t)info.vertex_count;
+    if (first > end || end > rows)
+        return tw_error_set(err, TW_ERR_RANGE, "scene: vertices %llu..%llu not within the %zu "
+                            "vertices", (unsigned long long)first, (unsigned long long)end, rows);
+    size_t cap = 0, o = 0, v = 0, nch = info.chunk_vertices;
+    float *scratch = NULL;
+    size_t scratch_cap = 0;
     out->off = malloc((rows + 1) * sizeof *out->off);
-    out->idx = malloc((cap ? cap : 1) * sizeof *out->idx);
-    out->val = malloc((cap ? cap : 1) * sizeof *out->val);
-    if (!out->off || !out->idx || !out->val) {
-        tw_csr_free(out);
-        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
-                            "scene: out of memory for %zu coefficients", total);
-    }
+    tw_result r = out->off ? TW_OK : TW_ERR_OUT_OF_MEMORY;
     out->rows = rows;
-    out->off[0] = 0;
-    size_t o = 0, v = 0;
-    uint64_t chunks = tw_scene_chunk_count(s);
-    for (uint64_t c = 0; c < chunks; c++) {
+    for (uint64_t c = first / nch; r == TW_OK && first < end && c * nch < end; c++) {
         tw_scene_coeffs k;
         r = which == TW_SCENE_V ? tw_scene_load_coeffs(s, TW_SCENE_V, c, &k, err)
                                 : tw_scene_load_rho(s, view, c, &k, err);
-        if (r != TW_OK) {
-            tw_csr_free(out);
-            return r;
+        if (r != TW_OK) break;
+        size_t lo = first > k.first_vertex ? (size_t)(first - k.first_vertex) : 0;
+        size_t hi = k.first_vertex + k.vertex_count < end ? k.vertex_count
+                                                          : (size_t)(end - k.first_vertex);
+        size_t widest = 0;
+        for (size_t i = lo; i < hi; i++)
+            if (k.offsets[i + 1] - k.offsets[i] > widest)
+                widest = (size_t)(k.offsets[i + 1] - k.offsets[i]);
+        if (widest > scratch_cap) {
+            float *ns = realloc(scratch, widest * sizeof *ns);
+            if (ns) scratch = ns, scratch_cap = widest;
         }
-        size_t n = (size_t)k.offsets[k.vertex_count];
-        if (!exact && o + n > cap) { /* another view may hold more than view 0 */
-            size_t nc = cap ? cap : 1024;
-            while (nc < o + n) nc *= 2;
-            uint32_t *ni = realloc(out->idx, nc * sizeof *ni);
-            if (ni) out->idx = ni;
-            float *nv = ni ? realloc(out->val, nc * sizeof *nv) : NULL;
-            if (nv) out->val = nv;
-            if (!ni || !nv) {
-                tw_scene_coeffs_free(&k);
-                tw_csr_free(out);
-                return tw_error_set(err, TW_ERR_OUT_OF_MEMORY,
-                                    "scene: out of memory for %zu coefficients", nc);
-            }
-            cap = nc;
+        if (widest > scratch_cap || csr_reserve(out, o + (size_t)(k.offsets[hi] - k.offsets[lo]), &cap))
+            r = TW_ERR_OUT_OF_MEMORY;
+        for (size_t i = lo; r == TW_OK && i < hi; i++) {
+            for (; v <= k.first_vertex + i; v++) out->off[v] = o;
+            size_t a = (size_t)k.offsets[i];
+            o += tw_csr_cut_row(k.index + a, k.value + a, (size_t)(k.offsets[i + 1] - a), budget,
+                                scratch, out->idx + o, out->val + o);
         }
-        if (k.first_vertex != v || v + k.vertex_count > rows || o + n > cap) {
-            tw_scene_coeffs_free(&k);
-            tw_csr_free(out);
-            return tw_error_set(err, TW_ERR_CORRUPT,
-                                "scene: chunk %llu (first vertex %llu, %u rows, %zu entries) "
-                                "does not continue vertex %zu / entry %zu of %zu",
-                                (unsigned long long)c, (unsigned long long)k.first_vertex,
-                                k.vertex_count, n, v, o, cap);
-        }
-        memcpy(out->idx + o, k.index, n * sizeof *out->idx);
-        memcpy(out->val + o, k.value, n * sizeof *out->val);
-        for (uint32_t i = 0; i < k.vertex_count; i++) out->off[v + i + 1] = o + k.offsets[i + 1];
-        o += n;
-        v += k.vertex_count;
         tw_scene_coeffs_free(&k);
     }
-    if (v != rows || (exact && o != total)) {
+    free(scratch);
+    if (r == TW_OK && csr_reserve(out, 1, &cap)) r = TW_ERR_OUT_OF_MEMORY;
+    if (r == TW_ERR_OUT_OF_MEMORY)
+        tw_error_set(err, r, "scene: out of memory for %zu coefficients", o);
+    if (r != TW_OK) {
         tw_csr_free(out);
-        return tw_error_set(err, TW_ERR_CORRUPT,
-                            "scene: chunks hold %zu vertices / %zu coefficients, info says "
-                            "%zu / %zu", v, o, rows, total);
+        return r;
+    }
+    for (; v <= rows; v++) out->off[v] = o;
+    int exact = first == 0 && end == rows && budget == 0 && (which == TW_SCENE_V || view == 0);
+    if (exact && o != info.nnz[which]) {
+        tw_csr_free(out);
+        return tw_error_set(err, TW_ERR_CORRUPT, "scene: chunks hold %zu coefficients, info "
+                            "says %llu", o, (unsigned long long)info.nnz[which]);
     }
     return TW_OK;
 }
 
+/* Returns the vertex count of s (0 if its info cannot be read). */
+static uint64_t csr_scene_rows(const tw_scene *s)
+{
+    tw_scene_info info = {.size = sizeof info};
+    return tw_scene_get_info(s, &info) == TW_OK ? info.vertex_count : 0;
+}
+
 tw_result tw_scene_load_all(tw_scene *s, tw_scene_signal which, tw_csr *out, tw_error *err)
 {
-    return load_rows(s, which, 0, out, err);
+    return tw_scene_load_rows(s, which, 0, 0, csr_scene_rows(s), 0, out, err);
 }
 
 tw_result tw_scene_load_rho_all(tw_scene *s, uint32_t view, tw_csr *out, tw_error *err)
 {
-    memset(out, 0, sizeof *out);
-    if (view >= tw_scene_view_count(s))
-        return tw_error_set(err, TW_ERR_RANGE, "scene: view %u of %u views", view,
-                            tw_scene_view_count(s));
-    return load_rows(s, TW_SCENE_RHO, view, out, err);
+    return tw_scene_load_rows(s, TW_SCENE_RHO, view, 0, csr_scene_rows(s), 0, out,
+                              err);
 }

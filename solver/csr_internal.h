@@ -1,5 +1,6 @@
 /* csr_internal.h — sparse per-vertex coefficient sets (V and ρ̃ rows) in CSR form: loading
- * a scene signal whole (V, or ρ̃ of one view), and cutting rows to a coefficient budget (csr.c).
+ * a scene signal (V, or ρ̃ of one view) whole or for a vertex range, and cutting rows to a
+ * coefficient budget (csr.c).
  *
  * Invariant: a row's entries are (idx u32, val f32) with unique domain-wide indices
  * (face·N² + b); rows loaded from a scene or cut by tw_csr_truncate are sorted by index. */
@@ -23,6 +24,20 @@ typedef struct tw_csr {
 /* Copies `src` keeping per row the n entries of largest |value| (ties: lower index), rows
  * then sorted by index; n = 0 copies all (sorted).  Returns TW_ERR_OUT_OF_MEMORY. */
 tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *err);
+
+/* Cuts one row (idx strictly increasing, m entries) to its n entries of largest |value|,
+ * ties to the lower index (n = 0 or m <= n: all), written in index order to out_idx /
+ * out_val (room for min(m, n) each); scratch: m floats.  Returns the entries written. */
+size_t tw_csr_cut_row(const uint32_t *idx, const float *val, size_t m, size_t n, float *scratch,
+                      uint32_t *out_idx, float *out_val);
+
+/* Loads the rows of vertices [first, end) of one signal of s (V with view ignored, or the ρ̃
+ * of view `view`) cut to `budget` entries each (0 = all stored; tw_csr_cut_row) into *out,
+ * which has one row per vertex of the scene: rows outside the range are empty.  Only the
+ * chunks holding the range are decoded.  TW_ERR_RANGE for a bad view or range (*out is then
+ * empty), the scene reader's error (naming the chunk) for a bad chunk. */
+tw_result tw_scene_load_rows(tw_scene *s, tw_scene_signal which, uint32_t view, uint64_t first,
+                             uint64_t end, size_t budget, tw_csr *out, tw_error *err);
 
 /* Frees the arrays of a tw_csr built by this module; NULL or zeroed is fine. */
 void tw_csr_free(tw_csr *c);

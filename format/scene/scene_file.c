@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "format/common/error_internal.h"
 #include "format/scene/scene_internal.h"
@@ -502,13 +503,43 @@ struct tw_scene {
     const float **kept;         /* kept energy per slot, V floats each */
     void **kept_owned;          /* decoded copies behind kept (or NULL), per slot */
     void *owned[3];             /* decoded copies behind positions, normals, triangles */
+    atomic_uchar *loaded;       /* slots × chunks flags: coefficient chunk decoded once */
+    atomic_uint_fast64_t chunks_read, chunk_loads, reference_loads; /* tw_scene_stats */
+    atomic_uint_fast64_t bytes_read, decode_ns;                     /* tw_scene_stats */
 };
 
-/* Loads block (kind, key) and checks its element type and count; on success *data points to
- * it (borrowed from c or decoded into *owned). */
-static tw_result scene_load_block(tw_container *c, uint16_t kind, uint64_t key, tw_elem_type elem,
+/* Returns a monotonic clock in nanoseconds. */
+static uint64_t scene_now_ns(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (uint64_t)t.tv_sec * 1000000000u + (uint64_t)t.tv_nsec;
+}
+
+/* Adds the stored bytes of block idx and the nanoseconds since t0 to the stats of s. */
+static void scene_account(tw_scene *s, size_t idx, uint64_t t0)
+{
+    tw_container_block_info bi;
+    if (tw_container_block_info_at(s->c, idx, &bi) == TW_OK)
+        atomic_fetch_add(&s->bytes_read, bi.stored_size);
+    atomic_fetch_add(&s->decode_ns, scene_now_ns() - t0);
+}
+
+/* tw_container_block_read of block idx, counted in the stats of s. */
+static tw_result scene_block_read(tw_scene *s, size_t idx, void *dst, size_t n, tw_error *err)
+{
+    uint64_t t0 = scene_now_ns();
+    tw_result r = tw_container_block_read(s->c, idx, dst, n, err);
+    scene_account(s, idx, t0);
+    return r;
+}
+
+/* Loads block (kind, key) of s's container and checks its element type and count; on
+ * success *data points to it (borrowed from the map or decoded into *owned). */
+static tw_result scene_load_block(tw_scene *s, uint16_t kind, uint64_t key, tw_elem_type elem,
                                   uint64_t count, const void **data, void **owned, tw_error *err)
 {
+    tw_container *c = s->c;
     size_t idx;
     tw_container_block_info bi;
     *data = NULL;
@@ -523,7 +554,10 @@ static tw_result scene_load_block(tw_container *c, uint16_t kind, uint64_t key, 
                             (unsigned long long)bi.count, tw_elem_type_name(bi.elem),
                             (unsigned long long)count, tw_elem_type_name(elem));
     if (count == 0) return TW_OK;
-    return tw_container_block_load(c, idx, data, owned, err);
+    uint64_t t0 = scene_now_ns();
+    tw_result r = tw_container_block_load(c, idx, data, owned, err);
+    scene_account(s, idx, t0);
+    return r;
 }
 
 /* Reads an i64 metadata entry in [lo, hi] into *v; CORRUPT naming the key otherwise. */
@@ -745,11 +779,12 @@ static tw_result scene_open_slots(tw_scene *s, tw_error *err)
     char name[48];
     s->kept = calloc(s->slots, sizeof *s->kept);
     s->kept_owned = calloc(s->slots, sizeof *s->kept_owned);
-    if (!s->kept || !s->kept_owned)
+    s->loaded = calloc((size_t)(s->slots * s->chunks), sizeof *s->loaded);
+    if (!s->kept || !s->kept_owned || !s->loaded)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", path);
     for (uint32_t k = 0; k < s->slots; k++) {
         const void *p;
-        tw_result r = scene_load_block(s->c, SCENE_BLK_KEPT, k, TW_ELEM_F32, nv, &p,
+        tw_result r = scene_load_block(s, SCENE_BLK_KEPT, k, TW_ELEM_F32, nv, &p,
                                        &s->kept_owned[k], err);
         if (r != TW_OK) return r;
         s->kept[k] = p;
@@ -782,6 +817,11 @@ tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
     tw_scene *s = calloc(1, sizeof *s);
     if (!s) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", path);
     atomic_init(&s->refs, 1);
+    atomic_init(&s->chunks_read, 0);
+    atomic_init(&s->chunk_loads, 0);
+    atomic_init(&s->reference_loads, 0);
+    atomic_init(&s->bytes_read, 0);
+    atomic_init(&s->decode_ns, 0);
     tw_result r = tw_container_open(path, NULL, &s->c, err);
     if (r != TW_OK) {
         free(s);
@@ -796,13 +836,13 @@ tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
     if ((r = scene_read_views(s, err)) != TW_OK) goto fail;
     uint64_t nv = s->info.vertex_count, nt = s->info.triangle_count;
     const void *p;
-    if ((r = scene_load_block(s->c, SCENE_BLK_POSITIONS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[0], err)))
+    if ((r = scene_load_block(s, SCENE_BLK_POSITIONS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[0], err)))
         goto fail;
     s->positions = p;
-    if ((r = scene_load_block(s->c, SCENE_BLK_NORMALS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[1], err)))
+    if ((r = scene_load_block(s, SCENE_BLK_NORMALS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[1], err)))
         goto fail;
     s->normals = p;
-    if ((r = scene_load_block(s->c, SCENE_BLK_TRIANGLES, 0, TW_ELEM_U32, 3 * nt, &p, &s->owned[2], err)))
+    if ((r = scene_load_block(s, SCENE_BLK_TRIANGLES, 0, TW_ELEM_U32, 3 * nt, &p, &s->owned[2], err)))
         goto fail;
     s->triangles = p;
     for (uint64_t i = 0; i < 3 * nv; i++)
@@ -842,6 +882,7 @@ void tw_scene_release(tw_scene *s)
     for (uint32_t k = 0; s->kept_owned && k < s->slots; k++) free(s->kept_owned[k]);
     free(s->kept_owned);
     free(s->kept);
+    free(s->loaded);
     free(s->views);
     tw_container_release(s->c);
     free(s);
@@ -889,11 +930,45 @@ const float *tw_scene_kept_energy(const tw_scene *s, tw_scene_signal which)
 uint64_t tw_scene_chunk_count(const tw_scene *s) { return s->chunks; }
 uint64_t tw_scene_bytes_decompressed(const tw_scene *s) { return tw_container_bytes_decompressed(s->c); }
 
+/* Fills the read statistics; see header. */
+void tw_scene_get_stats(const tw_scene *s, tw_scene_stats *out)
+{
+    tw_scene_stats t = {
+        .size = sizeof t,
+        .chunks_total = s->chunks * s->slots,
+        .chunks_read = atomic_load(&s->chunks_read),
+        .chunk_loads = atomic_load(&s->chunk_loads),
+        .reference_chunks_read = atomic_load(&s->reference_loads),
+        .bytes_read = atomic_load(&s->bytes_read),
+        .file_bytes = tw_container_file_size(s->c),
+        .bytes_decoded = tw_container_bytes_decompressed(s->c),
+        .decode_seconds = (double)atomic_load(&s->decode_ns) * 1e-9};
+    size_t n = out->size < sizeof t ? out->size : sizeof t;
+    memcpy(out, &t, n);
+    out->size = n;
+}
+
 /* Returns the rows of chunk `chunk`. */
 static uint32_t scene_chunk_rows(const tw_scene *s, uint64_t chunk)
 {
     uint64_t first = chunk * s->info.chunk_vertices, left = s->info.vertex_count - first;
     return left < s->info.chunk_vertices ? (uint32_t)left : s->info.chunk_vertices;
+}
+
+/* Prefixes the message of failure r in *err with the chunk and slot it concerns
+ * ("FILE: chunk C of V: ...") and returns r. */
+static tw_result scene_chunk_error(const tw_scene *s, uint64_t chunk, const char *name,
+                                   tw_result r, tw_error *err)
+{
+    if (!err) return r;
+    char msg[sizeof err->message];
+    const char *path = tw_container_path(s->c);
+    size_t n = strlen(path);
+    const char *rest = err->message;
+    if (!strncmp(rest, path, n) && !strncmp(rest + n, ": ", 2)) rest += n + 2;
+    snprintf(msg, sizeof msg, "%s", rest);
+    return tw_error_set(err, r, "%s: chunk %llu of %s: %s", path, (unsigned long long)chunk,
+                        name, msg);
 }
 
 /* Loads chunk `chunk` of coefficient slot `slot` (< s->slots) into *out, checking every
@@ -912,9 +987,12 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_
     void *own;
     char name[48];
     scene_slot_name(slot, name, sizeof name);
-    tw_result r = scene_load_block(s->c, SCENE_BLK_OFFSETS, key, TW_ELEM_U64, (uint64_t)n + 1,
+    atomic_fetch_add(&s->chunk_loads, 1);
+    if (!atomic_exchange(&s->loaded[(size_t)(slot * s->chunks + chunk)], 1))
+        atomic_fetch_add(&s->chunks_read, 1);
+    tw_result r = scene_load_block(s, SCENE_BLK_OFFSETS, key, TW_ELEM_U64, (uint64_t)n + 1,
                                    &p, &own, err);
-    if (r != TW_OK) return r;
+    if (r != TW_OK) return scene_chunk_error(s, chunk, name, r, err);
     if (tw_container_find(s->c, SCENE_BLK_INDEX, key, &ii) != TW_OK ||
         tw_container_find(s->c, SCENE_BLK_VALUE, key, &iv) != TW_OK) {
         free(own);
@@ -944,18 +1022,20 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_
     uint32_t *index = (uint32_t *)(mem + off_bytes);
     float *value = (float *)(mem + off_bytes + (size_t)nnz * 4);
     if (nnz) {
-        r = tw_container_block_read(s->c, ii, index, (size_t)nnz * 4, err);
-        if (r == TW_OK) r = tw_container_block_read(s->c, iv, value, (size_t)nnz * 4, err);
+        r = scene_block_read(s, ii, index, (size_t)nnz * 4, err);
+        if (r == TW_OK) r = scene_block_read(s, iv, value, (size_t)nnz * 4, err);
         if (r != TW_OK) {
             free(mem);
-            return r;
+            return scene_chunk_error(s, chunk, name, r, err);
         }
     }
     tw_scene_coeffs c = {chunk * s->info.chunk_vertices, n, (const uint64_t *)mem, index, value, mem};
     uint64_t basis = scene_basis_size(s->info.domain.kind, s->info.domain.level);
     char what[600];
     snprintf(what, sizeof what, "%s: %s", tw_container_path(s->c), name);
+    uint64_t t0 = scene_now_ns();
     r = scene_coeffs_check(&c, basis, nnz, what, chunk, TW_ERR_CORRUPT, err);
+    atomic_fetch_add(&s->decode_ns, scene_now_ns() - t0);
     if (r != TW_OK) {
         free(mem);
         return r;
@@ -1021,7 +1101,8 @@ tw_result tw_scene_load_reference(tw_scene *s, uint64_t chunk, tw_scene_referenc
     if (!mem)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: cannot allocate reference chunk",
                             tw_container_path(s->c));
-    tw_result r = tw_container_block_read(s->c, idx, mem, (size_t)(texels * n), err);
+    atomic_fetch_add(&s->reference_loads, 1);
+    tw_result r = scene_block_read(s, idx, mem, (size_t)(texels * n), err);
     if (r != TW_OK) {
         free(mem);
         return r;

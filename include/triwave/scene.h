@@ -264,6 +264,25 @@ TW_API void tw_scene_reference_free(tw_scene_reference *r);
 /* Returns the bytes decompressed by this scene handle so far (all threads). */
 TW_API uint64_t tw_scene_bytes_decompressed(const tw_scene *s);
 
+/* What a scene handle has read so far (all threads, tw_scene_open included).  A coefficient
+ * chunk is one (slot, chunk) pair: slot = V or the ρ̃ of one view. */
+typedef struct tw_scene_stats {
+    size_t size;                  /* sizeof(tw_scene_stats), set by the caller (ABI growth) */
+    uint64_t chunks_total;        /* coefficient chunks in the file: chunks × (1 + views) */
+    uint64_t chunks_read;         /* distinct coefficient chunks decoded */
+    uint64_t chunk_loads;         /* coefficient chunk loads (a chunk loaded twice counts 2) */
+    uint64_t reference_chunks_read; /* reference-visibility chunk loads */
+    uint64_t bytes_read;          /* stored (compressed) bytes of every block decoded */
+    uint64_t file_bytes;          /* size of the file */
+    uint64_t bytes_decoded;       /* decoded bytes delivered (= tw_scene_bytes_decompressed) */
+    double decode_seconds;        /* wall time spent decoding and checking blocks, summed
+                                     over threads */
+} tw_scene_stats;
+
+/* Fills *out (out->size set by the caller; fields beyond it are not written) with what s
+ * has read so far. */
+TW_API void tw_scene_get_stats(const tw_scene *s, tw_scene_stats *out);
+
 /* ======================================================================================
  * Writing (the bake)
  * ====================================================================================== */

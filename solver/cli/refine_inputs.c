@@ -91,14 +91,13 @@ static tw_result refine_open_scene(const refine_args *a, refine_inputs *in, int 
     return TW_OK;
 }
 
-/* Loads V and the ρ̃ rows of the solve views, cut to their budgets. */
+/* Loads V and the ρ̃ rows of the solve views, cut to their budgets as they are read (the
+ * other views' ρ̃ chunks are not decoded). */
 static tw_result refine_load_rows(const refine_args *a, refine_inputs *in, tw_error *err)
 {
     size_t nv = (size_t)in->info.vertex_count;
-    tw_csr full = {0};
-    tw_result r = tw_scene_load_all(in->scene, TW_SCENE_V, &full, err);
-    if (r == TW_OK) r = tw_csr_truncate(&full, (size_t)a->budget_v, &in->v, err);
-    tw_csr_free(&full);
+    tw_result r = tw_scene_load_rows(in->scene, TW_SCENE_V, 0, 0, nv, (size_t)a->budget_v,
+                                     &in->v, err);
     if (r != TW_OK) return r;
     in->rho = calloc(in->view_count, sizeof *in->rho);
     in->rho_ptr = calloc(in->view_count, sizeof *in->rho_ptr);
@@ -110,9 +109,8 @@ static tw_result refine_load_rows(const refine_args *a, refine_inputs *in, tw_er
         for (size_t i = 0; i < a->n_views; i++)
             used |= a->views[i] == w && refine_held_index(a, w) < 0;
         if (used) {
-            r = tw_scene_load_rho_all(in->scene, w, &full, err);
-            if (r == TW_OK) r = tw_csr_truncate(&full, (size_t)a->budget_rho, &in->rho[w], err);
-            tw_csr_free(&full);
+            r = tw_scene_load_rows(in->scene, TW_SCENE_RHO, w, 0, nv, (size_t)a->budget_rho,
+                                   &in->rho[w], err);
         } else {
             r = refine_empty_rows(nv, &in->rho[w], err);
         }

@@ -6,6 +6,7 @@
 
 #include "cli/cli_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
+#include "solver/cli/scene_report_internal.h"
 
 /* Prints a double as JSON (null for NaN/Inf). */
 static void json_num(double v)
@@ -104,7 +105,7 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
     const tw_scene_info *info = &in->info;
     size_t nobs = in->obs[0].count;
     printf("{\"command\": \"refine\", \"scene\": ");
-    tw_cli_json_string(stdout, a->scene, 1);
+    tw_scene_json(stdout, in->scene, a->scene, 1);
     printf(", \"tensor\": ");
     if (a->tensor) tw_cli_json_string(stdout, a->tensor, 1);
     else printf("null");

@@ -16,6 +16,7 @@
 #include "solver/light_internal.h"
 #include "solver/observe/obs_internal.h"
 #include "solver/cli/reference_run_internal.h"
+#include "solver/cli/scene_report_internal.h"
 #include "solver/raster_internal.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"
@@ -41,7 +42,11 @@ static void render_usage(FILE *fp)
         "                      reference\n"
         "  -o FILE.exr         image from the view's camera (float EXR) + FILE.png preview\n"
         "  --vertices FILE.ply per-vertex radiance: float x y z red green blue + faces;\n"
-        "                      with --noise also uchar mask (1 = the view sees it)\n"
+        "                      with --noise or --vertex-range also uchar mask (1 = the\n"
+        "                      view sees it and it is in the range)\n"
+        "  --vertex-range A:B  render only vertices A..B-1 (0 <= A < B <= vertices): only\n"
+        "                      the scene chunks holding them are decoded; the others keep\n"
+        "                      radiance 0 (black in the image) and mask 0 in the PLY\n"
         "  --budget-l N        keep the N light coefficients of largest RGB norm over the\n"
         "                      whole domain (0 = all, default)\n"
         "  --budget-per-face   apply --budget-l per face instead\n"
@@ -82,7 +87,31 @@ typedef struct render_args {
     int noise;                /* --noise given */
     double noise_rel;         /* its R */
     uint64_t noise_seed;      /* its SEED */
+    int range;                /* --vertex-range given */
+    uint64_t range_first;     /* its A */
+    uint64_t range_end;       /* its B (exclusive) */
 } render_args;
+
+/* Parses --vertex-range's A:B (A < B) into a; returns -1 (message printed) or 0. */
+static int parse_range(const char *prog, const char *val, render_args *a)
+{
+    char *end;
+    const char *colon = strchr(val, ':');
+    errno = 0;
+    unsigned long long x = strtoull(val, &end, 10), y = 0;
+    int ok = colon && end == colon && val[0] >= '0' && val[0] <= '9' && !errno;
+    if (ok) {
+        y = strtoull(colon + 1, &end, 10);
+        ok = colon[1] >= '0' && colon[1] <= '9' && !*end && !errno && x < y;
+    }
+    if (!ok) {
+        fprintf(stderr, "%s: --vertex-range: '%s' is not A:B with integers 0 <= A < B\n", prog,
+                val);
+        return -1;
+    }
+    a->range = 1, a->range_first = x, a->range_end = y;
+    return 0;
+}
 
 /* Parses --noise's R[:SEED] into a; returns -1 (message printed) or 0. */
 static int parse_noise(const char *prog, const char *val, render_args *a)
@@ -195,6 +224,10 @@ static int render_parse(int argc, char **argv, render_args *a)
             NEED_VAL();
             if (parse_noise(prog, val, a)) return -1;
         }
+        else if (!strcmp(f, "--vertex-range")) {
+            NEED_VAL();
+            if (parse_range(prog, val, a)) return -1;
+        }
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
         else if (!strcmp(f, "--clamp-output")) a->clamp_output = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
@@ -255,6 +288,7 @@ typedef struct render_state {
     size_t negative;          /* output values (vertex × channel) below 0, before clamping */
     double min_output;        /* the smallest output value (0 when there are none) */
     size_t clamped;           /* --clamp-output: values set to 0 */
+    uint64_t first, end;      /* vertices rendered: [first, end) (--vertex-range, else all) */
 } render_state;
 
 /* Opens the scene (and the tensor, checked against it) and allocates the output; fills *rs.
@@ -267,6 +301,15 @@ static tw_result render_open(const render_args *a, render_state *rs, tw_error *e
     if (tw_scene_get_info(rs->scene, &rs->info) != TW_OK)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: cannot read scene info", a->scene);
     rs->nv = (size_t)rs->info.vertex_count;
+    rs->first = a->range ? a->range_first : 0;
+    rs->end = a->range ? a->range_end : rs->nv;
+    if (rs->end > rs->nv)
+        return tw_error_set(err, TW_ERR_RANGE, "%s: --vertex-range %llu:%llu: the scene has %zu "
+                            "vertices", a->scene, (unsigned long long)rs->first,
+                            (unsigned long long)rs->end, rs->nv);
+    if (a->range && a->path == TW_PATH_REFERENCE)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "--vertex-range: the reference path "
+                            "renders every vertex; use --path tensor or haar");
     tw_error ev;
     if (tw_scene_get_view(rs->scene, (uint32_t)a->view, &rs->view, &ev) != TW_OK)
         return tw_error_set(err, TW_ERR_RANGE, "%s: --view %ld: the scene has %u view%s",
@@ -292,12 +335,14 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
                                 tw_error *err)
 {
     float *texels = NULL;
-    tw_csr v0 = {0}, r0 = {0}, v = {0}, rho = {0};
+    tw_csr v = {0}, rho = {0};
     tw_result r = tw_light_load_texels(a->light, &rs->info.domain, a->clamp, &texels, err);
-    if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_V, &v0, err);
-    if (r == TW_OK) r = tw_scene_load_rho_all(rs->scene, (uint32_t)a->view, &r0, err);
-    if (r == TW_OK) r = tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
-    if (r == TW_OK) r = tw_csr_truncate(&r0, (size_t)a->budget_rho, &rho, err);
+    if (r == TW_OK)
+        r = tw_scene_load_rows(rs->scene, TW_SCENE_V, 0, rs->first, rs->end,
+                               (size_t)a->budget_v, &v, err);
+    if (r == TW_OK)
+        r = tw_scene_load_rows(rs->scene, TW_SCENE_RHO, (uint32_t)a->view, rs->first, rs->end,
+                               (size_t)a->budget_rho, &rho, err);
     if (r == TW_OK) {
         tw_render_request q = {.path = a->path, .info = &rs->info, .v = &v, .rho = &rho,
                                .tensor = rs->tensor, .texels = texels,
@@ -308,8 +353,6 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
         r = tw_render_run(&q, rs->rgb, &rs->st, err);
     }
     free(texels);
-    tw_csr_free(&v0);
-    tw_csr_free(&r0);
     tw_csr_free(&v);
     tw_csr_free(&rho);
     return r;
@@ -330,8 +373,8 @@ static tw_result render_reference(const render_args *a, unsigned threads, render
 }
 
 /* Adds --noise to rs->rgb: σ = R × the mean radiance over the vertices view a->view sees at
- * the image size (tw_obs_visible_pixels, kept in rs->seen for the PLY's mask), added to
- * every vertex from the seed.  Refuses a view that sees no vertex (the noise level would be
+ * the image size (tw_obs_visible_pixels, kept in rs->seen for the PLY's mask; with
+ * --vertex-range only those in the range), added to every vertex from the seed.  Refuses a view that sees no vertex (the noise level would be
  * undefined). */
 static tw_result render_noise(const render_args *a, render_state *rs, tw_error *err)
 {
@@ -345,15 +388,16 @@ static tw_result render_noise(const render_args *a, render_state *rs, tw_error *
     if (r == TW_OK) {
         double sum = 0;
         for (size_t v = 0; v < rs->nv; v++) {
-            mask[v] = pix[v] >= 0;
+            mask[v] = pix[v] >= 0 && v >= rs->first && v < rs->end;
             rs->noise_seen += mask[v];
             if (mask[v]) sum += rs->rgb[3 * v] + rs->rgb[3 * v + 1] + rs->rgb[3 * v + 2];
         }
         if (!rs->noise_seen)
             r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
-                             "--noise: view %ld of %s sees no vertex at %ldx%ld, so the noise "
-                             "level (relative to the mean over the seen vertices) is undefined",
-                             a->view, a->scene, a->width, a->height);
+                             "--noise: view %ld of %s sees no vertex%s at %ldx%ld, so the "
+                             "noise level (relative to the mean over the seen vertices) is "
+                             "undefined", a->view, a->scene, a->range ? " of the range" : "",
+                             a->width, a->height);
         else rs->noise_mean = sum / (3.0 * (double)rs->noise_seen);
     }
     if (r == TW_OK) {
@@ -362,6 +406,20 @@ static tw_result render_noise(const render_args *a, render_state *rs, tw_error *
     }
     free(pix);
     return r;
+}
+
+/* --vertex-range: sets the radiance of the vertices outside the range to 0 (noise included)
+ * and makes rs->seen the PLY's mask (in range, and seen by the view with --noise). */
+static tw_result render_range_mask(const render_args *a, render_state *rs, tw_error *err)
+{
+    if (!rs->seen && !(rs->seen = calloc(rs->nv ? rs->nv : 1, 1)))
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the vertex mask");
+    for (size_t v = 0; v < rs->nv; v++) {
+        int in = v >= rs->first && v < rs->end;
+        if (!in) rs->rgb[3 * v] = rs->rgb[3 * v + 1] = rs->rgb[3 * v + 2] = 0;
+        rs->seen[v] = (uint8_t)(in && (!a->noise || rs->seen[v]));
+    }
+    return TW_OK;
 }
 
 /* Counts the negative output values (truncated high-order wavelets ring; noise crosses 0)
@@ -420,7 +478,7 @@ static void render_report(const render_args *a, unsigned threads, const render_s
     static const char *pname[] = {"", "tensor", "haar", "reference"};
     if (a->json) {
         printf("{\"path\": \"%s\", \"scene\": ", pname[a->path]);
-        tw_cli_json_string(stdout, a->scene, 0);
+        tw_scene_json(stdout, rs->scene, a->scene, 0);
         printf(", \"light\": ");
         tw_cli_json_string(stdout, a->light, 0);
         printf(", \"tensor\": ");
@@ -432,14 +490,16 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                "\"eval_seconds\": %.6f, \"eval_cpu_seconds\": %.6f, \"seconds_per_vertex\": %.9g, "
                "\"vertex_evals_per_second\": %.6g, \"tensor_entries_visited\": %llu, "
                "\"tensor_entries_used\": %llu, \"cells\": %llu, \"bytes_decompressed\": %llu, "
-               "\"tensor_file_bytes\": %llu, \"view\": %ld, \"views\": %u, ",
+               "\"tensor_file_bytes\": %llu, \"view\": %ld, \"views\": %u, "
+               "\"vertex_range\": [%llu, %llu], ",
                rs->nv, threads, tw_domain_kind_name(in->domain.kind), in->domain.level,
                in->family_v, in->family_rho, st->light_kept, (unsigned long long)st->nnz_v,
                (unsigned long long)st->nnz_rho, st->setup_seconds, st->eval_seconds,
                st->eval_cpu_seconds, per_vertex, per_vertex > 0 ? 1.0 / per_vertex : 0,
                (unsigned long long)st->tensor_visited, (unsigned long long)st->tensor_used,
                (unsigned long long)st->cells, (unsigned long long)dec, (unsigned long long)fsz,
-               a->view, tw_scene_view_count(rs->scene));
+               a->view, tw_scene_view_count(rs->scene), (unsigned long long)rs->first,
+               (unsigned long long)rs->end);
         if (a->noise)
             printf("\"noise\": {\"rel\": %.9g, \"seed\": %llu, \"seen_vertices\": %zu, "
                    "\"mean\": %.9g, \"negative_values\": %zu}, ", a->noise_rel,
@@ -508,6 +568,7 @@ int twsolve_cmd_render(int argc, char **argv)
         r = a.path == TW_PATH_REFERENCE ? render_reference(&a, threads, &rs, &err)
                                         : render_wavelet(&a, threads, &rs, &err);
     if (r == TW_OK && a.noise) r = render_noise(&a, &rs, &err);
+    if (r == TW_OK && a.range) r = render_range_mask(&a, &rs, &err);
     if (r == TW_OK) render_negatives(&a, &rs);
     if (r == TW_OK && a.ply)
         r = tw_ply_write_masked(a.ply, tw_scene_positions(rs.scene), rs.rgb, rs.seen, rs.nv,
