@@ -1,10 +1,10 @@
 /* csr.c — per-vertex sparse coefficient sets (CSR): loading a scene signal (V, or the ρ̃ of
  * one view), whole or for a vertex range (only the chunks holding it are decoded), cut to a
- * per-vertex budget as each row is copied, truncation of loaded rows to a budget (top-n by
- * magnitude, the nonlinear approximation the bench sweeps) and freeing.  A cut selects the
- * n-th largest magnitude (quickselect) and keeps, in index order, the larger entries and
- * the lowest-index ties: the entries a sort by (|value| descending, index ascending) would
- * put first, without sorting (bench/bench_scene_budget.c measures both). */
+ * per-vertex budget as each row is copied (from the chunk's head blocks when the budget fits
+ * them), truncation of loaded rows to a budget (top-n by magnitude, the nonlinear
+ * approximation the bench sweeps) and freeing.  Both cuts are tw_scene_cut_row: the
+ * entries a sort by (|value| descending, index ascending) would put first, found by
+ * selection without sorting (bench/bench_scene_budget.c measures both). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -25,53 +25,6 @@ static int csr_idx_cmp(const void *a, const void *b)
 {
     const csr_entry *x = a, *y = b;
     return x->idx < y->idx ? -1 : x->idx > y->idx;
-}
-
-/* Returns the value of rank k (0 = largest) of the m >= 1 magnitudes in a, reordering a:
- * quickselect with a median-of-three pivot and a three-way partition (equal values, which
- * ties produce, end a round at once). */
-static float csr_select_desc(float *a, size_t m, size_t k)
-{
-    size_t lo = 0, hi = m;
-    for (;;) {
-        if (hi - lo == 1) return a[lo];
-        float x = a[lo], y = a[lo + (hi - lo) / 2], z = a[hi - 1];
-        float p = x < y ? (y < z ? y : (x < z ? z : x)) : (x < z ? x : (y < z ? z : y));
-        size_t lt = lo, i = lo, gt = hi; /* [lo,lt) > p, [lt,i) = p, [gt,hi) < p */
-        while (i < gt) {
-            float t = a[i];
-            if (t > p) a[i++] = a[lt], a[lt++] = t;
-            else if (t < p) a[i] = a[--gt], a[gt] = t;
-            else i++;
-        }
-        if (k < lt) hi = lt;
-        else if (k >= gt) lo = gt;
-        else return p;
-    }
-}
-
-size_t tw_csr_cut_row(const uint32_t *idx, const float *val, size_t m, size_t n, float *scratch,
-                      uint32_t *out_idx, float *out_val)
-{
-    if (!n || m <= n) {
-        memcpy(out_idx, idx, m * sizeof *idx);
-        memcpy(out_val, val, m * sizeof *val);
-        return m;
-    }
-    for (size_t e = 0; e < m; e++) scratch[e] = fabsf(val[e]);
-    float th = csr_select_desc(scratch, m, n - 1);
-    size_t above = 0, o = 0;
-    for (size_t e = 0; e < m; e++) above += fabsf(val[e]) > th;
-    size_t ties = n - above; /* >= 1: th itself has rank n-1 */
-    for (size_t e = 0; e < m; e++) {
-        float a = fabsf(val[e]);
-        if (a > th || (a == th && ties)) {
-            ties -= a == th;
-            out_idx[o] = idx[e];
-            out_val[o++] = val[e];
-        }
-    }
-    return o;
 }
 
 tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *err)
@@ -111,7 +64,7 @@ tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *er
             ri = ti, rv = tv;
         }
         dst->off[v] = o;
-        o += tw_csr_cut_row(ri, rv, m, n, scratch, dst->idx + o, dst->val + o);
+        o += tw_scene_cut_row(ri, rv, m, n, scratch, dst->idx + o, dst->val + o);
     }
     dst->off[src->rows] = o;
     free(tmp), free(ti), free(tv), free(scratch);
@@ -168,8 +121,7 @@ tw_result tw_scene_load_rows(tw_scene *s, tw_scene_signal which, uint32_t view, 
     out->rows = rows;
     for (uint64_t c = first / nch; r == TW_OK && first < end && c * nch < end; c++) {
         tw_scene_coeffs k;
-        r = which == TW_SCENE_V ? tw_scene_load_coeffs(s, TW_SCENE_V, c, &k, err)
-                                : tw_scene_load_rho(s, view, c, &k, err);
+        r = tw_scene_load_top(s, which, view, c, budget, &k, err);
         if (r != TW_OK) break;
         size_t lo = first > k.first_vertex ? (size_t)(first - k.first_vertex) : 0;
         size_t hi = k.first_vertex + k.vertex_count < end ? k.vertex_count
@@ -187,7 +139,7 @@ tw_result tw_scene_load_rows(tw_scene *s, tw_scene_signal which, uint32_t view, 
         for (size_t i = lo; r == TW_OK && i < hi; i++) {
             for (; v <= k.first_vertex + i; v++) out->off[v] = o;
             size_t a = (size_t)k.offsets[i];
-            o += tw_csr_cut_row(k.index + a, k.value + a, (size_t)(k.offsets[i + 1] - a), budget,
+            o += tw_scene_cut_row(k.index + a, k.value + a, (size_t)(k.offsets[i + 1] - a), budget,
                                 scratch, out->idx + o, out->val + o);
         }
         tw_scene_coeffs_free(&k);

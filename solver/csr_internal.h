@@ -25,16 +25,11 @@ typedef struct tw_csr {
  * then sorted by index; n = 0 copies all (sorted).  Returns TW_ERR_OUT_OF_MEMORY. */
 tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *err);
 
-/* Cuts one row (idx strictly increasing, m entries) to its n entries of largest |value|,
- * ties to the lower index (n = 0 or m <= n: all), written in index order to out_idx /
- * out_val (room for min(m, n) each); scratch: m floats.  Returns the entries written. */
-size_t tw_csr_cut_row(const uint32_t *idx, const float *val, size_t m, size_t n, float *scratch,
-                      uint32_t *out_idx, float *out_val);
-
 /* Loads the rows of vertices [first, end) of one signal of s (V with view ignored, or the ρ̃
- * of view `view`) cut to `budget` entries each (0 = all stored; tw_csr_cut_row) into *out,
+ * of view `view`) cut to `budget` entries each (0 = all stored; tw_scene_cut_row) into *out,
  * which has one row per vertex of the scene: rows outside the range are empty.  Only the
- * chunks holding the range are decoded.  TW_ERR_RANGE for a bad view or range (*out is then
+ * chunks holding the range are decoded, and of those only the head blocks when the budget
+ * fits them (tw_scene_load_top).  TW_ERR_RANGE for a bad view or range (*out is then
  * empty), the scene reader's error (naming the chunk) for a bad chunk. */
 tw_result tw_scene_load_rows(tw_scene *s, tw_scene_signal which, uint32_t view, uint64_t first,
                              uint64_t end, size_t budget, tw_csr *out, tw_error *err);

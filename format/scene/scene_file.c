@@ -81,6 +81,9 @@ static tw_result scene_info_check(const tw_scene_info *in, const char *what, tw_
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: family names missing or too long", what);
     if (in->chunk_vertices < 1)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: chunk_vertices is 0", what);
+    if (in->head_count > SCENE_MAX_HEAD)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: head_count %u > %u", what,
+                            in->head_count, SCENE_MAX_HEAD);
     for (int s = 0; s < 2; s++) {
         const tw_keep_policy *k = &in->keep[s];
         if (!keep_mode_name(k->mode) || (k->mode == TW_KEEP_COUNT && k->count < 1) ||
@@ -319,6 +322,46 @@ static tw_result scene_writer_check_slot(const tw_scene_writer *w, uint32_t s,
     return TW_OK;
 }
 
+/* Writes the head blocks (key) of chunk c: each row's first head_count entries in the keep
+ * order, in index order (scene_internal.h, invariant 3). */
+static tw_result scene_writer_add_head(tw_scene_writer *w, const tw_scene_coeffs *c,
+                                       uint64_t key, tw_error *err)
+{
+    uint32_t n = c->vertex_count;
+    size_t widest = 0, cap = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        size_t m = (size_t)(c->offsets[i + 1] - c->offsets[i]);
+        widest = m > widest ? m : widest;
+        cap += m < w->info.head_count ? m : w->info.head_count;
+    }
+    uint64_t *off = malloc(((size_t)n + 1) * sizeof *off);
+    uint32_t *idx = malloc((cap ? cap : 1) * sizeof *idx);
+    float *val = malloc((cap ? cap : 1) * sizeof *val), *scratch = malloc((widest ? widest : 1) * 4);
+    tw_result r = TW_OK;
+    if (!off || !idx || !val || !scratch) {
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "scene writer: out of memory for a head");
+    } else {
+        off[0] = 0;
+        for (uint32_t i = 0; i < n; i++) {
+            size_t a = (size_t)c->offsets[i];
+            off[i + 1] = off[i] + tw_scene_cut_row(c->index + a, c->value + a,
+                                                   (size_t)(c->offsets[i + 1] - a),
+                                                   w->info.head_count, scratch, idx + off[i],
+                                                   val + off[i]);
+        }
+        r = tw_container_writer_add_block(w->cw, SCENE_BLK_HEAD_OFFSETS, key, TW_ELEM_U64,
+                                          (uint64_t)n + 1, off, TW_HINT_SORTED, err);
+        if (r == TW_OK)
+            r = tw_container_writer_add_block(w->cw, SCENE_BLK_HEAD_INDEX, key, TW_ELEM_U32,
+                                              off[n], idx, TW_HINT_SORTED, err);
+        if (r == TW_OK)
+            r = tw_container_writer_add_block(w->cw, SCENE_BLK_HEAD_VALUE, key, TW_ELEM_F32,
+                                              off[n], val, TW_HINT_FLOAT, err);
+    }
+    free(off), free(idx), free(val), free(scratch);
+    return r;
+}
+
 /* Adds the next chunk of any view count; see header. */
 tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coeffs *v,
                                           const tw_scene_coeffs *rho, const float *kept_v,
@@ -346,6 +389,10 @@ tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coe
     for (uint32_t s = 0; s < w->slots; s++) {
         const tw_scene_coeffs *c = s ? &rho[s - 1] : v;
         uint64_t key = SCENE_SLOT_KEY(s, w->next_chunk), nnz = c->offsets[n];
+        if (in->head_count && (r = scene_writer_add_head(w, c, key, err)) != TW_OK) {
+            w->failed = 1;
+            return r;
+        }
         r = tw_container_writer_add_block(w->cw, SCENE_BLK_OFFSETS, key, TW_ELEM_U64,
                                           (uint64_t)n + 1, c->offsets, TW_HINT_SORTED, err);
         if (r == TW_OK)
@@ -375,7 +422,8 @@ tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coe
     return TW_OK;
 }
 
-/* Writes the view metadata (minor 1): count and 10 f64 per view; returns the first error. */
+/* Writes the metadata of minor 1 (view count, 10 f64 per view) and minor 2 (head count);
+ * returns the first error. */
 static tw_result scene_write_views_meta(tw_scene_writer *w, tw_error *err)
 {
     uint32_t n = w->info.view_count;
@@ -394,6 +442,8 @@ static tw_result scene_write_views_meta(tw_scene_writer *w, tw_error *err)
     tw_result r = tw_container_writer_set_i64(w->cw, "scene.format_minor", TW_SCENE_FORMAT_MINOR,
                                               err);
     if (r == TW_OK) r = tw_container_writer_set_i64(w->cw, "scene.view_count", n, err);
+    if (r == TW_OK)
+        r = tw_container_writer_set_i64(w->cw, "scene.head_count", w->info.head_count, err);
     if (r == TW_OK)
         r = tw_container_writer_set_f64_array(w->cw, "scene.views", a, (size_t)n * 10, err);
     free(a);
@@ -711,7 +761,8 @@ static tw_result scene_read_meta(tw_scene *s, tw_error *err)
 }
 
 /* Reads the views (minor >= 1: scene.view_count and scene.views; minor 0: the one view of
- * scene.camera) into s->views and s->info.view_count, checking each. */
+ * scene.camera) into s->views and s->info.view_count, checking each, and the head count
+ * (minor >= 2, else 0) into s->info.head_count. */
 static tw_result scene_read_views(tw_scene *s, tw_error *err)
 {
     tw_container *c = s->c;
@@ -725,6 +776,10 @@ static tw_result scene_read_views(tw_scene *s, tw_error *err)
                             "negative", path, (long long)minor);
     if (minor >= 1 && (r = meta_i64(c, "scene.view_count", 1, TW_SCENE_MAX_VIEWS, &n, err)))
         return r;
+    int64_t head = 0;
+    if (minor >= 2 && (r = meta_i64(c, "scene.head_count", 0, SCENE_MAX_HEAD, &head, err)))
+        return r;
+    s->info.head_count = (uint32_t)head;
     s->info.view_count = (uint32_t)n;
     s->slots = 1 + (uint32_t)n;
     s->views = calloc((size_t)n, sizeof *s->views);
@@ -771,7 +826,8 @@ static void scene_slot_name(uint32_t slot, char *buf, size_t n)
 }
 
 /* Loads the kept energies of every slot and checks that every slot has the three blocks of
- * every chunk (invariant 3 of scene_internal.h). */
+ * every chunk, and the three head blocks when the file has heads (invariant 3 of
+ * scene_internal.h). */
 static tw_result scene_open_slots(tw_scene *s, tw_error *err)
 {
     const char *path = tw_container_path(s->c);
@@ -795,10 +851,12 @@ static tw_result scene_open_slots(tw_scene *s, tw_error *err)
                                     "%g", path, name, (unsigned long long)i, s->kept[k][i]);
             }
     }
-    static const uint16_t kinds[3] = {SCENE_BLK_OFFSETS, SCENE_BLK_INDEX, SCENE_BLK_VALUE};
+    static const uint16_t kinds[6] = {SCENE_BLK_OFFSETS, SCENE_BLK_INDEX, SCENE_BLK_VALUE,
+                                      SCENE_BLK_HEAD_OFFSETS, SCENE_BLK_HEAD_INDEX,
+                                      SCENE_BLK_HEAD_VALUE};
     for (uint32_t k = 0; k < s->slots; k++)
         for (uint64_t ch = 0; ch < s->chunks; ch++)
-            for (int b = 0; b < 3; b++) {
+            for (int b = 0; b < (s->info.head_count ? 6 : 3); b++) {
                 size_t idx;
                 if (tw_container_find(s->c, kinds[b], SCENE_SLOT_KEY(k, ch), &idx) != TW_OK) {
                     scene_slot_name(k, name, sizeof name);
@@ -971,11 +1029,15 @@ static tw_result scene_chunk_error(const tw_scene *s, uint64_t chunk, const char
                         name, msg);
 }
 
-/* Loads chunk `chunk` of coefficient slot `slot` (< s->slots) into *out, checking every
- * invariant; the three arrays share one allocation. */
-static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_scene_coeffs *out,
-                                 tw_error *err)
+/* Loads chunk `chunk` of coefficient slot `slot` (< s->slots) into *out, its rows (head 0)
+ * or its head rows (head 1: each at most info.head_count long), checking every invariant;
+ * the three arrays share one allocation. */
+static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, int head,
+                                 tw_scene_coeffs *out, tw_error *err)
 {
+    const uint16_t k_off = head ? SCENE_BLK_HEAD_OFFSETS : SCENE_BLK_OFFSETS;
+    const uint16_t k_idx = head ? SCENE_BLK_HEAD_INDEX : SCENE_BLK_INDEX;
+    const uint16_t k_val = head ? SCENE_BLK_HEAD_VALUE : SCENE_BLK_VALUE;
     if (chunk >= s->chunks)
         return tw_error_set(err, TW_ERR_RANGE, "%s: chunk %llu of %llu", tw_container_path(s->c),
                             (unsigned long long)chunk, (unsigned long long)s->chunks);
@@ -987,14 +1049,14 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_
     void *own;
     char name[48];
     scene_slot_name(slot, name, sizeof name);
+    if (head) strcat(name, " (head)");
     atomic_fetch_add(&s->chunk_loads, 1);
     if (!atomic_exchange(&s->loaded[(size_t)(slot * s->chunks + chunk)], 1))
         atomic_fetch_add(&s->chunks_read, 1);
-    tw_result r = scene_load_block(s, SCENE_BLK_OFFSETS, key, TW_ELEM_U64, (uint64_t)n + 1,
-                                   &p, &own, err);
+    tw_result r = scene_load_block(s, k_off, key, TW_ELEM_U64, (uint64_t)n + 1, &p, &own, err);
     if (r != TW_OK) return scene_chunk_error(s, chunk, name, r, err);
-    if (tw_container_find(s->c, SCENE_BLK_INDEX, key, &ii) != TW_OK ||
-        tw_container_find(s->c, SCENE_BLK_VALUE, key, &iv) != TW_OK) {
+    if (tw_container_find(s->c, k_idx, key, &ii) != TW_OK ||
+        tw_container_find(s->c, k_val, key, &iv) != TW_OK) {
         free(own);
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu of %s lacks its index or value "
                             "block", tw_container_path(s->c), (unsigned long long)chunk, name);
@@ -1035,6 +1097,12 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_
     snprintf(what, sizeof what, "%s: %s", tw_container_path(s->c), name);
     uint64_t t0 = scene_now_ns();
     r = scene_coeffs_check(&c, basis, nnz, what, chunk, TW_ERR_CORRUPT, err);
+    for (uint32_t i = 0; head && r == TW_OK && i < n; i++)
+        if (c.offsets[i + 1] - c.offsets[i] > s->info.head_count)
+            r = tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu row %u: %llu entries, more "
+                             "than the head count %u", what, (unsigned long long)chunk, i,
+                             (unsigned long long)(c.offsets[i + 1] - c.offsets[i]),
+                             s->info.head_count);
     atomic_fetch_add(&s->decode_ns, scene_now_ns() - t0);
     if (r != TW_OK) {
         free(mem);
@@ -1051,7 +1119,21 @@ tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64_t chun
     memset(out, 0, sizeof *out);
     if (!s || (which != TW_SCENE_V && which != TW_SCENE_RHO))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: bad signal %d", (int)which);
-    return scene_load_slot(s, which == TW_SCENE_V ? 0u : 1u, chunk, out, err);
+    return scene_load_slot(s, which == TW_SCENE_V ? 0u : 1u, chunk, 0, out, err);
+}
+
+/* Loads a chunk with at least a budget's entries per row; see header. */
+tw_result tw_scene_load_top(tw_scene *s, tw_scene_signal which, uint32_t view, uint64_t chunk,
+                            uint64_t budget, tw_scene_coeffs *out, tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    if (!s || (which != TW_SCENE_V && which != TW_SCENE_RHO))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: bad signal %d", (int)which);
+    if (which == TW_SCENE_RHO && view >= s->info.view_count)
+        return tw_error_set(err, TW_ERR_RANGE, "%s: view %u of %u views",
+                            tw_container_path(s->c), view, s->info.view_count);
+    int head = budget > 0 && budget <= s->info.head_count;
+    return scene_load_slot(s, which == TW_SCENE_V ? 0u : 1 + view, chunk, head, out, err);
 }
 
 /* Loads a ρ̃ chunk of one view; see header. */
@@ -1063,7 +1145,7 @@ tw_result tw_scene_load_rho(tw_scene *s, uint32_t view, uint64_t chunk, tw_scene
     if (view >= s->info.view_count)
         return tw_error_set(err, TW_ERR_RANGE, "%s: view %u of %u views",
                             tw_container_path(s->c), view, s->info.view_count);
-    return scene_load_slot(s, 1 + view, chunk, out, err);
+    return scene_load_slot(s, 1 + view, chunk, 0, out, err);
 }
 
 /* Frees a loaded chunk; see header. */

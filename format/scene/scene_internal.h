@@ -16,18 +16,22 @@
  *        SCENE_BLK_INDEX (same key) u32 × offsets[n], per row strictly increasing, < faces·4^L,
  *        SCENE_BLK_VALUE (same key) f32 × offsets[n], finite,
  *        SCENE_BLK_REFERENCE (chunk) u8 × n·faces·4^L_ref, only when L_ref > 0;
+        minor >= 2 with "scene.head_count" H > 0: SCENE_BLK_HEAD_OFFSETS/_INDEX/_VALUE (same
+        key as the rows) with the same invariants, each row the first min(m, H) of the
+        m entries of its row in the keep order (tw_scene_cut_row), in index order;
  *      n = rows of the chunk = chunk_vertices, except the last chunk; every slot < 1 +
  *      view_count has its kept block and the three blocks of every chunk.
  *   4. Every metadata key of scene_file.c's table is present with its type; minor >= 1 adds
  *      "scene.view_count" (1..TW_SCENE_MAX_VIEWS) and "scene.views" (10 f64 per view: eye,
- *      target, up, fov), whose view 0 equals "scene.camera". */
+ *      target, up, fov), whose view 0 equals "scene.camera"; minor >= 2 adds
+      "scene.head_count" (0..2^31, 0 = no head blocks). */
 #ifndef TW_SCENE_INTERNAL_H
 #define TW_SCENE_INTERNAL_H
 
 #include <stdint.h>
 
 #define TW_SCENE_FORMAT 1
-#define TW_SCENE_FORMAT_MINOR 1
+#define TW_SCENE_FORMAT_MINOR 2
 
 enum {
     SCENE_BLK_POSITIONS = 0x0201,
@@ -37,6 +41,9 @@ enum {
     SCENE_BLK_OFFSETS = 0x0210,
     SCENE_BLK_INDEX = 0x0211,
     SCENE_BLK_VALUE = 0x0212,
+    SCENE_BLK_HEAD_OFFSETS = 0x0213,
+    SCENE_BLK_HEAD_INDEX = 0x0214,
+    SCENE_BLK_HEAD_VALUE = 0x0215,
     SCENE_BLK_REFERENCE = 0x0220
 };
 
@@ -44,6 +51,9 @@ enum {
 #define TW_SCENE_MAX_LEVEL 10
 /* Block key of chunk `chunk` in coefficient slot `slot` (invariant 2). */
 #define SCENE_SLOT_KEY(slot, chunk) (((uint64_t)(slot) << 32) | (uint64_t)(chunk))
+
+/* Largest head count ("scene.head_count"). */
+#define SCENE_MAX_HEAD 0x80000000u
 
 /* Largest vertex count (indices are u32). */
 #define TW_SCENE_MAX_VERTICES 0xFFFFFFF0u

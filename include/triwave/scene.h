@@ -148,6 +148,10 @@ typedef struct tw_scene_info {
     uint64_t nnz[2];              /* total stored coefficients per signal */
     char source[512];             /* mesh file the scene was baked from (informational) */
     uint32_t view_count;          /* views stored (>= 1); eye/target/up/fov_deg stay = view 0 */
+    uint32_t head_count;          /* H: every chunk also stores each row's first H entries in
+                                     the keep order (tw_scene_cut_row) as head blocks, which a
+                                     budget <= H reads instead of the rows; 0 = none (files
+                                     before minor 2 have none) */
 } tw_scene_info;
 
 /* Largest number of views a scene may hold. */
@@ -249,6 +253,22 @@ TW_API tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64
  * for a bad view or chunk, TW_ERR_CORRUPT for a bad or missing block. */
 TW_API tw_result tw_scene_load_rho(tw_scene *s, uint32_t view, uint64_t chunk,
                                    tw_scene_coeffs *out, tw_error *err);
+
+/* Loads chunk `chunk` of V (which = TW_SCENE_V, view ignored) or of the ρ̃ of view `view`
+ * with at least each row's first `budget` entries in the keep order (tw_scene_cut_row): the
+ * chunk's head rows when 0 < budget <= info.head_count (only the head blocks are decoded),
+ * else the whole rows as tw_scene_load_coeffs gives them.  Cutting the result to `budget`
+ * gives the same entries either way.  Checks and errors as tw_scene_load_rho. */
+TW_API tw_result tw_scene_load_top(tw_scene *s, tw_scene_signal which, uint32_t view,
+                                   uint64_t chunk, uint64_t budget, tw_scene_coeffs *out,
+                                   tw_error *err);
+
+/* The keep order of a row: writes the row's n entries of largest |value|, ties to the lower
+ * index (n = 0 or m <= n: all m), in index order to out_idx / out_val (room for min(m, n)
+ * each); idx holds m strictly increasing indices, val their finite values; scratch has
+ * room for m floats.  Returns the entries written.  Budgets and head blocks use it. */
+TW_API size_t tw_scene_cut_row(const uint32_t *idx, const float *val, size_t m, size_t n,
+                               float *scratch, uint32_t *out_idx, float *out_val);
 
 /* Frees what tw_scene_load_coeffs put in *c and zeroes it; NULL or zeroed is fine. */
 TW_API void tw_scene_coeffs_free(tw_scene_coeffs *c);

@@ -57,6 +57,9 @@ static void scene_usage(FILE *fp)
         "                           diagonal)\n"
         "  --seed N                 jitter seed (default 1)\n"
         "  --chunk-vertices N       vertices per stored chunk (default automatic)\n"
+        "  --head-coeffs H          also store each row's H largest coefficients apart, so\n"
+        "                           a solver budget <= H decodes only those (default 64;\n"
+        "                           0 = none)\n"
         "  --threads N              worker threads, 0 = all cores (default 0)\n"
         "  --json                   print the summary as JSON on stdout\n"
         "  -q, --quiet              no progress bar, no summary;  -v, --verbose: more detail\n"
@@ -337,6 +340,9 @@ static int scene_flag(scene_args *a, const char *f, const char *v)
     } else if (!strcmp(f, "--chunk-vertices")) {
         if (tw_cli_parse_long(SCENE_PROG, f, v, 1, 1L << 24, &lv)) return TW_EXIT_USAGE;
         a->in.chunk_vertices = (uint32_t)lv;
+    } else if (!strcmp(f, "--head-coeffs")) {
+        if (tw_cli_parse_long(SCENE_PROG, f, v, 0, 1L << 24, &lv)) return TW_EXIT_USAGE;
+        a->in.head_count = (uint32_t)lv;
     } else if (!strcmp(f, "--threads")) {
         if (tw_cli_parse_long(SCENE_PROG, f, v, 0, 1024, &a->threads)) return TW_EXIT_USAGE;
     } else {
@@ -353,6 +359,7 @@ static int scene_parse(int argc, char **argv, scene_args *a)
     tw_scene_info_defaults(&a->in);
     a->in.seed = 1;
     a->in.chunk_vertices = 0;
+    a->in.head_count = 64;
     a->in.domain.level = 5;
     a->mesh = a->out = a->merl = NULL;
     a->brdf = "lambert";
