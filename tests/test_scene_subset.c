@@ -161,12 +161,15 @@ static void test_load_rows(const char *path)
     tw_scene_release(s);
 }
 
-/* Flips one byte in the middle of every coefficient block (offsets, index, value) of slot
- * `slot` and chunk `chunk` in the file at path (checksums left as they were); chunk ~0 =
- * every chunk of the slot, and a chunk in [skip_lo, skip_hi) is left alone.  Returns the
- * blocks changed. */
-static int poison(const char *path, uint32_t slot, uint64_t chunk, uint64_t skip_lo,
-                  uint64_t skip_hi)
+/* Kinds of the row blocks (offsets, index, value) and of the head blocks. */
+enum { ROWS_LO = 0x0210, ROWS_HI = 0x0212, HEAD_LO = 0x0213, HEAD_HI = 0x0215 };
+
+/* Flips one byte in the middle of every block of kind in [klo, khi] of slot `slot` and
+ * chunk `chunk` in the file at path (checksums left as they were); chunk ~0 = every chunk
+ * of the slot, and a chunk in [skip_lo, skip_hi) is left alone.  Returns the blocks
+ * changed. */
+static int poison_kinds(const char *path, unsigned klo, unsigned khi, uint32_t slot,
+                        uint64_t chunk, uint64_t skip_lo, uint64_t skip_hi)
 {
     tw_container *c;
     if (tw_container_open(path, NULL, &c, NULL) != TW_OK) return 0;
@@ -177,7 +180,7 @@ static int poison(const char *path, uint32_t slot, uint64_t chunk, uint64_t skip
         tw_container_block_info_at(c, b, &bi);
         uint32_t s = (uint32_t)(bi.key >> 32);
         uint64_t ch = bi.key & 0xFFFFFFFFu;
-        if (bi.kind < 0x0210 || bi.kind > 0x0212 || s != slot || !bi.stored_size) continue;
+        if (bi.kind < klo || bi.kind > khi || s != slot || !bi.stored_size) continue;
         if ((chunk != ~0ull && ch != chunk) || (ch >= skip_lo && ch < skip_hi)) continue;
         long at = (long)(bi.offset + bi.stored_size / 2);
         int byte = fseek(fp, at, SEEK_SET) == 0 ? fgetc(fp) : EOF;
@@ -188,6 +191,13 @@ static int poison(const char *path, uint32_t slot, uint64_t chunk, uint64_t skip
     if (fp) fclose(fp);
     tw_container_release(c);
     return changed;
+}
+
+/* poison_kinds of the row blocks. */
+static int poison(const char *path, uint32_t slot, uint64_t chunk, uint64_t skip_lo,
+                  uint64_t skip_hi)
+{
+    return poison_kinds(path, ROWS_LO, ROWS_HI, slot, chunk, skip_lo, skip_hi);
 }
 
 /* Copies file a to b; 0 ok. */
@@ -339,6 +349,142 @@ static void test_poison(const char *scene, const char *light, const char *tensor
     free(msg);
 }
 
+/* Returns 1 when the two CSRs hold the same rows, bit for bit. */
+static int same_csr(const tw_csr *a, const tw_csr *b)
+{
+    size_t n = a->rows == b->rows ? (size_t)a->off[a->rows] : 0;
+    return a->rows == b->rows && !memcmp(a->off, b->off, (a->rows + 1) * sizeof *a->off) &&
+           !memcmp(a->idx, b->idx, n * sizeof *a->idx) && !memcmp(a->val, b->val, n * 4);
+}
+
+/* Counts the rows of c whose n-th and (n+1)-th largest |value| are equal (a tie at the cut). */
+static size_t ties_at(const tw_csr *c, size_t n)
+{
+    size_t ties = 0;
+    float *m = malloc((c->off[c->rows] + 1) * sizeof *m);
+    for (size_t v = 0; v < c->rows; v++) {
+        size_t a = (size_t)c->off[v], k = (size_t)(c->off[v + 1] - a);
+        if (k <= n) continue;
+        for (size_t e = 0; e < k; e++) m[e] = fabsf(c->val[a + e]);
+        for (size_t i = 0; i <= n; i++) /* partial selection sort: the n+1 largest first */
+            for (size_t j = i + 1; j < k; j++)
+                if (m[j] > m[i]) {
+                    float t = m[i];
+                    m[i] = m[j], m[j] = t;
+                }
+        ties += m[n - 1] == m[n];
+    }
+    free(m);
+    return ties;
+}
+
+/* Part 3: head blocks (format 1.2).  The same bake without heads (read as every file before
+ * minor 2 is) and with H = 6 gives identical rows at every budget, ties at the cut included;
+ * a budget <= H decodes fewer bytes and reads no row block (poisoned, the render is
+ * unchanged), a budget > H reads the rows (poisoned, it fails naming the chunk), and a
+ * poisoned head fails a budget <= H naming the head. */
+static void test_heads(const char *sphere, const char *light)
+{
+    char s0[600], s6[600], bad[600], cmd[4096], msg_path[600];
+    snprintf(s0, sizeof s0, "%s/h0.tws", dir);
+    snprintf(s6, sizeof s6, "%s/h6.tws", dir);
+    snprintf(bad, sizeof bad, "%s/h6_poisoned.tws", dir);
+    snprintf(msg_path, sizeof msg_path, "%s/err.txt", dir);
+    for (int h = 0; h < 2; h++) {
+        snprintf(cmd, sizeof cmd, "%s scene %s --res 4 --family-v haar --family-rho haar "
+                 "--brdf phong:20 --camera 0,0,4:0,0,0 --camera 4,0,0:0,0,0 --rays-per-texel 4 "
+                 "--reference-level 0 --chunk-vertices 40 --threads 1 -q --head-coeffs %d -o %s",
+                 tw_gen, sphere, h ? 6 : 0, h ? s6 : s0);
+        CHECK(run(cmd) == 0, "bake: %s", cmd);
+    }
+    tw_scene *a = NULL, *b = NULL;
+    tw_error err;
+    CHECK(tw_scene_open(s0, &a, &err) == TW_OK && tw_scene_open(s6, &b, &err) == TW_OK,
+          "open the two bakes");
+    if (!a || !b) return;
+    tw_scene_info ia = {.size = sizeof ia}, ib = {.size = sizeof ib};
+    tw_scene_get_info(a, &ia);
+    tw_scene_get_info(b, &ib);
+    CHECK(ia.head_count == 0 && ib.head_count == 6, "head counts %u and %u", ia.head_count,
+          ib.head_count);
+    size_t nv = (size_t)ia.vertex_count, tied = 0;
+    int ok = 1;
+    for (uint32_t slot = 0; slot < 3; slot++)
+        for (size_t n = 0; n <= 9; n++) {
+            tw_csr x, y;
+            tw_scene_signal w = slot ? TW_SCENE_RHO : TW_SCENE_V;
+            int got = tw_scene_load_rows(a, w, slot ? slot - 1 : 0, 0, nv, n, &x, &err) == TW_OK &&
+                      tw_scene_load_rows(b, w, slot ? slot - 1 : 0, 0, nv, n, &y, &err) == TW_OK;
+            ok &= got && same_csr(&x, &y);
+            if (got && n && slot == 0) { /* ties of V at budget n: from the unbudgeted rows */
+                tw_csr full;
+                if (tw_scene_load_rows(a, w, 0, 0, nv, 0, &full, &err) == TW_OK)
+                    tied += ties_at(&full, n);
+                tw_csr_free(&full);
+            }
+            tw_csr_free(&x);
+            tw_csr_free(&y);
+        }
+    CHECK(ok, "budgets 0..9 give identical rows with and without heads (H = 6)");
+    CHECK(tied > 0, "ties at the cut were exercised: %zu (row, budget) pairs of V", tied);
+    tw_scene_release(a);
+    tw_scene_release(b);
+    /* what a budget <= H decodes: fresh handles, one budget-4 read of V each */
+    uint64_t dec[2];
+    for (int h = 0; h < 2; h++) {
+        tw_scene *s = NULL;
+        tw_csr x;
+        tw_scene_open(h ? s6 : s0, &s, &err);
+        tw_scene_stats st0 = {.size = sizeof st0}, st1 = {.size = sizeof st1};
+        tw_scene_get_stats(s, &st0);
+        tw_scene_load_rows(s, TW_SCENE_V, 0, 0, nv, 4, &x, &err);
+        tw_scene_get_stats(s, &st1);
+        dec[h] = st1.bytes_decoded - st0.bytes_decoded;
+        tw_csr_free(&x);
+        tw_scene_release(s);
+    }
+    CHECK(dec[1] < dec[0], "budget 4 decodes %llu bytes with heads, %llu without",
+          (unsigned long long)dec[1], (unsigned long long)dec[0]);
+    /* rows poisoned: a budget <= H is unchanged, a budget > H fails naming the chunk */
+    char clean[600], got[600];
+    snprintf(clean, sizeof clean, "%s/h_clean.ply", dir);
+    snprintf(got, sizeof got, "%s/h_got.ply", dir);
+    const char *opts = "--view 1 --threads 1 -q --budget-v 6 --budget-rho 5";
+    snprintf(cmd, sizeof cmd, "%s render --scene %s --light %s %s --vertices %s", tw_solve, s0,
+             light, opts, clean);
+    CHECK(run(cmd) == 0, "budgeted render of the bake without heads");
+    CHECK(copy_file(s6, bad) == 0, "copy");
+    int n = 0;
+    for (uint32_t slot = 0; slot < 3; slot++) n += poison(bad, slot, ~0ull, 1, 0);
+    CHECK(n >= 2 * 21, "%d row blocks poisoned", n);
+    snprintf(cmd, sizeof cmd, "%s render --scene %s --light %s %s --vertices %s", tw_solve, bad,
+             light, opts, got);
+    CHECK(run(cmd) == 0, "budget <= H with every row block poisoned succeeds");
+    CHECK(same_bytes(clean, got), "... and its PLY equals the no-head bake's byte for byte");
+    int rc = th_run("%s render --scene %s --light %s --view 1 --budget-v 7 --json >/dev/null "
+                    "2>%s", tw_solve, bad, light, msg_path);
+    char *msg = (char *)th_slurp(msg_path, NULL);
+    CHECK(rc == 1 && msg && strstr(msg, "chunk 0 of V: ") && strstr(msg, "checksum"),
+          "budget 7 > H reads the poisoned rows: exit %d: %s", rc, msg ? msg : "");
+    free(msg);
+    /* heads poisoned: a budget <= H fails naming the head, no budget is unchanged */
+    CHECK(copy_file(s6, bad) == 0, "copy");
+    n = poison_kinds(bad, HEAD_LO, HEAD_HI, 2, ~0ull, 1, 0);
+    CHECK(n >= 7, "%d head blocks poisoned", n);
+    rc = th_run("%s render --scene %s --light %s %s --vertices %s 2>%s", tw_solve, bad, light,
+                opts, got, msg_path);
+    msg = (char *)th_slurp(msg_path, NULL);
+    CHECK(rc == 1 && msg && strstr(msg, "of rho of view 1 (head): "),
+          "budget <= H reads the poisoned head: exit %d: %s", rc, msg ? msg : "");
+    free(msg);
+    snprintf(cmd, sizeof cmd, "%s render --scene %s --light %s --view 1 --threads 1 -q "
+             "--vertices %s", tw_solve, s6, light, clean);
+    CHECK(run(cmd) == 0, "unbudgeted render of the clean bake");
+    snprintf(cmd, sizeof cmd, "%s render --scene %s --light %s --view 1 --threads 1 -q "
+             "--vertices %s", tw_solve, bad, light, got);
+    CHECK(run(cmd) == 0 && same_bytes(clean, got), "unbudgeted render ignores poisoned heads");
+}
+
 int main(void)
 {
     const char *root = getenv("TW_REPO_ROOT"), *b = getenv("B");
@@ -370,6 +516,7 @@ int main(void)
     test_load_rows(scene);
     char *tensor = make_tensor(dir, "h.twt", "haar", 2, TW_TENSOR_SEPARABLE);
     test_poison(scene, light, tensor);
+    test_heads(sphere, light);
     free(tensor);
     if (!th_fail_count) th_run("rm -rf %s", dir);
     return th_finish("test_scene_subset");
