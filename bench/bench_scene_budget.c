@@ -7,9 +7,11 @@
  * of rows already stored by magnitude and sorting those N by index (what a magnitude-ordered
  * file would allow).  It also gives the compressed size of the index and value blocks in
  * both storage orders (zstd of the container, same hints as the scene writer), so the cost
- * of storing by magnitude is visible next to its gain.  Scenes: the paths on the command
- * line, else a bunny bake made here (cube 6×32×32, haar V, coif2 ρ̃, keep all).  Best of
- * three rounds of each timing (the machine is shared). */
+ * of storing by magnitude is visible next to its gain.  Last, the solver's own read
+ * (tw_scene_load_rows: decode and cut fused, from the head blocks of a format 1.2 file when
+ * the budget fits them) and the bytes it decodes.  Scenes: the paths on the command
+ * line, else a bunny bake made here (cube 6×32×32, haar V, coif2 ρ̃, keep all, heads of 64).
+ * Best of three rounds of each timing (the machine is shared). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -187,15 +189,18 @@ static void bench_signal(tw_scene *s, tw_scene_signal which, const char *label)
     printf("index+value blocks stored: by index %llu bytes, by magnitude %llu bytes (x%.2f)\n\n",
            (unsigned long long)sz_idx, (unsigned long long)sz_mag,
            sz_idx ? (double)sz_mag / (double)sz_idx : 0);
+    printf("head blocks: first %u entries per row (0 = none)\n\n", info.head_count);
     printf("| budget N | decode (us/vertex) | truncate now | select N-th | first N of "
-           "magnitude order |\n|---|---|---|---|---|\n");
+           "magnitude order | tw_scene_load_rows: decode + cut (us/vertex) | its decoded "
+           "bytes |\n|---|---|---|---|---|---|---|\n");
     entry *tmpe = malloc((widest ? widest : 1) * sizeof *tmpe);
     float *mg = malloc((widest ? widest : 1) * sizeof *mg), *ov = malloc((widest ? widest : 1) * 4);
     uint32_t *oi = malloc((widest ? widest : 1) * 4);
     static const size_t budgets[] = {16, 64, 256, 1024, 0};
     volatile double sink = 0;
     for (size_t b = 0; b < sizeof budgets / sizeof *budgets; b++) {
-        double tt = 1e30, ts = 1e30, to = 1e30;
+        double tt = 1e30, ts = 1e30, to = 1e30, tl = 1e30;
+        uint64_t lb = 0;
         for (int rep = 0; rep < 3; rep++) {
             tw_csr cut;
             double t0 = tw_now_seconds();
@@ -208,10 +213,17 @@ static void bench_signal(tw_scene *s, tw_scene_signal which, const char *label)
             t0 = tw_now_seconds();
             sink += cut_ordered(&mag, budgets[b], tmpe);
             to = fmin(to, tw_now_seconds() - t0);
+            uint64_t d0 = tw_scene_bytes_decompressed(s);
+            t0 = tw_now_seconds();
+            if (tw_scene_load_rows(s, which, 0, 0, nv, budgets[b], &cut, &e) == TW_OK)
+                tl = fmin(tl, tw_now_seconds() - t0);
+            lb = tw_scene_bytes_decompressed(s) - d0;
+            tw_csr_free(&cut);
         }
         double k = 1e6 / (double)nv;
-        printf("| %zu%s | %.2f | %.2f | %.2f | %.2f |\n", budgets[b], budgets[b] ? "" : " (all)",
-               dec * k, tt * k, ts * k, to * k);
+        printf("| %zu%s | %.2f | %.2f | %.2f | %.2f | %.2f | %llu |\n", budgets[b],
+               budgets[b] ? "" : " (all)", dec * k, tt * k, ts * k, to * k, tl * k,
+               (unsigned long long)lb);
     }
     (void)sink;
     free(tmpe), free(mg), free(ov), free(oi);
@@ -236,6 +248,7 @@ static int bake_bunny(const char *path)
     tw_scene_info_defaults(&s);
     s.domain.level = 5;
     s.rays_per_texel = 4;
+    s.head_count = 64; /* twgen scene's default */
     strcpy(s.family_rho, "coif2");
     tw_brdf_parse("ggx:0.3", NULL, &s.brdf, NULL);
     s.eye[0] = 0, s.eye[1] = 0.1, s.eye[2] = 0.5, s.target[1] = 0.1;

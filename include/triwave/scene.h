@@ -11,6 +11,8 @@
  *     list per view), in CSR form (tw_scene_coeffs), stored in chunks of info.chunk_vertices
  *     consecutive vertices and per view, so a reader decompresses only the chunks and views
  *     it needs;
+ *   - optionally (format 1.2, info.head_count H > 0), per chunk and list, each row's first H
+ *     entries in the keep order (tw_scene_cut_row) apart, so a budget <= H decodes only those;
  *   - per vertex the kept energy fraction of V and of ρ̃ of each view (Σ kept c² / Σ all c²);
  *   - optionally, reference visibility at level L_ref > L: per vertex and per texel of the
  *     L_ref domain, the fraction of the stratified rays that escaped, as u8 (value/255),
