@@ -472,11 +472,13 @@ int main(void)
     CHECK(s1 && strstr(s1, "\"bytes_decompressed\": ") && strstr(s1, "\"tensor_file_bytes\": "),
           "json names bytes decompressed and file size: %s", s1 ? s1 : "(none)");
     /* the reads: within the file, bytes read = blocks' streams + the rest of the file */
-    double fb = json_number(s1, "file_bytes"), rd = json_number(s1, "bytes_read");
-    CHECK(json_number(s1, "blocks_needed") > 0 && fb == json_number(s1, "tensor_file_bytes") &&
-              rd == json_number(s1, "block_bytes_read") + json_number(s1, "open_bytes") &&
-              rd <= fb && fabs(json_number(s1, "fraction_read") - rd / fb) < 1e-6 &&
-              json_number(s1, "decode_seconds") >= 0,
+    const char *tj = s1 ? strstr(s1, "\"tensor_reads\"") : NULL; /* the keys of its object */
+    if (!tj) tj = "";
+    double fb = json_number(tj, "file_bytes"), rd = json_number(tj, "bytes_read");
+    CHECK(json_number(tj, "blocks_needed") > 0 && fb == json_number(s1, "tensor_file_bytes") &&
+              rd == json_number(tj, "block_bytes_read") + json_number(tj, "open_bytes") &&
+              rd <= fb && fabs(json_number(tj, "fraction_read") - rd / fb) < 1e-6 &&
+              json_number(tj, "decode_seconds") >= 0,
           "json: tensor_reads within the file: %s", s1 ? s1 : "(none)");
     const char *cj = s1 ? strstr(s1, "\"cells\": ") : NULL;
     CHECK(cj && strtoull(cj + 9, NULL, 10) > 0, "json: the tensor path counts cells of M: %s",

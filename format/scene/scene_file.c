@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "format/common/error_internal.h"
 #include "format/scene/scene_internal.h"
@@ -80,6 +81,9 @@ static tw_result scene_info_check(const tw_scene_info *in, const char *what, tw_
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: family names missing or too long", what);
     if (in->chunk_vertices < 1)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: chunk_vertices is 0", what);
+    if (in->head_count > SCENE_MAX_HEAD)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: head_count %u > %u", what,
+                            in->head_count, SCENE_MAX_HEAD);
     for (int s = 0; s < 2; s++) {
         const tw_keep_policy *k = &in->keep[s];
         if (!keep_mode_name(k->mode) || (k->mode == TW_KEEP_COUNT && k->count < 1) ||
@@ -318,6 +322,46 @@ static tw_result scene_writer_check_slot(const tw_scene_writer *w, uint32_t s,
     return TW_OK;
 }
 
+/* Writes the head blocks (key) of chunk c: each row's first head_count entries in the keep
+ * order, in index order (scene_internal.h, invariant 3). */
+static tw_result scene_writer_add_head(tw_scene_writer *w, const tw_scene_coeffs *c,
+                                       uint64_t key, tw_error *err)
+{
+    uint32_t n = c->vertex_count;
+    size_t widest = 0, cap = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        size_t m = (size_t)(c->offsets[i + 1] - c->offsets[i]);
+        widest = m > widest ? m : widest;
+        cap += m < w->info.head_count ? m : w->info.head_count;
+    }
+    uint64_t *off = malloc(((size_t)n + 1) * sizeof *off);
+    uint32_t *idx = malloc((cap ? cap : 1) * sizeof *idx);
+    float *val = malloc((cap ? cap : 1) * sizeof *val), *scratch = malloc((widest ? widest : 1) * 4);
+    tw_result r = TW_OK;
+    if (!off || !idx || !val || !scratch) {
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "scene writer: out of memory for a head");
+    } else {
+        off[0] = 0;
+        for (uint32_t i = 0; i < n; i++) {
+            size_t a = (size_t)c->offsets[i];
+            off[i + 1] = off[i] + tw_scene_cut_row(c->index + a, c->value + a,
+                                                   (size_t)(c->offsets[i + 1] - a),
+                                                   w->info.head_count, scratch, idx + off[i],
+                                                   val + off[i]);
+        }
+        r = tw_container_writer_add_block(w->cw, SCENE_BLK_HEAD_OFFSETS, key, TW_ELEM_U64,
+                                          (uint64_t)n + 1, off, TW_HINT_SORTED, err);
+        if (r == TW_OK)
+            r = tw_container_writer_add_block(w->cw, SCENE_BLK_HEAD_INDEX, key, TW_ELEM_U32,
+                                              off[n], idx, TW_HINT_SORTED, err);
+        if (r == TW_OK)
+            r = tw_container_writer_add_block(w->cw, SCENE_BLK_HEAD_VALUE, key, TW_ELEM_F32,
+                                              off[n], val, TW_HINT_FLOAT, err);
+    }
+    free(off), free(idx), free(val), free(scratch);
+    return r;
+}
+
 /* Adds the next chunk of any view count; see header. */
 tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coeffs *v,
                                           const tw_scene_coeffs *rho, const float *kept_v,
@@ -345,6 +389,10 @@ tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coe
     for (uint32_t s = 0; s < w->slots; s++) {
         const tw_scene_coeffs *c = s ? &rho[s - 1] : v;
         uint64_t key = SCENE_SLOT_KEY(s, w->next_chunk), nnz = c->offsets[n];
+        if (in->head_count && (r = scene_writer_add_head(w, c, key, err)) != TW_OK) {
+            w->failed = 1;
+            return r;
+        }
         r = tw_container_writer_add_block(w->cw, SCENE_BLK_OFFSETS, key, TW_ELEM_U64,
                                           (uint64_t)n + 1, c->offsets, TW_HINT_SORTED, err);
         if (r == TW_OK)
@@ -374,7 +422,8 @@ tw_result tw_scene_writer_add_chunk_views(tw_scene_writer *w, const tw_scene_coe
     return TW_OK;
 }
 
-/* Writes the view metadata (minor 1): count and 10 f64 per view; returns the first error. */
+/* Writes the metadata of minor 1 (view count, 10 f64 per view) and minor 2 (head count);
+ * returns the first error. */
 static tw_result scene_write_views_meta(tw_scene_writer *w, tw_error *err)
 {
     uint32_t n = w->info.view_count;
@@ -393,6 +442,8 @@ static tw_result scene_write_views_meta(tw_scene_writer *w, tw_error *err)
     tw_result r = tw_container_writer_set_i64(w->cw, "scene.format_minor", TW_SCENE_FORMAT_MINOR,
                                               err);
     if (r == TW_OK) r = tw_container_writer_set_i64(w->cw, "scene.view_count", n, err);
+    if (r == TW_OK)
+        r = tw_container_writer_set_i64(w->cw, "scene.head_count", w->info.head_count, err);
     if (r == TW_OK)
         r = tw_container_writer_set_f64_array(w->cw, "scene.views", a, (size_t)n * 10, err);
     free(a);
@@ -502,13 +553,43 @@ struct tw_scene {
     const float **kept;         /* kept energy per slot, V floats each */
     void **kept_owned;          /* decoded copies behind kept (or NULL), per slot */
     void *owned[3];             /* decoded copies behind positions, normals, triangles */
+    atomic_uchar *loaded;       /* slots × chunks flags: coefficient chunk decoded once */
+    atomic_uint_fast64_t chunks_read, chunk_loads, reference_loads; /* tw_scene_stats */
+    atomic_uint_fast64_t bytes_read, decode_ns;                     /* tw_scene_stats */
 };
 
-/* Loads block (kind, key) and checks its element type and count; on success *data points to
- * it (borrowed from c or decoded into *owned). */
-static tw_result scene_load_block(tw_container *c, uint16_t kind, uint64_t key, tw_elem_type elem,
+/* Returns a monotonic clock in nanoseconds. */
+static uint64_t scene_now_ns(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (uint64_t)t.tv_sec * 1000000000u + (uint64_t)t.tv_nsec;
+}
+
+/* Adds the stored bytes of block idx and the nanoseconds since t0 to the stats of s. */
+static void scene_account(tw_scene *s, size_t idx, uint64_t t0)
+{
+    tw_container_block_info bi;
+    if (tw_container_block_info_at(s->c, idx, &bi) == TW_OK)
+        atomic_fetch_add(&s->bytes_read, bi.stored_size);
+    atomic_fetch_add(&s->decode_ns, scene_now_ns() - t0);
+}
+
+/* tw_container_block_read of block idx, counted in the stats of s. */
+static tw_result scene_block_read(tw_scene *s, size_t idx, void *dst, size_t n, tw_error *err)
+{
+    uint64_t t0 = scene_now_ns();
+    tw_result r = tw_container_block_read(s->c, idx, dst, n, err);
+    scene_account(s, idx, t0);
+    return r;
+}
+
+/* Loads block (kind, key) of s's container and checks its element type and count; on
+ * success *data points to it (borrowed from the map or decoded into *owned). */
+static tw_result scene_load_block(tw_scene *s, uint16_t kind, uint64_t key, tw_elem_type elem,
                                   uint64_t count, const void **data, void **owned, tw_error *err)
 {
+    tw_container *c = s->c;
     size_t idx;
     tw_container_block_info bi;
     *data = NULL;
@@ -523,7 +604,10 @@ static tw_result scene_load_block(tw_container *c, uint16_t kind, uint64_t key, 
                             (unsigned long long)bi.count, tw_elem_type_name(bi.elem),
                             (unsigned long long)count, tw_elem_type_name(elem));
     if (count == 0) return TW_OK;
-    return tw_container_block_load(c, idx, data, owned, err);
+    uint64_t t0 = scene_now_ns();
+    tw_result r = tw_container_block_load(c, idx, data, owned, err);
+    scene_account(s, idx, t0);
+    return r;
 }
 
 /* Reads an i64 metadata entry in [lo, hi] into *v; CORRUPT naming the key otherwise. */
@@ -677,7 +761,8 @@ static tw_result scene_read_meta(tw_scene *s, tw_error *err)
 }
 
 /* Reads the views (minor >= 1: scene.view_count and scene.views; minor 0: the one view of
- * scene.camera) into s->views and s->info.view_count, checking each. */
+ * scene.camera) into s->views and s->info.view_count, checking each, and the head count
+ * (minor >= 2, else 0) into s->info.head_count. */
 static tw_result scene_read_views(tw_scene *s, tw_error *err)
 {
     tw_container *c = s->c;
@@ -691,6 +776,10 @@ static tw_result scene_read_views(tw_scene *s, tw_error *err)
                             "negative", path, (long long)minor);
     if (minor >= 1 && (r = meta_i64(c, "scene.view_count", 1, TW_SCENE_MAX_VIEWS, &n, err)))
         return r;
+    int64_t head = 0;
+    if (minor >= 2 && (r = meta_i64(c, "scene.head_count", 0, SCENE_MAX_HEAD, &head, err)))
+        return r;
+    s->info.head_count = (uint32_t)head;
     s->info.view_count = (uint32_t)n;
     s->slots = 1 + (uint32_t)n;
     s->views = calloc((size_t)n, sizeof *s->views);
@@ -737,7 +826,8 @@ static void scene_slot_name(uint32_t slot, char *buf, size_t n)
 }
 
 /* Loads the kept energies of every slot and checks that every slot has the three blocks of
- * every chunk (invariant 3 of scene_internal.h). */
+ * every chunk, and the three head blocks when the file has heads (invariant 3 of
+ * scene_internal.h). */
 static tw_result scene_open_slots(tw_scene *s, tw_error *err)
 {
     const char *path = tw_container_path(s->c);
@@ -745,11 +835,12 @@ static tw_result scene_open_slots(tw_scene *s, tw_error *err)
     char name[48];
     s->kept = calloc(s->slots, sizeof *s->kept);
     s->kept_owned = calloc(s->slots, sizeof *s->kept_owned);
-    if (!s->kept || !s->kept_owned)
+    s->loaded = calloc((size_t)(s->slots * s->chunks), sizeof *s->loaded);
+    if (!s->kept || !s->kept_owned || !s->loaded)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", path);
     for (uint32_t k = 0; k < s->slots; k++) {
         const void *p;
-        tw_result r = scene_load_block(s->c, SCENE_BLK_KEPT, k, TW_ELEM_F32, nv, &p,
+        tw_result r = scene_load_block(s, SCENE_BLK_KEPT, k, TW_ELEM_F32, nv, &p,
                                        &s->kept_owned[k], err);
         if (r != TW_OK) return r;
         s->kept[k] = p;
@@ -760,10 +851,12 @@ static tw_result scene_open_slots(tw_scene *s, tw_error *err)
                                     "%g", path, name, (unsigned long long)i, s->kept[k][i]);
             }
     }
-    static const uint16_t kinds[3] = {SCENE_BLK_OFFSETS, SCENE_BLK_INDEX, SCENE_BLK_VALUE};
+    static const uint16_t kinds[6] = {SCENE_BLK_OFFSETS, SCENE_BLK_INDEX, SCENE_BLK_VALUE,
+                                      SCENE_BLK_HEAD_OFFSETS, SCENE_BLK_HEAD_INDEX,
+                                      SCENE_BLK_HEAD_VALUE};
     for (uint32_t k = 0; k < s->slots; k++)
         for (uint64_t ch = 0; ch < s->chunks; ch++)
-            for (int b = 0; b < 3; b++) {
+            for (int b = 0; b < (s->info.head_count ? 6 : 3); b++) {
                 size_t idx;
                 if (tw_container_find(s->c, kinds[b], SCENE_SLOT_KEY(k, ch), &idx) != TW_OK) {
                     scene_slot_name(k, name, sizeof name);
@@ -782,6 +875,11 @@ tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
     tw_scene *s = calloc(1, sizeof *s);
     if (!s) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory", path);
     atomic_init(&s->refs, 1);
+    atomic_init(&s->chunks_read, 0);
+    atomic_init(&s->chunk_loads, 0);
+    atomic_init(&s->reference_loads, 0);
+    atomic_init(&s->bytes_read, 0);
+    atomic_init(&s->decode_ns, 0);
     tw_result r = tw_container_open(path, NULL, &s->c, err);
     if (r != TW_OK) {
         free(s);
@@ -796,13 +894,13 @@ tw_result tw_scene_open(const char *path, tw_scene **out, tw_error *err)
     if ((r = scene_read_views(s, err)) != TW_OK) goto fail;
     uint64_t nv = s->info.vertex_count, nt = s->info.triangle_count;
     const void *p;
-    if ((r = scene_load_block(s->c, SCENE_BLK_POSITIONS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[0], err)))
+    if ((r = scene_load_block(s, SCENE_BLK_POSITIONS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[0], err)))
         goto fail;
     s->positions = p;
-    if ((r = scene_load_block(s->c, SCENE_BLK_NORMALS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[1], err)))
+    if ((r = scene_load_block(s, SCENE_BLK_NORMALS, 0, TW_ELEM_F32, 3 * nv, &p, &s->owned[1], err)))
         goto fail;
     s->normals = p;
-    if ((r = scene_load_block(s->c, SCENE_BLK_TRIANGLES, 0, TW_ELEM_U32, 3 * nt, &p, &s->owned[2], err)))
+    if ((r = scene_load_block(s, SCENE_BLK_TRIANGLES, 0, TW_ELEM_U32, 3 * nt, &p, &s->owned[2], err)))
         goto fail;
     s->triangles = p;
     for (uint64_t i = 0; i < 3 * nv; i++)
@@ -842,6 +940,7 @@ void tw_scene_release(tw_scene *s)
     for (uint32_t k = 0; s->kept_owned && k < s->slots; k++) free(s->kept_owned[k]);
     free(s->kept_owned);
     free(s->kept);
+    free(s->loaded);
     free(s->views);
     tw_container_release(s->c);
     free(s);
@@ -889,6 +988,24 @@ const float *tw_scene_kept_energy(const tw_scene *s, tw_scene_signal which)
 uint64_t tw_scene_chunk_count(const tw_scene *s) { return s->chunks; }
 uint64_t tw_scene_bytes_decompressed(const tw_scene *s) { return tw_container_bytes_decompressed(s->c); }
 
+/* Fills the read statistics; see header. */
+void tw_scene_get_stats(const tw_scene *s, tw_scene_stats *out)
+{
+    tw_scene_stats t = {
+        .size = sizeof t,
+        .chunks_total = s->chunks * s->slots,
+        .chunks_read = atomic_load(&s->chunks_read),
+        .chunk_loads = atomic_load(&s->chunk_loads),
+        .reference_chunks_read = atomic_load(&s->reference_loads),
+        .bytes_read = atomic_load(&s->bytes_read),
+        .file_bytes = tw_container_file_size(s->c),
+        .bytes_decoded = tw_container_bytes_decompressed(s->c),
+        .decode_seconds = (double)atomic_load(&s->decode_ns) * 1e-9};
+    size_t n = out->size < sizeof t ? out->size : sizeof t;
+    memcpy(out, &t, n);
+    out->size = n;
+}
+
 /* Returns the rows of chunk `chunk`. */
 static uint32_t scene_chunk_rows(const tw_scene *s, uint64_t chunk)
 {
@@ -896,11 +1013,31 @@ static uint32_t scene_chunk_rows(const tw_scene *s, uint64_t chunk)
     return left < s->info.chunk_vertices ? (uint32_t)left : s->info.chunk_vertices;
 }
 
-/* Loads chunk `chunk` of coefficient slot `slot` (< s->slots) into *out, checking every
- * invariant; the three arrays share one allocation. */
-static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_scene_coeffs *out,
-                                 tw_error *err)
+/* Prefixes the message of failure r in *err with the chunk and slot it concerns
+ * ("FILE: chunk C of V: ...") and returns r. */
+static tw_result scene_chunk_error(const tw_scene *s, uint64_t chunk, const char *name,
+                                   tw_result r, tw_error *err)
 {
+    if (!err) return r;
+    char msg[sizeof err->message];
+    const char *path = tw_container_path(s->c);
+    size_t n = strlen(path);
+    const char *rest = err->message;
+    if (!strncmp(rest, path, n) && !strncmp(rest + n, ": ", 2)) rest += n + 2;
+    snprintf(msg, sizeof msg, "%s", rest);
+    return tw_error_set(err, r, "%s: chunk %llu of %s: %s", path, (unsigned long long)chunk,
+                        name, msg);
+}
+
+/* Loads chunk `chunk` of coefficient slot `slot` (< s->slots) into *out, its rows (head 0)
+ * or its head rows (head 1: each at most info.head_count long), checking every invariant;
+ * the three arrays share one allocation. */
+static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, int head,
+                                 tw_scene_coeffs *out, tw_error *err)
+{
+    const uint16_t k_off = head ? SCENE_BLK_HEAD_OFFSETS : SCENE_BLK_OFFSETS;
+    const uint16_t k_idx = head ? SCENE_BLK_HEAD_INDEX : SCENE_BLK_INDEX;
+    const uint16_t k_val = head ? SCENE_BLK_HEAD_VALUE : SCENE_BLK_VALUE;
     if (chunk >= s->chunks)
         return tw_error_set(err, TW_ERR_RANGE, "%s: chunk %llu of %llu", tw_container_path(s->c),
                             (unsigned long long)chunk, (unsigned long long)s->chunks);
@@ -912,11 +1049,14 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_
     void *own;
     char name[48];
     scene_slot_name(slot, name, sizeof name);
-    tw_result r = scene_load_block(s->c, SCENE_BLK_OFFSETS, key, TW_ELEM_U64, (uint64_t)n + 1,
-                                   &p, &own, err);
-    if (r != TW_OK) return r;
-    if (tw_container_find(s->c, SCENE_BLK_INDEX, key, &ii) != TW_OK ||
-        tw_container_find(s->c, SCENE_BLK_VALUE, key, &iv) != TW_OK) {
+    if (head) strcat(name, " (head)");
+    atomic_fetch_add(&s->chunk_loads, 1);
+    if (!atomic_exchange(&s->loaded[(size_t)(slot * s->chunks + chunk)], 1))
+        atomic_fetch_add(&s->chunks_read, 1);
+    tw_result r = scene_load_block(s, k_off, key, TW_ELEM_U64, (uint64_t)n + 1, &p, &own, err);
+    if (r != TW_OK) return scene_chunk_error(s, chunk, name, r, err);
+    if (tw_container_find(s->c, k_idx, key, &ii) != TW_OK ||
+        tw_container_find(s->c, k_val, key, &iv) != TW_OK) {
         free(own);
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu of %s lacks its index or value "
                             "block", tw_container_path(s->c), (unsigned long long)chunk, name);
@@ -944,18 +1084,26 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, tw_
     uint32_t *index = (uint32_t *)(mem + off_bytes);
     float *value = (float *)(mem + off_bytes + (size_t)nnz * 4);
     if (nnz) {
-        r = tw_container_block_read(s->c, ii, index, (size_t)nnz * 4, err);
-        if (r == TW_OK) r = tw_container_block_read(s->c, iv, value, (size_t)nnz * 4, err);
+        r = scene_block_read(s, ii, index, (size_t)nnz * 4, err);
+        if (r == TW_OK) r = scene_block_read(s, iv, value, (size_t)nnz * 4, err);
         if (r != TW_OK) {
             free(mem);
-            return r;
+            return scene_chunk_error(s, chunk, name, r, err);
         }
     }
     tw_scene_coeffs c = {chunk * s->info.chunk_vertices, n, (const uint64_t *)mem, index, value, mem};
     uint64_t basis = scene_basis_size(s->info.domain.kind, s->info.domain.level);
     char what[600];
     snprintf(what, sizeof what, "%s: %s", tw_container_path(s->c), name);
+    uint64_t t0 = scene_now_ns();
     r = scene_coeffs_check(&c, basis, nnz, what, chunk, TW_ERR_CORRUPT, err);
+    for (uint32_t i = 0; head && r == TW_OK && i < n; i++)
+        if (c.offsets[i + 1] - c.offsets[i] > s->info.head_count)
+            r = tw_error_set(err, TW_ERR_CORRUPT, "%s: chunk %llu row %u: %llu entries, more "
+                             "than the head count %u", what, (unsigned long long)chunk, i,
+                             (unsigned long long)(c.offsets[i + 1] - c.offsets[i]),
+                             s->info.head_count);
+    atomic_fetch_add(&s->decode_ns, scene_now_ns() - t0);
     if (r != TW_OK) {
         free(mem);
         return r;
@@ -971,7 +1119,21 @@ tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64_t chun
     memset(out, 0, sizeof *out);
     if (!s || (which != TW_SCENE_V && which != TW_SCENE_RHO))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: bad signal %d", (int)which);
-    return scene_load_slot(s, which == TW_SCENE_V ? 0u : 1u, chunk, out, err);
+    return scene_load_slot(s, which == TW_SCENE_V ? 0u : 1u, chunk, 0, out, err);
+}
+
+/* Loads a chunk with at least a budget's entries per row; see header. */
+tw_result tw_scene_load_top(tw_scene *s, tw_scene_signal which, uint32_t view, uint64_t chunk,
+                            uint64_t budget, tw_scene_coeffs *out, tw_error *err)
+{
+    memset(out, 0, sizeof *out);
+    if (!s || (which != TW_SCENE_V && which != TW_SCENE_RHO))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "scene: bad signal %d", (int)which);
+    if (which == TW_SCENE_RHO && view >= s->info.view_count)
+        return tw_error_set(err, TW_ERR_RANGE, "%s: view %u of %u views",
+                            tw_container_path(s->c), view, s->info.view_count);
+    int head = budget > 0 && budget <= s->info.head_count;
+    return scene_load_slot(s, which == TW_SCENE_V ? 0u : 1 + view, chunk, head, out, err);
 }
 
 /* Loads a ρ̃ chunk of one view; see header. */
@@ -983,7 +1145,7 @@ tw_result tw_scene_load_rho(tw_scene *s, uint32_t view, uint64_t chunk, tw_scene
     if (view >= s->info.view_count)
         return tw_error_set(err, TW_ERR_RANGE, "%s: view %u of %u views",
                             tw_container_path(s->c), view, s->info.view_count);
-    return scene_load_slot(s, 1 + view, chunk, out, err);
+    return scene_load_slot(s, 1 + view, chunk, 0, out, err);
 }
 
 /* Frees a loaded chunk; see header. */
@@ -1021,7 +1183,8 @@ tw_result tw_scene_load_reference(tw_scene *s, uint64_t chunk, tw_scene_referenc
     if (!mem)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: cannot allocate reference chunk",
                             tw_container_path(s->c));
-    tw_result r = tw_container_block_read(s->c, idx, mem, (size_t)(texels * n), err);
+    atomic_fetch_add(&s->reference_loads, 1);
+    tw_result r = scene_block_read(s, idx, mem, (size_t)(texels * n), err);
     if (r != TW_OK) {
         free(mem);
         return r;

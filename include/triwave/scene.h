@@ -11,6 +11,8 @@
  *     list per view), in CSR form (tw_scene_coeffs), stored in chunks of info.chunk_vertices
  *     consecutive vertices and per view, so a reader decompresses only the chunks and views
  *     it needs;
+ *   - optionally (format 1.2, info.head_count H > 0), per chunk and list, each row's first H
+ *     entries in the keep order (tw_scene_cut_row) apart, so a budget <= H decodes only those;
  *   - per vertex the kept energy fraction of V and of ρ̃ of each view (Σ kept c² / Σ all c²);
  *   - optionally, reference visibility at level L_ref > L: per vertex and per texel of the
  *     L_ref domain, the fraction of the stratified rays that escaped, as u8 (value/255),
@@ -148,6 +150,10 @@ typedef struct tw_scene_info {
     uint64_t nnz[2];              /* total stored coefficients per signal */
     char source[512];             /* mesh file the scene was baked from (informational) */
     uint32_t view_count;          /* views stored (>= 1); eye/target/up/fov_deg stay = view 0 */
+    uint32_t head_count;          /* H: every chunk also stores each row's first H entries in
+                                     the keep order (tw_scene_cut_row) as head blocks, which a
+                                     budget <= H reads instead of the rows; 0 = none (files
+                                     before minor 2 have none) */
 } tw_scene_info;
 
 /* Largest number of views a scene may hold. */
@@ -250,6 +256,22 @@ TW_API tw_result tw_scene_load_coeffs(tw_scene *s, tw_scene_signal which, uint64
 TW_API tw_result tw_scene_load_rho(tw_scene *s, uint32_t view, uint64_t chunk,
                                    tw_scene_coeffs *out, tw_error *err);
 
+/* Loads chunk `chunk` of V (which = TW_SCENE_V, view ignored) or of the ρ̃ of view `view`
+ * with at least each row's first `budget` entries in the keep order (tw_scene_cut_row): the
+ * chunk's head rows when 0 < budget <= info.head_count (only the head blocks are decoded),
+ * else the whole rows as tw_scene_load_coeffs gives them.  Cutting the result to `budget`
+ * gives the same entries either way.  Checks and errors as tw_scene_load_rho. */
+TW_API tw_result tw_scene_load_top(tw_scene *s, tw_scene_signal which, uint32_t view,
+                                   uint64_t chunk, uint64_t budget, tw_scene_coeffs *out,
+                                   tw_error *err);
+
+/* The keep order of a row: writes the row's n entries of largest |value|, ties to the lower
+ * index (n = 0 or m <= n: all m), in index order to out_idx / out_val (room for min(m, n)
+ * each); idx holds m strictly increasing indices, val their finite values; scratch has
+ * room for m floats.  Returns the entries written.  Budgets and head blocks use it. */
+TW_API size_t tw_scene_cut_row(const uint32_t *idx, const float *val, size_t m, size_t n,
+                               float *scratch, uint32_t *out_idx, float *out_val);
+
 /* Frees what tw_scene_load_coeffs put in *c and zeroes it; NULL or zeroed is fine. */
 TW_API void tw_scene_coeffs_free(tw_scene_coeffs *c);
 
@@ -263,6 +285,25 @@ TW_API void tw_scene_reference_free(tw_scene_reference *r);
 
 /* Returns the bytes decompressed by this scene handle so far (all threads). */
 TW_API uint64_t tw_scene_bytes_decompressed(const tw_scene *s);
+
+/* What a scene handle has read so far (all threads, tw_scene_open included).  A coefficient
+ * chunk is one (slot, chunk) pair: slot = V or the ρ̃ of one view. */
+typedef struct tw_scene_stats {
+    size_t size;                  /* sizeof(tw_scene_stats), set by the caller (ABI growth) */
+    uint64_t chunks_total;        /* coefficient chunks in the file: chunks × (1 + views) */
+    uint64_t chunks_read;         /* distinct coefficient chunks decoded */
+    uint64_t chunk_loads;         /* coefficient chunk loads (a chunk loaded twice counts 2) */
+    uint64_t reference_chunks_read; /* reference-visibility chunk loads */
+    uint64_t bytes_read;          /* stored (compressed) bytes of every block decoded */
+    uint64_t file_bytes;          /* size of the file */
+    uint64_t bytes_decoded;       /* decoded bytes delivered (= tw_scene_bytes_decompressed) */
+    double decode_seconds;        /* wall time spent decoding and checking blocks, summed
+                                     over threads */
+} tw_scene_stats;
+
+/* Fills *out (out->size set by the caller; fields beyond it are not written) with what s
+ * has read so far. */
+TW_API void tw_scene_get_stats(const tw_scene *s, tw_scene_stats *out);
 
 /* ======================================================================================
  * Writing (the bake)
