@@ -935,9 +935,12 @@ static void test_tikhonov(uint64_t *st)
                r.n, rss / (3.0 * s.obs.count * sigma * sigma), bound / (3.0 * s.obs.count * sigma * sigma),
                r.tol_reason);
         CHECK(rss <= bound * (1 + 1e-9), "discrepancy tau %g: rss %g over the bound %g", r.tol, rss, bound);
+        /* τ is a grid point or bisected below the failing grid point above it (refine.c):
+         * grid[g] ≤ τ < grid[g − 1], and grid[g − 1] must miss the bound */
         size_t g = 0;
-        while (g < 12 && grid[g] != r.tol) g++;
-        CHECK(g < 12, "tau %g from the grid", r.tol);
+        while (g < 12 && grid[g] > r.tol) g++;
+        CHECK(g < 12 && r.tol >= grid[g] && (g == 0 || r.tol < grid[g - 1]),
+              "tau %g within the grid's range", r.tol);
         if (g > 0 && g < 12) {
             tw_refine_opts f = opts_of(TW_REFINE_RANK, L - 1, grid[g - 1]);
             tw_refine_result rp;

@@ -69,6 +69,11 @@ static void json_frame(const refine_args *a, const refine_frame_report *f)
     tw_cli_json_string(stdout, r->tol_reason, 1);
     printf(", \"negative_texels\": %zu, \"negative_energy\": ", r->negative_texels);
     json_num(r->negative_energy);
+    printf(", \"min_texel\": ");
+    json_num(r->texel_range[0]);
+    printf(", \"max_texel\": ");
+    json_num(r->texel_range[1]);
+    printf(", \"nonfinite_texels\": %zu", r->nonfinite_texels);
     printf(", \"seconds\": %.6f, \"solver_seconds\": %.6f, \"t_columns\": %.6f, "
            "\"t_rank\": %.6f, \"t_solve\": %.6f, \"mem_bytes\": %zu,\n    \"columns_built\": "
            "%llu, \"columns_reused\": %llu, \"column_seconds\": %.6f, \"blocks_read\": %llu, "

@@ -29,10 +29,12 @@ tw_result tw_refine_nonneg(const tw_domain *dom, const tw_family *fam, const uin
                            unsigned *iters, tw_error *err);
 
 /* Counts the texels of the light (idx, coef over n indices, family fam on dom) below 0 and
- * their share of Σ|L|·Ω: fills *neg and *energy. */
+ * their share of Σ|L|·Ω: fills *neg and *energy; range (may be NULL) gets the smallest and
+ * the largest texel value over the channels, and *nonfinite (may be NULL) the NaN/Inf
+ * texel values. */
 tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const uint32_t *idx,
                              const double *coef, size_t n, size_t *neg, double *energy,
-                             tw_error *err);
+                             double range[2], size_t *nonfinite, tw_error *err);
 
 /* Sorts res->index ascending, moving res->coef along. */
 void tw_refine_sort(tw_refine_result *res);

@@ -26,8 +26,13 @@
  *     σ̂² = ‖M L − b‖²/(3(m − n)), the unbiased estimate when that fit captures the signal.
  *     Then τ runs down the grid 0.5, 0.3, 0.2, 0.1, 0.05, 0.03, 0.02, 0.01, 0.005, 0.002,
  *     0.001, 1e-4 and the first (largest) τ whose fit has ‖M L − b‖² ≤ 3mσ²(1 + 2√(2/(3m)))
- *     — the misfit within two standard deviations of the noise's χ² — is taken: the
- *     simplest light that explains the data to the noise.
+ *     — the misfit within two standard deviations of the noise's χ² — is found; between it
+ *     and the failing grid point above it τ is bisected in log τ until the bracket is within
+ *     a factor TAU_BISECT_RATIO, and the largest τ that met the bound is taken: the simplest
+ *     light that explains the data to the noise.  (The grid alone is too coarse at its
+ *     bottom: on a convex Lambertian sphere whose forward model errs by 2.4 %, three times
+ *     the noise, 1e-3 misses the bound and 1e-4 keeps 545 coefficients at condition 2.7e5,
+ *     where τ = 5e-4 meets it with 214; tests/test_stability_inverse.c.)
  *   - kfold: the observations are split into k folds by index (x mod k); for each τ of the
  *     grid the tree is refined on k − 1 folds and the held-out fold's squared error is
  *     summed over the folds; the τ with the least held-out error wins (ties: the larger τ).
@@ -49,6 +54,7 @@
 
 #define TAU_SIGMA_MAGNITUDE 1e-7
 #define TAU_GENEROUS 1e-4
+#define TAU_BISECT_RATIO 1.2 /* the discrepancy τ is bracketed to this factor */
 
 static const double tau_grid[] = {0.5, 0.3, 0.2, 0.1, 0.05, 0.03, 0.02, 0.01, 0.005, 0.002,
                                   0.001, 1e-4};
@@ -422,6 +428,18 @@ static tw_result estimate_sigma(tw_colsrc *cs, const tw_refine_opts *o, double *
     return res;
 }
 
+/* Runs the rank method at cfg's τ into *r and writes its ‖M L − b‖² to *rss; *r is freed
+ * on failure. */
+static tw_result fit_at(tw_colsrc *cs, const tw_refine_opts *o, const run_cfg *cfg, run *r,
+                        double *rss, tw_error *err)
+{
+    tw_result res = run_tree(cs, o, cfg, r, err);
+    if (res != TW_OK) return res;
+    res = run_rss(r, rss, err);
+    if (res != TW_OK) run_free(r);
+    return res;
+}
+
 /* Runs the rank method with τ chosen by opts->tol_rule into *r; writes τ, σ and why. */
 static tw_result choose_and_run(tw_colsrc *cs, const tw_refine_opts *o, run *r, double *tau,
                                 double *sigma, char *why, size_t whylen, tw_error *err)
@@ -444,26 +462,44 @@ static tw_result choose_and_run(tw_colsrc *cs, const tw_refine_opts *o, run *r, 
         }
         cfg.sigma = *sigma;
         double bound = 3.0 * (double)m * *sigma * *sigma * (1 + 2 * sqrt(2.0 / (3.0 * (double)m)));
+        cfg.trace = 0;
         for (size_t g = 0; g < TAU_GRID_N; g++) {
             cfg.tau = tau_grid[g];
-            cfg.trace = 0;
-            tw_result res = run_tree(cs, o, &cfg, r, err);
+            double rss, fail = g ? tau_grid[g - 1] : 0;
+            tw_result res = fit_at(cs, o, &cfg, r, &rss, err);
             if (res != TW_OK) return res;
-            double rss;
-            res = run_rss(r, &rss, err);
-            if (res != TW_OK) return res;
-            if (rss <= bound || g + 1 == TAU_GRID_N) {
-                *tau = tau_grid[g];
-                snprintf(why, whylen,
-                         "discrepancy: the largest tau of the grid whose misfit |ML-b|^2/(3m "
-                         "sigma^2) = %.3g is within 2 std of 1 (sigma %s %.4g%s)%s",
-                         rss / (3.0 * (double)m * *sigma * *sigma), est ? "estimated" : "given",
-                         *sigma, est ? ", from a generous fit" : "",
-                         rss <= bound ? "" : "; no tau met it, the smallest was taken");
-                (void)ngen;
-                break;
+            if (rss > bound && g + 1 < TAU_GRID_N) {
+                run_free(r);
+                continue;
             }
-            run_free(r);
+            /* between the failing grid point above and this one, bisect in log τ */
+            while (rss <= bound && fail > TAU_BISECT_RATIO * cfg.tau) {
+                run_cfg mid = cfg;
+                mid.tau = sqrt(fail * cfg.tau);
+                run rm;
+                double rm_rss;
+                res = fit_at(cs, o, &mid, &rm, &rm_rss, err);
+                if (res != TW_OK) {
+                    run_free(r);
+                    return res;
+                }
+                if (rm_rss <= bound) {
+                    run_free(r);
+                    *r = rm, cfg.tau = mid.tau, rss = rm_rss;
+                } else {
+                    run_free(&rm);
+                    fail = mid.tau;
+                }
+            }
+            *tau = cfg.tau;
+            snprintf(why, whylen,
+                     "discrepancy: the largest tau (grid, then bisection to a factor %.2g) whose "
+                     "misfit |ML-b|^2/(3m sigma^2) = %.3g is within 2 std of 1 (sigma %s %.4g%s)%s",
+                     TAU_BISECT_RATIO, rss / (3.0 * (double)m * *sigma * *sigma),
+                     est ? "estimated" : "given", *sigma, est ? ", from a generous fit" : "",
+                     rss <= bound ? "" : "; no tau met it, the smallest was taken");
+            (void)ngen;
+            break;
         }
         /* the chosen run's steps, reported now that it is chosen */
         for (size_t st = 0; o->on_step && st < r->steps; st++)
@@ -647,7 +683,8 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
     if (r == TW_OK) {
         tw_refine_sort(res);
         r = tw_refine_negative(&res->dom, tw_colsrc_light_family(cs), res->index, res->coef,
-                               res->n, &res->negative_texels, &res->negative_energy, err);
+                               res->n, &res->negative_texels, &res->negative_energy,
+                               res->texel_range, &res->nonfinite_texels, err);
     }
     if (r != TW_OK) {
         tw_refine_result_free(res);

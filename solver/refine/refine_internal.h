@@ -177,6 +177,8 @@ typedef struct tw_refine_result {
     tw_refine_step *trace;    /* steps entries (owned) */
     size_t negative_texels;   /* texels of the recovered light below 0 */
     double negative_energy;   /* Σ_neg |L|·Ω / Σ |L|·Ω over the domain */
+    double texel_range[2];    /* smallest and largest texel value of the light (channels) */
+    size_t nonfinite_texels;  /* NaN/Inf texel values of the light */
     double seconds;           /* wall time of tw_refine_run */
     double t_columns, t_rank, t_solve; /* where the time went */
     size_t mem_bytes;         /* peak bytes held for M and its factors */

@@ -103,10 +103,12 @@ tw_result tw_refine_texels(const tw_refine_result *r, const tw_family *fam, doub
 
 tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const uint32_t *idx,
                              const double *coef, size_t n, size_t *neg, double *energy,
-                             tw_error *err)
+                             double range[2], size_t *nonfinite, tw_error *err)
 {
     *neg = 0;
     *energy = 0;
+    double lo = INFINITY, hi = -INFINITY;
+    size_t bad_values = 0;
     synth s;
     tw_result res = synth_init(&s, dom, err);
     if (res != TW_OK) return res;
@@ -125,12 +127,19 @@ tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const u
         int below = 0;
         for (int c = 0; c < 3; c++) {
             double v = tex[3 * t + c];
+            if (!isfinite(v)) {
+                bad_values++;
+                continue;
+            }
+            lo = fmin(lo, v), hi = fmax(hi, v);
             all += fabs(v) * om;
             if (v < 0) bad += -v * om, below = 1;
         }
         *neg += (size_t)below;
     }
     *energy = all > 0 ? bad / all : 0;
+    if (range) range[0] = T ? lo : 0, range[1] = T ? hi : 0;
+    if (nonfinite) *nonfinite = bad_values;
     free(tex);
     synth_free(&s);
     return TW_OK;
