@@ -101,6 +101,9 @@ typedef struct refine_inputs {
     tw_obs *held;                        /* frames × n_held: held-out observations, frame
                                             f view a->held[h] at f·n_held + h */
     size_t masked, clamped;              /* totals over every input read */
+    size_t duplicates;                   /* solve observations dropped as repeats of another
+                                            (same vertex, same ρ̃ row, same RGB in every
+                                            frame): refine_inputs.c */
     double sigma;                        /* noise σ handed to the solver (< 0 unknown) */
     float **truth_level;                 /* per frame --truth at the light's level (3·texels),
                                             or NULL without --truth */

@@ -2,6 +2,7 @@
  * computation: the scene and its views, the tensor (or the Haar closed form), the V and
  * per-view ρ̃ rows cut to their budgets, the observations of every frame (solve views and
  * held-out views apart), the noise level and the truth map. */
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -188,6 +189,59 @@ static tw_result refine_read_obs(const refine_args *a, refine_inputs *in, tw_err
     return r;
 }
 
+/* Returns 1 when row v of a and of b hold the same entries, bit for bit. */
+static int refine_same_row(const tw_csr *a, const tw_csr *b, uint32_t v)
+{
+    uint64_t na = a->off[v + 1] - a->off[v], nb = b->off[v + 1] - b->off[v];
+    return na == nb && !memcmp(a->idx + a->off[v], b->idx + b->off[v], na * sizeof *a->idx) &&
+           !memcmp(a->val + a->off[v], b->val + b->off[v], na * sizeof *a->val);
+}
+
+/* Drops every solve observation that repeats an earlier one of the same vertex whose view
+ * has the same ρ̃ row (the same camera: M's row is the same) and whose RGB is the same bit
+ * for bit in every frame — the same view read twice carries no new measurement, and
+ * counting it as one would halve the noise the discrepancy rule and k-fold see (measured:
+ * 116 coefficients kept once, 288 twice).  Observations with the same row but other
+ * values (a second capture) are kept.  Counts the dropped ones in in->duplicates. */
+static tw_result refine_drop_duplicates(refine_inputs *in, tw_error *err)
+{
+    tw_obs *o0 = &in->obs[0];
+    size_t m = o0->count, nv = (size_t)in->info.vertex_count;
+    size_t *head = malloc((nv + 1) * sizeof *head), *next = malloc((m + 1) * sizeof *next);
+    uint8_t *drop = calloc(m + 1, 1);
+    if (!head || !next || !drop) {
+        free(head), free(next), free(drop);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu observations", m);
+    }
+    for (size_t v = 0; v < nv; v++) head[v] = SIZE_MAX;
+    for (size_t x = 0; x < m; x++) {
+        uint32_t v = o0->vertex[x];
+        for (size_t y = head[v]; y != SIZE_MAX && !drop[x]; y = next[y]) {
+            if (!refine_same_row(&in->rho[o0->view[x]], &in->rho[o0->view[y]], v)) continue;
+            int same = 1;
+            for (size_t f = 0; f < in->frames && same; f++)
+                same = !memcmp(in->obs[f].rgb + 3 * x, in->obs[f].rgb + 3 * y,
+                               3 * sizeof *o0->rgb);
+            drop[x] = (uint8_t)same;
+        }
+        if (!drop[x]) next[x] = head[v], head[v] = x;
+    }
+    for (size_t f = 0; f < in->frames; f++) {
+        tw_obs *o = &in->obs[f];
+        size_t k = 0;
+        for (size_t x = 0; x < m; x++) {
+            if (drop[x]) continue;
+            o->vertex[k] = o->vertex[x], o->view[k] = o->view[x];
+            memmove(o->rgb + 3 * k, o->rgb + 3 * x, 3 * sizeof *o->rgb);
+            k++;
+        }
+        in->duplicates = m - k;
+        o->count = k;
+    }
+    free(head), free(next), free(drop);
+    return TW_OK;
+}
+
 /* Sets in->sigma from --noise-sigma or --noise-rel (× the mean of frame 0's observations). */
 static void refine_noise(const refine_args *a, refine_inputs *in)
 {
@@ -238,6 +292,7 @@ tw_result refine_inputs_open(const refine_args *a, unsigned threads, refine_inpu
     }
     if (r == TW_OK) r = refine_read_truth(a, in, err);
     if (r == TW_OK) r = refine_load_rows(a, in, err);
+    if (r == TW_OK) r = refine_drop_duplicates(in, err);
     if (r == TW_OK) refine_noise(a, in);
     in->seconds = tw_now_seconds() - t0;
     return r;

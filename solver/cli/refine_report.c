@@ -123,8 +123,8 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
     for (size_t i = 0; i < a->n_views; i++) printf("%s%u", i ? ", " : "", a->views[i]);
     printf("], \"held_out_views\": [");
     for (size_t h = 0; h < a->n_held; h++) printf("%s%u", h ? ", " : "", a->held[h]);
-    printf("], \"observations\": %zu, \"masked\": %zu, \"clamped\": %zu, \"noise_sigma\": ",
-           nobs, in->masked, in->clamped);
+    printf("], \"observations\": %zu, \"masked\": %zu, \"clamped\": %zu, \"duplicates\": %zu, "
+           "\"noise_sigma\": ", nobs, in->masked, in->clamped, in->duplicates);
     if (in->sigma < 0) printf("null");
     else json_num(in->sigma);
     printf(", \"input_seconds\": %.6f, \"frames\": %zu,\n  \"results\": [", in->seconds,
