@@ -73,6 +73,108 @@ tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *er
     return TW_OK;
 }
 
+/* Returns the position of idx in the ascending list ids[0..m), or m when absent. */
+static size_t csr_find(const uint32_t *ids, size_t m, uint32_t idx)
+{
+    size_t lo = 0, hi = m;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (ids[mid] < idx) lo = mid + 1;
+        else hi = mid;
+    }
+    return lo < m && ids[lo] == idx ? lo : m;
+}
+
+/* Writes the up to 3 face-local positions of node (l, ty, tx) (l < 0: the φ0) into pos;
+ * returns how many. */
+static int csr_node_positions(int l, size_t ty, size_t tx, size_t side, size_t pos[3])
+{
+    if (l < 0) {
+        pos[0] = 0;
+        return 1;
+    }
+    size_t s = (size_t)1 << l;
+    pos[0] = ty * side + s + tx, pos[1] = (s + ty) * side + tx, pos[2] = (s + ty) * side + s + tx;
+    return 3;
+}
+
+tw_result tw_csr_truncate_tree(const tw_csr *src, size_t n, unsigned level, tw_csr *dst,
+                               tw_error *err)
+{
+    if (!n) return tw_csr_truncate(src, 0, dst, err);
+    memset(dst, 0, sizeof *dst);
+    size_t side = (size_t)1 << level, n2 = side * side, total = 0, widest = 0;
+    for (size_t v = 0; v < src->rows; v++) {
+        size_t m = (size_t)(src->off[v + 1] - src->off[v]);
+        total += m > n ? n : m;
+        if (m > widest) widest = m;
+    }
+    dst->off = malloc((src->rows + 1) * sizeof *dst->off);
+    dst->idx = malloc((total ? total : 1) * sizeof *dst->idx);
+    dst->val = malloc((total ? total : 1) * sizeof *dst->val);
+    csr_entry *tmp = malloc((widest ? widest : 1) * sizeof *tmp);
+    uint32_t *ids = malloc((widest ? widest : 1) * sizeof *ids);
+    uint8_t *kept = malloc(widest ? widest : 1);
+    size_t *add = malloc((3 * (level + 1) + 1) * sizeof *add);
+    if (!dst->off || !dst->idx || !dst->val || !tmp || !ids || !kept || !add) {
+        free(tmp), free(ids), free(kept), free(add);
+        tw_csr_free(dst);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "truncate: out of memory (%zu entries)",
+                            total);
+    }
+    dst->rows = src->rows;
+    size_t o = 0;
+    for (size_t v = 0; v < src->rows; v++) {
+        size_t a = (size_t)src->off[v], m = (size_t)(src->off[v + 1] - src->off[v]), left = n;
+        dst->off[v] = o;
+        for (size_t e = 0; e < m; e++) tmp[e] = (csr_entry){src->idx[a + e], src->val[a + e]};
+        qsort(tmp, m, sizeof *tmp, csr_idx_cmp);
+        for (size_t e = 0; e < m; e++) ids[e] = tmp[e].idx, kept[e] = 0;
+        /* visit by decreasing magnitude through a sorted copy of the positions */
+        csr_entry *by = malloc((m ? m : 1) * sizeof *by);
+        if (!by) {
+            free(tmp), free(ids), free(kept), free(add);
+            tw_csr_free(dst);
+            return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "truncate: out of memory");
+        }
+        memcpy(by, tmp, m * sizeof *by);
+        qsort(by, m, sizeof *by, csr_mag_cmp);
+        for (size_t q = 0; q < m && left > 0; q++) {
+            size_t p = csr_find(ids, m, by[q].idx);
+            if (kept[p]) continue;
+            size_t f = by[q].idx / n2, b = by[q].idx % n2, na = 0;
+            /* the node of b, then its ancestors up to the φ0 */
+            int l = -1;
+            size_t ty = 0, tx = 0;
+            if (b) {
+                size_t row = b / side, col = b % side, mx = row > col ? row : col;
+                l = 0;
+                while (((size_t)2 << l) <= mx) l++;
+                size_t s = (size_t)1 << l;
+                ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+            }
+            for (;; l--, ty /= 2, tx /= 2) {
+                size_t pos[3];
+                int np = csr_node_positions(l, ty, tx, side, pos);
+                for (int k = 0; k < np; k++) {
+                    size_t at = csr_find(ids, m, (uint32_t)(f * n2 + pos[k]));
+                    if (at < m && !kept[at]) add[na++] = at;
+                }
+                if (l < 0) break;
+            }
+            if (na > left) continue;
+            for (size_t k = 0; k < na; k++) kept[add[k]] = 1;
+            left -= na;
+        }
+        free(by);
+        for (size_t e = 0; e < m; e++)
+            if (kept[e]) dst->idx[o] = tmp[e].idx, dst->val[o++] = tmp[e].val;
+    }
+    dst->off[src->rows] = o;
+    free(tmp), free(ids), free(kept), free(add);
+    return TW_OK;
+}
+
 void tw_csr_free(tw_csr *c)
 {
     if (!c) return;

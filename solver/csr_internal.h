@@ -24,6 +24,19 @@ typedef struct tw_csr {
  * then sorted by index; n = 0 copies all (sorted).  Returns TW_ERR_OUT_OF_MEMORY. */
 tw_result tw_csr_truncate(const tw_csr *src, size_t n, tw_csr *dst, tw_error *err);
 
+/* Copies `src` (basis indices face·4^level + b, PyWavelets layout of level `level`) keeping
+ * per row at most n entries that form a rooted tree: entries are taken by decreasing
+ * |value|, each together with every stored coefficient of its node and of its ancestor
+ * nodes (a node: the three wavelets of one (level, translate); its parent the node of half
+ * the translate one level up, the level-0 node's the face's φ0) not yet kept, when they
+ * all fit in what is left of n; otherwise it is skipped.  For Haar a kept set of whole
+ * nodes closed under ancestors is the projection onto the piecewise constants of an
+ * adaptive partition, so a function with values in [a, b] keeps them in [a, b] (no
+ * ringing); other families get no such guarantee.  Rows sorted by index; n = 0 copies all.
+ * Returns TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_csr_truncate_tree(const tw_csr *src, size_t n, unsigned level, tw_csr *dst,
+                               tw_error *err);
+
 /* Frees the arrays of a tw_csr built by this module; NULL or zeroed is fine. */
 void tw_csr_free(tw_csr *c);
 

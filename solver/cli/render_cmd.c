@@ -47,6 +47,10 @@ static void render_usage(FILE *fp)
         "  --budget-per-face   apply --budget-l per face instead\n"
         "  --budget-v N        keep the N largest V coefficients per vertex (0 = stored)\n"
         "  --budget-rho N      keep the N largest rho coefficients per vertex (0 = stored)\n"
+        "  --budget-tree       --budget-v/--budget-rho keep a rooted tree: each coefficient\n"
+        "                      taken with its node's and its ancestors' (largest first, while\n"
+        "                      they fit); for haar V and rho no ringing (docs/results/\n"
+        "                      positivity.md)\n"
         "  --eps E             tensor path: ignore entries with |C| <= E (default 0: all\n"
         "                      the file holds)\n"
         "  --mem-mb N          tensor path: memory cap of the light contraction (1024)\n"
@@ -69,6 +73,7 @@ typedef struct render_args {
     int path;                 /* TW_PATH_* or 0 = default */
     long budget_l, budget_v, budget_rho;            /* budgets, 0 = all */
     int per_face;             /* --budget-per-face */
+    int budget_tree;          /* --budget-tree: tw_csr_truncate_tree for V and ρ̃ */
     double eps;               /* --eps */
     long mem_mb;              /* --mem-mb */
     long ref_sub;             /* --ref-sub */
@@ -159,6 +164,7 @@ static int render_parse(int argc, char **argv, render_args *a)
             if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_rho)) return -1;
         }
         else if (!strcmp(f, "--budget-per-face")) a->per_face = 1;
+        else if (!strcmp(f, "--budget-tree")) a->budget_tree = 1;
         else if (!strcmp(f, "--eps")) {
             NEED_VAL();
             if (tw_cli_parse_double(prog, f, val, 0, 1e30, &a->eps)) return -1;
@@ -296,8 +302,13 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
     tw_result r = tw_light_load_texels(a->light, &rs->info.domain, a->clamp, &texels, err);
     if (r == TW_OK) r = tw_scene_load_all(rs->scene, TW_SCENE_V, &v0, err);
     if (r == TW_OK) r = tw_scene_load_rho_all(rs->scene, (uint32_t)a->view, &r0, err);
-    if (r == TW_OK) r = tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
-    if (r == TW_OK) r = tw_csr_truncate(&r0, (size_t)a->budget_rho, &rho, err);
+    unsigned lev = rs->info.domain.level;
+    if (r == TW_OK)
+        r = a->budget_tree ? tw_csr_truncate_tree(&v0, (size_t)a->budget_v, lev, &v, err)
+                           : tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
+    if (r == TW_OK)
+        r = a->budget_tree ? tw_csr_truncate_tree(&r0, (size_t)a->budget_rho, lev, &rho, err)
+                           : tw_csr_truncate(&r0, (size_t)a->budget_rho, &rho, err);
     if (r == TW_OK) {
         tw_render_request q = {.path = a->path, .info = &rs->info, .v = &v, .rho = &rho,
                                .tensor = rs->tensor, .texels = texels,
