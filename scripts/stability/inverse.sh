@@ -46,7 +46,7 @@ log() { printf 'inverse.sh: %s\n' "$*" >&2; }
 # row GROUPLESS-FIELDS...: prints one row (group inverse) of the 15 remaining fields
 row() {
   printf 'inverse'
-  for f in "$@"; do printf '\t%s' "$f"; done
+  for _fld in "$@"; do printf '\t%s' "$_fld"; done
   printf '\n'
 }
 now() { date +%s.%N; }

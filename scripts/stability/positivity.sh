@@ -10,10 +10,11 @@
 # db2 and coif2 tensors (twgen tensor, eps 1e-5), errors against the reference path.
 # Rows (16 TAB-separated fields, STABILITY_PROTOCOL.md): error = relative RMS against the
 # reference path over every vertex, min/max = the output range, note = negative outputs.
-# Bounds: haar with --budget-tree has no negative output (a rooted set of whole Haar nodes is
-# the projection onto the piecewise constants of an adaptive partition: V in [0, 1] and
-# rho >= 0 stay so, and so does their product with a light); --clamp-output leaves none;
-# every output finite.  The other rows are measurements.
+# Bounds: haar with --budget-tree and the whole light has no negative output (a rooted set of
+# whole Haar nodes is the projection onto the piecewise constants of an adaptive partition:
+# V in [0, 1] and rho >= 0 stay so, and the product with a light >= 0 is >= 0; a top-n light
+# may itself dip below 0, so rows with a light budget are measured only); --clamp-output
+# leaves none; every output finite.  The other rows are measurements.
 set -eu
 : "${B:?B (build directory) is required}" "${OUT:?OUT (scratch directory) is required}"
 HERE=$(cd "$(dirname "$0")" && pwd)
@@ -25,7 +26,7 @@ L=4
 FAMS=${FAMS:-"haar db2 coif2"}
 row() {
   printf 'positivity'
-  for f in "$@"; do printf '\t%s' "$f"; done
+  for _fld in "$@"; do printf '\t%s' "$_fld"; done
   printf '\n'
 }
 now() { date +%s.%N; }
@@ -69,9 +70,11 @@ study() {
           cl=$($U json "$OUT/o.json" "j.get('clamped_outputs', -1)")
           note="$cl outputs clamped to 0; bound: no negative output left"
           awk -v x="$lo" 'BEGIN { exit !(x >= 0) }' || v=FAIL
-        elif [ "$mode" = tree ] && [ "$f" = haar ]; then
-          note="negative outputs $neg (min $mn); bound: none (a rooted set of whole Haar nodes keeps V in [0, 1] and rho >= 0)"
+        elif [ "$mode" = tree ] && [ "$f" = haar ] && [ "$bl" = 0 ]; then
+          note="negative outputs $neg (min $mn); bound: none (a rooted set of whole Haar nodes keeps V in [0, 1] and rho >= 0, the whole light >= 0)"
           [ "$neg" = 0 ] || v=FAIL
+        elif [ "$mode" = tree ] && [ "$f" = haar ]; then
+          note="negative outputs $neg (min $mn), measured: the light's top-$bl truncation may itself be negative (--budget-tree does not touch it)"
         fi
         row "$name, V $bv rho $br L $bl, $mode" tensor "$f" $L "rel $err" "reference path" - \
           "$lo" "$hi" "$nf" - - "$s" "$v" "$note"
