@@ -212,9 +212,9 @@ static void refine_summary(const refine_args *a, const refine_run *run, double t
         char fr[32] = "";
         if (a->frames) snprintf(fr, sizeof fr, "frame %zu: ", f);
         fprintf(stderr, "twsolve refine: %s%s, %zu coefficients (rank %zu, cond %.3g), "
-                "residual %.4g, tol %.3g (%s), %zu negative texels, %.3f s\n", fr,
+                "residual %.4g, tol %.3g (%s), %zu negative texels (min %.4g), %.3f s\n", fr,
                 refine_method_name(a->method), r->n, r->rank, r->cond, r->residual, r->tol,
-                r->tol_reason, r->negative_texels, run->rep[f].seconds);
+                r->tol_reason, r->negative_texels, r->texel_range[0], run->rep[f].seconds);
         for (size_t h = 0; h < a->n_held; h++)
             fprintf(stderr, "twsolve refine: %sheld-out view %u: relative RMS %.4g\n", fr,
                     a->held[h], run->rep[f].held_rms[h]);
@@ -223,8 +223,8 @@ static void refine_summary(const refine_args *a, const refine_run *run, double t
                     "map\n", fr, run->rep[f].light_err_level, run->in.info.domain.level,
                     run->rep[f].light_err_fine);
     }
-    fprintf(stderr, "twsolve refine: %zu observations, total %.3f s\n", run->in.obs[0].count,
-            total);
+    fprintf(stderr, "twsolve refine: %zu observations (%zu repeats dropped), total %.3f s\n",
+            run->in.obs[0].count, run->in.duplicates, total);
 }
 
 /* Releases everything a run holds; staged files not committed are removed. */
