@@ -9,8 +9,12 @@
  *     contains it (the projection onto an adaptive partition, checked against the data
  *     directly, not against the selection), or 0 on a face nothing of which is kept;
  *   - plain top-n truncation of the same rows does ring below zero at some budget (so the
- *     range check can fail), and n = 0 keeps everything. */
+ *     range check can fail), and n = 0 keeps everything;
+ *   - end to end (build/twgen, build/twsolve): a Haar-baked sphere rendered by the Haar path
+ *     with --budget-v 6 --budget-rho 6 --budget-tree has no negative output (--json
+ *     "budget_tree": true), where the same budgets top-n ring. */
 #include "tests/harness.h"
+#include "tests/obj_sphere.h"
 
 #include "solver/csr_internal.h"
 #include "triwave/dwt.h"
@@ -53,6 +57,51 @@ static int dyadic_mean(const double *tex, int y, int x, double want)
         if (fabs(m / (s * s) - want) < 1e-5) return 1;
     }
     return 0;
+}
+
+/* Returns the number after "KEY": in text, or NAN. */
+static double json_num(const char *text, const char *key)
+{
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\": ", key);
+    const char *p = text ? strstr(text, pat) : NULL;
+    return p ? strtod(p + strlen(pat), NULL) : NAN;
+}
+
+/* twsolve render --budget-tree end to end on a Haar sphere. */
+static void test_render_flag(void)
+{
+    const char *root = getenv("TW_REPO_ROOT"), *bdir = getenv("B");
+    char gen[1024], solve[1024];
+    snprintf(gen, sizeof gen, "%s/%s/twgen", root ? root : ".", bdir ? bdir : "build");
+    snprintf(solve, sizeof solve, "%s/%s/twsolve", root ? root : ".", bdir ? bdir : "build");
+    if (!th_tmp_init("tw_test_positivity")) {
+        CHECK(0, "scratch directory");
+        return;
+    }
+    FILE *fp = fopen(th_tmp("sphere.obj"), "w");
+    if (fp) th_obj_sphere(fp, 12, 24), fclose(fp);
+    int rc = th_run("%s scene %s --domain cube --res 8 --brdf ggx:0.3 --camera 0,1,4:0,0,0 "
+                    "--rays-per-texel 4 --threads 2 -q -o %s", gen, th_tmp("sphere.obj"),
+                    th_tmp("s.tws"));
+    CHECK(rc == 0, "bake the sphere (exit %d)", rc);
+    double neg[2] = {0};
+    for (int tree = 0; rc == 0 && tree < 2; tree++) {
+        int r = th_run("%s render --path haar --scene %s --light %s --budget-v 6 --budget-rho 6 "
+                       "%s --json -q >%s", solve, th_tmp("s.tws"),
+                       th_repo("data/demo/studio_small_03_256.hdr"), tree ? "--budget-tree" : "",
+                       th_tmp("r.json"));
+        char *js = (char *)th_slurp(th_tmp("r.json"), NULL);
+        neg[tree] = json_num(js, "negative_outputs");
+        CHECK(r == 0 && js && strstr(js, tree ? "\"budget_tree\": true" : "\"budget_tree\": false"),
+              "render %s: exit %d, budget_tree in --json", tree ? "--budget-tree" : "top-n", r);
+        free(js);
+    }
+    printf("haar sphere, V 6 / rho 6: %.0f negative outputs top-n, %.0f with --budget-tree\n",
+           neg[0], neg[1]);
+    CHECK(neg[1] == 0, "--budget-tree: no negative output (%.0f)", neg[1]);
+    CHECK(neg[0] > 0, "top-n at the same budget rings (%.0f): the check can fail", neg[0]);
+    th_run("rm -rf %s", th_tmp_dir);
 }
 
 int main(void)
@@ -133,5 +182,6 @@ int main(void)
     tw_csr_free(&src);
     free(tex);
     tw_family_destroy(haar);
+    test_render_flag();
     return th_finish("test_positivity");
 }

@@ -458,8 +458,9 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                    rs->noise_negative);
         else printf("\"noise\": null, ");
         printf("\"noise_sigma\": %.9g, \"negative_outputs\": %zu, \"min_output\": %.9g, "
-               "\"clamped_outputs\": %zu, \"total_seconds\": %.6f}\n", rs->noise_sigma,
-               rs->negative, rs->min_output, rs->clamped, total);
+               "\"clamped_outputs\": %zu, \"budget_tree\": %s, \"total_seconds\": %.6f}\n",
+               rs->noise_sigma, rs->negative, rs->min_output, rs->clamped,
+               a->budget_tree ? "true" : "false", total);
     }
     if (a->quiet) return;
     if (rs->negative)
