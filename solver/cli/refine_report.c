@@ -71,6 +71,11 @@ static void json_frame(const refine_args *a, const refine_frame_report *f)
     tw_cli_json_string(stdout, r->tol_reason, 1);
     printf(", \"negative_texels\": %zu, \"negative_energy\": ", r->negative_texels);
     json_num(r->negative_energy);
+    printf(", \"min_texel\": ");
+    json_num(r->texel_range[0]);
+    printf(", \"max_texel\": ");
+    json_num(r->texel_range[1]);
+    printf(", \"nonfinite_texels\": %zu", r->nonfinite_texels);
     printf(", \"seconds\": %.6f, \"solver_seconds\": %.6f, \"t_columns\": %.6f, "
            "\"t_rank\": %.6f, \"t_solve\": %.6f, \"mem_bytes\": %zu,\n    \"columns_built\": "
            "%llu, \"columns_reused\": %llu, \"column_seconds\": %.6f, \"blocks_read\": %llu, "
@@ -120,8 +125,8 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
     for (size_t i = 0; i < a->n_views; i++) printf("%s%u", i ? ", " : "", a->views[i]);
     printf("], \"held_out_views\": [");
     for (size_t h = 0; h < a->n_held; h++) printf("%s%u", h ? ", " : "", a->held[h]);
-    printf("], \"observations\": %zu, \"masked\": %zu, \"clamped\": %zu, \"noise_sigma\": ",
-           nobs, in->masked, in->clamped);
+    printf("], \"observations\": %zu, \"masked\": %zu, \"clamped\": %zu, \"duplicates\": %zu, "
+           "\"noise_sigma\": ", nobs, in->masked, in->clamped, in->duplicates);
     if (in->sigma < 0) printf("null");
     else json_num(in->sigma);
     printf(", \"input_seconds\": %.6f, \"frames\": %zu, \"shard\": [%u, %u], \"shard_source\": "

@@ -54,6 +54,10 @@ static void render_usage(FILE *fp)
         "  --budget-per-face   apply --budget-l per face instead\n"
         "  --budget-v N        keep the N largest V coefficients per vertex (0 = stored)\n"
         "  --budget-rho N      keep the N largest rho coefficients per vertex (0 = stored)\n"
+        "  --budget-tree       --budget-v/--budget-rho keep a rooted tree: each coefficient\n"
+        "                      taken with its node's and its ancestors' (largest first, while\n"
+        "                      they fit); for haar V and rho no ringing (docs/results/\n"
+        "                      positivity.md)\n"
         "  --eps E             tensor path: ignore entries with |C| <= E (default 0: all\n"
         "                      the file holds)\n"
         "  --mem-mb N          tensor path: memory cap of the light contraction (1024)\n"
@@ -78,6 +82,7 @@ typedef struct render_args {
     int path;                 /* TW_PATH_* or 0 = default */
     long budget_l, budget_v, budget_rho;            /* budgets, 0 = all */
     int per_face;             /* --budget-per-face */
+    int budget_tree;          /* --budget-tree: tw_csr_truncate_tree for V and ρ̃ */
     double eps;               /* --eps */
     long mem_mb;              /* --mem-mb */
     long ref_sub;             /* --ref-sub */
@@ -193,6 +198,7 @@ static int render_parse(int argc, char **argv, render_args *a)
             if (tw_cli_parse_long(prog, f, val, 0, 1L << 30, &a->budget_rho)) return -1;
         }
         else if (!strcmp(f, "--budget-per-face")) a->per_face = 1;
+        else if (!strcmp(f, "--budget-tree")) a->budget_tree = 1;
         else if (!strcmp(f, "--eps")) {
             NEED_VAL();
             if (tw_cli_parse_double(prog, f, val, 0, 1e30, &a->eps)) return -1;
@@ -345,6 +351,18 @@ static tw_result render_open(const render_args *a, render_state *rs, tw_error *e
     return TW_OK;
 }
 
+/* Replaces the rows of *c by their rooted-tree cut to n entries (tw_csr_truncate_tree at the
+ * scene's level; n = 0 keeps all); *c is left as it was on failure. */
+static tw_result render_cut_tree(tw_csr *c, size_t n, const render_state *rs, tw_error *err)
+{
+    tw_csr cut = {0};
+    tw_result r = tw_csr_truncate_tree(c, n, rs->info.domain.level, &cut, err);
+    if (r != TW_OK) return r;
+    tw_csr_free(c);
+    *c = cut;
+    return TW_OK;
+}
+
 /* Runs the wavelet-domain path (tensor or Haar) at the requested budgets into rs->rgb. */
 static tw_result render_wavelet(const render_args *a, unsigned threads, render_state *rs,
                                 tw_error *err)
@@ -353,12 +371,16 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
     tw_csr v = {0}, rho = {0};
     tw_result r = tw_light_load_texels_conv(a->light, &rs->info.domain, a->clamp, a->latlong,
                                             &texels, err);
+    /* --budget-tree cuts a row to a rooted tree, which needs the whole row: load it uncut */
+    size_t bv = a->budget_tree ? 0 : (size_t)a->budget_v;
+    size_t br = a->budget_tree ? 0 : (size_t)a->budget_rho;
     if (r == TW_OK)
-        r = tw_scene_load_rows(rs->scene, TW_SCENE_V, 0, rs->first, rs->end,
-                               (size_t)a->budget_v, &v, err);
+        r = tw_scene_load_rows(rs->scene, TW_SCENE_V, 0, rs->first, rs->end, bv, &v, err);
     if (r == TW_OK)
         r = tw_scene_load_rows(rs->scene, TW_SCENE_RHO, (uint32_t)a->view, rs->first, rs->end,
-                               (size_t)a->budget_rho, &rho, err);
+                               br, &rho, err);
+    if (r == TW_OK && a->budget_tree) r = render_cut_tree(&v, (size_t)a->budget_v, rs, err);
+    if (r == TW_OK && a->budget_tree) r = render_cut_tree(&rho, (size_t)a->budget_rho, rs, err);
     if (r == TW_OK) {
         tw_render_request q = {.path = a->path, .info = &rs->info, .v = &v, .rho = &rho,
                                .tensor = rs->tensor, .texels = texels,
@@ -531,8 +553,9 @@ static void render_report(const render_args *a, unsigned threads, const render_s
                    rs->noise_negative);
         else printf("\"noise\": null, ");
         printf("\"noise_sigma\": %.9g, \"negative_outputs\": %zu, \"min_output\": %.9g, "
-               "\"clamped_outputs\": %zu, \"total_seconds\": %.6f}\n", rs->noise_sigma,
-               rs->negative, rs->min_output, rs->clamped, total);
+               "\"clamped_outputs\": %zu, \"budget_tree\": %s, \"total_seconds\": %.6f}\n",
+               rs->noise_sigma, rs->negative, rs->min_output, rs->clamped,
+               a->budget_tree ? "true" : "false", total);
     }
     if (a->quiet) return;
     if (rs->negative)
