@@ -151,7 +151,7 @@ $(SOL_A): $(SOL_OBJ)
 $(B)/twinfo: $(B)/format/twinfo_main.o $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_FORMAT)
 
-$(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(IO_A) $(CLI_A) $(LIB_A)
+$(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
 $(B)/twsolve: $(B)/solver/twsolve_main.o $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)

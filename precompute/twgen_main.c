@@ -19,6 +19,7 @@ static const twgen_command twgen_commands[] = {
     {"merge", twgen_cmd_merge, "join the shard files of one job into the complete file"},
     {"scene", twgen_cmd_scene, "bake a mesh: visibility and BRDF slices in wavelets"},
     {"compaction", twgen_cmd_compaction, "energy compaction of an image per wavelet family"},
+    {"subset", twgen_cmd_subset, "the part of a tensor one scene touches, with provenance"},
 };
 
 /* Prints the top-level usage to fp. */

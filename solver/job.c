@@ -6,6 +6,7 @@
 
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
+#include "solver/cover_internal.h"
 #include "solver/eval_internal.h"
 #include "solver/haar_internal.h"
 #include "solver/job_internal.h"
@@ -125,7 +126,13 @@ tw_result tw_render_run(const tw_render_request *q, double *rgb, tw_render_stats
         plan.haar_rho = &hrho;
     } else {
         tw_contracted *cp = q->reuse ? q->reuse : &con;
-        if (!cp->m)
+        r = tw_cover_check_rows(q->tensor, q->plan_v ? q->plan_v : q->v, 0, "V rows", q->label,
+                                err);
+        if (r == TW_OK)
+            r = tw_cover_check_rows(q->tensor, q->plan_rho ? q->plan_rho : q->rho, 2, "rho rows",
+                                    q->label, err);
+        if (r == TW_OK) r = tw_cover_check_light(q->tensor, &light, q->label, err);
+        if (r == TW_OK && !cp->m)
             r = tw_contract_light(q->tensor, &light, q->plan_v ? q->plan_v : q->v,
                                   q->plan_rho ? q->plan_rho : q->rho, q->eps, q->cap_bytes, cp,
                                   err);

@@ -36,6 +36,8 @@ typedef struct tw_render_request {
                                      and rows that are subsets of the ones it was built for) */
     const tw_csr *plan_v;         /* optional: rows whose index sets the contraction covers */
     const tw_csr *plan_rho;       /*   (supersets of v, rho; NULL = v, rho) */
+    const char *label;            /* optional: the request for messages ("view 0, --budget-v
+                                     256, ..."), e.g. when a subset tensor does not cover it */
 } tw_render_request;
 
 /* What a render measured. */

@@ -92,6 +92,8 @@ struct tw_tensor {
     tw_tchunk cache[TW_TENSOR_CACHE_CHUNKS]; /* decoded chunks (n = 0: empty slot) */
     uint64_t stamp;           /* LRU clock */
     tw_texpanded *expanded;   /* (2L)^3 expanded 1D blocks (separable), lazily built */
+    const uint8_t *cover[3];  /* subset: per slot the bitmap of covered face indices
+                                 (borrowed metadata), all NULL for a whole tensor */
 };
 
 /* Returns the number of local positions of a slot with this type/level in a dims block. */
@@ -137,6 +139,14 @@ tw_result tw_tensor_chunk_decode(tw_tensor *t, const tw_tblock *blk, uint32_t ch
 /* Looks up a local key in block blk (any chunk); *value = 0 when absent. */
 tw_result tw_tensor_lookup(tw_tensor *t, const tw_tblock *blk, uint64_t local, double *value,
                            tw_error *err);
+
+/* Validates the subset metadata (tensor.subset.*, tensor_subset.c) of t, whose L is read, and
+ * points t->cover at its bitmaps; a file without them is a whole tensor (TW_OK).
+ * TW_ERR_CORRUPT names the key. */
+tw_result tw_tensor_subset_load(tw_tensor *t, tw_error *err);
+
+/* Returns the container writer under w and its L (for tensor_subset.c). */
+tw_container_writer *tw_tensor_writer_container(tw_tensor_writer *w, unsigned *levels);
 
 /* Returns the stored block with this packed key, or NULL. */
 const tw_tblock *tw_tensor_block_by_packed(const tw_tensor *t, uint64_t packed);

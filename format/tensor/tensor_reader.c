@@ -223,6 +223,7 @@ static tw_result tw_tr_load(tw_tensor *t, tw_error *err)
     if ((unsigned)v != t->sym)
         return tw_error_set(err, TW_ERR_CORRUPT, "%s: tensor.symmetry = %lld but the stored "
                             "filters imply %u", p, (long long)v, t->sym);
+    if ((rc = tw_tensor_subset_load(t, err)) != TW_OK) return rc;
     size_t ii;
     tw_container_block_info ib;
     if (tw_container_find(c, TW_TK_INDEX, 0, &ii) != TW_OK)

@@ -144,6 +144,13 @@ tw_result tw_tensor_writer_create(const char *path, const tw_tensor_write_option
     return TW_OK;
 }
 
+/* Returns the container writer and L; see tensor_internal.h. */
+tw_container_writer *tw_tensor_writer_container(tw_tensor_writer *w, unsigned *levels)
+{
+    *levels = w->L;
+    return w->cw;
+}
+
 /* Returns 1 when tuple (la, ta, xa) <= (lb, tb, xb) lexicographically. */
 static int tw_tw_le(unsigned la, unsigned ta, uint64_t xa, unsigned lb, unsigned tb, uint64_t xb)
 {

@@ -261,6 +261,50 @@ TW_API uint64_t tw_tensor_bytes_decompressed(const tw_tensor *t);
 TW_API void tw_tensor_select_blocks(const tw_tensor *t, const tw_tensor_select *sel, int mode,
                                     uint8_t *marks);
 
+/* ---- subsets (twgen subset; docs/FORMAT.md §Subsets) --------------------------------- */
+
+/* Provenance and coverage of a subset: a tensor file holding only the entries (i, j, k) with
+ * i, j and k in three stored sets of face indices (the V rows, the kept light coefficients
+ * and the ρ̃ rows a scene can touch at some budgets), with every other field of its source.
+ * An entry of the source whose indices lie in the sets (under any permutation the symmetry
+ * expands) is in the subset with its value, so any computation whose index sets lie inside
+ * the stored ones reads the same numbers in the same order from either file.  Strings and
+ * bitmaps returned by tw_tensor_subset are borrowed from the handle. */
+typedef struct tw_tensor_subset_info {
+    size_t size;              /* sizeof(tw_tensor_subset_info): ABI growth */
+    const char *source;       /* the source tensor file, as it was named */
+    uint64_t source_hash;     /* tw_hash64 of the source file's bytes */
+    uint64_t source_bytes;    /* the source file's size */
+    const char *scene;        /* the scene file whose sets these are */
+    uint64_t scene_hash;      /* tw_hash64 of the scene file's bytes */
+    uint32_t scene_views;     /* views of the scene; the ρ̃ set is the union over all */
+    uint64_t budget_v;        /* V coefficients kept per vertex (0 = as stored) */
+    uint64_t budget_rho;      /* ρ̃ coefficients kept per vertex and view (0 = as stored) */
+    const char *light;        /* the light whose kept coefficients bound the light set, or
+                                 NULL: every light index is covered */
+    uint64_t light_hash;      /* tw_hash64 of the light file's bytes (0 without a light) */
+    uint64_t budget_l;        /* light coefficients kept (0 = all nonzero ones) */
+    int budget_per_face;      /* 1: budget_l per face, 0: over the whole domain */
+    int clamp_negative;       /* 1: negative light pixels were clamped to 0 */
+    const uint8_t *cover[3];  /* per slot (0 V, 1 light, 2 ρ̃): 4^L bits, face index b
+                                 covered when bit b % 8 of byte b / 8 is set */
+    uint64_t covered[3];      /* tw_tensor_subset: face indices covered per slot */
+} tw_tensor_subset_info;
+
+/* Records s as the provenance and coverage of the file w writes (metadata tensor.subset.*;
+ * call once, before finish).  Checks strings non-NULL (light may be NULL), bitmaps non-NULL
+ * with no bit set at or above 4^L.  TW_ERR_INVALID_ARGUMENT names the field. */
+TW_API tw_result tw_tensor_writer_set_subset(tw_tensor_writer *w, const tw_tensor_subset_info *s,
+                                             tw_error *err);
+
+/* Fills *s (s->size set by the caller) with t's subset provenance; TW_ERR_NOT_FOUND when t is
+ * not a subset (a whole tensor covers every index).  tw_tensor_open has validated the keys. */
+TW_API tw_result tw_tensor_subset(const tw_tensor *t, tw_tensor_subset_info *s);
+
+/* Returns 1 when face index b of slot (0..2) is covered by t: always for a tensor that is not
+ * a subset, else the bit of its stored set; 0 for b >= 4^L or slot > 2. */
+TW_API int tw_tensor_covers(const tw_tensor *t, unsigned slot, uint32_t b);
+
 /* Checks the container (tw_container_verify) and the tensor invariants of every block:
  * indices in range, inside the key's blocks, sorted, unique, canonical; values finite and
  * nonzero; entry counts matching the index. */

@@ -264,8 +264,11 @@ int twsolve_cmd_refine(int argc, char **argv)
     int usage = 0;
     tw_result r = refine_inputs_open(&a, threads, &run.in, &usage, &err);
     if (r == TW_OK) r = refine_plan(&a, &run, &err);
+    char label[96];
+    snprintf(label, sizeof label, "twsolve refine at --budget-v %ld, --budget-rho %ld",
+             a.budget_v, a.budget_rho);
     if (r == TW_OK) {
-        run.desc = (tw_system_desc){.dom = run.in.info.domain, .v = &run.in.v,
+        run.desc = (tw_system_desc){.dom = run.in.info.domain, .v = &run.in.v, .label = label,
                                     .rho = run.in.rho_ptr, .views = run.in.view_count,
                                     .obs = &run.in.obs[0], .tensor = run.in.tensor,
                                     .eps = a.eps, .cap_bytes = (size_t)a.mem_mb << 20,

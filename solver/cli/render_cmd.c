@@ -298,8 +298,13 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
     if (r == TW_OK) r = tw_scene_load_rho_all(rs->scene, (uint32_t)a->view, &r0, err);
     if (r == TW_OK) r = tw_csr_truncate(&v0, (size_t)a->budget_v, &v, err);
     if (r == TW_OK) r = tw_csr_truncate(&r0, (size_t)a->budget_rho, &rho, err);
+    char label[160];
+    snprintf(label, sizeof label, "view %ld, --budget-v %ld, --budget-rho %ld, --budget-l %ld%s",
+             a->view, a->budget_v, a->budget_rho, a->budget_l,
+             a->per_face ? " --budget-per-face" : "");
     if (r == TW_OK) {
         tw_render_request q = {.path = a->path, .info = &rs->info, .v = &v, .rho = &rho,
+                               .label = label,
                                .tensor = rs->tensor, .texels = texels,
                                .budget_l = (size_t)a->budget_l,
                                .budget_per_face = a->per_face, .eps = a->eps,

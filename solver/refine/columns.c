@@ -41,12 +41,14 @@
  * Determinism: each observation is computed by one thread in a fixed order, so the columns
  * do not depend on the thread count. */
 #include <omp.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/contract_internal.h"
+#include "solver/cover_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/tensor.h"
 
@@ -136,6 +138,13 @@ tw_result tw_colsrc_create(const tw_system_desc *d, tw_colsrc **out, tw_error *e
                          tw_tensor_levels(d->tensor), cs->L);
         goto fail;
     }
+    r = tw_cover_check_rows(d->tensor, d->v, 0, "V rows", d->label, err);
+    for (unsigned w = 0; r == TW_OK && w < d->views; w++) {
+        char what[48];
+        snprintf(what, sizeof what, "rho rows of view %u", w);
+        r = tw_cover_check_rows(d->tensor, d->rho[w], 2, what, d->label, err);
+    }
+    if (r != TW_OK) goto fail;
     cs->row_of = malloc(cs->n2 * sizeof *cs->row_of);
     cs->col_of = malloc(cs->n2 * sizeof *cs->col_of);
     cs->uv = calloc(cs->n2, 1);
@@ -880,6 +889,10 @@ tw_result tw_colsrc_columns(tw_colsrc *cs, const uint32_t *j, size_t n, double *
             return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
                                 "columns: light index %u >= %zu (faces·N²)", j[p], limit);
     if (n == 0) return TW_OK;
+    if (cs->d.tensor) {
+        tw_result rc = tw_cover_check_indices(cs->d.tensor, j, n, cs->d.label, err);
+        if (rc != TW_OK) return rc;
+    }
     tw_result r = cs->d.tensor ? tensor_columns_cached(cs, j, n, cols, err)
                                : haar_columns(cs, j, n, cols, err);
     if (r == TW_OK) {

@@ -48,6 +48,8 @@ typedef struct tw_system_desc {
     double eps;                    /* ignore tensor entries with |C| <= eps (0: all) */
     size_t cap_bytes;              /* memory cap of the column builder's working set */
     unsigned threads;              /* OpenMP threads */
+    const char *label;             /* optional: the request for messages ("--budget-v 256
+                                      ..."), e.g. when a subset tensor does not cover it */
 } tw_system_desc;
 
 /* Builds columns M_:j on demand; borrows everything in the description, which must outlive
