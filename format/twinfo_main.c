@@ -288,6 +288,54 @@ static void twinfo_light(tw_container *c)
            level, fam, method, rank, tol, reason, residual);
 }
 
+/* Prints the provenance and coverage of a subset tensor (twgen subset): a text line, or the
+ * JSON member "subset" (null for a whole tensor). */
+static void twinfo_subset(const tw_tensor *t, int json)
+{
+    tw_tensor_subset_info s = {.size = sizeof s};
+    int is = tw_tensor_subset(t, &s) == TW_OK;
+    unsigned long long n2 = 1ull << (2 * tw_tensor_levels(t));
+    if (json) {
+        printf(",\n    \"subset\": ");
+        if (!is) {
+            printf("null");
+            return;
+        }
+        printf("{\"source\": ");
+        tw_cli_json_string(stdout, s.source, 1);
+        printf(", \"source_hash\": \"%016" PRIx64 "\", \"source_bytes\": %" PRIu64 ", \"scene\": ",
+               s.source_hash, s.source_bytes);
+        tw_cli_json_string(stdout, s.scene, 1);
+        printf(", \"scene_hash\": \"%016" PRIx64 "\", \"scene_views\": %u, \"budget_v\": %" PRIu64
+               ", \"budget_rho\": %" PRIu64 ", \"light\": ", s.scene_hash, s.scene_views,
+               s.budget_v, s.budget_rho);
+        if (s.light) {
+            tw_cli_json_string(stdout, s.light, 1);
+            printf(", \"light_hash\": \"%016" PRIx64 "\"", s.light_hash);
+        } else {
+            printf("null, \"light_hash\": null");
+        }
+        printf(", \"budget_l\": %" PRIu64 ", \"budget_per_face\": %d, \"clamp_negative\": %d, "
+               "\"covered\": [%" PRIu64 ", %" PRIu64 ", %" PRIu64 "], \"face_indices\": %llu}",
+               s.budget_l, s.budget_per_face, s.clamp_negative, s.covered[0], s.covered[1],
+               s.covered[2], n2);
+        return;
+    }
+    if (!is) return;
+    printf("subset:    of %s (xxh64 %016" PRIx64 ", %" PRIu64 " bytes) for scene %s (xxh64 %016"
+           PRIx64 ", %u view%s) at --budget-v %" PRIu64 " --budget-rho %" PRIu64 ", ", s.source,
+           s.source_hash, s.source_bytes, s.scene, s.scene_hash, s.scene_views,
+           s.scene_views == 1 ? "" : "s", s.budget_v, s.budget_rho);
+    if (s.light)
+        printf("light %s (xxh64 %016" PRIx64 ") at --budget-l %" PRIu64 "%s%s", s.light,
+               s.light_hash, s.budget_l, s.budget_per_face ? " --budget-per-face" : "",
+               s.clamp_negative ? " --clamp-negative" : "");
+    else
+        printf("every light index");
+    printf("\n           covers %" PRIu64 " V, %" PRIu64 " light and %" PRIu64 " rho face "
+           "indices of %llu\n", s.covered[0], s.covered[1], s.covered[2], n2);
+}
+
 /* Prints the key of a tensor block as "levels l0 l1 l2 types t0 t1 t2". */
 static void twinfo_key(const tw_tensor_block_key *k, char *buf, size_t n)
 {
@@ -337,6 +385,7 @@ static void twinfo_text(tw_container *c, tw_tensor *t, const twinfo_opts *o)
                " (energy %.6g, max |C| %.6g), %u blocks skipped by the decay bound\n",
                p.kept, p.kept_energy, p.max_kept, p.dropped, p.dropped_energy, p.max_dropped,
                p.skipped);
+        twinfo_subset(t, 0);
         uint64_t stored = 0, decoded = 0;
         for (size_t b = 0; b < tw_tensor_block_count(t); b++) {
             tw_tensor_block_info bi;
@@ -418,7 +467,9 @@ static void twinfo_json(tw_container *c, tw_tensor *t, const twinfo_opts *o)
                "\"eps\": ", tw_tensor_get_form(t) == TW_TENSOR_SEPARABLE ? "separable" : "materialized",
                tw_tensor_get_precision(t) == TW_PRECISION_F32 ? "f32" : "f64", tw_tensor_levels(t));
         twinfo_num(tw_tensor_eps(t));
-        printf(", \"symmetry\": %u, \"shard\": [%u, %u],\n    \"families\": [", tw_tensor_symmetry(t), si, sc);
+        printf(", \"symmetry\": %u, \"shard\": [%u, %u]", tw_tensor_symmetry(t), si, sc);
+        twinfo_subset(t, 1);
+        printf(",\n    \"families\": [");
         for (unsigned s = 0; s < 3; s++) {
             const char *n = tw_family_name(tw_tensor_family(t, s));
             printf("%s", s ? ", " : "");
