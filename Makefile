@@ -67,7 +67,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-exports check-portable check-examples check-run demo bench bench-results bench-refine asan fuzz install uninstall clean
+.PHONY: all deps check check-exports check-portable check-examples check-run demo bench bench-results bench-refine bench-subset asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -231,6 +231,10 @@ bench-refine: all
 # ratios (scripts/bench_repeat.sh; SETS= picks some, e.g. SETS=forward-l6)
 bench-results: all $(BENCH_BIN)
 	@B=$(B) ROUNDS=$${ROUNDS:-5} sh scripts/bench_repeat.sh $(SETS)
+
+# twgen subset against the full tensor (docs/RESULTS.md "Subsets"; needs ../shared/data)
+bench-subset: all
+	@B=$(B) ROUNDS=$${ROUNDS:-5} sh scripts/bench_subset.sh
 
 asan:
 	$(MAKE) B=build-asan CFLAGS="-O1 -g -fno-omit-frame-pointer" \
