@@ -402,6 +402,43 @@ static void test_refusals(void)
     CHECK(run(cmd) == 0, "--help lists --budget-per-face");
 }
 
+/* The library API: a whole tensor is no subset and covers everything; the writer refuses a
+ * bitmap with bits at or above 4^L or missing, and a NULL scene name. */
+static void test_api(void)
+{
+    tw_tensor *t = NULL;
+    tw_error err;
+    CHECK(tw_tensor_open(at("db2-mat.twt"), NULL, &t, &err) == TW_OK, "open: %s", err.message);
+    if (!t) return;
+    tw_tensor_subset_info s = {.size = sizeof s};
+    CHECK(tw_tensor_subset(t, &s) == TW_ERR_NOT_FOUND, "a whole tensor is not a subset");
+    CHECK(tw_tensor_covers(t, 0, 63) && tw_tensor_covers(t, 2, 0) && !tw_tensor_covers(t, 1, 64) &&
+          !tw_tensor_covers(t, 3, 0), "a whole tensor covers every face index < 4^L of slots 0..2");
+    tw_tensor_write_options o = {.size = sizeof o, .family = {tw_tensor_family(t, 0),
+                                 tw_tensor_family(t, 1), tw_tensor_family(t, 2)}, .levels = 1,
+                                 .form = TW_TENSOR_MATERIALIZED, .precision = TW_PRECISION_F64,
+                                 .shard_count = 1};
+    tw_tensor_writer *w = NULL;
+    CHECK(tw_tensor_writer_create(at("api.twt"), &o, &w, &err) == TW_OK, "writer: %s", err.message);
+    /* L = 1: 4 face indices, a 1-byte bitmap whose bits 4..7 must be clear */
+    uint8_t ok[1] = {0x0f}, stray[1] = {0x1f};
+    tw_tensor_subset_info bad = {.size = sizeof bad, .source = "a", .scene = "b",
+                                 .cover = {ok, stray, ok}};
+    if (w) {
+        CHECK(tw_tensor_writer_set_subset(w, &bad, &err) == TW_ERR_INVALID_ARGUMENT &&
+              strstr(err.message, "cover_light"), "stray bit refused: %s", err.message);
+        bad.cover[1] = NULL;
+        CHECK(tw_tensor_writer_set_subset(w, &bad, &err) == TW_ERR_INVALID_ARGUMENT,
+              "NULL bitmap refused");
+        bad.cover[1] = ok, bad.scene = NULL;
+        CHECK(tw_tensor_writer_set_subset(w, &bad, &err) == TW_ERR_INVALID_ARGUMENT,
+              "NULL scene refused");
+    }
+    tw_tensor_writer_destroy(w);
+    CHECK(access(at("api.twt"), F_OK) != 0, "an unfinished writer leaves no file");
+    tw_tensor_release(t);
+}
+
 int main(void)
 {
     const char *root = getenv("TW_REPO_ROOT"), *b = getenv("B");
@@ -418,6 +455,7 @@ int main(void)
     test_config("haar,db2,db2", "haar", "db2", 1);
     test_config("db2", "db2", "db2", 1);
     test_refusals();
+    test_api();
     char cmd[600];
     snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
     if (!th_fail_count) CHECK(system(cmd) == 0, "cleanup");
