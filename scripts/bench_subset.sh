@@ -16,8 +16,7 @@ OUT=${OUT:-$B/bench-subset}
 ROUNDS=${ROUNDS:-5}
 DATA=${TW_SHARED_DATA:-../shared/data}
 CONFIGS=${CONFIGS:-"sep:uffizi:256:128:0 sep:uffizi:256:128:256:light sep:grace:256:1024:0
-  mat:uffizi:256:128:0 mat:uffizi:256:128:256:light mat:grace:256:1024:0
-  mat:grace:256:1024:4096:light"}
+  mat:uffizi:256:128:0 mat:uffizi:256:128:256:light mat:grace:256:1024:4096:light"}
 BUNNY=$DATA/meshes/stanford/bunny_probulator_2503v.obj
 [ -f "$BUNNY" ] || { echo "bench_subset.sh: $BUNNY not found (set TW_SHARED_DATA)" >&2; exit 1; }
 export OPENBLAS_NUM_THREADS=1

@@ -208,6 +208,10 @@ static void subset_report(const subset_args *a, const subset_state *st, const tw
     fprintf(stderr, "%s: covers %zu V, %zu light and %zu rho face indices of %zu (%u view%s)\n",
             a->out, st->cover.count[0], st->cover.count[1], st->cover.count[2], st->cover.n2,
             st->prov.scene_views, st->prov.scene_views == 1 ? "" : "s");
+    if (out_bytes >= src)
+        fprintf(stderr, "%s: note: the subset is not smaller than its source: the source's "
+                "value streams compress by repeats across translates, which the scene's index "
+                "sets break; ship the source instead\n", a->out);
 }
 
 int twgen_cmd_subset(int argc, char **argv)
