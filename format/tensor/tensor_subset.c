@@ -89,28 +89,31 @@ tw_result tw_tensor_writer_set_subset(tw_tensor_writer *w, const tw_tensor_subse
     size_t n2 = (size_t)1 << (2 * L), bytes = tw_subset_bitmap_bytes(L);
     for (int k = 0; k < 3; k++)
         if (!s->cover[k] || tw_subset_stray_bits(s->cover[k], bytes, n2))
-            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "subset: %s is %s", tw_subset_cover_key[k],
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "subset: %s is %s",
+                                tw_subset_cover_key[k],
                                 s->cover[k] ? "set at or above 4^L" : "NULL");
+    const struct {
+        const char *key;
+        int64_t value;
+    } ints[] = {
+        {TW_SUBSET_PREFIX "source_bytes", (int64_t)s->source_bytes},
+        {TW_SUBSET_PREFIX "scene_views", s->scene_views},
+        {TW_SUBSET_PREFIX "budget_v", (int64_t)s->budget_v},
+        {TW_SUBSET_PREFIX "budget_rho", (int64_t)s->budget_rho},
+        {TW_SUBSET_PREFIX "budget_l", (int64_t)s->budget_l},
+        {TW_SUBSET_PREFIX "budget_per_face", s->budget_per_face != 0},
+        {TW_SUBSET_PREFIX "clamp_negative", s->clamp_negative != 0},
+    };
     tw_result rc = tw_container_writer_set_string(cw, TW_SUBSET_PREFIX "source", s->source, err);
     if (rc == TW_OK) rc = tw_subset_put_hash(cw, TW_SUBSET_PREFIX "source_hash", s->source_hash, err);
-    if (rc == TW_OK)
-        rc = tw_container_writer_set_i64(cw, TW_SUBSET_PREFIX "source_bytes", (int64_t)s->source_bytes, err);
     if (rc == TW_OK) rc = tw_container_writer_set_string(cw, TW_SUBSET_PREFIX "scene", s->scene, err);
     if (rc == TW_OK) rc = tw_subset_put_hash(cw, TW_SUBSET_PREFIX "scene_hash", s->scene_hash, err);
-    if (rc == TW_OK)
-        rc = tw_container_writer_set_i64(cw, TW_SUBSET_PREFIX "scene_views", s->scene_views, err);
-    if (rc == TW_OK)
-        rc = tw_container_writer_set_i64(cw, TW_SUBSET_PREFIX "budget_v", (int64_t)s->budget_v, err);
-    if (rc == TW_OK)
-        rc = tw_container_writer_set_i64(cw, TW_SUBSET_PREFIX "budget_rho", (int64_t)s->budget_rho, err);
-    if (rc == TW_OK)
-        rc = tw_container_writer_set_i64(cw, TW_SUBSET_PREFIX "budget_l", (int64_t)s->budget_l, err);
-    if (rc == TW_OK)
-        rc = tw_container_writer_set_i64(cw, TW_SUBSET_PREFIX "budget_per_face", s->budget_per_face != 0, err);
-    if (rc == TW_OK)
-        rc = tw_container_writer_set_i64(cw, TW_SUBSET_PREFIX "clamp_negative", s->clamp_negative != 0, err);
-    if (rc == TW_OK && s->light) rc = tw_container_writer_set_string(cw, TW_SUBSET_PREFIX "light", s->light, err);
-    if (rc == TW_OK && s->light) rc = tw_subset_put_hash(cw, TW_SUBSET_PREFIX "light_hash", s->light_hash, err);
+    for (size_t k = 0; k < sizeof ints / sizeof ints[0] && rc == TW_OK; k++)
+        rc = tw_container_writer_set_i64(cw, ints[k].key, ints[k].value, err);
+    if (rc == TW_OK && s->light)
+        rc = tw_container_writer_set_string(cw, TW_SUBSET_PREFIX "light", s->light, err);
+    if (rc == TW_OK && s->light)
+        rc = tw_subset_put_hash(cw, TW_SUBSET_PREFIX "light_hash", s->light_hash, err);
     for (int k = 0; k < 3 && rc == TW_OK; k++)
         rc = tw_container_writer_set_bytes(cw, tw_subset_cover_key[k], s->cover[k], bytes, err);
     return rc;
@@ -125,7 +128,9 @@ static int tw_subset_parse_hash(const char *s, uint64_t *h)
     uint64_t v = 0;
     for (int i = 0; i < 16; i++) {
         char c = s[i];
-        unsigned d = c >= '0' && c <= '9' ? (unsigned)(c - '0') : c >= 'a' && c <= 'f' ? (unsigned)(c - 'a' + 10) : 16;
+        unsigned d = c >= '0' && c <= '9'   ? (unsigned)(c - '0')
+                   : c >= 'a' && c <= 'f' ? (unsigned)(c - 'a' + 10)
+                                          : 16;
         if (d > 15) return -1;
         v = v << 4 | d;
     }
@@ -191,7 +196,8 @@ static tw_result tw_subset_read(const tw_tensor *t, tw_tensor_subset_info *s, tw
     tw_container_meta_string(c, TW_SUBSET_PREFIX "source_hash", &hs, NULL);
     tw_container_meta_string(c, TW_SUBSET_PREFIX "scene", &s->scene, NULL);
     tw_container_meta_string(c, TW_SUBSET_PREFIX "scene_hash", &hsc, NULL);
-    if (tw_container_meta_string(c, TW_SUBSET_PREFIX "light", &s->light, NULL) != TW_OK) s->light = NULL;
+    if (tw_container_meta_string(c, TW_SUBSET_PREFIX "light", &s->light, NULL) != TW_OK)
+        s->light = NULL;
     tw_container_meta_string(c, TW_SUBSET_PREFIX "light_hash", &hl, NULL);
     if (tw_subset_parse_hash(hs, &s->source_hash) || tw_subset_parse_hash(hsc, &s->scene_hash) ||
         (hl && tw_subset_parse_hash(hl, &s->light_hash)))

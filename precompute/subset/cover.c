@@ -1,13 +1,13 @@
 /* cover.c — the face-index sets a scene can touch at some budgets, computed by the solver's
  * own loaders, truncation and light budget so that they mean exactly what twsolve renders
  * with; and the file hash that names a subset's inputs. */
+#include <errno.h>
 #include <fcntl.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
-#include <errno.h>
 
 #include "format/common/error_internal.h"
 #include "precompute/subset/subset_internal.h"

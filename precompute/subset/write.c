@@ -12,6 +12,7 @@
  * kept.  The expanded lists keep their magnitude order (ties by position, which removal
  * preserves), so the products come in the same relative order; a product whose factors
  * were dropped was never accumulated.  ε and every other field are the source's. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -141,7 +142,7 @@ static tw_result filter_block(tw_tensor *src, size_t b, const tw_subset_cover *c
         memcpy(idx + 3 * n, d.idx + 3 * e, 3 * sizeof *idx);
         val[n] = d.value[e];
         ps.kept_energy += val[n] * val[n];
-        if (val[n] > ps.max_kept || -val[n] > ps.max_kept) ps.max_kept = val[n] < 0 ? -val[n] : val[n];
+        if (fabs(val[n]) > ps.max_kept) ps.max_kept = fabs(val[n]);
         n++;
     }
     ps.kept = n;
