@@ -42,7 +42,9 @@ static void twinfo_usage(FILE *fp)
     fprintf(fp,
             "usage: twinfo [OPTIONS] FILE\n\n"
             "Inspect a triwave container (tensor or scene file).\n\n"
-            "  (no mode)        header, metadata, prune report, block table with sizes/ratios\n"
+            "  (no mode)        header, metadata, prune report, block table with sizes/ratios;\n"
+            "                   for a subset (twgen subset) its source, scene, budgets and\n"
+            "                   covered index sets\n"
             "  --json           print the summary as one JSON object\n"
             "  --verify         check every checksum and invariant; exit 0 if sound, 1 if not\n"
             "  --dump           print tensor entries as 'i j k value' (face indices\n"
