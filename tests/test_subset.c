@@ -453,6 +453,7 @@ int main(void)
     write_light(at("light.pfm"));
     test_config("haar,db2,db2", "haar", "db2", 0);
     test_config("haar,db2,db2", "haar", "db2", 1);
+    test_config("db2", "db2", "db2", 0);
     test_config("db2", "db2", "db2", 1);
     test_refusals();
     test_api();
