@@ -402,6 +402,87 @@ static void test_refusals(void)
     CHECK(run(cmd) == 0, "--help lists --budget-per-face");
 }
 
+/* Copies container src to dst with metadata key `key` replaced by `bytes` (n bytes; NULL:
+ * dropped) and, when extra is not NULL, an i64 key `extra` added; blocks are copied decoded.
+ * Returns 0 on success. */
+static int rewrite_meta(const char *src, const char *dst, const char *key, const void *bytes,
+                        size_t n, const char *extra)
+{
+    tw_container *c = NULL;
+    tw_container_writer *w = NULL;
+    tw_error err;
+    if (tw_container_open(src, NULL, &c, &err) != TW_OK) return -1;
+    tw_container_write_options o = {.size = sizeof o, .file_kind = tw_container_file_kind(c)};
+    int bad = tw_container_writer_create(dst, &o, &w, &err) != TW_OK;
+    for (size_t b = 0; !bad && b < tw_container_block_count(c); b++) {
+        tw_container_block_info bi;
+        tw_container_block_info_at(c, b, &bi);
+        void *buf = malloc(bi.decoded_size ? bi.decoded_size : 1);
+        bad = !buf || tw_container_block_read(c, b, buf, bi.decoded_size, &err) != TW_OK ||
+              tw_container_writer_add_block(w, bi.kind, bi.key, bi.elem, bi.count, buf,
+                                            TW_HINT_NONE, &err) != TW_OK;
+        free(buf);
+    }
+    for (size_t i = 0; !bad && i < tw_container_meta_count(c); i++) {
+        tw_meta_entry m;
+        tw_container_meta_at(c, i, &m);
+        tw_result r = TW_OK;
+        if (!strcmp(m.key, key)) {
+            if (bytes) r = tw_container_writer_set_bytes(w, m.key, bytes, n, &err);
+        } else if (m.type == TW_META_STRING) {
+            r = tw_container_writer_set_string(w, m.key, m.value, &err);
+        } else if (m.type == TW_META_I64) {
+            r = tw_container_writer_set_i64(w, m.key, *(const int64_t *)m.value, &err);
+        } else if (m.type == TW_META_F64) {
+            r = tw_container_writer_set_f64(w, m.key, *(const double *)m.value, &err);
+        } else if (m.type == TW_META_F64_ARRAY) {
+            r = tw_container_writer_set_f64_array(w, m.key, m.value, m.n, &err);
+        } else {
+            r = tw_container_writer_set_bytes(w, m.key, m.value, m.n, &err);
+        }
+        bad = r != TW_OK;
+    }
+    if (!bad && extra) bad = tw_container_writer_set_i64(w, extra, 1, &err) != TW_OK;
+    if (!bad) bad = tw_container_writer_finish(w, &err) != TW_OK;
+    tw_container_writer_destroy(w);
+    tw_container_release(c);
+    return bad ? -1 : 0;
+}
+
+/* A subset whose tensor.subset.* keys are broken is refused at open, naming the key; the
+ * untouched copy opens (so the rewrite itself is sound). */
+static void test_corrupt_keys(void)
+{
+    const char *sub = at("haar,db2,db2-mat-sub.twt"), *bad = at("corrupt.twt");
+    uint8_t short_map[7] = {0};
+    struct {
+        const char *key;
+        const void *bytes;
+        size_t n;
+        const char *extra, *want;
+    } cases[] = {
+        {"none", NULL, 0, NULL, NULL},
+        {"tensor.subset.cover_v", short_map, sizeof short_map, NULL, "cover_v' has 7 bytes"},
+        {"tensor.subset.scene_hash", NULL, 0, NULL, "scene_hash' is missing"},
+        {"none", NULL, 0, "tensor.subset.frob", "unknown subset metadata key"},
+        {"tensor.subset.source_hash", "xyz", 3, NULL, "source_hash' has type 5"},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        unlink(bad);
+        CHECK(rewrite_meta(sub, bad, cases[k].key, cases[k].bytes, cases[k].n, cases[k].extra) == 0,
+              "rewrite %s", cases[k].key);
+        tw_tensor *t = NULL;
+        tw_error err = {0};
+        tw_result r = tw_tensor_open(bad, NULL, &t, &err);
+        if (!cases[k].want)
+            CHECK(r == TW_OK, "the copy opens: %s", err.message);
+        else
+            CHECK(r == TW_ERR_CORRUPT && strstr(err.message, cases[k].want),
+                  "%s: refused (%d): %s", cases[k].key, (int)r, err.message);
+        tw_tensor_release(t);
+    }
+}
+
 /* The library API: a whole tensor is no subset and covers everything; the writer refuses a
  * bitmap with bits at or above 4^L or missing, and a NULL scene name. */
 static void test_api(void)
@@ -457,6 +538,7 @@ int main(void)
     test_config("db2", "db2", "db2", 1);
     test_refusals();
     test_api();
+    test_corrupt_keys();
     char cmd[600];
     snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
     if (!th_fail_count) CHECK(system(cmd) == 0, "cleanup");
