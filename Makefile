@@ -69,7 +69,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-exports check-portable check-examples check-run demo bench bench-results bench-refine asan fuzz install uninstall clean
+.PHONY: all deps check check-exports check-portable check-examples check-run demo bench bench-results bench-refine bench-subset asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -153,7 +153,7 @@ $(SOL_A): $(SOL_OBJ)
 $(B)/twinfo: $(B)/format/twinfo_main.o $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_FORMAT)
 
-$(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(IO_A) $(CLI_A) $(LIB_A)
+$(B)/twgen: $(B)/precompute/twgen_main.o $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 	$(CC) -o $@ $^ $(ALL_LDFLAGS) $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
 $(B)/twsolve: $(B)/solver/twsolve_main.o $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
@@ -235,6 +235,10 @@ bench-refine: all
 # ratios (scripts/bench_repeat.sh; SETS= picks some, e.g. SETS=forward-l6)
 bench-results: all $(BENCH_BIN)
 	@B=$(B) ROUNDS=$${ROUNDS:-5} sh scripts/bench_repeat.sh $(SETS)
+
+# twgen subset against the full tensor (docs/RESULTS.md "Subsets"; needs ../shared/data)
+bench-subset: all
+	@B=$(B) ROUNDS=$${ROUNDS:-5} sh scripts/bench_subset.sh
 
 asan:
 	$(MAKE) B=build-asan CFLAGS="-O1 -g -fno-omit-frame-pointer" \

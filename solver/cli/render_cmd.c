@@ -381,8 +381,13 @@ static tw_result render_wavelet(const render_args *a, unsigned threads, render_s
                                br, &rho, err);
     if (r == TW_OK && a->budget_tree) r = render_cut_tree(&v, (size_t)a->budget_v, rs, err);
     if (r == TW_OK && a->budget_tree) r = render_cut_tree(&rho, (size_t)a->budget_rho, rs, err);
+    char label[160];
+    snprintf(label, sizeof label, "view %ld, --budget-v %ld, --budget-rho %ld, --budget-l %ld%s",
+             a->view, a->budget_v, a->budget_rho, a->budget_l,
+             a->per_face ? " --budget-per-face" : "");
     if (r == TW_OK) {
         tw_render_request q = {.path = a->path, .info = &rs->info, .v = &v, .rho = &rho,
+                               .label = label,
                                .tensor = rs->tensor, .texels = texels,
                                .budget_l = (size_t)a->budget_l,
                                .budget_per_face = a->per_face, .eps = a->eps,
