@@ -30,7 +30,9 @@ static void tc_usage(FILE *fp)
           "                    (haar,coif2,coif2); a family is a built-in name or a filter file\n"
           "  --family LIST     with --outdir: comma list of families, ranges (coif1:coif5), and\n"
           "                    mixed triples written F1+F2+F3; one file per configuration\n"
-          "  --levels L|A:B    face levels, 1..7\n"
+          "  --levels L|A:B    face levels, 1..10 (above 7 the 1D factors are computed\n"
+          "                    sparsely; a job needing more than 2^27 1D factor entries\n"
+          "                    or, materialized, more than 2^32 2D entries is refused)\n"
           "  --eps E           prune threshold on |C| (default 0: keep every nonzero)\n"
           "  --materialize     store 2D blocks (default: separable 1D factor blocks)\n"
           "  --precision P     f64 (default) or f32\n"
@@ -68,7 +70,7 @@ typedef struct tc_args {
     int json, quiet, verbose; /* flags */
 } tc_args;
 
-/* Parses "A" or "A:B" into [lo, hi] within 1..TW_FACTOR_MAX_LEVEL; 0 or -1 (message printed). */
+/* Parses "A" or "A:B" into [lo, hi] within 1..TW_GEN_MAX_LEVEL; 0 or -1 (message printed). */
 static int tc_parse_levels(const char *s, unsigned *lo, unsigned *hi)
 {
     char buf[64];
@@ -76,9 +78,9 @@ static int tc_parse_levels(const char *s, unsigned *lo, unsigned *hi)
     snprintf(buf, sizeof buf, "%s", s);
     char *colon = strchr(buf, ':');
     if (colon) *colon = 0;
-    if (tw_cli_parse_long("twgen tensor", "--levels", buf, 1, TW_FACTOR_MAX_LEVEL, &a)) return -1;
+    if (tw_cli_parse_long("twgen tensor", "--levels", buf, 1, TW_GEN_MAX_LEVEL, &a)) return -1;
     b = a;
-    if (colon && tw_cli_parse_long("twgen tensor", "--levels", colon + 1, 1, TW_FACTOR_MAX_LEVEL, &b))
+    if (colon && tw_cli_parse_long("twgen tensor", "--levels", colon + 1, 1, TW_GEN_MAX_LEVEL, &b))
         return -1;
     if (b < a) {
         fprintf(stderr, "twgen tensor: --levels: range '%s' is decreasing\n", s);

@@ -76,6 +76,41 @@ static void frame_sparse(const tw_mask *m, unsigned L, const double *x, size_t s
     }
 }
 
+/* Frames a vector with nonzeros in a cyclic range, recording the output ranges; see header. */
+void tw_factor_frame_window(const tw_mask *m, unsigned L, const double *x, size_t start,
+                            size_t len, double *out, tw_frame_range *rng)
+{
+    size_t N = m->n;
+    const double *a = x;
+    long s0 = (long)start;
+    size_t ln = len;
+    for (unsigned j = L; j >= 1; j--) {
+        size_t nn = (size_t)1 << j, half = nn / 2;
+        double *lo = out + tw_factor_index(j - 1, 0, 0);
+        double *hi = out + tw_factor_index(j - 1, 1, 0);
+        long first, cnt;
+        if (ln >= nn) {
+            first = 0, cnt = (long)half;
+        } else {
+            long a0 = s0 - (long)(N / 2), a1 = s0 + (long)ln + (long)(N / 2) - 2;
+            first = (a0 >= 0) ? a0 / 2 : -((-a0 + 1) / 2);
+            long last = (a1 >= 0) ? a1 / 2 : -((-a1 + 1) / 2);
+            cnt = last - first + 1;
+            if (cnt >= (long)half) first = 0, cnt = (long)half;
+        }
+        for (long q = 0; q < cnt; q++) {
+            long o = (first + q) % (long)half;
+            if (o < 0) o += (long)half;
+            frame_one(m->h, N, a, nn, (size_t)o, lo, hi);
+        }
+        s0 = ((first % (long)half) + (long)half) % (long)half;
+        ln = (size_t)cnt;
+        rng[j - 1].first = (size_t)s0;
+        rng[j - 1].count = ln;
+        a = lo;
+    }
+}
+
 /* Multi-level analysis into the frame layout; see header. */
 void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out, double *work)
 {
@@ -152,15 +187,11 @@ tw_result tw_factor1d_compute(const tw_mask m[3], unsigned L, unsigned threads,
     return r;
 }
 
-/* Computes the tensor at the given offsets; see header. */
-tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned threads, long k2,
-                                     long k3, tw_factor1d *out, tw_error *err)
+/* Builds the wrap-around table; see header. */
+tw_result tw_factor_q2(const tw_mask m[3], unsigned L, long k2, long k3, double **q2_out,
+                       double *residual, double tau[2], tw_error *err)
 {
-    if (!out || !m) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "factor tensor: NULL argument");
-    memset(out, 0, sizeof *out);
-    if (L < 1 || L > TW_FACTOR_MAX_LEVEL)
-        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
-                            "factor tensor: levels %u outside 1..%d", L, TW_FACTOR_MAX_LEVEL);
+    *q2_out = NULL;
     tw_cc3 cc;
     tw_result r = tw_cc3_compute(m[0].h, m[0].n, m[1].h, m[1].n, m[2].h, m[2].n, &cc, err);
     if (r != TW_OK) return r;
@@ -173,12 +204,13 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
         if (r != TW_OK) return r;
         cc = sh;
     }
-    const size_t n = (size_t)1 << L, F = 2 * n - 2;
+    const size_t n = (size_t)1 << L;
     double *q2 = calloc(n * n, sizeof *q2);
-    double *R1 = malloc(F * n * n * sizeof *R1);
-    double *R2 = NULL, *C = NULL;
-    if (!q2 || !R1) goto oom;
-    /* wrap-around table q2[d1][d2] = 2^{L/2} Σ Λ(l, m) over l ≡ d1, m ≡ d2 (mod n) */
+    if (!q2) {
+        tw_cc3_free(&cc);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "factor tensor: out of memory at L = %u", L);
+    }
+    /* q2[d1][d2] = 2^{L/2} Σ Λ(l, m) over l ≡ d1, m ≡ d2 (mod n) */
     const double scale = pow(2.0, 0.5 * L);
     for (long l = cc.lmin; l <= cc.lmax; l++)
         for (long mm = cc.mmin; mm <= cc.mmax; mm++) {
@@ -189,10 +221,29 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
             q2[d1 * n + d2] += v;
         }
     for (size_t i = 0; i < n * n; i++) q2[i] *= scale;
-    out->cc_residual = cc.residual;
-    out->tau[0] = cc.tau2;
-    out->tau[1] = cc.tau3;
+    *residual = cc.residual;
+    tau[0] = cc.tau2;
+    tau[1] = cc.tau3;
     tw_cc3_free(&cc);
+    *q2_out = q2;
+    return TW_OK;
+}
+
+/* Computes the tensor at the given offsets; see header. */
+tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned threads, long k2,
+                                     long k3, tw_factor1d *out, tw_error *err)
+{
+    if (!out || !m) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "factor tensor: NULL argument");
+    memset(out, 0, sizeof *out);
+    if (L < 1 || L > TW_FACTOR_MAX_LEVEL)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "factor tensor: levels %u outside 1..%d", L, TW_FACTOR_MAX_LEVEL);
+    const size_t n = (size_t)1 << L, F = 2 * n - 2;
+    double *q2 = NULL, *R1 = NULL, *R2 = NULL, *C = NULL;
+    tw_result r = tw_factor_q2(m, L, k2, k3, &q2, &out->cc_residual, out->tau, err);
+    if (r != TW_OK) return r;
+    R1 = malloc(F * n * n * sizeof *R1);
+    if (!R1) goto oom;
     if (threads < 1) threads = 1;
     int fail = 0; /* a worker's scratch allocation failed */
     /* axis 1: R1[f][y][z] = Σ_x W1[f][x] Q[x][y][z], Q[x][y][z] = q2[(y−x)][(z−x)] */
@@ -302,7 +353,6 @@ oom:
     free(R1);
     free(R2);
     free(C);
-    tw_cc3_free(&cc);
     return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "factor tensor: out of memory at L = %u", L);
 }
 

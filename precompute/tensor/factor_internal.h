@@ -28,6 +28,7 @@
 #include "triwave/common.h"
 
 #define TW_FACTOR_MAX_LEVEL 7   /* dense F³ doubles: 131 MB at L = 7 */
+#define TW_FACTOR_SPARSE_MAX_LEVEL 10 /* sparse path: the container's TW_TENSOR_MAX_LEVELS */
 #define TW_FACTOR_FLOOR 1e-13   /* noise floor relative to the tensor's largest |c| */
 #define TW_PLACE_DEPTH 10       /* τ is rounded to multiples of 2^-10 texel */
 
@@ -71,6 +72,28 @@ static inline size_t tw_factor_index(unsigned level, unsigned type, size_t t)
  * work needs 2^L doubles. */
 void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out, double *work);
 
+/* Output range of one level of tw_factor_frame_window: φ and ψ outputs first..first+count−1
+ * (cyclic mod 2^level) were written. */
+typedef struct tw_frame_range {
+    size_t first; /* first translate, 0..2^level−1 */
+    size_t count; /* translates written, <= 2^level */
+} tw_frame_range;
+
+/* Like tw_factor_frame for an x (2^L values) whose nonzeros lie in the cyclic range
+ * [start, start + len): writes only the outputs whose filter window meets the range and
+ * records per level l (0..L−1) the translates written in rng[l].  out (F values) must be all
+ * zero on entry (the coarser levels read it); the caller re-zeroes the recorded ranges to
+ * reuse it.  Same arithmetic, hence bit-identical values, as tw_factor_frame. */
+void tw_factor_frame_window(const tw_mask *m, unsigned L, const double *x, size_t start,
+                            size_t len, double *out, tw_frame_range *rng);
+
+/* Builds the wrap-around table q2[d1·2^L + d2] = 2^{L/2} Σ Λ(d1 + i·2^L, d2 + j·2^L) of the
+ * masks at offsets k2, k3 (2^-TW_PLACE_DEPTH units) into *q2 (calloc'd, caller frees), with
+ * the connection coefficients' residual and the offsets used.  Errors as tw_cc3_compute,
+ * TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_factor_q2(const tw_mask m[3], unsigned L, long k2, long k3, double **q2,
+                       double *residual, double tau[2], tw_error *err);
+
 /* Computes the factor tensor (centroid placement, τ from tw_placement_tau) for masks m[0..2]
  * at 1 <= L <= TW_FACTOR_MAX_LEVEL with up to `threads` OpenMP threads (result independent of the count).  Errors: connection
  * coefficient failures (TW_ERR_NUMERICAL), TW_ERR_OUT_OF_MEMORY, TW_ERR_INVALID_ARGUMENT. */
@@ -85,5 +108,60 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
 
 /* Frees the values and zeroes *t; NULL ok. */
 void tw_factor1d_free(tw_factor1d *t);
+
+/* ---- sparse path (factor_sparse.c): the same tensor without the F³ array --------------
+ * Blocks are indexed by descriptors s = 2·level + type per slot, o = (s0·D + s1)·D + s2 with
+ * D = 2L; a block's entries are its nonzeros (after the same noise floor as the dense path)
+ * with translates packed tp = t0 << 20 | t1 << 10 | t2, ascending.  Values agree with the
+ * dense path to rounding (different summation order; tests/test_tensor_gen.c bounds it). */
+
+/* Packs three translates (each < 1024) in lexicographic order. */
+static inline uint32_t tw_factor_tp(uint32_t t0, uint32_t t1, uint32_t t2)
+{
+    return t0 << 20 | t1 << 10 | t2;
+}
+
+/* Returns translate q (0..2) of packed tp. */
+static inline uint32_t tw_factor_tp_get(uint32_t tp, int q)
+{
+    return (tp >> (10 * (2 - q))) & 0x3ffu;
+}
+
+/* The sparse 1D factor tensor: the stored blocks' nonzeros. */
+typedef struct tw_factor_sparse {
+    unsigned L;           /* levels */
+    size_t F;             /* functions per axis */
+    unsigned D;           /* descriptors per slot, 2L */
+    size_t *n;            /* D³ entry counts (0 for blocks not stored) */
+    uint32_t **tp;        /* D³ packed translates per block, ascending; owned */
+    double **v;           /* D³ values per block; owned */
+    uint64_t entries;     /* Σ n */
+    double max_abs;       /* largest |c| over every block (stored or not) */
+    double floor;         /* noise floor applied, TW_FACTOR_FLOOR · max_abs */
+    uint64_t floored;     /* nonzero values of stored blocks at or below the floor */
+    double max_floored;   /* largest of them */
+    double cc_residual;   /* as tw_factor1d */
+    double centre[3];     /* as tw_factor1d */
+    double tau[2];        /* as tw_factor1d */
+    double tau_error;     /* as tw_factor1d */
+} tw_factor_sparse;
+
+/* Computes the blocks with weight[o] > 0 (weight NULL: every block, weight 1) of the tensor
+ * of tw_factor1d_compute (centroid placement) at 1 <= L <= TW_FACTOR_SPARSE_MAX_LEVEL, one
+ * first-slot function at a time (memory: the stored entries, 12 bytes each, plus O(F·2^L)
+ * scratch per thread).  Σ weight[o]·n[o] is the caller's memory measure: when it would
+ * exceed max_weighted the computation stops with TW_ERR_OUT_OF_MEMORY naming the limit.
+ * Result independent of `threads`.  Other errors as tw_factor1d_compute. */
+tw_result tw_factor_sparse_compute(const tw_mask m[3], unsigned L, unsigned threads,
+                                   const uint8_t *weight, uint64_t max_weighted,
+                                   tw_factor_sparse *out, tw_error *err);
+
+/* Copies the blocks with weight[o] > 0 (NULL: all) of a dense tensor into *out (values
+ * bit-identical); TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_factor_sparse_from_dense(const tw_factor1d *d, const uint8_t *weight,
+                                      tw_factor_sparse *out, tw_error *err);
+
+/* Frees and zeroes; NULL ok. */
+void tw_factor_sparse_free(tw_factor_sparse *s);
 
 #endif

@@ -19,7 +19,7 @@
 /* One nonzero 1D factor value with its translates packed t0 | t1 << 8 | t2 << 16. */
 typedef struct gen_ent {
     double v;     /* C_1D value */
-    uint32_t tp;  /* packed translates (L <= 7: each < 128) */
+    uint32_t tp;  /* packed translates, tw_factor_tp order */
     uint32_t pad; /* keeps the struct 16 bytes */
 } gen_ent;
 
@@ -32,7 +32,7 @@ typedef struct gen_list {
 
 typedef struct gen_ctx {
     const tw_gen_job *job;   /* the job */
-    tw_factor1d fac;         /* dense exact 1D tensor */
+    tw_factor_sparse fac;    /* exact 1D tensor: the blocks that are their own canonical form */
     unsigned L;              /* levels */
     unsigned D;              /* descriptors per slot: 2L, s = 2·level + type */
     gen_list *lists;         /* D³ oriented lists, index (s0·D + s1)·D + s2 */
@@ -40,12 +40,6 @@ typedef struct gen_ctx {
     int npairs;              /* canonical pairs (a < b): face/translate a <= b */
     int pair[2][2];          /* the pairs */
 } gen_ctx;
-
-/* Returns the frame base index of descriptor s (= 2·level + type). */
-static size_t gen_base(unsigned s)
-{
-    return tw_factor_index(s / 2, s % 2, 0);
-}
 
 /* Returns 1 when a sorts before b: larger magnitude first, then smaller tp. */
 static inline int gen_before(const gen_ent *a, const gen_ent *b)
@@ -83,7 +77,7 @@ static void gen_msort(gen_ent *v, gen_ent *tmp, size_t n)
 /* Returns translate q (0..2) of packed tp. */
 static inline uint32_t gen_t(uint32_t tp, int q)
 {
-    return (tp >> (8 * q)) & 0xffu;
+    return tw_factor_tp_get(tp, q);
 }
 
 /* Canonical orientation of descriptors so under the families' symmetry: sc = the
@@ -120,8 +114,6 @@ static void gen_canon(const gen_ctx *g, const unsigned so[3], unsigned sc[3], in
 static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
 {
     const unsigned D = g->D;
-    const size_t F = g->fac.F;
-    const double *c = g->fac.c;
     size_t nl = (size_t)D * D * D;
     g->lists = calloc(nl, sizeof *g->lists);
     if (!g->lists) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
@@ -136,14 +128,7 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
             gen_canon(g, so, sc, perm);
             if (sc[0] != s0 || sc[1] != s1 || sc[2] != s2) continue;
         }
-        size_t n0 = (size_t)1 << (s0 / 2), n1 = (size_t)1 << (s1 / 2), n2 = (size_t)1 << (s2 / 2);
-        size_t b0 = gen_base(s0), b1 = gen_base(s1), b2 = gen_base(s2);
-        size_t cnt = 0;
-        for (size_t a = 0; a < n0; a++)
-            for (size_t b = 0; b < n1; b++) {
-                const double *row = c + ((b0 + a) * F + b1 + b) * F + b2;
-                for (size_t d = 0; d < n2; d++) cnt += row[d] != 0.0;
-            }
+        size_t cnt = g->fac.n[o];
         gen_list *L = &g->lists[o];
         if (!cnt) continue;
         L->e = malloc(cnt * sizeof *L->e);
@@ -153,18 +138,11 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
             fail = 1;
             continue;
         }
-        size_t k = 0;
-        for (size_t a = 0; a < n0; a++)
-            for (size_t b = 0; b < n1; b++) {
-                const double *row = c + ((b0 + a) * F + b1 + b) * F + b2;
-                for (size_t d = 0; d < n2; d++)
-                    if (row[d] != 0.0) {
-                        L->e[k].v = row[d];
-                        L->e[k].tp = (uint32_t)(a | b << 8 | d << 16);
-                        L->e[k].pad = 0;
-                        k++;
-                    }
-            }
+        for (size_t k = 0; k < cnt; k++) {
+            L->e[k].v = g->fac.v[o][k];
+            L->e[k].tp = g->fac.tp[o][k];
+            L->e[k].pad = 0;
+        }
         gen_msort(L->e, tmp, cnt);
         free(tmp);
         L->n = cnt;
@@ -190,7 +168,7 @@ static tw_result gen_build_lists(gen_ctx *g, tw_error *err)
             uint32_t t[3];
             for (int q = 0; q < 3; q++) t[perm[q]] = gen_t(src->e[i].tp, q);
             L->e[i].v = src->e[i].v;
-            L->e[i].tp = t[0] | t[1] << 8 | t[2] << 16;
+            L->e[i].tp = tw_factor_tp(t[0], t[1], t[2]);
             L->e[i].pad = 0;
         }
         L->n = src->n;
@@ -574,8 +552,9 @@ static uint64_t gen_key1_collect(const gen_ctx *g, const unsigned lv[3], const u
                                  double eps, uint32_t *idx, double *val, tw_prune_stats *st)
 {
     unsigned s[3] = {2 * lv[0] + ty[0], 2 * lv[1] + ty[1], 2 * lv[2] + ty[2]};
-    size_t F = g->fac.F, b0 = gen_base(s[0]), b1 = gen_base(s[1]), b2 = gen_base(s[2]);
-    size_t n0 = (size_t)1 << lv[0], n1 = (size_t)1 << lv[1], n2 = (size_t)1 << lv[2];
+    size_t o = ((size_t)s[0] * g->D + s[1]) * g->D + s[2];
+    const uint32_t *tps = g->fac.tp[o];
+    const double *vs = g->fac.v[o];
     double pm = gen_partner_max(g, lv, ty);
     /* a factor whose partner blocks are all zero can never be part of a nonzero 2D entry */
     double thr = pm > 0.0 ? eps / pm : INFINITY;
@@ -583,35 +562,32 @@ static uint64_t gen_key1_collect(const gen_ctx *g, const unsigned lv[3], const u
     for (int p = 0; p < g->npairs; p++) eq[p] = s[g->pair[p][0]] == s[g->pair[p][1]];
     memset(st, 0, sizeof *st);
     uint64_t cand = 0, k = 0;
-    for (uint32_t a = 0; a < n0; a++)
-        for (uint32_t b = 0; b < n1; b++)
-            for (uint32_t d = 0; d < n2; d++) {
-                uint32_t t[3] = {a, b, d};
-                int ok = 1;
-                for (int p = 0; p < g->npairs; p++)
-                    if (eq[p] && t[g->pair[p][0]] > t[g->pair[p][1]]) ok = 0;
-                if (!ok) continue;
-                double v = g->fac.c[((b0 + a) * F + b1 + b) * F + b2 + d];
-                if (v == 0.0) continue;
-                cand++;
-                double av = fabs(v);
-                if (av > thr) {
-                    st->kept++;
-                    st->kept_energy += v * v;
-                    if (av > st->max_kept) st->max_kept = av;
-                    if (idx) {
-                        idx[3 * k] = a;
-                        idx[3 * k + 1] = b;
-                        idx[3 * k + 2] = d;
-                        val[k] = v;
-                    }
-                    k++;
-                } else {
-                    st->dropped++;
-                    st->dropped_energy += v * v;
-                    if (av > st->max_dropped) st->max_dropped = av;
-                }
+    for (size_t e = 0; e < g->fac.n[o]; e++) { /* translates ascending */
+        uint32_t t[3] = {gen_t(tps[e], 0), gen_t(tps[e], 1), gen_t(tps[e], 2)};
+        int ok = 1;
+        for (int p = 0; p < g->npairs; p++)
+            if (eq[p] && t[g->pair[p][0]] > t[g->pair[p][1]]) ok = 0;
+        if (!ok) continue;
+        double v = vs[e];
+        cand++;
+        double av = fabs(v);
+        if (av > thr) {
+            st->kept++;
+            st->kept_energy += v * v;
+            if (av > st->max_kept) st->max_kept = av;
+            if (idx) {
+                idx[3 * k] = t[0];
+                idx[3 * k + 1] = t[1];
+                idx[3 * k + 2] = t[2];
+                val[k] = v;
             }
+            k++;
+        } else {
+            st->dropped++;
+            st->dropped_energy += v * v;
+            if (av > st->max_dropped) st->max_dropped = av;
+        }
+    }
     return cand;
 }
 
@@ -677,7 +653,7 @@ static void gen_ctx_free(gen_ctx *g)
         for (size_t i = 0; i < (size_t)g->D * g->D * g->D; i++) free(g->lists[i].e);
         free(g->lists);
     }
-    tw_factor1d_free(&g->fac);
+    tw_factor_sparse_free(&g->fac);
 }
 
 /* Computes the exact 1D factor tensors into g->fac and records their figures in *sum. */
@@ -688,7 +664,28 @@ static tw_result gen_factors(gen_ctx *g, const tw_gen_job *job, tw_gen_summary *
 #ifdef _OPENMP
     t0 = omp_get_wtime();
 #endif
-    tw_result r = tw_factor1d_compute(job->mask, job->levels, job->threads, &g->fac, err);
+    /* weight of a block: the orientations it stands for (0: a permuted copy, not stored) */
+    const unsigned D = g->D;
+    const size_t nb = (size_t)D * D * D;
+    uint8_t *wt = calloc(nb, 1);
+    if (!wt) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "generator: out of memory");
+    for (size_t o = 0; o < nb; o++) {
+        unsigned so[3] = {(unsigned)(o / ((size_t)D * D)), (unsigned)(o / D % D), (unsigned)(o % D)}, sc[3];
+        int perm[3];
+        gen_canon(g, so, sc, perm);
+        wt[((size_t)sc[0] * D + sc[1]) * D + sc[2]]++;
+    }
+    tw_result r;
+    if (job->levels <= TW_FACTOR_MAX_LEVEL) { /* dense: the fastest path where it fits */
+        tw_factor1d dense;
+        r = tw_factor1d_compute(job->mask, job->levels, job->threads, &dense, err);
+        if (r == TW_OK) r = tw_factor_sparse_from_dense(&dense, wt, &g->fac, err);
+        tw_factor1d_free(&dense);
+    } else {
+        r = tw_factor_sparse_compute(job->mask, job->levels, job->threads, wt,
+                                     TW_GEN_MAX_1D_ENTRIES, &g->fac, err);
+    }
+    free(wt);
     if (r != TW_OK) return r;
 #ifdef _OPENMP
     sum->seconds_factor = omp_get_wtime() - t0;
@@ -924,6 +921,15 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     for (size_t i = 0; i < (size_t)g.D * g.D * g.D; i++) sum.nonzero_1d += g.lists[i].n;
     if ((r = gen_plan(&g, job, &sum, &blocks, &nb, err)) != TW_OK) goto done;
     sum.blocks = nb;
+    if (job->form == TW_TENSOR_MATERIALIZED && sum.total_2d.kept > TW_GEN_MAX_2D_ENTRIES) {
+        r = tw_error_set(err, TW_ERR_RANGE,
+                         "generator: a materialized tensor at L = %u, eps = %g would store %llu "
+                         "2D entries, over the limit of %llu (2^32); use the separable form "
+                         "or a larger eps",
+                         job->levels, job->eps, (unsigned long long)sum.total_2d.kept,
+                         (unsigned long long)TW_GEN_MAX_2D_ENTRIES);
+        goto done;
+    }
     if (job->ready) job->ready(job->ready_user, &sum);
     r = gen_emit(&g, job, blocks, nb, &sum, err);
 done:

@@ -19,6 +19,16 @@
 #include "precompute/tensor/factor_internal.h"
 #include "triwave/tensor.h"
 
+/* Largest L of a job: the container's TW_TENSOR_MAX_LEVELS.  Above TW_FACTOR_MAX_LEVEL the
+ * 1D factors come from the sparse path (factor_sparse.c). */
+#define TW_GEN_MAX_LEVEL TW_FACTOR_SPARSE_MAX_LEVEL
+/* Largest number of 1D factor entries over every orientation the generator holds (16 bytes
+ * each in the sorted lists: 2 GiB), checked while the sparse path runs. */
+#define TW_GEN_MAX_1D_ENTRIES ((uint64_t)1 << 27)
+/* Largest number of 2D entries a materialized job may store (the exact count is known
+ * before the first block is written): 2^32, at least 32 GiB of indices and values. */
+#define TW_GEN_MAX_2D_ENTRIES ((uint64_t)1 << 32)
+
 /* Receives one block; returns TW_OK or an error (filled in err) that stops generation. */
 typedef tw_result (*tw_gen_sink_fn)(void *user, const tw_tensor_block_key *key, size_t n,
                                     const uint32_t *idx, const double *value,
@@ -31,7 +41,7 @@ struct tw_gen_summary;
 
 typedef struct tw_gen_job {
     tw_mask mask[3];          /* filters of F1, F2, F3 (borrowed) */
-    unsigned levels;          /* L, 1..TW_FACTOR_MAX_LEVEL */
+    unsigned levels;          /* L, 1..TW_GEN_MAX_LEVEL */
     double eps;               /* prune threshold on 2D magnitude, >= 0 */
     tw_tensor_form form;      /* separable or materialized */
     unsigned threads;         /* OpenMP threads, >= 1 */
