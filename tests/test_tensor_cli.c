@@ -594,7 +594,7 @@ static void test_family_checked_first(void)
 /* Bad flags: a message naming the flag and exit status 2. */
 static void test_bad_flags(void)
 {
-    const char *bad[] = {"tensor --family coif2 --levels 9 -o x.twt",
+    const char *bad[] = {"tensor --family coif2 --levels 11 -o x.twt",
                          "tensor --family coif2 --levels 0 -o x.twt",
                          "tensor --family coif2 --levels 6 --eps -1 -o x.twt",
                          "tensor --family coif2 --levels 6 --eps abc -o x.twt",

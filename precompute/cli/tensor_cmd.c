@@ -32,7 +32,7 @@ static void tc_usage(FILE *fp)
           "                    mixed triples written F1+F2+F3; one file per configuration\n"
           "  --levels L|A:B    face levels, 1..10 (above 7 the 1D factors are computed\n"
           "                    sparsely; a job needing more than 2^27 1D factor entries\n"
-          "                    or, materialized, more than 2^32 2D entries is refused)\n"
+          "                    or, materialized, more than 2^30 2D entries is refused)\n"
           "  --eps E           prune threshold on |C| (default 0: keep every nonzero)\n"
           "  --materialize     store 2D blocks (default: separable 1D factor blocks)\n"
           "  --precision P     f64 (default) or f32\n"

@@ -924,7 +924,7 @@ tw_result tw_gen_run(const tw_gen_job *job, tw_gen_summary *summary, tw_error *e
     if (job->form == TW_TENSOR_MATERIALIZED && sum.total_2d.kept > TW_GEN_MAX_2D_ENTRIES) {
         r = tw_error_set(err, TW_ERR_RANGE,
                          "generator: a materialized tensor at L = %u, eps = %g would store %llu "
-                         "2D entries, over the limit of %llu (2^32); use the separable form "
+                         "2D entries, over the limit of %llu (2^30); use the separable form "
                          "or a larger eps",
                          job->levels, job->eps, (unsigned long long)sum.total_2d.kept,
                          (unsigned long long)TW_GEN_MAX_2D_ENTRIES);

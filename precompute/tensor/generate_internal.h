@@ -26,8 +26,8 @@
  * each in the sorted lists: 2 GiB), checked while the sparse path runs. */
 #define TW_GEN_MAX_1D_ENTRIES ((uint64_t)1 << 27)
 /* Largest number of 2D entries a materialized job may store (the exact count is known
- * before the first block is written): 2^32, at least 32 GiB of indices and values. */
-#define TW_GEN_MAX_2D_ENTRIES ((uint64_t)1 << 32)
+ * before the first block is written): 2^30, at least 12 GiB of indices and values. */
+#define TW_GEN_MAX_2D_ENTRIES ((uint64_t)1 << 30)
 
 /* Receives one block; returns TW_OK or an error (filled in err) that stops generation. */
 typedef tw_result (*tw_gen_sink_fn)(void *user, const tw_tensor_block_key *key, size_t n,
