@@ -68,6 +68,7 @@ fi
 gen() {
   fam=$1 L=$2; shift 2
   f="$OUT/$fam-L$L.twt"
+  desc=${*:-separable}
   t0=$(now)
   "$B/twgen" tensor --family "$fam" --levels "$L" -q --json --threads 2 "$@" -o "$f" \
     > "$OUT/gen.json" 2> "$OUT/gen.err"
@@ -76,9 +77,9 @@ gen() {
   if [ $rc -ne 0 ]; then
     msg=$(tr '\t\n' '  ' < "$OUT/gen.err")
     if [ $rc -eq 1 ] && grep -q 'limit' "$OUT/gen.err" && [ ! -e "$f" ]; then
-      row levels "twgen tensor $* refused" tensor "$fam" "$L" - - - - - - - - "$sec" limit "$msg"
+      row levels "twgen tensor $desc refused" tensor "$fam" "$L" - - - - - - - - "$sec" limit "$msg"
     else
-      row levels "twgen tensor $*" tensor "$fam" "$L" - - - - - - - - "$sec" FAIL "exit $rc: $msg"
+      row levels "twgen tensor $desc" tensor "$fam" "$L" - - - - - - - - "$sec" FAIL "exit $rc: $msg"
     fi
     return
   fi
@@ -145,7 +146,9 @@ furnace() {
   rc=$?
   sec=$(since "$t0")
   if [ $rc -ne 0 ]; then
-    row levels "white furnace render" "$path" "$fam" "$L" - - - - - - - - "$sec" FAIL \
+    v=FAIL
+    [ $rc -eq 1 ] && grep -q 'over the cap' "$OUT/render.err" && v=limit
+    row levels "white furnace render" "$path" "$fam" "$L" - - - - - - - - "$sec" $v \
       "exit $rc: $(tr '\t\n' '  ' < "$OUT/render.err")"
     return
   fi
@@ -168,7 +171,7 @@ EOF
 }
 furnace haar 8 haar
 furnace haar 8 tensor
-furnace coif2 8 tensor
+furnace coif2 8 tensor   # every V/rho coefficient: over the contraction's memory cap (a limit)
 if [ "${LEVELS_QUICK:-0}" = 1 ]; then
   row levels "white furnace render" haar/tensor haar 10 - - - - - - - - - skip \
     "LEVELS_QUICK=1: the light projection onto 6x1024^2 texels (io/envmap.c) takes minutes"
