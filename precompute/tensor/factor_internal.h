@@ -138,8 +138,9 @@ typedef struct tw_factor_sparse {
     uint64_t entries;     /* Σ n */
     double max_abs;       /* largest |c| over every block (stored or not) */
     double floor;         /* noise floor applied, TW_FACTOR_FLOOR · max_abs */
-    uint64_t floored;     /* nonzero values of stored blocks at or below the floor */
-    double max_floored;   /* largest of them */
+    uint64_t floored;     /* nonzero values at or below the floor, each counted with its
+                             block's weight (the orientations it stands for) */
+    double max_floored;   /* largest of them (stored blocks) */
     double cc_residual;   /* as tw_factor1d */
     double centre[3];     /* as tw_factor1d */
     double tau[2];        /* as tw_factor1d */
