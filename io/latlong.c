@@ -5,6 +5,7 @@
  * s_p = ¼ − s_o (mod 1).  Column c of a W-wide map covers s ∈ [c/W, (c+1)/W), so for W a
  * multiple of 4 (q = W/4) openexr column c is blender column (c + q) mod W and pbrt column
  * (q − 1 − c) mod W; mitsuba is the identity. */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -21,6 +22,19 @@ int tw_latlong_convention_parse(const char *name, tw_latlong_convention *c)
             return 0;
         }
     return -1;
+}
+
+/* Parses a --latlong-convention value, printing the usage message; see latlong.h. */
+int tw_latlong_convention_flag(const char *prog, const char *val, int *out)
+{
+    tw_latlong_convention c;
+    if (tw_latlong_convention_parse(val, &c)) {
+        fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, blender or "
+                "pbrt\n", prog, val);
+        return -1;
+    }
+    *out = (int)c;
+    return 0;
 }
 
 const char *tw_latlong_convention_name(tw_latlong_convention c)

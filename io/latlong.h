@@ -30,6 +30,11 @@ typedef enum tw_latlong_convention {
  * name (nothing printed). */
 int tw_latlong_convention_parse(const char *name, tw_latlong_convention *c);
 
+/* Parses the value of a tool's --latlong-convention flag into *out (a tw_latlong_convention);
+ * returns 0, or prints "PROG: --latlong-convention: 'VAL' is not openexr, mitsuba, blender or
+ * pbrt" on stderr and returns -1 (a usage error). */
+int tw_latlong_convention_flag(const char *prog, const char *val, int *out);
+
 /* Returns the name of c ("openexr", ...), or "unknown". */
 const char *tw_latlong_convention_name(tw_latlong_convention c);
 

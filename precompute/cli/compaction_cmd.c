@@ -59,8 +59,9 @@ static double *image_load(const char *path, unsigned max_level, unsigned *L)
     return img;
 }
 
-/* Loads an environment map (lat-long in convention `latlong`, io/latlong.h, or cube) resampled into the equal-area octahedral
- * square of side 2^L (docs/CONVENTIONS.md), as luminance; NULL after printing why. */
+/* Loads an environment map (lat-long in convention `latlong`, io/latlong.h, or cube)
+ * resampled into the equal-area octahedral square of side 2^L (docs/CONVENTIONS.md), as
+ * luminance; NULL after printing why. */
 static double *envmap_load(const char *path, unsigned L, int latlong)
 {
     tw_image im;
@@ -162,13 +163,8 @@ int twgen_cmd_compaction(int argc, char **argv)
         } else if (!strcmp(a, "--envmap") && has_val) {
             envmap = argv[++i];
         } else if (!strcmp(a, "--latlong-convention") && has_val) {
-            tw_latlong_convention c;
-            if (tw_latlong_convention_parse(argv[++i], &c)) {
-                fprintf(stderr, "twgen compaction: --latlong-convention: '%s' is not openexr, "
-                        "mitsuba, blender or pbrt\n", argv[i]);
+            if (tw_latlong_convention_flag("twgen compaction", argv[++i], &latlong))
                 return TW_EXIT_USAGE;
-            }
-            latlong = (int)c;
         } else if (!strcmp(a, "--level") && has_val) {
             if (tw_cli_parse_long("twgen compaction", "--level", argv[++i], 1,
                                   TW_DWT_MAX_LEVEL, &level))

@@ -154,13 +154,7 @@ static int bench_parse(int argc, char **argv, bench_args *a)
         } else if (!strcmp(f, "--threads")) {
             if (tw_cli_parse_long(prog, f, val, 0, 4096, &a->threads)) return -1;
         } else if (!strcmp(f, "--latlong-convention")) {
-            tw_latlong_convention c;
-            if (tw_latlong_convention_parse(val, &c)) {
-                fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
-                        "blender or pbrt\n", prog, val);
-                return -1;
-            }
-            a->latlong = (int)c;
+            if (tw_latlong_convention_flag(prog, val, &a->latlong)) return -1;
         } else if (!strcmp(f, "--csv")) a->csv = val;
         else if (!strcmp(f, "--table")) a->table = val;
         else if (!strcmp(f, "--svg")) a->svg = val;

@@ -200,13 +200,7 @@ static int brf_parse(int argc, char **argv, brf_args *a)
         int n = 0;
         if (!strcmp(f, "--run")) n = brf_run(val, a);
         else if (!strcmp(f, "--latlong-convention")) {
-            tw_latlong_convention c;
-            if (tw_latlong_convention_parse(val, &c)) {
-                fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
-                        "blender or pbrt\n", brf_prog, val);
-                return -1;
-            }
-            a->latlong = (int)c;
+            if (tw_latlong_convention_flag(brf_prog, val, &a->latlong)) return -1;
         } else if (!strcmp(f, "--light")) {
             if (a->nlight == BRF_MAX) n = -1;
             else a->light[a->nlight++] = val;

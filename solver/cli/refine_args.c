@@ -400,11 +400,7 @@ static int refine_parse_special(refine_args *a, const char *f, const char *val)
     } else if (!strcmp(f, "--shard")) {
         if (tw_shard_parse(prog, val, &a->shard)) return -1;
     } else if (!strcmp(f, "--latlong-convention")) {
-        tw_latlong_convention c;
-        if (tw_latlong_convention_parse(val, &c))
-            return fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
-                           "blender or pbrt\n", prog, val), -1;
-        a->latlong = (int)c;
+        if (tw_latlong_convention_flag(prog, val, &a->latlong)) return -1;
     } else if (strcmp(val, "auto") && tw_cli_parse_double(prog, f, val, 0, 1e30, &a->lambda)) {
         return -1;
     }

@@ -242,13 +242,7 @@ static int render_parse(int argc, char **argv, render_args *a)
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
         else if (!strcmp(f, "--latlong-convention")) {
             NEED_VAL();
-            tw_latlong_convention c;
-            if (tw_latlong_convention_parse(val, &c)) {
-                fprintf(stderr, "%s: --latlong-convention: '%s' is not openexr, mitsuba, "
-                        "blender or pbrt\n", prog, val);
-                return -1;
-            }
-            a->latlong = (int)c;
+            if (tw_latlong_convention_flag(prog, val, &a->latlong)) return -1;
         }
         else if (!strcmp(f, "--clamp-output")) a->clamp_output = 1;
         else if (!strcmp(f, "--json")) a->json = 1;
