@@ -143,6 +143,40 @@ static inline unsigned char *th_slurp(const char *path, size_t *n)
     return buf;
 }
 
+/* Returns 1 when files a and b both exist and hold the same bytes. */
+static inline int th_same_file(const char *a, const char *b)
+{
+    size_t na = 0, nb = 0;
+    unsigned char *x = th_slurp(a, &na), *y = th_slurp(b, &nb);
+    int same = x && y && na == nb && !memcmp(x, y, na);
+    free(x);
+    free(y);
+    return same;
+}
+
+/* Returns the number after the first `"key": ` in the JSON text (NULL allowed), or NAN when
+ * the key is absent or its value is not a number (null). */
+static inline double th_json_number(const char *text, const char *key)
+{
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\": ", key);
+    const char *p = text ? strstr(text, pat) : NULL;
+    if (!p) return NAN;
+    p += strlen(pat);
+    char *end;
+    double v = strtod(p, &end);
+    return end == p ? NAN : v;
+}
+
+/* Returns the integer after the first `"key": ` in the JSON text (NULL allowed), or -1. */
+static inline long long th_json_int(const char *text, const char *key)
+{
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\": ", key);
+    const char *p = text ? strstr(text, pat) : NULL;
+    return p ? strtoll(p + strlen(pat), NULL, 10) : -1;
+}
+
 /* Runs a printf-formatted shell command; returns its exit status, or -1 when it did not
  * exit normally. */
 static inline int th_run(const char *fmt, ...) __attribute__((format(printf, 1, 2)));

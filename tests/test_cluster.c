@@ -29,21 +29,6 @@ static const char *const g_batch_names[] = {
 /* mpirun as root needs both flags; they are harmless otherwise (2 cores: oversubscribe). */
 #define MPIRUN "mpirun --allow-run-as-root --oversubscribe -np 3"
 
-/* Returns 1 when two files have identical bytes (and both exist). */
-static int same_bytes(const char *a, const char *b)
-{
-    FILE *x = fopen(a, "rb"), *y = fopen(b, "rb");
-    int same = x && y;
-    while (same) {
-        int c = fgetc(x), d = fgetc(y);
-        if (c != d) same = 0;
-        if (c == EOF || d == EOF) break;
-    }
-    if (x) fclose(x);
-    if (y) fclose(y);
-    return same;
-}
-
 /* Returns the number of times `needle` occurs in file path (0 when unreadable). */
 static int count_in_file(const char *path, const char *needle)
 {
@@ -86,7 +71,7 @@ static void check_merged_file(const char *label, const char *stem)
     char a[1200], b[1200];
     snprintf(a, sizeof a, "%s/full.twt", g_dir);
     snprintf(b, sizeof b, "%s/%s.merged.twt", g_dir, stem);
-    CHECK(same_bytes(a, b), "%s: merged parts differ from the single-process file", label);
+    CHECK(th_same_file(a, b), "%s: merged parts differ from the single-process file", label);
 }
 
 /* Merges the three parts of every batch configuration in D/sub and compares each with the
@@ -101,7 +86,7 @@ static void check_merged_batch(const char *label, const char *sub)
         char a[1200], b[1200];
         snprintf(a, sizeof a, "%s/full/%s", g_dir, n);
         snprintf(b, sizeof b, "%s/%s/%s", g_dir, sub, n);
-        CHECK(same_bytes(a, b), "%s: merged %s differs from the single-process batch", label, n);
+        CHECK(th_same_file(a, b), "%s: merged %s differs from the single-process batch", label, n);
     }
     char m[1200];
     for (int k = 0; k < 3; k++) {
@@ -306,7 +291,7 @@ static void check_lights(const char *label, const char *sub)
             char a[1200], b[1200];
             snprintf(a, sizeof a, "%s/one/light%d.%s", g_dir, f, png ? "png" : "exr");
             snprintf(b, sizeof b, "%s/%s/light%d.%s", g_dir, sub, f, png ? "png" : "exr");
-            CHECK(same_bytes(a, b), "%s: %s differs from the single-process %s", label, b, a);
+            CHECK(th_same_file(a, b), "%s: %s differs from the single-process %s", label, b, a);
         }
 }
 

@@ -250,16 +250,6 @@ static void test_round_trip(uint64_t *rng)
     free(conv);
 }
 
-/* Returns 1 when two files have identical bytes (and both exist). */
-static int same_bytes(const char *a, const char *b)
-{
-    size_t na = 0, nb = 0;
-    unsigned char *x = th_slurp(a, &na), *y = th_slurp(b, &nb);
-    int same = x && y && na == nb && !memcmp(x, y, na);
-    free(x), free(y);
-    return same;
-}
-
 /* The tools: render and refine with maps rearranged by the documented column relation
  * (blender: openexr column c is column c + W/4; pbrt: column W/4 − 1 − c, mod W). */
 #define RENDER "%s render --scene %s --path haar --threads 1 -q --light %s %s --vertices %s"
@@ -297,12 +287,12 @@ static void test_tools(const char *twgen, const char *twsolve)
                  at("p.ply")) == 0, "render pbrt");
     CHECK(th_run(RENDER, twsolve, at("s.tws"), at("a.pfm"), "--latlong-convention mitsuba",
                  at("m.ply")) == 0, "render mitsuba");
-    CHECK(same_bytes(at("a.ply"), at("b.ply")), "render: the blender map lights like the openexr one");
-    CHECK(same_bytes(at("a.ply"), at("p.ply")), "render: the pbrt map lights like the openexr one");
-    CHECK(same_bytes(at("a.ply"), at("m.ply")), "render: mitsuba is openexr");
-    CHECK(!same_bytes(at("a.ply"), at("b.ply")) ||
+    CHECK(th_same_file(at("a.ply"), at("b.ply")), "render: the blender map lights like the openexr one");
+    CHECK(th_same_file(at("a.ply"), at("p.ply")), "render: the pbrt map lights like the openexr one");
+    CHECK(th_same_file(at("a.ply"), at("m.ply")), "render: mitsuba is openexr");
+    CHECK(!th_same_file(at("a.ply"), at("b.ply")) ||
           th_run(RENDER, twsolve, at("s.tws"), at("b.pfm"), "", at("x.ply")) != 0 ||
-          !same_bytes(at("a.ply"), at("x.ply")), "the rearranged map read as openexr differs");
+          !th_same_file(at("a.ply"), at("x.ply")), "the rearranged map read as openexr differs");
     /* refine writes the recovered light in the asked convention */
     CHECK(th_run(REFINE, twsolve, at("s.tws"), at("a.ply"), at("o.exr"), "") == 0, "refine openexr");
     CHECK(th_run(REFINE, twsolve, at("s.tws"), at("a.ply"), at("op.exr"), "--latlong-convention pbrt") ==

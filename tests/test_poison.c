@@ -270,25 +270,6 @@ static int write_poisoned(tw_tensor *t, const char *src, const char *dst, const 
     return w == n ? 0 : -1;
 }
 
-/* Returns the number after "key": in the text, or -1. */
-static long long json_int(const char *js, const char *key)
-{
-    char k[96];
-    snprintf(k, sizeof k, "\"%s\": ", key);
-    const char *p = js ? strstr(js, k) : NULL;
-    return p ? strtoll(p + strlen(k), NULL, 10) : -1;
-}
-
-/* Returns 1 when the two files have the same bytes. */
-static int same_bytes(const char *a, const char *b)
-{
-    size_t na = 0, nb = 0;
-    unsigned char *x = th_slurp(a, &na), *y = th_slurp(b, &nb);
-    int same = x && y && na == nb && memcmp(x, y, na) == 0;
-    free(x), free(y);
-    return same;
-}
-
 /* The poison checks for one tensor file (name under dir). */
 static void poison_tensor(const char *name)
 {
@@ -334,9 +315,9 @@ static void poison_tensor(const char *name)
              at("clean.ply"), at("clean.json"));
     CHECK(run(cmd) == 0, "%s: clean render: %s", name, cmd);
     char *js = (char *)th_slurp(at("clean.json"), NULL);
-    CHECK(json_int(js, "blocks_needed") == (long long)n_need,
+    CHECK(th_json_int(js, "blocks_needed") == (long long)n_need,
           "%s: render --json reads %lld blocks, the test's own count is %zu", name,
-          json_int(js, "blocks_needed"), n_need);
+          th_json_int(js, "blocks_needed"), n_need);
     free(js);
     /* every block the render does not need poisoned */
     CHECK(write_poisoned(t, at(name), at("poisoned.twt"), poison) == 0, "%s: poisoned copy", name);
@@ -345,10 +326,10 @@ static void poison_tensor(const char *name)
              at("poisoned.ply"), at("poisoned.json"));
     CHECK(run(cmd) == 0, "%s: render with %zu unneeded blocks poisoned succeeds", name,
           n_with - n_need);
-    CHECK(same_bytes(at("clean.ply"), at("poisoned.ply")),
+    CHECK(th_same_file(at("clean.ply"), at("poisoned.ply")),
           "%s: the poisoned file renders a byte-identical PLY", name);
     js = (char *)th_slurp(at("poisoned.json"), NULL);
-    CHECK(json_int(js, "blocks_needed") == (long long)n_need, "%s: same block count", name);
+    CHECK(th_json_int(js, "blocks_needed") == (long long)n_need, "%s: same block count", name);
     free(js);
     /* the control: the poison does bite when it hits a needed block */
     CHECK(first_hit < nb, "%s: a needed block besides block 0", name);
@@ -396,10 +377,10 @@ static void poison_tensor(const char *name)
              rcommon, at("poisoned.twl"), at("rpoisoned.json"));
     CHECK(run(cmd) == 0, "%s: refine with the blocks outside level-0 light poisoned succeeds",
           name);
-    CHECK(same_bytes(at("clean.twl"), at("poisoned.twl")),
+    CHECK(th_same_file(at("clean.twl"), at("poisoned.twl")),
           "%s: refine writes byte-identical coefficients from the poisoned file", name);
     js = (char *)th_slurp(at("rclean.json"), NULL);
-    long long rb = json_int(js, "blocks_needed");
+    long long rb = th_json_int(js, "blocks_needed");
     CHECK(rb > 0 && rb <= (long long)n_need_r, "%s: refine reads %lld blocks, at most the %zu "
           "its light levels allow", name, rb, n_need_r);
     free(js);

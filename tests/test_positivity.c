@@ -59,15 +59,6 @@ static int dyadic_mean(const double *tex, int y, int x, double want)
     return 0;
 }
 
-/* Returns the number after "KEY": in text, or NAN. */
-static double json_num(const char *text, const char *key)
-{
-    char pat[128];
-    snprintf(pat, sizeof pat, "\"%s\": ", key);
-    const char *p = text ? strstr(text, pat) : NULL;
-    return p ? strtod(p + strlen(pat), NULL) : NAN;
-}
-
 /* twsolve render --budget-tree end to end on a Haar sphere. */
 static void test_render_flag(void)
 {
@@ -92,7 +83,7 @@ static void test_render_flag(void)
                        th_repo("data/demo/studio_small_03_256.hdr"), tree ? "--budget-tree" : "",
                        th_tmp("r.json"));
         char *js = (char *)th_slurp(th_tmp("r.json"), NULL);
-        neg[tree] = json_num(js, "negative_outputs");
+        neg[tree] = th_json_number(js, "negative_outputs");
         CHECK(r == 0 && js && strstr(js, tree ? "\"budget_tree\": true" : "\"budget_tree\": false"),
               "render %s: exit %d, budget_tree in --json", tree ? "--budget-tree" : "top-n", r);
         free(js);

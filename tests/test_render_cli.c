@@ -110,15 +110,6 @@ static size_t read_ply_masked(const char *path, double **rgb, int **mask)
     return has_mask ? n : 0;
 }
 
-/* Returns the number after "key": in the JSON text js, or NAN. */
-static double json_number(const char *js, const char *key)
-{
-    char pat[128];
-    snprintf(pat, sizeof pat, "\"%s\": ", key);
-    const char *p = js ? strstr(js, pat) : NULL;
-    return p ? strtod(p + strlen(pat), NULL) : NAN;
-}
-
 /* Writes a W × H lat-long PFM whose value varies smoothly with the direction (so that the
  * view matters for a glossy surface). */
 static void write_gradient_pfm(const char *path, int w, int h)
@@ -132,16 +123,6 @@ static void write_gradient_pfm(const char *path, int w, int h)
             fwrite(c, 4, 3, fp);
         }
     fclose(fp);
-}
-
-/* Returns 1 when files a and b have the same bytes. */
-static int same_file(const char *a, const char *b)
-{
-    size_t na = 0, nb = 0;
-    unsigned char *x = th_slurp(a, &na), *y = th_slurp(b, &nb);
-    int same = x && y && na == nb && !memcmp(x, y, na);
-    free(x), free(y);
-    return same;
 }
 
 /* --view: view 1 of a two-view scene = a one-view scene baked with view 1's camera, on
@@ -172,7 +153,7 @@ static void test_views_and_noise(const char *sphere)
         }
         snprintf(a, sizeof a, "%s/view_%s_0.ply", dir, paths[p]);
         snprintf(b, sizeof b, "%s/view_%s_1.ply", dir, paths[p]);
-        CHECK(same_file(a, b), "%s path: view 1 of the two-view scene = the one-view scene "
+        CHECK(th_same_file(a, b), "%s path: view 1 of the two-view scene = the one-view scene "
               "(PLY)", paths[p]);
         snprintf(a, sizeof a, "%s/view_%s_0.exr", dir, paths[p]);
         snprintf(b, sizeof b, "%s/view_%s_1.exr", dir, paths[p]);
@@ -191,7 +172,7 @@ static void test_views_and_noise(const char *sphere)
     CHECK(run(cmd) == 0, "render view 0");
     snprintf(a, sizeof a, "%s/view0.ply", dir);
     snprintf(b, sizeof b, "%s/view_haar_0.ply", dir);
-    CHECK(!same_file(a, b), "view 0 and view 1 differ");
+    CHECK(!th_same_file(a, b), "view 0 and view 1 differ");
 
     /* --noise on the reference path of view 1 */
     double *clean = NULL, *noisy = NULL, *again = NULL;
@@ -206,7 +187,7 @@ static void test_views_and_noise(const char *sphere)
     size_t nn = read_ply_masked(a, &noisy, &mask);
     snprintf(a, sizeof a, "%s/noisy.json", dir);
     char *js = (char *)th_slurp(a, NULL);
-    double sigma = json_number(js, "noise_sigma");
+    double sigma = th_json_number(js, "noise_sigma");
     CHECK(nn == n && n > 100, "noisy PLY has the vertices and a mask (%zu of %zu)", nn, n);
     /* the mask is what the view sees at the image size */
     tw_scene *sc = NULL;
@@ -226,7 +207,7 @@ static void test_views_and_noise(const char *sphere)
     mean /= 3.0 * (seen ? seen : 1);
     /* clean values are floats printed to 9 digits: the mean agrees to ~1e-7 */
     CHECK_NEAR(sigma, 0.05 * mean, 1e-6, "noise_sigma = 0.05 x mean over the seen vertices");
-    CHECK(json_number(js, "view") == 1 && strstr(js ? js : "", "\"seed\": 7"),
+    CHECK(th_json_number(js, "view") == 1 && strstr(js ? js : "", "\"seed\": 7"),
           "json names view and seed: %s", js ? js : "");
     double m = 0, v2 = 0, worst = 0;
     size_t N = 3 * nn;
@@ -252,9 +233,9 @@ static void test_views_and_noise(const char *sphere)
     double vmin = 0;
     for (size_t i = 0; i < N; i++)
         if (noisy[i] < 0) neg++, vmin = fmin(vmin, noisy[i]);
-    CHECK(neg > 0 && json_number(js, "negative_outputs") == (double)neg &&
-              fabs(json_number(js, "min_output") - vmin) <= 1e-6 * fabs(vmin) &&
-              json_number(js, "clamped_outputs") == 0,
+    CHECK(neg > 0 && th_json_number(js, "negative_outputs") == (double)neg &&
+              fabs(th_json_number(js, "min_output") - vmin) <= 1e-6 * fabs(vmin) &&
+              th_json_number(js, "clamped_outputs") == 0,
           "--json counts the %zu negative outputs (minimum %.6g)", neg, vmin);
     snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
              "%s/grad.pfm --noise 0.05:7 --width 64 --height 48 --vertices %s/clamped.ply "
@@ -270,8 +251,8 @@ static void test_views_and_noise(const char *sphere)
         bad_cl += noisy[i] < 0 ? cl[i] != 0 : cl[i] != noisy[i];
     snprintf(a, sizeof a, "%s/clamped.json", dir);
     char *jsc = (char *)th_slurp(a, NULL);
-    CHECK(ncl == nn && bad_cl == 0 && json_number(jsc, "clamped_outputs") == (double)neg &&
-              json_number(jsc, "negative_outputs") == (double)neg,
+    CHECK(ncl == nn && bad_cl == 0 && th_json_number(jsc, "clamped_outputs") == (double)neg &&
+              th_json_number(jsc, "negative_outputs") == (double)neg,
           "--clamp-output: the %zu negatives become 0, nothing else changes (%zu differ)", neg,
           bad_cl);
     free(cl), free(clmask), free(jsc);
@@ -282,7 +263,7 @@ static void test_views_and_noise(const char *sphere)
     CHECK(run(cmd) == 0, "render --noise again");
     snprintf(a, sizeof a, "%s/noisy.ply", dir);
     snprintf(b, sizeof b, "%s/noisy2.ply", dir);
-    CHECK(same_file(a, b), "same seed, 1 or 2 threads: identical PLY");
+    CHECK(th_same_file(a, b), "same seed, 1 or 2 threads: identical PLY");
     snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s/v2.tws --view 1 --light "
              "%s/grad.pfm --noise 0.05:8 --width 64 --height 48 --vertices %s/noisy3.ply -q",
              tw_solve, dir, dir, dir);
@@ -302,7 +283,7 @@ static void test_views_and_noise(const char *sphere)
     CHECK(n3 == n && !memcmp(again, clean, 3 * n * sizeof *clean), "--noise 0 = clean values");
     snprintf(b, sizeof b, "%s/noise0.json", dir);
     char *js0 = (char *)th_slurp(b, NULL);
-    CHECK(json_number(js0, "noise_sigma") == 0, "--noise 0: sigma 0");
+    CHECK(th_json_number(js0, "noise_sigma") == 0, "--noise 0: sigma 0");
     free(js0), free(again), free(mask2);
     /* the noisy PLY read back as observations: the masked-in vertices, negative values
      * refused without --clamp-negative */
@@ -474,11 +455,11 @@ int main(void)
     /* the reads: within the file, bytes read = blocks' streams + the rest of the file */
     const char *tj = s1 ? strstr(s1, "\"tensor_reads\"") : NULL; /* the keys of its object */
     if (!tj) tj = "";
-    double fb = json_number(tj, "file_bytes"), rd = json_number(tj, "bytes_read");
-    CHECK(json_number(tj, "blocks_needed") > 0 && fb == json_number(s1, "tensor_file_bytes") &&
-              rd == json_number(tj, "block_bytes_read") + json_number(tj, "open_bytes") &&
-              rd <= fb && fabs(json_number(tj, "fraction_read") - rd / fb) < 1e-6 &&
-              json_number(tj, "decode_seconds") >= 0,
+    double fb = th_json_number(tj, "file_bytes"), rd = th_json_number(tj, "bytes_read");
+    CHECK(th_json_number(tj, "blocks_needed") > 0 && fb == th_json_number(s1, "tensor_file_bytes") &&
+              rd == th_json_number(tj, "block_bytes_read") + th_json_number(tj, "open_bytes") &&
+              rd <= fb && fabs(th_json_number(tj, "fraction_read") - rd / fb) < 1e-6 &&
+              th_json_number(tj, "decode_seconds") >= 0,
           "json: tensor_reads within the file: %s", s1 ? s1 : "(none)");
     const char *cj = s1 ? strstr(s1, "\"cells\": ") : NULL;
     CHECK(cj && strtoull(cj + 9, NULL, 10) > 0, "json: the tensor path counts cells of M: %s",

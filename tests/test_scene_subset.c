@@ -212,26 +212,6 @@ static int copy_file(const char *a, const char *b)
     return ok ? 0 : -1;
 }
 
-/* Returns 1 when files a and b hold the same bytes. */
-static int same_bytes(const char *a, const char *b)
-{
-    size_t na = 0, nb = 0;
-    unsigned char *x = th_slurp(a, &na), *y = th_slurp(b, &nb);
-    int same = x && y && na == nb && !memcmp(x, y, na);
-    free(x);
-    free(y);
-    return same;
-}
-
-/* Returns the integer after "key": in the JSON text s, or -1. */
-static long long json_int(const char *s, const char *key)
-{
-    char pat[128];
-    snprintf(pat, sizeof pat, "\"%s\": ", key);
-    const char *p = s ? strstr(s, pat) : NULL;
-    return p ? strtoll(p + strlen(pat), NULL, 10) : -1;
-}
-
 /* Returns 1 when, for every vertex in [first, end), the vertex line of the full render's
  * PLY (x y z r g b) followed by " 1" is the subset PLY's line, and every other subset line
  * ends in " 0 0 0 0". */
@@ -295,9 +275,9 @@ static void test_poison(const char *scene, const char *light, const char *tensor
               "scene succeeds", paths[p]);
         char got[600];
         snprintf(got, sizeof got, "%s/sub_%s.ply", dir, paths[p]);
-        CHECK(same_bytes(clean, got), "%s: poisoned subset PLY is byte-identical", paths[p]);
+        CHECK(th_same_file(clean, got), "%s: poisoned subset PLY is byte-identical", paths[p]);
         char *js = (char *)th_slurp(out_json, NULL);
-        CHECK(json_int(js, "chunks_needed") == 6 && json_int(js, "chunks_total") == 28,
+        CHECK(th_json_int(js, "chunks_needed") == 6 && th_json_int(js, "chunks_total") == 28,
               "%s: JSON counts 6 of 28 chunks: %s", paths[p], js ? js : "");
         free(js);
         /* the views not rendered, poisoned whole: the full render of view 1 is unchanged */
@@ -308,7 +288,7 @@ static void test_poison(const char *scene, const char *light, const char *tensor
                  bad, args, dir, paths[p]);
         CHECK(run(cmd) == 0, "%s: full render of view 1 with views 0, 2 poisoned", paths[p]);
         snprintf(got, sizeof got, "%s/fullp_%s.ply", dir, paths[p]);
-        CHECK(same_bytes(full, got), "%s: ... is byte-identical to the clean one", paths[p]);
+        CHECK(th_same_file(full, got), "%s: ... is byte-identical to the clean one", paths[p]);
     }
     /* one needed chunk poisoned: the render fails naming it */
     struct {
@@ -460,7 +440,7 @@ static void test_heads(const char *sphere, const char *light)
     snprintf(cmd, sizeof cmd, "%s render --scene %s --light %s %s --vertices %s", tw_solve, bad,
              light, opts, got);
     CHECK(run(cmd) == 0, "budget <= H with every row block poisoned succeeds");
-    CHECK(same_bytes(clean, got), "... and its PLY equals the no-head bake's byte for byte");
+    CHECK(th_same_file(clean, got), "... and its PLY equals the no-head bake's byte for byte");
     int rc = th_run("%s render --scene %s --light %s --view 1 --budget-v 7 --json >/dev/null "
                     "2>%s", tw_solve, bad, light, msg_path);
     char *msg = (char *)th_slurp(msg_path, NULL);
@@ -482,7 +462,7 @@ static void test_heads(const char *sphere, const char *light)
     CHECK(run(cmd) == 0, "unbudgeted render of the clean bake");
     snprintf(cmd, sizeof cmd, "%s render --scene %s --light %s --view 1 --threads 1 -q "
              "--vertices %s", tw_solve, bad, light, got);
-    CHECK(run(cmd) == 0 && same_bytes(clean, got), "unbudgeted render ignores poisoned heads");
+    CHECK(run(cmd) == 0 && th_same_file(clean, got), "unbudgeted render ignores poisoned heads");
 }
 
 int main(void)

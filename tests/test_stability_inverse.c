@@ -25,19 +25,6 @@
 static char twgen[1024], twsolve[1024];
 static const char *light;
 
-/* Returns the number after the first "KEY": in the text, or NAN when absent or null. */
-static double json_num(const char *text, const char *key)
-{
-    char pat[128];
-    snprintf(pat, sizeof pat, "\"%s\": ", key);
-    const char *p = text ? strstr(text, pat) : NULL;
-    if (!p) return NAN;
-    p += strlen(pat);
-    char *end;
-    double v = strtod(p, &end);
-    return end == p ? NAN : v;
-}
-
 /* Reads the RGB and mask of an ASCII per-vertex PLY written by twsolve render --vertices
  * (x y z red green blue [mask]) into malloc'd arrays; returns the vertex count (0 on
  * failure). */
@@ -135,11 +122,11 @@ static void test_lambertian(void)
                  "%s/lam_v2.ply,%s/lam_v3.ply --held-out 3 --max-level %u", th_tmp_dir,
                  th_tmp_dir, th_tmp_dir, th_tmp_dir, ml);
         char *js = refine("lam", args, "lam.json");
-        ho[ml] = json_num(js, "rel_rms"), rk[ml] = json_num(js, "rank");
-        CHECK(json_num(js, "nonfinite_texels") == 0, "max level %u: finite light", ml);
+        ho[ml] = th_json_number(js, "rel_rms"), rk[ml] = th_json_number(js, "rank");
+        CHECK(th_json_number(js, "nonfinite_texels") == 0, "max level %u: finite light", ml);
         printf("Lambertian sphere, 1 %% noise, max level %u: rank %.0f, cond %.4g, held-out "
-               "%.4g (e_truth %.4g), tau %g\n", ml, rk[ml], json_num(js, "cond"), ho[ml], et,
-               json_num(js, "tol"));
+               "%.4g (e_truth %.4g), tau %g\n", ml, rk[ml], th_json_number(js, "cond"), ho[ml], et,
+               th_json_number(js, "tol"));
         free(js);
     }
     CHECK(ho[3] <= 2 * et, "held-out %.4g <= 2 e_truth = %.4g (stops at the noise)", ho[3], 2 * et);
@@ -168,14 +155,14 @@ static void test_duplicated(void)
     static const char *keys[] = {"observations", "rank", "coefficients", "residual", "rel_rms",
                                  "min_texel", "max_texel"};
     for (size_t k = 0; once && twice && k < sizeof keys / sizeof *keys; k++)
-        CHECK(json_num(once, keys[k]) == json_num(twice, keys[k]), "duplicated view: %s %.9g "
-              "twice vs %.9g once", keys[k], json_num(twice, keys[k]), json_num(once, keys[k]));
-    CHECK(json_num(once, "duplicates") == 0 &&
-          json_num(twice, "duplicates") == json_num(once, "observations"),
-          "duplicates %.0f = the view's %.0f observations", json_num(twice, "duplicates"),
-          json_num(once, "observations"));
+        CHECK(th_json_number(once, keys[k]) == th_json_number(twice, keys[k]), "duplicated view: %s %.9g "
+              "twice vs %.9g once", keys[k], th_json_number(twice, keys[k]), th_json_number(once, keys[k]));
+    CHECK(th_json_number(once, "duplicates") == 0 &&
+          th_json_number(twice, "duplicates") == th_json_number(once, "observations"),
+          "duplicates %.0f = the view's %.0f observations", th_json_number(twice, "duplicates"),
+          th_json_number(once, "observations"));
     printf("duplicated view: %.0f duplicates dropped, rank %.0f as once\n",
-           json_num(twice, "duplicates"), json_num(twice, "rank"));
+           th_json_number(twice, "duplicates"), th_json_number(twice, "rank"));
     free(once), free(twice);
 }
 
@@ -207,9 +194,9 @@ static void test_few_and_none(void)
     snprintf(args, sizeof args, "--observed-vertices %s,%s/lam_v3.ply --views 0,3 --held-out 3",
              th_tmp("ten_v0.ply"), th_tmp_dir);
     char *js = refine("lam", args, "ten.json");
-    CHECK(json_num(js, "observations") == 10, "10 observations (%.0f)", json_num(js, "observations"));
-    CHECK(json_num(js, "rank") <= 10 && json_num(js, "nonfinite_texels") == 0,
-          "10 vertices: rank %.0f <= 10 (M has 10 rows), finite light", json_num(js, "rank"));
+    CHECK(th_json_number(js, "observations") == 10, "10 observations (%.0f)", th_json_number(js, "observations"));
+    CHECK(th_json_number(js, "rank") <= 10 && th_json_number(js, "nonfinite_texels") == 0,
+          "10 vertices: rank %.0f <= 10 (M has 10 rows), finite light", th_json_number(js, "rank"));
     free(js);
     mask_ply(th_tmp("lam_v0.ply"), th_tmp("none_v0.ply"), 0);
     int rc = th_run("%s refine --scene %s/lam.tws --observed-vertices %s -q -o %s >/dev/null "

@@ -49,16 +49,6 @@ static const char *at(const char *name)
     return p;
 }
 
-/* Returns 1 when the two files exist and have identical bytes. */
-static int same_bytes(const char *a, const char *b)
-{
-    size_t na = 0, nb = 0;
-    unsigned char *x = th_slurp(a, &na), *y = th_slurp(b, &nb);
-    int same = x && y && na == nb && !memcmp(x, y, na);
-    free(x), free(y);
-    return same;
-}
-
 /* Returns tw_hash64 of the bytes of file path (read here with stdio), *n its size. */
 static uint64_t file_hash(const char *path, size_t *n)
 {
@@ -249,7 +239,7 @@ static void same_render(const char *scene, const char *full, const char *sub, in
 {
     CHECK(render(scene, full, view, budgets, at("full.ply")) == 0, "render %s view %d %s", full, view, budgets);
     CHECK(render(scene, sub, view, budgets, at("sub.ply")) == 0, "render %s view %d %s", sub, view, budgets);
-    CHECK(same_bytes(at("full.ply"), at("sub.ply")), "%s, view %d, %s: the subset's PLY is the full "
+    CHECK(th_same_file(at("full.ply"), at("sub.ply")), "%s, view %d, %s: the subset's PLY is the full "
           "tensor's byte for byte", sub, view, budgets);
     unlink(at("sub.ply"));
 }
@@ -354,7 +344,7 @@ static void test_config(const char *families, const char *fv, const char *fr, in
                    "refine with a light subset refused (exit %d): %s", rc, msg ? msg : "");
         free(msg);
     }
-    CHECK(same_bytes(at("ref-full.exr"), at("ref-sub.exr")), "refine: the subset's light EXR is "
+    CHECK(th_same_file(at("ref-full.exr"), at("ref-sub.exr")), "refine: the subset's light EXR is "
           "the full tensor's byte for byte");
 }
 

@@ -28,21 +28,6 @@
 static char g_twgen[1024]; /* path of build/twgen */
 static char g_dir[1024];   /* scratch directory */
 
-/* Returns 1 when two files have identical bytes (and both exist). */
-static int same_bytes(const char *a, const char *b)
-{
-    FILE *x = fopen(a, "rb"), *y = fopen(b, "rb");
-    int same = x && y;
-    while (same) {
-        int c = fgetc(x), d = fgetc(y);
-        if (c != d) same = 0;
-        if (c == EOF || d == EOF) break;
-    }
-    if (x) fclose(x);
-    if (y) fclose(y);
-    return same;
-}
-
 /* Shards as separate processes, merged, equal the unsharded file byte for byte. */
 static void test_shards(const char *form, const char *prec)
 {
@@ -61,7 +46,7 @@ static void test_shards(const char *form, const char *prec)
     char a[1100], b[1100];
     snprintf(a, sizeof a, "%s/full.twt", g_dir);
     snprintf(b, sizeof b, "%s/merged.twt", g_dir);
-    CHECK(same_bytes(a, b), "%s %s: merged shards differ from the unsharded file", form, prec);
+    CHECK(th_same_file(a, b), "%s %s: merged shards differ from the unsharded file", form, prec);
     /* missing, duplicated, foreign parts */
     CHECK(th_run("%s merge -q -o %s/bad.twt %s/part0.twt %s/part1.twt 2>/dev/null", g_twgen, g_dir,
               g_dir, g_dir) == 1, "merge with a missing part must fail");
@@ -86,7 +71,7 @@ static void test_threads(void)
     char a[1100], b[1100];
     snprintf(a, sizeof a, "%s/t1.twt", g_dir);
     snprintf(b, sizeof b, "%s/t2.twt", g_dir);
-    CHECK(same_bytes(a, b), "threads 1 and 2 differ");
+    CHECK(th_same_file(a, b), "threads 1 and 2 differ");
 }
 
 /* Collects values of a materialized file via foreach. */
