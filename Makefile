@@ -232,6 +232,12 @@ bench-refine: all
 bench-results: all $(BENCH_BIN)
 	@B=$(B) ROUNDS=$${ROUNDS:-5} sh scripts/bench_repeat.sh $(SETS)
 
+# issue 13's stiff and extreme cases (scripts/stability.sh runs scripts/stability/*.sh and
+# writes docs/results/stability.md; exit 1 on any FAIL row; about 15 minutes)
+.PHONY: stability
+stability: all
+	@B=$(B) sh scripts/stability.sh
+
 asan:
 	$(MAKE) B=build-asan CFLAGS="-O1 -g -fno-omit-frame-pointer" \
 	  EXTRA_CFLAGS="-fsanitize=address,undefined -fno-sanitize-recover=undefined" \

@@ -1,6 +1,8 @@
 /* light_io.c — environment-map input and image output of twsolve, on the io/ readers and
  * writers (io/envmap.h): read + validate + area-weighted resampling to a domain, and the
  * float EXR + tone-mapped PNG of a rendered image. */
+#include <float.h>
+#include <math.h>
 #include <stdlib.h>
 
 #include "format/common/error_internal.h"
@@ -27,8 +29,15 @@ tw_result tw_light_load_texels(const char *path, const tw_domain *dom, int clamp
     }
     r = tw_envmap_resample(&img, dom, rgb, NULL, err);
     tw_image_free(&img);
-    if (r == TW_OK)
-        for (size_t i = 0; i < 3 * n; i++) out[i] = (float)rgb[i];
+    for (size_t i = 0; r == TW_OK && i < 3 * n; i++) {
+        if (!(fabs(rgb[i]) <= FLT_MAX))
+            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                             "%s: texel %zu channel %zu of the light resampled to the scene's "
+                             "domain is %g, beyond the float range of light texels (|L| <= "
+                             "%.4g); scale the map down", path, i / 3, i % 3, rgb[i],
+                             (double)FLT_MAX);
+        out[i] = (float)rgb[i];
+    }
     free(rgb);
     if (r != TW_OK) {
         free(out);

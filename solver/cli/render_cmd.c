@@ -3,6 +3,8 @@
  * views, optionally with the seeded Gaussian noise of a synthetic observation, and write
  * per-vertex radiance (PLY) and an image from that view's camera (EXR + PNG preview). */
 #include <errno.h>
+#include <float.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -377,6 +379,21 @@ static void render_negatives(const render_args *a, render_state *rs)
     }
 }
 
+/* Refuses (nothing written) an output value that is not finite or beyond the float range of
+ * the PLY and EXR outputs (|B| <= FLT_MAX): a light near FLT_MAX times a BRDF above 1 would
+ * otherwise be written as Inf. */
+static tw_result render_range(const render_state *rs, tw_error *err)
+{
+    for (size_t i = 0; i < 3 * rs->nv; i++)
+        if (!(fabs(rs->rgb[i]) <= FLT_MAX))
+            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                                "output radiance %g at vertex %zu channel %zu is beyond the "
+                                "float range of the output files (|B| <= %.4g); scale the "
+                                "light down (nothing written)", rs->rgb[i], i / 3, i % 3,
+                                (double)FLT_MAX);
+    return TW_OK;
+}
+
 /* Rasterizes the per-vertex radiance from the view's camera and writes a->out (EXR) and
  * the PNG preview next to it. */
 static tw_result render_image(const render_args *a, const render_state *rs, tw_error *err)
@@ -509,6 +526,7 @@ int twsolve_cmd_render(int argc, char **argv)
                                         : render_wavelet(&a, threads, &rs, &err);
     if (r == TW_OK && a.noise) r = render_noise(&a, &rs, &err);
     if (r == TW_OK) render_negatives(&a, &rs);
+    if (r == TW_OK) r = render_range(&rs, &err);
     if (r == TW_OK && a.ply)
         r = tw_ply_write_masked(a.ply, tw_scene_positions(rs.scene), rs.rgb, rs.seen, rs.nv,
                                 tw_scene_triangles(rs.scene), (size_t)rs.info.triangle_count,

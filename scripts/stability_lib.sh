@@ -1,0 +1,34 @@
+# stability_lib.sh — shell helpers sourced by scripts/stability/forward_*.sh (not a case script:
+# it lives outside scripts/stability/ so the runner's glob does not run it).  Needs B and OUT
+# (scripts/stability.sh sets them); defines:
+#   tool ARGS              scripts/stability_tool.py (lights, meshes, rows)
+#   tensor FAM L           prints the path of a cached tensor $OUT/FAM-L.twt (F1,F2,F3 allowed)
+#   rcase NAME ARGS...     twsolve render ARGS --vertices $OUT/NAME.ply at 2 threads, again at 1
+#                          thread (NAME.1.ply) and with TW_KERNELS=portable (NAME.p.ply); sets
+#                          SECS (wall time of the first run) and RC (its exit status)
+#   row NAME ARGS...       prints the row of rcase NAME (tool row with the three PLYs)
+#   since T0               seconds since T0 (date +%s.%N) with two decimals
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+tool() { /usr/bin/python3 "$ROOT/scripts/stability_tool.py" "$@"; }
+now() { date +%s.%N; }
+since() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.2f", b - a }'; }
+tensor() {
+  t="$OUT/$(echo "$1" | tr ',' '+')-$2.twt"
+  [ -f "$t" ] || "$B/twgen" tensor --family "$1" --levels "$2" -q -o "$t" >&2
+  echo "$t"
+}
+rcase() {
+  n=$1; shift
+  t0=$(now)
+  "$B/twsolve" render "$@" -q --threads 2 --vertices "$OUT/$n.ply" 2>>"$OUT/$n.err"
+  RC=$?
+  SECS=$(since "$t0")
+  [ $RC -eq 0 ] || return 0
+  "$B/twsolve" render "$@" -q --threads 1 --vertices "$OUT/$n.1.ply" 2>>"$OUT/$n.err"
+  TW_KERNELS=portable "$B/twsolve" render "$@" -q --threads 2 --vertices "$OUT/$n.p.ply" \
+    2>>"$OUT/$n.err"
+}
+row() {
+  n=$1; shift
+  tool row --ply "$OUT/$n.ply" --ply1 "$OUT/$n.1.ply" --plyp "$OUT/$n.p.ply" --seconds "$SECS" "$@"
+}

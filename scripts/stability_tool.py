@@ -1,0 +1,303 @@
+#!/usr/bin/python3
+"""stability_tool.py — inputs and row arithmetic for the forward stability cases
+(scripts/stability/forward_*.sh, docs/results/stability.md).  Standard library only.
+
+    stability_tool.py light OUT.pfm W H ITEM...     lat-long PFM (rows bottom to top, as PFM)
+        const:V          every pixel V (all channels)
+        dir:X,Y,Z:V      the pixel containing direction (X,Y,Z) set to V
+        pix:I,J:V        pixel column I, row J from the top set to V
+    stability_tool.py mesh OUT.obj KIND             OBJ text (see MESHES below)
+    stability_tool.py row --group G --case C ...    one 16-field TAB row from render PLYs
+    stability_tool.py ply-max PLY [A:B]             largest |value| of vertices A..B-1
+
+Directions follow docs/CONVENTIONS.md (lat-long maps): longitude 0 looks down +Z, +pi/2 down
++X, latitude +pi/2 is +Y; the left image edge is longitude +pi, pixel edges tile the sphere.
+"""
+import argparse
+import math
+import struct
+import sys
+
+
+# ---- lights -------------------------------------------------------------------------------
+def latlong_pixel(d, w, h):
+    """The (column, row-from-top) of the edge-to-edge lat-long pixel containing direction d."""
+    x, y, z = d
+    n = math.sqrt(x * x + y * y + z * z)
+    x, y, z = x / n, y / n, z / n
+    lon = math.atan2(x, z)
+    lat = math.asin(max(-1.0, min(1.0, y)))
+    i = min(w - 1, max(0, int(math.floor((math.pi - lon) / (2 * math.pi) * w))))
+    j = min(h - 1, max(0, int(math.floor((math.pi / 2 - lat) / math.pi * h))))
+    return i, j
+
+
+def cmd_light(a):
+    w, h = int(a.w), int(a.h)
+    img = [0.0] * (w * h)
+    for item in a.items:
+        kind, _, rest = item.partition(":")
+        if kind == "const":
+            img = [float(rest)] * (w * h)
+        elif kind in ("dir", "pix"):
+            where, _, val = rest.rpartition(":")
+            p = [float(t) for t in where.split(",")]
+            if kind == "dir":
+                i, j = latlong_pixel(p, w, h)
+            else:
+                i, j = int(p[0]), int(p[1])
+            img[j * w + i] = float(val)
+        else:
+            sys.exit("stability_tool.py light: unknown item %r" % item)
+    with open(a.out, "wb") as f:
+        f.write(b"PF\n%d %d\n-1.0\n" % (w, h))
+        for j in range(h - 1, -1, -1):          # PFM stores the bottom row first
+            row = img[j * w:(j + 1) * w]
+            f.write(struct.pack("<%df" % (3 * w), *[v for v in row for _ in range(3)]))
+
+
+# ---- meshes -------------------------------------------------------------------------------
+def box(lo, hi, inward=False):
+    """12 triangles of an axis-aligned box, outward-facing unless inward."""
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    v = [(x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0),
+         (x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)]
+    quads = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (2, 3, 7, 6), (1, 2, 6, 5), (0, 4, 7, 3)]
+    tris = []
+    for a_, b, c, d in quads:
+        t = [(a_, b, c), (a_, c, d)]
+        if inward:
+            t = [(p, r, q) for p, q, r in t]
+        tris += t
+    return v, tris
+
+
+def grid(x0, x1, z0, z1, n, y=0.0):
+    """An (n+1)^2-vertex grid in the plane y, normal +Y."""
+    v, t = [], []
+    for j in range(n + 1):
+        for i in range(n + 1):
+            v.append((x0 + (x1 - x0) * i / n, y, z0 + (z1 - z0) * j / n))
+    for j in range(n):
+        for i in range(n):
+            a_ = j * (n + 1) + i
+            t += [(a_, a_ + n + 1, a_ + 1), (a_ + 1, a_ + n + 1, a_ + n + 2)]
+    return v, t
+
+
+def sphere(n_lat, n_lon, r=1.0):
+    """A UV sphere, outward-facing."""
+    v, t = [(0.0, r, 0.0)], []
+    for i in range(1, n_lat):
+        th = math.pi * i / n_lat
+        for k in range(n_lon):
+            ph = 2 * math.pi * k / n_lon
+            v.append((r * math.sin(th) * math.sin(ph), r * math.cos(th), r * math.sin(th) * math.cos(ph)))
+    v.append((0.0, -r, 0.0))
+    south = len(v) - 1
+    for k in range(n_lon):
+        t.append((0, 1 + k, 1 + (k + 1) % n_lon))
+    for i in range(n_lat - 2):
+        for k in range(n_lon):
+            a_ = 1 + i * n_lon + k
+            b = 1 + i * n_lon + (k + 1) % n_lon
+            t += [(a_, a_ + n_lon, b), (b, a_ + n_lon, b + n_lon)]
+    base = 1 + (n_lat - 2) * n_lon
+    for k in range(n_lon):
+        t.append((south, base + (k + 1) % n_lon, base + k))
+    return v, t
+
+
+def join(*parts):
+    v, t = [], []
+    for pv, pt in parts:
+        off = len(v)
+        v += pv
+        t += [tuple(i + off for i in tri) for tri in pt]
+    return v, t
+
+
+S = 1e-3   # side of the small probe triangles (grazing views)
+MESHES = {
+    # 4 probe vertices at the centre of a closed box (inner quad first: vertices 0..3)
+    "box": lambda: join(grid(-0.2, 0.2, -0.2, 0.2, 1), box((-1, -1, -1), (1, 1, 1))),
+    # 4 probe vertices at y = 0 under a slit of width 0.05 at height 1 in a ceiling
+    # of half-width 40 (two slabs, x < -0.025 and x > 0.025, facing down)
+    "slit": lambda: join(grid(-0.01, 0.01, -0.01, 0.01, 1),
+                         ([(-40, 1, -40), (-0.025, 1, -40), (-0.025, 1, 40), (-40, 1, 40)],
+                          [(0, 1, 2), (0, 2, 3)]),
+                         ([(0.025, 1, -40), (40, 1, -40), (40, 1, 40), (0.025, 1, 40)],
+                          [(0, 1, 2), (0, 2, 3)])),
+    # a ground grid (vertex 0 at the origin, at the foot of the box's wall z = 0; vertex 1
+    # at (0,0,-1), under the box) and a box x in [-2,2], y in [0,4], z in [-4,0] touching it
+    "touch": lambda: join(([(0, 0, 0), (0, 0, -1), (-4, 0, 4), (4, 0, 4), (4, 0, -8), (-4, 0, -8)],
+                           [(2, 3, 0), (3, 4, 0), (4, 1, 0), (4, 5, 1), (5, 2, 1), (2, 0, 1)]),
+                          box((-2, 0, -4), (2, 4, 0))),
+    # one small triangle at the origin, normal +Y (grazing views, horizon light)
+    "probe": lambda: ([(0, 0, 0), (0, 0, S), (S, 0, 0)], [(0, 1, 2)]),
+    "onetri": lambda: ([(0, 0, 0), (0, 0, 1), (1, 0, 0)], [(0, 1, 2)]),
+    "sphere": lambda: sphere(8, 12),
+    # degenerate: a good quad (vertices 0..3) plus a zero-area triangle (three collinear
+    # points), a triangle with all three vertices coincident, and the quad's triangles again
+    "zeroarea": lambda: ([(-1, 0, -1), (-1, 0, 1), (1, 0, 1), (1, 0, -1),
+                          (2, 0, 0), (3, 0, 0), (4, 0, 0), (5, 0, 5), (5, 0, 5), (5, 0, 5)],
+                         [(0, 1, 2), (0, 2, 3), (4, 5, 6), (7, 8, 9)]),
+    "duplicate": lambda: ([(-1, 0, -1), (-1, 0, 1), (1, 0, 1), (1, 0, -1)],
+                          [(0, 1, 2), (0, 2, 3), (0, 1, 2), (0, 2, 3)]),
+    "coincident": lambda: ([(-1, 0, -1), (-1, 0, 1), (1, 0, 1), (1, 0, -1), (1, 0, 1)],
+                           [(0, 1, 2), (0, 4, 3)]),
+}
+
+
+def cmd_mesh(a):
+    if a.kind == "zeronormal":
+        # a quad whose OBJ normals are all zero-length (vn 0 0 0)
+        with open(a.out, "w") as f:
+            f.write("v -1 0 -1\nv -1 0 1\nv 1 0 1\nv 1 0 -1\nvn 0 0 0\n"
+                    "f 1//1 2//1 3//1\nf 1//1 3//1 4//1\n")
+        return
+    if a.kind not in MESHES:
+        sys.exit("stability_tool.py mesh: unknown kind %r" % a.kind)
+    v, t = MESHES[a.kind]()
+    with open(a.out, "w") as f:
+        for p in v:
+            f.write("v %.9g %.9g %.9g\n" % p)
+        for tri in t:
+            f.write("f %d %d %d\n" % tuple(i + 1 for i in tri))
+
+
+# ---- rows ---------------------------------------------------------------------------------
+def read_ply(path):
+    """Per-vertex RGB of an ASCII render PLY (twsolve render --vertices)."""
+    with open(path) as f:
+        n = None
+        for line in f:
+            if line.startswith("element vertex"):
+                n = int(line.split()[2])
+            if line.strip() == "end_header":
+                break
+        out = []
+        for _ in range(n):
+            p = f.readline().split()
+            out.append([float(x) for x in p[3:6]])
+    return out
+
+
+def select(vals, sel):
+    if not sel:
+        return vals
+    a_, _, b = sel.partition(":")
+    return vals[int(a_):int(b) if b else len(vals)]
+
+
+def flat(rows):
+    return [x for r in rows for x in r]
+
+
+def maxrel(a_, b, scale):
+    """max |a - b| / scale over finite pairs (inf when a pair is non-finite)."""
+    m = 0.0
+    for x, y in zip(a_, b):
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return math.inf
+        m = max(m, abs(x - y))
+    return m / scale if scale > 0 else (0.0 if m == 0 else math.inf)
+
+
+def cmd_row(a):
+    f = lambda x: "%.3g" % x
+    vals = flat(select(read_ply(a.ply), a.select))
+    fin = [x for x in vals if math.isfinite(x)]
+    nonfinite = len(vals) - len(fin)
+    vmin = min(fin) if fin else math.nan
+    vmax = max(fin) if fin else math.nan
+    scale = max((abs(x) for x in fin), default=0.0)
+    verdict, why = "ok", []
+    if a.ref_ply or a.ref_const is not None:
+        if a.ref_ply:
+            ref = flat(select(read_ply(a.ref_ply), a.select))
+        else:
+            ref = [a.ref_const] * len(vals)
+        ref = [x * a.ref_scale for x in ref]
+        rscale = max((abs(x) for x in ref), default=0.0)
+        if a.measure == "abs" or rscale == 0:
+            e, name = maxrel(vals, ref, 1.0), "abs"
+        else:
+            e, name = maxrel(vals, ref, rscale), "rel"
+        error = "%s %.2e" % (name, e)
+        if a.bound is not None and not e <= a.bound:
+            verdict = "FAIL"
+            why.append("error %.2e > bound %.2e" % (e, a.bound))
+    else:
+        error = a.error or "-"
+    if nonfinite:
+        verdict = "FAIL"
+        why.append("%d non-finite outputs" % nonfinite)
+    threads = "-"
+    if a.ply1:
+        with open(a.ply, "rb") as x, open(a.ply1, "rb") as y:
+            same = x.read() == y.read()
+        if same:
+            threads = "identical"
+        else:
+            threads = "differ:%.1e" % maxrel(vals, flat(select(read_ply(a.ply1), a.select)), scale or 1)
+            verdict = "FAIL"
+            why.append("threads differ")
+    portable = "-"
+    if a.plyp:
+        d = maxrel(vals, flat(select(read_ply(a.plyp), a.select)), scale or 1)
+        portable = "%.1e" % d
+        if not d <= a.portable_bound:
+            verdict = "FAIL"
+            why.append("portable differs by %.1e > %.0e" % (d, a.portable_bound))
+    if a.verdict and verdict == "ok":
+        verdict = a.verdict
+    note = a.note + ("; " + "; ".join(why) if why else "")
+    print("\t".join([a.group, a.case, a.path, a.family, str(a.level), error, a.reference,
+                     a.cond, f(vmin) if fin else "-", f(vmax) if fin else "-", str(nonfinite),
+                     threads, portable, "%.2f" % a.seconds, verdict, note]))
+
+
+def cmd_ply_max(a):
+    vals = flat(select(read_ply(a.ply), a.sel))
+    print("%.9g" % max(abs(x) for x in vals))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    q = sub.add_parser("light")
+    q.add_argument("out")
+    q.add_argument("w")
+    q.add_argument("h")
+    q.add_argument("items", nargs="+")
+    q = sub.add_parser("mesh")
+    q.add_argument("out")
+    q.add_argument("kind")
+    q = sub.add_parser("ply-max")
+    q.add_argument("ply")
+    q.add_argument("sel", nargs="?")
+    q = sub.add_parser("row")
+    for k in ("group", "case", "path", "family", "level", "ply"):
+        q.add_argument("--" + k, required=True)
+    q.add_argument("--ply1")
+    q.add_argument("--plyp")
+    q.add_argument("--ref-ply")
+    q.add_argument("--ref-const", type=float)
+    q.add_argument("--ref-scale", type=float, default=1.0)
+    q.add_argument("--measure", default="rel")
+    q.add_argument("--select")
+    q.add_argument("--bound", type=float)
+    q.add_argument("--portable-bound", type=float, default=1e-12)
+    q.add_argument("--reference", default="-")
+    q.add_argument("--error")
+    q.add_argument("--cond", default="-")
+    q.add_argument("--seconds", type=float, default=0.0)
+    q.add_argument("--verdict")
+    q.add_argument("--note", default="-")
+    a = p.parse_args()
+    {"light": cmd_light, "mesh": cmd_mesh, "row": cmd_row, "ply-max": cmd_ply_max}[a.cmd](a)
+
+
+if __name__ == "__main__":
+    main()
