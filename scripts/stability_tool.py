@@ -9,6 +9,7 @@
     stability_tool.py mesh OUT.obj KIND             OBJ text (see MESHES below)
     stability_tool.py row --group G --case C ...    one 16-field TAB row from render PLYs
     stability_tool.py ply-max PLY [A:B]             largest |value| of vertices A..B-1
+    stability_tool.py slit-ref                      closed-form B of the slit mesh's probes
 
 Directions follow docs/CONVENTIONS.md (lat-long maps): longitude 0 looks down +Z, +pi/2 down
 +X, latitude +pi/2 is +Y; the left image edge is longitude +pi, pixel edges tile the sphere.
@@ -213,9 +214,11 @@ def cmd_row(a):
     vmax = max(fin) if fin else math.nan
     scale = max((abs(x) for x in fin), default=0.0)
     verdict, why = "ok", []
-    if a.ref_ply or a.ref_const is not None:
+    if a.ref_ply or a.ref_list or a.ref_const is not None:
         if a.ref_ply:
             ref = flat(select(read_ply(a.ref_ply), a.select))
+        elif a.ref_list:
+            ref = [float(x) for x in a.ref_list.split(",") for _ in range(3)]
         else:
             ref = [a.ref_const] * len(vals)
         ref = [x * a.ref_scale for x in ref]
@@ -258,6 +261,30 @@ def cmd_row(a):
                      threads, portable, "%.2f" % a.seconds, verdict, note]))
 
 
+def corner_ff(x, y):
+    """Form factor from a point to the parallel rectangle [0,x] x [0,y] at unit height above
+    it (one corner over the point): (1/2pi)[X/sqrt(1+X^2) atan(Y/sqrt(1+X^2)) + (X<->Y)]."""
+    x, y = abs(x), abs(y)
+    a_, b = math.sqrt(1 + x * x), math.sqrt(1 + y * y)
+    return (x / a_ * math.atan(y / a_) + y / b * math.atan(x / b)) / (2 * math.pi)
+
+
+def rect_ff(x0, x1, z0, z1, h):
+    """Form factor from the origin (normal up) to [x0,x1] x [z0,z1] at height h, x0<0<x1, z0<0<z1."""
+    return sum(corner_ff(x / h, z / h) for x in (x0, x1) for z in (z0, z1))
+
+
+def cmd_slit_ref(a):
+    """Closed-form B of the slit mesh's 4 probe vertices under L = 1, Lambert albedo 1: the
+    cosine-weighted fraction of the sky seen through the slit and around the ceiling."""
+    out = []
+    for x0, z0 in ((-0.01, -0.01), (0.01, -0.01), (-0.01, 0.01), (0.01, 0.01)):
+        slit = rect_ff(-0.025 - x0, 0.025 - x0, -40 - z0, 40 - z0, 1.0)
+        ceiling = rect_ff(-40 - x0, 40 - x0, -40 - z0, 40 - z0, 1.0)
+        out.append("%.12g" % (1 - ceiling + slit))
+    print(",".join(out))
+
+
 def cmd_ply_max(a):
     vals = flat(select(read_ply(a.ply), a.sel))
     print("%.9g" % max(abs(x) for x in vals))
@@ -277,6 +304,7 @@ def main():
     q = sub.add_parser("ply-max")
     q.add_argument("ply")
     q.add_argument("sel", nargs="?")
+    sub.add_parser("slit-ref")
     q = sub.add_parser("row")
     for k in ("group", "case", "path", "family", "level", "ply"):
         q.add_argument("--" + k, required=True)
@@ -284,6 +312,7 @@ def main():
     q.add_argument("--plyp")
     q.add_argument("--ref-ply")
     q.add_argument("--ref-const", type=float)
+    q.add_argument("--ref-list")
     q.add_argument("--ref-scale", type=float, default=1.0)
     q.add_argument("--measure", default="rel")
     q.add_argument("--select")
@@ -296,7 +325,8 @@ def main():
     q.add_argument("--verdict")
     q.add_argument("--note", default="-")
     a = p.parse_args()
-    {"light": cmd_light, "mesh": cmd_mesh, "row": cmd_row, "ply-max": cmd_ply_max}[a.cmd](a)
+    {"light": cmd_light, "mesh": cmd_mesh, "row": cmd_row, "ply-max": cmd_ply_max,
+     "slit-ref": cmd_slit_ref}[a.cmd](a)
 
 
 if __name__ == "__main__":
