@@ -18,17 +18,17 @@ tensor() {
   echo "$t"
 }
 rcase() {
-  n=$1; shift
+  _n=$1; shift
   t0=$(now)
-  "$B/twsolve" render "$@" -q --threads 2 --vertices "$OUT/$n.ply" 2>>"$OUT/$n.err"
+  "$B/twsolve" render "$@" -q --threads 2 --vertices "$OUT/$_n.ply" 2>>"$OUT/$_n.err"
   RC=$?
   SECS=$(since "$t0")
   [ $RC -eq 0 ] || return 0
-  "$B/twsolve" render "$@" -q --threads 1 --vertices "$OUT/$n.1.ply" 2>>"$OUT/$n.err"
-  TW_KERNELS=portable "$B/twsolve" render "$@" -q --threads 2 --vertices "$OUT/$n.p.ply" \
-    2>>"$OUT/$n.err"
+  "$B/twsolve" render "$@" -q --threads 1 --vertices "$OUT/$_n.1.ply" 2>>"$OUT/$_n.err"
+  TW_KERNELS=portable "$B/twsolve" render "$@" -q --threads 2 --vertices "$OUT/$_n.p.ply" \
+    2>>"$OUT/$_n.err"
 }
 row() {
-  n=$1; shift
-  tool row --ply "$OUT/$n.ply" --ply1 "$OUT/$n.1.ply" --plyp "$OUT/$n.p.ply" --seconds "$SECS" "$@"
+  _n=$1; shift
+  tool row --ply "$OUT/$_n.ply" --ply1 "$OUT/$_n.1.ply" --plyp "$OUT/$_n.p.ply" --seconds "$SECS" "$@"
 }

@@ -389,6 +389,26 @@ static int scene_parse(int argc, char **argv, scene_args *a)
     return TW_EXIT_OK;
 }
 
+/* Warns (stderr, even under -q: it changes the numbers) when the BRDF lobe is narrower than
+ * the spacing of the bake's BRDF samples, 2/(res·S) rad at a cube face centre: the reflected
+ * lobe is about 2α wide for GGX, 1/√n for Phong and 2/√n for Blinn (in half-vector space √n
+ * narrower).  Such a lobe is under-sampled: ggx:0.01 seen at 89° from the normal comes out
+ * 78% low at --res 16 with 4 × 4 samples (docs/results/stability.md, grazing). */
+static void scene_warn_lobe(const scene_args *a)
+{
+    const tw_brdf *b = &a->in.brdf;
+    double w = b->model == TW_BRDF_GGX     ? 2.0 * b->alpha
+               : b->model == TW_BRDF_PHONG ? 1.0 / sqrt(b->exponent)
+               : b->model == TW_BRDF_BLINN ? 2.0 / sqrt(b->exponent)
+                                           : INFINITY;
+    double gap = 2.0 / ((double)(1u << a->in.domain.level) * (double)a->in.brdf_samples);
+    if (w < gap)
+        fprintf(stderr, "%s: warning: the %s lobe (about %.3g rad wide) is narrower than the "
+                "BRDF sample spacing 2/(res x brdf-samples) = %.3g rad, so rho is under-sampled "
+                "(ggx:0.01 seen at 89 deg: 78%% low at --res 16 --brdf-samples 4); raise "
+                "--brdf-samples (up to 64) or --res\n", SCENE_PROG, b->spec, w, gap);
+}
+
 /* Checks the reference level, both families and the BRDF (finding the MERL table for a merl
  * spec) before the mesh is read or anything is written; returns TW_EXIT_OK or the exit
  * status after printing what was wrong. */
@@ -427,6 +447,7 @@ static int scene_check(scene_args *a)
         return r == TW_ERR_INVALID_ARGUMENT || r == TW_ERR_NOT_FOUND ? TW_EXIT_USAGE
                                                                       : TW_EXIT_FAILURE;
     }
+    scene_warn_lobe(a);
     return TW_EXIT_OK;
 }
 
