@@ -6,6 +6,9 @@
         const:V          every pixel V (all channels)
         dir:X,Y,Z:V      the pixel containing direction (X,Y,Z) set to V
         pix:I,J:V        pixel column I, row J from the top set to V
+        sun:X,Y,Z:K:L    add a one-pixel sun at (X,Y,Z) holding K x (the map's mean so far)
+                         x (one level-L cube texel's solid angle) of energy
+        sub:V            subtract V from every pixel (a sun alone: const:1 sun:... sub:1)
     stability_tool.py mesh OUT.obj KIND             OBJ text (see MESHES below)
     stability_tool.py row --group G --case C ...    one 16-field TAB row from render PLYs
     stability_tool.py ply-max PLY [A:B]             largest |value| of vertices A..B-1
@@ -33,6 +36,11 @@ def latlong_pixel(d, w, h):
     return i, j
 
 
+def pixel_omega(j, w, h):
+    """Solid angle of a pixel in row j (from the top) of a w x h lat-long map."""
+    return 2 * math.pi / w * (math.cos(math.pi * j / h) - math.cos(math.pi * (j + 1) / h))
+
+
 def cmd_light(a):
     w, h = int(a.w), int(a.h)
     img = [0.0] * (w * h)
@@ -40,6 +48,17 @@ def cmd_light(a):
         kind, _, rest = item.partition(":")
         if kind == "const":
             img = [float(rest)] * (w * h)
+        elif kind == "sun":
+            # sun:X,Y,Z:K:L adds to the pixel containing (X,Y,Z) the energy of K x the map's
+            # mean over one texel of level L (4 pi / (6 4^L) sr), whatever the pixel's size
+            where, k, lev = rest.split(":")
+            p = [float(t) for t in where.split(",")]
+            i, j = latlong_pixel(p, w, h)
+            mean = sum(img[r * w + c] * pixel_omega(r, w, h) for r in range(h) for c in range(w)) / (4 * math.pi)
+            omega_t = 4 * math.pi / (6 * 4 ** int(lev))
+            img[j * w + i] += float(k) * mean * omega_t / pixel_omega(j, w, h)
+        elif kind == "sub":
+            img = [x - float(rest) for x in img]
         elif kind in ("dir", "pix"):
             where, _, val = rest.rpartition(":")
             p = [float(t) for t in where.split(",")]
@@ -217,13 +236,23 @@ def cmd_row(a):
     if a.ref_ply or a.ref_list or a.ref_const is not None:
         if a.ref_ply:
             ref = flat(select(read_ply(a.ref_ply), a.select))
+            if a.ref_add_ply:
+                ref = [x + y for x, y in zip(ref, flat(select(read_ply(a.ref_add_ply), a.select)))]
         elif a.ref_list:
             ref = [float(x) for x in a.ref_list.split(",") for _ in range(3)]
         else:
             ref = [a.ref_const] * len(vals)
         ref = [x * a.ref_scale for x in ref]
         rscale = max((abs(x) for x in ref), default=0.0)
-        if a.measure == "abs" or rscale == 0:
+        if a.norm_ply and a.measure != "vertex":
+            rscale = max(abs(x) for x in flat(select(read_ply(a.norm_ply), a.select)))
+        if a.measure == "vertex":
+            # per value: |x - ref| / max(|ref|, |norm|) (norm from --norm-ply, value by value)
+            nrm = flat(select(read_ply(a.norm_ply), a.select)) if a.norm_ply else ref
+            e = max((abs(x - y) / max(abs(y), abs(z)) if max(abs(y), abs(z)) > 0 else
+                     (0.0 if x == y else math.inf)) for x, y, z in zip(vals, ref, nrm))
+            name = "vertex-rel"
+        elif a.measure == "abs" or rscale == 0:
             e, name = maxrel(vals, ref, 1.0), "abs"
         else:
             e, name = maxrel(vals, ref, rscale), "rel"
@@ -313,6 +342,8 @@ def main():
     q.add_argument("--ref-ply")
     q.add_argument("--ref-const", type=float)
     q.add_argument("--ref-list")
+    q.add_argument("--norm-ply")
+    q.add_argument("--ref-add-ply")
     q.add_argument("--ref-scale", type=float, default=1.0)
     q.add_argument("--measure", default="rel")
     q.add_argument("--select")

@@ -33,7 +33,7 @@ for th in 89 89.9 90; do
       --light "$OUT/one.pfm" --vertices "$OUT/$n-truth.ply"
     case $brdf in
       lambert|ggx:1.0) bd=2e-3 v="" nt="rel <= 2e-3 (the furnace quadrature at L = 4 and its O(4^-L) bound)" ;;
-      ggx:0.01) bd=1 v="--verdict limit" nt="a 1.1 deg lobe (2 alpha) against 1.4 deg between the bake's 4 x 4 samples per 5.6 deg texel: under-sampled (twgen scene warns; --brdf-samples 16 halves the error); the bound 1 asserts finite output only" ;;
+      ggx:0.01) bd=1 v="--verdict limit" nt="a 1.1 deg lobe (2 alpha) against 1.4 deg between the bake's 4 x 4 samples per 5.6 deg texel: under-sampled (twgen scene warns; 0.12 with --brdf-samples 16); the truth is not converged either (0.21 at reference level 7, 0.38 at 8), so only finite output is asserted" ;;
       *) bd=0.5 v="--verdict limit" nt="a 0.6 deg lobe (1/sqrt(n) rad) against 1.4 deg between the bake's 4 x 4 samples per texel: under-sampled (twgen scene warns; --brdf-samples 16: 1e-3); bound 0.5" ;;
     esac
     ps="haar tensor"; [ $th = 89 ] && ps="haar reference tensor"  # the reference: 6 s a run
