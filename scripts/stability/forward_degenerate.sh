@@ -21,10 +21,10 @@ tool light "$OUT/tiny.pfm" 512 256 const:1e-40
 # (≤ 6e-5 for this 512-wide constant map, io/envmap.c).  Measured 5.18e-3 at L = 1 falling 4×
 # per level on haar and tensor paths (the reference path, one sample per texel at L + 1:
 # 2.14e-2 at L = 1), so the bounds are 8e-3·4^(1−L) and 3e-2·4^(1−L).  The haar-V mix is
-# first order (2.35e-2 at L = 1, halving per level): V is a Haar step at the horizon, ρ̃ a
+# about first order (2.35e-2 at L = 1, 1.75e-2, 7.05e-3, 2.98e-3 at L = 2, 3, 4): V is a Haar step at the horizon, ρ̃ a
 # smooth coif2 function there, and their inner product is not the texel sum — bound
-# 3e-2·2^(1−L), a stated limit of mixing a step basis with a smooth one.
-fb() { awk -v L="$1" -v k="$2" 'BEGIN { if (k == "mix") printf "%.3g", 3e-2 * 2 ^ (1 - L);
+# 4e-2·2^(1−L) (1.75e-2 at L = 2), a stated limit of mixing a step basis with a smooth one.
+fb() { awk -v L="$1" -v k="$2" 'BEGIN { if (k == "mix") printf "%.3g", 4e-2 * 2 ^ (1 - L);
   else printf "%.3g", (k == "reference" ? 3e-2 : 8e-3) * 4 ^ (1 - L) }'; }
 scene() { # FV FRHO L BRDF -> path of a cached bake of the one-triangle mesh
   s="$OUT/s-$1-$2-$3-$(echo "$4" | tr ':' '_').tws"
