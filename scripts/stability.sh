@@ -6,6 +6,17 @@
 # A malformed row, or a script that exits non-zero, becomes a FAIL row naming the script.
 # Exit status 1 when any row is FAIL, else 0.
 #
+# The row protocol.  A case script runs as `sh scripts/stability/NAME.sh` from the repository
+# root with B (absolute build directory), OUT (an empty scratch directory of its own) and DATA
+# (../shared/data when present, else empty: a case needing it prints a `skip` row) in its
+# environment.  It prints one row per case on stdout, TAB-separated, exactly 16 fields, `-`
+# for not applicable: group (dynamic-range occlusion grazing levels degenerate inverse
+# determinism positivity), case, path, family (V/L/rho when mixed), level, error (number and
+# measure), reference (what the error is against), cond_rank, min, max, nonfinite, threads
+# (identical | differ:<max rel> | -), portable (max rel difference under TW_KERNELS=portable),
+# seconds, verdict (ok | limit | FAIL | skip), note (the bound asserted or the limit and its
+# number).  Logs go to stderr; the exit status is 0 when the script ran, even with FAIL rows.
+#
 # Usage: B=build sh scripts/stability.sh [SCRIPT...]   (default: every scripts/stability/*.sh)
 #        REPORT=FILE overrides docs/results/stability.md (the tests write elsewhere).
 set -u

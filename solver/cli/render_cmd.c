@@ -60,6 +60,8 @@ static void render_usage(FILE *fp)
         "                      without it negative outputs are kept and reported\n"
         "  --threads N         worker threads (0 = all cores, default)\n"
         "  --json              print a JSON summary on stdout\n"
+        "Light texels and outputs are float: a resampled light texel or an output beyond\n"
+        "FLT_MAX (3.4e38) is refused, nothing written.\n"
         "At least one of -o, --vertices and --json is required.\n"
         "  -q, -v              quiet / verbose\n"
         "Exit status: 0 ok, 1 failure, 2 usage.\n");
