@@ -61,6 +61,16 @@ for s in "$@"; do
   echo "stability: $name done in $((t1 - t0)) s (exit $rc)" >&2
 done
 end=$(date +%s)
+# one determinism row over every row that filled columns 12 (threads) and 13 (portable)
+awk -F '\t' '
+  $12 != "-" { nt++; if ($12 != "identical") dt++ }
+  $13 != "-" { np++; v = $13 + 0; if (v > pm) pm = v }
+  END { if (nt + np == 0) exit
+        printf "determinism\tevery row above with a threads or portable column\tall\tall\t-\t-\t-\t-\t-\t-\t-\t%s\t%s\t-\t%s\t%s\n",
+          dt ? "differ on " dt " of " nt : "identical on " nt " of " nt, np ? sprintf("max %.1e over %d", pm, np) : "-",
+          dt ? "FAIL" : "ok", "1 vs 2 threads byte-identical outputs; TW_KERNELS=portable within each row'"'"'s bound (1e-12 of max B for the forward rows)" }
+' "$ROWS" > "$WORK/determinism.row"
+cat "$WORK/determinism.row" >> "$ROWS"
 
 tmp=$REPORT.tmp.$$
 {
