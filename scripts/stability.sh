@@ -68,7 +68,7 @@ awk -F '\t' '
   END { if (nt + np == 0) exit
         printf "determinism\tevery row above with a threads or portable column\tall\tall\t-\t-\t-\t-\t-\t-\t-\t%s\t%s\t-\t%s\t%s\n",
           dt ? "differ on " dt " of " nt : "identical on " nt " of " nt, np ? sprintf("max %.1e over %d", pm, np) : "-",
-          dt ? "FAIL" : "ok", "1 vs 2 threads byte-identical outputs; TW_KERNELS=portable within each row'"'"'s bound (1e-12 of max B for the forward rows, read from float PLYs: 6e-8 resolution)" }
+          dt ? "FAIL" : "ok", "1 vs 2 threads byte-identical outputs; TW_KERNELS=portable within each row'"'"'s bound (for the forward rows one float ulp, 1.2e-7 of max B: the PLYs are float, the kernels agree to ~1e-16 in double)" }
 ' "$ROWS" > "$WORK/determinism.row"
 cat "$WORK/determinism.row" >> "$ROWS"
 

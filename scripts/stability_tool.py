@@ -348,7 +348,7 @@ def main():
     q.add_argument("--measure", default="rel")
     q.add_argument("--select")
     q.add_argument("--bound", type=float)
-    q.add_argument("--portable-bound", type=float, default=1e-12)
+    q.add_argument("--portable-bound", type=float, default=1.2e-7)
     q.add_argument("--reference", default="-")
     q.add_argument("--error")
     q.add_argument("--cond", default="-")
