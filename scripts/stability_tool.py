@@ -13,6 +13,7 @@
     stability_tool.py row --group G --case C ...    one 16-field TAB row from render PLYs
     stability_tool.py ply-max PLY [A:B]             largest |value| of vertices A..B-1
     stability_tool.py slit-ref                      closed-form B of the slit mesh's probes
+    stability_tool.py ggx-albedo ALPHA THETA [N]    GGX (f0 = 1) directional albedo, N x N points
 
 Directions follow docs/CONVENTIONS.md (lat-long maps): longitude 0 looks down +Z, +pi/2 down
 +X, latitude +pi/2 is +Y; the left image edge is longitude +pi, pixel edges tile the sphere.
@@ -314,6 +315,38 @@ def cmd_slit_ref(a):
     print(",".join(out))
 
 
+def cmd_ggx_albedo(a):
+    """Directional albedo of tw_brdf_eval's GGX (separable Smith G, Schlick F with f0 = 1 so
+    F = 1) seen at th_o degrees from the normal: E = integral over half-vectors h of
+    D(h) G (h.w_o) / cos th_o, with w_i = reflect(w_o, h) above the horizon.  theta_h is
+    substituted as atan(alpha s), s = smax u^3 (points dense where D is), midpoint rule in u
+    and phi; independent of the bake and of the reference path (texel quadratures)."""
+    alpha, th_o = float(a.alpha), math.radians(float(a.theta))
+    co, so = math.cos(th_o), math.sin(th_o)
+    a2 = alpha * alpha
+    g1 = lambda v: 2 * v / (v + math.sqrt(a2 + (1 - a2) * v * v))
+    smax = min(math.tan(min(math.pi / 2 - 1e-6, 200 * alpha)) / alpha, 1e4)
+    nt, npp = int(a.n), int(a.n)
+    total = 0.0
+    for i in range(nt):
+        u = (i + 0.5) / nt
+        sv = smax * u ** 3
+        th = math.atan(alpha * sv)
+        dth = alpha / (1 + (alpha * sv) ** 2) * 3 * smax * u * u / nt
+        st, ct = math.sin(th), math.cos(th)
+        t = ct * ct * (a2 - 1) + 1
+        d = a2 / (math.pi * t * t)
+        row = 0.0
+        for k in range(npp):
+            ph = (k + 0.5) / npp * 2 * math.pi
+            ho = so * st * math.cos(ph) + co * ct
+            ci = 2 * ho * ct - co
+            if ho > 0 and ci > 0:
+                row += g1(ci) * ho
+        total += d * g1(co) / co * st * dth * row * (2 * math.pi / npp)
+    print("%.6g" % total)
+
+
 def cmd_ply_max(a):
     vals = flat(select(read_ply(a.ply), a.sel))
     print("%.9g" % max(abs(x) for x in vals))
@@ -334,6 +367,10 @@ def main():
     q.add_argument("ply")
     q.add_argument("sel", nargs="?")
     sub.add_parser("slit-ref")
+    q = sub.add_parser("ggx-albedo")
+    q.add_argument("alpha")
+    q.add_argument("theta")
+    q.add_argument("n", nargs="?", default="600")
     q = sub.add_parser("row")
     for k in ("group", "case", "path", "family", "level", "ply"):
         q.add_argument("--" + k, required=True)
@@ -357,7 +394,7 @@ def main():
     q.add_argument("--note", default="-")
     a = p.parse_args()
     {"light": cmd_light, "mesh": cmd_mesh, "row": cmd_row, "ply-max": cmd_ply_max,
-     "slit-ref": cmd_slit_ref}[a.cmd](a)
+     "slit-ref": cmd_slit_ref, "ggx-albedo": cmd_ggx_albedo}[a.cmd](a)
 
 
 if __name__ == "__main__":

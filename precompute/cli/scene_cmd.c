@@ -392,9 +392,9 @@ static int scene_parse(int argc, char **argv, scene_args *a)
 /* Warns (stderr, even under -q: it changes the numbers) when the BRDF lobe is narrower than
  * the spacing of the bake's BRDF samples, 2/(res·S) rad at a cube face centre: the reflected
  * lobe is about 2α wide for GGX, 1/√n for Phong and 2/√n for Blinn (in half-vector space √n
- * narrower).  Such a lobe is under-sampled: ggx:0.01 seen at 89° from the normal comes out
- * 0.047 at --res 16 with 4 × 4 samples, 0.12 with 16 × 16, where the reference path gives
- * 0.21 at level 7 and 0.38 at level 8 (docs/results/stability.md, grazing). */
+ * narrower).  Such a lobe is under-sampled; seen at grazing it is narrower still (2α·cos θ_o
+ * across the plane of incidence): ggx:0.01 seen at 89° from the normal has albedo 0.90 but
+ * comes out 0.047 at --res 16 with 4 × 4 samples (docs/results/stability.md, grazing). */
 static void scene_warn_lobe(const scene_args *a)
 {
     const tw_brdf *b = &a->in.brdf;
@@ -406,7 +406,7 @@ static void scene_warn_lobe(const scene_args *a)
     if (w < gap)
         fprintf(stderr, "%s: warning: the %s lobe (about %.3g rad wide) is narrower than the "
                 "BRDF sample spacing 2/(res x brdf-samples) = %.3g rad, so rho is under-sampled "
-                "(ggx:0.01 seen at 89 deg: at least 8x too low at --res 16 --brdf-samples 4); raise "
+                "(ggx:0.01 seen at 89 deg: 19x too low at --res 16 --brdf-samples 4); raise "
                 "--brdf-samples (up to 64) or --res\n", SCENE_PROG, b->spec, w, gap);
 }
 

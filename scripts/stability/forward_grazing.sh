@@ -33,7 +33,7 @@ for th in 89 89.9 90; do
       --light "$OUT/one.pfm" --vertices "$OUT/$n-truth.ply"
     case $brdf in
       lambert|ggx:1.0) bd=2e-3 v="" nt="rel <= 2e-3 (the furnace quadrature at L = 4 and its O(4^-L) bound)" ;;
-      ggx:0.01) bd=1 v="--verdict limit" nt="a 1.1 deg lobe (2 alpha) against 1.4 deg between the bake's 4 x 4 samples per 5.6 deg texel: under-sampled (twgen scene warns; 0.12 with --brdf-samples 16); the truth is not converged either (0.21 at reference level 7, 0.38 at 8), so only finite output is asserted" ;;
+      ggx:0.01) bd=1 v="--verdict limit" nt="seen at grazing the lobe is 2 alpha cos(th_o) = 3.5e-4 rad wide across the plane of incidence at 89 deg, far below any texel: against the independent albedo every texel quadrature is low (the bake 0.047, 0.12 with --brdf-samples 16; the reference 0.21 at level 7, 0.38 at 8); twgen scene warns; only finite output is asserted" ;;
       *) bd=0.5 v="--verdict limit" nt="a 0.6 deg lobe (1/sqrt(n) rad) against 1.4 deg between the bake's 4 x 4 samples per texel: under-sampled (twgen scene warns; --brdf-samples 16: 1e-3); bound 0.5" ;;
     esac
     ps="haar tensor"; [ $th = 89 ] && ps="haar reference tensor"  # the reference: 6 s a run
@@ -44,9 +44,12 @@ for th in 89 89.9 90; do
       esac
       rcase $n$p $a --path $p --light "$OUT/one.pfm"
       lv=$L; [ $p = reference ] && lv="7 (ref)"
+      # near-mirror GGX: the truth is the independent half-vector quadrature of its albedo
+      truth="--ref-ply $OUT/$n-truth.ply" what="reference L = 7, 4x4 per texel"
+      [ $brdf = ggx:0.01 ] && [ $th != 90 ] && truth="--ref-const $(tool ggx-albedo 0.01 $th)" \
+        what="GGX albedo, half-vector quadrature"
       row $n$p --group grazing --case "view at $th deg from the normal, $brdf, light 1" --path $p \
-        --family $fn --level "$lv" --select 0:3 --ref-ply "$OUT/$n-truth.ply" --bound $bd $v \
-        --reference "reference L = 7, 4x4 per texel" \
+        --family $fn --level "$lv" --select 0:3 $truth --bound $bd $v --reference "$what" \
         --note "$nt$([ $th = 90 ] && echo '; exactly 90 deg: n.w_o = 0 counts as below the horizon, B = 0 on every path')"
     done
   done
