@@ -69,7 +69,7 @@ TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
 ALL_ARCHIVES := $(PRE_A) $(SOL_A) $(IO_A) $(CLI_A) $(LIB_A)
 ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 
-.PHONY: all deps check check-exports check-portable check-examples check-run demo bench bench-results bench-refine bench-subset asan fuzz install uninstall clean
+.PHONY: all deps check check-exports check-portable check-examples check-run demo bench bench-results bench-refine bench-subset stability asan fuzz install uninstall clean
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -242,7 +242,6 @@ bench-subset: all
 
 # the stiff and extreme cases (scripts/stability.sh runs scripts/stability/*.sh and
 # writes docs/results/stability.md; exit 1 on any FAIL row; about 15 minutes)
-.PHONY: stability
 stability: all
 	@B=$(B) sh scripts/stability.sh
 
