@@ -60,12 +60,15 @@ static uint64_t file_hash(const char *path, size_t *n)
 
 /* Writes a 32 × 16 lat-long PFM: a smooth gradient with one bright texel, so the light has
  * coefficients of many sizes. */
-static void write_light(const char *path)
+static void write_light(const char *path, int pbrt)
 {
     FILE *fp = fopen(path, "wb");
     fprintf(fp, "PF\n32 16\n-1.0\n");
     for (int y = 0; y < 16; y++)
-        for (int x = 0; x < 32; x++) {
+        for (int col = 0; col < 32; col++) {
+            /* the openexr column this column holds: itself, or pbrt's mirror (openexr column
+             * c is pbrt column W/4 - 1 - c mod W, docs/CONVENTIONS.md) */
+            int x = pbrt ? (32 + 7 - col) % 32 : col;
             float c[3] = {0.2f + 0.03f * (float)x, 0.5f + 0.02f * (float)y, 0.4f};
             if (x == 9 && y == 5) c[0] = c[1] = c[2] = 40.0f;
             fwrite(c, 4, 3, fp);
@@ -319,6 +322,16 @@ static void test_config(const char *families, const char *fv, const char *fr, in
     same_render(scene, full, sub, 1, "--budget-v 8 --budget-rho 6 --budget-l 4");
     const char *want_l[] = {"does not cover", "light coefficients", "--budget-l 0", "--budget-l 10"};
     refused(scene, sub, 0, "--budget-v 8 --budget-rho 6", want_l, 4);
+    /* the same light in pbrt's axes (a mirror), read with --latlong-convention pbrt, keeps
+     * the same coefficients: its subset renders the openexr light as the full tensor does
+     * (read as openexr, the mirrored map keeps other face indices and is refused) */
+    char subb[1100];
+    snprintf(subb, sizeof subb, "%s/%s-%s-pbrt.twt", dir, families, materialize ? "mat" : "sep");
+    snprintf(cmd, sizeof cmd, "%s subset --tensor %s --scene %s --budget-v 8 --budget-rho 6 "
+             "--light %s --latlong-convention pbrt --budget-l 10 -q -o %s", tw_gen, full,
+             scene, at("light_pbrt.pfm"), subb);
+    CHECK(run(cmd) == 0, "subset: %s", cmd);
+    same_render(scene, full, subb, 0, "--budget-v 8 --budget-rho 6 --budget-l 10");
     if (!materialize) return;
     /* twsolve refine: the subset made without a light gives the full tensor's light */
     char obs[1100];
@@ -360,6 +373,9 @@ static void test_refusals(void)
     } cases[] = {
         {"--scene S -o O", 2, "--tensor FILE is required"},
         {"--tensor T --scene S -o O --budget-l 4", 2, "--budget-l needs --light"},
+        {"--tensor T --scene S -o O --latlong-convention pbrt", 2,
+         "--latlong-convention needs --light"},
+        {"--tensor T --scene S -o O --light L --latlong-convention mirror", 2, "is not openexr"},
         {"--tensor T --scene S -o O --budget-v -1", 2, "--budget-v"},
         {"--tensor T --scene S -o O --frobnicate", 2, "unknown option"},
         {"--tensor T --scene /nonexistent.tws -o O", 1, "nonexistent"},
@@ -521,7 +537,8 @@ int main(void)
     FILE *fp = fopen(at("sphere.obj"), "w");
     th_obj_sphere(fp, 8, 16);
     fclose(fp);
-    write_light(at("light.pfm"));
+    write_light(at("light.pfm"), 0);
+    write_light(at("light_pbrt.pfm"), 1);
     test_config("haar,db2,db2", "haar", "db2", 0);
     test_config("haar,db2,db2", "haar", "db2", 1);
     test_config("db2", "db2", "db2", 0);

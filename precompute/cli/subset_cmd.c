@@ -10,6 +10,7 @@
 
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
+#include "io/latlong.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/subset/subset_internal.h"
 #include "solver/job_internal.h"
@@ -44,6 +45,8 @@ static void subset_usage(FILE *fp)
           "                      twsolve render's --budget-l N (0 = all, default)\n"
           "  --budget-per-face   with --light: --budget-l per face, as twsolve render's\n"
           "  --clamp-negative    with --light: clamp negative pixels to 0, as twsolve render's\n"
+          "  --latlong-convention C  with --light: axes of a lat-long map, as twsolve\n"
+          "                      render's (openexr, default; mitsuba, blender, pbrt)\n"
           "  --threads N         compression threads (0 = all cores); the output does not\n"
           "                      depend on it\n"
           "  -q, -v              quiet / verbose\n"
@@ -57,6 +60,7 @@ typedef struct subset_args {
     const char *tensor, *scene, *out, *light; /* paths (light NULL = every light index) */
     long budget_v, budget_rho, budget_l;      /* budgets, 0 = all */
     int per_face, clamp, given_l;             /* --budget-per-face, --clamp-negative, --budget-l */
+    int latlong, given_conv;                  /* --latlong-convention (io/latlong.h), given */
     long threads;                             /* --threads */
     int quiet, verbose;                       /* -q, -v */
 } subset_args;
@@ -70,7 +74,7 @@ static int subset_parse(int argc, char **argv, subset_args *a)
         int takes = !strcmp(f, "--tensor") || !strcmp(f, "--scene") || !strcmp(f, "-o") ||
                     !strcmp(f, "--light") || !strcmp(f, "--budget-v") ||
                     !strcmp(f, "--budget-rho") || !strcmp(f, "--budget-l") ||
-                    !strcmp(f, "--threads");
+                    !strcmp(f, "--threads") || !strcmp(f, "--latlong-convention");
         if (takes && !val) {
             fprintf(stderr, "%s: %s needs a value\n", SUBSET_PROG, f);
             return -1;
@@ -92,6 +96,10 @@ static int subset_parse(int argc, char **argv, subset_args *a)
             if (tw_cli_parse_long(SUBSET_PROG, f, val, 0, 4096, &a->threads)) return -1;
         } else if (!strcmp(f, "--budget-per-face")) a->per_face = 1;
         else if (!strcmp(f, "--clamp-negative")) a->clamp = 1;
+        else if (!strcmp(f, "--latlong-convention")) {
+            if (tw_latlong_convention_flag(SUBSET_PROG, val, &a->latlong)) return -1;
+            a->given_conv = 1;
+        }
         else if (!strcmp(f, "-q") || !strcmp(f, "--quiet")) a->quiet = 1;
         else if (!strcmp(f, "-v") || !strcmp(f, "--verbose")) a->verbose = 1;
         else {
@@ -105,10 +113,10 @@ static int subset_parse(int argc, char **argv, subset_args *a)
         fprintf(stderr, "%s: %s is required\n", SUBSET_PROG, missing);
         return -1;
     }
-    if (!a->light && (a->given_l || a->per_face || a->clamp)) {
+    if (!a->light && (a->given_l || a->per_face || a->clamp || a->given_conv)) {
         fprintf(stderr, "%s: %s needs --light MAP (without it every light index is covered)\n",
                 SUBSET_PROG, a->given_l ? "--budget-l" : a->per_face ? "--budget-per-face"
-                                                                    : "--clamp-negative");
+                             : a->clamp ? "--clamp-negative" : "--latlong-convention");
         return -1;
     }
     return 0;
@@ -166,7 +174,7 @@ static int subset_prepare(const subset_args *a, subset_state *st)
                            .budget_rho = (size_t)a->budget_rho, .light = a->light,
                            .light_family = tw_tensor_family(st->tensor, 1),
                            .budget_l = (size_t)a->budget_l, .budget_per_face = a->per_face,
-                           .clamp_negative = a->clamp};
+                           .clamp_negative = a->clamp, .latlong = a->latlong};
     tw_tensor_subset_info *p = &st->prov;
     *p = (tw_tensor_subset_info){.size = sizeof *p, .source = a->tensor, .scene = a->scene,
                                  .scene_views = tw_scene_view_count(st->scene),

@@ -51,7 +51,8 @@ static tw_result cover_light(const tw_subset_request *q, tw_subset_cover *c, tw_
     }
     float *texels = NULL;
     tw_light light = {0};
-    tw_result r = tw_light_load_texels(q->light, &q->info->domain, q->clamp_negative, &texels, err);
+    tw_result r = tw_light_load_texels_conv(q->light, &q->info->domain, q->clamp_negative,
+                                            q->latlong, &texels, err);
     if (r == TW_OK) r = tw_light_project(&light, &q->info->domain, q->light_family, texels, err);
     if (r == TW_OK) r = tw_light_budget(&light, q->budget_l, q->budget_per_face, err);
     for (size_t i = 0; r == TW_OK && i < light.count; i++) {

@@ -35,6 +35,7 @@ typedef struct tw_subset_request {
     size_t budget_l;              /* light coefficients kept (0 = all) */
     int budget_per_face;          /* 1: budget_l per face */
     int clamp_negative;           /* 1: clamp negative light pixels instead of failing */
+    int latlong;                  /* axes of a lat-long light (tw_latlong_convention) */
 } tw_subset_request;
 
 /* Builds the sets of q into *out (tw_subset_cover_free); errors of the scene and light
