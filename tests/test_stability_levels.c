@@ -146,8 +146,9 @@ static void dense_vs_sparse(const char *a, const char *b, const char *c, unsigne
     if (tw_factor_sparse_compute(t.m, L, 1, NULL, UINT64_MAX, &one, &err) == TW_OK) {
         int same = one.entries == sp.entries;
         for (size_t o = 0; same && o < (size_t)sp.D * sp.D * sp.D; o++)
-            same = one.n[o] == sp.n[o] && !memcmp(one.tp[o], sp.tp[o], 4 * sp.n[o]) &&
-                   !memcmp(one.v[o], sp.v[o], 8 * sp.n[o]);
+            same = one.n[o] == sp.n[o] &&
+                   (!sp.n[o] || (!memcmp(one.tp[o], sp.tp[o], 4 * sp.n[o]) &&
+                                 !memcmp(one.v[o], sp.v[o], 8 * sp.n[o]))); /* empty: NULL */
         CHECK(same, "%s L=%u: sparse path differs between 1 and 2 threads", t.name, L);
         tw_factor_sparse_free(&one);
     }

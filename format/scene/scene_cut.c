@@ -35,8 +35,10 @@ size_t tw_scene_cut_row(const uint32_t *idx, const float *val, size_t m, size_t 
                       uint32_t *out_idx, float *out_val)
 {
     if (!n || m <= n) {
-        memcpy(out_idx, idx, m * sizeof *idx);
-        memcpy(out_val, val, m * sizeof *val);
+        if (m) { /* an empty row may come with NULL arrays */
+            memcpy(out_idx, idx, m * sizeof *idx);
+            memcpy(out_val, val, m * sizeof *val);
+        }
         return m;
     }
     for (size_t e = 0; e < m; e++) scratch[e] = fabsf(val[e]);
