@@ -180,6 +180,9 @@ int main(void)
     CHECK(system(cmd) == 0 && lines(out) == 2, "--dump-raw --block 0: %ld lines", lines(out));
     /* --verify on sound and damaged files */
     CHECK(th_run("%s --verify -q %s", twinfo, golden) == 0, "--verify golden exits 0");
+    /* a scene with empty blocks (they share the next block's offset) verifies too */
+    CHECK(th_run("%s --verify -q %s", twinfo, th_repo("tests/data/golden/scene_v1_0.tws")) == 0,
+          "--verify of the golden scene (empty blocks) exits 0");
     char bad_path[128];
     snprintf(bad_path, sizeof bad_path, "%s/bad.tw", tmpdir);
     snprintf(cmd, sizeof cmd, "cp %s %s && printf '\\377' | dd of=%s bs=1 seek=200 conv=notrunc 2>/dev/null",
