@@ -134,6 +134,7 @@ class TestScene(unittest.TestCase):
             v = s.v()
             self.check_csr(v, 9, 6 * 16)
             self.assertLessEqual(np.diff(v.offsets.astype(np.int64)).max(), 24)  # --keep-v 24
+            s.container.verify()  # its empty blocks share the next block's offset
 
 
 if __name__ == "__main__":
