@@ -31,6 +31,10 @@
 #   - every observation masked: exit 1, the message "every observation is masked out", no
 #     output file.
 # The threads column compares --threads 1 and 2 (rank, residual, held-out, texel range).
+# The portable column is the largest relative difference of the same fields between that run
+# and its rerun with TW_KERNELS=portable (every dispatched kernel in portable C); a row fails
+# above 1e-6 (the kernels differ by FMA rounding, ~1e-16 relative, which must not move the
+# rank decisions; measured 0 on every row).
 set -eu
 : "${B:?B (build directory) is required}" "${OUT:?OUT (scratch directory) is required}"
 HERE=$(cd "$(dirname "$0")" && pwd)
@@ -101,6 +105,11 @@ refine() {
   tag=$1 js=$2; shift 2
   "$B/twsolve" refine --scene "$OUT/$tag.tws" --clamp-negative --json -q "$@" > "$OUT/$js" \
     2> "$OUT/$js.err"
+  case $js in
+    *.t1) ;;
+    *) TW_KERNELS=portable "$B/twsolve" refine --scene "$OUT/$tag.tws" --clamp-negative --json \
+         -q "$@" > "$OUT/$js.pt" 2> "$OUT/$js.pt.err" ;;
+  esac
 }
 F="r['held_out'][0]['rel_rms'] if r['held_out'] else float('nan')"
 fields() { $U json "$OUT/$1" "$F" "r['rank']" "r['cond']" "r['min_texel']" "r['max_texel']" \
@@ -110,6 +119,13 @@ threads_cmp() {
   d=$($U same "$OUT/$1" "$OUT/$1.t1" rank residual held_out.0.rel_rms min_texel max_texel)
   if [ "$d" = 0 ]; then echo identical; else echo "differ:$d"; fi
 }
+# portable JSON: the largest relative difference of the same fields between the run of
+# OUT/JSON and its rerun with TW_KERNELS=portable (OUT/JSON.pt; refine() makes it)
+pt_cmp() {
+  $U same "$OUT/$1" "$OUT/$1.pt" rank residual held_out.0.rel_rms min_texel max_texel
+}
+# portable_ok DIFF: succeeds when the portable difference is within the bound above
+portable_ok() { awk -v d="$1" 'BEGIN { exit !(d <= 1e-6) }'; }
 [ -f "$LIGHT" ] || { log "$LIGHT missing"; exit 1; }
 
 log "baking the scenes"
@@ -141,6 +157,7 @@ for n in 0.01 0.05; do
     ho=$1 rk=$2 cond=$3 lo=$4 hi=$5 nf=$6
     eval "ho_${ml}=$ho rk_${ml}=$rk"
     th=$(threads_cmp "lam${n}_ml$ml.json")
+    pt=$(pt_cmp "lam${n}_ml$ml.json")
     if [ $ml = 3 ]; then
       v=$(verdict "$ho <= 2 * $et && $rk <= 1.5 * $rk_2 && $ho <= 1.1 * $ho_2 + 0.002 && $nf == 0")
       note="bound: held-out <= 2 e_truth = 2 x $et (e_truth: the true light through the model), rank <= 1.5 x max-level-2 rank $rk_2, held-out <= 1.1 x $ho_2 + 0.002"
@@ -149,9 +166,10 @@ for n in 0.01 0.05; do
       note="max level $ml < L-1: a truncated tree, reported (no held-out bound); bound: no NaN/Inf"
     fi
     [ "$th" = identical ] || v=FAIL
+    portable_ok "$pt" || v=FAIL
     row "convex Lambertian sphere, noise $n, max level $ml (auto tau)" refine-rank haar $L \
       "held-out rel $ho" "reference path (view 3)" "cond $cond rank $rk" "$lo" "$hi" "$nf" \
-      "$th" - "$s" "$v" "$note"
+      "$th" "$pt" "$s" "$v" "$note"
   done
   eval "rank_n$(echo $n | tr -d .)=$rk_3"
 done
@@ -169,10 +187,12 @@ refine lambert one.json.t1 --observed-vertices "$OUT/lam0.01_v0.ply,$OUT/lam0.01
   --views 0,3 --held-out 3 --threads 1
 set -- $(fields one.json)
 th=$(threads_cmp one.json)
+pt=$(pt_cmp one.json)
 v=$(verdict "$2 <= $rank_n001 && $6 == 0")
 [ "$th" = identical ] || v=FAIL
+portable_ok "$pt" || v=FAIL
 row "convex Lambertian sphere, one view (noise 1 %)" refine-rank haar $L "held-out rel $1" \
-  "reference path (view 3)" "cond $3 rank $2" "$4" "$5" "$6" "$th" - "$s" "$v" \
+  "reference path (view 3)" "cond $3 rank $2" "$4" "$5" "$6" "$th" "$pt" "$s" "$v" \
   "bound: rank <= the three-view rank $rank_n001, no NaN/Inf; the held-out view sees normals the solve never saw"
 
 # ---- duplicated observations ------------------------------------------------------------
@@ -192,6 +212,7 @@ for tol in 0.002 auto; do
   set -- $(fields "dup1_$tol.json"); r1=$2
   set -- $(fields "dup2_$tol.json")
   th=$(threads_cmp "dup2_$tol.json")
+  pt=$(pt_cmp "dup2_$tol.json")
   dups=$($U json "$OUT/dup2_$tol.json" "j['duplicates']")
   d=$($U same "$OUT/dup1_$tol.json" "$OUT/dup2_$tol.json" residual held_out.0.rel_rms min_texel max_texel)
   if [ $tol = auto ]; then
@@ -201,8 +222,9 @@ for tol in 0.002 auto; do
   fi
   v=$(verdict "$2 == $r1 && $d == 0 && $6 == 0")
   [ "$th" = identical ] || v=FAIL
+  portable_ok "$pt" || v=FAIL
   row "duplicated view (same camera, same observation twice), tau $tol" refine-rank haar $L \
-    "light vs once: max rel $d" "the view once" "cond $3 rank $2" "$4" "$5" "$6" "$th" - "$s" \
+    "light vs once: max rel $d" "the view once" "cond $3 rank $2" "$4" "$5" "$6" "$th" "$pt" "$s" \
     "$v" "$note"
 done
 
@@ -223,6 +245,7 @@ for c in "ggx sun 0.05 GGX 0.3 sphere under a disk, sun 1e5 x sky mean in one pi
   refine "$sc" "$sc$li.json.t1" --observed-vertices "$O" --held-out 3 --threads 1 --truth "$lf"
   set -- $(fields "$sc$li.json")
   th=$(threads_cmp "$sc$li.json")
+  pt=$(pt_cmp "$sc$li.json")
   v=$(verdict "$1 <= 2 * $et && $6 == 0")
   note="bound: held-out <= 2 e_truth = 2 x $et (e_truth: the true light through the model), no NaN/Inf"
   if [ "$sc" = mirror ]; then
@@ -233,8 +256,9 @@ for c in "ggx sun 0.05 GGX 0.3 sphere under a disk, sun 1e5 x sky mean in one pi
     note="limit: the model of a GGX 0.05 lobe at L = 4 (texel 5.6 deg) errs by $e0 on solve view 0 and $et on view 3 (true light), sigma estimated $($U json "$OUT/$sc$li.json" "r['sigma']"); bound: rank <= observations, no NaN/Inf"
   fi
   [ "$th" = identical ] || v=FAIL
+  portable_ok "$pt" || v=FAIL
   row "$what" refine-rank haar $L "held-out rel $1" "reference path (view 3)" \
-    "cond $3 rank $2" "$4" "$5" "$6" "$th" - "$s" "$v" "$note"
+    "cond $3 rank $2" "$4" "$5" "$6" "$th" "$pt" "$s" "$v" "$note"
 done
 
 # ---- only 10 visible vertices -------------------------------------------------------------
@@ -247,10 +271,12 @@ refine ggx ten.json.t1 --observed-vertices "$OUT/ten_v0.ply,$OUT/ggxsun_v3.ply" 
   --held-out 3 --threads 1
 set -- $(fields ten.json)
 th=$(threads_cmp ten.json)
+pt=$(pt_cmp ten.json)
 v=$(verdict "$2 <= 10 && $6 == 0")
 [ "$th" = identical ] || v=FAIL
+portable_ok "$pt" || v=FAIL
 row "only 10 visible vertices (sun 1e5, 5 % noise)" refine-rank haar $L "held-out rel $1" \
-  "reference path (view 3)" "cond $3 rank $2" "$4" "$5" "$6" "$th" - "$s" "$v" \
+  "reference path (view 3)" "cond $3 rank $2" "$4" "$5" "$6" "$th" "$pt" "$s" "$v" \
   "bound: rank <= 10 (M has 10 rows), no NaN/Inf; the held-out error is not bounded"
 
 # ---- every observation masked -------------------------------------------------------------
