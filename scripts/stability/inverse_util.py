@@ -9,6 +9,7 @@ case scripts of `make stability`, group inverse / positivity).  Pure Python 3, n
   plydiff A.ply B.ply      relative RMS of B against A over the vertices A's mask keeps (all
                            vertices without a mask), RGB; then min and max of B and its
                            negative and non-finite value counts, TAB-separated
+  maxdiff A.ply B.ply      max |B - A| / max |A| over every vertex and channel (RGB)
   mask KEEP IN.ply OUT.ply keep the first KEEP vertices IN's mask keeps, mask the rest
                            (KEEP = 0 masks every vertex)
   same A.json B.json KEY.. the largest relative difference of the numeric fields KEY of the
@@ -53,6 +54,21 @@ def read_ply(path):
             props.append(t[-1])
     rows = [ln.split() for ln in lines[end + 1:end + 1 + n]]
     return lines, end, props, rows
+
+
+def maxdiff(a, b):
+    _, _, pa, ra = read_ply(a)
+    _, _, pb, rb = read_ply(b)
+    ia = [pa.index(c) for c in ('red', 'green', 'blue')]
+    ib = [pb.index(c) for c in ('red', 'green', 'blue')]
+    if len(ra) != len(rb):
+        sys.exit('inverse_util.py maxdiff: %d vs %d vertices' % (len(ra), len(rb)))
+    worst = top = 0.0
+    for x, y in zip(ra, rb):
+        for i, j in zip(ia, ib):
+            worst = max(worst, abs(float(y[j]) - float(x[i])))
+            top = max(top, abs(float(x[i])))
+    print('%.1e' % (worst / top if top > 0 else worst))
 
 
 def plydiff(a, b):
@@ -119,6 +135,8 @@ def main():
         print('\t'.join(out))
     elif cmd == 'plydiff':
         plydiff(sys.argv[2], sys.argv[3])
+    elif cmd == 'maxdiff':
+        maxdiff(sys.argv[2], sys.argv[3])
     elif cmd == 'mask':
         mask(int(sys.argv[2]), sys.argv[3], sys.argv[4])
     elif cmd == 'same':

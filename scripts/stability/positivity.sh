@@ -14,7 +14,9 @@
 # whole Haar nodes is the projection onto the piecewise constants of an adaptive partition:
 # V in [0, 1] and rho >= 0 stay so, and the product with a light >= 0 is >= 0; a top-n light
 # may itself dip below 0, so rows with a light budget are measured only); --clamp-output
-# leaves none; every output finite.  The other rows are measurements.
+# leaves none; every output finite; 1 and 2 threads give identical PLYs, and the portable
+# kernels (TW_KERNELS=portable) agree to one float ulp of max B (1.2e-7: the PLYs are float).
+# The other rows are measurements.
 set -eu
 : "${B:?B (build directory) is required}" "${OUT:?OUT (scratch directory) is required}"
 HERE=$(cd "$(dirname "$0")" && pwd)
@@ -57,14 +59,26 @@ study() {
         t0=$(now)
         "$B/twsolve" render --path tensor --tensor "$OUT/$f.twt" --scene "$OUT/$name-$f.tws" \
           --light "$light" --budget-v "$bv" --budget-rho "$br" --budget-l "$bl" $extra --json \
-          -q --vertices "$OUT/o.ply" > "$OUT/o.json" 2> "$OUT/o.err"
+          -q --vertices "$OUT/o.ply" --threads 2 > "$OUT/o.json" 2> "$OUT/o.err"
         s=$(since "$t0")
+        # the same render on 1 thread, and with the portable kernels
+        "$B/twsolve" render --path tensor --tensor "$OUT/$f.twt" --scene "$OUT/$name-$f.tws" \
+          --light "$light" --budget-v "$bv" --budget-rho "$br" --budget-l "$bl" $extra -q \
+          --vertices "$OUT/o1.ply" --threads 1 2> /dev/null
+        TW_KERNELS=portable "$B/twsolve" render --path tensor --tensor "$OUT/$f.twt" \
+          --scene "$OUT/$name-$f.tws" --light "$light" --budget-v "$bv" --budget-rho "$br" \
+          --budget-l "$bl" $extra -q --vertices "$OUT/op.ply" --threads 2 2> /dev/null
+        th=identical
+        cmp -s "$OUT/o.ply" "$OUT/o1.ply" || th="differ:$($U maxdiff "$OUT/o.ply" "$OUT/o1.ply")"
+        pt=$($U maxdiff "$OUT/o.ply" "$OUT/op.ply")
         set -- $($U plydiff "$OUT/$name-ref.ply" "$OUT/o.ply")
         err=$1 lo=$2 hi=$3 nf=$5
         neg=$($U json "$OUT/o.json" "j['negative_outputs']")
         mn=$($U json "$OUT/o.json" "j['min_output']")
         v=ok
         [ "$nf" = 0 ] || v=FAIL
+        [ "$th" = identical ] || v=FAIL
+        awk -v d="$pt" 'BEGIN { exit !(d <= 1.2e-7) }' || v=FAIL # one float ulp of max B
         note="negative outputs $neg (min $mn), measured"
         if [ "$mode" = clamp ]; then
           cl=$($U json "$OUT/o.json" "j.get('clamped_outputs', -1)")
@@ -77,7 +91,7 @@ study() {
           note="negative outputs $neg (min $mn), measured: the light's top-$bl truncation may itself be negative (--budget-tree does not touch it)"
         fi
         row "$name, V $bv rho $br L $bl, $mode" tensor "$f" $L "rel $err" "reference path" - \
-          "$lo" "$hi" "$nf" - - "$s" "$v" "$note"
+          "$lo" "$hi" "$nf" "$th" "$pt" "$s" "$v" "$note"
       done
     done
   done
