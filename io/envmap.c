@@ -20,12 +20,22 @@
  * conserved to rounding, accumulated in double.  The output texel value is the collected
  * energy divided by the texel's exact solid angle.
  *
+ * Upsampling a lat-long map (a pixel row 8 or more nominal texels high), the texels whose
+ * nine inset test points fall in one pixel are not splatted: splat() skips every patch
+ * farther than a texel diameter from its pixel's edges, and afterwards each of those texels
+ * takes its pixel's value exactly (inner_prepare, inner_fill).  That saves the ~17 patches
+ * per texel the splat needs (a 16 × 8 map, one run each: L = 8 5.8 s → 1.5 s, L = 9 23 s →
+ * 3.9 s, L = 10 ≈ 90 s → 10.8 s); a sliver of a neighbouring pixel that the nine points miss
+ * is given to the texel's own pixel, so there the energy holds to ~1e-7 (invariant 1).
+ *
  * Invariants:
- *   1. Σ_texels E_t = Σ_pixels L_p·Ω_p to rounding (energy), per channel.
+ *   1. Σ_texels E_t = Σ_pixels L_p·Ω_p to rounding (energy), per channel; on the upsampling
+ *      path to the slivers above (measured ≤ 7.4e-8 relative, tests/test_envmap.c).
  *   2. The collected area A_t approximates Ω_t; max |A_t/Ω_t − 1| is reported in the stats
  *      (it is the error a constant map shows: measured ≤ 6e-5 for 256–1024-wide inputs at
  *      L = 5…7, ≤ 3e-4 for a 128-wide input at L = 3). */
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -140,6 +150,12 @@ typedef struct splat_ctx {
     int clip_depth;          /* depth from which a patch inside one face is clipped */
     int max_depth;           /* depth from which a patch across faces is clipped */
     size_t patches;          /* patches deposited */
+    /* Upsampling a lat-long map (pixels much larger than texels, inner_resample): */
+    uint8_t *inner;          /* texels: 1 = the texel lies inside one pixel; it takes no
+                                deposit and is filled from its pixel afterwards (NULL: off) */
+    double margin;           /* angle beyond which no texel reaches from a pixel's edge */
+    double edge[4];          /* current pixel: φ0, φ1, θ0, θ1 (θ0 = −∞ on the top row, θ1 =
+                                +∞ on the bottom one: the poles are no edge) */
 } splat_ctx;
 
 /* Writes the direction of input parameter point (s, t): lat-long s = φ, t = cos θ; cube
@@ -167,9 +183,10 @@ static double param_area(const splat_ctx *cx, double s0, double s1, double t0, d
     return (s1 - s0) * fabs(t1 - t0);
 }
 
-/* Adds area w (and energy L·w) to texel t. */
+/* Adds area w (and energy L·w) to texel t, unless t is inner (filled afterwards). */
 static void deposit(splat_ctx *cx, size_t t, double w)
 {
+    if (cx->inner && cx->inner[t]) return;
     cx->area[t] += w;
     for (int c = 0; c < 3; c++) cx->energy[3 * t + (size_t)c] += cx->L[c] * w;
 }
@@ -284,9 +301,24 @@ static int splat_clip(splat_ctx *cx, const unsigned *faces, int nf, double s0, d
     return 1;
 }
 
+/* Returns 1 when the lat-long patch [s0,s1] × [t0,t1] (φ, cos θ) of the current pixel lies
+ * farther than cx->margin from every edge of that pixel, so every texel it overlaps lies
+ * inside the pixel.  The distance to a φ edge is bounded below by the distance to that
+ * meridian's great circle, asin(sin θ · sin Δφ) at the patch's smallest sin θ; to a θ edge
+ * it is the difference in θ. */
+static int patch_is_inner(const splat_ctx *cx, double s0, double s1, double t0, double t1)
+{
+    double th_lo = acos(fmin(fmax(t0, t1), 1.0)), th_hi = acos(fmax(fmin(t0, t1), -1.0));
+    if (th_lo - cx->edge[2] < cx->margin || cx->edge[3] - th_hi < cx->margin) return 0;
+    double dphi = fmin(s0 - cx->edge[0], cx->edge[1] - s1);
+    double smin = fmin(sin(th_lo), sin(th_hi));
+    return asin(fmin(1.0, smin * sin(fmin(dphi, TW_PI / 2)))) >= cx->margin;
+}
+
 /* Distributes the patch [s0,s1] × [t0,t1] over the texels it overlaps (see file comment). */
 static void splat(splat_ctx *cx, double s0, double s1, double t0, double t1, int depth)
 {
+    if (cx->inner && patch_is_inner(cx, s0, s1, t0, t1)) return; /* filled afterwards */
     size_t tex[9];
     /* Test points are inset by 2^-20 of the patch so that a texel edge lying exactly on a
      * patch edge (lat-long grid lines meet cube face edges and octahedral meridians exactly)
@@ -336,6 +368,54 @@ static void splat(splat_ctx *cx, double s0, double s1, double t0, double t1, int
     splat(cx, sm, s1, tm, t1, depth + 1);
 }
 
+/* Upsampling a lat-long map: the texels that lie inside one pixel (all nine inset test
+ * points of the texel, as splat() tests a patch, in the same pixel) are marked in cx->inner
+ * with their pixel in px[t]; splat() then skips the patches that can only reach such
+ * texels. */
+static void inner_prepare(splat_ctx *cx, const tw_image *env, int32_t *px)
+{
+    const tw_domain *d = cx->d;
+    unsigned n = tw_domain_side(d);
+    const double e = 1.0 / 1048576.0, off[3] = {e, 0.5, 1.0 - e};
+    size_t t = 0;
+    for (unsigned f = 0; f < tw_domain_faces(d); f++)
+        for (unsigned r = 0; r < n; r++)
+            for (unsigned c = 0; c < n; c++, t++) {
+                int first = -1, same = 1;
+                for (int j = 0; j < 3 && same; j++)
+                    for (int i = 0; i < 3 && same; i++) {
+                        double dir[3];
+                        int x, y;
+                        tw_domain_to_dir(d, f, (c + off[i]) / n, (r + off[j]) / n, dir);
+                        tw_envmap_pixel_of_dir(env->layout, env->width, env->height, dir, &x, &y);
+                        int p = y * env->width + x;
+                        if (first < 0) first = p;
+                        same = p == first;
+                    }
+                cx->inner[t] = (uint8_t)same;
+                px[t] = first;
+            }
+}
+
+/* Fills the inner texels after the splat: each takes its whole solid angle from its pixel,
+ * so its value is the pixel's exactly. */
+static void inner_fill(splat_ctx *cx, const tw_image *env, const int32_t *px)
+{
+    const tw_domain *d = cx->d;
+    unsigned n = tw_domain_side(d);
+    size_t t = 0;
+    for (unsigned f = 0; f < tw_domain_faces(d); f++)
+        for (unsigned r = 0; r < n; r++)
+            for (unsigned c = 0; c < n; c++, t++) {
+                if (!cx->inner[t]) continue;
+                size_t p = (size_t)px[t];
+                double w = tw_domain_texel_solid_angle(d, f, r, c);
+                cx->area[t] += w;
+                for (int k = 0; k < 3; k++)
+                    cx->energy[3 * t + (size_t)k] += env->rgb[3 * p + (size_t)k] * w;
+            }
+}
+
 /* Resamples env into domain d; see envmap.h. */
 tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rgb,
                              tw_resample_stats *stats, tw_error *err)
@@ -371,6 +451,25 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
     cx.max_depth = depth < 0 ? 0 : depth > 14 ? 14 : depth;
     depth = (int)ceil(log2(2.0 * pixel / texel));
     cx.clip_depth = depth < 0 ? 0 : depth > 14 ? 14 : depth;
+    /* Upsampling a lat-long map (a pixel row 8 or more nominal texels high): the texels inside
+     * one pixel are filled from it directly and only the pixels' edges are splatted
+     * (inner_prepare, inner_fill).  The margin bounds a texel's angular diameter: measured
+     * over corners and edge midpoints at L = 7, 1.954 nominal texels √(4π/texels) on the
+     * cube (2√2/N at a face centre) and 2.393 on the octahedron. */
+    int32_t *ipx = NULL;
+    double nominal = sqrt(4.0 * TW_PI / (double)nt);
+    if (env->layout == TW_ENVMAP_LATLONG && TW_PI / h >= 8.0 * nominal) {
+        cx.inner = calloc(nt, 1);
+        ipx = malloc(nt * sizeof *ipx);
+        if (!cx.inner || !ipx) {
+            free(cx.inner), free(ipx);
+            free(cx.energy);
+            free(cx.area);
+            return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "resample: out of memory");
+        }
+        cx.margin = (d->kind == TW_DOMAIN_OCTA ? 3.0 : 2.2) * nominal;
+        inner_prepare(&cx, env, ipx);
+    }
     /* Lat-long fast path: the texels of the corner/midpoint lattice of a pixel row (2W+1
      * columns × 3 rows, the last row shared with the next pixel row) are computed once; a
      * pixel whose nine lattice points agree goes whole into that texel, any other goes
@@ -387,6 +486,7 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
             free(lat);
             free(sn);
             free(cs);
+            free(cx.inner), free(ipx);
             free(cx.energy);
             free(cx.area);
             return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "resample: out of memory");
@@ -427,6 +527,10 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
             } else {
                 s0 = 2.0 * TW_PI * x / w;
                 s1 = 2.0 * TW_PI * (x + 1) / w;
+                cx.edge[0] = s0;
+                cx.edge[1] = s1;
+                cx.edge[2] = y == 0 ? -INFINITY : TW_PI * y / h;
+                cx.edge[3] = y == h - 1 ? INFINITY : TW_PI * (y + 1) / h;
                 size_t cols = 2 * (size_t)w + 1, k0 = 2 * (size_t)x, first = lat[k0];
                 int same = 1;
                 for (int j = 0; j < 3 && same; j++)
@@ -434,8 +538,10 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
                 if (same) {
                     deposit(&cx, first, (s1 - s0) * fabs(t1 - t0));
                     cx.patches++;
-                    continue;
+                } else {
+                    splat(&cx, s0, s1, t0, t1, 0);
                 }
+                continue;
             }
             splat(&cx, s0, s1, t0, t1, 0);
         }
@@ -443,6 +549,8 @@ tw_result tw_envmap_resample(const tw_image *env, const tw_domain *d, double *rg
     free(lat);
     free(sn);
     free(cs);
+    if (cx.inner) inner_fill(&cx, env, ipx);
+    free(cx.inner), free(ipx);
     double worst = 0.0;
     size_t t = 0;
     for (unsigned f = 0; f < tw_domain_faces(d); f++)

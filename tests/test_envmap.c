@@ -818,6 +818,96 @@ static void test_resample(uint64_t *rng)
     tw_image_free(&sun);
 }
 
+/* Upsampling a small lat-long map (pixels 14–40 texels across, where the resampler fills
+ * the texels inside one pixel directly and splats only near pixel edges) against an
+ * independent quadrature: each texel cut into K × K cells, each cell's exact solid angle given
+ * the value of the pixel holding its centre.  A texel whose (K+1)² cell corners all lie in
+ * one pixel must come out as that pixel's value to rounding (the splat alone reaches it only
+ * to its coverage error, 1e-6 to 4e-5); any other texel within 2·ΔL/K of the quadrature
+ * (a row of cells along a pixel edge may be assigned to either side).  The energy holds to
+ * 1e-6: the texels filled whole may hide slivers of a neighbouring pixel that their nine
+ * test points miss (measured ≤ 1e-7). */
+static void test_upsample(void)
+{
+    enum { K = 16 };
+    for (int kind = 1; kind <= 2; kind++)
+        for (int L = 5 + kind; L <= 5 + kind; L++) { /* cube 6, octahedron 7 */
+            tw_domain d;
+            tw_domain_init(&d, (tw_domain_kind)kind, (unsigned)L);
+            int w = 16, h = 8;
+            tw_image img = {w, h, malloc(sizeof(float) * 3 * (size_t)w * h), TW_ENVMAP_LATLONG,
+                            3, "mem", 0, NULL};
+            for (int i = 0; i < 3 * w * h; i++) img.rgb[i] = (float)(1 + (i * 7919) % 13);
+            size_t nt = tw_domain_texels(&d);
+            double *t = malloc(sizeof(double) * 3 * nt);
+            tw_resample_stats st;
+            tw_error err;
+            CHECK(tw_envmap_resample(&img, &d, t, &st, &err) == TW_OK, "upsample: %s", err.message);
+            unsigned n = tw_domain_side(&d);
+            size_t inner = 0, bad_inner = 0, bad_edge = 0, k = 0;
+            double worst_inner = 0, worst_edge = 0;
+            for (unsigned f = 0; f < tw_domain_faces(&d); f++)
+                for (unsigned r = 0; r < n; r++)
+                    for (unsigned c = 0; c < n; c++, k++) {
+                        double ref[3] = {0, 0, 0}, om = 0;
+                        int first = -1, one = 1;
+                        for (int j = 0; j <= K; j++)
+                            for (int i = 0; i <= K; i++) {
+                                double dir[3];
+                                int x, y;
+                                tw_domain_to_dir(&d, f, (c + (double)i / K) / n, (r + (double)j / K) / n,
+                                                 dir);
+                                tw_envmap_pixel_of_dir(TW_ENVMAP_LATLONG, w, h, dir, &x, &y);
+                                if (first < 0) first = y * w + x;
+                                one &= y * w + x == first;
+                            }
+                        for (int j = 0; j < K; j++)
+                            for (int i = 0; i < K; i++) {
+                                double u0 = (c + (double)i / K) / n, v0 = (r + (double)j / K) / n;
+                                double a = tw_domain_rect_solid_angle(&d, f, u0, v0, u0 + 1.0 / (K * n),
+                                                                      v0 + 1.0 / (K * n));
+                                double dir[3];
+                                int x, y;
+                                tw_domain_to_dir(&d, f, u0 + 0.5 / (K * n), v0 + 0.5 / (K * n), dir);
+                                tw_envmap_pixel_of_dir(TW_ENVMAP_LATLONG, w, h, dir, &x, &y);
+                                int p = y * w + x;
+                                for (int q = 0; q < 3; q++) ref[q] += a * img.rgb[3 * (size_t)p + q];
+                                om += a;
+                            }
+                        for (int q = 0; q < 3; q++) {
+                            double got = t[3 * k + q], want = ref[q] / om;
+                            if (one) {
+                                double dv = fabs(got - want) / want;
+                                worst_inner = fmax(worst_inner, dv);
+                                bad_inner += dv > 1e-12;
+                            } else {
+                                double dv = fabs(got - want);
+                                worst_edge = fmax(worst_edge, dv);
+                                bad_edge += dv > 2.0 * 12.0 / K; /* values span 1..13 */
+                            }
+                        }
+                        inner += one;
+                    }
+            double e[3], in[3];
+            tw_envmap_domain_integral(&d, t, e);
+            tw_envmap_integral(&img, in);
+            printf("%s L=%d from 16x8: %zu of %zu texels inside one pixel (max rel %.2g), edge "
+                   "texels within %.3g of the quadrature, energy off by %.2g\n",
+                   tw_domain_kind_name(d.kind), L, inner, nt, worst_inner, worst_edge,
+                   fabs(e[0] - in[0]) / in[0]);
+            CHECK(inner > nt / 2 && bad_inner == 0, "%s L=%d: %zu texels inside one pixel differ "
+                  "from it by more than rounding (max rel %.3g)", tw_domain_kind_name(d.kind), L,
+                  bad_inner, worst_inner);
+            CHECK(bad_edge == 0, "%s L=%d: %zu edge texel values beyond 2 dL/K of the quadrature "
+                  "(max %.3g)", tw_domain_kind_name(d.kind), L, bad_edge, worst_edge);
+            for (int q = 0; q < 3; q++)
+                CHECK(fabs(e[q] - in[q]) <= 1e-6 * in[q], "%s L=%d: energy %.15g vs %.15g",
+                      tw_domain_kind_name(d.kind), L, e[q], in[q]);
+            free(t);
+            tw_image_free(&img);
+        }
+}
+
 /* A cube strip written as EXR, read back and resampled to the same level reproduces the
  * texels; to a coarser level it gives the solid-angle-weighted mean of the children. */
 static void test_cube_roundtrip(uint64_t *rng)
@@ -1198,6 +1288,7 @@ int main(void)
     test_fuzz_regressions();
     test_latlong_geometry();
     test_resample(&rng);
+    test_upsample();
     test_cube_roundtrip(&rng);
     test_shared_files();
     test_dwab_roundtrip();
