@@ -39,6 +39,23 @@ static inline void frame_one(const double *h, size_t N, const double *a, size_t 
     hi[o] = sh;
 }
 
+/* The outputs o (cyclic, first … first + cnt − 1 of the nn/2 at this level) whose length-N
+ * filter window meets an input whose nonzeros lie in the cyclic range [s0, s0 + ln) of nn:
+ * o with 2o in [s0 − N/2, s0 + ln − 1 + N/2 − 1], or all of them when that covers the level. */
+static void frame_outputs(size_t N, size_t nn, long s0, size_t ln, long *first, long *cnt)
+{
+    long half = (long)(nn / 2);
+    if (ln >= nn) {
+        *first = 0, *cnt = half;
+        return;
+    }
+    long a0 = s0 - (long)(N / 2), a1 = s0 + (long)ln + (long)(N / 2) - 2;
+    *first = (a0 >= 0) ? a0 / 2 : -((-a0 + 1) / 2);
+    long last = (a1 >= 0) ? a1 / 2 : -((-a1 + 1) / 2);
+    *cnt = last - *first + 1;
+    if (*cnt >= half) *first = 0, *cnt = half;
+}
+
 /* Multi-level analysis of x whose nonzeros lie in the cyclic range [start, start+len) of
  * 0..2^L−1; out (F values) is fully written.  Outputs whose filter window misses the range
  * are exact zeros and are not computed. */
@@ -55,16 +72,7 @@ static void frame_sparse(const tw_mask *m, unsigned L, const double *x, size_t s
         double *lo = out + tw_factor_index(j - 1, 0, 0);
         double *hi = out + tw_factor_index(j - 1, 1, 0);
         long first, cnt;
-        if (ln >= nn) {
-            first = 0, cnt = (long)half;
-        } else {
-            /* o with 2o in [s0 − N/2, s0 + ln − 1 + N/2 − 1] */
-            long a0 = s0 - (long)(N / 2), a1 = s0 + (long)ln + (long)(N / 2) - 2;
-            first = (a0 >= 0) ? a0 / 2 : -((-a0 + 1) / 2);
-            long last = (a1 >= 0) ? a1 / 2 : -((-a1 + 1) / 2);
-            cnt = last - first + 1;
-            if (cnt >= (long)half) first = 0, cnt = (long)half;
-        }
+        frame_outputs(N, nn, s0, ln, &first, &cnt);
         for (long q = 0; q < cnt; q++) {
             long o = (first + q) % (long)half;
             if (o < 0) o += (long)half;
@@ -89,15 +97,7 @@ void tw_factor_frame_window(const tw_mask *m, unsigned L, const double *x, size_
         double *lo = out + tw_factor_index(j - 1, 0, 0);
         double *hi = out + tw_factor_index(j - 1, 1, 0);
         long first, cnt;
-        if (ln >= nn) {
-            first = 0, cnt = (long)half;
-        } else {
-            long a0 = s0 - (long)(N / 2), a1 = s0 + (long)ln + (long)(N / 2) - 2;
-            first = (a0 >= 0) ? a0 / 2 : -((-a0 + 1) / 2);
-            long last = (a1 >= 0) ? a1 / 2 : -((-a1 + 1) / 2);
-            cnt = last - first + 1;
-            if (cnt >= (long)half) first = 0, cnt = (long)half;
-        }
+        frame_outputs(N, nn, s0, ln, &first, &cnt);
         for (long q = 0; q < cnt; q++) {
             long o = (first + q) % (long)half;
             if (o < 0) o += (long)half;
