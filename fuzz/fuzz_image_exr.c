@@ -3,7 +3,7 @@
  * tw_image_read: every input is read as an EXR and through the dispatcher.  Seeds:
  * fuzz/corpus/image_exr/ (small crops of real maps, fuzz/gen_image_seeds.c).  Any crash,
  * sanitizer report, leak or abort is a bug (`make fuzz`, scripts/run_fuzz.sh).
- * fuzz-link: io/image.c io/image_exr.c io/image_exr_rgba.c io/image_pfm.c io/image_stb.c -lOpenEXRCore-3_1 -lOpenEXR-3_1 */
+ * fuzz-link: io/image.c io/image_exr.c io/image_exr_rgba.c io/image_pfm.c io/image_stb.c io/latlong.c -lOpenEXRCore-3_1 -lOpenEXR-3_1 */
 #include "fuzz/fuzz_image_util.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);

@@ -2,7 +2,7 @@
  * validation of tw_image_read (with and without clamping).  Seeds: fuzz/corpus/image_pfm/
  * (hand-made colour and grey maps, both byte orders).  Any crash, sanitizer report, leak or
  * abort is a bug.
- * fuzz-link: io/image.c io/image_exr.c io/image_exr_rgba.c io/image_pfm.c io/image_stb.c -lOpenEXRCore-3_1 -lOpenEXR-3_1 */
+ * fuzz-link: io/image.c io/image_exr.c io/image_exr_rgba.c io/image_pfm.c io/image_stb.c io/latlong.c -lOpenEXRCore-3_1 -lOpenEXR-3_1 */
 #include "fuzz/fuzz_image_util.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
