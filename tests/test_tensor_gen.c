@@ -499,10 +499,10 @@ static void test_frame_vs_dwt(void)
         for (unsigned L = 1; L <= 6; L++) {
             size_t n = (size_t)1 << L, F = 2 * n - 2;
             double *x = malloc(n * sizeof *x), *y = malloc(n * sizeof *y),
-                   *fr = malloc(F * sizeof *fr), *wk = malloc(n * sizeof *wk),
+                   *fr = malloc(F * sizeof *fr),
                    *dw = malloc(tw_dwt_work_size(L) * sizeof *dw);
             for (size_t i = 0; i < n; i++) x[i] = th_rand_unit(&st) - 0.5;
-            tw_factor_frame(&m, L, x, fr, wk);
+            tw_factor_frame(&m, L, x, fr);
             double worst = 0.0;
             for (unsigned d = 1; d <= L; d++) {
                 memcpy(y, x, n * sizeof *y);
@@ -522,7 +522,7 @@ static void test_frame_vs_dwt(void)
                 }
             }
             CHECK(worst < 1e-13, "%s L=%u: frame vs tw_dwt1_forward differ by %g", names[q], L, worst);
-            free(x), free(y), free(fr), free(wk), free(dw);
+            free(x), free(y), free(fr), free(dw);
         }
         tw_family_destroy(f);
     }

@@ -56,34 +56,6 @@ static void frame_outputs(size_t N, size_t nn, long s0, size_t ln, long *first, 
     if (*cnt >= half) *first = 0, *cnt = half;
 }
 
-/* Multi-level analysis of x whose nonzeros lie in the cyclic range [start, start+len) of
- * 0..2^L−1; out (F values) is fully written.  Outputs whose filter window misses the range
- * are exact zeros and are not computed. */
-static void frame_sparse(const tw_mask *m, unsigned L, const double *x, size_t start, size_t len,
-                         double *out, double *work)
-{
-    size_t n = (size_t)1 << L, F = 2 * n - 2, N = m->n;
-    memset(out, 0, F * sizeof *out);
-    memcpy(work, x, n * sizeof *work);
-    long s0 = (long)start;
-    size_t ln = len;
-    for (unsigned j = L; j >= 1; j--) {
-        size_t nn = (size_t)1 << j, half = nn / 2;
-        double *lo = out + tw_factor_index(j - 1, 0, 0);
-        double *hi = out + tw_factor_index(j - 1, 1, 0);
-        long first, cnt;
-        frame_outputs(N, nn, s0, ln, &first, &cnt);
-        for (long q = 0; q < cnt; q++) {
-            long o = (first + q) % (long)half;
-            if (o < 0) o += (long)half;
-            frame_one(m->h, N, work, nn, (size_t)o, lo, hi);
-        }
-        memcpy(work, lo, half * sizeof *work);
-        s0 = ((first % (long)half) + (long)half) % (long)half;
-        ln = (size_t)cnt;
-    }
-}
-
 /* Frames a vector with nonzeros in a cyclic range, recording the output ranges; see header. */
 void tw_factor_frame_window(const tw_mask *m, unsigned L, const double *x, size_t start,
                             size_t len, double *out, tw_frame_range *rng)
@@ -112,9 +84,12 @@ void tw_factor_frame_window(const tw_mask *m, unsigned L, const double *x, size_
 }
 
 /* Multi-level analysis into the frame layout; see header. */
-void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out, double *work)
+void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out)
 {
-    frame_sparse(m, L, x, 0, (size_t)1 << L, out, work);
+    size_t n = (size_t)1 << L;
+    tw_frame_range rng[TW_FACTOR_SPARSE_MAX_LEVEL];
+    memset(out, 0, (2 * n - 2) * sizeof *out);
+    tw_factor_frame_window(m, L, x, 0, n, out, rng);
 }
 
 /* Returns the smallest cyclic range [*start, *start + len) holding every nonzero of x[0..n)
@@ -148,11 +123,12 @@ static size_t nonzero_range(const double *x, size_t n, size_t *start)
 
 /* Frames the n = 2^L samples x with mask m into out[0..2n−2): only the cyclic range that holds
  * x's nonzeros is transformed, and an all-zero x gives zeros. */
-static void frame_vector(const tw_mask *m, unsigned L, const double *x, double *out, double *work)
+static void frame_vector(const tw_mask *m, unsigned L, const double *x, double *out)
 {
     size_t n = (size_t)1 << L, st, len = nonzero_range(x, n, &st);
-    if (len) frame_sparse(m, L, x, st, len, out, work);
-    else memset(out, 0, (2 * n - 2) * sizeof *out);
+    tw_frame_range rng[TW_FACTOR_SPARSE_MAX_LEVEL];
+    memset(out, 0, (2 * n - 2) * sizeof *out);
+    if (len) tw_factor_frame_window(m, L, x, st, len, out, rng);
 }
 
 /* Returns c_F; see header. */
@@ -249,9 +225,8 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
     /* axis 1: R1[f][y][z] = Σ_x W1[f][x] Q[x][y][z], Q[x][y][z] = q2[(y−x)][(z−x)] */
 #pragma omp parallel num_threads(threads)
     {
-        double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work),
-               *o = malloc(F * sizeof *o);
-        int ok = vec && work && o;
+        double *vec = malloc(n * sizeof *vec), *o = malloc(F * sizeof *o);
+        int ok = vec && o;
         if (!ok) {
 #pragma omp atomic write
             fail = 1;
@@ -265,11 +240,10 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
                 dy = dy ? dy - 1 : n - 1;
                 dz = dz ? dz - 1 : n - 1;
             }
-            frame_vector(&m[0], L, vec, o, work);
+            frame_vector(&m[0], L, vec, o);
             for (size_t f = 0; f < F; f++) R1[(f * n + y) * n + z] = o[f];
         }
         free(vec);
-        free(work);
         free(o);
     }
     free(q2);
@@ -279,9 +253,8 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
     /* axis 2: R2[f][g][z] = Σ_y W2[g][y] R1[f][y][z] */
 #pragma omp parallel num_threads(threads)
     {
-        double *vec = malloc(n * sizeof *vec), *work = malloc(n * sizeof *work),
-               *o = malloc(F * sizeof *o);
-        int ok = vec && work && o;
+        double *vec = malloc(n * sizeof *vec), *o = malloc(F * sizeof *o);
+        int ok = vec && o;
         if (!ok) {
 #pragma omp atomic write
             fail = 1;
@@ -291,11 +264,10 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
             if (!ok) continue;
             size_t f = fz / n, z = fz % n;
             for (size_t y = 0; y < n; y++) vec[y] = R1[(f * n + y) * n + z];
-            frame_vector(&m[1], L, vec, o, work);
+            frame_vector(&m[1], L, vec, o);
             for (size_t g = 0; g < F; g++) R2[(f * F + g) * n + z] = o[g];
         }
         free(vec);
-        free(work);
         free(o);
     }
     free(R1);
@@ -303,20 +275,8 @@ tw_result tw_factor1d_compute_placed(const tw_mask m[3], unsigned L, unsigned th
     C = fail ? NULL : malloc(F * F * F * sizeof *C);
     if (!C) goto oom;
     /* axis 3: C[f][g][h] = Σ_z W3[h][z] R2[f][g][z] (contiguous in and out) */
-#pragma omp parallel num_threads(threads)
-    {
-        double *work = malloc(n * sizeof *work);
-        if (!work) {
-#pragma omp atomic write
-            fail = 1;
-        }
-#pragma omp for schedule(dynamic, 64)
-        for (size_t fg = 0; fg < F * F; fg++) {
-            if (!work) continue;
-            frame_vector(&m[2], L, R2 + fg * n, C + fg * F, work);
-        }
-        free(work);
-    }
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
+    for (size_t fg = 0; fg < F * F; fg++) frame_vector(&m[2], L, R2 + fg * n, C + fg * F);
     free(R2);
     R2 = NULL;
     if (fail) goto oom;

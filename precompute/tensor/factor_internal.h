@@ -69,8 +69,8 @@ static inline size_t tw_factor_index(unsigned level, unsigned type, size_t t)
 
 /* Applies the periodized multi-level analysis of mask m to x[0..2^L) and writes the F frame
  * coefficients to out (⟨x, f⟩ for every frame function f, x given as finest coefficients);
- * work needs 2^L doubles. */
-void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out, double *work);
+ * L <= TW_FACTOR_SPARSE_MAX_LEVEL. */
+void tw_factor_frame(const tw_mask *m, unsigned L, const double *x, double *out);
 
 /* Output range of one level of tw_factor_frame_window: φ and ψ outputs first..first+count−1
  * (cyclic mod 2^level) were written. */
