@@ -22,7 +22,7 @@
 #include <sys/resource.h>
 
 #include "cli/cli_internal.h"
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"

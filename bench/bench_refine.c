@@ -17,7 +17,7 @@
 
 #include "cli/cli_internal.h"
 #include "precompute/tensor/generate_internal.h"
-#include "solver/haar_internal.h"
+#include "solver/render/haar_internal.h"
 #include "triwave/tensor.h"
 #include "solver/refine/refine_internal.h"
 

@@ -19,10 +19,10 @@
 #include <omp.h>
 
 #include "cli/cli_internal.h"
-#include "solver/bilinear_internal.h"
-#include "solver/eval_internal.h"
-#include "solver/haar_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/bilinear_internal.h"
+#include "solver/render/eval_internal.h"
+#include "solver/render/haar_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/dwt.h"
 
 /* splitmix64 step. */

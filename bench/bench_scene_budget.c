@@ -22,7 +22,7 @@
 #include "cli/cli_internal.h"
 #include "io/mesh.h"
 #include "precompute/scene/bake_internal.h"
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "triwave/container.h"
 #include "triwave/scene.h"
 

@@ -18,8 +18,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "solver/light_internal.h"
-#include "solver/light_synth_internal.h"
+#include "solver/render/light_internal.h"
+#include "solver/render/light_synth_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 #include "triwave/sphere.h"

@@ -94,14 +94,6 @@ unsigned tw_cli_threads(long n)
     return c > 0 ? (unsigned)c : 1u;
 }
 
-/* Returns CLOCK_MONOTONIC in seconds. */
-double tw_now_seconds(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 /* Starts progress reporting; see header. */
 void tw_progress_start(tw_progress *p, const char *label, uint64_t total, int quiet)
 {

@@ -85,7 +85,7 @@ int tw_cli_no_value(const char *prog, const char *flag, const char *const *value
  * tw_cli_unknown_flag already pointed there. */
 void tw_cli_see_help(const char *prog);
 
-/* Returns monotonic seconds (CLOCK_MONOTONIC). */
-double tw_now_seconds(void);
+/* The monotonic clock, tw_now_seconds(), lives below every layer. */
+#include "format/common/clock_internal.h"
 
 #endif

@@ -5,9 +5,9 @@
 #define TW_TESTS_RENDER_TENSOR_UTIL_H
 
 #include "precompute/tensor/generate_internal.h"
-#include "solver/contract_internal.h"
-#include "solver/csr_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/contract_internal.h"
+#include "solver/render/csr_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/family.h"
 #include "triwave/tensor.h"
 

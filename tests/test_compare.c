@@ -1,4 +1,4 @@
-/* test_compare.c — twsolve compare and solver/compare.c against values computed by hand.
+/* test_compare.c — twsolve compare and solver/render/compare.c against values computed by hand.
  *
  * Images (PFM, and an RGBA EXR whose alpha masks a pixel) and ascii PLYs (uchar and float
  * colours, a mask) are written here byte by byte with known values; the expected relative
@@ -11,7 +11,7 @@
 
 #include "harness.h"
 #include "io/envmap.h"
-#include "solver/compare_internal.h"
+#include "solver/render/compare_internal.h"
 
 static char tw_solve[1024];
 

@@ -11,8 +11,8 @@
 
 #include <unistd.h>
 
-#include "solver/contract_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/contract_internal.h"
+#include "solver/render/light_internal.h"
 #include "tests/render_tensor_util.h"
 #include "triwave/tensor.h"
 

@@ -19,8 +19,8 @@
 #include "format/basis/dwt_internal.h"
 #include "format/common/kernels_internal.h"
 #include "format/container/container_internal.h"
-#include "solver/bilinear_internal.h"
-#include "solver/haar_internal.h"
+#include "solver/render/bilinear_internal.h"
+#include "solver/render/haar_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 

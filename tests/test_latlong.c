@@ -25,7 +25,7 @@
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
 #include "io/latlong.h"
-#include "solver/light_internal.h"
+#include "solver/render/light_internal.h"
 #include "tests/harness.h"
 #include "tests/obj_sphere.h"
 

@@ -1,4 +1,4 @@
-/* test_light_synth.c — solver/light_synth.c, the reading of a level-L face function at a
+/* test_light_synth.c — solver/render/light_synth.c, the reading of a level-L face function at a
  * finer level: Haar against its closed form (the texel values repeated, exactly); db2,
  * coif2, sym4 and db4 against the texel averages of the function built from the tests' own
  * cascade samples of φ (tests/ref_cascade.h) at each family's centroid placement, by 1D
@@ -10,7 +10,7 @@
 #include <string.h>
 
 #include "tests/ref_cascade.h"
-#include "solver/light_synth_internal.h"
+#include "solver/render/light_synth_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 

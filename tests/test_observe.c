@@ -14,7 +14,7 @@
 
 #include "io/envmap.h"
 #include "solver/observe/obs_internal.h"
-#include "solver/raster_internal.h"
+#include "solver/render/raster_internal.h"
 #include "tests/harness.h"
 #include "tests/ref_raycast.h"
 #include "triwave/scene.h"

@@ -1,5 +1,5 @@
 /* test_observe_render.c — twgen observe's per-pixel reference renderer (precompute/observe/):
- * its camera against solver/raster.c's projection, a Lambertian sphere under a constant light
+ * its camera against solver/render/raster.c's projection, a Lambertian sphere under a constant light
  * (radiance = albedo·L at every covered pixel), a plane shadowed by a floating square against
  * the closed-form form factor of a parallel rectangle, a polar-cap light against its closed
  * form, and the CLI end to end: a twgen observe image against a twsolve render image of the
@@ -23,7 +23,7 @@
 #include "obj_sphere.h"
 #include "observe_bound.h"
 #include "precompute/observe/observe_internal.h"
-#include "solver/raster_internal.h"
+#include "solver/render/raster_internal.h"
 #include "triwave/sphere.h"
 
 /* The square |x|, |z| ≤ 0.5 at height 1 (the occluder of test_shadow). */
@@ -76,7 +76,7 @@ static tw_image const_map(int W, int H, const float rgb[3])
     return im;
 }
 
-/* The camera: the ray through a pixel centre, projected back by solver/raster.c, lands on
+/* The camera: the ray through a pixel centre, projected back by solver/render/raster.c, lands on
  * that pixel centre (same fov, aspect, orientation, pixel-centre convention). */
 static void test_camera(void)
 {

@@ -24,8 +24,8 @@
 
 #include <unistd.h>
 
-#include "solver/csr_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/csr_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/basis.h"
 #include "triwave/container.h"
 #include "triwave/scene.h"

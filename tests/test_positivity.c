@@ -1,4 +1,4 @@
-/* test_positivity.c — tw_csr_truncate_tree (solver/csr.c, `twsolve render --budget-tree`):
+/* test_positivity.c — tw_csr_truncate_tree (solver/render/csr.c, `twsolve render --budget-tree`):
  * a rooted set of whole Haar nodes keeps a function's range.  On random piecewise-constant
  * texel data in [0, 1] (boxes and noise, two faces at L = 4) projected with tw_dwt2_project,
  * for budgets 1 … 200:
@@ -16,7 +16,7 @@
 #include "tests/harness.h"
 #include "tests/obj_sphere.h"
 
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 

@@ -12,8 +12,8 @@
 
 #include "tests/ref_cascade.h"
 #include "tests/render_tensor_util.h"
-#include "solver/bilinear_internal.h"
-#include "solver/haar_internal.h"
+#include "solver/render/bilinear_internal.h"
+#include "solver/render/haar_internal.h"
 #include "solver/refine/rank_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/basis.h"

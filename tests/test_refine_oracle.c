@@ -45,10 +45,10 @@
 #include <lapacke.h>
 #include <unistd.h>
 
-#include "solver/job_internal.h"
-#include "solver/light_synth_internal.h"
+#include "solver/render/job_internal.h"
+#include "solver/render/light_synth_internal.h"
 #include "solver/observe/obs_internal.h"
-#include "solver/reference_internal.h"
+#include "solver/render/reference_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "tests/render_tensor_util.h"
 #include "triwave/dwt.h"

@@ -10,10 +10,10 @@
 #include <unistd.h>
 
 #include "tests/render_tensor_util.h"
-#include "solver/bilinear_internal.h"
-#include "solver/eval_internal.h"
-#include "solver/job_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/bilinear_internal.h"
+#include "solver/render/eval_internal.h"
+#include "solver/render/job_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/tensor.h"
 

@@ -22,7 +22,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "tests/render_tensor_util.h"
 #include "triwave/container.h"
 

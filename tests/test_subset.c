@@ -15,7 +15,7 @@
 
 #include <unistd.h>
 
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "triwave/container.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"

@@ -9,6 +9,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "format/scene/scene_internal.h"
 #include "triwave/container.h"
@@ -558,27 +559,19 @@ struct tw_scene {
     atomic_uint_fast64_t bytes_read, decode_ns;                     /* tw_scene_stats */
 };
 
-/* Returns a monotonic clock in nanoseconds. */
-static uint64_t scene_now_ns(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (uint64_t)t.tv_sec * 1000000000u + (uint64_t)t.tv_nsec;
-}
-
 /* Adds the stored bytes of block idx and the nanoseconds since t0 to the stats of s. */
 static void scene_account(tw_scene *s, size_t idx, uint64_t t0)
 {
     tw_container_block_info bi;
     if (tw_container_block_info_at(s->c, idx, &bi) == TW_OK)
         atomic_fetch_add(&s->bytes_read, bi.stored_size);
-    atomic_fetch_add(&s->decode_ns, scene_now_ns() - t0);
+    atomic_fetch_add(&s->decode_ns, tw_now_ns() - t0);
 }
 
 /* tw_container_block_read of block idx, counted in the stats of s. */
 static tw_result scene_block_read(tw_scene *s, size_t idx, void *dst, size_t n, tw_error *err)
 {
-    uint64_t t0 = scene_now_ns();
+    uint64_t t0 = tw_now_ns();
     tw_result r = tw_container_block_read(s->c, idx, dst, n, err);
     scene_account(s, idx, t0);
     return r;
@@ -604,7 +597,7 @@ static tw_result scene_load_block(tw_scene *s, uint16_t kind, uint64_t key, tw_e
                             (unsigned long long)bi.count, tw_elem_type_name(bi.elem),
                             (unsigned long long)count, tw_elem_type_name(elem));
     if (count == 0) return TW_OK;
-    uint64_t t0 = scene_now_ns();
+    uint64_t t0 = tw_now_ns();
     tw_result r = tw_container_block_load(c, idx, data, owned, err);
     scene_account(s, idx, t0);
     return r;
@@ -1095,7 +1088,7 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, int
     uint64_t basis = scene_basis_size(s->info.domain.kind, s->info.domain.level);
     char what[600];
     snprintf(what, sizeof what, "%s: %s", tw_container_path(s->c), name);
-    uint64_t t0 = scene_now_ns();
+    uint64_t t0 = tw_now_ns();
     r = scene_coeffs_check(&c, basis, nnz, what, chunk, TW_ERR_CORRUPT, err);
     for (uint32_t i = 0; head && r == TW_OK && i < n; i++)
         if (c.offsets[i + 1] - c.offsets[i] > s->info.head_count)
@@ -1103,7 +1096,7 @@ static tw_result scene_load_slot(tw_scene *s, uint32_t slot, uint64_t chunk, int
                              "than the head count %u", what, (unsigned long long)chunk, i,
                              (unsigned long long)(c.offsets[i + 1] - c.offsets[i]),
                              s->info.head_count);
-    atomic_fetch_add(&s->decode_ns, scene_now_ns() - t0);
+    atomic_fetch_add(&s->decode_ns, tw_now_ns() - t0);
     if (r != TW_OK) {
         free(mem);
         return r;

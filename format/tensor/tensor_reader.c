@@ -8,6 +8,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "format/container/container_internal.h"
 #include "format/tensor/tensor_internal.h"
@@ -394,14 +395,6 @@ tw_result tw_tensor_find_block(const tw_tensor *t, const tw_tensor_block_key *ke
 
 /* ---- decoding ----------------------------------------------------------------------- */
 
-/* Returns a monotonic clock in nanoseconds. */
-static uint64_t tw_tr_now_ns(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
-}
-
 /* Replaces a container read error in err by one that names the tensor block (number, key,
  * per-slot levels and types) and chunk, keeping the container's message; returns rc. */
 static tw_result tw_tr_name_block(const tw_tensor *t, const tw_tblock *blk, uint32_t chunk,
@@ -425,9 +418,9 @@ static tw_result tw_tr_chunk_decode_timed(tw_tensor *t, const tw_tblock *blk, ui
                                           uint64_t **keys, double **values, size_t *n,
                                           tw_error *err)
 {
-    uint64_t t0 = tw_tr_now_ns();
+    uint64_t t0 = tw_now_ns();
     tw_result rc = tw_tr_chunk_decode(t, blk, chunk, keys, values, n, err);
-    __atomic_fetch_add(&t->decode_ns, tw_tr_now_ns() - t0, __ATOMIC_RELAXED);
+    __atomic_fetch_add(&t->decode_ns, tw_now_ns() - t0, __ATOMIC_RELAXED);
     return rc == TW_OK ? rc : tw_tr_name_block(t, blk, chunk, rc, err);
 }
 

@@ -13,7 +13,7 @@
 #include "io/latlong.h"
 #include "precompute/cli/commands_internal.h"
 #include "precompute/subset/subset_internal.h"
-#include "solver/job_internal.h"
+#include "solver/render/job_internal.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"
 

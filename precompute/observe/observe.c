@@ -40,7 +40,7 @@ struct tw_observe {
  * Camera
  * ====================================================================================== */
 
-/* The orthonormal frame of a view (solver/raster.c's tw_raster_project, line for line). */
+/* The orthonormal frame of a view (solver/render/raster.c's tw_raster_project, line for line). */
 typedef struct obs_frame {
     double eye[3], fwd[3], right[3], upv[3];
     double sx, sy;           /* aspect/f and 1/f */

@@ -3,7 +3,7 @@
  * no per-vertex interpolation anywhere (so the pixel model of solver/observe can be tested
  * on data its own interpolation did not make).  Internal to precompute/.
  *
- * Camera (exactly solver/raster.c's tw_raster_project, and the scene bake's views):
+ * Camera (exactly solver/render/raster.c's tw_raster_project, and the scene bake's views):
  *   fwd = normalize(target − eye), right = normalize(fwd × up), upv = right × fwd; fov is
  *   the vertical field of view, the aspect width/height, f = 1/tan(fov/2).  Pixel (x, y)
  *   spans [x, x+1) × [y, y+1), row 0 at the top; image point (px, py) looks along

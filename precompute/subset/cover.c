@@ -11,8 +11,8 @@
 
 #include "format/common/error_internal.h"
 #include "precompute/subset/subset_internal.h"
-#include "solver/csr_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/csr_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/container.h"
 
 /* Flags in set every face index of rows c (cut to budget n); returns the truncation's error. */

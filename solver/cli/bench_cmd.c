@@ -17,9 +17,9 @@
 #include "solver/cli/commands_internal.h"
 #include "solver/cli/reference_run_internal.h"
 #include "solver/cli/tensor_reads_internal.h"
-#include "solver/eval_internal.h"
-#include "solver/job_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/eval_internal.h"
+#include "solver/render/job_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"
 

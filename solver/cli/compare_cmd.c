@@ -8,7 +8,7 @@
 
 #include "cli/cli_internal.h"
 #include "solver/cli/commands_internal.h"
-#include "solver/compare_internal.h"
+#include "solver/render/compare_internal.h"
 
 #define COMPARE_PROG "twsolve compare"
 enum { COMPARE_MAX_VIEWS = 1024 };

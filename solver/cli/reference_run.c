@@ -5,8 +5,8 @@
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/reference_run_internal.h"
-#include "solver/light_internal.h"
-#include "solver/reference_internal.h"
+#include "solver/render/light_internal.h"
+#include "solver/render/reference_internal.h"
 
 tw_result tw_ref_run_scene(tw_scene *s, const tw_scene_info *info, const char *scene_path,
                            const tw_ref_run *q, double *rgb, double *seconds, tw_error *err)

@@ -19,7 +19,7 @@
 #include <stdio.h>
 
 #include "cli/shard_internal.h"
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "solver/observe/obs_internal.h"
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/refine_internal.h"

@@ -12,8 +12,8 @@
 #include "cli/cli_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
-#include "solver/eval_internal.h"
-#include "solver/reference_internal.h"
+#include "solver/render/eval_internal.h"
+#include "solver/render/reference_internal.h"
 
 /* Renders the reference path of view `sv` under `light` (texels of rd) into rgb (per vertex). */
 static tw_result heldout_render(const refine_inputs *in, const tw_ref_grid *grid,

@@ -4,7 +4,7 @@
  * own reading (texel t ↔ scaling coefficient t, tw_dwt2_reconstruct).  For L' > L the list
  * is read as the function it holds — each family's finest scaling functions centred on their
  * texels, as the tensor places them — averaged over the finer texels (tw_synth_light,
- * solver/light_synth.c): smooth for a smooth family, the values repeated for Haar.  (A
+ * solver/render/light_synth.c): smooth for a smooth family, the values repeated for Haar.  (A
  * zero-padded synthesis at L' would put the functions at level L' centroids instead, a few
  * finer texels away: coif2 3.5·(2^(L'−L) − 1).)  For L' < L
  * the finer details are dropped, the orthogonal projection onto the coarser span. */
@@ -15,7 +15,7 @@
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
 #include "solver/cli/refine_cmd_internal.h"
-#include "solver/light_synth_internal.h"
+#include "solver/render/light_synth_internal.h"
 #include "triwave/dwt.h"
 
 /* Synthesises face f of r's list at level `level` ≤ L (details finer than it dropped) into

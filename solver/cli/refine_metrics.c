@@ -22,7 +22,7 @@
 
 #include "format/common/error_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
-#include "solver/reference_internal.h"
+#include "solver/render/reference_internal.h"
 
 #define PROBE_RES 16 /* pixels across a probe (~200 inside the disk) */
 

@@ -55,7 +55,7 @@ int refine_transforms_args(refine_args *a, const char *path)
     return rc;
 }
 
-/* Writes the unit forward and the camera up axis (solver/raster.c's upv) of a view. */
+/* Writes the unit forward and the camera up axis (solver/render/raster.c's upv) of a view. */
 static void refine_view_axes(const double eye[3], const double target[3], const double up[3],
                              double fwd[3], double upv[3])
 {

@@ -7,7 +7,7 @@
  * Why each kind of pixel is treated as it is:
  *   - Surface pixels are used whole: with S = 1 the row is exactly what `twsolve render -o`
  *     computed for that pixel (same projection, same coverage rule, same weights: the
- *     functions of solver/raster.c), so an image of the model's own per-vertex radiance fits
+ *     functions of solver/render/raster.c), so an image of the model's own per-vertex radiance fits
  *     to the image's float precision.  One row per pixel, not one sample per vertex: on a
  *     dense mesh small in the frame a pixel's centre lies on a triangle of other vertices,
  *     and neighbouring vertices of a scanned mesh differ by tens of percent (measured on the
@@ -33,7 +33,7 @@
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
 #include "solver/observe/pixels_internal.h"
-#include "solver/raster_internal.h"
+#include "solver/render/raster_internal.h"
 
 /* Largest subpixel grid per side. */
 #define TW_PIXEL_MAX_SUB 16

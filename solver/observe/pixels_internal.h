@@ -6,7 +6,7 @@
  *
  * The model.  A pinhole image of width × height pixels is sampled on an S × S grid per
  * pixel (S = subpixels; S = 1 is the pixel centre, exactly what `twsolve render -o` draws).
- * Each sample point sees the nearest triangle of the scene's z-buffer (solver/raster.c, at
+ * Each sample point sees the nearest triangle of the scene's z-buffer (solver/render/raster.c, at
  * S·width × S·height) and, through the perspective-correct barycentric weights of that
  * triangle, a convex combination of three vertex radiances.  Pixel p's row is
  *     b_p = Σ_e w_e · B(vertex_e, view),    w_e = (barycentric weight) / S²,

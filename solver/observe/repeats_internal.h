@@ -6,7 +6,7 @@
 
 #include <stddef.h>
 
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "solver/observe/pixels_internal.h"
 
 /* Drops every pixel row x of rows[0..frames) / mix[0..frames) (the frames' rows share one

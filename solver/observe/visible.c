@@ -1,5 +1,5 @@
 /* visible.c — which vertices a view sees: the scene's triangles drawn through the z-buffer
- * of solver/raster.c from the view's camera at the image size, and each vertex kept when it
+ * of solver/render/raster.c from the view's camera at the image size, and each vertex kept when it
  * projects inside the image, lies in front of the camera, faces it (n · (eye − p) > 0 with
  * the scene's vertex normal: behind its own tangent plane a vertex has no visibility and no
  * ρ̃, scene invariant 3, so a pixel there shows another surface) and lies at the depth of
@@ -27,7 +27,7 @@
 
 #include "format/common/error_internal.h"
 #include "solver/observe/obs_internal.h"
-#include "solver/raster_internal.h"
+#include "solver/render/raster_internal.h"
 
 /* Relative depth tolerance of the visibility test, before the pixel term (see above). */
 #define TW_OBS_DEPTH_TOL 0.01

@@ -49,10 +49,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cli/cli_internal.h"
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/contract_internal.h"
-#include "solver/cover_internal.h"
+#include "solver/render/contract_internal.h"
+#include "solver/render/cover_internal.h"
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/columns_fine_internal.h"
 #include "solver/refine/refine_internal.h"

@@ -22,7 +22,7 @@
 
 #include <cblas.h>
 
-#include "cli/cli_internal.h"
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/refine/gradient_internal.h"
 #include "triwave/dwt.h"

@@ -2,7 +2,7 @@
  * the light is read, not only at its own level.
  *
  * A level-L coefficient list of a smooth family is read at finer levels as the function it
- * holds (solver/light_synth.c): -o, the domain image at L' > L and the held-out render use
+ * holds (solver/render/light_synth.c): -o, the domain image at L' > L and the held-out render use
  * that reading, and the function has negative lobes between the level-L texel values even
  * when those are ≥ 0.  So the constraint is the union of two readings per face and channel:
  *     W x ≥ 0   (the level-L texel values, tw_dwt2_reconstruct: WᵀW = N²·I), and
@@ -32,7 +32,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/light_synth_internal.h"
+#include "solver/render/light_synth_internal.h"
 #include "solver/refine/methods_internal.h"
 #include "triwave/dwt.h"
 

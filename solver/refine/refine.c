@@ -69,7 +69,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cli/cli_internal.h"
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/gradient_internal.h"

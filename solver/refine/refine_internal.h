@@ -26,7 +26,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "solver/observe/obs_internal.h"
 #include "triwave/common.h"
 #include "triwave/family.h"

@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/job_internal.h"
+#include "solver/render/job_internal.h"
 #include "solver/refine/setup_internal.h"
 
 /* Returns 1 for a family name the Haar closed form takes. */

@@ -7,7 +7,7 @@
 
 #include <stddef.h>
 
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 #include "solver/observe/obs_internal.h"
 #include "triwave/family.h"
 #include "triwave/scene.h"

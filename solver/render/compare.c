@@ -10,7 +10,7 @@
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
 #include "io/mesh.h"
-#include "solver/compare_internal.h"
+#include "solver/render/compare_internal.h"
 
 /* Largest PLY read whole into memory (a 2^24-vertex ascii PLY is well below it). */
 #define TW_COMPARE_MAX_PLY ((size_t)1 << 31)

@@ -16,7 +16,7 @@
 #endif
 
 #include "format/common/kernels_internal.h"
-#include "solver/bilinear_internal.h"
+#include "solver/render/bilinear_internal.h"
 
 enum { TW_BL_CHUNK = 256 };   /* ρ̃ entries of one face mapped to columns at a time */
 enum { TW_BL_MAX_FACES = 6 }; /* faces of the largest domain (cube) */

@@ -7,8 +7,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "solver/csr_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/csr_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/common.h"
 #include "triwave/sphere.h"
 

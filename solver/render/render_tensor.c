@@ -12,9 +12,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cli/cli_internal.h"
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/contract_internal.h"
+#include "solver/render/contract_internal.h"
 #include "triwave/tensor.h"
 
 /* What the foreach callback needs. */

@@ -37,7 +37,7 @@
 
 #include "format/common/error_internal.h"
 #include "format/common/kernels_internal.h"
-#include "solver/haar_internal.h"
+#include "solver/render/haar_internal.h"
 
 /* ---- layout ---------------------------------------------------------------------------- */
 

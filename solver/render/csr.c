@@ -10,7 +10,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/csr_internal.h"
+#include "solver/render/csr_internal.h"
 
 /* ---- CSR truncation ---------------------------------------------------------------- */
 

@@ -6,7 +6,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/cover_internal.h"
+#include "solver/render/cover_internal.h"
 #include "triwave/basis.h"
 #include "triwave/tensor.h"
 

@@ -7,8 +7,8 @@
 
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
-#include "solver/light_internal.h"
-#include "solver/raster_internal.h"
+#include "solver/render/light_internal.h"
+#include "solver/render/raster_internal.h"
 
 tw_result tw_light_load_texels(const char *path, const tw_domain *dom, int clamp_negative,
                                float **texels, tw_error *err)

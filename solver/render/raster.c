@@ -11,7 +11,7 @@
 
 #include "format/common/atomic_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/raster_internal.h"
+#include "solver/render/raster_internal.h"
 
 /* Returns the dot product of a and b. */
 static double dot3(const double a[3], const double b[3])

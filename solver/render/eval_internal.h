@@ -6,9 +6,9 @@
 
 #include <stddef.h>
 
-#include "solver/bilinear_internal.h"
-#include "solver/csr_internal.h"
-#include "solver/haar_internal.h"
+#include "solver/render/bilinear_internal.h"
+#include "solver/render/csr_internal.h"
+#include "solver/render/haar_internal.h"
 
 /* How a wavelet-domain render evaluates each vertex. */
 typedef struct tw_eval_plan {

@@ -21,7 +21,7 @@
  * offsets on the grid (coif2's c = 3.5 with r a power of two lands on it), otherwise
  * accurate to ~h^{1+α} (h = 2^-TW_SYNTH_GRID, α the family's Hölder exponent: ~3e-7 for
  * db2, far less for smoother families). */
-#include "solver/light_synth_internal.h"
+#include "solver/render/light_synth_internal.h"
 
 #include <math.h>
 #include <stdlib.h>

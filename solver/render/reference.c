@@ -5,9 +5,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cli/cli_internal.h"
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/reference_internal.h"
+#include "solver/render/reference_internal.h"
 #include "triwave/scene.h"
 
 tw_result tw_ref_grid_create(const tw_domain *dom, unsigned sub, tw_ref_grid *out,

@@ -7,8 +7,8 @@
 
 #include <omp.h>
 
-#include "cli/cli_internal.h"
-#include "solver/eval_internal.h"
+#include "format/common/clock_internal.h"
+#include "solver/render/eval_internal.h"
 
 /* Returns the calling thread's CPU time in seconds. */
 static double thread_cpu_seconds(void)

@@ -7,7 +7,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "solver/contract_internal.h"
+#include "solver/render/contract_internal.h"
 
 /* Computes out[c] = Σ_{i∈V, k∈ρ̃, same face} V_i ρ̃_k M_f[i][k] for one vertex whose indices
  * were all part of the contraction (others are ignored). */

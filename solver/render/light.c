@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/dwt.h"
 
 tw_result tw_light_project(tw_light *out, const tw_domain *dom, const tw_family *fam,

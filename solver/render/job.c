@@ -4,13 +4,13 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cli/cli_internal.h"
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/cover_internal.h"
-#include "solver/eval_internal.h"
-#include "solver/haar_internal.h"
-#include "solver/job_internal.h"
-#include "solver/light_internal.h"
+#include "solver/render/cover_internal.h"
+#include "solver/render/eval_internal.h"
+#include "solver/render/haar_internal.h"
+#include "solver/render/job_internal.h"
+#include "solver/render/light_internal.h"
 #include "triwave/tensor.h"
 
 /* Creates family `name` for a scene field, with a message naming the field. */

@@ -7,8 +7,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "solver/contract_internal.h"
-#include "solver/csr_internal.h"
+#include "solver/render/contract_internal.h"
+#include "solver/render/csr_internal.h"
 #include "triwave/common.h"
 #include "triwave/scene.h"
 
