@@ -188,9 +188,11 @@ check-exports: $(LIB_SO)
 	@if sh scripts/check_exports.sh $(LIB_SO) include/triwave/*.h $(B)/exports_probe.h \
 	  >/dev/null 2>&1; then echo "FAIL check_exports.sh accepted an absent TW_API function"; \
 	  exit 1; fi
-	@if nm $(LIB_SO) | grep -E ' (tw_cli_|tw_progress_|tw_now_seconds)'; then \
+	@if nm $(LIB_SO) | grep -E ' (tw_cli_|tw_progress_)'; then \
 	  echo "FAIL libtriwave.so contains the CLI helpers above (they belong in libtwcli.a)"; \
 	  exit 1; fi
+	@if nm -D --defined-only $(LIB_SO) | grep -E ' tw_now_'; then \
+	  echo "FAIL libtriwave.so exports its internal clock above"; exit 1; fi
 
 # The same test programs as on another x86-64 CPU: every dispatched kernel portable
 # (TW_KERNELS=portable), another OpenBLAS core type, glibc's libm without AVX2/FMA
