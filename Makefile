@@ -63,6 +63,14 @@ LIB_SO       := $(B)/libtriwave.so.$(VERSION)
 IO_A         := $(B)/libtwio.a
 CLI_A        := $(B)/libtwcli.a
 LIB_MAP      := format/libtriwave.map
+# The public solver API (render.h, refine.h) is its own library: it needs LAPACK, OpenMP and
+# OpenEXR, which libtriwave's users must not inherit.  It carries a private copy of the
+# format and io code (hidden), takes file paths and arrays, and exports only its own names.
+SOLVER_HDRS  := $(wildcard include/triwave/render.h include/triwave/refine.h)
+FORMAT_HDRS  := $(filter-out $(SOLVER_HDRS),$(wildcard include/triwave/*.h))
+SOLVER_SO    := $(B)/libtriwave-solver.so.$(VERSION)
+SOLVER_MAP   := solver/libtriwave-solver.map
+SOLVER_SO_OBJ := $(filter-out $(B)/solver/cli/%,$(SOL_OBJ)) $(IO_OBJ) $(FORMAT_OBJ)
 PRE_A        := $(B)/libtwprecompute.a
 SOL_A        := $(B)/libtwsolver.a
 TOOLS        := $(B)/twgen $(B)/twsolve $(B)/twinfo
@@ -73,7 +81,7 @@ ALL_LIBS     := $(LIBS_EMBREE) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT) $(OMP)
 .DEFAULT_GOAL := all
 .SECONDARY:
 
-all: deps $(LIB_A) $(LIB_SO) $(TOOLS) $(B)/triwave.pc
+all: deps $(LIB_A) $(LIB_SO) $(SOLVER_SO) $(TOOLS) $(B)/triwave.pc $(B)/triwave-solver.pc
 
 deps:
 	@sh scripts/deps.sh build
@@ -133,6 +141,13 @@ $(LIB_SO): $(FORMAT_OBJ) $(LIB_MAP)
 	ln -sf libtriwave.so.$(VERSION) $(B)/libtriwave.so.$(SOVERSION)
 	ln -sf libtriwave.so.$(SOVERSION) $(B)/libtriwave.so
 
+# Links with --no-undefined too: everything it needs is named here.
+$(SOLVER_SO): $(SOLVER_SO_OBJ) $(SOLVER_MAP)
+	$(CC) -shared -Wl,-soname,libtriwave-solver.so.$(SOVERSION) -Wl,--version-script=$(SOLVER_MAP) \
+	  -Wl,--no-undefined -o $@ $(SOLVER_SO_OBJ) $(ALL_LDFLAGS) $(OMP) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT)
+	ln -sf libtriwave-solver.so.$(VERSION) $(B)/libtriwave-solver.so.$(SOVERSION)
+	ln -sf libtriwave-solver.so.$(SOVERSION) $(B)/libtriwave-solver.so
+
 $(IO_A): $(IO_OBJ)
 	@mkdir -p $(@D)
 	rm -f $@ && ar rcs $@ $^
@@ -166,6 +181,13 @@ $(B)/triwave.pc: Makefile $(DIRS_STAMP)
 	  'Version: $(VERSION)' 'Libs: -L$${libdir} -ltriwave' 'Libs.private: $(LIBS_FORMAT)' \
 	  'Cflags: -I$${includedir}' > $@
 
+$(B)/triwave-solver.pc: Makefile $(DIRS_STAMP)
+	@mkdir -p $(@D)
+	printf '%s\n' 'prefix=$(PREFIX)' 'libdir=$(LIBDIR)' 'includedir=$(INCLUDEDIR)' '' \
+	  'Name: triwave-solver' 'Description: triwave forward rendering and light recovery (render.h, refine.h)' \
+	  'Version: $(VERSION)' 'Requires: triwave' 'Libs: -L$${libdir} -ltriwave-solver' \
+	  'Libs.private: $(OMP) $(LIBS_LAPACK) $(LIBS_IO) $(LIBS_FORMAT)' 'Cflags: -I$${includedir}' > $@
+
 # ---- tests, benchmarks, fuzzing ------------------------------------------------------
 $(B)/tests/%: $(B)/tests/%.o $(ALL_ARCHIVES)
 	$(CC) -o $@ $< $(ALL_ARCHIVES) $(ALL_LDFLAGS) $(ALL_LIBS)
@@ -182,10 +204,12 @@ check: all $(TEST_BIN)
 
 # The shared library exports exactly the TW_API functions of the headers; the check must also
 # refuse a header that declares a function the library lacks (so it is known to bite).
-check-exports: $(LIB_SO)
-	@sh scripts/check_exports.sh $(LIB_SO) include/triwave/*.h
+check-exports: $(LIB_SO) $(SOLVER_SO)
+	@sh scripts/check_exports.sh $(LIB_SO) $(FORMAT_HDRS)
+	@: > $(B)/exports_none.h
+	@sh scripts/check_exports.sh $(SOLVER_SO) $(SOLVER_HDRS) $(B)/exports_none.h
 	@printf '%s\n' 'TW_API int tw_exports_probe_absent(void);' > $(B)/exports_probe.h
-	@if sh scripts/check_exports.sh $(LIB_SO) include/triwave/*.h $(B)/exports_probe.h \
+	@if sh scripts/check_exports.sh $(LIB_SO) $(FORMAT_HDRS) $(B)/exports_probe.h \
 	  >/dev/null 2>&1; then echo "FAIL check_exports.sh accepted an absent TW_API function"; \
 	  exit 1; fi
 	@if nm $(LIB_SO) | grep -E ' (tw_cli_|tw_progress_)'; then \
@@ -294,8 +318,11 @@ install: all
 	install -m 755 $(LIB_SO) $(DESTDIR)$(LIBDIR)/
 	ln -sf libtriwave.so.$(VERSION) $(DESTDIR)$(LIBDIR)/libtriwave.so.$(SOVERSION)
 	ln -sf libtriwave.so.$(SOVERSION) $(DESTDIR)$(LIBDIR)/libtriwave.so
+	install -m 755 $(SOLVER_SO) $(DESTDIR)$(LIBDIR)/
+	ln -sf libtriwave-solver.so.$(VERSION) $(DESTDIR)$(LIBDIR)/libtriwave-solver.so.$(SOVERSION)
+	ln -sf libtriwave-solver.so.$(SOVERSION) $(DESTDIR)$(LIBDIR)/libtriwave-solver.so
 	install -m 755 $(TOOLS) $(DESTDIR)$(BINDIR)/
-	install -m 644 $(B)/triwave.pc $(DESTDIR)$(PKGCONFIGDIR)/
+	install -m 644 $(B)/triwave.pc $(B)/triwave-solver.pc $(DESTDIR)$(PKGCONFIGDIR)/
 	install -d $(DESTDIR)$(DATADIR)/brdf
 	install -m 644 data/brdf/merl_abc_fits.csv data/brdf/README.md $(DESTDIR)$(DATADIR)/brdf/
 	install -d $(DESTDIR)$(PYTHONDIR)/triwave
@@ -308,8 +335,9 @@ install: all
 uninstall:
 	rm -rf $(DESTDIR)$(INCLUDEDIR)/triwave
 	rm -f $(DESTDIR)$(LIBDIR)/libtriwave.a $(DESTDIR)$(LIBDIR)/libtriwave.so*
+	rm -f $(DESTDIR)$(LIBDIR)/libtriwave-solver.so*
 	rm -f $(DESTDIR)$(BINDIR)/twgen $(DESTDIR)$(BINDIR)/twsolve $(DESTDIR)$(BINDIR)/twinfo
-	rm -f $(DESTDIR)$(PKGCONFIGDIR)/triwave.pc
+	rm -f $(DESTDIR)$(PKGCONFIGDIR)/triwave.pc $(DESTDIR)$(PKGCONFIGDIR)/triwave-solver.pc
 	rm -rf $(DESTDIR)$(DATADIR)
 	rm -rf $(DESTDIR)$(PYTHONDIR)/triwave
 
