@@ -19,9 +19,9 @@
 #include "solver/render/job_internal.h"
 #include "solver/render/light_internal.h"
 #include "solver/observe/obs_internal.h"
-#include "solver/cli/reference_run_internal.h"
 #include "solver/cli/scene_report_internal.h"
 #include "solver/render/raster_internal.h"
+#include "solver/render/renderer_internal.h"
 #include "triwave/family.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"
@@ -317,10 +317,12 @@ static uint64_t file_size(const char *path)
 
 /* What one twsolve render holds between its steps (all owned; render_free releases). */
 typedef struct render_state {
-    tw_scene *scene;          /* the baked scene */
-    tw_scene_info info;       /* its info */
+    tw_renderer *rd;          /* the renderer: scene, tensor, light (renderer_internal.h) */
+    tw_scene *scene;          /* its scene (borrowed from rd) */
+    tw_scene_info info;       /* the scene's info */
     tw_scene_view view;       /* the view rendered (--view) */
-    tw_tensor *tensor;        /* tensor path: the tensor file, else NULL */
+    tw_tensor *tensor;        /* tensor path: the tensor file (borrowed from rd), else NULL */
+    tw_progress bar;          /* the reference path's progress bar */
     size_t nv;                /* vertices */
     double *rgb;              /* 3·nv per-vertex radiance */
     tw_render_stats st;       /* what the render measured */
@@ -337,66 +339,58 @@ typedef struct render_state {
     int usage;                /* 1: render_open failed on what the request names (exit 2) */
 } render_state;
 
-/* Opens the scene (and the tensor, checked against it) and allocates the output; fills *rs.
- * Returns TW_OK or the failure with *err set. */
-/* Without --tensor and --path, render takes the Haar closed form; returns TW_OK when the
- * scene allows it, else TW_ERR_INVALID_ARGUMENT saying that this scene needs --tensor and of
- * which families (a family the name cannot make, a custom file, is left to tw_render_run). */
-static tw_result render_need_tensor(const render_args *a, const tw_scene_info *info,
-                                    tw_error *err)
+/* The renderer's options for the flags of a (threads resolved). */
+static tw_renderer_options render_options(const render_args *a, unsigned threads,
+                                          render_state *rs)
 {
-    if (a->path != TW_PATH_HAAR || a->path_given) return TW_OK;
-    tw_family *h = NULL, *fv = NULL, *fr = NULL;
-    tw_error e;
-    int haar = 1;
-    if (tw_family_create("haar", &h, &e) == TW_OK &&
-        tw_family_create(info->family_v, &fv, &e) == TW_OK &&
-        tw_family_create(info->family_rho, &fr, &e) == TW_OK)
-        haar = tw_family_equal(fv, h) && tw_family_equal(fr, h);
-    tw_family_destroy(h), tw_family_destroy(fv), tw_family_destroy(fr);
-    if (haar) return TW_OK;
-    unsigned L = info->domain.level;
-    return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s is baked with V in %s and rho in %s, so "
-                        "it needs --tensor FILE: a tensor of families %s,LIGHT,%s at L = %u "
-                        "(e.g. twgen tensor --family %s,%s,%s --levels %u); only a scene baked "
-                        "in haar renders without one", a->scene, info->family_v,
-                        info->family_rho, info->family_v, info->family_rho, L, info->family_v,
-                        info->family_rho, info->family_rho, L);
+    return (tw_renderer_options){.size = sizeof(tw_renderer_options), .threads = threads,
+                                 .budget_l = (uint64_t)a->budget_l,
+                                 .budget_per_face = a->per_face,
+                                 .budget_v = (uint64_t)a->budget_v,
+                                 .budget_rho = (uint64_t)a->budget_rho,
+                                 .budget_tree = a->budget_tree, .eps = a->eps,
+                                 .mem_bytes = (uint64_t)a->mem_mb << 20,
+                                 .ref_sub = (unsigned)a->ref_sub, .clamp_negative = a->clamp,
+                                 .latlong_convention = a->latlong,
+                                 .progress = tw_progress_callback, .progress_user = &rs->bar};
 }
 
-static tw_result render_open(const render_args *a, render_state *rs, tw_error *err)
+/* The request of a for the renderer. */
+static tw_renderer_spec render_spec(const render_args *a)
 {
-    tw_result r = tw_scene_open(a->scene, &rs->scene, err);
+    return (tw_renderer_spec){.path = a->path, .view = (uint32_t)a->view, .range = a->range,
+                              .first = a->range_first, .end = a->range_end};
+}
+
+/* Opens the renderer with the checks twsolve render and the public API share (renderer.c):
+ * the scene; without --tensor and --path the scene must be baked in haar; the view and the
+ * vertex range it names; the tensor, checked against it.  Sets rs->usage while a refusal is
+ * about what the request names (exit 2).  Allocates the output; fills *rs. */
+static tw_result render_open(const render_args *a, unsigned threads, render_state *rs,
+                             tw_error *err)
+{
+    tw_renderer_options opt = render_options(a, threads, rs);
+    tw_result r = tw_renderer_open_scene(a->scene, &opt, &rs->rd, err);
     if (r != TW_OK) return r;
-    rs->info = (tw_scene_info){.size = sizeof rs->info};
-    if (tw_scene_get_info(rs->scene, &rs->info) != TW_OK)
-        return tw_error_set(err, TW_ERR_CORRUPT, "%s: cannot read scene info", a->scene);
+    rs->scene = tw_renderer_scene_handle(rs->rd);
+    rs->info = *tw_renderer_scene_info(rs->rd);
     rs->usage = 1; /* until the scene is known to have what the request names */
-    r = render_need_tensor(a, &rs->info, err);
+    if (a->path == TW_PATH_HAAR && !a->path_given) r = tw_renderer_need_tensor(rs->rd, err);
     if (r != TW_OK) return r;
     rs->nv = (size_t)rs->info.vertex_count;
     rs->first = a->range ? a->range_first : 0;
     rs->end = a->range ? a->range_end : rs->nv;
-    if (rs->end > rs->nv)
-        return tw_error_set(err, TW_ERR_RANGE, "%s: --vertex-range %llu:%llu: the scene has %zu "
-                            "vertices", a->scene, (unsigned long long)rs->first,
-                            (unsigned long long)rs->end, rs->nv);
-    if (a->range && a->path == TW_PATH_REFERENCE)
-        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "--vertex-range: the reference path "
-                            "renders every vertex; use --path tensor or haar");
+    tw_renderer_spec spec = render_spec(a);
+    r = tw_renderer_check_spec(rs->rd, &spec, err);
+    if (r != TW_OK) return r;
     tw_error ev;
     if (tw_scene_get_view(rs->scene, (uint32_t)a->view, &rs->view, &ev) != TW_OK)
-        return tw_error_set(err, TW_ERR_RANGE, "%s: --view %ld: the scene has %u view%s",
-                            a->scene, a->view, tw_scene_view_count(rs->scene),
-                            tw_scene_view_count(rs->scene) == 1 ? "" : "s");
+        return tw_error_set(err, TW_ERR_INTERNAL, "view %ld vanished", a->view);
     rs->usage = 0;
     if (a->path == TW_PATH_TENSOR) {
-        r = tw_tensor_open(a->tensor, NULL, &rs->tensor, err);
+        r = tw_renderer_attach_tensor(rs->rd, a->tensor, err);
         if (r != TW_OK) return r;
-        tw_error e2;
-        if (tw_render_check_tensor(rs->tensor, &rs->info, &e2) != TW_OK)
-            return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%.120s vs %.120s: %.250s",
-                                a->tensor, a->scene, e2.message);
+        rs->tensor = tw_renderer_tensor_handle(rs->rd);
     }
     rs->rgb = calloc(3 * (rs->nv ? rs->nv : 1), sizeof *rs->rgb);
     if (!rs->rgb)
@@ -405,67 +399,17 @@ static tw_result render_open(const render_args *a, render_state *rs, tw_error *e
     return TW_OK;
 }
 
-/* Replaces the rows of *c by their rooted-tree cut to n entries (tw_csr_truncate_tree at the
- * scene's level; n = 0 keeps all); *c is left as it was on failure. */
-static tw_result render_cut_tree(tw_csr *c, size_t n, const render_state *rs, tw_error *err)
+/* Reads --light into the renderer and runs the requested path (tensor, Haar or reference,
+ * renderer.c) into rs->rgb; the reference path with a progress bar on a terminal. */
+static tw_result render_run(const render_args *a, render_state *rs, tw_error *err)
 {
-    tw_csr cut = {0};
-    tw_result r = tw_csr_truncate_tree(c, n, rs->info.domain.level, &cut, err);
+    tw_result r = tw_renderer_set_light_file(rs->rd, a->light, err);
     if (r != TW_OK) return r;
-    tw_csr_free(c);
-    *c = cut;
-    return TW_OK;
-}
-
-/* Runs the wavelet-domain path (tensor or Haar) at the requested budgets into rs->rgb. */
-static tw_result render_wavelet(const render_args *a, unsigned threads, render_state *rs,
-                                tw_error *err)
-{
-    float *texels = NULL;
-    tw_csr v = {0}, rho = {0};
-    tw_result r = tw_light_load_texels_conv(a->light, &rs->info.domain, a->clamp, a->latlong,
-                                            &texels, err);
-    /* --budget-tree cuts a row to a rooted tree, which needs the whole row: load it uncut */
-    size_t bv = a->budget_tree ? 0 : (size_t)a->budget_v;
-    size_t br = a->budget_tree ? 0 : (size_t)a->budget_rho;
-    if (r == TW_OK)
-        r = tw_scene_load_rows(rs->scene, TW_SCENE_V, 0, rs->first, rs->end, bv, &v, err);
-    if (r == TW_OK)
-        r = tw_scene_load_rows(rs->scene, TW_SCENE_RHO, (uint32_t)a->view, rs->first, rs->end,
-                               br, &rho, err);
-    if (r == TW_OK && a->budget_tree) r = render_cut_tree(&v, (size_t)a->budget_v, rs, err);
-    if (r == TW_OK && a->budget_tree) r = render_cut_tree(&rho, (size_t)a->budget_rho, rs, err);
-    char label[160];
-    snprintf(label, sizeof label, "view %ld, --budget-v %ld, --budget-rho %ld, --budget-l %ld%s",
-             a->view, a->budget_v, a->budget_rho, a->budget_l,
-             a->per_face ? " --budget-per-face" : "");
-    if (r == TW_OK) {
-        tw_render_request q = {.path = a->path, .info = &rs->info, .v = &v, .rho = &rho,
-                               .label = label,
-                               .tensor = rs->tensor, .texels = texels,
-                               .budget_l = (size_t)a->budget_l,
-                               .budget_per_face = a->per_face, .eps = a->eps,
-                               .cap_bytes = (size_t)a->mem_mb << 20, .stride = 1,
-                               .threads = threads};
-        r = tw_render_run(&q, rs->rgb, &rs->st, err);
-    }
-    free(texels);
-    tw_csr_free(&v);
-    tw_csr_free(&rho);
-    return r;
-}
-
-/* Runs the reference path into rs->rgb. */
-static tw_result render_reference(const render_args *a, unsigned threads, render_state *rs,
-                                  tw_error *err)
-{
-    double secs = 0;
-    tw_ref_run q = {.light = a->light, .clamp_negative = a->clamp, .latlong = a->latlong, .sub = (unsigned)a->ref_sub,
-                    .eye = rs->view.eye, .stride = 1, .threads = threads,
-                    .quiet = a->quiet || a->json};
-    tw_result r = tw_ref_run_scene(rs->scene, &rs->info, a->scene, &q, rs->rgb, &secs, err);
-    rs->st.evaluated = rs->nv;
-    rs->st.eval_seconds = secs;
+    tw_renderer_spec spec = render_spec(a);
+    int ref = a->path == TW_PATH_REFERENCE;
+    if (ref) tw_progress_start(&rs->bar, "reference", rs->info.vertex_count, a->quiet || a->json);
+    r = tw_renderer_run(rs->rd, &spec, rs->rgb, &rs->st, err);
+    if (ref) tw_progress_finish(&rs->bar);
     return r;
 }
 
@@ -611,16 +555,12 @@ static tw_result render_image(const render_args *a, render_state *rs, tw_error *
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the image");
     } else {
         strcpy(png + strlen(png) - 4, ".png");
-        const tw_scene_info *in = &rs->info;
         const tw_scene_view *vw = &rs->view;
         tw_camera cam = {{vw->eye[0], vw->eye[1], vw->eye[2]},
                          {vw->target[0], vw->target[1], vw->target[2]},
                          {vw->up[0], vw->up[1], vw->up[2]}, vw->fov_deg};
-        const float bg[3] = {0, 0, 0};
-        r = tw_raster_render(&cam, (unsigned)a->width, (unsigned)a->height,
-                             tw_scene_positions(rs->scene), rs->rgb, rs->nv,
-                             tw_scene_triangles(rs->scene), (size_t)in->triangle_count, bg,
-                             image, cover, err);
+        r = tw_renderer_raster(rs->rd, &cam, (unsigned)a->width, (unsigned)a->height, rs->rgb,
+                               image, cover, err);
         if (r == TW_OK && a->show_light) r = render_show_light(a, &cam, image, cover, err);
         if (r == TW_OK && a->image_noise) r = render_image_noise(a, rs, image, cover, err);
         if (r == TW_OK)
@@ -723,8 +663,7 @@ static void render_free(render_state *rs)
 {
     free(rs->rgb);
     free(rs->seen);
-    tw_tensor_release(rs->tensor);
-    tw_scene_release(rs->scene);
+    tw_renderer_destroy(rs->rd);
 }
 
 int twsolve_cmd_render(int argc, char **argv)
@@ -745,13 +684,11 @@ int twsolve_cmd_render(int argc, char **argv)
     tw_error err = {0};
     render_state rs = {0};
     double t_start = tw_now_seconds();
-    tw_result r = render_open(&a, &rs, &err);
+    tw_result r = render_open(&a, threads, &rs, &err);
     /* the request asks for what the scene does not have (a view, a vertex range, a tensor it
      * needs): usage, exit 2 (README, "Exit status") */
     int usage = r != TW_OK && rs.usage;
-    if (r == TW_OK)
-        r = a.path == TW_PATH_REFERENCE ? render_reference(&a, threads, &rs, &err)
-                                        : render_wavelet(&a, threads, &rs, &err);
+    if (r == TW_OK) r = render_run(&a, &rs, &err);
     if (r == TW_OK && a.noise) r = render_noise(&a, &rs, &err);
     if (r == TW_OK && a.range) r = render_range_mask(&a, &rs, &err);
     if (r == TW_OK) render_negatives(&a, &rs);

@@ -49,4 +49,12 @@ tw_result tw_light_load_texels(const char *path, const tw_domain *dom, int clamp
 tw_result tw_light_load_texels_conv(const char *path, const tw_domain *dom, int clamp_negative,
                                     int latlong, float **texels, tw_error *err);
 
+/* Resamples an environment map already read and validated (tw_envmap_read, layout LATLONG
+ * or CUBE) area-weighted to domain `dom` as tw_light_load_texels does, into *texels
+ * (3·texels floats, malloc'd; caller frees); `what` names the map in messages (its path).
+ * A resampled texel beyond the float range fails naming it; *texels is NULL on error. */
+struct tw_image;
+tw_result tw_light_texels_from_image(const struct tw_image *img, const char *what,
+                                     const tw_domain *dom, float **texels, tw_error *err);
+
 #endif

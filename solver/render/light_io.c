@@ -24,23 +24,30 @@ tw_result tw_light_load_texels_conv(const char *path, const tw_domain *dom, int 
     tw_image_read_options opt = {.clamp_negative = clamp_negative, .latlong_convention = latlong};
     tw_result r = tw_envmap_read(path, &opt, &img, err);
     if (r != TW_OK) return r;
+    r = tw_light_texels_from_image(&img, path, dom, texels, err);
+    tw_image_free(&img);
+    return r;
+}
+
+tw_result tw_light_texels_from_image(const tw_image *img, const char *what, const tw_domain *dom,
+                                     float **texels, tw_error *err)
+{
+    *texels = NULL;
     size_t n = tw_domain_texels(dom);
     double *rgb = malloc(3 * n * sizeof *rgb);
     float *out = malloc(3 * n * sizeof *out);
     if (!rgb || !out) {
         free(rgb), free(out);
-        tw_image_free(&img);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory resampling to %zu "
-                            "texels", path, n);
+                            "texels", what, n);
     }
-    r = tw_envmap_resample(&img, dom, rgb, NULL, err);
-    tw_image_free(&img);
+    tw_result r = tw_envmap_resample(img, dom, rgb, NULL, err);
     for (size_t i = 0; r == TW_OK && i < 3 * n; i++) {
         if (!(fabs(rgb[i]) <= FLT_MAX))
             r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
                              "%s: texel %zu channel %zu of the light resampled to the scene's "
                              "domain is %g, beyond the float range of light texels (|L| <= "
-                             "%.4g); scale the map down", path, i / 3, i % 3, rgb[i],
+                             "%.4g); scale the map down", what, i / 3, i % 3, rgb[i],
                              (double)FLT_MAX);
         out[i] = (float)rgb[i];
     }

@@ -145,7 +145,8 @@ tw_result tw_render_reference(tw_scene *s, const tw_ref_job *job, double *rgb, d
                               &info.brdf, n, wo, rgb + 3 * v);
         }
         tw_scene_reference_free(&ref);
-        if (job->progress) (void)job->progress(job->progress_user, last, info.vertex_count);
+        if (job->progress && job->progress(job->progress_user, last, info.vertex_count))
+            return TW_STOPPED; /* the caller asked to stop: rows not reached are untouched */
     }
     if (seconds) *seconds = tw_now_seconds() - t0;
     return TW_OK;

@@ -44,7 +44,8 @@ typedef struct tw_ref_job {
     size_t stride;                  /* evaluate every stride-th vertex (0 or 1: all) */
     unsigned threads;               /* OpenMP threads (0 = 1) */
     tw_progress_fn progress;        /* called after each chunk with the vertices done and the
-                                       vertex count (may be NULL); its return is ignored */
+                                       vertex count (may be NULL); nonzero stops the render
+                                       with TW_STOPPED */
     void *progress_user;            /* passed to progress */
 } tw_ref_job;
 
@@ -53,7 +54,7 @@ typedef struct tw_ref_job {
  * (streamed chunk by chunk) and job->light, into rgb[3·vertex] (other rows untouched).
  * *seconds (may be NULL) gets the wall time.  TW_ERR_NOT_FOUND when the scene has no
  * reference visibility; TW_ERR_INVALID_ARGUMENT when the grid is not the scene's reference
- * domain; TW_ERR_CORRUPT for a bad chunk. */
+ * domain; TW_ERR_CORRUPT for a bad chunk; TW_STOPPED when job->progress returned nonzero. */
 tw_result tw_render_reference(tw_scene *s, const tw_ref_job *job, double *rgb, double *seconds,
                               tw_error *err);
 
