@@ -1,0 +1,135 @@
+"""Finding and loading libtriwave-solver.so (the public solver API: triwave/render.h,
+triwave/refine.h), and the ctypes declarations of its render calls.
+
+Lookup order (solver_library_path), as _lib.py does for libtriwave.so:
+  1. the TRIWAVE_SOLVER_LIBRARY environment variable (a path to the .so; an error if wrong);
+  2. the installed location: the LIBDIR that ``make install`` wrote into _install.py;
+  3. for the copy in a source tree (no _install.py), that tree's
+     build/libtriwave-solver.so.0.
+The library carries its own private copy of the format code, so no handle of libtriwave.so
+(a Scene, a Tensor) is ever passed to it: it takes paths and arrays.  The structs below
+mirror include/triwave/render.h field for field (x86-64 System V layout).
+"""
+
+import ctypes
+import os
+import threading
+
+from ._errors import LibraryNotFoundError
+from ._lib import TwError  # noqa: F401 - the same tw_error layout (triwave/common.h)
+
+SONAME = "libtriwave-solver.so.0"
+
+c_u32, c_u64, c_int, c_uint = ctypes.c_uint32, ctypes.c_uint64, ctypes.c_int, ctypes.c_uint
+c_double, c_size, c_void_p, c_char_p = ctypes.c_double, ctypes.c_size_t, ctypes.c_void_p, ctypes.c_char_p
+P = ctypes.POINTER
+
+PROGRESS_FN = ctypes.CFUNCTYPE(c_int, c_void_p, c_u64, c_u64)
+
+
+class RendererOptions(ctypes.Structure):
+    _fields_ = [("size", c_size), ("threads", c_uint), ("budget_l", c_u64),
+                ("budget_per_face", c_int), ("budget_v", c_u64), ("budget_rho", c_u64),
+                ("budget_tree", c_int), ("eps", c_double), ("mem_bytes", c_u64),
+                ("ref_sub", c_uint), ("clamp_negative", c_int), ("latlong_convention", c_int),
+                ("progress", PROGRESS_FN), ("progress_user", c_void_p)]
+
+
+class RendererInfo(ctypes.Structure):
+    _fields_ = [("size", c_size), ("vertices", c_u64), ("triangles", c_u64), ("views", c_u32),
+                ("domain", c_int), ("level", c_uint), ("reference_level", c_uint),
+                ("family_v", ctypes.c_char * 256), ("family_rho", ctypes.c_char * 256),
+                ("family_light", ctypes.c_char * 256), ("has_tensor", c_int)]
+
+
+class RendererRequest(ctypes.Structure):
+    _fields_ = [("size", c_size), ("path", c_int), ("view", c_u32), ("first_vertex", c_u64),
+                ("end_vertex", c_u64)]
+
+
+class RendererCamera(ctypes.Structure):
+    _fields_ = [("eye", c_double * 3), ("target", c_double * 3), ("up", c_double * 3),
+                ("fov_deg", c_double)]
+
+
+class RendererStats(ctypes.Structure):
+    _fields_ = [("size", c_size), ("path", c_int), ("setup_seconds", c_double),
+                ("eval_seconds", c_double), ("total_seconds", c_double),
+                ("vertices_evaluated", c_u64), ("light_kept", c_u64), ("nnz_v", c_u64),
+                ("nnz_rho", c_u64), ("tensor_entries_visited", c_u64),
+                ("tensor_entries_used", c_u64), ("negative_outputs", c_u64),
+                ("min_output", c_double)]
+
+
+_E = P(TwError)
+# name: (restype, argtypes)
+_PROTOTYPES = {
+    "tw_renderer_open": (c_int, [c_char_p, c_char_p, P(RendererOptions), P(c_void_p), _E]),
+    "tw_renderer_destroy": (None, [c_void_p]),
+    "tw_renderer_set_options": (c_int, [c_void_p, P(RendererOptions), _E]),
+    "tw_renderer_get_info": (c_int, [c_void_p, P(RendererInfo)]),
+    "tw_renderer_set_light_file": (c_int, [c_void_p, c_char_p, _E]),
+    "tw_renderer_set_light_latlong": (c_int, [c_void_p, P(ctypes.c_float), c_uint, c_uint, _E]),
+    "tw_renderer_set_light_coeffs": (c_int, [c_void_p, c_int, c_uint, c_char_p, c_size,
+                                             P(c_u32), P(c_double), _E]),
+    "tw_renderer_vertices": (c_int, [c_void_p, P(RendererRequest), P(c_double), c_size,
+                                     P(RendererStats), _E]),
+    "tw_renderer_draw": (c_int, [c_void_p, c_u32, P(RendererCamera), P(c_double), c_size,
+                                 c_uint, c_uint, P(ctypes.c_float), c_size, _E]),
+    "tw_renderer_view_camera": (c_int, [c_void_p, c_u32, P(RendererCamera), _E]),
+}
+
+_lock = threading.Lock()
+_loaded = None  # (CDLL, path) once loaded
+
+
+def _candidates():
+    """Returns [(origin, path)] in lookup order (see the module docstring)."""
+    env = os.environ.get("TRIWAVE_SOLVER_LIBRARY")
+    if env:
+        return [("TRIWAVE_SOLVER_LIBRARY", env)]
+    try:
+        from . import _install  # written by `make install` into the installed copy only
+        return [("installed", os.path.join(_install.LIBDIR, SONAME))]
+    except ImportError:
+        here = os.path.dirname(os.path.abspath(__file__))
+        return [("build tree", os.path.join(here, os.pardir, os.pardir, "build", SONAME))]
+
+
+def solver_lib():
+    """Returns the loaded libtriwave-solver (loading it on first use); raises
+    LibraryNotFoundError naming every place tried."""
+    global _loaded
+    if _loaded is not None:
+        return _loaded[0]
+    with _lock:
+        if _loaded is None:
+            tried = []
+            for origin, path in _candidates():
+                path = os.path.normpath(path)
+                if not os.path.exists(path):
+                    tried.append("%s: %s (no such file)" % (origin, path))
+                    continue
+                try:
+                    cdll = ctypes.CDLL(path)
+                    for name, (res, args) in _PROTOTYPES.items():
+                        fn = getattr(cdll, name)
+                        fn.restype = res
+                        fn.argtypes = args
+                except (OSError, AttributeError) as e:
+                    tried.append("%s: %s (%s)" % (origin, path, e))
+                    continue
+                _loaded = (cdll, path)
+                break
+            if _loaded is None:
+                raise LibraryNotFoundError(
+                    "triwave: libtriwave-solver.so not found; tried " + "; ".join(tried) +
+                    ". Set TRIWAVE_SOLVER_LIBRARY to the library's path, or build it (make) "
+                    "or install it (make install).")
+    return _loaded[0]
+
+
+def solver_library_path():
+    """Returns the path of the loaded libtriwave-solver.so (loading it if needed)."""
+    solver_lib()
+    return _loaded[1]
