@@ -226,7 +226,8 @@ check-portable: all $(TEST_BIN)
 	@B=$(B) sh scripts/run_tests.sh --portable $(TEST_BIN) $(PY_TEST)
 
 # docs/examples/ compiled the way a user would: against a staged `make install` through
-# pkg-config, then run on the golden Haar tensor (exact answer known).
+# pkg-config, then run: triple_integral on the golden Haar tensor (exact answer known),
+# relight on a scene baked from the golden mesh, its floats compared with twsolve render's.
 STAGE := $(abspath $(B))/stage
 check-examples: all
 	@rm -rf $(STAGE)
@@ -236,6 +237,22 @@ check-examples: all
 	  $$(pkg-config --cflags --libs triwave) -lm $(EXTRA_LDFLAGS) -o $(B)/examples_triple_integral'
 	@LD_LIBRARY_PATH=$(STAGE)$(LIBDIR) $(B)/examples_triple_integral tests/data/golden/haar_L2.tw --check \
 	  && echo "ok   docs/examples/triple_integral.c (pkg-config build against the staged install)"
+	@PKG_CONFIG_SYSROOT_DIR=$(STAGE) PKG_CONFIG_LIBDIR=$(STAGE)$(PKGCONFIGDIR) \
+	  sh -c '$(CC) -std=c11 -Wall -Wextra -Werror $(EXTRA_CFLAGS) docs/examples/relight.c \
+	  $$(pkg-config --cflags --libs triwave-solver) -lm $(EXTRA_LDFLAGS) -o $(B)/examples_relight'
+	@$(B)/twgen scene tests/data/golden/scene_v1_0_mesh.obj -o $(B)/examples_relight.tws --res 4 \
+	  --reference-level 3 --rays-per-texel 4 --family-v haar --family-rho haar --brdf ggx:0.3 \
+	  --camera 0.4,1.5,2.5:0,0.3,0:0,1,0:40 --seed 11 --threads 1 -q
+	@$(B)/twsolve render --scene $(B)/examples_relight.tws --light data/demo/studio_small_03_256.hdr \
+	  --vertices $(B)/examples_relight.ply -q
+	@LD_LIBRARY_PATH=$(STAGE)$(LIBDIR) $(B)/examples_relight $(B)/examples_relight.tws \
+	  data/demo/studio_small_03_256.hdr --image $(B)/examples_relight.pfm > $(B)/examples_relight.txt \
+	  2>$(B)/examples_relight.log
+	@sed '1,/^end_header/d' $(B)/examples_relight.ply | awk 'NF == 6 { print $$4, $$5, $$6 }' \
+	  | cmp -s - $(B)/examples_relight.txt && test -s $(B)/examples_relight.txt \
+	  && test -s $(B)/examples_relight.pfm \
+	  && echo "ok   docs/examples/relight.c (pkg-config build; the same floats as twsolve render)" \
+	  || { echo "FAIL docs/examples/relight.c: its output differs from twsolve render's PLY"; exit 1; }
 
 demo: all
 	@B=$(B) sh scripts/demo.sh
