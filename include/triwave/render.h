@@ -195,11 +195,13 @@ TW_API tw_result tw_renderer_get_info(const tw_renderer *r, tw_renderer_info *in
 TW_API tw_result tw_renderer_set_light_file(tw_renderer *r, const char *path, tw_error *err);
 
 /* Keeps a lat-long map given in memory as r's light: rgb holds width × height RGB pixels,
- * row-major, rgb[3·(y·width + x) + c], row 0 at the top (+Y), width = 2·height, in the
- * axes of r's latlong_convention (openexr: the centre column looks down +Z, column x spans
- * longitude +π − 2π x/width ..., docs/CONVENTIONS.md "Lat-long maps") — the pixels of a
- * lat-long file as it would be read.  The values are copied and validated as the file
- * reader does (finite; negative only with clamp_negative, then 0). */
+ * row-major, rgb[3·(y·width + x) + c], width = 2·height, in the axes of r's
+ * latlong_convention — for openexr (the default): row 0 at the top (+Y), the left edge at
+ * longitude +π and the right edge at −π, the centre column looking down +Z, pixel (x, y)
+ * the patch of polar angle [π y/height, π (y+1)/height) (docs/CONVENTIONS.md, "Lat-long
+ * maps") — the pixels of a lat-long file as tw_renderer_set_light_file reads them.  The
+ * values are copied and validated as the file reader does (finite; negative only with
+ * clamp_negative, then 0). */
 TW_API tw_result tw_renderer_set_light_latlong(tw_renderer *r, const float *rgb,
                                                unsigned width, unsigned height, tw_error *err);
 

@@ -1,7 +1,9 @@
 /* render_cmd.c — twsolve render: relight a baked scene under an environment map by the
  * tensor file, the Haar closed form or the reference quadrature, as seen from one of its
  * views, optionally with the seeded Gaussian noise of a synthetic observation, and write
- * per-vertex radiance (PLY) and an image from that view's camera (EXR + PNG preview). */
+ * per-vertex radiance (PLY) and an image from that view's camera (EXR + PNG preview).
+ * The set-up, the checks and the render are the public renderer's (solver/render/renderer.c,
+ * include/triwave/render.h); this file parses flags, adds the noise, writes and reports. */
 #include <errno.h>
 #include <float.h>
 #include <math.h>
