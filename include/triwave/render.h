@@ -2,8 +2,8 @@
  * libtriwave-solver (pkg-config triwave-solver).
  *
  * EXPERIMENTAL TIER: the names, structs and behaviour below may still change between 0.x
- * releases (the `size` fields keep old binaries working when a struct grows; a removed or
- * renamed call will be announced in the release notes).
+ * releases.  The `size` fields let a struct grow without breaking callers built against
+ * the shorter one; nothing else is promised yet.
  *
  * What it computes: per-vertex outgoing radiance B = Σ V_i L_j ρ̃_k C_ijk of a scene baked by
  * `twgen scene` under an environment light, exactly as `twsolve render` does (the same code:
