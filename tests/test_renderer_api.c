@@ -403,6 +403,14 @@ static void test_bad_input(const char *dir, const float *px)
     o = (tw_renderer_options){.size = 3};
     expect(tw_renderer_open(s, NULL, &o, &r, &e), TW_ERR_INVALID_ARGUMENT, &e, "size", "size 3");
     tw_renderer_destroy(NULL);
+    /* a caller built against a shorter struct: the fields past its size are not read */
+    tw_renderer_options old;
+    memset(&old, 0xff, sizeof old);
+    old.size = offsetof(tw_renderer_options, budget_l);
+    old.threads = 1;
+    CHECK(tw_renderer_open(s, NULL, &old, &r, &e) == TW_OK, "options of an older size: %s",
+          e.message);
+    tw_renderer_destroy(r);
     CHECK(tw_renderer_open(s, NULL, NULL, &r, &e) == TW_OK, "open without tensor: %s", e.message);
     if (!r) return;
     tw_renderer_info info = {.size = sizeof info};
