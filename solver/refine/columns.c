@@ -846,15 +846,19 @@ static tw_result tensor_batch(tw_colsrc *cs, const uint32_t *j, const size_t *po
     return r;
 }
 
-/* Sorts positions by the face index of their light index (then by position: stable). */
-static const uint32_t *sort_j;
-static size_t sort_n2;
-static int pos_cmp(const void *pa, const void *pb)
+/* One position with its sort key (the face index of its light index): the key travels with
+ * the record, so the sort needs no context and is safe for concurrent callers. */
+typedef struct {
+    uint32_t face; /* j[pos] % n2 */
+    size_t pos;    /* position in j */
+} face_pos;
+
+/* qsort order: face index ascending, then position (a total order: the stable order). */
+static int face_pos_cmp(const void *pa, const void *pb)
 {
-    size_t a = *(const size_t *)pa, b = *(const size_t *)pb;
-    uint32_t ba = sort_j[a] % (uint32_t)sort_n2, bb = sort_j[b] % (uint32_t)sort_n2;
-    if (ba != bb) return ba < bb ? -1 : 1;
-    return (a > b) - (a < b);
+    const face_pos *a = pa, *b = pb;
+    if (a->face != b->face) return a->face < b->face ? -1 : 1;
+    return (a->pos > b->pos) - (a->pos < b->pos);
 }
 
 /* Builds the tensor path's columns of the n indices j into cols (sorted by face index for
@@ -863,16 +867,15 @@ static tw_result tensor_columns(tw_colsrc *cs, const uint32_t *j, size_t n, doub
                                 tw_error *err)
 {
     size_t *pos = malloc(n * sizeof *pos);
-    if (!pos) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
-    for (size_t p = 0; p < n; p++) pos[p] = p;
-    /* qsort is not reentrant with a context; callers do not build columns concurrently
-     * on one process-wide sort, so the statics are set under a critical section */
-#pragma omp critical(tw_colsrc_sort)
-    {
-        sort_j = j;
-        sort_n2 = cs->n2;
-        qsort(pos, n, sizeof *pos, pos_cmp);
+    face_pos *fp = malloc(n * sizeof *fp);
+    if (!pos || !fp) {
+        free(pos), free(fp);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
     }
+    for (size_t p = 0; p < n; p++) fp[p] = (face_pos){.face = j[p] % (uint32_t)cs->n2, .pos = p};
+    qsort(fp, n, sizeof *fp, face_pos_cmp);
+    for (size_t p = 0; p < n; p++) pos[p] = fp[p].pos;
+    free(fp);
     tw_result r = tensor_batch(cs, j, pos, n, cols, err);
     free(pos);
     return r;
