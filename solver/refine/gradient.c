@@ -25,6 +25,7 @@
 #include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/refine/gradient_internal.h"
+#include "solver/refine/status_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/tensor.h"
 
@@ -44,13 +45,14 @@ typedef struct grad_run {
     double *coef;             /* n × 3 column-major coefficients of the current texels */
     double *grad;             /* n × 3 gradient with respect to coef */
     double *face, *work;      /* N² scratch, DWT work */
+    double *resid;            /* count × 3 scratch: residuals, the unit light's prediction */
 } grad_run;
 
 /* Frees what a run allocated. */
 static void grad_free(grad_run *r)
 {
     free(r->a), free(r->g), free(r->h), free(r->b), free(r->coef), free(r->grad);
-    free(r->face), free(r->work);
+    free(r->face), free(r->work), free(r->resid);
     tw_family_destroy(r->fam_owned);
 }
 
@@ -94,8 +96,9 @@ static tw_result grad_setup(grad_run *r, const tw_system_desc *d, const tw_refin
     r->grad = malloc(3 * r->n * sizeof *r->grad);
     r->face = malloc(r->N * r->N * sizeof *r->face);
     r->work = malloc(tw_dwt_work_size(r->L) * sizeof *r->work);
+    r->resid = malloc(3 * r->count * sizeof *r->resid);
     if (!r->a || (gram && !r->g) || !r->h || !r->b || !r->coef || !r->grad || !r->face ||
-        !r->work)
+        !r->work || !r->resid)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "gradient: out of memory for %.1f MB",
                             (double)bytes / 1048576.0);
     return TW_OK;
@@ -113,6 +116,9 @@ static tw_result grad_system(grad_run *r, tw_colsrc *cs, tw_error *err)
         if (cr != TW_OK) return cr;
     }
     const double *rgb = r->d->obs->rgb;
+    tw_result fr = tw_observations_finite(err, "gradient", rgb, r->count);
+    if (fr == TW_OK) fr = tw_columns_finite(err, "gradient", r->a, r->count, r->n, NULL);
+    if (fr != TW_OK) return fr;
     r->bb = 0;
     for (size_t x = 0; x < r->count; x++)
         for (int ch = 0; ch < 3; ch++) {
@@ -155,15 +161,13 @@ static double grad_coef(grad_run *r)
         loss = 0.5 * (loss + r->bb);
         return loss > 0 ? loss : 0;
     }
-    double *res = malloc(3 * r->count * sizeof *res);
-    if (!res) return NAN;
+    double *res = r->resid;
     memcpy(res, r->b, 3 * r->count * sizeof *res);
     cblas_dgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, m, 3, n, 1.0, r->a, m, r->coef, n,
                 -1.0, res, m);
     for (size_t i = 0; i < 3 * r->count; i++) loss += res[i] * res[i];
     cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, n, 3, m, 1.0, r->a, m, res, m, 0.0,
                 r->grad, n);
-    free(res);
     return 0.5 * loss;
 }
 
@@ -191,8 +195,7 @@ static double grad_start(grad_run *r, double *t)
     for (size_t i = 0; i < r->T; i++) t[3 * i] = t[3 * i + 1] = t[3 * i + 2] = 1.0;
     grad_forward(r, t);
     /* the unit light's prediction a1 = M·coef(1); c_ch = (a1·b_ch)/(a1·a1) */
-    double *a1 = malloc(r->count * sizeof *a1);
-    if (!a1) return 0;
+    double *a1 = r->resid;
     cblas_dgemv(CblasColMajor, CblasNoTrans, (int)r->count, (int)r->n, 1.0, r->a,
                 (int)r->count, r->coef, 1, 0.0, a1, 1);
     double aa = cblas_ddot((int)r->count, a1, 1, a1, 1), best = 0, c[3];
@@ -201,7 +204,6 @@ static double grad_start(grad_run *r, double *t)
         c[ch] = aa > 0 && ab > 0 ? ab / aa : 0;
         if (c[ch] > best) best = c[ch];
     }
-    free(a1);
     for (size_t i = 0; i < r->T; i++)
         for (int ch = 0; ch < 3; ch++) t[3 * i + ch] = c[ch];
     return best;
@@ -273,7 +275,8 @@ tw_result tw_refine_gradient(const tw_system_desc *d, tw_colsrc *cs, const tw_re
         grad_forward(&r, t);
         loss = grad_coef(&r);
         if (!isfinite(loss)) {
-            rc = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "gradient: out of memory in step %u", s);
+            rc = tw_error_set(err, TW_ERR_NUMERICAL, "gradient: the loss is not finite at step "
+                              "%u (the texels or M's products overflowed)", s);
             break;
         }
         grad_texels(&r, gt);

@@ -50,7 +50,8 @@ tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const u
                              const double *coef, size_t n, size_t *neg, double *energy,
                              double range[2], size_t *nonfinite, tw_error *err);
 
-/* Sorts res->index ascending, moving res->coef along. */
-void tw_refine_sort(tw_refine_result *res);
+/* Sorts res->index ascending, moving res->coef along; TW_ERR_OUT_OF_MEMORY (res unchanged)
+ * when its scratch cannot be allocated. */
+tw_result tw_refine_sort(tw_refine_result *res, tw_error *err);
 
 #endif

@@ -32,6 +32,7 @@
 
 #include "format/common/error_internal.h"
 #include "solver/refine/rank_internal.h"
+#include "solver/refine/status_internal.h"
 
 #define PRIOR_GROUP 64 /* candidates per block product of a prior's projection at least */
 
@@ -110,13 +111,13 @@ static tw_result rank_reserve(tw_rank *rk, size_t need, size_t extra, tw_error *
 }
 
 /* Returns an estimate of σ_max(M_kept)² (M_kept = q D⁻¹) by 30 power iterations on
- * D⁻¹RᵀRD⁻¹ (0 for n = 0). */
+ * D⁻¹RᵀRD⁻¹ (0 for n = 0, −1 when its scratch cannot be allocated). */
 static double rank_lambda_max(const tw_rank *rk)
 {
     size_t n = rk->n;
     if (n == 0) return 0;
     double *v = malloc(n * sizeof *v), lam = 0;
-    if (!v) return 0;
+    if (!v) return -1;
     for (size_t a = 0; a < n; a++) v[a] = 1.0 / sqrt((double)n);
     for (int it = 0; it < 30; it++) {
         /* v ← D⁻¹RᵀRD⁻¹v: the Gram matrix of the unscaled kept columns */
@@ -385,7 +386,12 @@ tw_result tw_rank_offer_prior(tw_rank *rk, double *K, size_t k, double tau, doub
         cmax = fmax(cmax, norm[c]);
     }
     /* σ̂_max: the kept part's by power iteration on RᵀR, at least the largest candidate */
-    double smax = fmax(sqrt(rank_lambda_max(rk)), cmax);
+    double lmax = rank_lambda_max(rk);
+    if (lmax < 0) {
+        free(norm), free(live);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "rank: out of memory");
+    }
+    double smax = fmax(sqrt(lmax), cmax);
     /* numerically zero columns (‖k‖ ≤ 1e-12·‖[M K]‖_F) go first, and those whose norm is
      * already at most τ_σ σ̂; each other column is
      * scaled by w = 1/max(τ‖k‖, τ_σ σ̂_max), so that "residual above both tolerances" is
@@ -447,7 +453,7 @@ tw_result tw_rank_offer_prior(tw_rank *rk, double *K, size_t k, double tau, doub
     lapack_int info = LAPACKE_dpstrf(LAPACK_COL_MAJOR, 'U', (lapack_int)kl, S, (lapack_int)kl,
                                      piv, &rank, 1.0);
     if (info < 0) {
-        res = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "rank: dpstrf argument %d", (int)-info);
+        res = tw_lapack_status(err, "rank", "dpstrf", (int)info, NULL);
         goto done;
     }
     /* dpstrf stops at the first pivot <= tol after the first one; the first pivot (the

@@ -75,6 +75,7 @@
 #include "solver/refine/gradient_internal.h"
 #include "solver/refine/methods_internal.h"
 #include "solver/refine/rank_internal.h"
+#include "solver/refine/status_internal.h"
 
 #define TAU_SIGMA_MAGNITUDE 1e-7
 #define DATA_SIGMA_WARN 1.5 /* data method: warn when the fit's σ exceeds the given one so */
@@ -221,20 +222,20 @@ static tw_result build_columns(tw_colsrc *cs, const uint32_t *cand, size_t k, co
     return r;
 }
 
-/* Returns the data method's σ² for the gate: the larger of the given σ² and the current
- * fit's ‖M x − b‖²/(3(m − n)) (file header); < 0 on failure. */
-static double gate_sigma2(const run_cfg *cfg, const run *r, tw_error *err)
+/* Sets *s2 to the data method's σ² for the gate: the larger of the given σ² and the current
+ * fit's ‖M x − b‖²/(3(m − n)) (file header); TW_OK or the error of the solve. */
+static tw_result gate_sigma2(const run_cfg *cfg, const run *r, double *s2, tw_error *err)
 {
     double *x = malloc((3 * r->rk.n + 1) * sizeof *x), rss[3];
-    if (!x || tw_rank_solve(&r->rk, 0, x, rss, err) != TW_OK) {
-        free(x);
-        return -1;
-    }
+    if (!x) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
+    tw_result res = tw_rank_solve(&r->rk, 0, x, rss, err);
     free(x);
+    if (res != TW_OK) return res;
     size_t m = r->rk.m, n = r->rk.n;
     double est = m > n ? (rss[0] + rss[1] + rss[2]) / (3.0 * (double)(m - n)) : 0;
     double given = cfg->sigma > 0 ? cfg->sigma * cfg->sigma : 0;
-    return est > given ? est : given;
+    *s2 = est > given ? est : given;
+    return TW_OK;
 }
 
 /* Returns the bytes the stored projections of the one-pass τ may hold: a share of the
@@ -326,11 +327,9 @@ static tw_result offer_all(tw_colsrc *cs, const tw_refine_opts *o, const run_cfg
                                    : o->rank_tol_sigma > 0 ? o->rank_tol_sigma : r->tau;
         tw_rank_gate gate = {0};
         if (cfg->data) {
-            double s2 = gate_sigma2(cfg, r, err);
-            if (s2 < 0) {
-                res = TW_ERR_OUT_OF_MEMORY;
-                break;
-            }
+            double s2 = 0;
+            res = gate_sigma2(cfg, r, &s2, err);
+            if (res != TW_OK) break;
             r->sigma_eff = sqrt(s2);
             gate = (tw_rank_gate){.group = label + c0,
                                   .thresh = 3.0 * data_penalty(r->rk.m) * s2};
@@ -947,7 +946,7 @@ static tw_result check_opts(const tw_colsrc *cs, const tw_refine_opts *o, tw_err
                             "refine: rank_tol %g must lie in (0, 1)", o->rank_tol);
     if (d->obs->count == 0)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: no observations");
-    return TW_OK;
+    return tw_observations_finite(err, "refine", d->obs->rgb, d->obs->count);
 }
 
 tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_result *res,
@@ -1026,8 +1025,8 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
                          (int)opts->method);
     }
     run_free(&rn);
+    if (r == TW_OK) r = tw_refine_sort(res, err);
     if (r == TW_OK) {
-        tw_refine_sort(res);
         r = tw_refine_negative(&res->dom, tw_colsrc_light_family(cs), res->index, res->coef,
                                res->n, &res->negative_texels, &res->negative_energy,
                                res->texel_range, &res->nonfinite_texels, err);
@@ -1061,10 +1060,11 @@ static int pair_cmp(const void *pa, const void *pb)
     return (a->index > b->index) - (a->index < b->index);
 }
 
-void tw_refine_sort(tw_refine_result *res)
+tw_result tw_refine_sort(tw_refine_result *res, tw_error *err)
 {
     pair *p = malloc((res->n + 1) * sizeof *p);
-    if (!p) return;
+    if (!p) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory sorting %zu "
+                                "coefficients", res->n);
     for (size_t a = 0; a < res->n; a++) {
         p[a].index = res->index[a];
         memcpy(p[a].rgb, res->coef + 3 * a, sizeof p[a].rgb);
@@ -1075,4 +1075,5 @@ void tw_refine_sort(tw_refine_result *res)
         memcpy(res->coef + 3 * a, p[a].rgb, sizeof p[a].rgb);
     }
     free(p);
+    return TW_OK;
 }

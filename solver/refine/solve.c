@@ -27,6 +27,7 @@
 #include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/refine/methods_internal.h"
+#include "solver/refine/status_internal.h"
 #include "triwave/dwt.h"
 
 /* ---- texels -------------------------------------------------------------------------- */
@@ -340,6 +341,7 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
     double t0 = tw_now_seconds();
     r = tw_colsrc_columns(cs, res->index, n, A, err);
     res->t_columns = tw_now_seconds() - t0;
+    if (r == TW_OK) r = tw_columns_finite(err, "refine", A, m, n, res->index);
     if (r != TW_OK) goto done;
     size_t ldb = m > n ? m : n;
     double btb = 0;
@@ -370,7 +372,7 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
         lapack_int info = LAPACKE_dgelsd(LAPACK_COL_MAJOR, (lapack_int)m, (lapack_int)n, 3, A,
                                          (lapack_int)m, B, (lapack_int)ldb, s, -1.0, &rank);
         if (info != 0) {
-            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: dgelsd failed (info %d)", (int)info);
+            r = tw_lapack_status(err, "refine", "dgelsd", (int)info, "the SVD did not converge");
             goto done_g;
         }
         for (size_t a = 0; a < n; a++)
@@ -392,14 +394,26 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
                *beta = malloc(3 * n * sizeof *beta);
         if (!tau || !U || !Vt || !R || !beta || m < n) {
             free(tau), free(U), free(Vt), free(R), free(beta);
-            r = tw_error_set(err, m < n ? TW_ERR_INVALID_ARGUMENT : TW_ERR_OUT_OF_MEMORY,
-                             "refine: tikhonov needs at least as many observations (%zu) as "
-                             "coefficients (%zu) and memory", m, n);
+            if (m < n)
+                r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: tikhonov needs at "
+                                 "least as many observations (%zu) as coefficients (%zu)", m, n);
+            else
+                r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory for "
+                                 "tikhonov's SVD of %zu coefficients", n);
             goto done_g;
         }
-        LAPACKE_dgeqrf(LAPACK_COL_MAJOR, (lapack_int)m, (lapack_int)n, A, (lapack_int)m, tau);
-        LAPACKE_dormqr(LAPACK_COL_MAJOR, 'L', 'T', (lapack_int)m, 3, (lapack_int)n, A,
-                       (lapack_int)m, tau, B, (lapack_int)ldb);
+        lapack_int qr = LAPACKE_dgeqrf(LAPACK_COL_MAJOR, (lapack_int)m, (lapack_int)n, A,
+                                       (lapack_int)m, tau);
+        r = tw_lapack_status(err, "refine", "dgeqrf", (int)qr, NULL);
+        if (r == TW_OK) {
+            qr = LAPACKE_dormqr(LAPACK_COL_MAJOR, 'L', 'T', (lapack_int)m, 3, (lapack_int)n, A,
+                                (lapack_int)m, tau, B, (lapack_int)ldb);
+            r = tw_lapack_status(err, "refine", "dormqr", (int)qr, NULL);
+        }
+        if (r != TW_OK) {
+            free(tau), free(U), free(Vt), free(R), free(beta);
+            goto done_g;
+        }
         double cc = 0;
         for (int c = 0; c < 3; c++)
             for (size_t a = 0; a < n; a++) cc += B[c * ldb + a] * B[c * ldb + a];
@@ -410,7 +424,7 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
                                          (lapack_int)n, s, U, (lapack_int)n, Vt, (lapack_int)n);
         if (info != 0) {
             free(tau), free(U), free(Vt), free(R), free(beta);
-            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: dgesdd failed (info %d)", (int)info);
+            r = tw_lapack_status(err, "refine", "dgesdd", (int)info, "the SVD did not converge");
             goto done_g;
         }
         cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, (int)n, 3, (int)n, 1.0, U, (int)n, B,
