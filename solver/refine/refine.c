@@ -1,5 +1,6 @@
 /* refine.c — the refinement driver (seed Algorithm 1) and the magnitude baseline, the
- * choice of the rank tolerance τ, and the result's bookkeeping.
+ * choice of the rank tolerance τ, and the dispatch to the methods (result.c keeps the
+ * result's bookkeeping).
  *
  * The tree (refine_internal.h): per face the root φ0, its child the level-0 node, and each
  * node's four children.  A step offers candidates: step 0 the φ0 of every face; then the
@@ -1036,44 +1037,5 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
         return r;
     }
     res->seconds = tw_now_seconds() - t0;
-    return TW_OK;
-}
-
-void tw_refine_result_free(tw_refine_result *r)
-{
-    if (!r) return;
-    free(r->index);
-    free(r->coef);
-    free(r->trace);
-    memset(r, 0, sizeof *r);
-}
-
-/* Orders (index, rgb) pairs by index. */
-typedef struct pair {
-    uint32_t index;    /* light index */
-    double rgb[3];     /* coefficients */
-} pair;
-
-static int pair_cmp(const void *pa, const void *pb)
-{
-    const pair *a = pa, *b = pb;
-    return (a->index > b->index) - (a->index < b->index);
-}
-
-tw_result tw_refine_sort(tw_refine_result *res, tw_error *err)
-{
-    pair *p = malloc((res->n + 1) * sizeof *p);
-    if (!p) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory sorting %zu "
-                                "coefficients", res->n);
-    for (size_t a = 0; a < res->n; a++) {
-        p[a].index = res->index[a];
-        memcpy(p[a].rgb, res->coef + 3 * a, sizeof p[a].rgb);
-    }
-    qsort(p, res->n, sizeof *p, pair_cmp);
-    for (size_t a = 0; a < res->n; a++) {
-        res->index[a] = p[a].index;
-        memcpy(res->coef + 3 * a, p[a].rgb, sizeof p[a].rgb);
-    }
-    free(p);
     return TW_OK;
 }
