@@ -56,6 +56,7 @@
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/columns_fine_internal.h"
 #include "solver/refine/refine_internal.h"
+#include "triwave/basis.h"
 #include "triwave/tensor.h"
 
 struct tw_colsrc {
@@ -307,13 +308,14 @@ static size_t scatter_face(const tw_csr *c, size_t r, unsigned f, size_t n2, dou
     return got;
 }
 
-/* Marks in live the node of face index b > 0 and all its ancestors. */
-static void mark_ancestors(size_t N, size_t b, uint8_t *live)
+/* Marks in live the node of face index b > 0 (of a 2^L side, N = 2^L) and all its
+ * ancestors. */
+static void mark_ancestors(unsigned L, size_t N, size_t b, uint8_t *live)
 {
-    size_t row = b / N, col = b % N, mx = row > col ? row : col;
-    unsigned l = 0;
-    while (((size_t)2 << l) <= mx) l++;
-    size_t s = (size_t)1 << l, ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+    unsigned l = 0, type;
+    uint64_t tv = 0, tu = 0;
+    tw_basis2_decode(L, b, &l, &type, &tv, &tu); /* cannot fail: b < N², L <= 12 */
+    size_t ty = (size_t)tv, tx = (size_t)tu;
     for (;;) {
         size_t key = ty * N + ((size_t)1 << l) + tx;
         if (live[key]) break;
@@ -329,7 +331,8 @@ static void mark_ancestors(size_t N, size_t b, uint8_t *live)
 static void clear_face(const tw_csr *c, size_t r, unsigned f, size_t n2, double *a, uint8_t *live)
 {
     size_t lo = (size_t)f * n2, hi = lo + n2, N = 1;
-    while (N * N < n2) N *= 2;
+    unsigned L = 0;
+    while (N * N < n2) N *= 2, L++;
     for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++) {
         uint32_t i = c->idx[e];
         if (i < lo || i >= hi) continue;
@@ -337,17 +340,17 @@ static void clear_face(const tw_csr *c, size_t r, unsigned f, size_t n2, double 
         if (!live || i == lo) continue;
         if (a) {
             /* unmark: the node and its ancestors */
-            size_t b = i - lo, row = b / N, col = b % N, mx = row > col ? row : col;
-            unsigned l = 0;
-            while (((size_t)2 << l) <= mx) l++;
-            size_t s = (size_t)1 << l, ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+            unsigned l = 0, type;
+            uint64_t tv = 0, tu = 0;
+            tw_basis2_decode(L, i - lo, &l, &type, &tv, &tu);
+            size_t ty = (size_t)tv, tx = (size_t)tu;
             for (;;) {
                 live[ty * N + ((size_t)1 << l) + tx] = 0;
                 if (l == 0) break;
                 l--, ty /= 2, tx /= 2;
             }
         } else {
-            mark_ancestors(N, i - lo, live);
+            mark_ancestors(L, N, i - lo, live);
         }
     }
 }

@@ -77,6 +77,7 @@
 #include "solver/refine/methods_internal.h"
 #include "solver/refine/rank_internal.h"
 #include "solver/refine/status_internal.h"
+#include "triwave/basis.h"
 
 #define TAU_SIGMA_MAGNITUDE 1e-7
 #define DATA_SIGMA_WARN 1.5 /* data method: warn when the fit's σ exceeds the given one so */
@@ -104,15 +105,14 @@ typedef struct tree {
     size_t N, n2;          /* side, N² */
 } tree;
 
-/* Returns the level of face index b > 0 and its node's translates. */
+/* Returns the level of face index b > 0 and its node's translates (tw_basis2_decode; it
+ * cannot fail: b < N², L <= TW_DOMAIN_MAX_LEVEL). */
 static unsigned node_of(const tree *t, size_t b, size_t *ty, size_t *tx)
 {
-    size_t row = b / t->N, col = b % t->N, mx = row > col ? row : col;
-    unsigned l = 0;
-    while (((size_t)2 << l) <= mx) l++;
-    size_t s = (size_t)1 << l;
-    *ty = row >= s ? row - s : row;
-    *tx = col >= s ? col - s : col;
+    unsigned l = 0, type;
+    uint64_t tv = 0, tu = 0;
+    tw_basis2_decode(t->L, b, &l, &type, &tv, &tu);
+    *ty = (size_t)tv, *tx = (size_t)tu;
     return l;
 }
 

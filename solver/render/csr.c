@@ -11,6 +11,7 @@
 
 #include "format/common/error_internal.h"
 #include "solver/render/csr_internal.h"
+#include "triwave/basis.h"
 
 /* ---- CSR truncation ---------------------------------------------------------------- */
 
@@ -154,11 +155,10 @@ tw_result tw_csr_truncate_tree(const tw_csr *src, size_t n, unsigned level, tw_c
             int l = -1;
             size_t ty = 0, tx = 0;
             if (b) {
-                size_t row = b / side, col = b % side, mx = row > col ? row : col;
-                l = 0;
-                while (((size_t)2 << l) <= mx) l++;
-                size_t s = (size_t)1 << l;
-                ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+                unsigned lb = 0, type;
+                uint64_t tv = 0, tu = 0;
+                tw_basis2_decode(level, b, &lb, &type, &tv, &tu); /* b < side², level <= 12 */
+                l = (int)lb, ty = (size_t)tv, tx = (size_t)tu;
             }
             for (;; l--, ty /= 2, tx /= 2) {
                 size_t pos[3];
