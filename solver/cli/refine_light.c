@@ -16,27 +16,8 @@
 #include "io/envmap.h"
 #include "solver/cli/refine_cmd_internal.h"
 #include "solver/render/light_synth_internal.h"
+#include "solver/render/light_texels_internal.h"
 #include "triwave/dwt.h"
-
-/* Synthesises face f of r's list at level `level` ≤ L (details finer than it dropped) into
- * out[3·p + c], p < 4^level; a and work are scratch of 3·4^level and tw_dwt_work_size. */
-static tw_result face_texels(const tw_refine_result *r, const tw_family *fam, unsigned f,
-                             unsigned level, size_t *k, double *a, double *work, float *out)
-{
-    size_t n = (size_t)1 << r->dom.level, nt = (size_t)1 << level, n2 = n * n, nt2 = nt * nt;
-    memset(a, 0, 3 * nt2 * sizeof *a);
-    for (; *k < r->n && r->index[*k] / n2 == f; (*k)++) {
-        size_t b = r->index[*k] % n2, row = b / n, col = b % n;
-        if (row >= nt || col >= nt) continue;
-        for (int c = 0; c < 3; c++) a[c * nt2 + row * nt + col] = r->coef[3 * *k + c];
-    }
-    tw_result res = TW_OK;
-    for (int c = 0; c < 3 && res == TW_OK; c++)
-        res = tw_dwt2_reconstruct(fam, a + c * nt2, level, work);
-    for (size_t p = 0; p < nt2 && res == TW_OK; p++)
-        for (int c = 0; c < 3; c++) out[3 * p + c] = (float)a[c * nt2 + p];
-    return res;
-}
 
 tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
                               float *texels, tw_error *err)
@@ -47,26 +28,23 @@ tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, u
     size_t ns = (size_t)1 << syn, ns2 = ns * ns, nt = (size_t)1 << level, nt2 = nt * nt;
     size_t rep = nt / ns;
     double *a = calloc(3 * ns2, sizeof *a);
-    double *work = malloc((tw_dwt_work_size(syn) + 1) * sizeof *work);
-    float *face = malloc(3 * ns2 * sizeof *face);
-    if (!a || !work || !face) {
-        free(a), free(work), free(face);
+    double *work = malloc(tw_light_texels_work(syn) * sizeof *work);
+    if (!a || !work) {
+        free(a), free(work);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the light at level "
                             "%u", level);
     }
     tw_result res = TW_OK;
-    size_t k = 0;
     for (unsigned f = 0; f < faces && res == TW_OK; f++) {
-        res = face_texels(r, fam, f, syn, &k, a, work, face);
+        res = tw_light_face_texels(fam, L, f, syn, r->index, r->coef, r->n, a, work);
         for (size_t y = 0; y < nt && res == TW_OK; y++)
             for (size_t x = 0; x < nt; x++)
                 for (int c = 0; c < 3; c++)
                     texels[3 * (f * nt2 + y * nt + x) + c] =
-                        face[3 * ((y / rep) * ns + x / rep) + c];
+                        (float)a[3 * ((y / rep) * ns + x / rep) + c];
     }
     free(a);
     free(work);
-    free(face);
     if (res != TW_OK)
         return tw_error_set(err, res, "light synthesis at level %u failed", level);
     return TW_OK;

@@ -28,6 +28,7 @@
 #include "format/common/error_internal.h"
 #include "solver/refine/methods_internal.h"
 #include "solver/refine/status_internal.h"
+#include "solver/render/light_texels_internal.h"
 #include "triwave/dwt.h"
 
 /* ---- texels -------------------------------------------------------------------------- */
@@ -95,12 +96,8 @@ static void synth_adjoint(synth *s, const tw_family *fam, const uint32_t *idx, s
 tw_result tw_refine_texels(const tw_refine_result *r, const tw_family *fam, double *texels,
                            tw_error *err)
 {
-    synth s;
-    tw_result res = synth_init(&s, &r->dom, err);
-    if (res != TW_OK) return res;
-    synth_texels(&s, fam, r->index, r->n, r->coef, texels);
-    synth_free(&s);
-    return TW_OK;
+    return tw_light_texels(fam, r->dom.level, tw_domain_faces(&r->dom), r->index, r->coef, r->n,
+                           r->dom.level, texels, err);
 }
 
 tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const uint32_t *idx,
@@ -111,19 +108,18 @@ tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const u
     *energy = 0;
     double lo = INFINITY, hi = -INFINITY;
     size_t bad_values = 0;
-    synth s;
-    tw_result res = synth_init(&s, dom, err);
-    if (res != TW_OK) return res;
-    size_t T = (size_t)s.faces * s.n2, N = tw_domain_side(dom);
+    size_t N = tw_domain_side(dom), n2 = N * N, T = (size_t)tw_domain_faces(dom) * n2;
     double *tex = malloc(3 * T * sizeof *tex);
-    if (!tex) {
-        synth_free(&s);
-        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
+    if (!tex) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
+    tw_result res = tw_light_texels(fam, dom->level, tw_domain_faces(dom), idx, coef, n,
+                                    dom->level, tex, err);
+    if (res != TW_OK) {
+        free(tex);
+        return res;
     }
-    synth_texels(&s, fam, idx, n, coef, tex);
     double all = 0, bad = 0;
     for (size_t t = 0; t < T; t++) {
-        size_t f = t / s.n2, b = t % s.n2;
+        size_t f = t / n2, b = t % n2;
         double om = tw_domain_texel_solid_angle(dom, (unsigned)f, (unsigned)(b / N),
                                                 (unsigned)(b % N));
         int below = 0;
@@ -143,7 +139,6 @@ tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const u
     if (range) range[0] = T ? lo : 0, range[1] = T ? hi : 0;
     if (nonfinite) *nonfinite = bad_values;
     free(tex);
-    synth_free(&s);
     return TW_OK;
 }
 
