@@ -81,6 +81,27 @@ void tw_cli_unknown_flag(const char *prog, const char *flag);
  * Returns TW_EXIT_USAGE. */
 int tw_cli_no_value(const char *prog, const char *flag, const char *const *valued, size_t n);
 
+/* Comma lists (list.c).  A list is one or more non-empty items separated by single commas:
+ * no empty item (",," or a leading comma), no trailing comma, at most max items.  On bad
+ * input each function prints one line to stderr, "PROG: FLAG: 'S' is empty" (or "has an
+ * empty item (item K)", "ends with a comma", "has too many items (at most MAX)", or an
+ * item's own tw_cli_parse_* message) and returns -1.
+ *
+ * tw_cli_split_list: on success returns the count n and sets *buf to a malloc'd copy of s
+ * cut at the commas, items[0..n) pointing into it (items holds max pointers; the caller
+ * frees *buf).  On failure *buf is NULL. */
+int tw_cli_split_list(const char *prog, const char *flag, const char *s, size_t max,
+                      char **buf, char **items);
+
+/* Parses the comma list s of integers in [lo, hi] into out[0..n) (out holds max); returns n
+ * or -1 (the rules and messages above; an item as tw_cli_parse_long). */
+int tw_cli_parse_long_list(const char *prog, const char *flag, const char *s, long lo, long hi,
+                           size_t max, long *out);
+
+/* The same for finite numbers in [lo, hi] (tw_cli_parse_double). */
+int tw_cli_parse_double_list(const char *prog, const char *flag, const char *s, double lo,
+                             double hi, size_t max, double *out);
+
 /* Prints "(see PROG --help)" to stderr after a usage error's own message, unless
  * tw_cli_unknown_flag already pointed there. */
 void tw_cli_see_help(const char *prog);
