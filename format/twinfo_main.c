@@ -70,20 +70,25 @@ static void twinfo_usage(FILE *fp)
             "--level outside the file's levels 0..L-1 or a --block beyond its tensor blocks.\n");
 }
 
-/* Parses --type LIST into a bit mask; returns 0 or -1. */
+/* Parses --type LIST into a bit mask; returns 0, or -1 after a message. */
 static int twinfo_parse_types(const char *s, unsigned *mask)
 {
     *mask = 0;
-    char buf[64];
-    if (!s || strlen(s) >= sizeof buf) return -1;
-    strcpy(buf, s);
-    for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
+    char *buf = NULL, *items[4];
+    int n = s ? tw_cli_split_list("twinfo", "--type", s, 4, &buf, items) : 0;
+    if (n < 0) return -1;
+    int bad = n == 0;
+    for (int k = 0; k < n; k++) {
         int found = 0;
         for (unsigned t = 0; t < 4; t++)
-            if (!strcmp(tok, twinfo_type2d[t])) *mask |= 1u << t, found = 1;
-        if (!found) return -1;
+            if (!strcmp(items[k], twinfo_type2d[t])) *mask |= 1u << t, found = 1;
+        bad |= !found;
     }
-    return *mask ? 0 : -1;
+    free(buf);
+    if (!bad) return 0;
+    fprintf(stderr, "twinfo: --type: '%s' is not a comma-separated list of aa, ad, da, dd\n",
+            s ? s : "(missing)");
+    return -1;
 }
 
 /* Parses argv into *o; returns -1 after printing a usage error, 1 for --help, 2 for
@@ -133,11 +138,7 @@ static int twinfo_parse(int argc, char **argv, twinfo_opts *o)
             o->level_set = 1;
         } else if (!strcmp(a, "--type")) {
             const char *s = i + 1 < argc ? argv[++i] : NULL;
-            if (twinfo_parse_types(s, &o->type_mask)) {
-                fprintf(stderr, "twinfo: --type: '%s' is not a comma-separated list of "
-                                "aa, ad, da, dd\n", s ? s : "(missing)");
-                return -1;
-            }
+            if (twinfo_parse_types(s, &o->type_mask)) return -1;
             o->type_set = 1;
         } else if (a[0] == '-' && a[1]) {
             tw_cli_unknown_flag("twinfo", a);

@@ -129,17 +129,6 @@ static void usage(FILE *fp)
             "Exit status: 0 ok, 1 failure, 2 usage.\n");
 }
 
-/* Splits the comma list into names (modified in place); returns the count or -1. */
-static int split_families(char *list, char **names)
-{
-    int count = 0;
-    for (char *tok = strtok(list, ","); tok; tok = strtok(NULL, ",")) {
-        if (count == MAX_FAMILIES) return -1;
-        names[count++] = tok;
-    }
-    return count;
-}
-
 int twgen_cmd_compaction(int argc, char **argv)
 {
     const char *input = NULL, *envmap = NULL;
@@ -197,12 +186,10 @@ int twgen_cmd_compaction(int argc, char **argv)
         fprintf(stderr, "twgen compaction: give --input or --envmap, not both\n");
         return TW_EXIT_USAGE;
     }
-    char *names[MAX_FAMILIES];
-    int nf = split_families(famlist, names);
-    if (nf <= 0) {
-        fprintf(stderr, "twgen compaction: --family: between 1 and %d names\n", MAX_FAMILIES);
-        return TW_EXIT_USAGE;
-    }
+    char *names[MAX_FAMILIES], *cut = NULL;
+    int nf = tw_cli_split_list("twgen compaction", "--family", famlist, MAX_FAMILIES, &cut,
+                               names);
+    if (nf < 0) return TW_EXIT_USAGE;
     tw_family *fams[MAX_FAMILIES] = {0};
     int status = TW_EXIT_FAILURE;
     double *img = NULL;
@@ -289,5 +276,6 @@ int twgen_cmd_compaction(int argc, char **argv)
 done:
     for (int k = 0; k < nf; k++) tw_family_destroy(fams[k]);
     free(img);
+    free(cut);
     return status;
 }

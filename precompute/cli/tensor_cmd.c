@@ -459,19 +459,9 @@ static int tc_parse_args(int argc, char **argv, tc_args *a)
 /* Parses --eps E[,E...] (default "0") into eps[*n] (at most cap); 0 or -1 with a message. */
 static int tc_parse_eps(const char *s, double *eps, size_t cap, size_t *n)
 {
-    char buf[1024];
-    snprintf(buf, sizeof buf, "%s", s ? s : "0");
-    *n = 0;
-    for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
-        if (*n == cap || tw_cli_parse_double("twgen tensor", "--eps", tok, 0.0, 1e300, &eps[*n]))
-            return -1;
-        (*n)++;
-    }
-    if (!*n) {
-        fprintf(stderr, "twgen tensor: --eps: '%s' is empty\n", s);
-        return -1;
-    }
-    return 0;
+    int k = tw_cli_parse_double_list("twgen tensor", "--eps", s ? s : "0", 0.0, 1e300, cap, eps);
+    *n = k > 0 ? (size_t)k : 0;
+    return k > 0 ? 0 : -1;
 }
 
 /* Checks every family of cfg[0..n) that differs from the one before it, so that no file or
@@ -493,21 +483,19 @@ static int tc_check_families(const tc_config *cfg, size_t n)
 static int tc_single_config(const tc_args *a, unsigned levels, double eps, tc_config *c)
 {
     *c = (tc_config){.levels = levels, .eps = eps};
-    char buf[3 * PATH_MAX];
-    snprintf(buf, sizeof buf, "%s", a->family);
-    int nf = 0;
-    for (char *sv = NULL, *tok = strtok_r(buf, ",", &sv); tok; tok = strtok_r(NULL, ",", &sv)) {
-        if (nf == 3 || strlen(tok) >= PATH_MAX) {
-            nf = 4;
-            break;
-        }
-        snprintf(c->family[nf++], PATH_MAX, "%s", tok);
-    }
+    char *buf = NULL, *items[3];
+    int nf = tw_cli_split_list("twgen tensor", "--family", a->family, 3, &buf, items);
+    if (nf < 0) return -1;
+    for (int k = 0; k < nf; k++)
+        if (strlen(items[k]) >= PATH_MAX) nf = 4;
     if (nf != 1 && nf != 3) {
         fprintf(stderr, "twgen tensor: --family: '%s' must be one family or three (F1,F2,F3)\n",
                 a->family);
+        free(buf);
         return -1;
     }
+    for (int k = 0; k < nf; k++) snprintf(c->family[k], PATH_MAX, "%s", items[k]);
+    free(buf);
     if (nf == 1) memcpy(c->family[1], c->family[0], PATH_MAX), memcpy(c->family[2], c->family[0], PATH_MAX);
     return 0;
 }
@@ -519,13 +507,19 @@ static int tc_batch_families(const char *family, char (*fams)[3][PATH_MAX], size
 {
     static char one[TC_MAX_CONFIGS][PATH_MAX];
     *nfam = 0;
-    char *list = strdup(family);
-    if (!list) {
+    char *list = NULL, **items = malloc(cap * sizeof *items);
+    if (!items) {
         fprintf(stderr, "twgen tensor: out of memory\n");
         return -1;
     }
+    int nitems = tw_cli_split_list("twgen tensor", "--family", family, cap, &list, items);
+    if (nitems < 0) {
+        free(items);
+        return -1;
+    }
     int bad = 0;
-    for (char *sv = NULL, *tok = strtok_r(list, ",", &sv); tok && !bad; tok = strtok_r(NULL, ",", &sv)) {
+    for (int t = 0; t < nitems && !bad; t++) {
+        char *tok = items[t];
         if (strchr(tok, '+')) { /* mixed triple F1+F2+F3 */
             char part[3][PATH_MAX];
             size_t np = 0;
@@ -561,6 +555,7 @@ static int tc_batch_families(const char *family, char (*fams)[3][PATH_MAX], size
         }
     }
     free(list);
+    free(items);
     if (bad || !*nfam) {
         fprintf(stderr, "twgen tensor: --family: cannot read the list '%s'\n", family);
         return -1;

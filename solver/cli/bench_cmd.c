@@ -80,21 +80,12 @@ typedef struct bench_args {
 } bench_args;
 
 /* Parses a comma list into longs (dbl NULL: integers in [0, 2^30]) or doubles (lng NULL:
- * numbers in [0, 1e30]); returns the count, or -1 after tw_cli_parse_* reported the bad item. */
+ * numbers in [0, 1e30]), at most BENCH_MAX_LIST; returns the count, or -1 after the message
+ * (tw_cli_parse_long_list). */
 static int parse_list(const char *flag, const char *s, long *lng, double *dbl)
 {
-    int n = 0;
-    char buf[1024];
-    if (strlen(s) >= sizeof buf) return -1;
-    strcpy(buf, s);
-    for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
-        if (n == BENCH_MAX_LIST) return -1;
-        int bad = lng ? tw_cli_parse_long("twsolve bench", flag, tok, 0, 1L << 30, &lng[n])
-                      : tw_cli_parse_double("twsolve bench", flag, tok, 0, 1e30, &dbl[n]);
-        if (bad) return -1;
-        n++;
-    }
-    return n ? n : -1;
+    return lng ? tw_cli_parse_long_list("twsolve bench", flag, s, 0, 1L << 30, BENCH_MAX_LIST, lng)
+               : tw_cli_parse_double_list("twsolve bench", flag, s, 0, 1e30, BENCH_MAX_LIST, dbl);
 }
 
 /* Parses argv into *a; returns -1 (usage), 1 (--help) or 0. */

@@ -108,26 +108,13 @@ typedef struct brf_args {
     int latlong;                         /* --latlong-convention (io/latlong.h) */
 } brf_args;
 
-/* Parses a comma list of doubles in [lo, hi] (or longs when out_l is set); returns the
- * count or −1 after a message. */
+/* Parses a comma list of at most BRF_MAX doubles in [lo, hi] (or longs when out_l is set);
+ * returns the count or −1 after a message (tw_cli_parse_double_list). */
 static int brf_list(const char *flag, const char *s, double lo, double hi, double *out_d,
                     long *out_l)
 {
-    char buf[1024];
-    if (strlen(s) >= sizeof buf) return -1;
-    strcpy(buf, s);
-    int n = 0;
-    for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
-        if (n == BRF_MAX) {
-            fprintf(stderr, "%s: %s: more than %d entries\n", brf_prog, flag, BRF_MAX);
-            return -1;
-        }
-        if (out_l ? tw_cli_parse_long(brf_prog, flag, tok, (long)lo, (long)hi, &out_l[n])
-                  : tw_cli_parse_double(brf_prog, flag, tok, lo, hi, &out_d[n]))
-            return -1;
-        n++;
-    }
-    return n;
+    return out_l ? tw_cli_parse_long_list(brf_prog, flag, s, (long)lo, (long)hi, BRF_MAX, out_l)
+                 : tw_cli_parse_double_list(brf_prog, flag, s, lo, hi, BRF_MAX, out_d);
 }
 
 /* Parses --methods into a; returns −1 after a message. */
@@ -137,27 +124,30 @@ static int brf_methods(const char *s, brf_args *a)
         {"rank", TW_REFINE_RANK}, {"magnitude", TW_REFINE_MAGNITUDE}, {"full", TW_REFINE_FULL},
         {"tikhonov", TW_REFINE_TIKHONOV}, {"gradient", TW_REFINE_GRADIENT},
         {"data", TW_REFINE_DATA}};
-    char buf[256];
-    if (strlen(s) >= sizeof buf) return -1;
-    strcpy(buf, s);
+    char *buf = NULL, *items[8];
+    int nitems = tw_cli_split_list(brf_prog, "--methods", s, 8, &buf, items);
+    if (nitems < 0) return -1;
     a->nmethod = 0;
-    for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
+    for (int t = 0; t < nitems; t++) {
+        const char *tok = items[t];
         size_t k = 0;
         while (k < 6 && strcmp(tok, names[k].w)) k++;
         if (k == 6) {
             fprintf(stderr, "%s: --methods: '%s' is not data, rank, magnitude, full, tikhonov or "
                     "gradient\n", brf_prog, tok);
+            free(buf);
             return -1;
         }
         for (size_t i = 0; i < a->nmethod; i++)
             if (a->method[i] == names[k].m) {
                 fprintf(stderr, "%s: --methods: '%s' given twice\n", brf_prog, tok);
+                free(buf);
                 return -1;
             }
-        if (a->nmethod == 8) return -1;
         a->method[a->nmethod++] = names[k].m;
     }
-    return a->nmethod ? 0 : -1;
+    free(buf);
+    return 0;
 }
 
 /* Parses one --run S:T into a; returns −1 after a message. */

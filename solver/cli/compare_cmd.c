@@ -37,21 +37,22 @@ static void compare_usage(FILE *fp)
 
 /* Parsed command line. */
 typedef struct compare_args {
-    char *lists[2];       /* A and B as given (copies, split in place) */
+    char *lists[2];       /* A and B (copies, cut at the commas by tw_cli_split_list) */
     char *files[2][COMPARE_MAX_VIEWS];
     size_t n;             /* views */
     int json, quiet;
 } compare_args;
 
-/* Splits list s at commas into out (at most COMPARE_MAX_VIEWS); returns the count or 0. */
-static size_t compare_split(char *s, char **out)
+/* Splits *list (which: "A" or "B" for messages) at commas into out (at most
+ * COMPARE_MAX_VIEWS), replacing *list by the cut copy; returns the count, or 0 after the
+ * message (tw_cli_split_list). */
+static size_t compare_split(const char *which, char **list, char **out)
 {
-    size_t n = 0;
-    for (char *sv = NULL, *t = strtok_r(s, ",", &sv); t; t = strtok_r(NULL, ",", &sv)) {
-        if (n == COMPARE_MAX_VIEWS) return 0;
-        out[n++] = t;
-    }
-    return n;
+    char *cut = NULL;
+    int n = tw_cli_split_list(COMPARE_PROG, which, *list, COMPARE_MAX_VIEWS, &cut, out);
+    free(*list);
+    *list = cut;
+    return n > 0 ? (size_t)n : 0;
 }
 
 /* Parses argv; returns 0, 1 (--help printed) or -1 (usage error printed). */
@@ -78,9 +79,10 @@ static int compare_parse(int argc, char **argv, compare_args *a)
         fprintf(stderr, "%s: give two inputs, A and the reference B\n", COMPARE_PROG);
         return -1;
     }
-    size_t na = compare_split(a->lists[0], a->files[0]);
-    size_t nb = compare_split(a->lists[1], a->files[1]);
-    if (!na || !nb || na != nb) {
+    size_t na = compare_split("A", &a->lists[0], a->files[0]);
+    size_t nb = na ? compare_split("B", &a->lists[1], a->files[1]) : 0;
+    if (!na || !nb) return -1;
+    if (na != nb) {
         fprintf(stderr, "%s: A lists %zu file%s and B %zu: give one B per A (at most %d)\n",
                 COMPARE_PROG, na, na == 1 ? "" : "s", nb, COMPARE_MAX_VIEWS);
         return -1;

@@ -102,39 +102,22 @@ void refine_usage(FILE *fp)
         "the scene does not have).\n");
 }
 
-/* Splits a comma list of unsigned integers < REFINE_MAX_INPUTS·16 into vals; returns the
- * count, or −1 after printing what is wrong. */
+/* Splits a comma list of at most REFINE_MAX_INPUTS distinct view numbers (below
+ * TW_SCENE_MAX_VIEWS) into vals; returns the count, or −1 after printing what is wrong. */
 static long refine_parse_uints(const char *flag, const char *s, unsigned *vals)
 {
-    size_t n = 0;
-    const char *p = s;
-    while (*p) {
-        char buf[32];
-        size_t len = strcspn(p, ",");
-        if (len == 0 || len >= sizeof buf || n == REFINE_MAX_INPUTS) {
-            fprintf(stderr, "twsolve refine: %s: '%s' is not a list of at most %d view "
-                    "numbers\n", flag, s, REFINE_MAX_INPUTS);
-            return -1;
-        }
-        memcpy(buf, p, len);
-        buf[len] = 0;
-        long v;
-        if (tw_cli_parse_long("twsolve refine", flag, buf, 0, TW_SCENE_MAX_VIEWS - 1, &v))
-            return -1;
-        for (size_t i = 0; i < n; i++)
-            if (vals[i] == (unsigned)v) {
-                fprintf(stderr, "twsolve refine: %s: view %ld is listed twice\n", flag, v);
+    long v[REFINE_MAX_INPUTS];
+    int n = tw_cli_parse_long_list("twsolve refine", flag, s, 0, TW_SCENE_MAX_VIEWS - 1,
+                                   REFINE_MAX_INPUTS, v);
+    for (int k = 0; k < n; k++) {
+        for (int i = 0; i < k; i++)
+            if (v[i] == v[k]) {
+                fprintf(stderr, "twsolve refine: %s: view %ld is listed twice\n", flag, v[k]);
                 return -1;
             }
-        vals[n++] = (unsigned)v;
-        p += len;
-        if (*p == ',') p++;
+        vals[k] = (unsigned)v[k];
     }
-    if (!n) {
-        fprintf(stderr, "twsolve refine: %s: empty list\n", flag);
-        return -1;
-    }
-    return (long)n;
+    return n;
 }
 
 /* Splits the comma list s of input paths into a (copy owned by a); returns 0 or −1. */
@@ -144,20 +127,12 @@ static int refine_parse_inputs(refine_args *a, const char *flag, const char *s)
         fprintf(stderr, "twsolve refine: give --observed, --observed-vertices or --transforms once\n");
         return -1;
     }
-    a->observed_buf = strdup(s);
-    if (!a->observed_buf) return -1;
-    a->n_observed = 0;
-    for (char *p = a->observed_buf; p;) {
-        char *comma = strchr(p, ',');
-        if (comma) *comma = 0;
-        if (!*p || a->n_observed == REFINE_MAX_INPUTS) {
-            fprintf(stderr, "twsolve refine: %s: '%s' is not a list of at most %d paths\n",
-                    flag, s, REFINE_MAX_INPUTS);
-            return -1;
-        }
-        a->observed[a->n_observed++] = p;
-        p = comma ? comma + 1 : NULL;
-    }
+    char *items[REFINE_MAX_INPUTS];
+    int n = tw_cli_split_list("twsolve refine", flag, s, REFINE_MAX_INPUTS, &a->observed_buf,
+                              items);
+    if (n < 0) return -1;
+    for (int k = 0; k < n; k++) a->observed[k] = items[k];
+    a->n_observed = (size_t)n;
     return 0;
 }
 
