@@ -26,15 +26,7 @@
 #include "solver/refine/refine_internal.h"
 #include "triwave/scene.h"
 #include "triwave/tensor.h"
-
-/* splitmix64 */
-static uint64_t rnd(uint64_t *s)
-{
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
+#include "tests/ref_rand.h"
 
 /* Peak resident set of the process, MB. */
 static double peak_mb(void)
@@ -123,8 +115,8 @@ int main(int argc, char **argv)
     obs.rgb = calloc(3 * obs.count, sizeof *obs.rgb);
     uint64_t st = 1;
     for (size_t x = 0; x < obs.count; x++) {
-        obs.vertex[x] = (uint32_t)(rnd(&st) % verts);
-        obs.view[x] = (uint32_t)(rnd(&st) % views);
+        obs.vertex[x] = (uint32_t)(th_rand_u64(&st) % verts);
+        obs.view[x] = (uint32_t)(th_rand_u64(&st) % views);
     }
     size_t n2 = (size_t)1 << (2 * info.domain.level), total = tw_domain_texels(&info.domain);
     printf("scene %s: %zu vertices, %u views, L = %u, families %s / %s; rows: %.0f V and "

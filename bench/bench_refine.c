@@ -20,20 +20,7 @@
 #include "solver/render/haar_internal.h"
 #include "triwave/tensor.h"
 #include "solver/refine/refine_internal.h"
-
-/* splitmix64 */
-static uint64_t rnd(uint64_t *s)
-{
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-
-static double unit(uint64_t *s)
-{
-    return (double)(rnd(s) >> 11) * (1.0 / 9007199254740992.0);
-}
+#include "tests/ref_rand.h"
 
 /* Rows of n sorted distinct indices drawn coarse-biased (level l with weight ∝ 2^-l/2 per
  * index), on two to three faces per row like a hemisphere seen from a vertex. */
@@ -47,15 +34,16 @@ static void make_rows(tw_csr *c, size_t rows, size_t n, unsigned L, uint64_t *st
     uint8_t *used = calloc(6 * n2, 1);
     for (size_t r = 0; r < rows; r++) {
         c->off[r] = r * n;
-        unsigned f0 = (unsigned)(rnd(st) % 6);
+        unsigned f0 = (unsigned)(th_rand_u64(st) % 6);
         size_t m = 0;
         uint32_t *ix = c->idx + r * n;
         for (unsigned f = 0; f < 3; f++) ix[m++] = (uint32_t)(((f0 + f) % 6) * n2);
         while (m < n) {
-            unsigned f = (f0 + (unsigned)(rnd(st) % 3)) % 6;
-            double u = unit(st);
+            unsigned f = (f0 + (unsigned)(th_rand_u64(st) % 3)) % 6;
+            double u = th_rand_unit(st);
             unsigned l = (unsigned)(-log2(1 - u * (1 - 1.0 / (1 << L)))) % L;
-            size_t s = (size_t)1 << l, ty = rnd(st) % s, tx = rnd(st) % s, t = rnd(st) % 3;
+            size_t s = (size_t)1 << l, ty = th_rand_u64(st) % s, tx = th_rand_u64(st) % s,
+                   t = th_rand_u64(st) % 3;
             size_t b = t == 0 ? ty * N + s + tx : t == 1 ? (s + ty) * N + tx : (s + ty) * N + s + tx;
             uint32_t j = (uint32_t)(f * n2 + b);
             if (used[j]) continue;
@@ -71,7 +59,8 @@ static void make_rows(tw_csr *c, size_t rows, size_t n, unsigned L, uint64_t *st
             }
         for (size_t e = 0; e < n; e++) {
             size_t b = ix[e] % n2, row = b / N, col = b % N, mx = row > col ? row : col;
-            c->val[r * n + e] = (float)(b == 0 ? 1.0 : (2 * unit(st) - 1) / (1.0 + (double)mx));
+            c->val[r * n + e] =
+                (float)(b == 0 ? 1.0 : (2 * th_rand_unit(st) - 1) / (1.0 + (double)mx));
         }
     }
     c->off[rows] = rows * n;
@@ -182,7 +171,8 @@ int main(int argc, char **argv)
     for (size_t j = 0; j < count; j++) {
         size_t b = j % 1024, row = b / 32, col = b % 32, mx = row > col ? row : col;
         for (int c = 0; c < 3; c++)
-            light.coef[3 * j + c] = b == 0 ? 2.0 : (2 * unit(&st) - 1) / (1.0 + (double)mx * mx);
+            light.coef[3 * j + c] =
+                b == 0 ? 2.0 : (2 * th_rand_unit(&st) - 1) / (1.0 + (double)mx * mx);
     }
     tw_obs obs = {.count = m, .cap = m};
     obs.vertex = malloc(m * sizeof *obs.vertex);
@@ -207,7 +197,8 @@ int main(int argc, char **argv)
     mean /= 3.0 * (double)m;
     double sigma = 0.01 * mean;
     for (size_t e = 0; e < 3 * m; e++)
-        obs.rgb[e] += sigma * sqrt(-2 * log(1 - unit(&st))) * cos(2 * M_PI * unit(&st));
+        obs.rgb[e] +=
+            sigma * sqrt(-2 * log(1 - th_rand_unit(&st))) * cos(2 * M_PI * th_rand_unit(&st));
     printf("synthetic system: %zu observations (%zu vertices x %u views), V and rho rows of 128, "
            "cube L = 5 (%zu coefficients), Haar closed form, 1%% noise (sigma %.3g)\n", m, verts,
            views, count, sigma);

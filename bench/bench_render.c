@@ -24,15 +24,7 @@
 #include "solver/render/haar_internal.h"
 #include "solver/render/light_internal.h"
 #include "triwave/dwt.h"
-
-/* splitmix64 step. */
-static uint64_t rng(uint64_t *s)
-{
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
+#include "tests/ref_rand.h"
 
 /* Fills rows × n sparse entries biased to coarse levels (as real V and ρ̃ are): index =
  * face·N² + b with b drawn so that level l is chosen with probability ∝ 2^-l. */
@@ -48,20 +40,20 @@ static tw_csr synth(size_t rows, size_t n, unsigned L, uint64_t *s)
     for (size_t r = 0; r < rows; r++) {
         c.off[r] = r * n;
         size_t m = 0;
-        unsigned face = (unsigned)(rng(s) % 6);
+        unsigned face = (unsigned)(th_rand_u64(s) % 6);
         while (m < n) {
             unsigned l = 0;
-            while (l + 1 < L && (rng(s) & 1)) l++;
+            while (l + 1 < L && (th_rand_u64(s) & 1)) l++;
             size_t sz = (size_t)1 << l;
-            size_t row = rng(s) % (2 * sz), col = rng(s) % (2 * sz);
+            size_t row = th_rand_u64(s) % (2 * sz), col = th_rand_u64(s) % (2 * sz);
             if (row < sz && col < sz && !(row == 0 && col == 0 && m == 0)) continue;
             if (m == 0) row = col = 0;
-            if (rng(s) % 4 == 0) face = (unsigned)(rng(s) % 6);
+            if (th_rand_u64(s) % 4 == 0) face = (unsigned)(th_rand_u64(s) % 6);
             size_t idx = face * n2 + row * N + col;
             if (used[idx]) continue;
             used[idx] = 1;
             c.idx[r * n + m] = (uint32_t)idx;
-            c.val[r * n + m] = (float)((double)(rng(s) >> 11) / 9007199254740992.0 - 0.5);
+            c.val[r * n + m] = (float)((double)(th_rand_u64(s) >> 11) / 9007199254740992.0 - 0.5);
             m++;
         }
         for (size_t e = 0; e < n; e++) used[c.idx[r * n + e]] = 0;
@@ -199,7 +191,7 @@ static float *random_texels(const tw_domain *dom, uint64_t *seed)
     size_t count = tw_domain_texels(dom);
     float *t = malloc(3 * count * sizeof *t);
     for (size_t e = 0; e < 3 * count; e++)
-        t[e] = (float)((double)(rng(seed) >> 11) / 9007199254740992.0);
+        t[e] = (float)((double)(th_rand_u64(seed) >> 11) / 9007199254740992.0);
     return t;
 }
 

@@ -19,6 +19,8 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
+#include "tests/ref_rand.h"
+
 static long th_pass_count, th_fail_count;
 
 #define CHECK(cond, ...)                                                              \
@@ -56,21 +58,6 @@ static inline uint64_t th_seed(void)
     uint64_t seed = s ? strtoull(s, NULL, 10) : 20261212u;
     printf("seed: %llu (set TW_SEED to replay)\n", (unsigned long long)seed);
     return seed;
-}
-
-/* splitmix64: returns the next pseudo-random 64-bit value of *state. */
-static inline uint64_t th_rand_u64(uint64_t *state)
-{
-    uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-
-/* Returns a uniform double in [0, 1). */
-static inline double th_rand_unit(uint64_t *state)
-{
-    return (double)(th_rand_u64(state) >> 11) * (1.0 / 9007199254740992.0);
 }
 
 /* Returns a malloc'd path to the real data file REL, or NULL (printing SKIP) if it is
