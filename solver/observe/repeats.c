@@ -1,5 +1,6 @@
 /* repeats.c — pixel rows that repeat an earlier one (the same view given twice), dropped as
- * the PLY path drops a repeated vertex observation (solver/cli/refine_inputs.c): a row
+ * the PLY path drops a repeated vertex observation (solver/refine/setup.c), on the core
+ * both use (tw_repeats_mark, tw_csr_rows_same, tw_obs_keep): a row
  * carries no new measurement when an earlier row combines the same vertices with the same
  * weights, bit for bit, each sample's ρ̃ row is the same bit for bit in both views (the same
  * camera: the same row of M), background entries are the same texels and weights, and its
@@ -42,8 +43,7 @@ static uint64_t rep_hash(const tw_obs *rows, const tw_obs_mix *m, size_t x)
     return h;
 }
 
-/* Returns 1 when row v of a and of b hold the same entries, bit for bit. */
-static int rep_same_rho(const tw_csr *a, const tw_csr *b, uint32_t v)
+int tw_csr_rows_same(const tw_csr *a, const tw_csr *b, uint32_t v)
 {
     if (a == b) return 1;
     if (v >= a->rows || v >= b->rows) return 0;
@@ -52,11 +52,23 @@ static int rep_same_rho(const tw_csr *a, const tw_csr *b, uint32_t v)
            !memcmp(a->val + a->off[v], b->val + b->off[v], na * sizeof *a->val);
 }
 
-/* Returns 1 when row x repeats row y (file comment), in every frame. */
-static int rep_same(const tw_obs *rows, const tw_obs_mix *mix, size_t frames,
-                    const tw_csr *const *rho, size_t x, size_t y)
+/* What rep_same compares. */
+typedef struct rep_ctx {
+    const tw_obs *rows;       /* frames' rows */
+    const tw_obs_mix *mix;    /* frames' mixes (frame 0's structure is every frame's) */
+    size_t frames;            /* frames */
+    const tw_csr *const *rho; /* ρ̃ rows per view */
+} rep_ctx;
+
+/* Returns 1 when row x repeats row y (file comment), in every frame (tw_repeats_mark's
+ * predicate; user is a rep_ctx). */
+static int rep_same(const void *user, size_t x, size_t y)
 {
-    const tw_obs_mix *m = &mix[0];
+    const rep_ctx *c = user;
+    const tw_obs *rows = c->rows;
+    const tw_csr *const *rho = c->rho;
+    size_t frames = c->frames;
+    const tw_obs_mix *m = &c->mix[0];
     uint64_t nx = m->off[x + 1] - m->off[x], ny = m->off[y + 1] - m->off[y];
     uint64_t bx = m->boff[x + 1] - m->boff[x], by = m->boff[y + 1] - m->boff[y];
     if (nx != ny || bx != by) return 0;
@@ -65,7 +77,7 @@ static int rep_same(const tw_obs *rows, const tw_obs_mix *mix, size_t frames,
         uint32_t v = m->samples.vertex[cx];
         if (v != m->samples.vertex[cy] ||
             rep_bits(m->w[m->off[x] + k]) != rep_bits(m->w[m->off[y] + k]) ||
-            !rep_same_rho(rho[m->samples.view[cx]], rho[m->samples.view[cy]], v))
+            !tw_csr_rows_same(rho[m->samples.view[cx]], rho[m->samples.view[cy]], v))
             return 0;
     }
     for (uint64_t k = 0; k < bx; k++)
@@ -75,6 +87,18 @@ static int rep_same(const tw_obs *rows, const tw_obs_mix *mix, size_t frames,
     for (size_t f = 0; f < frames; f++)
         if (memcmp(rows[f].rgb + 3 * x, rows[f].rgb + 3 * y, 3 * sizeof *rows[f].rgb)) return 0;
     return 1;
+}
+
+void tw_obs_keep(tw_obs *o, const uint8_t *drop)
+{
+    size_t k = 0;
+    for (size_t x = 0; x < o->count; x++) {
+        if (drop[x]) continue;
+        o->vertex[k] = o->vertex[x], o->view[k] = o->view[x];
+        memmove(o->rgb + 3 * k, o->rgb + 3 * x, 3 * sizeof *o->rgb);
+        k++;
+    }
+    o->count = k;
 }
 
 /* Keeps the rows x with !drop[x] of one frame's rows and mix, in order. */
@@ -92,13 +116,43 @@ static void rep_compact(tw_obs *o, tw_obs_mix *m, const uint8_t *drop)
         memmove(m->bw + nb, m->bw + bs, bn * sizeof *m->bw);
         m->off[k] = ne, m->boff[k] = nb;
         ne += n, nb += bn;
-        o->vertex[k] = o->vertex[x], o->view[k] = o->view[x];
-        memmove(o->rgb + 3 * k, o->rgb + 3 * x, 3 * sizeof *o->rgb);
         k++;
     }
     m->off[k] = ne, m->boff[k] = nb;
     m->nnz = ne, m->bnnz = nb, m->rows = k;
-    o->count = k;
+    tw_obs_keep(o, drop);
+}
+
+tw_result tw_repeats_mark(size_t n, const uint64_t *key,
+                          int (*same)(const void *user, size_t x, size_t y), const void *user,
+                          uint8_t *drop, size_t *ndrop, tw_error *err)
+{
+    *ndrop = 0;
+    if (n < 2) return TW_OK;
+    unsigned bits = 1;
+    while (((size_t)1 << bits) < 2 * n) bits++;
+    size_t slots = (size_t)1 << bits;
+    size_t *head = malloc(slots * sizeof *head), *next = malloc(n * sizeof *next);
+    if (!head || !next) {
+        free(head), free(next);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu rows", n);
+    }
+    for (size_t s = 0; s < slots; s++) head[s] = SIZE_MAX;
+    size_t nd = 0;
+    for (size_t x = 0; x < n; x++) {
+        /* the slot: the top bits of key times an odd constant (spreads small exact keys) */
+        size_t s = (size_t)((key[x] * 0x9E3779B97F4A7C15ull) >> (64 - bits));
+        for (size_t y = head[s]; y != SIZE_MAX && !drop[x]; y = next[y])
+            drop[x] = (uint8_t)(key[y] == key[x] && same(user, x, y));
+        if (drop[x]) {
+            nd++;
+            continue;
+        }
+        next[x] = head[s], head[s] = x;
+    }
+    free(head), free(next);
+    *ndrop = nd;
+    return TW_OK;
 }
 
 tw_result tw_obs_mix_drop_repeats(tw_obs *rows, tw_obs_mix *mix, size_t frames,
@@ -107,31 +161,19 @@ tw_result tw_obs_mix_drop_repeats(tw_obs *rows, tw_obs_mix *mix, size_t frames,
     *dropped = 0;
     size_t n = rows[0].count;
     if (n < 2) return TW_OK;
-    size_t slots = 2;
-    while (slots < 2 * n) slots *= 2;
-    size_t *head = malloc(slots * sizeof *head), *next = malloc(n * sizeof *next);
     uint64_t *hash = malloc(n * sizeof *hash);
     uint8_t *drop = calloc(n, 1);
-    if (!head || !next || !hash || !drop) {
-        free(head), free(next), free(hash), free(drop);
+    if (!hash || !drop) {
+        free(hash), free(drop);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu pixel rows", n);
     }
-    for (size_t s = 0; s < slots; s++) head[s] = SIZE_MAX;
+    for (size_t x = 0; x < n; x++) hash[x] = rep_hash(&rows[0], &mix[0], x);
+    rep_ctx ctx = {.rows = rows, .mix = mix, .frames = frames, .rho = rho};
     size_t nd = 0;
-    for (size_t x = 0; x < n; x++) {
-        hash[x] = rep_hash(&rows[0], &mix[0], x);
-        size_t s = (size_t)(hash[x] & (slots - 1));
-        for (size_t y = head[s]; y != SIZE_MAX && !drop[x]; y = next[y])
-            drop[x] = (uint8_t)(hash[y] == hash[x] && rep_same(rows, mix, frames, rho, x, y));
-        if (drop[x]) {
-            nd++;
-            continue;
-        }
-        next[x] = head[s], head[s] = x;
-    }
-    if (nd)
+    tw_result r = tw_repeats_mark(n, hash, rep_same, &ctx, drop, &nd, err);
+    if (r == TW_OK && nd)
         for (size_t f = 0; f < frames; f++) rep_compact(&rows[f], &mix[f], drop);
-    free(head), free(next), free(hash), free(drop);
-    *dropped = nd;
-    return TW_OK;
+    free(hash), free(drop);
+    if (r == TW_OK) *dropped = nd;
+    return r;
 }

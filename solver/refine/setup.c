@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
+#include "solver/observe/repeats_internal.h"
 #include "solver/render/job_internal.h"
 #include "solver/refine/setup_internal.h"
 
@@ -33,12 +34,23 @@ tw_result tw_refine_check_pair(const tw_scene_info *info, const char *scene_name
     return TW_OK;
 }
 
-/* Returns 1 when row v of a and of b hold the same entries, bit for bit. */
-static int tw_setup_same_row(const tw_csr *a, const tw_csr *b, uint32_t v)
+/* What dup_same compares. */
+typedef struct dup_ctx {
+    const tw_obs *obs; /* frames' observations */
+    size_t frames;     /* frames */
+    const tw_csr *rho; /* ρ̃ rows per view */
+} dup_ctx;
+
+/* Returns 1 when observation x repeats y: the same vertex (the key), the same ρ̃ row of its
+ * view bit for bit, the same RGB bit for bit in every frame (tw_repeats_mark's predicate). */
+static int dup_same(const void *user, size_t x, size_t y)
 {
-    uint64_t na = a->off[v + 1] - a->off[v], nb = b->off[v + 1] - b->off[v];
-    return na == nb && !memcmp(a->idx + a->off[v], b->idx + b->off[v], na * sizeof *a->idx) &&
-           !memcmp(a->val + a->off[v], b->val + b->off[v], na * sizeof *a->val);
+    const dup_ctx *c = user;
+    const tw_obs *o0 = &c->obs[0];
+    if (!tw_csr_rows_same(&c->rho[o0->view[x]], &c->rho[o0->view[y]], o0->vertex[x])) return 0;
+    for (size_t f = 0; f < c->frames; f++)
+        if (memcmp(c->obs[f].rgb + 3 * x, c->obs[f].rgb + 3 * y, 3 * sizeof *o0->rgb)) return 0;
+    return 1;
 }
 
 /* Drops repeated observations; see header (measured on the first version's test scene:
@@ -46,39 +58,20 @@ static int tw_setup_same_row(const tw_csr *a, const tw_csr *b, uint32_t v)
 tw_result tw_obs_drop_duplicates(tw_obs *obs, size_t frames, const tw_csr *rho, size_t nv,
                                  size_t *dropped, tw_error *err)
 {
-    tw_obs *o0 = &obs[0];
-    size_t m = o0->count;
-    size_t *head = malloc((nv + 1) * sizeof *head), *next = malloc((m + 1) * sizeof *next);
+    (void)nv;
+    size_t m = obs[0].count, nd = 0;
+    uint64_t *key = malloc((m + 1) * sizeof *key);
     uint8_t *drop = calloc(m + 1, 1);
-    if (!head || !next || !drop) {
-        free(head), free(next), free(drop);
+    if (!key || !drop) {
+        free(key), free(drop);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu observations", m);
     }
-    for (size_t v = 0; v < nv; v++) head[v] = SIZE_MAX;
-    for (size_t x = 0; x < m; x++) {
-        uint32_t v = o0->vertex[x];
-        for (size_t y = head[v]; y != SIZE_MAX && !drop[x]; y = next[y]) {
-            if (!tw_setup_same_row(&rho[o0->view[x]], &rho[o0->view[y]], v)) continue;
-            int same = 1;
-            for (size_t f = 0; f < frames && same; f++)
-                same = !memcmp(obs[f].rgb + 3 * x, obs[f].rgb + 3 * y, 3 * sizeof *o0->rgb);
-            drop[x] = (uint8_t)same;
-        }
-        if (!drop[x]) next[x] = head[v], head[v] = x;
-    }
-    size_t k = m;
-    for (size_t f = 0; f < frames; f++) {
-        tw_obs *o = &obs[f];
-        k = 0;
-        for (size_t x = 0; x < m; x++) {
-            if (drop[x]) continue;
-            o->vertex[k] = o->vertex[x], o->view[k] = o->view[x];
-            memmove(o->rgb + 3 * k, o->rgb + 3 * x, 3 * sizeof *o->rgb);
-            k++;
-        }
-        o->count = k;
-    }
-    if (dropped) *dropped = m - k;
-    free(head), free(next), free(drop);
-    return TW_OK;
+    for (size_t x = 0; x < m; x++) key[x] = obs[0].vertex[x];
+    dup_ctx ctx = {.obs = obs, .frames = frames, .rho = rho};
+    tw_result r = tw_repeats_mark(m, key, dup_same, &ctx, drop, &nd, err);
+    if (r == TW_OK)
+        for (size_t f = 0; f < frames; f++) tw_obs_keep(&obs[f], drop);
+    if (r == TW_OK && dropped) *dropped = nd;
+    free(key), free(drop);
+    return r;
 }
