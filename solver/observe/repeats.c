@@ -1,6 +1,5 @@
 /* repeats.c — pixel rows that repeat an earlier one (the same view given twice), dropped as
- * the PLY path drops a repeated vertex observation (solver/refine/setup.c), on the core
- * both use (tw_repeats_mark, tw_csr_rows_same, tw_obs_keep): a row
+ * the PLY path drops a repeated vertex observation (solver/cli/refine_inputs.c): a row
  * carries no new measurement when an earlier row combines the same vertices with the same
  * weights, bit for bit, each sample's ρ̃ row is the same bit for bit in both views (the same
  * camera: the same row of M), background entries are the same texels and weights, and its
@@ -9,7 +8,11 @@
  * second capture, another seed) are kept.
  *
  * Cost: one hash per row (O(entries)), a full comparison only on a hash match; memory 16
- * bytes per row plus a table of 8 bytes per slot (twice the rows, a power of two). */
+ * bytes per row plus a table of 8 bytes per slot (twice the rows, a power of two).
+ *
+ * The core both drops use (tw_repeats_mark, tw_csr_rows_same, tw_obs_keep) is here; the
+ * vertex observations' drop (tw_obs_drop_duplicates, solver/refine/setup.c) keeps only its
+ * key and its predicate. */
 #include <stdlib.h>
 #include <string.h>
 
