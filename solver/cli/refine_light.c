@@ -19,6 +19,9 @@
 #include "solver/render/light_texels_internal.h"
 #include "triwave/dwt.h"
 
+/* Levels up to L are read by tw_light_face_texels (solver/render/light_texels.c), one face
+ * at a time; finer ones by tw_synth_light. */
+
 tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
                               float *texels, tw_error *err)
 {
