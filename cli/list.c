@@ -50,28 +50,31 @@ int tw_cli_split_list(const char *prog, const char *flag, const char *s, size_t 
     return (int)n;
 }
 
-int tw_cli_parse_long_list(const char *prog, const char *flag, const char *s, long lo, long hi,
-                           size_t max, long *out)
+/* Splits s and parses each item: as a long in [lo, hi] into lout[k] when lout is set, else
+ * as a double in [dlo, dhi] into dout[k]; returns the count or -1 after the message. */
+static int list_parse(const char *prog, const char *flag, const char *s, size_t max, long lo,
+                      long hi, long *lout, double dlo, double dhi, double *dout)
 {
     char *buf = NULL, **items = malloc((max ? max : 1) * sizeof *items);
     int n = items ? tw_cli_split_list(prog, flag, s, max, &buf, items) : -1;
     if (!items) fprintf(stderr, "%s: %s: out of memory\n", prog, flag);
     for (int k = 0; k < n; k++)
-        if (tw_cli_parse_long(prog, flag, items[k], lo, hi, &out[k])) n = -1;
+        if (lout ? tw_cli_parse_long(prog, flag, items[k], lo, hi, &lout[k])
+                 : tw_cli_parse_double(prog, flag, items[k], dlo, dhi, &dout[k]))
+            n = -1;
     free(buf);
     free(items);
     return n;
 }
 
+int tw_cli_parse_long_list(const char *prog, const char *flag, const char *s, long lo, long hi,
+                           size_t max, long *out)
+{
+    return list_parse(prog, flag, s, max, lo, hi, out, 0, 0, NULL);
+}
+
 int tw_cli_parse_double_list(const char *prog, const char *flag, const char *s, double lo,
                              double hi, size_t max, double *out)
 {
-    char *buf = NULL, **items = malloc((max ? max : 1) * sizeof *items);
-    int n = items ? tw_cli_split_list(prog, flag, s, max, &buf, items) : -1;
-    if (!items) fprintf(stderr, "%s: %s: out of memory\n", prog, flag);
-    for (int k = 0; k < n; k++)
-        if (tw_cli_parse_double(prog, flag, items[k], lo, hi, &out[k])) n = -1;
-    free(buf);
-    free(items);
-    return n;
+    return list_parse(prog, flag, s, max, 0, 0, NULL, lo, hi, out);
 }
