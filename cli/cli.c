@@ -79,6 +79,22 @@ int tw_cli_no_value(const char *prog, const char *flag, const char *const *value
     return TW_EXIT_USAGE;
 }
 
+/* Looks a flag up in a command's table; see header. */
+const tw_cli_flag *tw_cli_flag_lookup(const char *prog, const tw_cli_flag *table, size_t n,
+                                      const char *flag, int has_value)
+{
+    for (size_t k = 0; k < n; k++) {
+        if (strcmp(flag, table[k].name)) continue;
+        if (table[k].valued && !has_value) {
+            tw_cli_no_value(prog, flag, &table[k].name, 1);
+            return NULL;
+        }
+        return &table[k];
+    }
+    tw_cli_unknown_flag(prog, flag);
+    return NULL;
+}
+
 /* Prints the pointer to --help unless the unknown-flag line did; see header. */
 void tw_cli_see_help(const char *prog)
 {

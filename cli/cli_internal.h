@@ -102,6 +102,20 @@ int tw_cli_parse_long_list(const char *prog, const char *flag, const char *s, lo
 int tw_cli_parse_double_list(const char *prog, const char *flag, const char *s, double lo,
                              double hi, size_t max, double *out);
 
+/* One flag of a command: its name and whether a value follows it.  A command lists its flags
+ * once in a table, which is then the one place that says which flags take a value. */
+typedef struct tw_cli_flag {
+    const char *name; /* "--threads", "-q" */
+    int valued;       /* 1: the next argument is its value */
+} tw_cli_flag;
+
+/* Returns flag's entry in table[0..n), or NULL after printing the unknown-flag line
+ * (tw_cli_unknown_flag) or, for a valued flag with no argument after it (has_value 0),
+ * "PROG: FLAG needs a value; see PROG --help" (tw_cli_no_value); the caller then exits
+ * TW_EXIT_USAGE. */
+const tw_cli_flag *tw_cli_flag_lookup(const char *prog, const tw_cli_flag *table, size_t n,
+                                      const char *flag, int has_value);
+
 /* Prints "(see PROG --help)" to stderr after a usage error's own message, unless
  * tw_cli_unknown_flag already pointed there. */
 void tw_cli_see_help(const char *prog);

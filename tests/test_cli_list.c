@@ -1,7 +1,9 @@
 /* test_cli_list.c — the comma lists of the tools (cli/list.c): items split as written, every
  * malformed list refused with its one stderr line (empty list, empty item with its
  * position, trailing comma, too many items), no length limit of its own, the integer and
- * number lists on top, and nothing written past the n items returned. */
+ * number lists on top, and nothing written past the n items returned; and a command's flag
+ * table (tw_cli_flag_lookup): a known flag found, an unknown one called unknown whether a
+ * value follows or not, a valued flag given last said to need its value. */
 #include <fcntl.h>
 #include <stdio.h>
 #include <string.h>
@@ -126,11 +128,33 @@ static void test_numbers(void)
     CHECK(n == -1 && strstr(m, "has too many items (at most 3)"), "too many numbers: %s", m);
 }
 
+static void test_flag_table(void)
+{
+    static const tw_cli_flag flags[] = {{"-q", 0}, {"--threads", 1}};
+    const tw_cli_flag *f = tw_cli_flag_lookup("prog", flags, 2, "--threads", 1);
+    CHECK(f == &flags[1], "--threads with a value found");
+    f = tw_cli_flag_lookup("prog", flags, 2, "-q", 0);
+    CHECK(f == &flags[0], "-q last (no value needed) found");
+    capture_begin();
+    f = tw_cli_flag_lookup("prog", flags, 2, "--threads", 0);
+    const char *m = capture_end();
+    CHECK(!f && !strcmp(m, "prog: --threads needs a value; see prog --help\n"), "needs a value: %s", m);
+    capture_begin();
+    f = tw_cli_flag_lookup("prog", flags, 2, "--nope", 1);
+    m = capture_end();
+    CHECK(!f && !strcmp(m, "prog: unknown flag '--nope'; see prog --help\n"), "unknown: %s", m);
+    capture_begin();
+    f = tw_cli_flag_lookup("prog", flags, 2, "--nope", 0);
+    m = capture_end();
+    CHECK(!f && !strcmp(m, "prog: unknown flag '--nope'; see prog --help\n"), "unknown, last: %s", m);
+}
+
 int main(void)
 {
     snprintf(err_path, sizeof err_path, "/tmp/tw_test_cli_list.%d.err", (int)getpid());
     test_split();
     test_numbers();
+    test_flag_table();
     unlink(err_path);
     return th_finish("test_cli_list");
 }

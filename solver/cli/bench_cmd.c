@@ -94,23 +94,23 @@ static int bench_parse(int argc, char **argv, bench_args *a)
     static const char *prog = "twsolve bench";
     memset(a, 0, sizeof *a);
     a->stride = 1, a->ref_sub = 1, a->mem_mb = 1024, a->min_seconds = 0.2;
+    static const tw_cli_flag flags[] = {
+        {"-h", 0}, {"--help", 0}, {"-q", 0}, {"-v", 0}, {"--clamp-negative", 0},
+        {"--light", 1}, {"--run", 1}, {"--budget-v", 1}, {"--budget-rho", 1}, {"--budget-l", 1},
+        {"--eps", 1}, {"--stride", 1}, {"--min-seconds", 1}, {"--ref-sub", 1}, {"--mem-mb", 1},
+        {"--threads", 1}, {"--latlong-convention", 1}, {"--csv", 1}, {"--table", 1},
+        {"--svg", 1}};
     int n;
     for (int i = 1; i < argc; i++) {
         const char *f = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
-        int takes = strcmp(f, "-q") && strcmp(f, "-v") && strcmp(f, "--help") && strcmp(f, "-h") &&
-                    strcmp(f, "--clamp-negative");
-        if (takes && !val) {
-            static const char *const valued[] = {"--light", "--run", "--budget-v",
-                "--budget-rho", "--budget-l", "--eps", "--stride", "--min-seconds", "--ref-sub",
-                "--mem-mb", "--threads", "--latlong-convention", "--csv", "--table", "--svg"};
-            tw_cli_no_value(prog, f, valued, sizeof valued / sizeof *valued);
-            return -1;
-        }
+        const tw_cli_flag *fl =
+            tw_cli_flag_lookup(prog, flags, sizeof flags / sizeof *flags, f, val != NULL);
+        if (!fl) return -1;
         if (!strcmp(f, "--help") || !strcmp(f, "-h")) return 1;
         else if (!strcmp(f, "-q")) { a->quiet = 1; continue; }
         else if (!strcmp(f, "-v")) { a->verbose = 1; continue; }
         else if (!strcmp(f, "--clamp-negative")) { a->clamp = 1; continue; }
-        i++;
+        i += fl->valued;
         if (!strcmp(f, "--light")) {
             if (a->nlight == BENCH_MAX_LIGHTS) { fprintf(stderr, "%s: too many --light\n", prog); return -1; }
             a->light[a->nlight++] = val;
