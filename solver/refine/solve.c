@@ -47,7 +47,7 @@ static tw_result synth_init(synth *s, const tw_domain *dom, tw_error *err)
     s->L = dom->level;
     s->n2 = (size_t)tw_domain_side(dom) * tw_domain_side(dom);
     s->a = malloc(s->n2 * sizeof *s->a);
-    s->work = malloc((tw_dwt_work_size(s->L) + 1) * sizeof *s->work);
+    s->work = malloc(tw_light_texels_work(s->L) * sizeof *s->work);
     if (!s->a || !s->work) {
         free(s->a), free(s->work);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
@@ -62,19 +62,13 @@ static void synth_free(synth *s)
     free(s->work);
 }
 
-/* tex[t·3 + c] = texels of the light with coefficients x[3·a + c] on idx (W x). */
+/* tex[t·3 + c] = texels of the light with coefficients x[3·a + c] on idx (W x), face by face
+ * (tw_light_face_texels). */
 static void synth_texels(synth *s, const tw_family *fam, const uint32_t *idx, size_t n,
                          const double *x, double *tex)
 {
-    for (int c = 0; c < 3; c++)
-        for (unsigned f = 0; f < s->faces; f++) {
-            memset(s->a, 0, s->n2 * sizeof *s->a);
-            int any = 0;
-            for (size_t e = 0; e < n; e++)
-                if (idx[e] / s->n2 == f) s->a[idx[e] % s->n2] = x[3 * e + c], any = 1;
-            if (any) tw_dwt2_reconstruct(fam, s->a, s->L, s->work);
-            for (size_t t = 0; t < s->n2; t++) tex[3 * (f * s->n2 + t) + c] = any ? s->a[t] : 0;
-        }
+    for (unsigned f = 0; f < s->faces; f++)
+        tw_light_face_texels(fam, s->L, f, s->L, idx, x, n, tex + 3 * f * s->n2, s->work);
 }
 
 /* y[3·a + c] = (Wᵀ tex)_idx[a] = N²·(tw_dwt2_project of tex)[idx[a]] (the adjoint). */
@@ -96,8 +90,12 @@ static void synth_adjoint(synth *s, const tw_family *fam, const uint32_t *idx, s
 tw_result tw_refine_texels(const tw_refine_result *r, const tw_family *fam, double *texels,
                            tw_error *err)
 {
-    return tw_light_texels(fam, r->dom.level, tw_domain_faces(&r->dom), r->index, r->coef, r->n,
-                           r->dom.level, texels, err);
+    synth s;
+    tw_result res = synth_init(&s, &r->dom, err);
+    if (res != TW_OK) return res;
+    synth_texels(&s, fam, r->index, r->n, r->coef, texels);
+    synth_free(&s);
+    return TW_OK;
 }
 
 tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const uint32_t *idx,
@@ -108,18 +106,19 @@ tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const u
     *energy = 0;
     double lo = INFINITY, hi = -INFINITY;
     size_t bad_values = 0;
-    size_t N = tw_domain_side(dom), n2 = N * N, T = (size_t)tw_domain_faces(dom) * n2;
+    synth s;
+    tw_result res = synth_init(&s, dom, err);
+    if (res != TW_OK) return res;
+    size_t T = (size_t)s.faces * s.n2, N = tw_domain_side(dom);
     double *tex = malloc(3 * T * sizeof *tex);
-    if (!tex) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
-    tw_result res = tw_light_texels(fam, dom->level, tw_domain_faces(dom), idx, coef, n,
-                                    dom->level, tex, err);
-    if (res != TW_OK) {
-        free(tex);
-        return res;
+    if (!tex) {
+        synth_free(&s);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
     }
+    synth_texels(&s, fam, idx, n, coef, tex);
     double all = 0, bad = 0;
     for (size_t t = 0; t < T; t++) {
-        size_t f = t / n2, b = t % n2;
+        size_t f = t / s.n2, b = t % s.n2;
         double om = tw_domain_texel_solid_angle(dom, (unsigned)f, (unsigned)(b / N),
                                                 (unsigned)(b % N));
         int below = 0;
@@ -139,6 +138,7 @@ tw_result tw_refine_negative(const tw_domain *dom, const tw_family *fam, const u
     if (range) range[0] = T ? lo : 0, range[1] = T ? hi : 0;
     if (nonfinite) *nonfinite = bad_values;
     free(tex);
+    synth_free(&s);
     return TW_OK;
 }
 
