@@ -34,6 +34,12 @@ tw_result tw_refine_check_pair(const tw_scene_info *info, const char *scene_name
     return TW_OK;
 }
 
+/* Returns 1 when row v of a and of b hold the same entries, bit for bit. */
+static int tw_setup_same_row(const tw_csr *a, const tw_csr *b, uint32_t v)
+{
+    return tw_csr_rows_same(a, b, v);
+}
+
 /* What dup_same compares. */
 typedef struct dup_ctx {
     const tw_obs *obs; /* frames' observations */
@@ -47,7 +53,7 @@ static int dup_same(const void *user, size_t x, size_t y)
 {
     const dup_ctx *c = user;
     const tw_obs *o0 = &c->obs[0];
-    if (!tw_csr_rows_same(&c->rho[o0->view[x]], &c->rho[o0->view[y]], o0->vertex[x])) return 0;
+    if (!tw_setup_same_row(&c->rho[o0->view[x]], &c->rho[o0->view[y]], o0->vertex[x])) return 0;
     for (size_t f = 0; f < c->frames; f++)
         if (memcmp(c->obs[f].rgb + 3 * x, c->obs[f].rgb + 3 * y, 3 * sizeof *o0->rgb)) return 0;
     return 1;
