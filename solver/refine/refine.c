@@ -950,6 +950,75 @@ static tw_result check_opts(const tw_colsrc *cs, const tw_refine_opts *o, tw_err
     return tw_observations_finite(err, "refine", d->obs->rgb, d->obs->count);
 }
 
+/* The tree methods beside the dense (solve.c) and gradient (gradient.c) ones: each runs
+ * the tree walk of its rule into *rn and fills res (run_finish), or returns the error. */
+
+/* TW_REFINE_RANK: the rank test alone, τ by opts->tol_rule (choose_and_run). */
+static tw_result method_rank(tw_colsrc *cs, const tw_refine_opts *opts, run *rn,
+                             tw_refine_result *res, tw_error *err)
+{
+    tw_result r = choose_and_run(cs, opts, rn, &res->tol, &res->sigma, res->tol_reason,
+                                 sizeof res->tol_reason, err);
+    res->sigma_fallback = rn->sigma_fallback;
+    if (r == TW_OK) r = run_finish(cs, opts, rn, res, err);
+    return r;
+}
+
+/* TW_REFINE_DATA: a node kept when it lowers the misfit more than noise would (the gate). */
+static tw_result method_data(tw_colsrc *cs, const tw_refine_opts *opts, run *rn,
+                             tw_refine_result *res, tw_error *err)
+{
+    int fixed = opts->tol_rule == TW_TOL_FIXED;
+    run_cfg cfg = {.tau = fixed ? opts->rank_tol : DATA_TAU, .budget = opts->max_coeffs,
+                   .sigma = opts->noise_sigma >= 0 ? opts->noise_sigma : -1, .trace = 1,
+                   .data = 1};
+    tw_result r = run_tree(cs, opts, &cfg, rn, err);
+    if (r == TW_OK) {
+        res->tol = cfg.tau;
+        res->sigma = rn->sigma_eff;
+        /* a given σ the fit cannot reach: model error above the noise */
+        res->sigma_fallback = cfg.sigma > 0 && rn->sigma_eff > DATA_SIGMA_WARN * cfg.sigma;
+        snprintf(res->tol_reason, sizeof res->tol_reason,
+                 "data: a node's wavelets kept when they lower |ML-b|^2 by more than "
+                 "3 ln(3m) sigma^2 each (BIC; sigma %.4g = max(%s, the fit's residual)) "
+                 "and pass the rank test at tau %g (%s); %zu turned away", rn->sigma_eff,
+                 cfg.sigma >= 0 ? "given" : "none given", cfg.tau,
+                 fixed ? "given" : "the data method's default", rn->npending);
+        r = run_finish(cs, opts, rn, res, err);
+    }
+    return r;
+}
+
+/* TW_REFINE_MAGNITUDE: children of the largest kept coefficients within a budget (given, or
+ * what the rank method keeps). */
+static tw_result method_magnitude(tw_colsrc *cs, const tw_refine_opts *opts, run *rn,
+                                  tw_refine_result *res, tw_error *err)
+{
+    tw_result r = TW_OK;
+    size_t budget = opts->max_coeffs;
+    double tau = opts->rank_tol, sigma = -1;
+    char why[256] = "";
+    if (!budget) {
+        run probe;
+        tw_refine_opts q = *opts;
+        q.on_step = NULL;
+        r = choose_and_run(cs, &q, &probe, &tau, &sigma, why, sizeof why, err);
+        budget = probe.rk.n;
+        run_free(&probe);
+    }
+    if (r != TW_OK) return r;
+    run_cfg cfg = {.magnitude = 1, .budget = budget, .sigma = res->sigma, .trace = 1};
+    r = run_tree(cs, opts, &cfg, rn, err);
+    if (r == TW_OK) r = run_finish(cs, opts, rn, res, err);
+    res->tol = TW_RANK_TOL_MIN;
+    snprintf(res->tol_reason, sizeof res->tol_reason,
+             "magnitude: budget %zu coefficients (%s); children kept unless numerically "
+             "dependent (tau %g)", budget,
+             opts->max_coeffs ? "max_coeffs" : "what the rank method keeps", TW_RANK_TOL_MIN);
+    (void)why;
+    return r;
+}
+
 tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_result *res,
                         tw_error *err)
 {
@@ -964,56 +1033,14 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
     memset(&rn, 0, sizeof rn);
     switch (opts->method) {
     case TW_REFINE_RANK:
-        r = choose_and_run(cs, opts, &rn, &res->tol, &res->sigma, res->tol_reason,
-                           sizeof res->tol_reason, err);
-        res->sigma_fallback = rn.sigma_fallback;
-        if (r == TW_OK) r = run_finish(cs, opts, &rn, res, err);
+        r = method_rank(cs, opts, &rn, res, err);
         break;
-    case TW_REFINE_DATA: {
-        int fixed = opts->tol_rule == TW_TOL_FIXED;
-        run_cfg cfg = {.tau = fixed ? opts->rank_tol : DATA_TAU, .budget = opts->max_coeffs,
-                       .sigma = opts->noise_sigma >= 0 ? opts->noise_sigma : -1, .trace = 1,
-                       .data = 1};
-        r = run_tree(cs, opts, &cfg, &rn, err);
-        if (r == TW_OK) {
-            res->tol = cfg.tau;
-            res->sigma = rn.sigma_eff;
-            /* a given σ the fit cannot reach: model error above the noise */
-            res->sigma_fallback = cfg.sigma > 0 && rn.sigma_eff > DATA_SIGMA_WARN * cfg.sigma;
-            snprintf(res->tol_reason, sizeof res->tol_reason,
-                     "data: a node's wavelets kept when they lower |ML-b|^2 by more than "
-                     "3 ln(3m) sigma^2 each (BIC; sigma %.4g = max(%s, the fit's residual)) "
-                     "and pass the rank test at tau %g (%s); %zu turned away", rn.sigma_eff,
-                     cfg.sigma >= 0 ? "given" : "none given", cfg.tau,
-                     fixed ? "given" : "the data method's default", rn.npending);
-            r = run_finish(cs, opts, &rn, res, err);
-        }
+    case TW_REFINE_DATA:
+        r = method_data(cs, opts, &rn, res, err);
         break;
-    }
-    case TW_REFINE_MAGNITUDE: {
-        size_t budget = opts->max_coeffs;
-        double tau = opts->rank_tol, sigma = -1;
-        char why[256] = "";
-        if (!budget) {
-            run probe;
-            tw_refine_opts q = *opts;
-            q.on_step = NULL;
-            r = choose_and_run(cs, &q, &probe, &tau, &sigma, why, sizeof why, err);
-            budget = probe.rk.n;
-            run_free(&probe);
-        }
-        if (r != TW_OK) break;
-        run_cfg cfg = {.magnitude = 1, .budget = budget, .sigma = res->sigma, .trace = 1};
-        r = run_tree(cs, opts, &cfg, &rn, err);
-        if (r == TW_OK) r = run_finish(cs, opts, &rn, res, err);
-        res->tol = TW_RANK_TOL_MIN;
-        snprintf(res->tol_reason, sizeof res->tol_reason,
-                 "magnitude: budget %zu coefficients (%s); children kept unless numerically "
-                 "dependent (tau %g)", budget,
-                 opts->max_coeffs ? "max_coeffs" : "what the rank method keeps", TW_RANK_TOL_MIN);
-        (void)why;
+    case TW_REFINE_MAGNITUDE:
+        r = method_magnitude(cs, opts, &rn, res, err);
         break;
-    }
     case TW_REFINE_FULL:
     case TW_REFINE_TIKHONOV:
         r = tw_refine_dense(cs, opts, res, err);
