@@ -56,6 +56,7 @@
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/columns_fine_internal.h"
 #include "solver/refine/refine_internal.h"
+#include "triwave/basis.h"
 #include "triwave/tensor.h"
 
 struct tw_colsrc {
@@ -307,13 +308,14 @@ static size_t scatter_face(const tw_csr *c, size_t r, unsigned f, size_t n2, dou
     return got;
 }
 
-/* Marks in live the node of face index b > 0 and all its ancestors. */
-static void mark_ancestors(size_t N, size_t b, uint8_t *live)
+/* Marks in live the node of face index b > 0 (of a 2^L side, N = 2^L) and all its
+ * ancestors. */
+static void mark_ancestors(unsigned L, size_t N, size_t b, uint8_t *live)
 {
-    size_t row = b / N, col = b % N, mx = row > col ? row : col;
-    unsigned l = 0;
-    while (((size_t)2 << l) <= mx) l++;
-    size_t s = (size_t)1 << l, ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+    unsigned l = 0, type;
+    uint64_t tv = 0, tu = 0;
+    tw_basis2_decode(L, b, &l, &type, &tv, &tu); /* cannot fail: b < N², L <= 12 */
+    size_t ty = (size_t)tv, tx = (size_t)tu;
     for (;;) {
         size_t key = ty * N + ((size_t)1 << l) + tx;
         if (live[key]) break;
@@ -329,7 +331,8 @@ static void mark_ancestors(size_t N, size_t b, uint8_t *live)
 static void clear_face(const tw_csr *c, size_t r, unsigned f, size_t n2, double *a, uint8_t *live)
 {
     size_t lo = (size_t)f * n2, hi = lo + n2, N = 1;
-    while (N * N < n2) N *= 2;
+    unsigned L = 0;
+    while (N * N < n2) N *= 2, L++;
     for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++) {
         uint32_t i = c->idx[e];
         if (i < lo || i >= hi) continue;
@@ -337,17 +340,17 @@ static void clear_face(const tw_csr *c, size_t r, unsigned f, size_t n2, double 
         if (!live || i == lo) continue;
         if (a) {
             /* unmark: the node and its ancestors */
-            size_t b = i - lo, row = b / N, col = b % N, mx = row > col ? row : col;
-            unsigned l = 0;
-            while (((size_t)2 << l) <= mx) l++;
-            size_t s = (size_t)1 << l, ty = row >= s ? row - s : row, tx = col >= s ? col - s : col;
+            unsigned l = 0, type;
+            uint64_t tv = 0, tu = 0;
+            tw_basis2_decode(L, i - lo, &l, &type, &tv, &tu);
+            size_t ty = (size_t)tv, tx = (size_t)tu;
             for (;;) {
                 live[ty * N + ((size_t)1 << l) + tx] = 0;
                 if (l == 0) break;
                 l--, ty /= 2, tx /= 2;
             }
         } else {
-            mark_ancestors(N, i - lo, live);
+            mark_ancestors(L, N, i - lo, live);
         }
     }
 }
@@ -846,15 +849,19 @@ static tw_result tensor_batch(tw_colsrc *cs, const uint32_t *j, const size_t *po
     return r;
 }
 
-/* Sorts positions by the face index of their light index (then by position: stable). */
-static const uint32_t *sort_j;
-static size_t sort_n2;
-static int pos_cmp(const void *pa, const void *pb)
+/* One position with its sort key (the face index of its light index): the key travels with
+ * the record, so the sort needs no context and is safe for concurrent callers. */
+typedef struct {
+    uint32_t face; /* j[pos] % n2 */
+    size_t pos;    /* position in j */
+} face_pos;
+
+/* qsort order: face index ascending, then position (a total order: the stable order). */
+static int face_pos_cmp(const void *pa, const void *pb)
 {
-    size_t a = *(const size_t *)pa, b = *(const size_t *)pb;
-    uint32_t ba = sort_j[a] % (uint32_t)sort_n2, bb = sort_j[b] % (uint32_t)sort_n2;
-    if (ba != bb) return ba < bb ? -1 : 1;
-    return (a > b) - (a < b);
+    const face_pos *a = pa, *b = pb;
+    if (a->face != b->face) return a->face < b->face ? -1 : 1;
+    return (a->pos > b->pos) - (a->pos < b->pos);
 }
 
 /* Builds the tensor path's columns of the n indices j into cols (sorted by face index for
@@ -863,16 +870,15 @@ static tw_result tensor_columns(tw_colsrc *cs, const uint32_t *j, size_t n, doub
                                 tw_error *err)
 {
     size_t *pos = malloc(n * sizeof *pos);
-    if (!pos) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
-    for (size_t p = 0; p < n; p++) pos[p] = p;
-    /* qsort is not reentrant with a context; callers do not build columns concurrently
-     * on one process-wide sort, so the statics are set under a critical section */
-#pragma omp critical(tw_colsrc_sort)
-    {
-        sort_j = j;
-        sort_n2 = cs->n2;
-        qsort(pos, n, sizeof *pos, pos_cmp);
+    face_pos *fp = malloc(n * sizeof *fp);
+    if (!pos || !fp) {
+        free(pos), free(fp);
+        return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
     }
+    for (size_t p = 0; p < n; p++) fp[p] = (face_pos){.face = j[p] % (uint32_t)cs->n2, .pos = p};
+    qsort(fp, n, sizeof *fp, face_pos_cmp);
+    for (size_t p = 0; p < n; p++) pos[p] = fp[p].pos;
+    free(fp);
     tw_result r = tensor_batch(cs, j, pos, n, cols, err);
     free(pos);
     return r;

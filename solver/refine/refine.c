@@ -1,5 +1,6 @@
 /* refine.c — the refinement driver (seed Algorithm 1) and the magnitude baseline, the
- * choice of the rank tolerance τ, and the result's bookkeeping.
+ * choice of the rank tolerance τ, and the dispatch to the methods (result.c keeps the
+ * result's bookkeeping).
  *
  * The tree (refine_internal.h): per face the root φ0, its child the level-0 node, and each
  * node's four children.  A step offers candidates: step 0 the φ0 of every face; then the
@@ -75,6 +76,8 @@
 #include "solver/refine/gradient_internal.h"
 #include "solver/refine/methods_internal.h"
 #include "solver/refine/rank_internal.h"
+#include "solver/refine/status_internal.h"
+#include "triwave/basis.h"
 
 #define TAU_SIGMA_MAGNITUDE 1e-7
 #define DATA_SIGMA_WARN 1.5 /* data method: warn when the fit's σ exceeds the given one so */
@@ -102,15 +105,14 @@ typedef struct tree {
     size_t N, n2;          /* side, N² */
 } tree;
 
-/* Returns the level of face index b > 0 and its node's translates. */
+/* Returns the level of face index b > 0 and its node's translates (tw_basis2_decode; it
+ * cannot fail: b < N², L <= TW_DOMAIN_MAX_LEVEL). */
 static unsigned node_of(const tree *t, size_t b, size_t *ty, size_t *tx)
 {
-    size_t row = b / t->N, col = b % t->N, mx = row > col ? row : col;
-    unsigned l = 0;
-    while (((size_t)2 << l) <= mx) l++;
-    size_t s = (size_t)1 << l;
-    *ty = row >= s ? row - s : row;
-    *tx = col >= s ? col - s : col;
+    unsigned l = 0, type;
+    uint64_t tv = 0, tu = 0;
+    tw_basis2_decode(t->L, b, &l, &type, &tv, &tu);
+    *ty = (size_t)tv, *tx = (size_t)tu;
     return l;
 }
 
@@ -221,20 +223,20 @@ static tw_result build_columns(tw_colsrc *cs, const uint32_t *cand, size_t k, co
     return r;
 }
 
-/* Returns the data method's σ² for the gate: the larger of the given σ² and the current
- * fit's ‖M x − b‖²/(3(m − n)) (file header); < 0 on failure. */
-static double gate_sigma2(const run_cfg *cfg, const run *r, tw_error *err)
+/* Sets *s2 to the data method's σ² for the gate: the larger of the given σ² and the current
+ * fit's ‖M x − b‖²/(3(m − n)) (file header); TW_OK or the error of the solve. */
+static tw_result gate_sigma2(const run_cfg *cfg, const run *r, double *s2, tw_error *err)
 {
     double *x = malloc((3 * r->rk.n + 1) * sizeof *x), rss[3];
-    if (!x || tw_rank_solve(&r->rk, 0, x, rss, err) != TW_OK) {
-        free(x);
-        return -1;
-    }
+    if (!x) return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
+    tw_result res = tw_rank_solve(&r->rk, 0, x, rss, err);
     free(x);
+    if (res != TW_OK) return res;
     size_t m = r->rk.m, n = r->rk.n;
     double est = m > n ? (rss[0] + rss[1] + rss[2]) / (3.0 * (double)(m - n)) : 0;
     double given = cfg->sigma > 0 ? cfg->sigma * cfg->sigma : 0;
-    return est > given ? est : given;
+    *s2 = est > given ? est : given;
+    return TW_OK;
 }
 
 /* Returns the bytes the stored projections of the one-pass τ may hold: a share of the
@@ -326,11 +328,9 @@ static tw_result offer_all(tw_colsrc *cs, const tw_refine_opts *o, const run_cfg
                                    : o->rank_tol_sigma > 0 ? o->rank_tol_sigma : r->tau;
         tw_rank_gate gate = {0};
         if (cfg->data) {
-            double s2 = gate_sigma2(cfg, r, err);
-            if (s2 < 0) {
-                res = TW_ERR_OUT_OF_MEMORY;
-                break;
-            }
+            double s2 = 0;
+            res = gate_sigma2(cfg, r, &s2, err);
+            if (res != TW_OK) break;
             r->sigma_eff = sqrt(s2);
             gate = (tw_rank_gate){.group = label + c0,
                                   .thresh = 3.0 * data_penalty(r->rk.m) * s2};
@@ -947,7 +947,76 @@ static tw_result check_opts(const tw_colsrc *cs, const tw_refine_opts *o, tw_err
                             "refine: rank_tol %g must lie in (0, 1)", o->rank_tol);
     if (d->obs->count == 0)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: no observations");
-    return TW_OK;
+    return tw_observations_finite(err, "refine", d->obs->rgb, d->obs->count);
+}
+
+/* The tree methods beside the dense (solve.c) and gradient (gradient.c) ones: each runs
+ * the tree walk of its rule into *rn and fills res (run_finish), or returns the error. */
+
+/* TW_REFINE_RANK: the rank test alone, τ by opts->tol_rule (choose_and_run). */
+static tw_result method_rank(tw_colsrc *cs, const tw_refine_opts *opts, run *rn,
+                             tw_refine_result *res, tw_error *err)
+{
+    tw_result r = choose_and_run(cs, opts, rn, &res->tol, &res->sigma, res->tol_reason,
+                                 sizeof res->tol_reason, err);
+    res->sigma_fallback = rn->sigma_fallback;
+    if (r == TW_OK) r = run_finish(cs, opts, rn, res, err);
+    return r;
+}
+
+/* TW_REFINE_DATA: a node kept when it lowers the misfit more than noise would (the gate). */
+static tw_result method_data(tw_colsrc *cs, const tw_refine_opts *opts, run *rn,
+                             tw_refine_result *res, tw_error *err)
+{
+    int fixed = opts->tol_rule == TW_TOL_FIXED;
+    run_cfg cfg = {.tau = fixed ? opts->rank_tol : DATA_TAU, .budget = opts->max_coeffs,
+                   .sigma = opts->noise_sigma >= 0 ? opts->noise_sigma : -1, .trace = 1,
+                   .data = 1};
+    tw_result r = run_tree(cs, opts, &cfg, rn, err);
+    if (r == TW_OK) {
+        res->tol = cfg.tau;
+        res->sigma = rn->sigma_eff;
+        /* a given σ the fit cannot reach: model error above the noise */
+        res->sigma_fallback = cfg.sigma > 0 && rn->sigma_eff > DATA_SIGMA_WARN * cfg.sigma;
+        snprintf(res->tol_reason, sizeof res->tol_reason,
+                 "data: a node's wavelets kept when they lower |ML-b|^2 by more than "
+                 "3 ln(3m) sigma^2 each (BIC; sigma %.4g = max(%s, the fit's residual)) "
+                 "and pass the rank test at tau %g (%s); %zu turned away", rn->sigma_eff,
+                 cfg.sigma >= 0 ? "given" : "none given", cfg.tau,
+                 fixed ? "given" : "the data method's default", rn->npending);
+        r = run_finish(cs, opts, rn, res, err);
+    }
+    return r;
+}
+
+/* TW_REFINE_MAGNITUDE: children of the largest kept coefficients within a budget (given, or
+ * what the rank method keeps). */
+static tw_result method_magnitude(tw_colsrc *cs, const tw_refine_opts *opts, run *rn,
+                                  tw_refine_result *res, tw_error *err)
+{
+    tw_result r = TW_OK;
+    size_t budget = opts->max_coeffs;
+    double tau = opts->rank_tol, sigma = -1;
+    char why[256] = "";
+    if (!budget) {
+        run probe;
+        tw_refine_opts q = *opts;
+        q.on_step = NULL;
+        r = choose_and_run(cs, &q, &probe, &tau, &sigma, why, sizeof why, err);
+        budget = probe.rk.n;
+        run_free(&probe);
+    }
+    if (r != TW_OK) return r;
+    run_cfg cfg = {.magnitude = 1, .budget = budget, .sigma = res->sigma, .trace = 1};
+    r = run_tree(cs, opts, &cfg, rn, err);
+    if (r == TW_OK) r = run_finish(cs, opts, rn, res, err);
+    res->tol = TW_RANK_TOL_MIN;
+    snprintf(res->tol_reason, sizeof res->tol_reason,
+             "magnitude: budget %zu coefficients (%s); children kept unless numerically "
+             "dependent (tau %g)", budget,
+             opts->max_coeffs ? "max_coeffs" : "what the rank method keeps", TW_RANK_TOL_MIN);
+    (void)why;
+    return r;
 }
 
 tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_result *res,
@@ -964,56 +1033,14 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
     memset(&rn, 0, sizeof rn);
     switch (opts->method) {
     case TW_REFINE_RANK:
-        r = choose_and_run(cs, opts, &rn, &res->tol, &res->sigma, res->tol_reason,
-                           sizeof res->tol_reason, err);
-        res->sigma_fallback = rn.sigma_fallback;
-        if (r == TW_OK) r = run_finish(cs, opts, &rn, res, err);
+        r = method_rank(cs, opts, &rn, res, err);
         break;
-    case TW_REFINE_DATA: {
-        int fixed = opts->tol_rule == TW_TOL_FIXED;
-        run_cfg cfg = {.tau = fixed ? opts->rank_tol : DATA_TAU, .budget = opts->max_coeffs,
-                       .sigma = opts->noise_sigma >= 0 ? opts->noise_sigma : -1, .trace = 1,
-                       .data = 1};
-        r = run_tree(cs, opts, &cfg, &rn, err);
-        if (r == TW_OK) {
-            res->tol = cfg.tau;
-            res->sigma = rn.sigma_eff;
-            /* a given σ the fit cannot reach: model error above the noise */
-            res->sigma_fallback = cfg.sigma > 0 && rn.sigma_eff > DATA_SIGMA_WARN * cfg.sigma;
-            snprintf(res->tol_reason, sizeof res->tol_reason,
-                     "data: a node's wavelets kept when they lower |ML-b|^2 by more than "
-                     "3 ln(3m) sigma^2 each (BIC; sigma %.4g = max(%s, the fit's residual)) "
-                     "and pass the rank test at tau %g (%s); %zu turned away", rn.sigma_eff,
-                     cfg.sigma >= 0 ? "given" : "none given", cfg.tau,
-                     fixed ? "given" : "the data method's default", rn.npending);
-            r = run_finish(cs, opts, &rn, res, err);
-        }
+    case TW_REFINE_DATA:
+        r = method_data(cs, opts, &rn, res, err);
         break;
-    }
-    case TW_REFINE_MAGNITUDE: {
-        size_t budget = opts->max_coeffs;
-        double tau = opts->rank_tol, sigma = -1;
-        char why[256] = "";
-        if (!budget) {
-            run probe;
-            tw_refine_opts q = *opts;
-            q.on_step = NULL;
-            r = choose_and_run(cs, &q, &probe, &tau, &sigma, why, sizeof why, err);
-            budget = probe.rk.n;
-            run_free(&probe);
-        }
-        if (r != TW_OK) break;
-        run_cfg cfg = {.magnitude = 1, .budget = budget, .sigma = res->sigma, .trace = 1};
-        r = run_tree(cs, opts, &cfg, &rn, err);
-        if (r == TW_OK) r = run_finish(cs, opts, &rn, res, err);
-        res->tol = TW_RANK_TOL_MIN;
-        snprintf(res->tol_reason, sizeof res->tol_reason,
-                 "magnitude: budget %zu coefficients (%s); children kept unless numerically "
-                 "dependent (tau %g)", budget,
-                 opts->max_coeffs ? "max_coeffs" : "what the rank method keeps", TW_RANK_TOL_MIN);
-        (void)why;
+    case TW_REFINE_MAGNITUDE:
+        r = method_magnitude(cs, opts, &rn, res, err);
         break;
-    }
     case TW_REFINE_FULL:
     case TW_REFINE_TIKHONOV:
         r = tw_refine_dense(cs, opts, res, err);
@@ -1026,8 +1053,8 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
                          (int)opts->method);
     }
     run_free(&rn);
+    if (r == TW_OK) r = tw_refine_sort(res, err);
     if (r == TW_OK) {
-        tw_refine_sort(res);
         r = tw_refine_negative(&res->dom, tw_colsrc_light_family(cs), res->index, res->coef,
                                res->n, &res->negative_texels, &res->negative_energy,
                                res->texel_range, &res->nonfinite_texels, err);
@@ -1038,41 +1065,4 @@ tw_result tw_refine_run(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_res
     }
     res->seconds = tw_now_seconds() - t0;
     return TW_OK;
-}
-
-void tw_refine_result_free(tw_refine_result *r)
-{
-    if (!r) return;
-    free(r->index);
-    free(r->coef);
-    free(r->trace);
-    memset(r, 0, sizeof *r);
-}
-
-/* Orders (index, rgb) pairs by index. */
-typedef struct pair {
-    uint32_t index;    /* light index */
-    double rgb[3];     /* coefficients */
-} pair;
-
-static int pair_cmp(const void *pa, const void *pb)
-{
-    const pair *a = pa, *b = pb;
-    return (a->index > b->index) - (a->index < b->index);
-}
-
-void tw_refine_sort(tw_refine_result *res)
-{
-    pair *p = malloc((res->n + 1) * sizeof *p);
-    if (!p) return;
-    for (size_t a = 0; a < res->n; a++) {
-        p[a].index = res->index[a];
-        memcpy(p[a].rgb, res->coef + 3 * a, sizeof p[a].rgb);
-    }
-    qsort(p, res->n, sizeof *p, pair_cmp);
-    for (size_t a = 0; a < res->n; a++) {
-        res->index[a] = p[a].index;
-        memcpy(res->coef + 3 * a, p[a].rgb, sizeof p[a].rgb);
-    }
-    free(p);
 }

@@ -27,6 +27,8 @@
 #include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "solver/refine/methods_internal.h"
+#include "solver/refine/status_internal.h"
+#include "solver/render/light_texels_internal.h"
 #include "triwave/dwt.h"
 
 /* ---- texels -------------------------------------------------------------------------- */
@@ -45,7 +47,7 @@ static tw_result synth_init(synth *s, const tw_domain *dom, tw_error *err)
     s->L = dom->level;
     s->n2 = (size_t)tw_domain_side(dom) * tw_domain_side(dom);
     s->a = malloc(s->n2 * sizeof *s->a);
-    s->work = malloc((tw_dwt_work_size(s->L) + 1) * sizeof *s->work);
+    s->work = malloc(tw_light_texels_work(s->L) * sizeof *s->work);
     if (!s->a || !s->work) {
         free(s->a), free(s->work);
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory");
@@ -60,19 +62,13 @@ static void synth_free(synth *s)
     free(s->work);
 }
 
-/* tex[t·3 + c] = texels of the light with coefficients x[3·a + c] on idx (W x). */
+/* tex[t·3 + c] = texels of the light with coefficients x[3·a + c] on idx (W x), face by face
+ * (tw_light_face_texels). */
 static void synth_texels(synth *s, const tw_family *fam, const uint32_t *idx, size_t n,
                          const double *x, double *tex)
 {
-    for (int c = 0; c < 3; c++)
-        for (unsigned f = 0; f < s->faces; f++) {
-            memset(s->a, 0, s->n2 * sizeof *s->a);
-            int any = 0;
-            for (size_t e = 0; e < n; e++)
-                if (idx[e] / s->n2 == f) s->a[idx[e] % s->n2] = x[3 * e + c], any = 1;
-            if (any) tw_dwt2_reconstruct(fam, s->a, s->L, s->work);
-            for (size_t t = 0; t < s->n2; t++) tex[3 * (f * s->n2 + t) + c] = any ? s->a[t] : 0;
-        }
+    for (unsigned f = 0; f < s->faces; f++)
+        tw_light_face_texels(fam, s->L, f, s->L, idx, x, n, tex + 3 * f * s->n2, s->work);
 }
 
 /* y[3·a + c] = (Wᵀ tex)_idx[a] = N²·(tw_dwt2_project of tex)[idx[a]] (the adjoint). */
@@ -340,6 +336,7 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
     double t0 = tw_now_seconds();
     r = tw_colsrc_columns(cs, res->index, n, A, err);
     res->t_columns = tw_now_seconds() - t0;
+    if (r == TW_OK) r = tw_columns_finite(err, "refine", A, m, n, res->index);
     if (r != TW_OK) goto done;
     size_t ldb = m > n ? m : n;
     double btb = 0;
@@ -370,7 +367,7 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
         lapack_int info = LAPACKE_dgelsd(LAPACK_COL_MAJOR, (lapack_int)m, (lapack_int)n, 3, A,
                                          (lapack_int)m, B, (lapack_int)ldb, s, -1.0, &rank);
         if (info != 0) {
-            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: dgelsd failed (info %d)", (int)info);
+            r = tw_lapack_status(err, "refine", "dgelsd", (int)info, "the SVD did not converge");
             goto done_g;
         }
         for (size_t a = 0; a < n; a++)
@@ -392,14 +389,26 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
                *beta = malloc(3 * n * sizeof *beta);
         if (!tau || !U || !Vt || !R || !beta || m < n) {
             free(tau), free(U), free(Vt), free(R), free(beta);
-            r = tw_error_set(err, m < n ? TW_ERR_INVALID_ARGUMENT : TW_ERR_OUT_OF_MEMORY,
-                             "refine: tikhonov needs at least as many observations (%zu) as "
-                             "coefficients (%zu) and memory", m, n);
+            if (m < n)
+                r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: tikhonov needs at "
+                                 "least as many observations (%zu) as coefficients (%zu)", m, n);
+            else
+                r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory for "
+                                 "tikhonov's SVD of %zu coefficients", n);
             goto done_g;
         }
-        LAPACKE_dgeqrf(LAPACK_COL_MAJOR, (lapack_int)m, (lapack_int)n, A, (lapack_int)m, tau);
-        LAPACKE_dormqr(LAPACK_COL_MAJOR, 'L', 'T', (lapack_int)m, 3, (lapack_int)n, A,
-                       (lapack_int)m, tau, B, (lapack_int)ldb);
+        lapack_int qr = LAPACKE_dgeqrf(LAPACK_COL_MAJOR, (lapack_int)m, (lapack_int)n, A,
+                                       (lapack_int)m, tau);
+        r = tw_lapack_status(err, "refine", "dgeqrf", (int)qr, NULL);
+        if (r == TW_OK) {
+            qr = LAPACKE_dormqr(LAPACK_COL_MAJOR, 'L', 'T', (lapack_int)m, 3, (lapack_int)n, A,
+                                (lapack_int)m, tau, B, (lapack_int)ldb);
+            r = tw_lapack_status(err, "refine", "dormqr", (int)qr, NULL);
+        }
+        if (r != TW_OK) {
+            free(tau), free(U), free(Vt), free(R), free(beta);
+            goto done_g;
+        }
         double cc = 0;
         for (int c = 0; c < 3; c++)
             for (size_t a = 0; a < n; a++) cc += B[c * ldb + a] * B[c * ldb + a];
@@ -410,7 +419,7 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *o, tw_refine_resu
                                          (lapack_int)n, s, U, (lapack_int)n, Vt, (lapack_int)n);
         if (info != 0) {
             free(tau), free(U), free(Vt), free(R), free(beta);
-            r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: dgesdd failed (info %d)", (int)info);
+            r = tw_lapack_status(err, "refine", "dgesdd", (int)info, "the SVD did not converge");
             goto done_g;
         }
         cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, (int)n, 3, (int)n, 1.0, U, (int)n, B,
