@@ -634,8 +634,8 @@ static tw_result brf_measure(brf_scene *s, const brf_truth *t, const tw_refine_r
         if (r == TW_OK) r = brf_heldout(s, up, threads, &row->heldout, err);
     }
     if (r == TW_OK) {
-        row->light_err_l = refine_light_error(&s->info.domain, texf, t->lvl);
-        row->light_err_ref = refine_light_error(&s->rd, up, t->ref);
+        row->light_err_l = tw_refine_light_error(&s->info.domain, texf, t->lvl);
+        row->light_err_ref = tw_refine_light_error(&s->rd, up, t->ref);
         row->light_err_coarse = refine_light_error_coarse(&s->info.domain, texf, t->lvl,
                                                           REFINE_COARSE_LEVEL);
         row->mem_bytes = res->mem_bytes;
@@ -722,7 +722,7 @@ static tw_result brf_strip_make(const brf_args *a, brf_scene *s, const tw_refine
             r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory");
             break;
         }
-        refine_latlong(&s->info.domain, texf, tw, st->rgb[k]);
+        tw_refine_latlong(&s->info.domain, texf, tw, st->rgb[k]);
         st->count = k + 1;
     }
     free(tex), free(texf);
@@ -897,8 +897,8 @@ static int brf_execute(const brf_args *a)
                     out.fig_truth_l = malloc(160 * 80 * 3 * sizeof(float));
                     out.fig_truth_ref = malloc(160 * 80 * 3 * sizeof(float));
                     if (out.fig_truth_l && out.fig_truth_ref) {
-                        refine_latlong(&s.info.domain, t.lvl, 160, out.fig_truth_l);
-                        refine_latlong(&s.rd, t.ref, 160, out.fig_truth_ref);
+                        tw_refine_latlong(&s.info.domain, t.lvl, 160, out.fig_truth_l);
+                        tw_refine_latlong(&s.rd, t.ref, 160, out.fig_truth_ref);
                         double sum = 0;
                         for (size_t i = 0; i < 3 * s.nt; i++) sum += t.lvl[i];
                         out.fig_mean = sum / (3.0 * (double)s.nt);

@@ -2,7 +2,7 @@
  * observations (images or per-vertex PLYs of one or more views, one or more frames) by
  * hierarchical refinement of the light's wavelet tree or one of its baselines, then write
  * the light, its coefficients and a report.  The steps: parse (refine_args.c), read and
- * check every input (refine_inputs.c), name the outputs, build the column source and refine
+ * check every input (solver/refine/problem.c through refine_problem.c), name the outputs, build the column source and refine
  * each frame (warm-started from the previous one), measure held-out views and light errors,
  * write the staged outputs and commit them together (refine_output.c), report
  * (refine_report.c). */
@@ -146,10 +146,8 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
 {
     refine_inputs *in = &run->in;
     const tw_domain *dom = &in->info.domain;
-    unsigned max_level = a->max_level >= 0 ? (unsigned)a->max_level
-                                           : (dom->level ? dom->level - 1 : 0);
-    if (f > 0) /* same rows as frame 0 (checked): only the right-hand sides change */
-        memcpy(in->obs[0].rgb, in->obs[f].rgb, 3 * in->obs[0].count * sizeof *in->obs[0].rgb);
+    unsigned max_level = tw_problem_max_level(in, a->max_level);
+    tw_problem_use_frame(in, f);
     refine_progress prog = {.verbose = a->verbose, .frame = a->frames ? (long)f : -1};
     char label[32];
     snprintf(label, sizeof label, a->frames ? "refine f%zu" : "refine", f);
@@ -188,24 +186,25 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
                 "(sigma_fallback in --json): %s\n", a->frames ? "this frame: " : "",
                 run->res[f].tol_reason);
     tw_colsrc_get_stats(run->cs, &rep->cols);
-    r = refine_light_texels(&run->res[f], in->light_family, dom->level, run->texels, err);
+    r = tw_refine_light_texels(&run->res[f], in->light_family, dom->level, run->texels, err);
     for (size_t h = 0; h < a->n_held && r == TW_OK; h++) {
         double secs = 0;
         size_t e = f * a->n_held + h;
-        r = refine_heldout_error(in, &run->res[f], a->held[h], &in->held[e],
-                                 in->held_mix ? &in->held_mix[e] : NULL,
-                                 in->truth_ref ? in->truth_ref[f] : NULL, threads,
-                                 a->quiet || a->json, &rep->held_rms[h],
-                                 &rep->held_truth_rms[h], &secs, err);
+        refine_bar bar = {.quiet = a->quiet || a->json};
+        r = tw_problem_heldout_error(in, &run->res[f], a->held[h], &in->held[e],
+                                     in->held_mix ? &in->held_mix[e] : NULL,
+                                     in->truth_ref ? in->truth_ref[f] : NULL, threads,
+                                     refine_bar_progress, &bar, &rep->held_rms[h],
+                                     &rep->held_truth_rms[h], &secs, err);
         rep->held_seconds += secs;
     }
     if (r == TW_OK && a->truth) {
         tw_domain fine;
         tw_domain_init(&fine, dom->kind, in->fine_level);
-        rep->light_err_level = refine_light_error(dom, run->texels, in->truth_level[f]);
-        r = refine_light_texels(&run->res[f], in->light_family, in->fine_level, run->fine, err);
+        rep->light_err_level = tw_refine_light_error(dom, run->texels, in->truth_level[f]);
+        r = tw_refine_light_texels(&run->res[f], in->light_family, in->fine_level, run->fine, err);
         if (r == TW_OK)
-            rep->light_err_fine = refine_light_error(&fine, run->fine, in->truth_fine[f]);
+            rep->light_err_fine = tw_refine_light_error(&fine, run->fine, in->truth_fine[f]);
         rep->light_err_coarse = refine_light_error_coarse(dom, run->texels, in->truth_level[f],
                                                           REFINE_COARSE_LEVEL);
         rep->near_black = rep->light_err_level >= REFINE_NEAR_BLACK;
@@ -298,16 +297,6 @@ static void refine_run_free(refine_run *run)
     refine_inputs_free(&run->in);
 }
 
-/* tw_system_desc.rows_done: the Haar cache holds every column, so the decoded V and ρ̃
- * rows (0.6 GB at 6×32×32) are freed; nothing later reads them (the held-out views and
- * the light metrics render through the scene's reference path). */
-static void refine_rows_done(void *user)
-{
-    refine_inputs *in = user;
-    for (uint32_t w = 0; in->rho && w < in->view_count; w++) tw_csr_free(&in->rho[w]);
-    tw_csr_free(&in->v);
-}
-
 /* Returns the peak resident set of the process in bytes. */
 static size_t refine_peak_rss(void)
 {
@@ -330,19 +319,14 @@ int twsolve_cmd_refine(int argc, char **argv)
     tw_error err = {0};
     refine_run run = {0};
     int usage = 0;
-    tw_result r = refine_inputs_open(&a, threads, &run.in, &usage, &err);
+    tw_result r = refine_inputs_open(&a, &run.in, &usage, &err);
     if (r == TW_OK) r = refine_plan(&a, &run, &err);
     char label[96];
     snprintf(label, sizeof label, "twsolve refine at --budget-v %ld, --budget-rho %ld",
              a.budget_v, a.budget_rho);
     if (r == TW_OK) {
-        run.desc = (tw_system_desc){.dom = run.in.info.domain, .v = &run.in.v, .label = label,
-                                    .rho = run.in.rho_ptr, .views = run.in.view_count,
-                                    .obs = &run.in.obs[0], .tensor = run.in.tensor,
-                                    .mix = run.in.mix ? &run.in.mix[0] : NULL,
-                                    .eps = a.eps, .cap_bytes = (size_t)a.mem_mb << 20,
-                                    .threads = threads, .path = a.columns,
-                                    .rows_done = refine_rows_done, .rows_user = &run.in};
+        tw_problem_system(&run.in, a.eps, (size_t)a.mem_mb << 20, a.columns, threads, label,
+                          &run.desc);
         r = tw_colsrc_create(&run.desc, &run.cs, &err);
     }
     for (size_t f = (size_t)a.frame_lo; r == TW_OK && f < (size_t)a.frame_hi; f++)

@@ -18,11 +18,14 @@
 #include <stdint.h>
 #include <stdio.h>
 
+#include "cli/cli_internal.h"
 #include "cli/shard_internal.h"
 #include "solver/render/csr_internal.h"
 #include "solver/observe/obs_internal.h"
 #include "solver/observe/pixels_internal.h"
+#include "solver/refine/problem_internal.h"
 #include "solver/refine/refine_internal.h"
+#include "solver/refine/texels_internal.h"
 #include "triwave/common.h"
 #include "triwave/family.h"
 #include "triwave/scene.h"
@@ -97,79 +100,29 @@ void refine_usage(FILE *fp);
  * more conversions than nvals, or an output that does not fit. */
 int refine_pattern(const char *pattern, const long *vals, int nvals, char *out, size_t n);
 
-/* ---- inputs (refine_inputs.c) ------------------------------------------------------- */
+/* ---- inputs (solver/refine/problem.c, set up by refine_problem.c) ------------------ */
 
-/* What a run reads, all owned (refine_inputs_free releases). */
-typedef struct refine_inputs {
-    tw_scene *scene;                     /* the baked scene */
-    tw_scene_info info;                  /* its info */
-    uint32_t view_count;                 /* views the scene holds */
-    struct tw_tensor *tensor;            /* the tensor, or NULL for the Haar closed form */
-    const tw_family *light_family;       /* family of the light coefficients (borrowed from
-                                            the tensor, or haar_family) */
-    tw_family *haar_family;              /* the Haar family of the closed form (owned) */
-    tw_csr v;                            /* V rows cut to --budget-v */
-    tw_csr *rho;                         /* view_count ρ̃ rows (empty for unused views) */
-    const tw_csr **rho_ptr;              /* view_count pointers into rho */
-    size_t frames;                       /* frames (≥ 1) */
-    tw_obs *obs;                         /* frames: the solve's observations per frame */
-    size_t n_held;                       /* held-out views (a->n_held) */
-    tw_obs *held;                        /* frames × n_held: held-out observations, frame
-                                            f view a->held[h] at f·n_held + h */
-    tw_obs_mix *mix;                     /* frames: the pixel model of obs[f] (images
-                                            without --vertex-samples), else NULL */
-    tw_obs_mix *held_mix;                /* frames × n_held: of held[...], or NULL */
-    tw_pixel_stats pixels;               /* pixel counts over every image read */
-    size_t masked, clamped;              /* totals over every input read */
-    size_t duplicates;                   /* solve observations dropped as repeats of another
-                                            (same vertex, same ρ̃ row, same RGB in every
-                                            frame): refine_inputs.c */
-    double sigma;                        /* noise σ handed to the solver (< 0 unknown) */
-    const char *sigma_source;            /* where sigma came from: "given" (--noise-sigma,
-                                            --noise-rel), "pixels" (pixel_noise.c) or "fit"
-                                            (unknown: the solver estimates it) */
-    double sigma_pixels;                 /* the model-free pixel estimate (< 0: none) */
-    size_t sigma_pixels_count;           /* residuals it pooled (0: none) */
-    float **truth_level;                 /* per frame --truth at the light's level (3·texels),
-                                            or NULL without --truth */
-    float **truth_fine;                  /* per frame --truth at fine_level, or NULL */
-    float **truth_ref;                   /* per frame --truth at the scene's reference level
-                                            (held-out clean renders), or NULL */
-    unsigned fine_level;                 /* level of truth_fine and of the lat-long lookup */
-    double seconds;                      /* time spent reading and checking */
-    double obs_seconds;                  /* of which reading the observations into rows */
-} refine_inputs;
+/* What a run reads: the library's inverse problem (solver/refine/problem_internal.h). */
+typedef tw_problem refine_inputs;
 
-/* Opens and checks every input named by a (invariant 1 of this header); fills *in.  Errors
- * name the file, view, pixel or value; TW_ERR_INVALID_ARGUMENT for a request the scene
- * cannot serve (a view it lacks, a tensor that does not fit, no tensor for a non-Haar
- * scene), which the caller reports as a usage error when *usage is set. */
-tw_result refine_inputs_open(const refine_args *a, unsigned threads, refine_inputs *in,
-                             int *usage, tw_error *err);
-
-/* Prints to stderr how the images' pixels were used (rows, masked, silhouette, ...). */
-void refine_pixel_summary(const refine_inputs *in);
+/* Opens and checks every input named by a (invariant 1 of this header) through
+ * tw_problem_open; fills *in (refine_inputs_free).  A request the scene cannot serve sets
+ * *usage (the caller exits 2). */
+tw_result refine_inputs_open(const refine_args *a, refine_inputs *in, int *usage,
+                             tw_error *err);
 
 /* Releases what refine_inputs_open allocated; a zeroed *in is fine. */
 void refine_inputs_free(refine_inputs *in);
 
-/* ---- the recovered light as images (refine_light.c) --------------------------------- */
+/* A tw_problem_progress_fn drawing the stderr progress bar; user is a refine_bar. */
+typedef struct refine_bar {
+    tw_progress bar;                  /* the bar being drawn */
+    int quiet;                        /* 1: draw nothing */
+} refine_bar;
+void refine_bar_progress(void *user, const char *label, uint64_t done, uint64_t total);
 
-/* Writes the light of r at `level` (same domain kind) as per-texel RGB into texels
- * (3·tw_domain_texels floats): its texel values at min(level, L) synthesised per face with
- * tw_dwt2_reconstruct in family fam (details finer than `level` dropped); when level > L,
- * the averages over the finer texels of the function the list holds (tw_synth_light;
- * refine_light.c says why). */
-tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
-                              float *texels, tw_error *err);
-
-/* Fills a width × width/2 lat-long image (OpenEXR ENVMAP_LATLONG axes, row 0 at the top)
- * from per-texel RGB on domain dom: each pixel is the solid-angle-weighted mean of 4 × 4
- * sub-pixel samples, each the texel containing its direction. */
-void refine_latlong(const tw_domain *dom, const float *texels, int width, float *rgb);
-
-/* Returns sqrt(Σ Ω_t |a_t − b_t|² / Σ Ω_t |b_t|²) over the texels of dom (RGB). */
-double refine_light_error(const tw_domain *dom, const float *a, const float *b);
+/* Prints to stderr how the images' pixels were used (rows, masked, silhouette, ...). */
+void refine_pixel_summary(const refine_inputs *in);
 
 /* ---- light metrics (refine_metrics.c) ----------------------------------------------- */
 
@@ -200,20 +153,6 @@ void refine_view_direction(tw_scene *scene, const unsigned *views, size_t n, dou
 tw_result refine_transfer(const double dir[3], const tw_domain *fine, const float *truth_fine,
                           const float *rec_fine, unsigned level, unsigned threads,
                           double out[REFINE_PROBES], tw_error *err);
-
-/* ---- held-out views (refine_heldout.c) ---------------------------------------------- */
-
-/* Renders the reference path of view `view` of in->scene under the light of r (resampled
- * to the scene's reference level by refine_light_texels), turned into the held-out rows
- * (their vertices, or with hmix their pixels), and returns in *rms the relative RMS error
- * against the held-out observations ho ("vs held-out image").  With truth (texels of the
- * true light at the scene's reference level; may be NULL) also renders the view under it,
- * the same way, and returns in *truth_rms the error against that clean render ("vs clean
- * truth"; −1 without truth).  *seconds gets the render time. */
-tw_result refine_heldout_error(const refine_inputs *in, const tw_refine_result *r,
-                               unsigned view, const tw_obs *ho, const tw_obs_mix *hmix,
-                               const float *truth, unsigned threads, int quiet, double *rms,
-                               double *truth_rms, double *seconds, tw_error *err);
 
 /* ---- staged outputs (refine_output.c) ----------------------------------------------- */
 

@@ -89,9 +89,9 @@ tw_result refine_write_frame(const refine_args *a, const refine_inputs *in,
         res = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the light image");
         goto done;
     }
-    res = refine_light_texels(r, in->light_family, in->fine_level, ft, err);
+    res = tw_refine_light_texels(r, in->light_family, in->fine_level, ft, err);
     if (res != TW_OK) goto done;
-    refine_latlong(&fine, ft, w, img);
+    tw_refine_latlong(&fine, ft, w, img);
     /* another convention's map is no longer in OpenEXR's axes: no envmap attribute then */
     res = tw_latlong_convert(img, w, h, (tw_latlong_convention)a->latlong, 0, fo->exr, err);
     if (res == TW_OK)
@@ -105,7 +105,7 @@ tw_result refine_write_frame(const refine_args *a, const refine_inputs *in,
             goto done;
         }
         size_t f = meta->frame < 0 ? 0 : (size_t)meta->frame;
-        refine_latlong(&fine, in->truth_fine[f], w, tru);
+        tw_refine_latlong(&fine, in->truth_fine[f], w, tru);
         res = tw_latlong_convert(tru, w, h, (tw_latlong_convention)a->latlong, 0, fo->strip, err);
         if (res == TW_OK) res = refine_write_strip(fo->strip, tru, img, w, a->exposure, err);
     }

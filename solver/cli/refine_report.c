@@ -3,6 +3,7 @@
  * negative texels, held-out and light errors, time split, memory). */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "cli/cli_internal.h"
 #include "solver/cli/refine_cmd_internal.h"
@@ -181,4 +182,19 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
     if (frames > 1) printf("%.6f", later / (double)(frames - 1));
     else printf("null");
     printf(", \"total_seconds\": %.6f, \"peak_rss_bytes\": %zu}\n", total_seconds, peak_rss);
+}
+
+void refine_pixel_summary(const refine_inputs *in)
+{
+    const tw_pixel_stats *p = &in->pixels;
+    fprintf(stderr, "twsolve refine: pixel rows: %zu surface, %zu background; excluded: %zu "
+            "masked, %zu silhouette, %zu grazing, %zu background not used; %zu vertex "
+            "samples; %zu rows saved by --merge-triangles\n", p->surface, p->background, p->masked,
+            p->silhouette, p->grazing, p->unseen, in->mix ? in->mix[0].samples.count : 0,
+            p->merged);
+    if (in->sigma_pixels >= 0)
+        fprintf(stderr, "twsolve refine: noise sigma from the images alone: %.4g (%zu "
+                "residuals; %s)\n", in->sigma_pixels, in->sigma_pixels_count,
+                in->sigma_source && !strcmp(in->sigma_source, "pixels")
+                    ? "handed to the solve" : "not used by this method");
 }

@@ -134,21 +134,29 @@ tw_result tw_obs_read_image(tw_scene *s, uint32_t view, const char *path,
                             const tw_obs_read_opts *opts, tw_obs *o, tw_obs_read_stats *st,
                             tw_error *err)
 {
-    tw_obs_read_stats local = {0};
     tw_result r = obs_check_view(s, view, path, o, err);
     if (r != TW_OK) return r;
     tw_image_read_options ro = {.clamp_negative = opts->clamp_negative};
     tw_image img;
     r = tw_image_read(path, &ro, &img, err);
     if (r != TW_OK) return r;
-    if ((unsigned)img.width != opts->width || (unsigned)img.height != opts->height) {
-        r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
-                         "%s: got %dx%d, want %ux%u (the render size of view %u)", path,
-                         img.width, img.height, opts->width, opts->height, view);
-        tw_image_free(&img);
-        return r;
-    }
-    local.clamped = img.clamped;
+    r = tw_obs_image_vertices(s, view, path, &img, opts, o, st, err);
+    tw_image_free(&img);
+    return r;
+}
+
+tw_result tw_obs_image_vertices(tw_scene *s, uint32_t view, const char *path,
+                                const tw_image *img, const tw_obs_read_opts *opts, tw_obs *o,
+                                tw_obs_read_stats *st, tw_error *err)
+{
+    tw_obs_read_stats local = {0};
+    tw_result r = obs_check_view(s, view, path, o, err);
+    if (r != TW_OK) return r;
+    if ((unsigned)img->width != opts->width || (unsigned)img->height != opts->height)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "%s: got %dx%d, want %ux%u (the render size of view %u)", path,
+                            img->width, img->height, opts->width, opts->height, view);
+    local.clamped = img->clamped;
     size_t nv = obs_vertex_count(s);
     int64_t *pixel = malloc((nv ? nv : 1) * sizeof *pixel);
     double *rgb = malloc(3 * (nv ? nv : 1) * sizeof *rgb);
@@ -157,12 +165,11 @@ tw_result tw_obs_read_image(tw_scene *s, uint32_t view, const char *path,
         r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory for %zu vertices", path,
                          nv);
     if (r == TW_OK) r = tw_obs_visible_pixels(s, view, opts->width, opts->height, pixel, err);
-    if (r == TW_OK) r = obs_sample(path, &img, pixel, nv, rgb, take, &local, err);
+    if (r == TW_OK) r = obs_sample(path, img, pixel, nv, rgb, take, &local, err);
     if (r == TW_OK) r = obs_append(o, view, nv, take, rgb, &local.added, err);
     free(pixel);
     free(rgb);
     free(take);
-    tw_image_free(&img);
     if (r == TW_OK && st) *st = local;
     return r;
 }
@@ -278,6 +285,38 @@ tw_result tw_obs_read_ply(tw_scene *s, uint32_t view, const char *path,
     if (r == TW_OK) r = obs_append(o, view, nv, take, rgb, &local.added, err);
     free(vals);
     free(rgb);
+    free(take);
+    if (r == TW_OK && st) *st = local;
+    return r;
+}
+
+tw_result tw_obs_add_vertex_rgb(tw_scene *s, uint32_t view, const char *name, const float *rgb,
+                                const uint8_t *mask, size_t n, const tw_obs_read_opts *opts,
+                                tw_obs *o, tw_obs_read_stats *st, tw_error *err)
+{
+    tw_obs_read_stats local = {0};
+    tw_result r = obs_check_view(s, view, name, o, err);
+    if (r != TW_OK) return r;
+    size_t nv = obs_vertex_count(s);
+    if (n != nv)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s: %zu vertices, the scene has %zu",
+                            name, n, nv);
+    double *vals = malloc(4 * (nv ? nv : 1) * sizeof *vals), *vrgb = malloc(3 * (nv ? nv : 1) * sizeof *vrgb);
+    uint8_t *take = malloc(nv ? nv : 1);
+    tw_ply_prop_kind kind[4] = {TW_PLY_FLOAT, TW_PLY_FLOAT, TW_PLY_FLOAT,
+                                mask ? TW_PLY_UCHAR : TW_PLY_ABSENT};
+    if (!vals || !vrgb || !take)
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "%s: out of memory for %zu vertices", name,
+                         nv);
+    for (size_t v = 0; r == TW_OK && v < nv; v++) {
+        for (int c = 0; c < 3; c++) vals[4 * v + c] = rgb[3 * v + c];
+        vals[4 * v + 3] = mask ? mask[v] : 1;
+    }
+    if (r == TW_OK)
+        r = obs_ply_values(name, vals, kind, nv, opts->clamp_negative, vrgb, take, &local, err);
+    if (r == TW_OK) r = obs_append(o, view, nv, take, vrgb, &local.added, err);
+    free(vals);
+    free(vrgb);
     free(take);
     if (r == TW_OK && st) *st = local;
     return r;

@@ -60,12 +60,38 @@ tw_result tw_obs_read_image(tw_scene *s, uint32_t view, const char *path,
                             const tw_obs_read_opts *opts, tw_obs *o, tw_obs_read_stats *st,
                             tw_error *err);
 
+/* tw_obs_read_image on an image already in memory (img, named `path` in messages; its
+ * values validated as tw_image_read validates a file's, e.g. by tw_obs_image_from_rgba):
+ * the same refusals after reading, o unchanged on error.  img is only read. */
+struct tw_image;
+tw_result tw_obs_image_vertices(tw_scene *s, uint32_t view, const char *path,
+                                const struct tw_image *img, const tw_obs_read_opts *opts,
+                                tw_obs *o, tw_obs_read_stats *st, tw_error *err);
+
 /* Reads a per-vertex PLY (`red green blue` float or uchar properties, optional `mask`; the
  * vertex count must be the scene's) as the observation of view `view` and appends one
  * observation per vertex with mask ≠ 0.  Same refusals as tw_obs_read_image. */
 tw_result tw_obs_read_ply(tw_scene *s, uint32_t view, const char *path,
                           const tw_obs_read_opts *opts, tw_obs *o, tw_obs_read_stats *st,
                           tw_error *err);
+
+/* tw_obs_read_ply on values in memory: rgb holds vertex_count × 3 floats (vertex v's RGB at
+ * rgb[3v..3v+3)), mask NULL or vertex_count flags (0: not observed), `name` names them in
+ * messages.  The same refusals (NaN/Inf, negative unless clamp_negative, a view the scene
+ * lacks or o holds); o unchanged on error.  n must be the scene's vertex count
+ * (TW_ERR_INVALID_ARGUMENT otherwise).  rgb and mask are only read. */
+tw_result tw_obs_add_vertex_rgb(tw_scene *s, uint32_t view, const char *name, const float *rgb,
+                                const uint8_t *mask, size_t n, const tw_obs_read_opts *opts,
+                                tw_obs *o, tw_obs_read_stats *st, tw_error *err);
+
+/* Fills *img (tw_image_free) with a copy of the width × height RGBA floats rgba (pixel
+ * (x, y), row 0 at the top, at rgba[4(y·width + x)]; alpha 0 masks a pixel out, as an EXR's
+ * A channel does), refusing, naming `name`, the pixel and the channel: a size of 0 or
+ * beyond 65536 a side, a NaN/Inf value, a negative RGB value unless clamp_negative (then
+ * set to 0 and counted in img->clamped).  TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_obs_image_from_rgba(const char *name, const float *rgba, unsigned width,
+                                 unsigned height, int clamp_negative, struct tw_image *img,
+                                 tw_error *err);
 
 /* Adds Gaussian noise of standard deviation rel × (mean of rgb over the rows with
  * mask[r] ≠ 0, all three channels; mask NULL = every row) to rgb[3·r + c] of the n rows,

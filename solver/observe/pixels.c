@@ -341,9 +341,12 @@ static tw_result pix_rows(tw_scene *s, pix_view *pv, const char *path, const tw_
     return r;
 }
 
-tw_result tw_obs_read_pixels(tw_scene *s, uint32_t view, const char *path,
-                             const tw_pixel_opts *o, tw_obs *rows, tw_obs_mix *mix,
-                             tw_pixel_stats *st, tw_error *err)
+/* Refuses what tw_obs_read_pixels refuses before reading the image (a view the scene lacks
+ * or rows already holds, bad subpixels, background with merge_triangles); sets mix->bdom for
+ * the first background rows. */
+static tw_result pix_check(tw_scene *s, uint32_t view, const char *path,
+                           const tw_pixel_opts *o, const tw_obs *rows, tw_obs_mix *mix,
+                           tw_error *err)
 {
     uint32_t nviews = tw_scene_view_count(s);
     if (view >= nviews)
@@ -369,25 +372,41 @@ tw_result tw_obs_read_pixels(tw_scene *s, uint32_t view, const char *path,
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "background subpixels %u: want "
                             "1..%d", o->bg_subpixels, TW_PIXEL_MAX_SUB);
     if (mix->rows == 0 && o->background) mix->bdom = o->light;
+    return TW_OK;
+}
+
+tw_result tw_obs_read_pixels(tw_scene *s, uint32_t view, const char *path,
+                             const tw_pixel_opts *o, tw_obs *rows, tw_obs_mix *mix,
+                             tw_pixel_stats *st, tw_error *err)
+{
+    tw_result r = pix_check(s, view, path, o, rows, mix, err);
+    if (r != TW_OK) return r;
     tw_image_read_options ro = {.clamp_negative = o->clamp_negative};
     tw_image img;
-    tw_result r = tw_image_read(path, &ro, &img, err);
+    r = tw_image_read(path, &ro, &img, err);
     if (r != TW_OK) return r;
-    if ((unsigned)img.width != o->width || (unsigned)img.height != o->height) {
-        r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
-                         "%s: got %dx%d, want %ux%u (the render size of view %u)", path,
-                         img.width, img.height, o->width, o->height, view);
-        tw_image_free(&img);
-        return r;
-    }
-    tw_pixel_stats local = {.clamped = img.clamped};
+    r = tw_obs_image_pixels(s, view, path, &img, o, rows, mix, st, err);
+    tw_image_free(&img);
+    return r;
+}
+
+tw_result tw_obs_image_pixels(tw_scene *s, uint32_t view, const char *path,
+                              const tw_image *img, const tw_pixel_opts *o, tw_obs *rows,
+                              tw_obs_mix *mix, tw_pixel_stats *st, tw_error *err)
+{
+    tw_result r = pix_check(s, view, path, o, rows, mix, err);
+    if (r != TW_OK) return r;
+    if ((unsigned)img->width != o->width || (unsigned)img->height != o->height)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT,
+                            "%s: got %dx%d, want %ux%u (the render size of view %u)", path,
+                            img->width, img->height, o->width, o->height, view);
+    tw_pixel_stats local = {.clamped = img->clamped};
     pix_view pv = {.o = o, .view = view, .S = o->subpixels, .W = o->width, .H = o->height};
     size_t rc = rows->count, mr = mix->rows, mn = mix->nnz, mb = mix->bnnz,
            ms = mix->samples.count;
     r = pix_prepare(s, &pv, err);
-    if (r == TW_OK) r = pix_rows(s, &pv, path, &img, rows, mix, &local, err);
+    if (r == TW_OK) r = pix_rows(s, &pv, path, img, rows, mix, &local, err);
     pix_release(&pv);
-    tw_image_free(&img);
     if (r != TW_OK) { /* all or nothing */
         rows->count = rc, mix->rows = mr, mix->nnz = mn, mix->bnnz = mb;
         mix->samples.count = ms;

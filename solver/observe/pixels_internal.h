@@ -108,6 +108,14 @@ tw_result tw_obs_read_pixels(tw_scene *s, uint32_t view, const char *path,
                              const tw_pixel_opts *o, tw_obs *rows, tw_obs_mix *mix,
                              tw_pixel_stats *st, tw_error *err);
 
+/* tw_obs_read_pixels on an image already in memory (img, named `path` in messages, its
+ * values validated, e.g. by tw_obs_image_from_rgba): the same refusals, all or nothing.
+ * img is only read. */
+struct tw_image;
+tw_result tw_obs_image_pixels(tw_scene *s, uint32_t view, const char *path,
+                              const struct tw_image *img, const tw_pixel_opts *o, tw_obs *rows,
+                              tw_obs_mix *mix, tw_pixel_stats *st, tw_error *err);
+
 /* Replaces rows r0 .. of rows and m (one view's, no background rows; their sample indices
  * final) by the merged rows of merge.c: rtri[x − r0] is the triangle every sample of row x
  * lies on, or UINT32_MAX (kept as it is).  Row weights may then be negative and row values

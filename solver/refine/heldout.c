@@ -1,6 +1,6 @@
-/* refine_heldout.c — the held-out errors of a recovered light: the reference path (reference
+/* heldout.c — the held-out errors of a recovered light: the reference path (reference
  * visibility, BRDF evaluated directly, no wavelets) of a view the solve did not use, under
- * the recovered light read at the scene's reference level (refine_light.c), turned into the
+ * the recovered light read at the scene's reference level (texels.c), turned into the
  * held-out view's rows — its vertices, or its pixels through the pixel model
  * (tw_obs_mix_predict) — and compared
  *   - "vs held-out image": with the held-out input itself (what a user has: noise included);
@@ -9,28 +9,46 @@
  *     way it was sampled. */
 #include <stdlib.h>
 
-#include "cli/cli_internal.h"
+#include <stdio.h>
+
 #include "format/common/error_internal.h"
-#include "solver/cli/refine_cmd_internal.h"
+#include "solver/refine/problem_internal.h"
+#include "solver/refine/texels_internal.h"
 #include "solver/render/eval_internal.h"
 #include "solver/render/reference_internal.h"
 
+/* A held-out render's progress, handed on to the caller's tw_problem_progress_fn. */
+typedef struct heldout_progress {
+    tw_problem_progress_fn fn;     /* the caller's (NULL: none) */
+    void *user;                    /* its argument */
+    const char *label;             /* "held-out view N" */
+} heldout_progress;
+
+/* tw_progress_fn of the reference render: reports to the caller's function; never stops. */
+static int heldout_progress_cb(void *user, uint64_t done, uint64_t total)
+{
+    heldout_progress *hp = user;
+    if (hp->fn && done) hp->fn(hp->user, hp->label, done, total);
+    return 0;
+}
+
 /* Renders the reference path of view `sv` under `light` (texels of rd) into rgb (per vertex). */
-static tw_result heldout_render(const refine_inputs *in, const tw_ref_grid *grid,
+static tw_result heldout_render(const tw_problem *in, const tw_ref_grid *grid,
                                 const float *light, const tw_scene_view *sv, unsigned view,
-                                unsigned threads, int quiet, double *rgb, double *seconds,
+                                unsigned threads, tw_problem_progress_fn progress,
+                                void *progress_user, double *rgb, double *seconds,
                                 tw_error *err)
 {
-    tw_progress bar;
     char label[32];
     snprintf(label, sizeof label, "held-out view %u", view);
-    tw_progress_start(&bar, label, (size_t)in->info.vertex_count, quiet);
+    heldout_progress hp = {.fn = progress, .user = progress_user, .label = label};
+    if (progress) progress(progress_user, label, 0, (uint64_t)in->info.vertex_count);
     tw_ref_job job = {.grid = grid, .light = light, .eye = sv->eye, .stride = 1,
-                      .threads = threads, .progress = tw_progress_callback,
-                      .progress_user = &bar};
+                      .threads = threads, .progress = heldout_progress_cb,
+                      .progress_user = &hp};
     double secs = 0;
     tw_result r = tw_render_reference(in->scene, &job, rgb, &secs, err);
-    tw_progress_finish(&bar);
+    if (progress) progress(progress_user, NULL, 0, 0);
     *seconds += secs;
     return r;
 }
@@ -47,10 +65,12 @@ static void heldout_rows(const tw_obs *ho, const tw_obs_mix *hmix, unsigned view
         for (int c = 0; c < 3; c++) got[3 * x + c] = rgb[3 * (size_t)ho->vertex[x] + c];
 }
 
-tw_result refine_heldout_error(const refine_inputs *in, const tw_refine_result *r,
-                               unsigned view, const tw_obs *ho, const tw_obs_mix *hmix,
-                               const float *truth, unsigned threads, int quiet, double *rms,
-                               double *truth_rms, double *seconds, tw_error *err)
+tw_result tw_problem_heldout_error(const tw_problem *in, const tw_refine_result *r,
+                                   unsigned view, const tw_obs *ho, const tw_obs_mix *hmix,
+                                   const float *truth, unsigned threads,
+                                   tw_problem_progress_fn progress, void *progress_user,
+                                   double *rms, double *truth_rms, double *seconds,
+                                   tw_error *err)
 {
     *rms = -1, *truth_rms = -1, *seconds = 0;
     tw_domain rd;
@@ -69,16 +89,18 @@ tw_result refine_heldout_error(const refine_inputs *in, const tw_refine_result *
                            "(%zu vertices, %zu texels)", nv, nt);
         goto done;
     }
-    res = refine_light_texels(r, in->light_family, in->info.reference_level, light, err);
+    res = tw_refine_light_texels(r, in->light_family, in->info.reference_level, light, err);
     if (res == TW_OK) res = tw_ref_grid_create(&rd, 1, &grid, err);
     if (res == TW_OK)
-        res = heldout_render(in, &grid, light, &sv, view, threads, quiet, rgb, seconds, err);
+        res = heldout_render(in, &grid, light, &sv, view, threads, progress, progress_user, rgb,
+                             seconds, err);
     if (res == TW_OK) {
         heldout_rows(ho, hmix, view, rgb, got);
         *rms = tw_relative_rms(got, ho->rgb, ho->count, 1);
     }
     if (res == TW_OK && truth) {
-        res = heldout_render(in, &grid, truth, &sv, view, threads, quiet, rgb, seconds, err);
+        res = heldout_render(in, &grid, truth, &sv, view, threads, progress, progress_user, rgb,
+                             seconds, err);
         if (res == TW_OK) {
             heldout_rows(ho, hmix, view, rgb, want);
             *truth_rms = tw_relative_rms(got, want, ho->count, 1);

@@ -1,15 +1,16 @@
-/* refine_inputs.c — everything twsolve refine reads, opened and checked before any
- * computation: the scene and its views, the tensor (or the Haar closed form), the V and
- * per-view ρ̃ rows cut to their budgets, the observations of every frame (solve views and
- * held-out views apart), the noise level and the truth map. */
+/* problem.c — everything a refinement reads (problem_internal.h), opened and checked before
+ * any computation, for `twsolve refine` and the refiner API alike: the scene and its views,
+ * the tensor (or the Haar closed form), the V and per-view ρ̃ rows cut to their budgets, the
+ * observations of every frame (solve views and held-out views apart), the noise level and
+ * the truth map. */
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "cli/cli_internal.h"
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
-#include "solver/cli/refine_cmd_internal.h"
-#include "solver/cli/refine_transforms_internal.h"
+#include "io/envmap.h"
+#include "solver/refine/problem_internal.h"
 #include "solver/render/job_internal.h"
 #include "solver/observe/pixel_noise_internal.h"
 #include "solver/render/light_internal.h"
@@ -37,7 +38,7 @@ static tw_result refine_empty_rows(size_t rows, tw_csr *c, tw_error *err)
 }
 
 /* Returns the index of view in a->held, or −1. */
-static long refine_held_index(const refine_args *a, unsigned view)
+static long refine_held_index(const tw_problem_opts *a, unsigned view)
 {
     for (size_t h = 0; h < a->n_held; h++)
         if (a->held[h] == view) return (long)h;
@@ -45,7 +46,7 @@ static long refine_held_index(const refine_args *a, unsigned view)
 }
 
 /* Opens the scene and tensor and checks the views, families and reference visibility. */
-static tw_result refine_open_scene(const refine_args *a, refine_inputs *in, int *usage,
+static tw_result refine_open_scene(const tw_problem_opts *a, tw_problem *in, int *usage,
                                    tw_error *err)
 {
     tw_result r = tw_scene_open(a->scene, &in->scene, err);
@@ -61,7 +62,7 @@ static tw_result refine_open_scene(const refine_args *a, refine_inputs *in, int 
                                 a->views[i], a->scene, in->view_count,
                                 in->view_count == 1 ? "" : "s");
         }
-    if (a->transforms && (r = refine_transforms_check(a, in->scene, err)) != TW_OK)
+    if (a->check_scene && (r = a->check_scene(a->check_user, in->scene, err)) != TW_OK)
         return *usage = 1, r;
     if (a->n_held && in->info.reference_level == 0)
         return tw_error_set(err, TW_ERR_NOT_FOUND, "--held-out: %s has no reference "
@@ -91,7 +92,7 @@ static tw_result refine_open_scene(const refine_args *a, refine_inputs *in, int 
 
 /* Loads V and the ρ̃ rows of the solve views, cut to their budgets as they are read (the
  * other views' ρ̃ chunks are not decoded). */
-static tw_result refine_load_rows(const refine_args *a, refine_inputs *in, tw_error *err)
+static tw_result refine_load_rows(const tw_problem_opts *a, tw_problem *in, tw_error *err)
 {
     size_t nv = (size_t)in->info.vertex_count;
     tw_result r = tw_scene_load_rows(in->scene, TW_SCENE_V, 0, 0, nv, (size_t)a->budget_v,
@@ -118,16 +119,6 @@ static tw_result refine_load_rows(const refine_args *a, refine_inputs *in, tw_er
     return TW_OK;
 }
 
-/* Returns the path of input i of frame f (pattern expanded) in buf. */
-static const char *refine_input_path(const refine_args *a, size_t i, size_t f, unsigned view,
-                                     char *buf, size_t n)
-{
-    if (!a->frames) return a->observed[a->n_observed == 1 ? 0 : i];
-    long vals[2] = {(long)f, (long)view};
-    refine_pattern(a->observed[a->n_observed == 1 ? 0 : i], vals, 2, buf, n);
-    return buf;
-}
-
 /* Checks that frame f observes the same (vertex, view) rows as frame 0 (invariant 3). */
 static tw_result refine_same_rows(const tw_obs *o0, const tw_obs *of, size_t f, tw_error *err)
 {
@@ -141,13 +132,48 @@ static tw_result refine_same_rows(const tw_obs *o0, const tw_obs *of, size_t f, 
                         of->count, o0->count);
 }
 
-/* Reads input `path` of view `view` into dst (and, for pixel rows, its mix dm; hm for a
- * held-out view, which gets no background rows), adding its counts to in. */
-static tw_result refine_read_one(const refine_args *a, refine_inputs *in, unsigned view,
-                                 const char *path, int held, tw_obs *dst, tw_obs_mix *dm,
-                                 size_t *visible, size_t *masked, tw_error *err)
+/* Reads the pixel rows of input `in_` (a file or an RGBA array) of view `view`. */
+static tw_result refine_read_pixels(tw_problem *in, unsigned view, const tw_problem_input *in_,
+                                    const tw_pixel_opts *po, tw_obs *dst, tw_obs_mix *dm,
+                                    tw_pixel_stats *ps, tw_error *err)
 {
-    tw_obs_read_opts ro = {.width = (unsigned)a->image_w, .height = (unsigned)a->image_h,
+    if (in_->kind == TW_INPUT_FILE)
+        return tw_obs_read_pixels(in->scene, view, in_->path, po, dst, dm, ps, err);
+    tw_image img;
+    tw_result r = tw_obs_image_from_rgba(in_->path, in_->data, po->width, po->height,
+                                         po->clamp_negative, &img, err);
+    if (r == TW_OK) r = tw_obs_image_pixels(in->scene, view, in_->path, &img, po, dst, dm, ps, err);
+    tw_image_free(&img);
+    return r;
+}
+
+/* Reads the per-vertex observation of input `in_` (an image, a PLY, an RGBA or vertex
+ * array) of view `view`. */
+static tw_result refine_read_vertices(const tw_problem_opts *a, tw_problem *in, unsigned view,
+                                      const tw_problem_input *in_, const tw_obs_read_opts *ro,
+                                      tw_obs *dst, tw_obs_read_stats *st, tw_error *err)
+{
+    if (in_->kind == TW_INPUT_VERTICES)
+        return tw_obs_add_vertex_rgb(in->scene, view, in_->path, in_->data, in_->mask,
+                                     (size_t)in->info.vertex_count, ro, dst, st, err);
+    if (in_->kind == TW_INPUT_FILE)
+        return a->vertices ? tw_obs_read_ply(in->scene, view, in_->path, ro, dst, st, err)
+                           : tw_obs_read_image(in->scene, view, in_->path, ro, dst, st, err);
+    tw_image img;
+    tw_result r = tw_obs_image_from_rgba(in_->path, in_->data, ro->width, ro->height,
+                                         ro->clamp_negative, &img, err);
+    if (r == TW_OK) r = tw_obs_image_vertices(in->scene, view, in_->path, &img, ro, dst, st, err);
+    tw_image_free(&img);
+    return r;
+}
+
+/* Reads input in_ of view `view` into dst (and, for pixel rows, its mix dm; for a held-out
+ * view, which gets no background rows), adding its counts to in. */
+static tw_result refine_read_one(const tw_problem_opts *a, tw_problem *in, unsigned view,
+                                 const tw_problem_input *in_, int held, tw_obs *dst,
+                                 tw_obs_mix *dm, size_t *visible, size_t *masked, tw_error *err)
+{
+    tw_obs_read_opts ro = {.width = a->image_w, .height = a->image_h,
                            .clamp_negative = a->clamp};
     tw_obs_read_stats st = {0};
     tw_result r;
@@ -159,7 +185,7 @@ static tw_result refine_read_one(const refine_args *a, refine_inputs *in, unsign
                             .merge_triangles = a->merge_triangles && !held,
                             .light = in->info.domain};
         tw_pixel_stats ps = {0};
-        r = tw_obs_read_pixels(in->scene, view, path, &po, dst, dm, &ps, err);
+        r = refine_read_pixels(in, view, in_, &po, dst, dm, &ps, err);
         tw_pixel_stats *t = &in->pixels;
         t->surface += ps.surface, t->background += ps.background, t->masked += ps.masked;
         t->silhouette += ps.silhouette, t->grazing += ps.grazing, t->unseen += ps.unseen;
@@ -167,8 +193,7 @@ static tw_result refine_read_one(const refine_args *a, refine_inputs *in, unsign
         st.visible = ps.surface + ps.background + ps.masked + ps.silhouette + ps.grazing;
         st.masked = ps.masked, st.clamped = ps.clamped;
     } else {
-        r = a->vertices ? tw_obs_read_ply(in->scene, view, path, &ro, dst, &st, err)
-                        : tw_obs_read_image(in->scene, view, path, &ro, dst, &st, err);
+        r = refine_read_vertices(a, in, view, in_, &ro, dst, &st, err);
     }
     in->masked += st.masked;
     in->clamped += st.clamped;
@@ -179,9 +204,9 @@ static tw_result refine_read_one(const refine_args *a, refine_inputs *in, unsign
 /* Reads every observation of every frame (solve views into in->obs, held-out views into
  * in->held; pixel rows with their mixes unless --observed-vertices or --vertex-samples)
  * and checks each frame leaves something to solve. */
-static tw_result refine_read_obs(const refine_args *a, refine_inputs *in, tw_error *err)
+static tw_result refine_read_obs(const tw_problem_opts *a, tw_problem *in, tw_error *err)
 {
-    in->frames = a->frames ? (size_t)a->frames : 1;
+    in->frames = a->frames ? a->frames : 1;
     in->n_held = a->n_held;
     size_t nh = in->frames * (a->n_held ? a->n_held : 1);
     in->obs = calloc(in->frames, sizeof *in->obs);
@@ -194,25 +219,26 @@ static tw_result refine_read_obs(const refine_args *a, refine_inputs *in, tw_err
     if (!in->obs || !in->held || (pixels && (!in->mix || !in->held_mix)))
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for %zu frames",
                             in->frames);
-    tw_progress bar;
-    tw_progress_start(&bar, "observations", in->frames * a->n_views, a->quiet || a->json);
+    if (a->progress) a->progress(a->progress_user, "observations", 0, in->frames * a->n_views);
     tw_result r = TW_OK;
     for (size_t f = 0; f < in->frames && r == TW_OK; f++) {
         for (size_t i = 0; i < a->n_views && r == TW_OK; i++) {
-            char buf[4096];
             unsigned view = a->views[i];
-            const char *path = refine_input_path(a, i, f, view, buf, sizeof buf);
+            const tw_problem_input *in_ = &a->inputs[f * a->n_views + i];
+            const char *path = in_->path;
             long h = refine_held_index(a, view);
             size_t e = f * a->n_held + (size_t)h;
             tw_obs *dst = h < 0 ? &in->obs[f] : &in->held[e];
             tw_obs_mix *dm = !pixels ? NULL : h < 0 ? &in->mix[f] : &in->held_mix[e];
             size_t visible = 0, masked = 0;
-            r = refine_read_one(a, in, view, path, h >= 0, dst, dm, &visible, &masked, err);
+            r = refine_read_one(a, in, view, in_, h >= 0, dst, dm, &visible, &masked, err);
             if (r == TW_OK && h >= 0 && dst->count == 0)
                 r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "%s (held-out view %u): every "
                                  "observation is masked out (%zu visible %s, %zu masked)",
                                  path, view, visible, pixels ? "pixels" : "vertices", masked);
-            tw_progress_update(&bar, f * a->n_views + i + 1);
+            if (a->progress)
+                a->progress(a->progress_user, "observations", f * a->n_views + i + 1,
+                            in->frames * a->n_views);
         }
         if (r == TW_OK && in->obs[f].count == 0)
             r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "frame %zu: every observation is "
@@ -223,7 +249,7 @@ static tw_result refine_read_obs(const refine_args *a, refine_inputs *in, tw_err
             r = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "frame %zu: its pixels mix other "
                              "vertices than frame 0's (masks differ)", f);
     }
-    tw_progress_finish(&bar);
+    if (a->progress) a->progress(a->progress_user, NULL, 0, 0);
     return r;
 }
 
@@ -231,7 +257,7 @@ static tw_result refine_read_obs(const refine_args *a, refine_inputs *in, tw_err
  * else, for pixel rows, from frame 0's images alone (solver/observe/pixel_noise.c) when it
  * pooled at least TW_PIXEL_NOISE_MIN_COUNT residuals (reported, but not handed to tikhonov);
  * else unknown (the fit estimates it). */
-static tw_result refine_noise(const refine_args *a, refine_inputs *in, tw_error *err)
+static tw_result refine_noise(const tw_problem_opts *a, tw_problem *in, tw_error *err)
 {
     in->sigma = a->noise_sigma;
     in->sigma_source = a->noise_sigma >= 0 || a->noise_rel >= 0 ? "given" : "fit";
@@ -260,7 +286,7 @@ static tw_result refine_noise(const refine_args *a, refine_inputs *in, tw_error 
 }
 
 /* Reads the truth map of every frame at the light's level and at the fine level. */
-static tw_result refine_read_truth(const refine_args *a, refine_inputs *in, tw_error *err)
+static tw_result refine_read_truth(const tw_problem_opts *a, tw_problem *in, tw_error *err)
 {
     if (!a->truth) return TW_OK;
     in->truth_level = calloc(in->frames, sizeof *in->truth_level);
@@ -271,10 +297,7 @@ static tw_result refine_read_truth(const refine_args *a, refine_inputs *in, tw_e
     tw_domain fine;
     tw_domain_init(&fine, in->info.domain.kind, in->fine_level);
     for (size_t f = 0; f < in->frames; f++) {
-        char buf[4096];
-        long val = (long)f;
-        const char *path = a->truth;
-        if (a->frames && refine_pattern(a->truth, &val, 1, buf, sizeof buf) == 1) path = buf;
+        const char *path = a->truth[f];
         tw_result r = tw_light_load_texels_conv(path, &in->info.domain, a->clamp, a->latlong,
                                                 &in->truth_level[f], err);
         if (r == TW_OK)
@@ -291,10 +314,8 @@ static tw_result refine_read_truth(const refine_args *a, refine_inputs *in, tw_e
     return TW_OK;
 }
 
-tw_result refine_inputs_open(const refine_args *a, unsigned threads, refine_inputs *in,
-                             int *usage, tw_error *err)
+tw_result tw_problem_open(const tw_problem_opts *a, tw_problem *in, int *usage, tw_error *err)
 {
-    (void)threads;
     memset(in, 0, sizeof *in);
     *usage = 0;
     double t0 = tw_now_seconds();
@@ -320,22 +341,7 @@ tw_result refine_inputs_open(const refine_args *a, unsigned threads, refine_inpu
     return r;
 }
 
-void refine_pixel_summary(const refine_inputs *in)
-{
-    const tw_pixel_stats *p = &in->pixels;
-    fprintf(stderr, "twsolve refine: pixel rows: %zu surface, %zu background; excluded: %zu "
-            "masked, %zu silhouette, %zu grazing, %zu background not used; %zu vertex "
-            "samples; %zu rows saved by --merge-triangles\n", p->surface, p->background, p->masked,
-            p->silhouette, p->grazing, p->unseen, in->mix ? in->mix[0].samples.count : 0,
-            p->merged);
-    if (in->sigma_pixels >= 0)
-        fprintf(stderr, "twsolve refine: noise sigma from the images alone: %.4g (%zu "
-                "residuals; %s)\n", in->sigma_pixels, in->sigma_pixels_count,
-                in->sigma_source && !strcmp(in->sigma_source, "pixels")
-                    ? "handed to the solve" : "not used by this method");
-}
-
-void refine_inputs_free(refine_inputs *in)
+void tw_problem_free(tw_problem *in)
 {
     if (!in) return;
     for (size_t f = 0; in->obs && f < in->frames; f++) tw_obs_free(&in->obs[f]);
@@ -361,4 +367,36 @@ void refine_inputs_free(refine_inputs *in)
     tw_tensor_release(in->tensor);
     tw_scene_release(in->scene);
     memset(in, 0, sizeof *in);
+}
+
+unsigned tw_problem_max_level(const tw_problem *p, long max_level)
+{
+    const tw_domain *dom = &p->info.domain;
+    return max_level >= 0 ? (unsigned)max_level : (dom->level ? dom->level - 1 : 0);
+}
+
+/* tw_system_desc.rows_done: the Haar cache holds every column, so the decoded V and ρ̃
+ * rows (0.6 GB at 6×32×32) are freed; nothing later reads them (the held-out views and
+ * the light metrics render through the scene's reference path). */
+static void refine_rows_done(void *user)
+{
+    tw_problem *in = user;
+    for (uint32_t w = 0; in->rho && w < in->view_count; w++) tw_csr_free(&in->rho[w]);
+    tw_csr_free(&in->v);
+}
+
+void tw_problem_system(tw_problem *p, double eps, size_t cap_bytes, int path, unsigned threads,
+                       const char *label, tw_system_desc *d)
+{
+    *d = (tw_system_desc){.dom = p->info.domain, .v = &p->v, .label = label,
+                          .rho = p->rho_ptr, .views = p->view_count, .obs = &p->obs[0],
+                          .tensor = p->tensor, .mix = p->mix ? &p->mix[0] : NULL, .eps = eps,
+                          .cap_bytes = cap_bytes, .threads = threads, .path = path,
+                          .rows_done = refine_rows_done, .rows_user = p};
+}
+
+void tw_problem_use_frame(tw_problem *p, size_t f)
+{
+    if (f > 0) /* same rows as frame 0 (invariant 2): only the right-hand sides change */
+        memcpy(p->obs[0].rgb, p->obs[f].rgb, 3 * p->obs[0].count * sizeof *p->obs[0].rgb);
 }

@@ -1,4 +1,4 @@
-/* refine_light.c — the recovered light read back as texels and images.
+/* texels.c — the recovered light read back as texels and images.
  *
  * Reading a coefficient list at another level L'.  At L the texel values are the model's
  * own reading (texel t ↔ scaling coefficient t, tw_dwt2_reconstruct).  For L' > L the list
@@ -14,7 +14,7 @@
 
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
-#include "solver/cli/refine_cmd_internal.h"
+#include "solver/refine/texels_internal.h"
 #include "solver/render/light_synth_internal.h"
 #include "triwave/dwt.h"
 
@@ -38,8 +38,8 @@ static tw_result face_texels(const tw_refine_result *r, const tw_family *fam, un
     return res;
 }
 
-tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
-                              float *texels, tw_error *err)
+tw_result tw_refine_light_texels(const tw_refine_result *r, const tw_family *fam,
+                                 unsigned level, float *texels, tw_error *err)
 {
     unsigned L = r->dom.level, faces = tw_domain_faces(&r->dom);
     if (level > L) return tw_synth_light(fam, L, faces, r->index, r->coef, r->n, level, texels, err);
@@ -72,7 +72,7 @@ tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, u
     return TW_OK;
 }
 
-void refine_latlong(const tw_domain *dom, const float *texels, int width, float *rgb)
+void tw_refine_latlong(const tw_domain *dom, const float *texels, int width, float *rgb)
 {
     enum { SUB = 4 };
     int height = width / 2;
@@ -96,7 +96,7 @@ void refine_latlong(const tw_domain *dom, const float *texels, int width, float 
         }
 }
 
-double refine_light_error(const tw_domain *dom, const float *a, const float *b)
+double tw_refine_light_error(const tw_domain *dom, const float *a, const float *b)
 {
     unsigned faces = tw_domain_faces(dom), n = tw_domain_side(dom);
     double num = 0, den = 0;
