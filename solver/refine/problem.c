@@ -314,6 +314,14 @@ static tw_result refine_read_truth(const tw_problem_opts *a, tw_problem *in, tw_
     return TW_OK;
 }
 
+tw_result tw_problem_open_scene(const tw_problem_opts *a, tw_problem *in, int *usage,
+                               tw_error *err)
+{
+    memset(in, 0, sizeof *in);
+    *usage = 0;
+    return refine_open_scene(a, in, usage, err);
+}
+
 tw_result tw_problem_open(const tw_problem_opts *a, tw_problem *in, int *usage, tw_error *err)
 {
     memset(in, 0, sizeof *in);

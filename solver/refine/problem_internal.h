@@ -127,6 +127,13 @@ typedef struct tw_problem {
  * error. */
 tw_result tw_problem_open(const tw_problem_opts *o, tw_problem *p, int *usage, tw_error *err);
 
+/* Opens and checks only the scene and tensor of o (their pairing, o's views, held-out views
+ * against the reference visibility, max_level, check_scene), as tw_problem_open does first;
+ * fills p's scene, info, view_count, tensor and light family (tw_problem_free).  *usage as
+ * tw_problem_open. */
+tw_result tw_problem_open_scene(const tw_problem_opts *o, tw_problem *p, int *usage,
+                                tw_error *err);
+
 /* Returns the deepest node level refinement offers: max_level when ≥ 0, else L − 1. */
 unsigned tw_problem_max_level(const tw_problem *p, long max_level);
 
