@@ -226,7 +226,8 @@ check-portable: all $(TEST_BIN)
 	@B=$(B) sh scripts/run_tests.sh --portable $(TEST_BIN) $(PY_TEST)
 
 # docs/examples/ compiled the way a user would: against a staged `make install` through
-# pkg-config, then run on the golden Haar tensor (exact answer known).
+# pkg-config, then run on the golden Haar tensor (exact answer known); recover.c on 3 views
+# of data/demo/demo.obj rendered by the reference path (view 2 held out, error bounded).
 STAGE := $(abspath $(B))/stage
 check-examples: all
 	@rm -rf $(STAGE)
@@ -236,6 +237,10 @@ check-examples: all
 	  $$(pkg-config --cflags --libs triwave) -lm $(EXTRA_LDFLAGS) -o $(B)/examples_triple_integral'
 	@LD_LIBRARY_PATH=$(STAGE)$(LIBDIR) $(B)/examples_triple_integral tests/data/golden/haar_L2.tw --check \
 	  && echo "ok   docs/examples/triple_integral.c (pkg-config build against the staged install)"
+	@$(B)/twgen scene data/demo/demo.obj --domain cube --res 4 --family-v haar --family-rho haar --brdf ggx:0.3 --camera 1.039,4.828,5.222:0,1.1,0 --camera 5.286,2.451,3.532:0,1.1,0 --camera 5.222,4.828,-1.039:0,1.1,0 --rays-per-texel 4 --reference-level 3 --threads 2 -q -o $(B)/examples_recover.tws
+	@for v in 0 1 2; do $(B)/twsolve render --path reference --scene $(B)/examples_recover.tws --light data/demo/studio_small_03_256.hdr --view $$v --width 64 --height 64 --noise 0.01:$$v --threads 2 -q -o $(B)/examples_recover_v$$v.exr || exit 1; done
+	@PKG_CONFIG_SYSROOT_DIR=$(STAGE) PKG_CONFIG_LIBDIR=$(STAGE)$(PKGCONFIGDIR) sh -c '$(CC) -std=c11 -Wall -Wextra -Werror $(EXTRA_CFLAGS) docs/examples/recover.c $$(pkg-config --cflags --libs triwave-solver) $(EXTRA_LDFLAGS) -o $(B)/examples_recover'
+	@LD_LIBRARY_PATH=$(STAGE)$(LIBDIR) $(B)/examples_recover --held-out 2 --check 0.3 $(B)/examples_recover.tws 64 $(B)/examples_recover.pfm $(B)/examples_recover_v0.exr $(B)/examples_recover_v1.exr $(B)/examples_recover_v2.exr >/dev/null && echo "ok   docs/examples/recover.c (pkg-config build against the staged install, held-out error <= 0.3)"
 
 demo: all
 	@B=$(B) sh scripts/demo.sh
