@@ -2,7 +2,8 @@
 
 A pure-Python layer over libtriwave.so (ctypes) and NumPy.  ``triwave.open(path)`` returns
 a Tensor, a Scene, a Light or, for any other kind, a Container; each is a context manager that
-closes its handle.  Errors of the library arrive as TriwaveError subclasses (one per
+closes its handle.  ``triwave.refine(...)`` recovers a light from observations through
+libtriwave-solver.so (refine.py).  Errors of the library arrive as TriwaveError subclasses (one per
 tw_result), lifetimes follow _handle.py: arrays viewing a file keep it mapped.
 """
 
@@ -25,12 +26,13 @@ from ._errors import (ClosedError, CorruptFileError, InternalError, InvalidArgum
 from ._lib import library_path, lib
 from .container import BlockInfo, Container
 from .light import Light
+from .refine import RefineResult, refine
 from .scene import CSR, Scene, SceneChunk, View
 from .tensor import (BlockKey, Entries, EntryBlock, StoredBlock, Tensor, TensorBlockInfo,
                      decode_face_index)
 
 __all__ = [
-    "open", "version", "library_path", "Container", "Tensor", "Scene", "Light", "BlockInfo",
+    "open", "version", "library_path", "refine", "RefineResult", "Container", "Tensor", "Scene", "Light", "BlockInfo",
     "TensorBlockInfo", "BlockKey", "StoredBlock", "EntryBlock", "Entries", "CSR", "View",
     "SceneChunk", "decode_face_index", "TriwaveError", "InvalidArgumentError",
     "OutOfMemoryError", "TriwaveIOError", "CorruptFileError", "UnsupportedError",
