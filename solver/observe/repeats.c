@@ -1,5 +1,5 @@
 /* repeats.c — pixel rows that repeat an earlier one (the same view given twice), dropped as
- * the PLY path drops a repeated vertex observation (solver/cli/refine_inputs.c): a row
+ * the PLY path drops a repeated vertex observation (solver/refine/problem.c): a row
  * carries no new measurement when an earlier row combines the same vertices with the same
  * weights, bit for bit, each sample's ρ̃ row is the same bit for bit in both views (the same
  * camera: the same row of M), background entries are the same texels and weights, and its

@@ -31,7 +31,7 @@ tw_result tw_refine_nonneg(const tw_domain *dom, const tw_family *fam, const uin
                            unsigned *iters, tw_error *err);
 
 /* Levels finer than L at which a smooth family's light is kept ≥ 0 as well: the CLI's
- * export level (refine_inputs.c, REFINE_FINE_LEVELS). */
+ * export level (solver/refine/problem.c, REFINE_FINE_LEVELS). */
 #define TW_NONNEG_FINE_LEVELS 3
 
 /* tw_refine_nonneg for a family longer than Haar (which dispatches here): the light ≥ 0 on
