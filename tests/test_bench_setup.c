@@ -2,7 +2,8 @@
  * (solver/refine/setup_internal.h): the pairings refine refuses, bench-refine refuses too,
  * with the same message and no report file —
  *   - a coif2 scene with `:haar` (the closed form needs haar/haar),
- *   - a Haar scene with a coif2 tensor (the tensor does not fit the scene);
+ *   - a Haar scene with a coif2 tensor (the tensor does not fit the scene),
+ *   - a --max-level the scene's light does not have;
  * and the observations refine drops as repeats (two views with one camera, read without
  * noise) bench-refine drops too, so both solve one system, while with noise (a second
  * capture each, which refine keeps) every observation stays.  Scenes are baked here
@@ -36,12 +37,18 @@ static int bake(const char *name, const char *fam, const char *cams)
 
 /* Runs bench-refine on run (S:T) at noise; returns its exit status, stderr in DIR/err.txt,
  * the CSV at DIR/b.csv. */
-static int bench(const char *run, const char *noise)
+static int bench_with(const char *run, const char *noise, const char *extra)
 {
     remove(at("b.csv"));
     return th_run("%s bench-refine --run %s --light %s --noise %s --methods rank --held-out "
-                  "2,3 --image 64 --threads 1 --csv %s -q > %s 2> %s", twsolve, run,
-                  at("sky.pfm"), noise, at("b.csv"), at("out.txt"), at("err.txt"));
+                  "2,3 --image 64 --threads 1 --csv %s -q %s > %s 2> %s", twsolve, run,
+                  at("sky.pfm"), noise, at("b.csv"), extra, at("out.txt"), at("err.txt"));
+}
+
+/* bench_with no extra flags. */
+static int bench(const char *run, const char *noise)
+{
+    return bench_with(run, noise, "");
 }
 
 /* Returns 1 when DIR/err.txt contains s (prints it otherwise). */
@@ -108,6 +115,16 @@ int main(void)
     rc = bench(run, "0");
     CHECK(rc != 0 && err_has("does not fit") && access(at("b.csv"), F_OK) != 0,
           "bench-refine haar scene:coif2 tensor refused (exit %d)", rc);
+
+    /* a deepest level the light lacks (4 x 4 faces, L = 2: node levels 0..1) */
+    snprintf(run, sizeof run, "%s:haar", at("haar.tws"));
+    rc = bench_with(run, "0", "--max-level 2");
+    CHECK(rc != 0 && err_has("--max-level 2: the light of") && access(at("b.csv"), F_OK) != 0,
+          "bench-refine --max-level 2 at L = 2 refused (exit %d)", rc);
+    rc = th_run("%s refine --scene %s --observed-vertices %s,%s --max-level 2 -o %s 2> %s",
+                twsolve, at("haar.tws"), at("x.ply"), at("y.ply"), at("l.exr"), at("err.txt"));
+    CHECK(rc != 0 && err_has("--max-level 2: the light of"),
+          "refine refuses it with the same words (exit %d)", rc);
 
     /* two views with one camera: noise-free, the repeats refine drops are dropped by the
      * bench too (its CSV's observations column); with noise (a second capture each) kept */

@@ -187,7 +187,8 @@ TW_API tw_result tw_refiner_add_pixels(tw_refiner *rf, unsigned view, const floa
 /* Reads and checks every observation, builds the system, refines and measures the held-out
  * views; on success *out owns a new result.  The refiner can be run again (e.g. after
  * more observations are added).  Refuses: no observation to solve, every observation masked
- * out, an input file that cannot be read or holds bad values (each naming the file, view,
+ * out, per-vertex observations with options that read images (subpixels ≠ 1, background,
+ * merge_triangles, vertex_samples), an input file that cannot be read or holds bad values (each naming the file, view,
  * pixel or vertex), a tensor that does not cover the request, TW_ERR_OUT_OF_MEMORY when the
  * system exceeds opts.mem_mb.  *out is NULL on error. */
 TW_API tw_result tw_refiner_run(tw_refiner *rf, tw_refiner_result **out, tw_error *err);

@@ -365,6 +365,7 @@ static tw_result brf_scene_open(const brf_args *a, const char *path, const char 
         if ((r = tw_family_create("haar", &s->haar, err)) != TW_OK) return r;
         s->fam = s->haar;
     }
+    if ((r = tw_refine_check_max_level(&s->info, path, a->max_level, err)) != TW_OK) return r;
     snprintf(s->label, sizeof s->label, "%.40s/%.40s/%.40s%s", s->info.family_v,
              tw_family_name(s->fam), s->info.family_rho, tpath ? "" : " (closed form)");
     tw_domain_init(&s->rd, s->info.domain.kind, s->info.reference_level);

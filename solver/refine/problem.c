@@ -68,13 +68,8 @@ static tw_result refine_open_scene(const tw_problem_opts *a, tw_problem *in, int
         return tw_error_set(err, TW_ERR_NOT_FOUND, "--held-out: %s has no reference "
                             "visibility (baked with --reference-level 0): the held-out "
                             "re-render uses the reference path", a->scene);
-    if (a->max_level >= 0 && (unsigned)a->max_level >= in->info.domain.level) {
-        *usage = 1;
-        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "--max-level %ld: the light of %s "
-                            "has levels 0..%u (L = %u)", a->max_level, a->scene,
-                            in->info.domain.level ? in->info.domain.level - 1 : 0,
-                            in->info.domain.level);
-    }
+    if ((r = tw_refine_check_max_level(&in->info, a->scene, a->max_level, err)) != TW_OK)
+        return *usage = 1, r;
     if (!a->tensor) {
         if ((r = tw_refine_check_pair(&in->info, a->scene, NULL, NULL, err)) != TW_OK)
             return *usage = 1, r;

@@ -105,9 +105,10 @@ static tw_result refiner_check_options(const tw_refiner_options *o, tw_error *er
         o->tol_rule != TW_REFINER_TOL_KFOLD)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "tol_rule %d: not a "
                             "tw_refiner_tol_rule", (int)o->tol_rule);
-    if (!(o->rank_tol >= 0 && o->rank_tol < 1) || !(o->rank_tol_sigma >= 0 && o->rank_tol_sigma < 1))
+    if (!(o->rank_tol >= 0 && o->rank_tol <= 1) ||
+        !(o->rank_tol_sigma >= 0 && o->rank_tol_sigma <= 1))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "rank_tol %g, rank_tol_sigma %g: "
-                            "want 0 <= tau < 1", o->rank_tol, o->rank_tol_sigma);
+                            "want 0 <= tau <= 1", o->rank_tol, o->rank_tol_sigma);
     if (o->tol_rule == TW_REFINER_TOL_KFOLD && (o->kfold < 2 || o->kfold > 100))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "kfold %u: want 2..100", o->kfold);
     if (o->noise_sigma >= 0 && o->noise_rel >= 0)
@@ -120,6 +121,8 @@ static tw_result refiner_check_options(const tw_refiner_options *o, tw_error *er
     if (o->subpixels < 1 || o->subpixels > 16)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "subpixels %u: want 1..16",
                             o->subpixels);
+    if (o->background_stride < 1)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "background_stride 0: want >= 1");
     if (o->background && o->merge_triangles)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "background and merge_triangles "
                             "exclude each other");
@@ -417,6 +420,12 @@ static tw_result refiner_open(const tw_refiner *rf, refiner_run *run, tw_error *
         run->inputs[i] = (tw_problem_input){.kind = o->kind, .path = o->path, .data = o->data,
                                             .mask = o->mask};
     }
+    const tw_refiner_options *op = &rf->opts;
+    if (rf->vertices == 1 && (op->subpixels != 1 || op->background || op->merge_triangles ||
+                              op->vertex_samples))
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "subpixels, background, "
+                            "merge_triangles and vertex_samples read images: not with "
+                            "per-vertex observations");
     if (run->n_views == run->n_held)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "no observation to solve: %s",
                             n ? "every view added is held out" : "none was added");

@@ -33,6 +33,16 @@ tw_result tw_refine_check_pair(const tw_scene_info *info, const char *scene_name
     return TW_OK;
 }
 
+/* Checks a requested deepest light level; see header. */
+tw_result tw_refine_check_max_level(const tw_scene_info *info, const char *scene_name,
+                                    long max_level, tw_error *err)
+{
+    if (max_level < 0 || (unsigned long)max_level < info->domain.level) return TW_OK;
+    return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "--max-level %ld: the light of %s has "
+                        "levels 0..%u (L = %u)", max_level, scene_name,
+                        info->domain.level ? info->domain.level - 1 : 0, info->domain.level);
+}
+
 /* Returns 1 when row v of a and of b hold the same entries, bit for bit. */
 static int tw_setup_same_row(const tw_csr *a, const tw_csr *b, uint32_t v)
 {
