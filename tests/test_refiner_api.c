@@ -11,6 +11,8 @@
  *     PLYs, the API's coefficient file is byte for byte that of `twsolve refine --coeffs` on
  *     the same inputs, its lat-long image the float EXR of refine -o, value for value, and
  *     its held-out error refine's --json figure;
+ *   - the same for observations named by a transforms.json (the scene baked from its
+ *     cameras), and its cameras refused for a scene of other views;
  *   - the refusals: each returns the documented code, names what was wrong, and leaves the
  *     refiner usable. */
 #include "tests/harness.h"
@@ -337,6 +339,63 @@ static void test_vertices(void)
     tw_refiner_destroy(rf);
 }
 
+/* Observations named by a transforms.json (the scene baked from its cameras) against
+ * refine --transforms. */
+static void test_transforms(void)
+{
+    FILE *fp = fopen(at("transforms.json"), "w");
+    fprintf(fp, "{\"camera_angle_x\": 0.8, \"w\": 64, \"h\": 64, \"frames\": [\n"
+            " {\"file_path\": \"t0.exr\", \"transform_matrix\": [[1,0,0,0],[0,1,0,0.3],[0,0,1,4],"
+            "[0,0,0,1]]},\n"
+            " {\"file_path\": \"t1.exr\", \"transform_matrix\": [[0,0,1,4],[0,1,0,0.3],[-1,0,0,0],"
+            "[0,0,0,1]]},\n"
+            " {\"file_path\": \"t2.exr\", \"transform_matrix\": [[0,0,-1,-4],[0,1,0,0.3],[1,0,0,0],"
+            "[0,0,0,1]]}]}\n");
+    fclose(fp);
+    char cmd[4096];
+    snprintf(cmd, sizeof cmd, "%s scene %s --domain cube --res 8 --family-v haar --family-rho "
+             "haar --brdf ggx:0.3 --transforms %s --rays-per-texel 16 --reference-level 4 -q "
+             "-o %s", tw_gen, at("mesh.obj"), at("transforms.json"), at("t.tws"));
+    CHECK(run(cmd) == 0, "bake from the transforms.json: %s", cmd);
+    for (int v = 0; v < 3; v++) {
+        char img[32];
+        snprintf(img, sizeof img, "t%d.exr", v);
+        snprintf(cmd, sizeof cmd, "%s render --path reference --scene %s --light %s --view %d "
+                 "--noise 0.01:%d --width 64 --height 64 --threads 2 -q -o %s", tw_solve,
+                 at("t.tws"), at("light.pfm"), v, 21 + v, at(img));
+        CHECK(run(cmd) == 0, "observation of view %d", v);
+    }
+    snprintf(cmd, sizeof cmd, "%s refine --scene %s --transforms %s --held-out 2 "
+             "--clamp-negative --threads 1 --coeffs %s -q", tw_solve, at("t.tws"),
+             at("transforms.json"), at("cli_tf.twl"));
+    CHECK(run(cmd) == 0, "refine --transforms: %s", cmd);
+    tw_refiner_options o = options();
+    o.image_width = o.image_height = 64;
+    tw_refiner *rf = NULL;
+    tw_error e = {0};
+    CHECK(tw_refiner_create(at("t.tws"), NULL, &o, &rf, &e) == TW_OK, "create: %s", e.message);
+    unsigned held = 2;
+    CHECK(tw_refiner_add_transforms(rf, at("transforms.json"), &held, 1, &e) == TW_OK,
+          "add_transforms: %s", e.message);
+    CHECK(tw_refiner_add_image(rf, at("t0.exr"), 0, 0, &e) == TW_ERR_INVALID_ARGUMENT,
+          "its views are observed now");
+    tw_refiner_result *res = run_refiner(rf, "transforms");
+    CHECK(res && tw_refiner_result_write_light(res, at("api_tf.twl"), &e) == TW_OK,
+          "write_light: %s", e.message);
+    CHECK(th_same_file(at("api_tf.twl"), at("cli_tf.twl")), "transforms: the API's .twl is "
+          "byte for byte refine --transforms --coeffs'");
+    printf("held-out view 2 from the transforms.json: %.4f\n", heldout(res));
+    tw_refiner_result_destroy(res);
+    tw_refiner_destroy(rf);
+    /* the same file against the 4-view scene: its cameras are not these views */
+    rf = open_refiner(&o);
+    CHECK(rf && tw_refiner_add_transforms(rf, at("transforms.json"), NULL, 0, &e) ==
+          TW_ERR_INVALID_ARGUMENT && strstr(e.message, "is not view") &&
+          tw_refiner_add_image(rf, at("v0.exr"), 0, 0, NULL) == TW_OK,
+          "cameras of other views refused, nothing added: %s", e.message);
+    tw_refiner_destroy(rf);
+}
+
 /* Every refusal: the code, a message naming the value, and a refiner that still works. */
 static void test_refusals(void)
 {
@@ -429,6 +488,7 @@ int main(void)
     }
     test_images();
     test_vertices();
+    test_transforms();
     test_refusals();
     snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
     if (!th_fail_count && !getenv("TW_KEEP")) system(cmd);
