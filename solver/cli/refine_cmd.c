@@ -152,17 +152,16 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
     char label[32];
     snprintf(label, sizeof label, a->frames ? "refine f%zu" : "refine", f);
     tw_progress_start(&prog.bar, label, refine_possible(a, dom, max_level), a->quiet || a->json);
-    tw_refine_opts o = {.method = a->method, .max_level = max_level,
-                        .max_coeffs = (size_t)a->max_coeffs, .rank_tol = a->rank_tol,
-                        .rank_tol_sigma = a->rank_tol_sigma,
-                        .tol_rule = a->tol_rule, .kfold = (unsigned)a->kfold,
-                        .noise_sigma = in->sigma, .lambda = a->lambda, .nonneg = a->nonneg,
-                        .grad_steps = (unsigned)a->grad_steps, .grad_lr = a->grad_lr,
-                        .grad_target = a->grad_target,
-                        .warm = f > (size_t)a->frame_lo && !a->independent ? &run->res[f - 1]
-                                                                           : NULL,
-                        .threads = threads, .mem_cap = (size_t)a->mem_mb << 20,
-                        .on_step = refine_on_step, .user = &prog};
+    tw_problem_solve ps = {.method = a->method, .max_level = a->max_level,
+                           .max_coeffs = (size_t)a->max_coeffs, .rank_tol = a->rank_tol,
+                           .rank_tol_sigma = a->rank_tol_sigma, .tol_rule = a->tol_rule,
+                           .kfold = (unsigned)a->kfold, .lambda = a->lambda,
+                           .nonneg = a->nonneg, .grad_steps = (unsigned)a->grad_steps,
+                           .grad_lr = a->grad_lr, .grad_target = a->grad_target,
+                           .threads = threads, .mem_cap = (size_t)a->mem_mb << 20};
+    tw_refine_opts o = tw_problem_refine_opts(in, &ps);
+    o.warm = f > (size_t)a->frame_lo && !a->independent ? &run->res[f - 1] : NULL;
+    o.on_step = refine_on_step, o.user = &prog;
     refine_frame_report *rep = &run->rep[f];
     *rep = (refine_frame_report){.frame = a->frames ? (long)f : -1, .res = &run->res[f],
                                  .light_err_level = -1, .light_err_fine = -1,

@@ -378,6 +378,17 @@ unsigned tw_problem_max_level(const tw_problem *p, long max_level)
     return max_level >= 0 ? (unsigned)max_level : (dom->level ? dom->level - 1 : 0);
 }
 
+tw_refine_opts tw_problem_refine_opts(const tw_problem *p, const tw_problem_solve *s)
+{
+    return (tw_refine_opts){.method = s->method, .max_level = tw_problem_max_level(p, s->max_level),
+                            .max_coeffs = s->max_coeffs, .rank_tol = s->rank_tol,
+                            .rank_tol_sigma = s->rank_tol_sigma, .tol_rule = s->tol_rule,
+                            .kfold = s->kfold, .noise_sigma = p->sigma, .lambda = s->lambda,
+                            .nonneg = s->nonneg, .grad_steps = s->grad_steps,
+                            .grad_lr = s->grad_lr, .grad_target = s->grad_target,
+                            .threads = s->threads, .mem_cap = s->mem_cap};
+}
+
 /* tw_system_desc.rows_done: the Haar cache holds every column, so the decoded V and ρ̃
  * rows (0.6 GB at 6×32×32) are freed; nothing later reads them (the held-out views and
  * the light metrics render through the scene's reference path). */

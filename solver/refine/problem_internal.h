@@ -137,6 +137,26 @@ tw_result tw_problem_open_scene(const tw_problem_opts *o, tw_problem *p, int *us
 /* Returns the deepest node level refinement offers: max_level when ≥ 0, else L − 1. */
 unsigned tw_problem_max_level(const tw_problem *p, long max_level);
 
+/* What a refinement of an open problem asks for (refine's flags, the API's options). */
+typedef struct tw_problem_solve {
+    tw_refine_method method;           /* TW_REFINE_* */
+    long max_level;                    /* −1: L − 1 (tw_problem_max_level) */
+    size_t max_coeffs;                 /* 0: no cap */
+    double rank_tol, rank_tol_sigma;   /* τ (fixed rule), τ_σ (0: as τ) */
+    tw_tol_rule tol_rule;              /* how τ is chosen */
+    unsigned kfold;                    /* folds of TW_TOL_KFOLD */
+    double lambda;                     /* Tikhonov λ, < 0 chosen */
+    int nonneg;                        /* L ≥ 0 */
+    unsigned grad_steps;               /* gradient: Adam steps (0: default) */
+    double grad_lr, grad_target;       /* gradient: rate, stop target (0: defaults) */
+    unsigned threads;                  /* OpenMP threads */
+    size_t mem_cap;                    /* bytes for M and its factors */
+} tw_problem_solve;
+
+/* Returns the solver's options for s on p: s's fields, the deepest level of
+ * tw_problem_max_level and p's noise σ (no warm start, no step callback). */
+tw_refine_opts tw_problem_refine_opts(const tw_problem *p, const tw_problem_solve *s);
+
 /* Fills *d with the system of frame 0's observations of p (borrowing p, which must outlive
  * the column builder made from it), with tensor threshold eps, memory cap cap_bytes, column
  * path (TW_COLS_*), threads and the message label; the Haar closed form frees p's rows once

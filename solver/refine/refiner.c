@@ -453,13 +453,12 @@ static tw_refine_opts refiner_refine_opts(const tw_refiner *rf, const tw_problem
     tw_tol_rule rule = o->tol_rule == TW_REFINER_TOL_FIXED   ? TW_TOL_FIXED
                        : o->tol_rule == TW_REFINER_TOL_KFOLD ? TW_TOL_KFOLD
                                                              : TW_TOL_DISCREPANCY;
-    return (tw_refine_opts){.method = refiner_method(o->method),
-                            .max_level = tw_problem_max_level(p, o->max_level),
-                            .max_coeffs = o->max_coeffs, .rank_tol = o->rank_tol,
-                            .rank_tol_sigma = o->rank_tol_sigma, .tol_rule = rule,
-                            .kfold = o->kfold, .noise_sigma = p->sigma, .lambda = o->lambda,
-                            .nonneg = !o->allow_negative, .threads = threads,
-                            .mem_cap = o->mem_mb << 20};
+    tw_problem_solve s = {.method = refiner_method(o->method), .max_level = o->max_level,
+                          .max_coeffs = o->max_coeffs, .rank_tol = o->rank_tol,
+                          .rank_tol_sigma = o->rank_tol_sigma, .tol_rule = rule,
+                          .kfold = o->kfold, .lambda = o->lambda, .nonneg = !o->allow_negative,
+                          .threads = threads, .mem_cap = o->mem_mb << 20};
+    return tw_problem_refine_opts(p, &s);
 }
 
 /* Measures the held-out views of run into res (the reference path, as twsolve refine). */
