@@ -1,4 +1,4 @@
-/* refine_light.c — the recovered light read back as texels and images.
+/* texels.c — the recovered light read back as texels and images.
  *
  * Reading a coefficient list at another level L'.  At L the texel values are the model's
  * own reading (texel t ↔ scaling coefficient t, tw_dwt2_reconstruct).  For L' > L the list
@@ -14,7 +14,7 @@
 
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
-#include "solver/cli/refine_cmd_internal.h"
+#include "solver/refine/texels_internal.h"
 #include "solver/render/light_synth_internal.h"
 #include "solver/render/light_texels_internal.h"
 #include "triwave/dwt.h"
@@ -22,8 +22,8 @@
 /* Levels up to L are read by tw_light_face_texels (solver/render/light_texels.c), one face
  * at a time; finer ones by tw_synth_light. */
 
-tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, unsigned level,
-                              float *texels, tw_error *err)
+tw_result tw_refine_light_texels(const tw_refine_result *r, const tw_family *fam,
+                                 unsigned level, float *texels, tw_error *err)
 {
     unsigned L = r->dom.level, faces = tw_domain_faces(&r->dom);
     if (level > L) return tw_synth_light(fam, L, faces, r->index, r->coef, r->n, level, texels, err);
@@ -53,7 +53,7 @@ tw_result refine_light_texels(const tw_refine_result *r, const tw_family *fam, u
     return TW_OK;
 }
 
-void refine_latlong(const tw_domain *dom, const float *texels, int width, float *rgb)
+void tw_refine_latlong(const tw_domain *dom, const float *texels, int width, float *rgb)
 {
     enum { SUB = 4 };
     int height = width / 2;
@@ -77,7 +77,7 @@ void refine_latlong(const tw_domain *dom, const float *texels, int width, float 
         }
 }
 
-double refine_light_error(const tw_domain *dom, const float *a, const float *b)
+double tw_refine_light_error(const tw_domain *dom, const float *a, const float *b)
 {
     unsigned faces = tw_domain_faces(dom), n = tw_domain_side(dom);
     double num = 0, den = 0;
