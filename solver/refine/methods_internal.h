@@ -17,15 +17,15 @@ tw_result tw_refine_dense(tw_colsrc *cs, const tw_refine_opts *opts, tw_refine_r
                           tw_error *err);
 
 /* Minimizes ½xᵀHx − gᵀx per channel (x[3·t + c], H n × n symmetric positive definite,
- * column-major, g[3·t + c]) subject to the light being ≥ 0 on every texel of dom, the
- * light having coefficients x on the n domain-wide indices idx in family fam (the other
- * coefficients 0): ADMM on the texel split W x = z ≥ 0 (WᵀW = N²·I, so each iteration is
- * one Cholesky solve with the fixed matrix H + ρN²I and one synthesis/analysis per face),
- * then each face's φ0 raised by its most negative texel so the result is feasible to
- * rounding.  For a family longer than Haar the light is also kept ≥ 0 where it is read
- * finer (tw_refine_nonneg_fine, level L + TW_NONNEG_FINE_LEVELS, at most 10); Haar's finer
- * reading repeats its texel values, so it needs nothing more.  x holds the unconstrained
- * solution on entry (the start) and the result on exit.  Returns the ADMM iterations in *iters (may be NULL). */
+ * column-major, g[3·t + c]) subject to the light being ≥ 0 where it is read: on every texel
+ * of dom, the light having coefficients x on the n domain-wide indices idx in family fam
+ * (the other coefficients 0), and for a family longer than Haar also on its texel averages
+ * at level L + TW_NONNEG_FINE_LEVELS (at most 10; Haar's finer reading repeats its texel
+ * values, so it needs nothing more).  Exact: the active-set solver of nnqp.c to TW_NNQP_TOL
+ * of the largest reading, then each face's φ0 raised by its most negative reading, so the
+ * result is feasible to rounding.  x is written (its content on entry is not used).
+ * Returns the solver's rounds (summed over channels) in *iters (may be NULL).
+ * TW_ERR_NUMERICAL when the solver does not converge, TW_ERR_OUT_OF_MEMORY. */
 tw_result tw_refine_nonneg(const tw_domain *dom, const tw_family *fam, const uint32_t *idx,
                            size_t n, const double *H, const double *g, double *x,
                            unsigned *iters, tw_error *err);
@@ -34,10 +34,11 @@ tw_result tw_refine_nonneg(const tw_domain *dom, const tw_family *fam, const uin
  * export level (refine_inputs.c, REFINE_FINE_LEVELS). */
 #define TW_NONNEG_FINE_LEVELS 3
 
-/* tw_refine_nonneg for a family longer than Haar (which dispatches here): the light ≥ 0 on
- * its level-L texel values and on its texel averages at level Lf (L < Lf <= 10) as
- * tw_synth_face reads it (nonneg_fine.c), so every reading at a level <= Lf is ≥ 0 too.
- * Same arguments, start, result and errors as tw_refine_nonneg. */
+/* tw_refine_nonneg with the finer level given: the light ≥ 0 on its level-L texel values
+ * and, when Lf > L (L < Lf <= 10), on its texel averages at level Lf as tw_synth_face reads
+ * them (nonneg_fine.c), so every reading at a level <= Lf is ≥ 0 too; Lf = L reads level L
+ * only.  Same arguments, result and errors as tw_refine_nonneg, and TW_ERR_INVALID_ARGUMENT
+ * for an index outside dom's faces. */
 tw_result tw_refine_nonneg_fine(const tw_domain *dom, const tw_family *fam, const uint32_t *idx,
                                 size_t n, const double *H, const double *g, double *x,
                                 unsigned Lf, unsigned *iters, tw_error *err);

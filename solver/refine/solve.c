@@ -13,11 +13,8 @@
  * cross-validation, argmin_λ Σ_c ‖M L_λ − b_c‖² / (m − Σ f_i)², by a scan of 400 log-spaced
  * λ over [s_min²·1e-4, s_max²·1e2] and a golden-section refinement around the best.
  *
- * Non-negative solve: see tw_refine_nonneg (methods_internal.h).  ADMM converges to the
- * constrained optimum; it stops when the primal and dual residuals are below 1e-9 relative
- * (or after 5000 iterations), and the φ0 shift that follows makes the texels ≥ 0 exactly,
- * at a cost in residual of the order of the ADMM's remaining infeasibility.  A family
- * longer than Haar is also kept ≥ 0 where its smooth function is read finer (nonneg_fine.c). */
+ * Non-negative solve: see tw_refine_nonneg (methods_internal.h): the light's readings
+ * (nonneg_fine.c) handed to the exact active-set solver (nnqp.c). */
 #include <cblas.h>
 #include <lapacke.h>
 #include <math.h>
@@ -72,22 +69,6 @@ static void synth_texels(synth *s, const tw_family *fam, const uint32_t *idx, si
                 if (idx[e] / s->n2 == f) s->a[idx[e] % s->n2] = x[3 * e + c], any = 1;
             if (any) tw_dwt2_reconstruct(fam, s->a, s->L, s->work);
             for (size_t t = 0; t < s->n2; t++) tex[3 * (f * s->n2 + t) + c] = any ? s->a[t] : 0;
-        }
-}
-
-/* y[3·a + c] = (Wᵀ tex)_idx[a] = N²·(tw_dwt2_project of tex)[idx[a]] (the adjoint). */
-static void synth_adjoint(synth *s, const tw_family *fam, const uint32_t *idx, size_t n,
-                          const double *tex, double *y)
-{
-    for (int c = 0; c < 3; c++)
-        for (unsigned f = 0; f < s->faces; f++) {
-            int any = 0;
-            for (size_t e = 0; e < n; e++) any |= idx[e] / s->n2 == f;
-            if (!any) continue;
-            for (size_t t = 0; t < s->n2; t++) s->a[t] = tex[3 * (f * s->n2 + t) + c];
-            tw_dwt2_project(fam, s->a, s->L, s->work);
-            for (size_t e = 0; e < n; e++)
-                if (idx[e] / s->n2 == f) y[3 * e + c] = (double)s->n2 * s->a[idx[e] % s->n2];
         }
 }
 
@@ -152,84 +133,9 @@ tw_result tw_refine_nonneg(const tw_domain *dom, const tw_family *fam, const uin
                            size_t n, const double *H, const double *g, double *x,
                            unsigned *iters, tw_error *err)
 {
-    if (iters) *iters = 0;
-    if (n == 0) return TW_OK;
-    unsigned Lf = dom->level + TW_NONNEG_FINE_LEVELS;
-    if (tw_family_length(fam) > 2 && dom->level < 10) /* smooth: read finer (nonneg_fine.c) */
-        return tw_refine_nonneg_fine(dom, fam, idx, n, H, g, x, Lf > 10 ? 10 : Lf, iters, err);
-    synth s;
-    tw_result res = synth_init(&s, dom, err);
-    if (res != TW_OK) return res;
-    size_t T = (size_t)s.faces * s.n2;
-    double N2 = (double)s.n2, trace = 0;
-    for (size_t a = 0; a < n; a++) trace += H[a * n + a];
-    double rho = trace / (double)n / N2; /* balances H against ρWᵀW = ρN²I */
-    double *A = malloc(n * n * sizeof *A), *z = malloc(3 * T * sizeof *z),
-           *u = calloc(3 * T, sizeof *u), *t = malloc(3 * T * sizeof *t),
-           *w = malloc(3 * T * sizeof *w), *rhs = malloc(3 * n * sizeof *rhs),
-           *zo = malloc(3 * T * sizeof *zo), *B = malloc(3 * n * sizeof *B);
-    if (!A || !z || !u || !t || !w || !rhs || !zo || !B) {
-        res = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "refine: out of memory for the "
-                           "non-negative solve");
-        goto done;
-    }
-    memcpy(A, H, n * n * sizeof *A);
-    for (size_t a = 0; a < n; a++) A[a * n + a] += rho * N2;
-    if (LAPACKE_dpotrf(LAPACK_COL_MAJOR, 'U', (lapack_int)n, A, (lapack_int)n) != 0) {
-        res = tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "refine: the non-negative solve's "
-                           "matrix is not positive definite");
-        goto done;
-    }
-    synth_texels(&s, fam, idx, n, x, t);
-    for (size_t e = 0; e < 3 * T; e++) z[e] = t[e] > 0 ? t[e] : 0;
-    unsigned it = 0;
-    const unsigned max_it = 5000;
-    for (; it < max_it; it++) {
-        for (size_t e = 0; e < 3 * T; e++) w[e] = z[e] - u[e];
-        synth_adjoint(&s, fam, idx, n, w, rhs);
-        /* channel-major right-hand sides for the Cholesky solve */
-        for (size_t a = 0; a < n; a++)
-            for (int c = 0; c < 3; c++) B[c * n + a] = g[3 * a + c] + rho * rhs[3 * a + c];
-        LAPACKE_dpotrs(LAPACK_COL_MAJOR, 'U', (lapack_int)n, 3, A, (lapack_int)n, B, (lapack_int)n);
-        for (size_t a = 0; a < n; a++)
-            for (int c = 0; c < 3; c++) x[3 * a + c] = B[c * n + a];
-        synth_texels(&s, fam, idx, n, x, t);
-        double pr = 0, dr = 0, tn = 0, zn = 0, un = 0;
-        memcpy(zo, z, 3 * T * sizeof *z);
-        for (size_t e = 0; e < 3 * T; e++) {
-            double v = t[e] + u[e];
-            z[e] = v > 0 ? v : 0;
-            u[e] += t[e] - z[e];
-            pr += (t[e] - z[e]) * (t[e] - z[e]);
-            dr += (z[e] - zo[e]) * (z[e] - zo[e]);
-            tn += t[e] * t[e];
-            zn += z[e] * z[e];
-            un += u[e] * u[e];
-        }
-        double scale = fmax(sqrt(fmax(tn, zn)), 1e-300);
-        if (sqrt(pr) <= 1e-9 * scale && sqrt(dr) <= 1e-9 * fmax(sqrt(zn), 1e-300) && it > 2) break;
-        (void)un;
-    }
-    if (iters) *iters = it;
-    /* feasibility to rounding: raise each face's φ0 by its most negative texel */
-    synth_texels(&s, fam, idx, n, x, t);
-    for (size_t a = 0; a < n; a++) {
-        if (idx[a] % s.n2) continue;
-        size_t f = idx[a] / s.n2;
-        for (int c = 0; c < 3; c++) {
-            double lo = 0, hi = 0;
-            for (size_t q = 0; q < s.n2; q++) {
-                lo = fmin(lo, t[3 * (f * s.n2 + q) + c]);
-                hi = fmax(hi, fabs(t[3 * (f * s.n2 + q) + c]));
-            }
-            /* a margin of 1e-13 of the face's largest texel covers the synthesis rounding */
-            if (lo < 0) x[3 * a + c] += -lo + 1e-13 * hi;
-        }
-    }
-done:
-    free(A), free(z), free(u), free(t), free(w), free(rhs), free(zo), free(B);
-    synth_free(&s);
-    return res;
+    /* Haar reads its level-L texels at every level; a smooth family is read finer too */
+    unsigned L = dom->level, Lf = tw_family_length(fam) > 2 ? L + TW_NONNEG_FINE_LEVELS : L;
+    return tw_refine_nonneg_fine(dom, fam, idx, n, H, g, x, Lf > 10 ? 10 : Lf, iters, err);
 }
 
 /* ---- full and Tikhonov ------------------------------------------------------------- */
