@@ -17,7 +17,9 @@
 #   PAIRS ("V-family:rho-family"; the light takes the ρ family), NOISE, METHODS, RAYS,
 #   KEEP (V and ρ̃ coefficients kept per vertex, the same budget for every family: 48;
 #   0 keeps every stored coefficient),
-#   TEPS (ε of the generated tensors), FLAGS (extra bench-refine flags).
+#   TEPS (ε of the generated tensors: 0, the default, is what the finest-level column
+#   product reads; a pruned file, ε > 0, keeps the far slower entries path,
+#   solver/refine/columns_fine.c), FLAGS (extra bench-refine flags).
 #   GRAD (gradient: Adam steps at most, 1000), FIGURE (1: draw Figure 1, default; 0: not),
 #   GROUND (1: the ground plane, default; 0: the object alone, every direction observable).
 # Outputs, named after the first mesh M: OUTDIR/refine-M.csv, refine-M.md (tables and
@@ -40,7 +42,7 @@ NOISE=${NOISE:-0,0.01,0.05}
 METHODS=${METHODS:-data,rank,magnitude,full,tikhonov,gradient}
 RAYS=${RAYS:-16}
 KEEP=${KEEP:-48}
-TEPS=${TEPS:-1e-6}
+TEPS=${TEPS:-0}
 GRAD=${GRAD:-1000}
 FIGURE=${FIGURE:-1}
 found=""; for f in $MESHES; do found="$found $(tw_data "$f")"; done; MESHES=${found# }
