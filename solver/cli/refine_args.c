@@ -73,7 +73,7 @@ void refine_usage(FILE *fp)
         "  --lambda X|auto       tikhonov: the penalty, or auto (GCV / discrepancy; default)\n"
         "  --allow-negative      let the light go below 0 (default: L >= 0 on every texel,\n"
         "                        and for a smooth family also at -o's finer level, so every\n"
-        "                        written light renders as it was fitted; costly at L >= 5)\n"
+        "                        written light renders as it was fitted)\n"
         "  --nonneg              the default (accepted, no effect)\n"
         "  --grad-steps N --grad-lr X --grad-target E  gradient: Adam steps, rate, stop error\n"
         "  --budget-v N --budget-rho N  keep the N largest V / rho coefficients per vertex\n"
