@@ -234,6 +234,36 @@ static void test_kkt(uint64_t *st)
     free(H), free(g), free(R), free(x), free(lam), free(grp);
 }
 
+/* (2b) a cone with no interior: 4,000 random rows on 3 unknowns, so {x : R x ≥ 0} = {0} and
+ * the optimum is x = 0 with many candidate readings; the working set outgrows 3n + 64 and
+ * is pruned.  x = 0 to the rounding of the unconstrained light's scale (the tolerance's
+ * floor, 1e-12 of it, nnqp.c), and the KKT conditions hold. */
+static void test_cone(uint64_t *st)
+{
+    size_t n = 3, m = 4000;
+    double H[9], g[9], x[9], *R = malloc(m * n * sizeof *R), *lam = malloc(3 * m * sizeof *lam);
+    random_spd(n, H, st);
+    for (size_t e = 0; e < 9; e++) g[e] = 2 * th_rand_unit(st) - 1;
+    for (size_t e = 0; e < m * n; e++) R[e] = 2 * th_rand_unit(st) - 1;
+    dense d = {.m = m, .n = n, .R = R};
+    tw_nnqp_reader rd = reader(&d);
+    tw_nnqp_stats s = {.lambda = lam};
+    tw_error e = {0};
+    CHECK(tw_nnqp_solve(n, H, g, &rd, x, &s, &e) == TW_OK, "cone: %s", e.message);
+    double xm = 0, gm = 0;
+    for (size_t a = 0; a < 9; a++) xm = fmax(xm, fabs(x[a])), gm = fmax(gm, fabs(g[a]));
+    /* |x0| ≤ ‖H⁻¹‖|g| ≤ 4|g|·√3; readings of x0 ≤ 3·that: the floor is 1e-12 of ~20|g| */
+    CHECK(xm <= 1e-10 * gm, "cone: x = 0 (max %g of g %g)", xm, gm);
+    printf("cone: %zu rows on %zu unknowns: %u rounds, largest working set %zu, %zu active, |x| %.2g\n",
+           m, n, s.rounds, s.working, s.active, xm);
+    for (int c = 0; c < 3; c++) {
+        double k4[4];
+        kkt(H, g, &d, x, lam, c, k4);
+        CHECK(k4[0] <= 1e-12 && k4[2] == 0, "cone channel %d: KKT %g %g", c, k4[0], k4[2]);
+    }
+    free(R), free(lam);
+}
+
 /* (3) degenerate cases with closed forms. */
 static void test_degenerate(void)
 {
@@ -363,9 +393,27 @@ static void test_refine_readings(const char *family, unsigned L, unsigned Lf, ui
         for (size_t j = 0; j < m; j++)
             diff = fmax(diff, fabs(r1[j] - r2[j])), scale = fmax(scale, fabs(r2[j])), lo = fmin(lo, r1[j]);
     }
-    printf("%s L %u Lf %u: %zu coefficients, %zu readings, %zu active, %u rounds; refine vs dense "
-           "readings %.2g of %.3g, min reading %.2g\n", family, L, Lf, n, m, s.active, rounds, diff, scale, lo);
+    printf("%s L %u Lf %u: %zu coefficients, %zu readings, %zu active, %u rounds, working set %zu; "
+           "refine vs dense readings %.2g of %.3g, min reading %.2g\n", family, L, Lf, n, m, s.active,
+           rounds, s.working, diff, scale, lo);
     CHECK(s.active > 0, "%s: the problem has active readings", family);
+    /* the same with the working set pruned whenever it holds more than 8 readings (every
+     * round): the same optimum */
+    rd.hold = 8;
+    tw_nnqp_stats s2 = {0};
+    double *xh = malloc(3 * n * sizeof *xh), dh = 0;
+    CHECK(tw_nnqp_solve(n, H, g, &rd, xh, &s2, &e) == TW_OK, "%s held: %s", family, e.message);
+    for (int c = 0; c < 3; c++) {
+        for (size_t k = 0; k < n; k++) xc[k] = xh[3 * k + c];
+        d_apply(&d, xc, r1);
+        for (size_t k = 0; k < n; k++) xc[k] = xd[3 * k + c];
+        d_apply(&d, xc, r2);
+        for (size_t j = 0; j < m; j++) dh = fmax(dh, fabs(r1[j] - r2[j]));
+    }
+    CHECK(dh <= 1e-6 * scale, "%s: pruned working set vs not: readings %g of %g", family, dh, scale);
+    printf("  pruned above 8: %u rounds (%u), largest working set %zu (%zu); readings agree to %.2g\n",
+           s2.rounds, s.rounds, s2.working, s.working, dh);
+    free(xh);
     /* both stop within 1e-9·scale of feasibility; the optimum moves by at most cond-times that
      * (cond(H) ≤ 4n², n ≤ 100 here; measured 1e-11): 1e-6 of the scale */
     CHECK(diff <= 1e-6 * scale, "%s: refine vs dense readings %g of %g", family, diff, scale);
@@ -381,6 +429,7 @@ int main(void)
     uint64_t st = th_seed();
     test_brute(&st);
     test_kkt(&st);
+    test_cone(&st);
     test_degenerate();
     test_refine_readings("haar", 2, 2, &st);
     test_refine_readings("coif2", 2, 4, &st);

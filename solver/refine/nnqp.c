@@ -21,9 +21,11 @@
  * satisfies the QP's KKT conditions on all rows: stationarity Hx − g = Rᵀλ holds by
  * construction (to the rounding of two triangular solves), λ ≥ 0 and complementarity from
  * the dual solve, and primal feasibility to tol.  Readings of J that are no longer free and
- * read above tol are dropped when J exceeds 3n + 64 entries.
+ * read above tol are dropped when J exceeds 3n + 64 entries (rd->hold).
  *
- * The tolerance: tol = TW_NNQP_TOL · max_j |(R x)_j| (1e-9 of the light's largest reading).
+ * The tolerance: tol = TW_NNQP_TOL · max_j |(R x)_j| (1e-9 of the light's largest reading),
+ * but at least 1e-12 of the unconstrained light's largest reading, so that an optimum at or
+ * near x = 0 (every reading pulled below 0) is not asked for a precision relative to itself.
  * A reading carries the rounding of the synthesis (≈ 1e-15 relative, measured) amplified by
  * the triangular solves with U, whose condition number is √cond(H) ≤ ~3·10⁴ for the callers'
  * ridge of 1e-9 of the mean diagonal, so ≈ 1e-11: the tolerance sits two orders above it and
@@ -297,6 +299,7 @@ tw_result tw_nnqp_solve(size_t n, const double *H, const double *g, const tw_nnq
     if (!(tr > 0))
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "nnqp: H has no positive diagonal entry");
     size_t G = rd->groups ? rd->groups : rd->rows, addcap = n / 2 > 16 ? n / 2 : 16;
+    size_t hold = rd->hold ? rd->hold : 3 * n + 64;
     double *U = malloc(n * n * sizeof *U), *w = malloc(n * sizeof *w),
            *xc = malloc(n * sizeof *xc), *r = malloc((rd->rows + 1) * sizeof *r);
     size_t *best = malloc((G + 1) * sizeof *best), *add = malloc(addcap * sizeof *add);
@@ -328,15 +331,16 @@ tw_result tw_nnqp_solve(size_t n, const double *H, const double *g, const tw_nnq
         s.k = 0, s.p = 0;
         memset(inJ, 0, rd->rows);
         int conv = 0;
-        double scale = 0, tol = 0;
+        double scale = 0, scale0 = 0, tol = 0;
         for (unsigned round = 0; round < NNQP_MAX_ROUNDS; round++) {
             st->rounds++;
             primal(&s, U, w, xc);
             rd->apply(rd->ctx, xc, r);
             scale = 0;
             for (size_t j = 0; j < rd->rows; j++) scale = fmax(scale, fabs(r[j]));
-            tol = TW_NNQP_TOL * scale;
-            if (s.k > 3 * n + 64) {
+            if (round == 0) scale0 = scale; /* the unconstrained light's */
+            tol = TW_NNQP_TOL * fmax(scale, 1e-3 * scale0);
+            if (s.k > hold) {
                 for (size_t i = 0; i < s.k; i++) inJ[s.j[i]] = 0;
                 wset_prune(&s, tol);
                 for (size_t i = 0; i < s.k; i++) inJ[s.j[i]] = 1;
@@ -361,7 +365,8 @@ tw_result tw_nnqp_solve(size_t n, const double *H, const double *g, const tw_nnq
         }
         double viol = 0;
         for (size_t j = 0; j < rd->rows; j++) viol = fmax(viol, -r[j]);
-        st->violation = fmax(st->violation, scale > 0 ? viol / scale : 0);
+        double sref = fmax(scale, 1e-3 * scale0);
+        st->violation = fmax(st->violation, sref > 0 ? viol / sref : 0);
         st->scale = fmax(st->scale, scale);
         for (size_t i = 0; i < s.k; i++) {
             st->active += s.lam[i] > 0;

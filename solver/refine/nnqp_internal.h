@@ -14,6 +14,7 @@
 typedef struct tw_nnqp_reader {
     size_t rows;   /* readings per channel */
     size_t groups; /* groups of readings; 0 = each reading its own group */
+    size_t hold;   /* working-set size above which inactive readings are dropped; 0 = 3n + 64 */
     void *ctx;     /* passed to the callbacks (borrowed) */
     /* out[j] = (R x)_j for j < rows, x one channel's n coefficients */
     void (*apply)(void *ctx, const double *x, double *out);
@@ -29,7 +30,8 @@ typedef struct tw_nnqp_stats {
     unsigned pivots;   /* exchanges of the dual block-pivoting solves */
     size_t working;    /* the largest working set (readings held) of a channel */
     size_t active;     /* readings with a positive multiplier at the end */
-    double violation;  /* max_j −(R x)_j / scale at the end, before any caller shift (≤ tol) */
+    double violation;  /* max_j −(R x)_j at the end, before any caller shift, relative to
+                        * max(scale, 1e-3 × the unconstrained light's): ≤ tol */
     double tol;        /* the feasibility tolerance used, relative to scale */
     double scale;      /* max_j |(R x)_j| of the result, the largest channel */
     int ridge;         /* 1 when H was not positive definite and got a ridge */
