@@ -375,7 +375,7 @@ tw_result tw_nnqp_solve(size_t n, const double *H, const double *g, const tw_nnq
         for (size_t a = 0; a < n; a++) x[3 * a + c] = xc[a];
         if (!conv) {
             res = tw_error_set(err, TW_ERR_NUMERICAL, "nnqp: %u rounds did not make every reading "
-                               "≥ −%g (channel %d, %zu held)", NNQP_MAX_ROUNDS, tol, c, s.k);
+                               ">= -%g (channel %d, %zu held)", NNQP_MAX_ROUNDS, tol, c, s.k);
             goto done;
         }
     }

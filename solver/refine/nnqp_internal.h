@@ -42,14 +42,17 @@ typedef struct tw_nnqp_stats {
 #define TW_NNQP_TOL 1e-9
 
 /* Minimizes ½xᵀHx − gᵀx per channel c (x[3·a + c], g[3·a + c], H n × n symmetric positive
- * definite, column-major, shared by the channels) subject to (R x_c)_j ≥ −tol·scale for every
- * reading j of rd.  Exact: a dual active-set method (nnqp.c) that stops when every reading
+ * definite, column-major, shared by the channels) subject to (R x_c)_j ≥ −tol for every reading
+ * j of rd, tol = TW_NNQP_TOL × max(the largest |reading| of x_c, 1e-3 × that of the
+ * unconstrained x_c).  Exact: a dual active-set method (nnqp.c) that stops when every reading
  * is feasible to the tolerance and every multiplier is ≥ 0, i.e. on the KKT conditions.  H not
- * positive definite (Cholesky fails) gets a ridge of 1e-12 of its mean diagonal (st->ridge).
+ * positive definite (Cholesky fails) gets a ridge of 1e-12 (then 1e-9, 1e-6) of its mean
+ * diagonal (st->ridge).
  * x is written (no start is read).  st may be NULL; when given its fields are filled and
  * st->lambda, when not NULL, receives the multipliers.  TW_ERR_OUT_OF_MEMORY,
- * TW_ERR_NUMERICAL when the rounds do not converge (st still filled), TW_ERR_INVALID_ARGUMENT
- * for H with a non-positive or non-finite diagonal. */
+ * TW_ERR_NUMERICAL when the rounds do not converge or H stays indefinite with a ridge of 1e-6
+ * (st still filled), TW_ERR_INVALID_ARGUMENT for a negative or non-finite diagonal entry of H
+ * or a diagonal of zeros. */
 tw_result tw_nnqp_solve(size_t n, const double *H, const double *g, const tw_nnqp_reader *rd,
                         double *x, tw_nnqp_stats *st, tw_error *err);
 
