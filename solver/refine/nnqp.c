@@ -51,7 +51,7 @@ typedef struct wset {
     size_t *j;           /* cap: reading indices */
     double *V;           /* n × cap, column i = U⁻ᵀ a_{j[i]} */
     double *Q;           /* cap × cap column-major: VᵀV */
-    double *R;           /* cap × cap column-major: Cholesky factor of Q_PP */
+    double *R;           /* n × n column-major: Cholesky factor of Q_PP (p ≤ n) */
     double *c;           /* cap: Vᵀw */
     double *lam;         /* cap: multipliers */
     double *y;           /* cap: readings of the working set, Qλ + c */
@@ -75,15 +75,16 @@ static int wset_reserve(wset *s, size_t need)
 {
     if (need <= s->cap) return 1;
     size_t cap = s->cap ? s->cap : 64;
-    while (cap < need) cap *= 2;
+    while (cap < need) cap += cap / 2; /* Q is cap²: grow by half */
     wset t = {.n = s->n, .k = s->k, .p = s->p, .cap = cap};
     t.j = malloc(cap * sizeof *t.j), t.P = malloc(cap * sizeof *t.P);
     t.V = malloc(s->n * cap * sizeof *t.V), t.Q = malloc(cap * cap * sizeof *t.Q);
-    t.R = malloc(cap * cap * sizeof *t.R), t.c = malloc(cap * sizeof *t.c);
+    t.R = s->R ? s->R : malloc(s->n * s->n * sizeof *t.R), t.c = malloc(cap * sizeof *t.c);
     t.lam = malloc(cap * sizeof *t.lam), t.y = malloc(cap * sizeof *t.y);
     t.z = malloc(cap * sizeof *t.z), t.inP = malloc(cap), t.blocked = malloc(cap);
     if (!t.j || !t.P || !t.V || !t.Q || !t.R || !t.c || !t.lam || !t.y || !t.z || !t.inP ||
         !t.blocked) {
+        if (t.R == s->R) t.R = NULL; /* still s's */
         wset_free(&t);
         return 0;
     }
@@ -91,12 +92,11 @@ static int wset_reserve(wset *s, size_t need)
     if (k) {
         memcpy(t.j, s->j, k * sizeof *t.j), memcpy(t.V, s->V, s->n * k * sizeof *t.V);
         for (size_t b = 0; b < k; b++) memcpy(t.Q + b * cap, s->Q + b * s->cap, k * sizeof *t.Q);
-        for (size_t b = 0; b < s->p; b++)
-            memcpy(t.R + b * cap, s->R + b * s->cap, (b + 1) * sizeof *t.R);
         memcpy(t.c, s->c, k * sizeof *t.c), memcpy(t.lam, s->lam, k * sizeof *t.lam);
         memcpy(t.y, s->y, k * sizeof *t.y), memcpy(t.P, s->P, s->p * sizeof *t.P);
         memcpy(t.inP, s->inP, k);
     }
+    s->R = NULL; /* moved to t */
     wset_free(s);
     *s = t;
     return 1;
@@ -153,10 +153,11 @@ static void wset_prune(wset *s, double tol)
  * rounding (then nothing changes). */
 static int chol_add(wset *s, size_t i)
 {
-    size_t p = s->p, ld = s->cap;
-    double *col = s->R + p * ld, d = s->Q[i * ld + i];
+    size_t p = s->p, ld = s->cap, n = s->n;
+    if (p == n) return 0; /* P spans the space of v already */
+    double *col = s->R + p * n, d = s->Q[i * ld + i];
     for (size_t a = 0; a < p; a++) col[a] = s->Q[i * ld + s->P[a]];
-    if (p) cblas_dtrsv(CblasColMajor, CblasUpper, CblasTrans, CblasNonUnit, (int)p, s->R, (int)ld, col, 1);
+    if (p) cblas_dtrsv(CblasColMajor, CblasUpper, CblasTrans, CblasNonUnit, (int)p, s->R, (int)n, col, 1);
     for (size_t a = 0; a < p; a++) d -= col[a] * col[a];
     if (!(d > 1e-13 * s->Q[i * ld + i])) return 0;
     col[p] = sqrt(d);
@@ -167,7 +168,7 @@ static int chol_add(wset *s, size_t i)
 /* Removes P[t] from P: drops R's column t and restores the triangle by Givens rotations. */
 static void chol_del(wset *s, size_t t)
 {
-    size_t p = s->p, ld = s->cap;
+    size_t p = s->p, ld = s->n; /* R is n × n: P's columns are independent in Rⁿ */
     double *R = s->R;
     s->inP[s->P[t]] = 0, s->lam[s->P[t]] = 0;
     for (size_t b = t; b + 1 < p; b++) {
@@ -198,7 +199,7 @@ static void readings_y(wset *s)
  * when the steps exceed their bound. */
 static int lh(wset *s, double tol, unsigned *pivots)
 {
-    size_t ld = s->cap;
+    size_t ld = s->n; /* R's */
     memset(s->blocked, 0, s->k);
     readings_y(s);
     for (size_t step = 0; step < 10 * s->k + 1000; step++) {
