@@ -91,6 +91,9 @@ void refine_usage(FILE *fp)
         "  --exposure E          PNG preview exposure in stops (0)\n"
         "  --domain-image FILE   the light on the scene's domain (cube strip or octa square)\n"
         "  --coeffs FILE.twl     the kept coefficients as a triwave container (twinfo)\n"
+        "  --coverage FILE       how well the views saw each direction of the light, lat-long\n"
+        "                        (EXR, or PNG when FILE ends in .png): 1 = the best-seen\n"
+        "                        direction, below coverage_threshold (--json) = unobserved\n"
         "  --truth MAP           true light: light errors in --json, and with -o a PNG strip\n"
         "                        truth | recovery | error (FILE_truth.png)\n"
         "  --trace FILE.csv      one row per refinement step (with --shard a %%d in FILE\n"
@@ -282,8 +285,8 @@ static int refine_check(refine_args *a)
                                prog, a->observed[i]), -1;
             two = c == 2;
         }
-        const char *pats[3] = {a->out, a->coeffs, a->domain_image};
-        for (int k = 0; k < 3; k++)
+        const char *pats[4] = {a->out, a->coeffs, a->domain_image, a->coverage};
+        for (int k = 0; k < 4; k++)
             if (pats[k] && refine_pattern(pats[k], v, 1, tmp, sizeof tmp) < 0)
                 return fprintf(stderr, "%s: '%s': an output pattern takes at most one %%d (the "
                                "frame)\n", prog, pats[k]), -1;
@@ -362,6 +365,7 @@ static const refine_flag refine_flags[] = {
     RF("-o", 'p', 0, 0, out),
     RF("--domain-image", 'p', 0, 0, domain_image),
     RF("--coeffs", 'p', 0, 0, coeffs),
+    RF("--coverage", 'p', 0, 0, coverage),
     RF("--truth", 'p', 0, 0, truth),
     RF("--trace", 'p', 0, 0, trace),
     RF("--frames", 'l', 1, 100000, frames),

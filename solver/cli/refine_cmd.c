@@ -67,6 +67,8 @@ static tw_result refine_plan_frame(const refine_args *a, size_t f, tw_atomic_set
         r = refine_stage_name(a, st, a->domain_image, f, NULL, &fo->domain_image, err);
     if (r == TW_OK && a->coeffs)
         r = refine_stage_name(a, st, a->coeffs, f, NULL, &fo->coeffs, err);
+    if (r == TW_OK && a->coverage)
+        r = refine_stage_name(a, st, a->coverage, f, NULL, &fo->coverage, err);
     return r;
 }
 
@@ -168,7 +170,8 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
     refine_frame_report *rep = &run->rep[f];
     *rep = (refine_frame_report){.frame = a->frames ? (long)f : -1, .res = &run->res[f],
                                  .light_err_level = -1, .light_err_fine = -1,
-                                 .light_err_coarse = -1, .transfer = {-1, -1, -1}};
+                                 .light_err_coarse = -1, .transfer = {-1, -1, -1},
+                                 .transfer_observed = {-1, -1, -1}};
     double t0 = tw_now_seconds();
     tw_result r = tw_refine_run(run->cs, &o, &run->res[f], err);
     rep->seconds = tw_now_seconds() - t0;
@@ -189,6 +192,8 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
                 run->res[f].tol_reason);
     tw_colsrc_get_stats(run->cs, &rep->cols);
     r = refine_light_texels(&run->res[f], in->light_family, dom->level, run->texels, err);
+    if (r == TW_OK) /* which directions the views saw (refine_coverage.c) */
+        r = refine_coverage_frame(a, run->cs, &run->res[f], run->fo[f].coverage, rep, err);
     for (size_t h = 0; h < a->n_held && r == TW_OK; h++) {
         double secs = 0;
         size_t e = f * a->n_held + h;
@@ -221,6 +226,10 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
             refine_view_direction(in->scene, solve, ns, dir);
             r = refine_transfer(dir, &fine, in->truth_fine[f], run->fine, dom->level + 2,
                                 threads, rep->transfer, err);
+            if (r == TW_OK)
+                r = refine_transfer_observed(&rep->cov, dir, &fine, in->truth_fine[f], run->fine,
+                                             dom->level + 2, threads, rep->transfer_observed,
+                                             err);
         }
         if (r == TW_OK && rep->near_black) /* loud, whatever -q or --json */
             fprintf(stderr, "twsolve refine: WARNING: %sthe recovered light is no better than "
@@ -278,6 +287,13 @@ static void refine_summary(const refine_args *a, const refine_run *run, double t
                     "spheres (mean training direction): lambert %.4g, ggx 0.3 %.4g, ggx 0.1 "
                     "%.4g\n", fr, run->rep[f].light_err_coarse, REFINE_COARSE_LEVEL,
                     run->rep[f].transfer[0], run->rep[f].transfer[1], run->rep[f].transfer[2]);
+        fprintf(stderr, "twsolve refine: %s%.3g of the light's directions unobserved (level %u)",
+                fr, run->rep[f].cov.unobserved, run->rep[f].cov.dom.level);
+        if (a->truth)
+            fprintf(stderr, "; probes over the observed directions: lambert %.4g, ggx 0.3 %.4g, "
+                    "ggx 0.1 %.4g", run->rep[f].transfer_observed[0],
+                    run->rep[f].transfer_observed[1], run->rep[f].transfer_observed[2]);
+        fputc('\n', stderr);
     }
     fprintf(stderr, "twsolve refine: %zu observations (%zu repeats dropped), total %.3f s\n",
             run->in.obs[0].count, run->in.duplicates, total);
@@ -288,6 +304,7 @@ static void refine_summary(const refine_args *a, const refine_run *run, double t
 static void refine_run_free(refine_run *run)
 {
     for (size_t f = 0; run->res && f < run->in.frames; f++) tw_refine_result_free(&run->res[f]);
+    for (size_t f = 0; run->rep && f < run->in.frames; f++) tw_coverage_free(&run->rep[f].cov);
     free(run->res);
     free(run->rep);
     free(run->fo);

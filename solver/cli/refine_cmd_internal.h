@@ -22,6 +22,7 @@
 #include "solver/render/csr_internal.h"
 #include "solver/observe/obs_internal.h"
 #include "solver/observe/pixels_internal.h"
+#include "solver/refine/coverage_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/common.h"
 #include "triwave/family.h"
@@ -50,6 +51,7 @@ typedef struct refine_args {
     int latlong;                         /* --latlong-convention of -o and --truth */
     char trace_name[4200];               /* --trace with its %d expanded (--shard) */
     const char *out, *domain_image, *coeffs, *truth, *trace; /* outputs (NULL = none) */
+    const char *coverage;                /* --coverage FILE (NULL = none) */
     long width;                          /* lat-long width (height width/2) */
     double exposure;                     /* PNG preview exposure, stops */
     long image_w, image_h;               /* observation image size */
@@ -223,6 +225,7 @@ typedef struct refine_frame_out {
     const char *domain_image;         /* domain image (or NULL) */
     const char *coeffs;               /* coefficient file (or NULL) */
     const char *strip;                /* truth | recovery | error PNG (or NULL) */
+    const char *coverage;             /* --coverage image (or NULL) */
 } refine_frame_out;
 
 /* Per-frame facts the coefficient file records. */
@@ -267,6 +270,10 @@ typedef struct refine_frame_report {
     double light_err_coarse;          /* both low-passed to REFINE_COARSE_LEVEL (−1: none) */
     double transfer[REFINE_PROBES];   /* probe spheres' relative RMS (−1: no truth) */
     int near_black;                   /* 1: light_err_level ≥ REFINE_NEAR_BLACK */
+    tw_coverage cov;                  /* which directions the views saw (refine_coverage.c;
+                                         owned, freed with the run) */
+    double transfer_observed[REFINE_PROBES]; /* the probes with the unobserved directions
+                                         zeroed in both lights (−1: no truth) */
 } refine_frame_report;
 
 /* Writes the trace CSV (header + one row per step of every frame) to fp. */
@@ -275,5 +282,23 @@ void refine_trace_csv(FILE *fp, const refine_frame_report *fr, size_t frames);
 /* Prints the --json document of the run to stdout. */
 void refine_json(const refine_args *a, const refine_inputs *in, const refine_frame_report *fr,
                  size_t frames, double total_seconds, size_t peak_rss);
+
+/* ---- directions no view sees (refine_coverage.c) ------------------------------------ */
+
+#define REFINE_UNOBSERVED_WARN 0.1    /* light_unobserved_fraction at which stderr warns */
+
+/* Computes rep->cov for result r from the columns of cs (tw_coverage_compute at one level
+ * below the light's), warns on stderr (whatever -q or --json) when the unobserved fraction
+ * is at least REFINE_UNOBSERVED_WARN, and writes the coverage image to `path` (a staging
+ * name; NULL: none) as a->width lat-long, EXR or, when a->coverage ends in .png, PNG. */
+tw_result refine_coverage_frame(const refine_args *a, tw_colsrc *cs, const tw_refine_result *r,
+                                const char *path, refine_frame_report *rep, tw_error *err);
+
+/* refine_transfer with every texel whose coarse texel cov leaves unobserved set to 0 in
+ * both lights (tw_coverage_mask): what the probes differ by where the views saw. */
+tw_result refine_transfer_observed(const tw_coverage *cov, const double dir[3],
+                                   const tw_domain *fine, const float *truth_fine,
+                                   const float *rec_fine, unsigned level, unsigned threads,
+                                   double out[REFINE_PROBES], tw_error *err);
 
 #endif

@@ -112,8 +112,23 @@ static void json_frame(const refine_args *a, const refine_frame_report *f)
             printf("%s\"%s\": ", p ? ", " : "", refine_probe_name(p));
             json_num(f->transfer[p]);
         }
+        printf("}, \"transfer_observed\": {");
+        for (unsigned p = 0; p < REFINE_PROBES; p++) {
+            printf("%s\"%s\": ", p ? ", " : "", refine_probe_name(p));
+            json_num(f->transfer_observed[p]);
+        }
         printf("}");
     }
+    printf(", \"light_unobserved_fraction\": ");
+    json_num(f->cov.unobserved);
+    printf(", \"coverage\": {\"level\": %u, \"texels\": %zu, \"unobserved_texels\": %zu, "
+           "\"threshold\": ", f->cov.dom.level, f->cov.texels, f->cov.unobserved_texels);
+    json_num(f->cov.threshold);
+    printf(", \"sigma\": ");
+    json_num(f->cov.sigma);
+    printf(", \"light_scale\": ");
+    json_num(f->cov.scale);
+    printf("}");
     printf(", \"sigma_fallback\": %s", r->sigma_fallback ? "true" : "false");
     printf(",\n    \"steps\": ");
     json_steps(r);
