@@ -615,6 +615,7 @@ static tw_refine_opts brf_opts(const brf_args *a, const brf_scene *s, tw_refine_
                             .tol_rule = a->rank_tol < 0 ? TW_TOL_DISCREPANCY : TW_TOL_FIXED,
                             .kfold = 5, .noise_sigma = -1, .lambda = -1,
                             .nonneg = !a->allow_negative && m != TW_REFINE_GRADIENT,
+                            .unobserved_prior = TW_PRIOR_ZERO, /* refine's default */
                             .grad_steps = (unsigned)a->grad_steps, .threads = threads,
                             .mem_cap = (size_t)a->mem_mb << 20};
 }

@@ -71,6 +71,10 @@ void refine_usage(FILE *fp)
         "                        for images from within-triangle pixel differences)\n"
         "  --noise-rel R         sigma = R x the mean observed radiance (as render --noise R)\n"
         "  --lambda X|auto       tikhonov: the penalty, or auto (GCV / discrepancy; default)\n"
+        "  --unobserved-prior P  the light in directions no view sees (tree methods, L >= 0):\n"
+        "                        zero (default: a Gaussian prior around 0 weighted sigma^2/s^2,\n"
+        "                        s^2 from the observed directions), mean (around their mean) or\n"
+        "                        none (the solve's own guess)\n"
         "  --allow-negative      let the light go below 0 (default: L >= 0 on every texel,\n"
         "                        and for a smooth family also at -o's finer level, so every\n"
         "                        written light renders as it was fitted; costly at L >= 5)\n"
@@ -366,6 +370,7 @@ static const refine_flag refine_flags[] = {
     RF("--domain-image", 'p', 0, 0, domain_image),
     RF("--coeffs", 'p', 0, 0, coeffs),
     RF("--coverage", 'p', 0, 0, coverage),
+    RF("--unobserved-prior", 'p', 0, 0, prior_word),
     RF("--truth", 'p', 0, 0, truth),
     RF("--trace", 'p', 0, 0, trace),
     RF("--frames", 'l', 1, 100000, frames),
@@ -505,6 +510,9 @@ int refine_parse(int argc, char **argv, refine_args *a)
         return -1;
     }
     a->nonneg = !a->allow_negative; /* non-negative unless asked otherwise */
+    a->unobserved_prior = TW_PRIOR_ZERO;
+    if (a->prior_word && refine_parse_prior("twsolve refine", a->prior_word, &a->unobserved_prior))
+        return -1;
     return refine_check(a);
 }
 

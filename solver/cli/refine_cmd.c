@@ -161,6 +161,7 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
                         .rank_tol_sigma = a->rank_tol_sigma,
                         .tol_rule = a->tol_rule, .kfold = (unsigned)a->kfold,
                         .noise_sigma = in->sigma, .lambda = a->lambda, .nonneg = a->nonneg,
+                        .unobserved_prior = a->unobserved_prior,
                         .grad_steps = (unsigned)a->grad_steps, .grad_lr = a->grad_lr,
                         .grad_target = a->grad_target,
                         .warm = f > (size_t)a->frame_lo && !a->independent ? &run->res[f - 1]

@@ -52,6 +52,8 @@ typedef struct refine_args {
     char trace_name[4200];               /* --trace with its %d expanded (--shard) */
     const char *out, *domain_image, *coeffs, *truth, *trace; /* outputs (NULL = none) */
     const char *coverage;                /* --coverage FILE (NULL = none) */
+    const char *prior_word;              /* --unobserved-prior WORD (NULL: zero) */
+    int unobserved_prior;                /* its TW_PRIOR_* */
     long width;                          /* lat-long width (height width/2) */
     double exposure;                     /* PNG preview exposure, stops */
     long image_w, image_h;               /* observation image size */
@@ -293,6 +295,10 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
  * name; NULL: none) as a->width lat-long, EXR or, when a->coverage ends in .png, PNG. */
 tw_result refine_coverage_frame(const refine_args *a, tw_colsrc *cs, const tw_refine_result *r,
                                 const char *path, refine_frame_report *rep, tw_error *err);
+
+/* Sets *mode from the --unobserved-prior word ("zero", "mean", "none"); prints the usage
+ * error naming prog and returns −1 for any other word, 0 otherwise. */
+int refine_parse_prior(const char *prog, const char *word, int *mode);
 
 /* refine_transfer with every texel whose coarse texel cov leaves unobserved set to 0 in
  * both lights (tw_coverage_mask): what the probes differ by where the views saw. */

@@ -70,6 +70,17 @@ tw_result refine_coverage_frame(const refine_args *a, tw_colsrc *cs, const tw_re
     return path ? refine_write_coverage(a, c, path, err) : TW_OK;
 }
 
+int refine_parse_prior(const char *prog, const char *word, int *mode)
+{
+    if (!strcmp(word, "zero")) *mode = TW_PRIOR_ZERO;
+    else if (!strcmp(word, "mean")) *mode = TW_PRIOR_MEAN;
+    else if (!strcmp(word, "none")) *mode = TW_PRIOR_NONE;
+    else
+        return fprintf(stderr, "%s: --unobserved-prior: '%s' is not zero, mean or none\n", prog,
+                       word), -1;
+    return 0;
+}
+
 tw_result refine_transfer_observed(const tw_coverage *cov, const double dir[3],
                                    const tw_domain *fine, const float *truth_fine,
                                    const float *rec_fine, unsigned level, unsigned threads,
@@ -86,6 +97,7 @@ tw_result refine_transfer_observed(const tw_coverage *cov, const double dir[3],
         tw_coverage_mask(cov, fine, t);
         tw_coverage_mask(cov, fine, q);
         r = refine_transfer(dir, fine, t, q, level, threads, out, err);
+
     }
     free(t), free(q);
     return r;

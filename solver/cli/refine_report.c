@@ -128,7 +128,11 @@ static void json_frame(const refine_args *a, const refine_frame_report *f)
     json_num(f->cov.sigma);
     printf(", \"light_scale\": ");
     json_num(f->cov.scale);
-    printf("}");
+    printf("}, \"unobserved_prior\": \"%s\", \"prior_applied\": %s, \"prior_lambda\": ",
+           a->unobserved_prior == TW_PRIOR_ZERO ? "zero"
+           : a->unobserved_prior == TW_PRIOR_MEAN ? "mean" : "none",
+           r->prior_applied ? "true" : "false");
+    json_num(r->prior_lambda);
     printf(", \"sigma_fallback\": %s", r->sigma_fallback ? "true" : "false");
     printf(",\n    \"steps\": ");
     json_steps(r);

@@ -8,6 +8,7 @@
  * Σ_t a_x,t (for L̄) are accumulated from it.  Faces are independent: a coefficient of face
  * f has no support on another face. */
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -33,17 +34,16 @@ static tw_result coverage_projector(const tw_family *fam, unsigned lc, size_t nc
     return TW_OK;
 }
 
-tw_result tw_coverage_compute(tw_colsrc *cs, const tw_refine_result *r, unsigned level,
-                              tw_coverage *cov, tw_error *err)
+/* tw_coverage_compute with the noise given: sigma ≥ 0, or < 0 for the residual RMS
+ * `residual`·RMS(b). */
+static tw_result coverage_compute(tw_colsrc *cs, double sigma, double residual, unsigned level,
+                                  tw_coverage *cov, tw_error *err)
 {
     memset(cov, 0, sizeof *cov);
     const tw_system_desc *d = tw_colsrc_desc(cs);
     const tw_domain *dom = &d->dom;
     size_t count = d->obs->count;
     if (count == 0) return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "coverage: no observations");
-    if (r->dom.kind != dom->kind || r->dom.level != dom->level)
-        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "coverage: the result's domain (level "
-                            "%u) is not the columns' (level %u)", r->dom.level, dom->level);
     unsigned lc = level < dom->level ? level : dom->level;
     tw_domain_init(&cov->dom, dom->kind, lc);
     unsigned faces = tw_domain_faces(dom);
@@ -89,7 +89,7 @@ tw_result tw_coverage_compute(tw_colsrc *cs, const tw_refine_result *r, unsigned
         }
     }
     cov->scale = asum > 0 ? bsum / (3 * asum) : 0;
-    cov->sigma = r->sigma >= 0 ? r->sigma : r->residual * sqrt(bb / (3.0 * (double)count));
+    cov->sigma = sigma >= 0 ? sigma : residual * sqrt(bb / (3.0 * (double)count));
     double mx = 0;
     for (size_t t = 0; t < cov->texels; t++) mx = cov->rel[t] > mx ? cov->rel[t] : mx;
     cov->max_norm = mx;
@@ -111,6 +111,18 @@ done:
     free(cols), free(A), free(P), free(img), free(work), free(rowsum), free(j);
     if (res != TW_OK) tw_coverage_free(cov);
     return res;
+}
+
+tw_result tw_coverage_compute(tw_colsrc *cs, const tw_refine_result *r, unsigned level,
+                              tw_coverage *cov, tw_error *err)
+{
+    const tw_domain *dom = &tw_colsrc_desc(cs)->dom;
+    if (r->dom.kind != dom->kind || r->dom.level != dom->level) {
+        memset(cov, 0, sizeof *cov);
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "coverage: the result's domain (level "
+                            "%u) is not the columns' (level %u)", r->dom.level, dom->level);
+    }
+    return coverage_compute(cs, r->sigma, r->residual, level, cov, err);
 }
 
 int tw_coverage_unobserved(const tw_coverage *cov, size_t t)
@@ -142,4 +154,103 @@ void tw_coverage_free(tw_coverage *cov)
     if (!cov) return;
     free(cov->rel);
     memset(cov, 0, sizeof *cov);
+}
+
+/* ---- the prior on the unobserved directions ------------------------------------------ */
+
+tw_result tw_coverage_prior(tw_colsrc *cs, double sigma, int mode, const uint32_t *idx,
+                            size_t n, const double *x, double *H, double *g,
+                            tw_coverage_prior_info *info, tw_error *err)
+{
+    memset(info, 0, sizeof *info);
+    const tw_system_desc *d = tw_colsrc_desc(cs);
+    const tw_domain *dom = &d->dom;
+    unsigned L = dom->level, faces = tw_domain_faces(dom);
+    size_t N = tw_domain_side(dom), n2 = N * N, T = (size_t)faces * n2;
+    tw_coverage cov;
+    tw_result r = coverage_compute(cs, sigma, 0, L ? L - 1 : 0, &cov, err);
+    if (r != TW_OK) return r;
+    info->unobserved = cov.unobserved;
+    if (cov.unobserved_texels == 0 || mode == TW_PRIOR_NONE || n == 0) {
+        tw_coverage_free(&cov);
+        return TW_OK;
+    }
+    const tw_family *fam = tw_colsrc_light_family(cs);
+    double *psi = malloc(n * n2 * sizeof *psi), *w = malloc(T * sizeof *w);
+    double *work = malloc(tw_dwt_work_size(L) * sizeof *work);
+    if (!psi || !w || !work) {
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "coverage prior: out of memory for %zu "
+                         "coefficients", n);
+        goto done;
+    }
+    /* w_s: Ω_s / mean Ω on the unobserved texels, 0 elsewhere */
+    double om_mean = 0;
+    for (unsigned f = 0; f < faces; f++)
+        for (unsigned row = 0; row < N; row++)
+            for (unsigned col = 0; col < N; col++)
+                om_mean += tw_domain_texel_solid_angle(dom, f, row, col) / (double)T;
+    size_t t = 0;
+    for (unsigned f = 0; f < faces; f++)
+        for (unsigned row = 0; row < N; row++)
+            for (unsigned col = 0; col < N; col++, t++)
+                w[t] = tw_coverage_unobserved(&cov, tw_coverage_texel_of(&cov, dom, f, row, col))
+                           ? tw_domain_texel_solid_angle(dom, f, row, col) / om_mean : 0;
+    /* ψ_a: the level-L texel values of coefficient idx[a] (on its own face) */
+    for (size_t a = 0; a < n && r == TW_OK; a++) {
+        double *p = psi + a * n2;
+        memset(p, 0, n2 * sizeof *p);
+        p[idx[a] % n2] = 1;
+        r = tw_dwt2_reconstruct(fam, p, L, work);
+        if (r != TW_OK) r = tw_error_set(err, r, "coverage prior: synthesis failed");
+    }
+    if (r != TW_OK) goto done;
+    /* the current light's texels over the observed directions: the prior's mean and scale */
+    double sw = 0, mu[3] = {0, 0, 0}, m2[3] = {0, 0, 0};
+    for (unsigned f = 0; f < faces; f++)
+        for (size_t s = 0; s < n2; s++) {
+            size_t ts = f * n2 + s;
+            if (w[ts] > 0) continue;
+            double om = tw_domain_texel_solid_angle(dom, f, (unsigned)(s / N), (unsigned)(s % N));
+            double l[3] = {0, 0, 0};
+            for (size_t a = 0; a < n; a++)
+                if (idx[a] / n2 == f)
+                    for (int c = 0; c < 3; c++) l[c] += psi[a * n2 + s] * x[3 * a + c];
+            sw += om;
+            for (int c = 0; c < 3; c++) mu[c] += om * l[c], m2[c] += om * l[c] * l[c];
+        }
+    double s2 = 0;
+    for (int c = 0; c < 3; c++) {
+        mu[c] = sw > 0 ? mu[c] / sw : 0;
+        m2[c] = sw > 0 ? m2[c] / sw : 0;
+        /* zero mean: s² = E[ℓ²]; observed mean: s² = Var ℓ (pooled over channels: H is
+           shared by the three right-hand sides) */
+        s2 += (mode == TW_PRIOR_MEAN ? m2[c] - mu[c] * mu[c] : m2[c]) / 3;
+        if (mode != TW_PRIOR_MEAN) mu[c] = 0;
+    }
+    double sig = cov.sigma;
+    if (!(s2 > 0) || !(sig > 0)) goto done; /* nothing to scale by: leave the guess */
+    double lam = sig * sig / s2;
+    info->lambda = lam, info->prior_var = s2, info->applied = 1;
+    for (int c = 0; c < 3; c++) info->prior_mean[c] = mu[c];
+    /* H += λ ΨᵀWΨ, g_c += λ μ_c ΨᵀW1 (pairs on one face only) */
+    for (size_t a = 0; a < n; a++) {
+        size_t fa = idx[a] / n2;
+        const double *pa = psi + a * n2, *wa = w + fa * n2;
+        double s1 = 0;
+        for (size_t s = 0; s < n2; s++) s1 += wa[s] * pa[s];
+        for (int c = 0; c < 3; c++) g[3 * a + c] += lam * mu[c] * s1;
+        for (size_t b = a; b < n; b++) {
+            if (idx[b] / n2 != fa) continue;
+            const double *pb = psi + b * n2;
+            double v = 0;
+            for (size_t s = 0; s < n2; s++) v += wa[s] * pa[s] * pb[s];
+            if (v == 0) continue;
+            H[a * n + b] += lam * v;
+            if (b != a) H[b * n + a] += lam * v;
+        }
+    }
+done:
+    free(psi), free(w), free(work);
+    tw_coverage_free(&cov);
+    return r;
 }

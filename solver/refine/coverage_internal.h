@@ -29,6 +29,7 @@
 #define TW_SOLVER_REFINE_COVERAGE_INTERNAL_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "solver/refine/refine_internal.h"
 #include "triwave/sphere.h"
@@ -68,6 +69,36 @@ size_t tw_coverage_texel_of(const tw_coverage *cov, const tw_domain *dom, unsign
  * whose coarse texel is unobserved: two lights masked alike differ only where the views
  * saw (refine's transfer_observed). */
 void tw_coverage_mask(const tw_coverage *cov, const tw_domain *dom, float *texels);
+
+/* ---- a prior on the unobserved directions (docs/SOLVER.md) ---------------------------- */
+
+enum {
+    TW_PRIOR_NONE = 0,   /* no prior: the solve's own guess stays */
+    TW_PRIOR_ZERO = 1,   /* unobserved texels ~ N(0, s²), s² = E[ℓ²] over the observed ones */
+    TW_PRIOR_MEAN = 2    /* unobserved texels ~ N(μ, s²), μ, s² the observed texels' mean and
+                            variance */
+};
+
+/* What tw_coverage_prior did. */
+typedef struct tw_coverage_prior_info {
+    int applied;              /* 1: H and g were changed */
+    double unobserved;        /* the coverage's unobserved fraction */
+    double lambda;            /* λ = σ²/s² */
+    double prior_var;         /* s² */
+    double prior_mean[3];     /* μ per channel (0 for TW_PRIOR_ZERO) */
+} tw_coverage_prior_info;
+
+/* Adds to the non-negative solve's ½cᵀHc − gᵀc (H n × n, column-major, g[3·a + c], over
+ * the n domain-wide coefficient indices idx) the Gaussian prior of `mode` on the level-L
+ * texel values ℓ_s of the light in the directions the coverage (level L − 1, noise sigma
+ * ≥ 0 or, < 0, none: nothing added) leaves unobserved: ½ λ Σ_s w_s (ℓ_s − μ)², w_s the
+ * texel's solid angle over the mean, λ = σ²/s² (the posterior's weight relative to the
+ * data's ½‖Mc − b‖²).  μ and s² come from the light x (3·n, the unconstrained solution) over
+ * the observed texels.  Nothing is added when every direction is observed or mode is
+ * TW_PRIOR_NONE.  Fills *info.  Errors: the coverage's, TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_coverage_prior(tw_colsrc *cs, double sigma, int mode, const uint32_t *idx,
+                            size_t n, const double *x, double *H, double *g,
+                            tw_coverage_prior_info *info, tw_error *err);
 
 /* Frees what tw_coverage_compute put in *cov and zeroes it; NULL or zeroed is fine. */
 void tw_coverage_free(tw_coverage *cov);

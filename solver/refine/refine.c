@@ -73,6 +73,7 @@
 #include "format/common/error_internal.h"
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/gradient_internal.h"
+#include "solver/refine/coverage_internal.h"
 #include "solver/refine/methods_internal.h"
 #include "solver/refine/rank_internal.h"
 
@@ -881,6 +882,14 @@ static tw_result nonneg_finish(tw_colsrc *cs, const tw_refine_opts *o, const run
     double tr = 0;
     for (size_t a = 0; a < n; a++) tr += H[a * n + a];
     for (size_t a = 0; a < n; a++) H[a * n + a] += 1e-9 * tr / (double)n;
+    if (o->unobserved_prior != TW_PRIOR_NONE) { /* directions no view sees (coverage.c) */
+        double sig = res->sigma >= 0 ? res->sigma
+                     : m > nk ? sqrt((rss[0] + rss[1] + rss[2]) / (3.0 * (double)(m - nk))) : -1;
+        tw_coverage_prior_info pi;
+        rr = tw_coverage_prior(cs, sig, o->unobserved_prior, idx, n, coef, H, g, &pi, err);
+        if (rr != TW_OK) goto done;
+        res->prior_applied = pi.applied, res->prior_lambda = pi.lambda;
+    }
     rr = tw_refine_nonneg(&res->dom, tw_colsrc_light_family(cs), idx, n, H, g, coef, NULL, err);
     if (rr != TW_OK) goto done;
     /* ‖Mx − b‖² = xᵀHx − 2gᵀx + ‖b‖² */

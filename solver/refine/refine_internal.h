@@ -178,6 +178,8 @@ typedef struct tw_refine_opts {
     double lambda;            /* TW_REFINE_TIKHONOV: λ, < 0 chooses by GCV (or discrepancy
                                  when σ is known) */
     int nonneg;               /* enforce L ≥ 0 on the texels of the light */
+    int unobserved_prior;     /* TW_PRIOR_* (coverage_internal.h): the prior on the directions
+                                 no view sees in the tree methods' non-negative solve (0: none) */
     unsigned grad_steps;      /* TW_REFINE_GRADIENT: Adam steps (default 500) */
     double grad_lr;           /* TW_REFINE_GRADIENT: learning rate (default 0.02) */
     double grad_target;       /* TW_REFINE_GRADIENT: stop when the held-out error measure
@@ -203,6 +205,8 @@ typedef struct tw_refine_result {
     double cond;              /* its condition estimate */
     double residual;          /* final ‖M L − b‖ / ‖b‖ */
     double sigma;             /* noise σ used (given or estimated), < 0 if none */
+    int prior_applied;        /* 1: the unobserved directions' prior shaped the light */
+    double prior_lambda;      /* its weight λ = σ²/s² (0: none) */
     int sigma_fallback;       /* 1: the given σ is below what the model can fit (model error
                                  above the noise): discrepancy fell back to the estimated σ,
                                  the data method used the fit's larger σ (callers warn) */
