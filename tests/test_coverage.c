@@ -14,6 +14,8 @@
 
 #include <math.h>
 
+#include <lapacke.h>
+
 #include "solver/refine/coverage_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/dwt.h"
@@ -48,7 +50,7 @@ static void put_row(tw_csr *c, size_t row, const double *tex, size_t *nnz)
 /* Builds the system: vertex v has normal n_v (uniform on the sphere), V_s = 1 where the
  * texel centre d_s has d_s·h > 0, ρ̃_s = cos⁺(n_v, d_s)/π·Ω_s·N² (Ω per parameter area, as
  * the bake stores it), one view, b_x from a light of 1 + 0.5·d_z (any positive light). */
-static void cov_make(cov_sys *s, const double h[3], uint64_t *st)
+static void cov_make(cov_sys *s, const double h[3], int random_rho, uint64_t *st)
 {
     memset(s, 0, sizeof *s);
     tw_domain_init(&s->dom, TW_DOMAIN_CUBE, L);
@@ -77,7 +79,7 @@ static void cov_make(cov_sys *s, const double h[3], uint64_t *st)
             double om = tw_domain_texel_solid_angle(&s->dom, (unsigned)(t / N2),
                                                     (unsigned)(t % N2 / N), (unsigned)(t % N));
             vt[t] = d[0] * h[0] + d[1] * h[1] + d[2] * h[2] > 0 ? 1 : 0;
-            rt[t] = c > 0 ? c / M_PI * om * N2 : 0;
+            rt[t] = random_rho ? th_rand_unit(st) : c > 0 ? c / M_PI * om * N2 : 0;
             b += vt[t] * rt[t] / N2 * (1 + 0.5 * d[2]);
         }
         put_row(&s->v, v, vt, &nv);
@@ -183,13 +185,117 @@ static double check_level(cov_sys *s, tw_colsrc *cs, const double h[3], unsigned
     return u;
 }
 
+/* The prior (tw_coverage_prior) on a case with a known answer: the occluder z < 0 (its
+ * boundary on coarse texel edges), random ρ̃ (the observed texels' least squares is well
+ * posed), every Haar coefficient.  In the texel basis the data involve only the observed
+ * texels and the prior only the unobserved ones, so the minimiser of ½‖Mc − b‖² + prior
+ * has ℓ_s = μ on every unobserved texel exactly, the same observed texels for every μ, and
+ * λ = σ²/s² with μ, s² the solid-angle moments of the start light over the observed
+ * texels (brute force here). */
+static void test_prior(uint64_t *st)
+{
+    const double h[3] = {0, 0, 1};
+    cov_sys s;
+    cov_make(&s, h, 1, st);
+    tw_system_desc d = {.dom = s.dom, .v = &s.v, .rho = s.rp, .views = 1, .obs = &s.obs,
+                        .cap_bytes = (size_t)16 << 20, .threads = 1};
+    tw_colsrc *cs = NULL;
+    tw_error err = {0};
+    CHECK(tw_colsrc_create(&d, &cs, &err) == TW_OK, "prior colsrc: %s", err.message);
+    if (!cs) return;
+    uint32_t idx[T];
+    double *M = malloc((size_t)VERTS * T * sizeof *M);
+    for (size_t j = 0; j < T; j++) idx[j] = (uint32_t)j;
+    CHECK(tw_colsrc_columns(cs, idx, T, M, &err) == TW_OK, "columns: %s", err.message);
+    double *H = malloc((size_t)T * T * sizeof *H), *g = malloc(3 * T * sizeof *g);
+    double *x = malloc(3 * T * sizeof *x), *X = malloc(3 * T * sizeof *X);
+    double *H2 = malloc((size_t)T * T * sizeof *H2), *g2 = malloc(3 * T * sizeof *g2);
+    /* start light: random positive texels, projected (the prior reads its moments) */
+    double tex[3][T], work[4096];
+    tw_family *haar = NULL;
+    tw_family_create("haar", &haar, NULL);
+    for (int c = 0; c < 3; c++) {
+        for (size_t t = 0; t < T; t++) tex[c][t] = 0.5 + th_rand_unit(st);
+        double img[T];
+        memcpy(img, tex[c], sizeof img);
+        for (int f = 0; f < 6; f++) tw_dwt2_project(haar, img + f * N2, L, work);
+        for (size_t t = 0; t < T; t++) x[3 * t + c] = img[t];
+    }
+    double mu[3] = {0, 0, 0}, m2[3] = {0, 0, 0}, sw = 0;
+    for (size_t t = 0; t < T; t++) {
+        if (s.vt[t] == 0) continue; /* the unobserved half: V = 0 (same for every vertex) */
+        double om = tw_domain_texel_solid_angle(&s.dom, (unsigned)(t / N2), (unsigned)(t % N2 / N),
+                                                (unsigned)(t % N));
+        sw += om;
+        for (int c = 0; c < 3; c++) mu[c] += om * tex[c][t], m2[c] += om * tex[c][t] * tex[c][t];
+    }
+    for (int mode = TW_PRIOR_ZERO; mode <= TW_PRIOR_MEAN; mode++) {
+        for (size_t a = 0; a < T; a++) {
+            for (size_t b = 0; b < T; b++) {
+                double v = 0;
+                for (size_t r = 0; r < VERTS; r++) v += M[a * VERTS + r] * M[b * VERTS + r];
+                H[a * T + b] = v;
+            }
+            for (int c = 0; c < 3; c++) {
+                double v = 0;
+                for (size_t r = 0; r < VERTS; r++) v += M[a * VERTS + r] * s.obs.rgb[3 * r + c];
+                g[3 * a + c] = v;
+            }
+        }
+        memcpy(H2, H, (size_t)T * T * sizeof *H);
+        memcpy(g2, g, 3 * T * sizeof *g);
+        const double sigma = 0.01;
+        tw_coverage_prior_info pi;
+        CHECK(tw_coverage_prior(cs, sigma, mode, idx, T, x, H2, g2, &pi, &err) == TW_OK,
+              "prior mode %d: %s", mode, err.message);
+        double s2 = 0, want_mu[3];
+        for (int c = 0; c < 3; c++) {
+            double mm = mu[c] / sw, vv = m2[c] / sw;
+            s2 += (mode == TW_PRIOR_MEAN ? vv - mm * mm : vv) / 3;
+            want_mu[c] = mode == TW_PRIOR_MEAN ? mm : 0;
+        }
+        CHECK(pi.applied && fabs(pi.unobserved - 0.5) < 1e-12, "prior mode %d: applied %d, "
+              "unobserved %.6f (closed form 0.5)", mode, pi.applied, pi.unobserved);
+        CHECK_NEAR(pi.lambda, sigma * sigma / s2, 1e-9 * pi.lambda, "prior mode %d: lambda", mode);
+        for (int c = 0; c < 3; c++)
+            CHECK_NEAR(pi.prior_mean[c], want_mu[c], 1e-9, "prior mode %d: mean %d", mode, c);
+        /* solve (H + ΔH) X = g + Δg, three right-hand sides */
+        for (size_t a = 0; a < T; a++)
+            for (int c = 0; c < 3; c++) X[c * T + a] = g2[3 * a + c];
+        lapack_int info = LAPACKE_dposv(LAPACK_COL_MAJOR, 'U', T, 3, H2, T, X, T);
+        CHECK(info == 0, "prior mode %d: H + prior not positive definite (%d)", mode, (int)info);
+        double worst_u = 0, scale = 0;
+        for (int c = 0; c < 3; c++) {
+            double img[T];
+            memcpy(img, X + c * T, sizeof img);
+            for (int f = 0; f < 6; f++) tw_dwt2_reconstruct(haar, img + f * N2, L, work);
+            for (size_t t = 0; t < T; t++) {
+                if (s.vt[t] == 0) worst_u = fmax(worst_u, fabs(img[t] - want_mu[c]));
+                else scale = fmax(scale, fabs(img[t]));
+                if (mode == TW_PRIOR_ZERO) tex[c][t] = s.vt[t] ? img[t] : tex[c][t];
+                else if (s.vt[t])
+                    CHECK_NEAR(img[t], tex[c][t], 1e-6, "prior: observed texel %zu "
+                               "depends on the prior's mean", t);
+            }
+        }
+        printf("prior mode %d: lambda %.4g, unobserved texels off the prior's mean by %.3g "
+               "(observed texels up to %.3g)\n", mode, pi.lambda, worst_u, scale);
+        CHECK(worst_u < 1e-6 * scale, "prior mode %d: unobserved texels off mu by %.3g", mode,
+              worst_u);
+    }
+    tw_family_destroy(haar);
+    free(M), free(H), free(g), free(x), free(X), free(H2), free(g2);
+    tw_colsrc_destroy(cs);
+    cov_free(&s);
+}
+
 int main(void)
 {
     uint64_t st = th_seed();
     double h[3] = {0.3, -0.2, 1}, hl = sqrt(0.09 + 0.04 + 1);
     for (int c = 0; c < 3; c++) h[c] /= hl;
     cov_sys s;
-    cov_make(&s, h, &st);
+    cov_make(&s, h, 0, &st);
     tw_system_desc d = {.dom = s.dom, .v = &s.v, .rho = s.rp, .views = 1, .obs = &s.obs,
                         .tensor = NULL, .cap_bytes = (size_t)16 << 20, .threads = 1};
     tw_colsrc *cs = NULL;
@@ -222,5 +328,6 @@ int main(void)
     }
     tw_colsrc_destroy(cs);
     cov_free(&s);
+    test_prior(&st);
     return th_finish("test_coverage");
 }
