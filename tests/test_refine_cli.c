@@ -384,8 +384,8 @@ static void test_recovery(double floor_model, double floor_image)
      * (cond ≈ 4e4, 76 %) and the six face averages (roots alone) fall outside it. */
     double f = sqrt(floor_model * floor_model + NOISE * NOISE), bound = 3 * f;
     snprintf(extra, sizeof extra, "-o %s --coeffs %s --domain-image %s --truth %s --trace %s "
-             "--json", at("haar.exr"), at("haar.twl"), at("haar_cube.exr"), at("light.pfm"),
-             at("haar.csv"));
+             "--coverage %s --json", at("haar.exr"), at("haar.twl"), at("haar_cube.exr"),
+             at("light.pfm"), at("haar.csv"), at("haar_cov.exr"));
     refine_cmd(cmd, sizeof cmd, extra);
     int rc = run_io(cmd);
     char *js = (char *)th_slurp(at("out.txt"), NULL);
@@ -412,6 +412,14 @@ static void test_recovery(double floor_model, double floor_image)
           "coarse light error %.4g below the error at L, not near black", lc);
     printf("probes: lambert %.4f, ggx 0.3 %.4f, ggx 0.1 %.4f; light error %.3f, low-passed %.3f\n",
            tl, tg, t1, json_num(js, "\"light_error_level\": "), lc);
+    /* coverage: a fraction of the sphere, its image written, and the probes over the
+     * observed directions reported */
+    double unob = json_num(js, "\"light_unobserved_fraction\": ");
+    double tol_ = json_num(js, "\"transfer_observed\": {\"lambert\": ");
+    CHECK(unob >= 0 && unob <= 1 && tol_ >= 0 && exists(at("haar_cov.exr")),
+          "coverage: unobserved fraction %.4g, transfer_observed lambert %.4g, image", unob, tol_);
+    printf("coverage: %.4f of the sphere unobserved; probes over the observed directions: "
+           "lambert %.4f\n", unob, tol_);
     CHECK(json_num(js, "\"negative_texels\": ") == 0 && json_num(js, "\"min_texel\": ") >= 0,
           "the default light is non-negative (min texel %g)", json_num(js, "\"min_texel\": "));
     /* --trace: a header and one row per step */
