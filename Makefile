@@ -257,9 +257,9 @@ bench: all $(BENCH_BIN)
 BRF_MESH := meshes/stanford
 BRF_RECORDED := docs/results/refine-bunny2503-L3.csv
 bench-refine: all
-	@B=$(B) METHODS=rank,full,tikhonov MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
+	@B=$(B) METHODS=data,rank,full,tikhonov MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
 	  sh scripts/bench_refine.sh $(B)/bench-refine
-	@B=$(B) METHODS=rank,full,tikhonov FIGURE=0 MESHES=$(BRF_MESH)/dragon_vrip_res4.ply \
+	@B=$(B) METHODS=data,rank,full,tikhonov FIGURE=0 MESHES=$(BRF_MESH)/dragon_vrip_res4.ply \
 	  sh scripts/bench_refine.sh $(B)/bench-refine
 	@B=$(B) NOISE=0.01 FIGURE=0 MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
 	  LIGHTS=envmaps/pbrt_v2/grace_latlong.exr \
@@ -270,7 +270,7 @@ bench-refine: all
 	  sh scripts/bench_observe_refine.sh $(B)/bench-observe-refine-36k
 
 bench-refine-small: all
-	@B=$(B) METHODS=rank,full,tikhonov FIGURE=0 MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
+	@B=$(B) METHODS=data,rank,full,tikhonov FIGURE=0 MESHES=$(BRF_MESH)/bunny_probulator_2503v.obj \
 	  LIGHTS=envmaps/blender_studiolights/studio.exr \
 	  sh scripts/bench_refine.sh $(B)/bench-refine-small
 	-@sh scripts/bench_refine_compare.sh $(B)/bench-refine-small/refine-bunny_probulator_2503v.csv \
