@@ -643,6 +643,8 @@ static void test_refusals(void)
         {"OBS --held-out 5", 2, "--held-out view 5"},
         {"OBS --views 0,1", 2, "4 inputs but 2 --views"},
         {"OBS --method newton", 2, "newton"},
+        {"OBS --unobserved-prior half", 2, "--unobserved-prior: 'half'"},
+        {"OBS --coverage DIR/nodir/cov.exr", 1, "nodir"},
         {"OBS --rank-tol -1", 2, "--rank-tol"},
         {"--observed DIR/missing.exr", 1, "missing.exr"},
         {"OBS --frames 2", 2, "--frames"},
