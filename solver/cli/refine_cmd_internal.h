@@ -276,6 +276,7 @@ typedef struct refine_frame_report {
                                          owned, freed with the run) */
     double transfer_observed[REFINE_PROBES]; /* the probes with the unobserved directions
                                          zeroed in both lights (−1: no truth) */
+    double cov_seconds;               /* time of the coverage (its columns included) */
 } refine_frame_report;
 
 /* Writes the trace CSV (header + one row per step of every frame) to fp. */

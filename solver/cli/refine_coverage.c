@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "format/common/clock_internal.h"
 #include "format/common/error_internal.h"
 #include "io/envmap.h"
 #include "io/latlong.h"
@@ -58,7 +59,9 @@ tw_result refine_coverage_frame(const refine_args *a, tw_colsrc *cs, const tw_re
                                 const char *path, refine_frame_report *rep, tw_error *err)
 {
     unsigned L = r->dom.level;
+    double t0 = tw_now_seconds();
     tw_result res = tw_coverage_compute(cs, r, L ? L - 1 : 0, &rep->cov, err);
+    rep->cov_seconds = tw_now_seconds() - t0;
     if (res != TW_OK) return res;
     const tw_coverage *c = &rep->cov;
     if (c->unobserved >= REFINE_UNOBSERVED_WARN) /* loud, whatever -q or --json */

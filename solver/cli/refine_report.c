@@ -128,6 +128,7 @@ static void json_frame(const refine_args *a, const refine_frame_report *f)
     json_num(f->cov.sigma);
     printf(", \"light_scale\": ");
     json_num(f->cov.scale);
+    printf(", \"seconds\": %.6f", f->cov_seconds);
     printf("}, \"unobserved_prior\": \"%s\", \"prior_applied\": %s, \"prior_lambda\": ",
            a->unobserved_prior == TW_PRIOR_ZERO ? "zero"
            : a->unobserved_prior == TW_PRIOR_MEAN ? "mean" : "none",
