@@ -252,7 +252,7 @@ bench: all $(BENCH_BIN)
 # Data paths are below data/bench/ (scripts/data_lib.sh: $$TW_SHARED_DATA, data/bench/,
 # ../shared/data); the meshes and studio.exr are shipped, grace and uffizi come from
 # `make data`.  bench-refine-small needs only the shipped files: the bunny under studio.exr
-# (about a minute), then its rows set against the recorded ones
+# (a few minutes on the shared 2 cores), then its rows set against the recorded ones
 # (docs/results/refine-bunny2503-L3.csv; a disagreement is reported, not fatal).
 BRF_MESH := meshes/stanford
 BRF_RECORDED := docs/results/refine-bunny2503-L3.csv
