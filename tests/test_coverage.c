@@ -246,7 +246,7 @@ static void test_prior(uint64_t *st)
         memcpy(g2, g, 3 * T * sizeof *g);
         const double sigma = 0.01;
         tw_coverage_prior_info pi;
-        CHECK(tw_coverage_prior(cs, sigma, mode, idx, T, x, H2, g2, &pi, &err) == TW_OK,
+        CHECK(tw_coverage_prior(cs, sigma, mode, L - 1, idx, T, x, H2, g2, &pi, &err) == TW_OK,
               "prior mode %d: %s", mode, err.message);
         double s2 = 0, want_mu[3];
         for (int c = 0; c < 3; c++) {
@@ -329,5 +329,11 @@ int main(void)
     tw_colsrc_destroy(cs);
     cov_free(&s);
     test_prior(&st);
+    /* the coverage level: L − 1, or one below the deepest offered node */
+    tw_domain d3, d0;
+    tw_domain_init(&d3, TW_DOMAIN_CUBE, 3), tw_domain_init(&d0, TW_DOMAIN_CUBE, 0);
+    CHECK(tw_coverage_level(&d3, 0) == 1 && tw_coverage_level(&d3, 1) == 2 &&
+          tw_coverage_level(&d3, 2) == 2 && tw_coverage_level(&d3, 9) == 2 &&
+          tw_coverage_level(&d0, 0) == 0, "tw_coverage_level");
     return th_finish("test_coverage");
 }

@@ -194,7 +194,8 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
     tw_colsrc_get_stats(run->cs, &rep->cols);
     r = refine_light_texels(&run->res[f], in->light_family, dom->level, run->texels, err);
     if (r == TW_OK) /* which directions the views saw (refine_coverage.c) */
-        r = refine_coverage_frame(a, run->cs, &run->res[f], run->fo[f].coverage, rep, err);
+        r = refine_coverage_frame(a, run->cs, &run->res[f], max_level, run->fo[f].coverage, rep,
+                                  err);
     for (size_t h = 0; h < a->n_held && r == TW_OK; h++) {
         double secs = 0;
         size_t e = f * a->n_held + h;

@@ -290,12 +290,13 @@ void refine_json(const refine_args *a, const refine_inputs *in, const refine_fra
 
 #define REFINE_UNOBSERVED_WARN 0.1    /* light_unobserved_fraction at which stderr warns */
 
-/* Computes rep->cov for result r from the columns of cs (tw_coverage_compute at one level
- * below the light's), warns on stderr (whatever -q or --json) when the unobserved fraction
+/* Computes rep->cov for result r from the columns of cs (tw_coverage_compute at
+ * tw_coverage_level of the run's max_level), warns on stderr (whatever -q or --json) when the unobserved fraction
  * is at least REFINE_UNOBSERVED_WARN, and writes the coverage image to `path` (a staging
  * name; NULL: none) as a->width lat-long, EXR or, when a->coverage ends in .png, PNG. */
 tw_result refine_coverage_frame(const refine_args *a, tw_colsrc *cs, const tw_refine_result *r,
-                                const char *path, refine_frame_report *rep, tw_error *err);
+                                unsigned max_level, const char *path, refine_frame_report *rep,
+                                tw_error *err);
 
 /* Sets *mode from the --unobserved-prior word ("zero", "mean", "none"); prints the usage
  * error naming prog and returns −1 for any other word, 0 otherwise. */

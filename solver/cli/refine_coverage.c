@@ -56,11 +56,12 @@ done:
 }
 
 tw_result refine_coverage_frame(const refine_args *a, tw_colsrc *cs, const tw_refine_result *r,
-                                const char *path, refine_frame_report *rep, tw_error *err)
+                                unsigned max_level, const char *path, refine_frame_report *rep,
+                                tw_error *err)
 {
-    unsigned L = r->dom.level;
     double t0 = tw_now_seconds();
-    tw_result res = tw_coverage_compute(cs, r, L ? L - 1 : 0, &rep->cov, err);
+    tw_result res = tw_coverage_compute(cs, r, tw_coverage_level(&r->dom, max_level), &rep->cov,
+                                        err);
     rep->cov_seconds = tw_now_seconds() - t0;
     if (res != TW_OK) return res;
     const tw_coverage *c = &rep->cov;

@@ -125,6 +125,12 @@ tw_result tw_coverage_compute(tw_colsrc *cs, const tw_refine_result *r, unsigned
     return coverage_compute(cs, r->sigma, r->residual, level, cov, err);
 }
 
+unsigned tw_coverage_level(const tw_domain *dom, unsigned max_level)
+{
+    unsigned L = dom->level, top = L ? L - 1 : 0;
+    return max_level + 1 < top ? max_level + 1 : top;
+}
+
 int tw_coverage_unobserved(const tw_coverage *cov, size_t t)
 {
     return t < cov->texels && cov->rel[t] < cov->threshold;
@@ -158,9 +164,9 @@ void tw_coverage_free(tw_coverage *cov)
 
 /* ---- the prior on the unobserved directions ------------------------------------------ */
 
-tw_result tw_coverage_prior(tw_colsrc *cs, double sigma, int mode, const uint32_t *idx,
-                            size_t n, const double *x, double *H, double *g,
-                            tw_coverage_prior_info *info, tw_error *err)
+tw_result tw_coverage_prior(tw_colsrc *cs, double sigma, int mode, unsigned level,
+                            const uint32_t *idx, size_t n, const double *x, double *H,
+                            double *g, tw_coverage_prior_info *info, tw_error *err)
 {
     memset(info, 0, sizeof *info);
     const tw_system_desc *d = tw_colsrc_desc(cs);
@@ -168,7 +174,7 @@ tw_result tw_coverage_prior(tw_colsrc *cs, double sigma, int mode, const uint32_
     unsigned L = dom->level, faces = tw_domain_faces(dom);
     size_t N = tw_domain_side(dom), n2 = N * N, T = (size_t)faces * n2;
     tw_coverage cov;
-    tw_result r = coverage_compute(cs, sigma, 0, L ? L - 1 : 0, &cov, err);
+    tw_result r = coverage_compute(cs, sigma, 0, level, &cov, err);
     if (r != TW_OK) return r;
     info->unobserved = cov.unobserved;
     if (cov.unobserved_texels == 0 || mode == TW_PRIOR_NONE || n == 0) {

@@ -57,6 +57,12 @@ typedef struct tw_coverage {
 tw_result tw_coverage_compute(tw_colsrc *cs, const tw_refine_result *r, unsigned level,
                               tw_coverage *cov, tw_error *err);
 
+/* Returns the coverage level of a run on dom whose nodes go down to max_level:
+ * min(L − 1, max_level + 1) (0 when L = 0), the finest level whose texels the offered
+ * coefficients can tell apart, so the coverage asks for no column the run could not use
+ * (nor reads a tensor block it would not). */
+unsigned tw_coverage_level(const tw_domain *dom, unsigned max_level);
+
 /* Returns 1 when direction texel t of cov->dom is unobserved, 0 otherwise (t < texels). */
 int tw_coverage_unobserved(const tw_coverage *cov, size_t t);
 
@@ -90,15 +96,15 @@ typedef struct tw_coverage_prior_info {
 
 /* Adds to the non-negative solve's ½cᵀHc − gᵀc (H n × n, column-major, g[3·a + c], over
  * the n domain-wide coefficient indices idx) the Gaussian prior of `mode` on the level-L
- * texel values ℓ_s of the light in the directions the coverage (level L − 1, noise sigma
+ * texel values ℓ_s of the light in the directions the coverage (at `level`, noise sigma
  * ≥ 0 or, < 0, none: nothing added) leaves unobserved: ½ λ Σ_s w_s (ℓ_s − μ)², w_s the
  * texel's solid angle over the mean, λ = σ²/s² (the posterior's weight relative to the
  * data's ½‖Mc − b‖²).  μ and s² come from the light x (3·n, the unconstrained solution) over
  * the observed texels.  Nothing is added when every direction is observed or mode is
  * TW_PRIOR_NONE.  Fills *info.  Errors: the coverage's, TW_ERR_OUT_OF_MEMORY. */
-tw_result tw_coverage_prior(tw_colsrc *cs, double sigma, int mode, const uint32_t *idx,
-                            size_t n, const double *x, double *H, double *g,
-                            tw_coverage_prior_info *info, tw_error *err);
+tw_result tw_coverage_prior(tw_colsrc *cs, double sigma, int mode, unsigned level,
+                            const uint32_t *idx, size_t n, const double *x, double *H,
+                            double *g, tw_coverage_prior_info *info, tw_error *err);
 
 /* Frees what tw_coverage_compute put in *cov and zeroes it; NULL or zeroed is fine. */
 void tw_coverage_free(tw_coverage *cov);

@@ -886,7 +886,9 @@ static tw_result nonneg_finish(tw_colsrc *cs, const tw_refine_opts *o, const run
         double sig = res->sigma >= 0 ? res->sigma
                      : m > nk ? sqrt((rss[0] + rss[1] + rss[2]) / (3.0 * (double)(m - nk))) : -1;
         tw_coverage_prior_info pi;
-        rr = tw_coverage_prior(cs, sig, o->unobserved_prior, idx, n, coef, H, g, &pi, err);
+        rr = tw_coverage_prior(cs, sig, o->unobserved_prior,
+                               tw_coverage_level(&d->dom, o->max_level), idx, n, coef, H, g,
+                               &pi, err);
         if (rr != TW_OK) goto done;
         res->prior_applied = pi.applied, res->prior_lambda = pi.lambda;
     }
