@@ -75,6 +75,15 @@ typedef enum tw_refiner_tol_rule {
     TW_REFINER_TOL_KFOLD = 2  /* the τ of a grid with the least k-fold held-out error */
 } tw_refiner_tol_rule;
 
+/* What the non-negative solve of the tree methods (data, rank, magnitude) assumes about
+ * directions of the light that no observation responds to (twsolve refine
+ * --unobserved-prior; docs/SOLVER.md "Directions no view sees"). */
+typedef enum tw_refiner_prior {
+    TW_REFINER_PRIOR_ZERO = 0, /* default: a Gaussian prior around 0, weight σ²/s² */
+    TW_REFINER_PRIOR_MEAN = 1, /* around the observed directions' mean */
+    TW_REFINER_PRIOR_NONE = 2  /* none: the solve's own guess stays */
+} tw_refiner_prior;
+
 /* What a refinement does.  Set size = sizeof(tw_refiner_options) and the defaults with
  * tw_refiner_options_init, then change fields; the default of each field is that of the
  * twsolve refine flag named beside it. */
@@ -104,6 +113,7 @@ typedef struct tw_refiner_options {
     int merge_triangles;         /* --merge-triangles; default 0 */
     unsigned threads;            /* --threads; default 0 (all cores) */
     size_t mem_mb;               /* --mem-mb; default 1024 */
+    tw_refiner_prior unobserved_prior; /* --unobserved-prior; default TW_REFINER_PRIOR_ZERO */
 } tw_refiner_options;
 
 /* One refinement step (twsolve refine --trace).  Set size = sizeof(tw_refiner_step). */

@@ -72,7 +72,7 @@ class RefinerOptions(ctypes.Structure):
                 ("image_width", c_uint), ("image_height", c_uint), ("clamp_negative", c_int),
                 ("vertex_samples", c_int), ("subpixels", c_uint), ("background", c_int),
                 ("background_stride", c_uint), ("merge_triangles", c_int), ("threads", c_uint),
-                ("mem_mb", c_size)]
+                ("mem_mb", c_size), ("unobserved_prior", c_int)]
 
 
 class RefinerStep(ctypes.Structure):

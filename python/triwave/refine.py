@@ -94,6 +94,10 @@ def _items(obs):
     return list(enumerate(obs))
 
 
+# twsolve refine --unobserved-prior words → tw_refiner_prior (include/triwave/refine.h)
+_PRIORS = {"zero": 0, "mean": 1, "none": 2}
+
+
 def _options(lib, opts, image_size):
     """Returns the tw_refiner_options of the keyword options (names as twsolve refine's
     flags: method, rank_tol = "auto" | "kfold" | a number, noise_sigma, ...)."""
@@ -114,6 +118,11 @@ def _options(lib, opts, image_size):
                 o.tol_rule = _TOL_RULES[v]
             else:
                 o.tol_rule, o.rank_tol = _TOL_RULES["fixed"], float(v)
+        elif k == "unobserved_prior":
+            if v not in _PRIORS:
+                raise InvalidArgumentError("unobserved_prior %r: want one of %s"
+                                           % (v, ", ".join(_PRIORS)))
+            o.unobserved_prior = _PRIORS[v]
         elif k in ("lambda", "lambda_"):
             o.lambda_ = float(v)
         elif k == "image_size":
@@ -145,7 +154,8 @@ def refine(scene, tensor=None, images=None, plys=None, vertices=None, pixels=Non
     "tikhonov", "magnitude", "gradient"), rank_tol ("auto", "kfold" or a number),
     rank_tol_sigma, kfold, noise_sigma, noise_rel, lambda_, allow_negative, max_level,
     max_coeffs, budget_v, budget_rho, eps, clamp_negative, vertex_samples, subpixels,
-    background, background_stride, merge_triangles, threads (0: all cores), mem_mb.
+    background, background_stride, merge_triangles, threads (0: all cores), mem_mb,
+    unobserved_prior ("zero", "mean", "none").
     Raises the TriwaveError subclass of the library's refusal, with its message."""
     lib = solver_lib()
     pixels = _items(pixels)

@@ -71,6 +71,10 @@ void refine_usage(FILE *fp)
         "                        for images from within-triangle pixel differences)\n"
         "  --noise-rel R         sigma = R x the mean observed radiance (as render --noise R)\n"
         "  --lambda X|auto       tikhonov: the penalty, or auto (GCV / discrepancy; default)\n"
+        "  --unobserved-prior P  the light in directions no view sees (tree methods, L >= 0):\n"
+        "                        zero (default: a Gaussian prior around 0 weighted sigma^2/s^2,\n"
+        "                        s^2 from the observed directions), mean (around their mean) or\n"
+        "                        none (the solve's own guess)\n"
         "  --allow-negative      let the light go below 0 (default: L >= 0 on every texel,\n"
         "                        and for a smooth family also at -o's finer level, so every\n"
         "                        written light renders as it was fitted)\n"
@@ -91,6 +95,10 @@ void refine_usage(FILE *fp)
         "  --exposure E          PNG preview exposure in stops (0)\n"
         "  --domain-image FILE   the light on the scene's domain (cube strip or octa square)\n"
         "  --coeffs FILE.twl     the kept coefficients as a triwave container (twinfo)\n"
+        "  --coverage FILE       how well the views saw each direction of the light, lat-long\n"
+        "                        (EXR, or PNG when FILE ends in .png): grey 1 = the best-seen\n"
+        "                        direction, 0 = unseen; red where it is counted unobserved\n"
+        "                        (below coverage.threshold of --json)\n"
         "  --truth MAP           true light: light errors in --json, and with -o a PNG strip\n"
         "                        truth | recovery | error (FILE_truth.png)\n"
         "  --trace FILE.csv      one row per refinement step (with --shard a %%d in FILE\n"
@@ -257,8 +265,8 @@ static int refine_check(refine_args *a)
                                prog, a->observed[i]), -1;
             two = c == 2;
         }
-        const char *pats[3] = {a->out, a->coeffs, a->domain_image};
-        for (int k = 0; k < 3; k++)
+        const char *pats[4] = {a->out, a->coeffs, a->domain_image, a->coverage};
+        for (int k = 0; k < 4; k++)
             if (pats[k] && refine_pattern(pats[k], v, 1, tmp, sizeof tmp) < 0)
                 return fprintf(stderr, "%s: '%s': an output pattern takes at most one %%d (the "
                                "frame)\n", prog, pats[k]), -1;
@@ -337,6 +345,8 @@ static const refine_flag refine_flags[] = {
     RF("-o", 'p', 0, 0, out),
     RF("--domain-image", 'p', 0, 0, domain_image),
     RF("--coeffs", 'p', 0, 0, coeffs),
+    RF("--coverage", 'p', 0, 0, coverage),
+    RF("--unobserved-prior", 'p', 0, 0, prior_word),
     RF("--truth", 'p', 0, 0, truth),
     RF("--trace", 'p', 0, 0, trace),
     RF("--frames", 'l', 1, 100000, frames),
@@ -476,6 +486,9 @@ int refine_parse(int argc, char **argv, refine_args *a)
         return -1;
     }
     a->nonneg = !a->allow_negative; /* non-negative unless asked otherwise */
+    a->unobserved_prior = TW_PRIOR_ZERO;
+    if (a->prior_word && refine_parse_prior("twsolve refine", a->prior_word, &a->unobserved_prior))
+        return -1;
     return refine_check(a);
 }
 

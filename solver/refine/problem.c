@@ -384,7 +384,8 @@ tw_refine_opts tw_problem_refine_opts(const tw_problem *p, const tw_problem_solv
                             .max_coeffs = s->max_coeffs, .rank_tol = s->rank_tol,
                             .rank_tol_sigma = s->rank_tol_sigma, .tol_rule = s->tol_rule,
                             .kfold = s->kfold, .noise_sigma = p->sigma, .lambda = s->lambda,
-                            .nonneg = s->nonneg, .grad_steps = s->grad_steps,
+                            .nonneg = s->nonneg, .unobserved_prior = s->unobserved_prior,
+                            .grad_steps = s->grad_steps,
                             .grad_lr = s->grad_lr, .grad_target = s->grad_target,
                             .threads = s->threads, .mem_cap = s->mem_cap};
 }

@@ -147,6 +147,8 @@ typedef struct tw_problem_solve {
     unsigned kfold;                    /* folds of TW_TOL_KFOLD */
     double lambda;                     /* Tikhonov λ, < 0 chosen */
     int nonneg;                        /* L ≥ 0 */
+    int unobserved_prior;              /* TW_PRIOR_* (coverage_internal.h) on the directions
+                                          no view sees; tree methods' non-negative solve */
     unsigned grad_steps;               /* gradient: Adam steps (0: default) */
     double grad_lr, grad_target;       /* gradient: rate, stop target (0: defaults) */
     unsigned threads;                  /* OpenMP threads */

@@ -18,6 +18,7 @@
 #include "format/common/error_internal.h"
 #include "io/transforms.h"
 #include "solver/observe/cameras_internal.h"
+#include "solver/refine/coverage_internal.h"
 #include "solver/refine/problem_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "solver/refine/texels_internal.h"
@@ -123,6 +124,10 @@ static tw_result refiner_check_options(const tw_refiner_options *o, tw_error *er
                             o->subpixels);
     if (o->background_stride < 1)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "background_stride 0: want >= 1");
+    if (o->unobserved_prior != TW_REFINER_PRIOR_ZERO && o->unobserved_prior != TW_REFINER_PRIOR_MEAN &&
+        o->unobserved_prior != TW_REFINER_PRIOR_NONE)
+        return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "unobserved_prior %d: not a "
+                            "tw_refiner_prior", (int)o->unobserved_prior);
     if (o->background && o->merge_triangles)
         return tw_error_set(err, TW_ERR_INVALID_ARGUMENT, "background and merge_triangles "
                             "exclude each other");
@@ -457,6 +462,11 @@ static tw_refine_opts refiner_refine_opts(const tw_refiner *rf, const tw_problem
                           .max_coeffs = o->max_coeffs, .rank_tol = o->rank_tol,
                           .rank_tol_sigma = o->rank_tol_sigma, .tol_rule = rule,
                           .kfold = o->kfold, .lambda = o->lambda, .nonneg = !o->allow_negative,
+                          .unobserved_prior = o->unobserved_prior == TW_REFINER_PRIOR_NONE
+                                                  ? TW_PRIOR_NONE
+                                              : o->unobserved_prior == TW_REFINER_PRIOR_MEAN
+                                                  ? TW_PRIOR_MEAN
+                                                  : TW_PRIOR_ZERO,
                           .threads = threads, .mem_cap = o->mem_mb << 20};
     return tw_problem_refine_opts(p, &s);
 }
