@@ -20,6 +20,7 @@
  * cond, and so of the coefficients).  The program therefore runs itself with
  * OPENBLAS_NUM_THREADS=1, as scripts/run_tests.sh does, whoever starts it. */
 #include "tests/harness.h"
+#include "tests/ref_mesh.h"
 
 #include <unistd.h>
 
@@ -50,33 +51,7 @@ static int run(const char *cmd)
  * off-centre by 0.4 in x, facing down. */
 static void write_mesh(const char *path, int rings, int segs)
 {
-    FILE *fp = fopen(path, "w");
-    fprintf(fp, "v 0 1 0\n");
-    for (int r = 1; r < rings; r++)
-        for (int s = 0; s < segs; s++) {
-            double th = M_PI * r / rings, ph = 2 * M_PI * s / segs;
-            fprintf(fp, "v %.9f %.9f %.9f\n", sin(th) * cos(ph), cos(th), sin(th) * sin(ph));
-        }
-    fprintf(fp, "v 0 -1 0\n");
-    int south = 2 + (rings - 1) * segs;
-    for (int s = 0; s < segs; s++) fprintf(fp, "f 1 %d %d\n", 2 + (s + 1) % segs, 2 + s);
-    for (int r = 0; r < rings - 2; r++)
-        for (int s = 0; s < segs; s++) {
-            int a = 2 + r * segs + s, b = 2 + r * segs + (s + 1) % segs;
-            fprintf(fp, "f %d %d %d\nf %d %d %d\n", a, b, b + segs, a, b + segs, a + segs);
-        }
-    for (int s = 0; s < segs; s++) {
-        int base = 2 + (rings - 2) * segs;
-        fprintf(fp, "f %d %d %d\n", base + s, base + (s + 1) % segs, south);
-    }
-    int c = south + 1, ring = 12;
-    fprintf(fp, "v 0.4 1.5 0\n");
-    for (int s = 0; s < ring; s++) {
-        double ph = 2 * M_PI * s / ring;
-        fprintf(fp, "v %.9f 1.5 %.9f\n", 0.4 + 0.9 * cos(ph), 0.9 * sin(ph));
-    }
-    for (int s = 0; s < ring; s++) fprintf(fp, "f %d %d %d\n", c, c + 1 + s, c + 1 + (s + 1) % ring);
-    fclose(fp);
+    th_write_sphere_disk(path, rings, segs, 12);
 }
 
 /* Writes a 64 × 32 lat-long PFM: a sky brighter towards +Y and a warm blob. */
