@@ -205,27 +205,44 @@ _lock = threading.Lock()
 _loaded = None  # (CDLL, path) once loaded
 
 
-def _candidates():
-    """Returns [(origin, path)] in lookup order (see the module docstring)."""
-    out = []
-    env = os.environ.get("TRIWAVE_LIBRARY")
+def candidates(soname, env_var):
+    """Returns [(origin, path)] of shared library soname in lookup order (see the module
+    docstring): the path in environment variable env_var alone when it is set, else the
+    installed LIBDIR, else this source tree's build/."""
+    env = os.environ.get(env_var)
     if env:
-        return [("TRIWAVE_LIBRARY", env)]
+        return [(env_var, env)]
     try:
         from . import _install  # written by `make install` into the installed copy only
-        out.append(("installed", os.path.join(_install.LIBDIR, SONAME)))
+        return [("installed", os.path.join(_install.LIBDIR, soname))]
     except ImportError:
         here = os.path.dirname(os.path.abspath(__file__))
-        out.append(("build tree", os.path.join(here, os.pardir, os.pardir, "build", SONAME)))
-    return out
+        return [("build tree", os.path.join(here, os.pardir, os.pardir, "build", soname))]
 
 
-def _declare(cdll):
-    """Sets restype/argtypes of every function of _PROTOTYPES on cdll."""
-    for name, (res, args) in _PROTOTYPES.items():
-        fn = getattr(cdll, name)
-        fn.restype = res
-        fn.argtypes = args
+def load_first(places, prototypes, what, env_var):
+    """Loads the first of places [(origin, path)] that exists and declares every function
+    of prototypes {name: (restype, argtypes)} on it; returns (CDLL, path).  Raises
+    LibraryNotFoundError naming every place tried (what: the library's name, env_var: the
+    variable that names its path)."""
+    tried = []
+    for origin, path in places:
+        path = os.path.normpath(path)
+        if not os.path.exists(path):
+            tried.append("%s: %s (no such file)" % (origin, path))
+            continue
+        try:
+            cdll = ctypes.CDLL(path)
+            for name, (res, args) in prototypes.items():
+                fn = getattr(cdll, name)
+                fn.restype, fn.argtypes = res, args
+        except (OSError, AttributeError) as e:
+            tried.append("%s: %s (%s)" % (origin, path, e))
+            continue
+        return cdll, path
+    raise LibraryNotFoundError(
+        "triwave: %s not found; tried %s. Set %s to the library's path, or build it (make) "
+        "or install it (make install)." % (what, "; ".join(tried), env_var))
 
 
 def lib():
@@ -235,25 +252,8 @@ def lib():
         return _loaded[0]
     with _lock:
         if _loaded is None:
-            tried = []
-            for origin, path in _candidates():
-                path = os.path.normpath(path)
-                if not os.path.exists(path):
-                    tried.append("%s: %s (no such file)" % (origin, path))
-                    continue
-                try:
-                    cdll = ctypes.CDLL(path)
-                    _declare(cdll)
-                except (OSError, AttributeError) as e:
-                    tried.append("%s: %s (%s)" % (origin, path, e))
-                    continue
-                _loaded = (cdll, path)
-                break
-            if _loaded is None:
-                raise LibraryNotFoundError(
-                    "triwave: libtriwave.so not found; tried " + "; ".join(tried) +
-                    ". Set TRIWAVE_LIBRARY to the library's path, or build it (make) or "
-                    "install it (make install).")
+            _loaded = load_first(candidates(SONAME, "TRIWAVE_LIBRARY"), _PROTOTYPES,
+                                 "libtriwave.so", "TRIWAVE_LIBRARY")
     return _loaded[0]
 
 

@@ -12,11 +12,9 @@ mirror include/triwave/render.h and refine.h field for field (x86-64 System V la
 """
 
 import ctypes
-import os
 import threading
 
-from ._errors import LibraryNotFoundError
-from ._lib import TwError  # noqa: F401 - the same tw_error layout (triwave/common.h)
+from ._lib import TwError, candidates, load_first  # TwError: the same tw_error layout
 
 SONAME = "libtriwave-solver.so.0"
 
@@ -129,19 +127,6 @@ _lock = threading.Lock()
 _loaded = None  # (CDLL, path) once loaded
 
 
-def _candidates():
-    """Returns [(origin, path)] in lookup order (see the module docstring)."""
-    env = os.environ.get("TRIWAVE_SOLVER_LIBRARY")
-    if env:
-        return [("TRIWAVE_SOLVER_LIBRARY", env)]
-    try:
-        from . import _install  # written by `make install` into the installed copy only
-        return [("installed", os.path.join(_install.LIBDIR, SONAME))]
-    except ImportError:
-        here = os.path.dirname(os.path.abspath(__file__))
-        return [("build tree", os.path.join(here, os.pardir, os.pardir, "build", SONAME))]
-
-
 def solver_lib():
     """Returns the loaded libtriwave-solver (loading it on first use); raises
     LibraryNotFoundError naming every place tried."""
@@ -150,28 +135,8 @@ def solver_lib():
         return _loaded[0]
     with _lock:
         if _loaded is None:
-            tried = []
-            for origin, path in _candidates():
-                path = os.path.normpath(path)
-                if not os.path.exists(path):
-                    tried.append("%s: %s (no such file)" % (origin, path))
-                    continue
-                try:
-                    cdll = ctypes.CDLL(path)
-                    for name, (res, args) in _PROTOTYPES.items():
-                        fn = getattr(cdll, name)
-                        fn.restype = res
-                        fn.argtypes = args
-                except (OSError, AttributeError) as e:
-                    tried.append("%s: %s (%s)" % (origin, path, e))
-                    continue
-                _loaded = (cdll, path)
-                break
-            if _loaded is None:
-                raise LibraryNotFoundError(
-                    "triwave: libtriwave-solver.so not found; tried " + "; ".join(tried) +
-                    ". Set TRIWAVE_SOLVER_LIBRARY to the library's path, or build it (make) "
-                    "or install it (make install).")
+            _loaded = load_first(candidates(SONAME, "TRIWAVE_SOLVER_LIBRARY"), _PROTOTYPES,
+                                 "libtriwave-solver.so", "TRIWAVE_SOLVER_LIBRARY")
     return _loaded[0]
 
 
