@@ -37,6 +37,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
+#include "solver/refine/fine_kernels_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 #include "triwave/tensor.h"
@@ -223,12 +224,15 @@ static tw_result build_band(tw_finesrc *fs, char *why, size_t why_len, tw_error 
 /* Per-thread scratch of fine_row. */
 typedef struct fine_ws {
     double *av, *ar;     /* n2 each: finest coefficients of V and ρ̃ */
-    double *av2;         /* N × 2N: rows of av repeated twice (offsets without a modulus) */
+    double *av2, *ar2;   /* N × 2N each: rows of av, ar repeated twice (offsets without a
+                            modulus) */
     double *t2;          /* nd × N × 2N: T, rows repeated twice */
     double *h;           /* N × ne × N */
     double *g;           /* n2: G, then the row */
     uint8_t *vrow, *rrow, *hrow; /* N, N, N·ne: nonzero flags */
     double *work;        /* DWT scratch */
+    const double **pa, **pb; /* max(nband, nd): the terms of one output row */
+    double *sc;          /* nband: their scales */
 } fine_ws;
 
 /* Frees a workspace's buffers. */
@@ -236,6 +240,7 @@ static void ws_free(fine_ws *w)
 {
     free(w->av), free(w->ar), free(w->av2), free(w->t2), free(w->h), free(w->g);
     free(w->vrow), free(w->rrow), free(w->hrow), free(w->work);
+    free(w->ar2), free(w->pa), free(w->pb), free(w->sc);
 }
 
 /* Allocates a workspace for fs; returns 0 when out of memory (then freed). */
@@ -253,8 +258,13 @@ static int ws_alloc(const tw_finesrc *fs, fine_ws *w)
     w->rrow = malloc(N);
     w->hrow = malloc(N * (fs->ne ? fs->ne : 1));
     w->work = malloc(tw_dwt_work_size(fs->L) * sizeof *w->work);
+    size_t nterm = (fs->nband > fs->nd ? fs->nband : fs->nd) + 1;
+    w->ar2 = malloc(2 * n2 * sizeof *w->ar2);
+    w->pa = malloc(nterm * sizeof *w->pa);
+    w->pb = malloc(nterm * sizeof *w->pb);
+    w->sc = malloc(nterm * sizeof *w->sc);
     if (w->av && w->ar && w->av2 && w->t2 && w->h && w->g && w->vrow && w->rrow && w->hrow &&
-        w->work)
+        w->work && w->ar2 && w->pa && w->pb && w->sc)
         return 1;
     ws_free(w);
     return 0;
@@ -277,7 +287,7 @@ static size_t face_scatter(const tw_csr *c, size_t r, unsigned f, size_t n2, dou
  * family), into w->g (light family); av and ar are overwritten. */
 static void fine_product(const tw_finesrc *fs, fine_ws *w)
 {
-    size_t N = fs->N, n2 = fs->n2, mask = N - 1, N2 = 2 * N;
+    size_t N = fs->N, mask = N - 1, N2 = 2 * N;
     tw_dwt2_inverse(fs->fam[0], w->av, fs->L, w->work);
     tw_dwt2_inverse(fs->fam[2], w->ar, fs->L, w->work);
     for (size_t r = 0; r < N; r++) {
@@ -288,22 +298,26 @@ static void fine_product(const tw_finesrc *fs, fine_ws *w)
         w->rrow[r] = (uint8_t)nzr;
         memcpy(w->av2 + r * N2, a, N * sizeof *a);
         memcpy(w->av2 + r * N2 + N, a, N * sizeof *a);
+        memcpy(w->ar2 + r * N2, b, N * sizeof *b);
+        memcpy(w->ar2 + r * N2 + N, b, N * sizeof *b);
     }
+        /* Each output row below is one sum over its terms (fine_kernels.c): the term lists are
+     * built here, in the order the sums were always taken. */
+    const double **pa = w->pa, **pb = w->pb;
+    double *sc = w->sc;
     /* T[k][zv][w] = Σ_e q(d_k, e) aρ[zv, w + e], stored twice along w */
-    for (size_t k = 0; k < fs->nd; k++)
-        for (size_t zv = 0; zv < N; zv++) {
+    for (size_t zv = 0; zv < N; zv++) {
+        if (!w->rrow[zv]) continue;
+        const double *b = w->ar2 + zv * N2;
+        for (size_t k = 0; k < fs->nd; k++) {
             double *t = w->t2 + (k * N + zv) * N2;
-            if (!w->rrow[zv]) continue;
-            const double *b = w->ar + zv * N;
-            memset(t, 0, N * sizeof *t);
-            for (size_t q = fs->dstart[k]; q < fs->dstart[k + 1]; q++) {
-                double qv = fs->bq[q];
-                size_t e = (size_t)fs->be[q];
-                for (size_t c = 0; c + e < N; c++) t[c] += qv * b[c + e];
-                for (size_t c = N - e; c < N; c++) t[c] += qv * b[c + e - N];
-            }
+            size_t nt = 0;
+            for (size_t q = fs->dstart[k]; q < fs->dstart[k + 1]; q++)
+                sc[nt] = fs->bq[q], pa[nt++] = b + fs->be[q];
+            tw_fine_sum_scaled(TW_FINE_AUTO, N, nt, sc, pa, t);
             memcpy(t + N, t, N * sizeof *t);
         }
+    }
     /* H[xv][e][yu] = Σ_d aV[xv, yu − d] T[d][xv + e][yu − d] */
     for (size_t xv = 0; xv < N; xv++)
         for (size_t ei = 0; ei < fs->ne; ei++) {
@@ -312,28 +326,25 @@ static void fine_product(const tw_finesrc *fs, fine_ws *w)
             int live = w->vrow[xv] && w->rrow[zv];
             w->hrow[xv * fs->ne + ei] = (uint8_t)live;
             if (!live) continue;
-            memset(h, 0, N * sizeof *h);
             for (size_t k = 0; k < fs->nd; k++) {
                 size_t off = N - (size_t)fs->dval[k];
-                const double *pa = w->av2 + xv * N2 + off;
-                const double *pt = w->t2 + (k * N + zv) * N2 + off;
-                for (size_t c = 0; c < N; c++) h[c] += pa[c] * pt[c];
+                pa[k] = w->av2 + xv * N2 + off;
+                pb[k] = w->t2 + (k * N + zv) * N2 + off;
             }
+            tw_fine_sum_products(TW_FINE_AUTO, N, fs->nd, pa, pb, h);
         }
     /* G[yv][yu] = Σ_(d, e) q(d, e) H[yv − d][e][yu] */
-    memset(w->g, 0, n2 * sizeof *w->g);
     for (size_t yv = 0; yv < N; yv++) {
-        double *g = w->g + yv * N;
+        size_t nt = 0;
         for (size_t k = 0; k < fs->nd; k++) {
             size_t xv = (yv - (size_t)fs->dval[k]) & mask;
             for (size_t q = fs->dstart[k]; q < fs->dstart[k + 1]; q++) {
                 size_t hi = xv * fs->ne + fs->bei[q];
                 if (!w->hrow[hi]) continue;
-                const double *h = w->h + hi * N;
-                double qv = fs->bq[q];
-                for (size_t c = 0; c < N; c++) g[c] += qv * h[c];
+                sc[nt] = fs->bq[q], pa[nt++] = w->h + hi * N;
             }
         }
+        tw_fine_sum_scaled(TW_FINE_AUTO, N, nt, sc, pa, w->g + yv * N);
     }
     tw_dwt2_forward(fs->fam[1], w->g, fs->L, w->work);
 }
