@@ -231,7 +231,10 @@ typedef struct fine_ws {
     double *g;           /* n2: G, then the row */
     uint8_t *vrow, *rrow, *hrow; /* N, N, N·ne: nonzero flags */
     double *work;        /* DWT scratch */
-    const double **pa, **pb; /* max(nband, nd): the terms of one output row */
+    const double **pa;   /* max(nband, nd): the terms of one output row */
+    const double **pb;   /* ne × nd: the second rows of the H pass's products */
+    double **ho;         /* ne: the H rows of one xv */
+    uint8_t *tneed;      /* N: T rows some live V row reads */
     double *sc;          /* nband: their scales */
 } fine_ws;
 
@@ -240,7 +243,7 @@ static void ws_free(fine_ws *w)
 {
     free(w->av), free(w->ar), free(w->av2), free(w->t2), free(w->h), free(w->g);
     free(w->vrow), free(w->rrow), free(w->hrow), free(w->work);
-    free(w->ar2), free(w->pa), free(w->pb), free(w->sc);
+    free(w->ar2), free(w->pa), free(w->pb), free(w->sc), free(w->ho), free(w->tneed);
 }
 
 /* Allocates a workspace for fs; returns 0 when out of memory (then freed). */
@@ -261,10 +264,12 @@ static int ws_alloc(const tw_finesrc *fs, fine_ws *w)
     size_t nterm = (fs->nband > fs->nd ? fs->nband : fs->nd) + 1;
     w->ar2 = malloc(2 * n2 * sizeof *w->ar2);
     w->pa = malloc(nterm * sizeof *w->pa);
-    w->pb = malloc(nterm * sizeof *w->pb);
+    w->pb = malloc(((fs->ne + 1) * (fs->nd + 1)) * sizeof *w->pb);
+    w->ho = malloc((fs->ne + 1) * sizeof *w->ho);
+    w->tneed = malloc(N);
     w->sc = malloc(nterm * sizeof *w->sc);
     if (w->av && w->ar && w->av2 && w->t2 && w->h && w->g && w->vrow && w->rrow && w->hrow &&
-        w->work && w->ar2 && w->pa && w->pb && w->sc)
+        w->work && w->ar2 && w->pa && w->pb && w->sc && w->ho && w->tneed)
         return 1;
     ws_free(w);
     return 0;
@@ -306,8 +311,12 @@ static void fine_product(const tw_finesrc *fs, fine_ws *w)
     const double **pa = w->pa, **pb = w->pb;
     double *sc = w->sc;
     /* T[k][zv][w] = Σ_e q(d_k, e) aρ[zv, w + e], stored twice along w */
+    memset(w->tneed, 0, N);
+    for (size_t xv = 0; xv < N; xv++)
+        for (size_t ei = 0; w->vrow[xv] && ei < fs->ne; ei++)
+            w->tneed[(xv + (size_t)fs->eval[ei]) & mask] = 1;
     for (size_t zv = 0; zv < N; zv++) {
-        if (!w->rrow[zv]) continue;
+        if (!w->rrow[zv] || !w->tneed[zv]) continue;
         const double *b = w->ar2 + zv * N2;
         for (size_t k = 0; k < fs->nd; k++) {
             double *t = w->t2 + (k * N + zv) * N2;
@@ -318,21 +327,23 @@ static void fine_product(const tw_finesrc *fs, fine_ws *w)
             memcpy(t + N, t, N * sizeof *t);
         }
     }
-    /* H[xv][e][yu] = Σ_d aV[xv, yu − d] T[d][xv + e][yu − d] */
-    for (size_t xv = 0; xv < N; xv++)
+    /* H[xv][e][yu] = Σ_d aV[xv, yu − d] T[d][xv + e][yu − d]: the live e of one xv share
+     * the shifted rows of aV */
+    for (size_t xv = 0; xv < N; xv++) {
+        size_t no = 0;
         for (size_t ei = 0; ei < fs->ne; ei++) {
-            double *h = w->h + (xv * fs->ne + ei) * N;
             size_t zv = (xv + (size_t)fs->eval[ei]) & mask;
             int live = w->vrow[xv] && w->rrow[zv];
             w->hrow[xv * fs->ne + ei] = (uint8_t)live;
             if (!live) continue;
-            for (size_t k = 0; k < fs->nd; k++) {
-                size_t off = N - (size_t)fs->dval[k];
-                pa[k] = w->av2 + xv * N2 + off;
-                pb[k] = w->t2 + (k * N + zv) * N2 + off;
-            }
-            tw_fine_sum_products(TW_FINE_AUTO, N, fs->nd, pa, pb, h);
+            for (size_t k = 0; k < fs->nd; k++)
+                pb[no * fs->nd + k] = w->t2 + (k * N + zv) * N2 + N - (size_t)fs->dval[k];
+            w->ho[no++] = w->h + (xv * fs->ne + ei) * N;
         }
+        if (!no) continue;
+        for (size_t k = 0; k < fs->nd; k++) pa[k] = w->av2 + xv * N2 + N - (size_t)fs->dval[k];
+        tw_fine_sum_products_shared(TW_FINE_AUTO, N, fs->nd, no, pa, pb, w->ho);
+    }
     /* G[yv][yu] = Σ_(d, e) q(d, e) H[yv − d][e][yu] */
     for (size_t yv = 0; yv < N; yv++) {
         size_t nt = 0;

@@ -134,6 +134,46 @@ sum_products_avx2(size_t n, size_t nt, const double *const *a, const double *con
     }
 }
 
+/* AVX2 + FMA: four products sums sharing a[t], 8 doubles (two registers) of each at a time,
+ * so a term costs 2 loads of a and 8 of b for 8 fused multiply-adds (16 loads unshared). */
+__attribute__((target("avx2,fma"))) static void
+sum_products4_avx2(size_t n, size_t nt, const double *const *a, const double *const *b,
+                   double *const *out)
+{
+    const double *const *b0 = b, *const *b1 = b + nt, *const *b2 = b + 2 * nt,
+                        *const *b3 = b + 3 * nt;
+    size_t c0 = 0;
+    for (; c0 + 8 <= n; c0 += 8) {
+        __m256d z = _mm256_setzero_pd();
+        __m256d s00 = z, s01 = z, s10 = z, s11 = z, s20 = z, s21 = z, s30 = z, s31 = z;
+        for (size_t t = 0; t < nt; t++) {
+            __m256d p0 = _mm256_loadu_pd(a[t] + c0), p1 = _mm256_loadu_pd(a[t] + c0 + 4);
+            s00 = _mm256_fmadd_pd(p0, _mm256_loadu_pd(b0[t] + c0), s00);
+            s01 = _mm256_fmadd_pd(p1, _mm256_loadu_pd(b0[t] + c0 + 4), s01);
+            s10 = _mm256_fmadd_pd(p0, _mm256_loadu_pd(b1[t] + c0), s10);
+            s11 = _mm256_fmadd_pd(p1, _mm256_loadu_pd(b1[t] + c0 + 4), s11);
+            s20 = _mm256_fmadd_pd(p0, _mm256_loadu_pd(b2[t] + c0), s20);
+            s21 = _mm256_fmadd_pd(p1, _mm256_loadu_pd(b2[t] + c0 + 4), s21);
+            s30 = _mm256_fmadd_pd(p0, _mm256_loadu_pd(b3[t] + c0), s30);
+            s31 = _mm256_fmadd_pd(p1, _mm256_loadu_pd(b3[t] + c0 + 4), s31);
+        }
+        _mm256_storeu_pd(out[0] + c0, s00), _mm256_storeu_pd(out[0] + c0 + 4, s01);
+        _mm256_storeu_pd(out[1] + c0, s10), _mm256_storeu_pd(out[1] + c0 + 4, s11);
+        _mm256_storeu_pd(out[2] + c0, s20), _mm256_storeu_pd(out[2] + c0 + 4, s21);
+        _mm256_storeu_pd(out[3] + c0, s30), _mm256_storeu_pd(out[3] + c0 + 4, s31);
+    }
+    /* the tail of < 8 doubles, one output at a time (every element is fused alike) */
+    for (unsigned o = 0; c0 < n && o < 4; o++) {
+        double tmp[8] = {0};
+        const double *const *bo = b + o * nt;
+        for (size_t t = 0; t < nt; t++)
+            for (size_t i = 0; c0 + i < n; i++)
+                tmp[i] = _mm_cvtsd_f64(_mm_fmadd_sd(_mm_set_sd(a[t][c0 + i]),
+                                                    _mm_set_sd(bo[t][c0 + i]), _mm_set_sd(tmp[i])));
+        memcpy(out[o] + c0, tmp, (n - c0) * sizeof *tmp);
+    }
+}
+
 /* Returns 1 when the AVX2 kernels run: the CPU has AVX2 and FMA and TW_KERNELS is not
  * portable; decided once (a race only recomputes the same value). */
 static int have_avx2(void)
@@ -172,6 +212,18 @@ void tw_fine_sum_products(int kernel, size_t n, size_t nt, const double *const *
     (void)kernel;
 #endif
     sum_products_portable(n, nt, a, b, out);
+}
+
+void tw_fine_sum_products_shared(int kernel, size_t n, size_t nt, size_t no,
+                                 const double *const *a, const double *const *b,
+                                 double *const *out)
+{
+    size_t o = 0;
+#if defined(TW_FINE_HAVE_AVX2)
+    if (kernel != TW_FINE_PORTABLE && have_avx2())
+        for (; o + 4 <= no; o += 4) sum_products4_avx2(n, nt, a, b + o * nt, out + o);
+#endif
+    for (; o < no; o++) tw_fine_sum_products(kernel, n, nt, a, b + o * nt, out[o]);
 }
 
 const char *tw_fine_kernel(void)

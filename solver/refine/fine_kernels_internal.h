@@ -25,6 +25,13 @@ void tw_fine_sum_scaled(int kernel, size_t n, size_t nt, const double *s,
 void tw_fine_sum_products(int kernel, size_t n, size_t nt, const double *const *a,
                           const double *const *b, double *out);
 
+/* out[o][c] = Σ_t a[t][c]·b[o·nt + t][c] for o < no, c < n: no sums that share the rows
+ * a[t] (loaded once for up to four outputs by the AVX2 kernel), each with the order and
+ * rounding of tw_fine_sum_products; out[o] must not alias any input row. */
+void tw_fine_sum_products_shared(int kernel, size_t n, size_t nt, size_t no,
+                                 const double *const *a, const double *const *b,
+                                 double *const *out);
+
 /* Returns "avx2" or "portable": the kernel TW_FINE_AUTO runs on this CPU and setting. */
 const char *tw_fine_kernel(void);
 
