@@ -235,6 +235,7 @@ typedef struct fine_ws {
     const double **pb;   /* ne × nd: the second rows of the H pass's products */
     double **ho;         /* ne: the H rows of one xv */
     uint8_t *tneed;      /* N: T rows some live V row reads */
+    size_t *doff;        /* nd: N − d_k */
     double *sc;          /* nband: their scales */
 } fine_ws;
 
@@ -244,6 +245,7 @@ static void ws_free(fine_ws *w)
     free(w->av), free(w->ar), free(w->av2), free(w->t2), free(w->h), free(w->g);
     free(w->vrow), free(w->rrow), free(w->hrow), free(w->work);
     free(w->ar2), free(w->pa), free(w->pb), free(w->sc), free(w->ho), free(w->tneed);
+    free(w->doff);
 }
 
 /* Allocates a workspace for fs; returns 0 when out of memory (then freed). */
@@ -267,9 +269,10 @@ static int ws_alloc(const tw_finesrc *fs, fine_ws *w)
     w->pb = malloc(((fs->ne + 1) * (fs->nd + 1)) * sizeof *w->pb);
     w->ho = malloc((fs->ne + 1) * sizeof *w->ho);
     w->tneed = malloc(N);
+    w->doff = malloc((fs->nd + 1) * sizeof *w->doff);
     w->sc = malloc(nterm * sizeof *w->sc);
     if (w->av && w->ar && w->av2 && w->t2 && w->h && w->g && w->vrow && w->rrow && w->hrow &&
-        w->work && w->ar2 && w->pa && w->pb && w->sc && w->ho && w->tneed)
+        w->work && w->ar2 && w->pa && w->pb && w->sc && w->ho && w->tneed && w->doff)
         return 1;
     ws_free(w);
     return 0;
@@ -306,53 +309,61 @@ static void fine_product(const tw_finesrc *fs, fine_ws *w)
         memcpy(w->ar2 + r * N2, b, N * sizeof *b);
         memcpy(w->ar2 + r * N2 + N, b, N * sizeof *b);
     }
-        /* Each output row below is one sum over its terms (fine_kernels.c): the term lists are
+    /* Each output row below is one sum over its terms (fine_kernels.c): the term lists are
      * built here, in the order the sums were always taken. */
     const double **pa = w->pa, **pb = w->pb;
-    double *sc = w->sc;
-    /* T[k][zv][w] = Σ_e q(d_k, e) aρ[zv, w + e], stored twice along w */
-    memset(w->tneed, 0, N);
+    double *sc = w->sc, **ho = w->ho;
+    const size_t nd = fs->nd, ne = fs->ne, *dstart = fs->dstart, *bei = fs->bei;
+    const int32_t *be = fs->be, *eval = fs->eval;
+    const double *bq = fs->bq;
+    const uint8_t *vrow = w->vrow, *rrow = w->rrow;
+    uint8_t *tneed = w->tneed, *hrow = w->hrow;
+    size_t *doff = w->doff; /* N − d_k: the shift of pass H's rows, no modulus (doubled rows) */
+    for (size_t k = 0; k < nd; k++) doff[k] = N - (size_t)fs->dval[k];
+    /* T[k][zv][w] = Σ_e q(d_k, e) aρ[zv, w + e], stored twice along w, for the rows some live
+     * V row reads */
+    memset(tneed, 0, N);
     for (size_t xv = 0; xv < N; xv++)
-        for (size_t ei = 0; w->vrow[xv] && ei < fs->ne; ei++)
-            w->tneed[(xv + (size_t)fs->eval[ei]) & mask] = 1;
+        for (size_t ei = 0; vrow[xv] && ei < ne; ei++) tneed[(xv + (size_t)eval[ei]) & mask] = 1;
     for (size_t zv = 0; zv < N; zv++) {
-        if (!w->rrow[zv] || !w->tneed[zv]) continue;
+        if (!rrow[zv] || !tneed[zv]) continue;
         const double *b = w->ar2 + zv * N2;
-        for (size_t k = 0; k < fs->nd; k++) {
+        for (size_t k = 0; k < nd; k++) {
             double *t = w->t2 + (k * N + zv) * N2;
-            size_t nt = 0;
-            for (size_t q = fs->dstart[k]; q < fs->dstart[k + 1]; q++)
-                sc[nt] = fs->bq[q], pa[nt++] = b + fs->be[q];
-            tw_fine_sum_scaled(TW_FINE_AUTO, N, nt, sc, pa, t);
+            size_t q0 = dstart[k], nt = dstart[k + 1] - q0;
+            for (size_t q = 0; q < nt; q++) pa[q] = b + be[q0 + q];
+            tw_fine_sum_scaled(TW_FINE_AUTO, N, nt, bq + q0, pa, t);
             memcpy(t + N, t, N * sizeof *t);
         }
     }
     /* H[xv][e][yu] = Σ_d aV[xv, yu − d] T[d][xv + e][yu − d]: the live e of one xv share
      * the shifted rows of aV */
+    const double *t2 = w->t2;
     for (size_t xv = 0; xv < N; xv++) {
         size_t no = 0;
-        for (size_t ei = 0; ei < fs->ne; ei++) {
-            size_t zv = (xv + (size_t)fs->eval[ei]) & mask;
-            int live = w->vrow[xv] && w->rrow[zv];
-            w->hrow[xv * fs->ne + ei] = (uint8_t)live;
+        for (size_t ei = 0; ei < ne; ei++) {
+            size_t zv = (xv + (size_t)eval[ei]) & mask;
+            int live = vrow[xv] && rrow[zv];
+            hrow[xv * ne + ei] = (uint8_t)live;
             if (!live) continue;
-            for (size_t k = 0; k < fs->nd; k++)
-                pb[no * fs->nd + k] = w->t2 + (k * N + zv) * N2 + N - (size_t)fs->dval[k];
-            w->ho[no++] = w->h + (xv * fs->ne + ei) * N;
+            const double **p = pb + no * nd, *tz = t2 + zv * N2;
+            for (size_t k = 0; k < nd; k++) p[k] = tz + k * N * N2 + doff[k];
+            ho[no++] = w->h + (xv * ne + ei) * N;
         }
         if (!no) continue;
-        for (size_t k = 0; k < fs->nd; k++) pa[k] = w->av2 + xv * N2 + N - (size_t)fs->dval[k];
-        tw_fine_sum_products_shared(TW_FINE_AUTO, N, fs->nd, no, pa, pb, w->ho);
+        for (size_t k = 0; k < nd; k++) pa[k] = w->av2 + xv * N2 + doff[k];
+        tw_fine_sum_products_shared(TW_FINE_AUTO, N, nd, no, pa, pb, ho);
     }
     /* G[yv][yu] = Σ_(d, e) q(d, e) H[yv − d][e][yu] */
     for (size_t yv = 0; yv < N; yv++) {
         size_t nt = 0;
-        for (size_t k = 0; k < fs->nd; k++) {
+        for (size_t k = 0; k < nd; k++) {
             size_t xv = (yv - (size_t)fs->dval[k]) & mask;
-            for (size_t q = fs->dstart[k]; q < fs->dstart[k + 1]; q++) {
-                size_t hi = xv * fs->ne + fs->bei[q];
-                if (!w->hrow[hi]) continue;
-                sc[nt] = fs->bq[q], pa[nt++] = w->h + hi * N;
+            const double *hx = w->h + xv * ne * N;
+            const uint8_t *hr = hrow + xv * ne;
+            for (size_t q = dstart[k]; q < dstart[k + 1]; q++) {
+                if (!hr[bei[q]]) continue;
+                sc[nt] = bq[q], pa[nt++] = hx + bei[q] * N;
             }
         }
         tw_fine_sum_scaled(TW_FINE_AUTO, N, nt, sc, pa, w->g + yv * N);
