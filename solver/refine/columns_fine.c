@@ -71,6 +71,7 @@ struct tw_finesrc {
     double **cache;            /* faces: n2 × nobs_f rows, value of light index b of the
                                   face's k-th observation at [b·nobs_f + k], or NULL (owned) */
     int tried;                 /* the cache was filled (as far as it fits) */
+    int sorted;                /* every observed V and ρ̃ row is sorted by index */
     size_t cached_bytes;       /* bytes in cache */
 };
 
@@ -278,17 +279,33 @@ static int ws_alloc(const tw_finesrc *fs, fine_ws *w)
     return 0;
 }
 
+/* Returns the first entry e in [lo, hi) of c's index array with idx[e] >= key (hi if none). */
+static uint64_t csr_lower(const tw_csr *c, uint64_t lo, uint64_t hi, uint64_t key)
+{
+    while (lo < hi) {
+        uint64_t mid = lo + (hi - lo) / 2;
+        if (c->idx[mid] < key) lo = mid + 1;
+        else hi = mid;
+    }
+    return lo;
+}
+
 /* Scatters the entries of row r of c on face f into the dense face array a (zeroed first);
- * returns how many there were (rows are sorted by index, so a face is one run). */
-static size_t face_scatter(const tw_csr *c, size_t r, unsigned f, size_t n2, double *a)
+ * returns how many there were.  With sorted = 1 (every row sorted by index, checked by
+ * list_faces) a face is one run, found by bisection; otherwise the whole row is scanned. */
+static size_t face_scatter(const tw_csr *c, size_t r, unsigned f, size_t n2, int sorted,
+                           double *a)
 {
     memset(a, 0, n2 * sizeof *a);
-    size_t lo = (size_t)f * n2, hi = lo + n2, got = 0;
-    for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++) {
-        uint32_t i = c->idx[e];
-        if (i >= lo && i < hi) a[i - lo] = c->val[e], got++;
+    uint64_t lo = (uint64_t)f * n2, e0 = c->off[r], e1 = c->off[r + 1], got = 0;
+    if (sorted) {
+        uint64_t b = csr_lower(c, e0, e1, lo), end = csr_lower(c, b, e1, lo + n2);
+        for (uint64_t e = b; e < end; e++) a[c->idx[e] - lo] = c->val[e];
+        return (size_t)(end - b);
     }
-    return got;
+    for (uint64_t e = e0; e < e1; e++)
+        if (c->idx[e] >= lo && c->idx[e] < lo + n2) a[c->idx[e] - lo] = c->val[e], got++;
+    return (size_t)got;
 }
 
 /* The row of the face functions whose coefficients are in w->av (V family) and w->ar (ρ̃
@@ -377,8 +394,8 @@ static int fine_row(const tw_finesrc *fs, size_t x, unsigned f, fine_ws *w)
 {
     const tw_system_desc *d = &fs->d;
     size_t vtx = d->obs->vertex[x], n2 = fs->n2;
-    if (!face_scatter(d->v, vtx, f, n2, w->av) ||
-        !face_scatter(d->rho[d->obs->view[x]], vtx, f, n2, w->ar))
+    if (!face_scatter(d->v, vtx, f, n2, fs->sorted, w->av) ||
+        !face_scatter(d->rho[d->obs->view[x]], vtx, f, n2, fs->sorted, w->ar))
         return 0;
     fine_product(fs, w);
     return 1;
@@ -427,15 +444,21 @@ static tw_result self_check(tw_finesrc *fs, double *dev, tw_error *err)
 
 /* ---- creation --------------------------------------------------------------------- */
 
-/* Sets meet[f] = 1 for every face f on which row r of c has an entry (meet: faces bytes). */
-static void row_faces(const tw_csr *c, size_t r, size_t n2, unsigned faces, uint8_t *meet)
+/* Sets meet[f] = 1 for every face f on which row r of c has an entry (meet: faces bytes);
+ * returns 1 when the row is sorted by index (strictly increasing), else 0. */
+static int row_faces(const tw_csr *c, size_t r, size_t n2, unsigned faces, uint8_t *meet)
 {
     memset(meet, 0, faces);
-    for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++)
+    int sorted = 1;
+    for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++) {
         if (c->idx[e] / n2 < faces) meet[c->idx[e] / n2] = 1;
+        if (e > c->off[r] && c->idx[e] <= c->idx[e - 1]) sorted = 0;
+    }
+    return sorted;
 }
 
-/* Lists per face the observations whose V and ρ̃ rows both meet it. */
+/* Lists per face the observations whose V and ρ̃ rows both meet it, and records whether
+ * every one of those rows is sorted by index (fs->sorted). */
 static tw_result list_faces(tw_finesrc *fs, tw_error *err)
 {
     const tw_system_desc *d = &fs->d;
@@ -448,10 +471,11 @@ static tw_result list_faces(tw_finesrc *fs, tw_error *err)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
     }
     uint8_t mv[64], mr[64];
+    int sorted = 1;
     for (size_t x = 0; x < count; x++) {
         size_t vtx = d->obs->vertex[x];
-        row_faces(d->v, vtx, fs->n2, F, mv);
-        row_faces(d->rho[d->obs->view[x]], vtx, fs->n2, F, mr);
+        sorted &= row_faces(d->v, vtx, fs->n2, F, mv);
+        sorted &= row_faces(d->rho[d->obs->view[x]], vtx, fs->n2, F, mr);
         for (unsigned f = 0; f < F; f++) {
             meet[x * F + f] = (uint8_t)(mv[f] && mr[f]);
             fs->fstart[f + 1] += meet[x * F + f];
@@ -467,6 +491,7 @@ static tw_result list_faces(tw_finesrc *fs, tw_error *err)
     for (size_t x = 0; x < count; x++)
         for (unsigned f = 0; f < F; f++)
             if (meet[x * F + f]) fs->fobs[fs->fstart[f] + fill[f]++] = (uint32_t)x;
+    fs->sorted = sorted;
     free(meet), free(fill);
     return TW_OK;
 }
