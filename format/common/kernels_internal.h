@@ -2,8 +2,9 @@
  *
  * Several hot loops have a vector version picked at run time from the CPU's features: the
  * container's unshuffle (SSE2 / AVX2 / AVX-512 VBMI, format/container/codec.c), the block DWT
- * kernels (AVX2, format/basis/dwt.c), the Haar merge (AVX2 + FMA + BMI2, solver/render/haar.c) and the
- * bilinear tensor contraction (AVX2 + FMA, solver/render/bilinear.c).  Every one of those dispatch
+ * kernels (AVX2, format/basis/dwt.c), the Haar merge (AVX2 + FMA + BMI2, solver/render/haar.c), the
+ * bilinear tensor contraction (AVX2 + FMA, solver/render/bilinear.c) and the finest-level
+ * column sums (AVX2 + FMA, solver/refine/fine_kernels.c).  Every one of those dispatch
  * points asks tw_kernels_portable() first, so one environment variable makes a program behave
  * as on a CPU without any of the extensions:
  *
