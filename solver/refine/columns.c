@@ -55,6 +55,7 @@
 #include "solver/render/cover_internal.h"
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/columns_fine_internal.h"
+#include "solver/refine/fine_kernels_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "triwave/basis.h"
 #include "triwave/tensor.h"
@@ -122,8 +123,8 @@ static tw_result choose_path(tw_colsrc *cs, tw_error *err)
                             "read this tensor: %s", why);
     if (cs->fine) {
         cs->st.fine = 1;
-        snprintf(cs->path, sizeof cs->path, "finest-level product (band %zu)",
-                 tw_finesrc_band(cs->fine));
+        snprintf(cs->path, sizeof cs->path, "finest-level product (band %zu, %s sums)",
+                 tw_finesrc_band(cs->fine), tw_fine_kernel());
     } else {
         snprintf(cs->path, sizeof cs->path, "tensor entries (%s)", why);
     }
