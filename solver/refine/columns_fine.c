@@ -37,6 +37,7 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
+#include "solver/refine/fine_kernels_internal.h"
 #include "triwave/dwt.h"
 #include "triwave/family.h"
 #include "triwave/tensor.h"
@@ -70,6 +71,7 @@ struct tw_finesrc {
     double **cache;            /* faces: n2 × nobs_f rows, value of light index b of the
                                   face's k-th observation at [b·nobs_f + k], or NULL (owned) */
     int tried;                 /* the cache was filled (as far as it fits) */
+    int sorted;                /* every observed V and ρ̃ row is sorted by index */
     size_t cached_bytes;       /* bytes in cache */
 };
 
@@ -223,12 +225,19 @@ static tw_result build_band(tw_finesrc *fs, char *why, size_t why_len, tw_error 
 /* Per-thread scratch of fine_row. */
 typedef struct fine_ws {
     double *av, *ar;     /* n2 each: finest coefficients of V and ρ̃ */
-    double *av2;         /* N × 2N: rows of av repeated twice (offsets without a modulus) */
+    double *av2, *ar2;   /* N × 2N each: rows of av, ar repeated twice (offsets without a
+                            modulus) */
     double *t2;          /* nd × N × 2N: T, rows repeated twice */
     double *h;           /* N × ne × N */
     double *g;           /* n2: G, then the row */
     uint8_t *vrow, *rrow, *hrow; /* N, N, N·ne: nonzero flags */
     double *work;        /* DWT scratch */
+    const double **pa;   /* max(nband, nd): the terms of one output row */
+    const double **pb;   /* ne × nd: the second rows of the H pass's products */
+    double **ho;         /* ne: the H rows of one xv */
+    uint8_t *tneed;      /* N: T rows some live V row reads */
+    size_t *doff;        /* nd: N − d_k */
+    double *sc;          /* nband: their scales */
 } fine_ws;
 
 /* Frees a workspace's buffers. */
@@ -236,6 +245,8 @@ static void ws_free(fine_ws *w)
 {
     free(w->av), free(w->ar), free(w->av2), free(w->t2), free(w->h), free(w->g);
     free(w->vrow), free(w->rrow), free(w->hrow), free(w->work);
+    free(w->ar2), free(w->pa), free(w->pb), free(w->sc), free(w->ho), free(w->tneed);
+    free(w->doff);
 }
 
 /* Allocates a workspace for fs; returns 0 when out of memory (then freed). */
@@ -253,31 +264,55 @@ static int ws_alloc(const tw_finesrc *fs, fine_ws *w)
     w->rrow = malloc(N);
     w->hrow = malloc(N * (fs->ne ? fs->ne : 1));
     w->work = malloc(tw_dwt_work_size(fs->L) * sizeof *w->work);
+    size_t nterm = (fs->nband > fs->nd ? fs->nband : fs->nd) + 1;
+    w->ar2 = malloc(2 * n2 * sizeof *w->ar2);
+    w->pa = malloc(nterm * sizeof *w->pa);
+    w->pb = malloc(((fs->ne + 1) * (fs->nd + 1)) * sizeof *w->pb);
+    w->ho = malloc((fs->ne + 1) * sizeof *w->ho);
+    w->tneed = malloc(N);
+    w->doff = malloc((fs->nd + 1) * sizeof *w->doff);
+    w->sc = malloc(nterm * sizeof *w->sc);
     if (w->av && w->ar && w->av2 && w->t2 && w->h && w->g && w->vrow && w->rrow && w->hrow &&
-        w->work)
+        w->work && w->ar2 && w->pa && w->pb && w->sc && w->ho && w->tneed && w->doff)
         return 1;
     ws_free(w);
     return 0;
 }
 
+/* Returns the first entry e in [lo, hi) of c's index array with idx[e] >= key (hi if none). */
+static uint64_t csr_lower(const tw_csr *c, uint64_t lo, uint64_t hi, uint64_t key)
+{
+    while (lo < hi) {
+        uint64_t mid = lo + (hi - lo) / 2;
+        if (c->idx[mid] < key) lo = mid + 1;
+        else hi = mid;
+    }
+    return lo;
+}
+
 /* Scatters the entries of row r of c on face f into the dense face array a (zeroed first);
- * returns how many there were (rows are sorted by index, so a face is one run). */
-static size_t face_scatter(const tw_csr *c, size_t r, unsigned f, size_t n2, double *a)
+ * returns how many there were.  With sorted = 1 (every row sorted by index, checked by
+ * list_faces) a face is one run, found by bisection; otherwise the whole row is scanned. */
+static size_t face_scatter(const tw_csr *c, size_t r, unsigned f, size_t n2, int sorted,
+                           double *a)
 {
     memset(a, 0, n2 * sizeof *a);
-    size_t lo = (size_t)f * n2, hi = lo + n2, got = 0;
-    for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++) {
-        uint32_t i = c->idx[e];
-        if (i >= lo && i < hi) a[i - lo] = c->val[e], got++;
+    uint64_t lo = (uint64_t)f * n2, e0 = c->off[r], e1 = c->off[r + 1], got = 0;
+    if (sorted) {
+        uint64_t b = csr_lower(c, e0, e1, lo), end = csr_lower(c, b, e1, lo + n2);
+        for (uint64_t e = b; e < end; e++) a[c->idx[e] - lo] = c->val[e];
+        return (size_t)(end - b);
     }
-    return got;
+    for (uint64_t e = e0; e < e1; e++)
+        if (c->idx[e] >= lo && c->idx[e] < lo + n2) a[c->idx[e] - lo] = c->val[e], got++;
+    return (size_t)got;
 }
 
 /* The row of the face functions whose coefficients are in w->av (V family) and w->ar (ρ̃
  * family), into w->g (light family); av and ar are overwritten. */
 static void fine_product(const tw_finesrc *fs, fine_ws *w)
 {
-    size_t N = fs->N, n2 = fs->n2, mask = N - 1, N2 = 2 * N;
+    size_t N = fs->N, mask = N - 1, N2 = 2 * N;
     tw_dwt2_inverse(fs->fam[0], w->av, fs->L, w->work);
     tw_dwt2_inverse(fs->fam[2], w->ar, fs->L, w->work);
     for (size_t r = 0; r < N; r++) {
@@ -288,52 +323,67 @@ static void fine_product(const tw_finesrc *fs, fine_ws *w)
         w->rrow[r] = (uint8_t)nzr;
         memcpy(w->av2 + r * N2, a, N * sizeof *a);
         memcpy(w->av2 + r * N2 + N, a, N * sizeof *a);
+        memcpy(w->ar2 + r * N2, b, N * sizeof *b);
+        memcpy(w->ar2 + r * N2 + N, b, N * sizeof *b);
     }
-    /* T[k][zv][w] = Σ_e q(d_k, e) aρ[zv, w + e], stored twice along w */
-    for (size_t k = 0; k < fs->nd; k++)
-        for (size_t zv = 0; zv < N; zv++) {
+    /* Each output row below is one sum over its terms (fine_kernels.c): the term lists are
+     * built here, in the order the sums were always taken. */
+    const double **pa = w->pa, **pb = w->pb;
+    double *sc = w->sc, **ho = w->ho;
+    const size_t nd = fs->nd, ne = fs->ne, *dstart = fs->dstart, *bei = fs->bei;
+    const int32_t *be = fs->be, *eval = fs->eval;
+    const double *bq = fs->bq;
+    const uint8_t *vrow = w->vrow, *rrow = w->rrow;
+    uint8_t *tneed = w->tneed, *hrow = w->hrow;
+    size_t *doff = w->doff; /* N − d_k: the shift of pass H's rows, no modulus (doubled rows) */
+    for (size_t k = 0; k < nd; k++) doff[k] = N - (size_t)fs->dval[k];
+    /* T[k][zv][w] = Σ_e q(d_k, e) aρ[zv, w + e], stored twice along w, for the rows some live
+     * V row reads */
+    memset(tneed, 0, N);
+    for (size_t xv = 0; xv < N; xv++)
+        for (size_t ei = 0; vrow[xv] && ei < ne; ei++) tneed[(xv + (size_t)eval[ei]) & mask] = 1;
+    for (size_t zv = 0; zv < N; zv++) {
+        if (!rrow[zv] || !tneed[zv]) continue;
+        const double *b = w->ar2 + zv * N2;
+        for (size_t k = 0; k < nd; k++) {
             double *t = w->t2 + (k * N + zv) * N2;
-            if (!w->rrow[zv]) continue;
-            const double *b = w->ar + zv * N;
-            memset(t, 0, N * sizeof *t);
-            for (size_t q = fs->dstart[k]; q < fs->dstart[k + 1]; q++) {
-                double qv = fs->bq[q];
-                size_t e = (size_t)fs->be[q];
-                for (size_t c = 0; c + e < N; c++) t[c] += qv * b[c + e];
-                for (size_t c = N - e; c < N; c++) t[c] += qv * b[c + e - N];
-            }
+            size_t q0 = dstart[k], nt = dstart[k + 1] - q0;
+            for (size_t q = 0; q < nt; q++) pa[q] = b + be[q0 + q];
+            tw_fine_sum_scaled(TW_FINE_AUTO, N, nt, bq + q0, pa, t);
             memcpy(t + N, t, N * sizeof *t);
         }
-    /* H[xv][e][yu] = Σ_d aV[xv, yu − d] T[d][xv + e][yu − d] */
-    for (size_t xv = 0; xv < N; xv++)
-        for (size_t ei = 0; ei < fs->ne; ei++) {
-            double *h = w->h + (xv * fs->ne + ei) * N;
-            size_t zv = (xv + (size_t)fs->eval[ei]) & mask;
-            int live = w->vrow[xv] && w->rrow[zv];
-            w->hrow[xv * fs->ne + ei] = (uint8_t)live;
+    }
+    /* H[xv][e][yu] = Σ_d aV[xv, yu − d] T[d][xv + e][yu − d]: the live e of one xv share
+     * the shifted rows of aV */
+    const double *t2 = w->t2;
+    for (size_t xv = 0; xv < N; xv++) {
+        size_t no = 0;
+        for (size_t ei = 0; ei < ne; ei++) {
+            size_t zv = (xv + (size_t)eval[ei]) & mask;
+            int live = vrow[xv] && rrow[zv];
+            hrow[xv * ne + ei] = (uint8_t)live;
             if (!live) continue;
-            memset(h, 0, N * sizeof *h);
-            for (size_t k = 0; k < fs->nd; k++) {
-                size_t off = N - (size_t)fs->dval[k];
-                const double *pa = w->av2 + xv * N2 + off;
-                const double *pt = w->t2 + (k * N + zv) * N2 + off;
-                for (size_t c = 0; c < N; c++) h[c] += pa[c] * pt[c];
-            }
+            const double **p = pb + no * nd, *tz = t2 + zv * N2;
+            for (size_t k = 0; k < nd; k++) p[k] = tz + k * N * N2 + doff[k];
+            ho[no++] = w->h + (xv * ne + ei) * N;
         }
+        if (!no) continue;
+        for (size_t k = 0; k < nd; k++) pa[k] = w->av2 + xv * N2 + doff[k];
+        tw_fine_sum_products_shared(TW_FINE_AUTO, N, nd, no, pa, pb, ho);
+    }
     /* G[yv][yu] = Σ_(d, e) q(d, e) H[yv − d][e][yu] */
-    memset(w->g, 0, n2 * sizeof *w->g);
     for (size_t yv = 0; yv < N; yv++) {
-        double *g = w->g + yv * N;
-        for (size_t k = 0; k < fs->nd; k++) {
+        size_t nt = 0;
+        for (size_t k = 0; k < nd; k++) {
             size_t xv = (yv - (size_t)fs->dval[k]) & mask;
-            for (size_t q = fs->dstart[k]; q < fs->dstart[k + 1]; q++) {
-                size_t hi = xv * fs->ne + fs->bei[q];
-                if (!w->hrow[hi]) continue;
-                const double *h = w->h + hi * N;
-                double qv = fs->bq[q];
-                for (size_t c = 0; c < N; c++) g[c] += qv * h[c];
+            const double *hx = w->h + xv * ne * N;
+            const uint8_t *hr = hrow + xv * ne;
+            for (size_t q = dstart[k]; q < dstart[k + 1]; q++) {
+                if (!hr[bei[q]]) continue;
+                sc[nt] = bq[q], pa[nt++] = hx + bei[q] * N;
             }
         }
+        tw_fine_sum_scaled(TW_FINE_AUTO, N, nt, sc, pa, w->g + yv * N);
     }
     tw_dwt2_forward(fs->fam[1], w->g, fs->L, w->work);
 }
@@ -344,8 +394,8 @@ static int fine_row(const tw_finesrc *fs, size_t x, unsigned f, fine_ws *w)
 {
     const tw_system_desc *d = &fs->d;
     size_t vtx = d->obs->vertex[x], n2 = fs->n2;
-    if (!face_scatter(d->v, vtx, f, n2, w->av) ||
-        !face_scatter(d->rho[d->obs->view[x]], vtx, f, n2, w->ar))
+    if (!face_scatter(d->v, vtx, f, n2, fs->sorted, w->av) ||
+        !face_scatter(d->rho[d->obs->view[x]], vtx, f, n2, fs->sorted, w->ar))
         return 0;
     fine_product(fs, w);
     return 1;
@@ -394,15 +444,21 @@ static tw_result self_check(tw_finesrc *fs, double *dev, tw_error *err)
 
 /* ---- creation --------------------------------------------------------------------- */
 
-/* Sets meet[f] = 1 for every face f on which row r of c has an entry (meet: faces bytes). */
-static void row_faces(const tw_csr *c, size_t r, size_t n2, unsigned faces, uint8_t *meet)
+/* Sets meet[f] = 1 for every face f on which row r of c has an entry (meet: faces bytes);
+ * returns 1 when the row is sorted by index (strictly increasing), else 0. */
+static int row_faces(const tw_csr *c, size_t r, size_t n2, unsigned faces, uint8_t *meet)
 {
     memset(meet, 0, faces);
-    for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++)
+    int sorted = 1;
+    for (uint64_t e = c->off[r]; e < c->off[r + 1]; e++) {
         if (c->idx[e] / n2 < faces) meet[c->idx[e] / n2] = 1;
+        if (e > c->off[r] && c->idx[e] <= c->idx[e - 1]) sorted = 0;
+    }
+    return sorted;
 }
 
-/* Lists per face the observations whose V and ρ̃ rows both meet it. */
+/* Lists per face the observations whose V and ρ̃ rows both meet it, and records whether
+ * every one of those rows is sorted by index (fs->sorted). */
 static tw_result list_faces(tw_finesrc *fs, tw_error *err)
 {
     const tw_system_desc *d = &fs->d;
@@ -415,10 +471,11 @@ static tw_result list_faces(tw_finesrc *fs, tw_error *err)
         return tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "columns: out of memory");
     }
     uint8_t mv[64], mr[64];
+    int sorted = 1;
     for (size_t x = 0; x < count; x++) {
         size_t vtx = d->obs->vertex[x];
-        row_faces(d->v, vtx, fs->n2, F, mv);
-        row_faces(d->rho[d->obs->view[x]], vtx, fs->n2, F, mr);
+        sorted &= row_faces(d->v, vtx, fs->n2, F, mv);
+        sorted &= row_faces(d->rho[d->obs->view[x]], vtx, fs->n2, F, mr);
         for (unsigned f = 0; f < F; f++) {
             meet[x * F + f] = (uint8_t)(mv[f] && mr[f]);
             fs->fstart[f + 1] += meet[x * F + f];
@@ -434,6 +491,7 @@ static tw_result list_faces(tw_finesrc *fs, tw_error *err)
     for (size_t x = 0; x < count; x++)
         for (unsigned f = 0; f < F; f++)
             if (meet[x * F + f]) fs->fobs[fs->fstart[f] + fill[f]++] = (uint32_t)x;
+    fs->sorted = sorted;
     free(meet), free(fill);
     return TW_OK;
 }
