@@ -34,3 +34,22 @@ const char *tw_kernels_setting(void)
 {
     return tw_kernels_portable() ? "portable" : "auto";
 }
+
+static pthread_once_t tw_kernels_avx2_once = PTHREAD_ONCE_INIT;
+static int tw_kernels_avx2_ok; /* written once under tw_kernels_avx2_once */
+
+/* Sets tw_kernels_avx2_ok from the CPU's features and TW_KERNELS. */
+static void tw_kernels_avx2_read(void)
+{
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+    tw_kernels_avx2_ok = !tw_kernels_portable() && __builtin_cpu_supports("avx2") &&
+                         __builtin_cpu_supports("fma");
+#endif
+}
+
+/* Returns 1 when AVX2 + FMA kernels may run; see kernels_internal.h. */
+int tw_kernels_avx2_fma(void)
+{
+    pthread_once(&tw_kernels_avx2_once, tw_kernels_avx2_read);
+    return tw_kernels_avx2_ok;
+}

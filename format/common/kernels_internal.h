@@ -19,6 +19,11 @@
 /* Returns 1 when TW_KERNELS=portable pins every dispatched kernel to portable C, else 0. */
 int tw_kernels_portable(void);
 
+/* Returns 1 when an AVX2 + FMA kernel may run: the CPU has both and TW_KERNELS is not
+ * portable; 0 otherwise (and on a non-x86-64 build).  Decided once, thread-safe.  The
+ * dispatch point of solver/render/bilinear.c and solver/refine/fine_kernels.c. */
+int tw_kernels_avx2_fma(void);
+
 /* Returns the setting in force: "portable" or "auto" (static string). */
 const char *tw_kernels_setting(void);
 

@@ -174,23 +174,13 @@ sum_products4_avx2(size_t n, size_t nt, const double *const *a, const double *co
     }
 }
 
-/* Returns 1 when the AVX2 kernels run: the CPU has AVX2 and FMA and TW_KERNELS is not
- * portable; decided once (a race only recomputes the same value). */
-static int have_avx2(void)
-{
-    static int cached = -1;
-    if (cached < 0)
-        cached = !tw_kernels_portable() && __builtin_cpu_supports("avx2") &&
-                 __builtin_cpu_supports("fma") ? 1 : 0;
-    return cached;
-}
 #endif
 
 void tw_fine_sum_scaled(int kernel, size_t n, size_t nt, const double *s,
                         const double *const *x, double *out)
 {
 #if defined(TW_FINE_HAVE_AVX2)
-    if (kernel != TW_FINE_PORTABLE && have_avx2()) {
+    if (kernel != TW_FINE_PORTABLE && tw_kernels_avx2_fma()) {
         sum_scaled_avx2(n, nt, s, x, out);
         return;
     }
@@ -204,7 +194,7 @@ void tw_fine_sum_products(int kernel, size_t n, size_t nt, const double *const *
                           const double *const *b, double *out)
 {
 #if defined(TW_FINE_HAVE_AVX2)
-    if (kernel != TW_FINE_PORTABLE && have_avx2()) {
+    if (kernel != TW_FINE_PORTABLE && tw_kernels_avx2_fma()) {
         sum_products_avx2(n, nt, a, b, out);
         return;
     }
@@ -220,7 +210,7 @@ void tw_fine_sum_products_shared(int kernel, size_t n, size_t nt, size_t no,
 {
     size_t o = 0;
 #if defined(TW_FINE_HAVE_AVX2)
-    if (kernel != TW_FINE_PORTABLE && have_avx2())
+    if (kernel != TW_FINE_PORTABLE && tw_kernels_avx2_fma())
         for (; o + 4 <= no; o += 4) sum_products4_avx2(n, nt, a, b + o * nt, out + o);
 #endif
     for (; o < no; o++) tw_fine_sum_products(kernel, n, nt, a, b + o * nt, out[o]);
@@ -229,7 +219,7 @@ void tw_fine_sum_products_shared(int kernel, size_t n, size_t nt, size_t no,
 const char *tw_fine_kernel(void)
 {
 #if defined(TW_FINE_HAVE_AVX2)
-    if (have_avx2()) return "avx2";
+    if (tw_kernels_avx2_fma()) return "avx2";
 #endif
     return "portable";
 }

@@ -177,16 +177,6 @@ tw_bl_eval_avx2(const tw_contracted *m, const uint32_t *vi, const float *vv, siz
     out[0] = r[0], out[1] = r[1], out[2] = r[2];
 }
 
-/* Returns 1 when the AVX2 kernel runs: the CPU has AVX2 and FMA and TW_KERNELS is not
- * portable (format/common/kernels_internal.h); decided once. */
-static int tw_bl_have_avx2(void)
-{
-    static int cached = -1;
-    if (cached < 0)
-        cached = !tw_kernels_portable() && __builtin_cpu_supports("avx2") &&
-                 __builtin_cpu_supports("fma") ? 1 : 0;
-    return cached;
-}
 #endif
 
 void tw_contracted_eval_with(int kernel, const tw_contracted *m, const uint32_t *vi,
@@ -194,7 +184,7 @@ void tw_contracted_eval_with(int kernel, const tw_contracted *m, const uint32_t 
                              size_t nr, double out[3])
 {
 #if defined(TW_BILINEAR_HAVE_AVX2)
-    if (kernel != TW_BILINEAR_PORTABLE && tw_bl_have_avx2()) {
+    if (kernel != TW_BILINEAR_PORTABLE && tw_kernels_avx2_fma()) {
         tw_bl_eval_avx2(m, vi, vv, nv, ri, rv, nr, out);
         return;
     }
@@ -228,7 +218,7 @@ uint64_t tw_contracted_cells(const tw_contracted *m, const uint32_t *vi, size_t 
 const char *tw_bilinear_kernel(void)
 {
 #if defined(TW_BILINEAR_HAVE_AVX2)
-    if (tw_bl_have_avx2()) return "avx2";
+    if (tw_kernels_avx2_fma()) return "avx2";
 #endif
     return "portable";
 }
