@@ -12,7 +12,10 @@
  * the zeros leave P.  The objective falls at every step, so the method is finite; the
  * Cholesky factor of Q_PP is kept up to date (a column added by one triangular solve, one
  * removed by Givens rotations: O(|P|²) each), and P, λ and the factor carry over from round
- * to round.  A reading dependent on P's to rounding (a repeated texel, a pivot below 1e-13 of
+ * to round.  Q, V and the factor do not depend on the channel (only c = Vᵀw does), so the
+ * working set also carries over from channel to channel (the channels' dark parts mostly
+ * coincide): c is recomputed, P is trimmed to a positive solve (wset_warm) and solved by one
+ * lh before the rounds go on.  A reading dependent on P's to rounding (a repeated texel, a pivot below 1e-13 of
  * its diagonal) is skipped for that solve: its value is fixed by P's, which are ≈ 0.
  *
  * Outer rounds (constraint generation): x(λ) is read in full (one rd->apply), and every
@@ -247,6 +250,32 @@ static int lh(wset *s, double tol, unsigned *pivots)
     return 0;
 }
 
+/* Carries the working set of the previous channel over to the channel of w: Q, V and the
+ * factor R do not depend on the channel, only c = Vᵀw does.  c is recomputed, λ_P is solved
+ * afresh on P, and while some of it is ≤ 0 those readings leave P (λ = 0) and P is solved
+ * again; the result is a state Lawson and Hanson's method starts from (λ_P > 0, the minimiser
+ * on P, λ = 0 elsewhere), the empty P at worst.  y is brought up to date. */
+static void wset_warm(wset *s, const double *w)
+{
+    size_t ld = s->n;
+    cblas_dgemv(CblasColMajor, CblasTrans, (int)s->n, (int)s->k, 1.0, s->V, (int)s->n, w, 1, 0.0,
+                s->c, 1);
+    memset(s->lam, 0, s->k * sizeof *s->lam);
+    while (s->p) {
+        size_t p = s->p, neg = 0;
+        for (size_t a = 0; a < p; a++) s->z[a] = -s->c[s->P[a]];
+        cblas_dtrsv(CblasColMajor, CblasUpper, CblasTrans, CblasNonUnit, (int)p, s->R, (int)ld, s->z, 1);
+        cblas_dtrsv(CblasColMajor, CblasUpper, CblasNoTrans, CblasNonUnit, (int)p, s->R, (int)ld, s->z, 1);
+        for (size_t a = p; a-- > 0;)
+            if (!(s->z[a] > 0)) chol_del(s, a), neg++;
+        if (!neg) {
+            for (size_t a = 0; a < p; a++) s->lam[s->P[a]] = s->z[a];
+            break;
+        }
+    }
+    readings_y(s);
+}
+
 /* x = U⁻¹(w + Vλ). */
 static void primal(const wset *s, const double *U, const double *w, double *x)
 {
@@ -329,22 +358,36 @@ tw_result tw_nnqp_solve(size_t n, const double *H, const double *g, const tw_nnq
     for (int c = 0; c < 3; c++) {
         for (size_t a = 0; a < n; a++) w[a] = g[3 * a + c];
         cblas_dtrsv(CblasColMajor, CblasUpper, CblasTrans, CblasNonUnit, (int)n, U, (int)n, w, 1);
-        s.k = 0, s.p = 0;
-        memset(inJ, 0, rd->rows);
         int conv = 0;
         double scale = 0, scale0 = 0, tol = 0;
+        if (c > 0) { /* the unconstrained light's scale, then the last channel's working set */
+            memcpy(xc, w, n * sizeof *xc);
+            cblas_dtrsv(CblasColMajor, CblasUpper, CblasNoTrans, CblasNonUnit, (int)n, U, (int)n, xc, 1);
+            rd->apply(rd->ctx, xc, r);
+            for (size_t j = 0; j < rd->rows; j++) scale0 = fmax(scale0, fabs(r[j]));
+            wset_warm(&s, w);
+        }
         for (unsigned round = 0; round < NNQP_MAX_ROUNDS; round++) {
             st->rounds++;
             primal(&s, U, w, xc);
             rd->apply(rd->ctx, xc, r);
             scale = 0;
             for (size_t j = 0; j < rd->rows; j++) scale = fmax(scale, fabs(r[j]));
-            if (round == 0) scale0 = scale; /* the unconstrained light's */
+            if (round == 0 && c == 0) scale0 = scale; /* the unconstrained light's */
             tol = TW_NNQP_TOL * fmax(scale, 1e-3 * scale0);
             if (s.k > hold) {
                 for (size_t i = 0; i < s.k; i++) inJ[s.j[i]] = 0;
                 wset_prune(&s, tol);
                 for (size_t i = 0; i < s.k; i++) inJ[s.j[i]] = 1;
+            }
+            if (round == 0 && s.k > 0) { /* a carried-over working set: solved first, as the
+                                            * stop rule takes J's readings as the last lh left them */
+                if (!lh(&s, tol, &st->pivots)) {
+                    res = tw_error_set(err, TW_ERR_NUMERICAL, "nnqp: the dual solve on %zu "
+                                       "readings did not converge (channel %d)", s.k, c);
+                    goto done;
+                }
+                continue;
             }
             size_t m = violators(rd, r, inJ, tol, best, pk, addcap, add);
             if (m == 0) {
