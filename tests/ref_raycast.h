@@ -11,12 +11,9 @@
 
 #include "triwave/scene.h"
 
-/* Writes to d the (unnormalized) direction of view vw's camera ray through image point
- * (sx, sy), in pixels, of a width × height image. */
-static inline void th_camera_ray(const tw_scene_view *vw, unsigned width, unsigned height,
-                                 double sx, double sy, double d[3])
+/* The orthonormal frame of view vw: forward f, right r = f × up (normalized), up u = r × f. */
+static inline void th_camera_frame(const tw_scene_view *vw, double f[3], double r[3], double u[3])
 {
-    double f[3], r[3], u[3];
     for (int a = 0; a < 3; a++) f[a] = vw->target[a] - vw->eye[a];
     double fl = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
     for (int a = 0; a < 3; a++) f[a] /= fl;
@@ -28,6 +25,15 @@ static inline void th_camera_ray(const tw_scene_view *vw, unsigned width, unsign
     u[0] = r[1] * f[2] - r[2] * f[1];
     u[1] = r[2] * f[0] - r[0] * f[2];
     u[2] = r[0] * f[1] - r[1] * f[0];
+}
+
+/* Writes to d the (unnormalized) direction of view vw's camera ray through image point
+ * (sx, sy), in pixels, of a width × height image. */
+static inline void th_camera_ray(const tw_scene_view *vw, unsigned width, unsigned height,
+                                 double sx, double sy, double d[3])
+{
+    double f[3], r[3], u[3];
+    th_camera_frame(vw, f, r, u);
     double t = tan(vw->fov_deg * M_PI / 360), asp = (double)width / height;
     double cx = (sx / width - 0.5) * 2 * t * asp, cy = (0.5 - sy / height) * 2 * t;
     for (int a = 0; a < 3; a++) d[a] = f[a] + cx * r[a] + cy * u[a];

@@ -141,17 +141,8 @@ static int inside_image(const tw_scene_view *vw, unsigned width, unsigned height
                         const float p[3], double margin)
 {
     double f[3], r[3], u[3], d[3];
-    for (int a = 0; a < 3; a++) f[a] = vw->target[a] - vw->eye[a], d[a] = p[a] - vw->eye[a];
-    double fl = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
-    for (int a = 0; a < 3; a++) f[a] /= fl;
-    r[0] = f[1] * vw->up[2] - f[2] * vw->up[1];
-    r[1] = f[2] * vw->up[0] - f[0] * vw->up[2];
-    r[2] = f[0] * vw->up[1] - f[1] * vw->up[0];
-    double rl = sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
-    for (int a = 0; a < 3; a++) r[a] /= rl;
-    u[0] = r[1] * f[2] - r[2] * f[1];
-    u[1] = r[2] * f[0] - r[0] * f[2];
-    u[2] = r[0] * f[1] - r[1] * f[0];
+    th_camera_frame(vw, f, r, u);
+    for (int a = 0; a < 3; a++) d[a] = p[a] - vw->eye[a];
     double z = d[0] * f[0] + d[1] * f[1] + d[2] * f[2];
     if (z <= 0) return 0;
     double t = tan(vw->fov_deg * M_PI / 360), asp = (double)width / height;
