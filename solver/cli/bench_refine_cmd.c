@@ -545,7 +545,7 @@ static tw_result brf_same_system(brf_scene *s, tw_obs *saved, tw_colsrc **saved_
         memcpy(c.vertex, s->obs.vertex, s->obs.count * sizeof *c.vertex);
         memcpy(c.view, s->obs.view, s->obs.count * sizeof *c.view);
         memcpy(c.rgb, s->obs.rgb, 3 * s->obs.count * sizeof *c.rgb);
-        r = tw_obs_drop_duplicates(&c, 1, s->rho, s->nv, &dropped, err);
+        r = tw_obs_drop_duplicates(&c, 1, s->rho, &dropped, err);
     }
     if (r != TW_OK || !dropped) {
         free(c.vertex), free(c.view), free(c.rgb);

@@ -334,8 +334,8 @@ tw_result tw_problem_open(const tw_problem_opts *a, tw_problem *in, int *usage, 
     if (r == TW_OK) r = refine_read_truth(a, in, err);
     if (r == TW_OK) r = refine_load_rows(a, in, err);
     if (r == TW_OK && !in->mix)
-        r = tw_obs_drop_duplicates(in->obs, in->frames, in->rho, (size_t)in->info.vertex_count,
-                                   &in->duplicates, err); /* pixels: see SOLVER.md */
+        r = tw_obs_drop_duplicates(in->obs, in->frames, in->rho, &in->duplicates,
+                                   err); /* pixels: see SOLVER.md */
     if (r == TW_OK && in->mix) /* the pixel rows' counterpart: the same view given twice */
         r = tw_obs_mix_drop_repeats(in->obs, in->mix, in->frames, in->rho_ptr,
                                     &in->duplicates, err);

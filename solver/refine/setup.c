@@ -44,12 +44,6 @@ tw_result tw_refine_check_max_level(const tw_scene_info *info, const char *scene
                         info->domain.level ? info->domain.level - 1 : 0, info->domain.level);
 }
 
-/* Returns 1 when row v of a and of b hold the same entries, bit for bit. */
-static int tw_setup_same_row(const tw_csr *a, const tw_csr *b, uint32_t v)
-{
-    return tw_csr_rows_same(a, b, v);
-}
-
 /* What dup_same compares. */
 typedef struct dup_ctx {
     const tw_obs *obs; /* frames' observations */
@@ -63,7 +57,7 @@ static int dup_same(const void *user, size_t x, size_t y)
 {
     const dup_ctx *c = user;
     const tw_obs *o0 = &c->obs[0];
-    if (!tw_setup_same_row(&c->rho[o0->view[x]], &c->rho[o0->view[y]], o0->vertex[x])) return 0;
+    if (!tw_csr_rows_same(&c->rho[o0->view[x]], &c->rho[o0->view[y]], o0->vertex[x])) return 0;
     for (size_t f = 0; f < c->frames; f++)
         if (memcmp(c->obs[f].rgb + 3 * x, c->obs[f].rgb + 3 * y, 3 * sizeof *o0->rgb)) return 0;
     return 1;
@@ -71,10 +65,9 @@ static int dup_same(const void *user, size_t x, size_t y)
 
 /* Drops repeated observations; see header (measured on the first version's test scene:
  * 116 coefficients kept once, 288 with every view read twice). */
-tw_result tw_obs_drop_duplicates(tw_obs *obs, size_t frames, const tw_csr *rho, size_t nv,
+tw_result tw_obs_drop_duplicates(tw_obs *obs, size_t frames, const tw_csr *rho,
                                  size_t *dropped, tw_error *err)
 {
-    (void)nv;
     size_t m = obs[0].count, nd = 0;
     uint64_t *key = malloc((m + 1) * sizeof *key);
     uint8_t *drop = calloc(m + 1, 1);

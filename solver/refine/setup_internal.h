@@ -35,9 +35,8 @@ tw_result tw_refine_check_max_level(const tw_scene_info *info, const char *scene
  * same ρ̃ row (rho[view], the same camera: M's row is the same) and whose RGB is the same bit
  * for bit in every frame: the same view read twice carries no new measurement, and counting
  * it twice would halve the noise the discrepancy rule and k-fold see.  Observations with the
- * same row but other values (a second capture) are kept.  nv is the vertex count; order is
- * kept.  *dropped (may be NULL) gets how many rows went.  TW_ERR_OUT_OF_MEMORY. */
-tw_result tw_obs_drop_duplicates(tw_obs *obs, size_t frames, const tw_csr *rho, size_t nv,
+ * same row but other values (a second capture) are kept.  Order is kept.  *dropped (may be NULL) gets how many rows went.  TW_ERR_OUT_OF_MEMORY. */
+tw_result tw_obs_drop_duplicates(tw_obs *obs, size_t frames, const tw_csr *rho,
                                  size_t *dropped, tw_error *err);
 
 #endif
