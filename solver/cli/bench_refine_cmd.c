@@ -628,17 +628,17 @@ static tw_result brf_measure(brf_scene *s, const brf_truth *t, const tw_refine_r
     if (r == TW_OK) {
         row->light_err_l = tw_refine_light_error(&s->info.domain, texf, t->lvl);
         row->light_err_ref = tw_refine_light_error(&s->rd, up, t->ref);
-        row->light_err_coarse = refine_light_error_coarse(&s->info.domain, texf, t->lvl,
-                                                          REFINE_COARSE_LEVEL);
+        row->light_err_coarse = tw_refine_light_error_coarse(&s->info.domain, texf, t->lvl,
+                                                             TW_REFINE_COARSE_LEVEL);
         row->mem_bytes = res->mem_bytes;
         unsigned solve[256];
         size_t ns = 0;
         for (unsigned w = 0; w < s->views && ns < 256; w++)
             if (!s->held[w]) solve[ns++] = w;
         double dir[3];
-        refine_view_direction(s->scene, solve, ns, dir);
-        r = refine_transfer(dir, &s->rd, t->ref, up, s->info.domain.level + 2, threads,
-                            row->transfer, err);
+        tw_refine_view_direction(s->scene, solve, ns, dir);
+        r = tw_refine_transfer(dir, &s->rd, t->ref, up, s->info.domain.level + 2, threads,
+                               row->transfer, err);
     }
     if (r == TW_OK) {
         row->kept = res->n, row->rank = res->rank, row->cond = res->cond;

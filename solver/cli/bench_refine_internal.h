@@ -43,8 +43,8 @@ typedef struct brf_row {
     double heldout_truth_l;   /* held-out error of the true map read at level L (no floor) */
     double light_err_l;       /* light error vs the truth at level L (band-limited) */
     double light_err_ref;     /* light error vs the truth at the reference level */
-    double light_err_coarse;  /* both maps averaged down to level 2 (refine_metrics.c) */
-    double transfer[3];       /* probe spheres lambert, ggx 0.3, ggx 0.1 (refine_metrics.c) */
+    double light_err_coarse;  /* both maps averaged down to level 2 (solver/refine/metrics.c) */
+    double transfer[3];       /* probe spheres lambert, ggx 0.3, ggx 0.1 (solver/refine/metrics.c) */
     size_t mem_bytes;         /* peak bytes the solver held for M and its factors */
     size_t kept;              /* coefficients kept */
     size_t rank;              /* rank of the final M */

@@ -211,10 +211,10 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
         r = tw_refine_light_texels(&run->res[f], in->light_family, in->fine_level, run->fine, err);
         if (r == TW_OK)
             rep->light_err_fine = tw_refine_light_error(&fine, run->fine, in->truth_fine[f]);
-        rep->light_err_coarse = refine_light_error_coarse(dom, run->texels, in->truth_level[f],
-                                                          REFINE_COARSE_LEVEL);
-        rep->near_black = rep->light_err_level >= REFINE_NEAR_BLACK;
-        if (r == TW_OK) { /* probes at two levels finer than the light (refine_metrics.c) */
+        rep->light_err_coarse = tw_refine_light_error_coarse(dom, run->texels, in->truth_level[f],
+                                                             TW_REFINE_COARSE_LEVEL);
+        rep->near_black = rep->light_err_level >= TW_REFINE_NEAR_BLACK;
+        if (r == TW_OK) { /* probes at two levels finer than the light (solver/refine/metrics.c) */
             unsigned solve[REFINE_MAX_INPUTS];
             size_t ns = 0;
             for (size_t i = 0; i < a->n_views; i++) {
@@ -223,13 +223,13 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
                 if (!held) solve[ns++] = a->views[i];
             }
             double dir[3];
-            refine_view_direction(in->scene, solve, ns, dir);
-            r = refine_transfer(dir, &fine, in->truth_fine[f], run->fine, dom->level + 2,
-                                threads, rep->transfer, err);
+            tw_refine_view_direction(in->scene, solve, ns, dir);
+            r = tw_refine_transfer(dir, &fine, in->truth_fine[f], run->fine, dom->level + 2,
+                                   threads, rep->transfer, err);
             if (r == TW_OK)
-                r = refine_transfer_observed(&rep->cov, dir, &fine, in->truth_fine[f], run->fine,
-                                             dom->level + 2, threads, rep->transfer_observed,
-                                             err);
+                r = tw_refine_transfer_observed(&rep->cov, dir, &fine, in->truth_fine[f], run->fine,
+                                                dom->level + 2, threads, rep->transfer_observed,
+                                                err);
         }
         if (r == TW_OK && rep->near_black) /* loud, whatever -q or --json */
             fprintf(stderr, "twsolve refine: WARNING: %sthe recovered light is no better than "
@@ -237,7 +237,7 @@ static tw_result refine_frame(const refine_args *a, unsigned threads, refine_run
                     "scores 1.0): the views do not determine it at this level; judge it by "
                     "the coarse error (%.3g at level %u) and the probes\n",
                     a->frames ? "this frame: " : "", rep->light_err_level, dom->level,
-                    rep->light_err_coarse, REFINE_COARSE_LEVEL);
+                    rep->light_err_coarse, TW_REFINE_COARSE_LEVEL);
     }
     refine_coeff_meta meta = {.scene = a->scene, .method = refine_method_name(a->method),
                               .frame = a->frames ? (long)f : -1};
@@ -285,7 +285,7 @@ static void refine_summary(const refine_args *a, const refine_run *run, double t
         if (a->truth)
             fprintf(stderr, "twsolve refine: %slight error %.4g low-passed to level %d; probe "
                     "spheres (mean training direction): lambert %.4g, ggx 0.3 %.4g, ggx 0.1 "
-                    "%.4g\n", fr, run->rep[f].light_err_coarse, REFINE_COARSE_LEVEL,
+                    "%.4g\n", fr, run->rep[f].light_err_coarse, TW_REFINE_COARSE_LEVEL,
                     run->rep[f].transfer[0], run->rep[f].transfer[1], run->rep[f].transfer[2]);
         fprintf(stderr, "twsolve refine: %s%.3g of the light's directions unobserved (level %u)",
                 fr, run->rep[f].cov.unobserved, run->rep[f].cov.dom.level);

@@ -24,6 +24,7 @@
 #include "solver/observe/obs_internal.h"
 #include "solver/observe/pixels_internal.h"
 #include "solver/refine/coverage_internal.h"
+#include "solver/refine/metrics_internal.h"
 #include "solver/refine/problem_internal.h"
 #include "solver/refine/refine_internal.h"
 #include "solver/refine/texels_internal.h"
@@ -128,35 +129,7 @@ void refine_bar_progress(void *user, const char *label, uint64_t done, uint64_t 
 /* Prints to stderr how the images' pixels were used (rows, masked, silhouette, ...). */
 void refine_pixel_summary(const refine_inputs *in);
 
-/* ---- light metrics (refine_metrics.c) ----------------------------------------------- */
-
-enum { REFINE_PROBES = 3 };           /* Lambertian, GGX 0.3, GGX 0.1 */
-#define REFINE_COARSE_LEVEL 2         /* the low-passed light error's level (4 × 4 a face) */
-#define REFINE_NEAR_BLACK 0.9         /* light error at which a light is flagged: a black map
-                                         scores 1.0 */
-
-/* Returns the probe's name ("lambert", "ggx0.3", "ggx0.1") for p < REFINE_PROBES. */
-const char *refine_probe_name(unsigned p);
-
-/* Returns sqrt(Σ Ω|A − B|² / Σ Ω|B|²) of both per-texel lights on dom (a, b at dom's level)
- * after each is averaged (solid-angle weighted) down to `level` ≤ dom's level: the light
- * error of the low-passed maps. */
-double refine_light_error_coarse(const tw_domain *dom, const float *a, const float *b,
-                                 unsigned level);
-
-/* Writes into d the unit mean of normalize(eye − target) over the n views of scene (views
- * it cannot read are skipped; +Z when there are none). */
-void refine_view_direction(tw_scene *scene, const unsigned *views, size_t n, double d[3]);
-
-/* Renders the probe spheres — unoccluded unit spheres the solve never saw, Lambertian, GGX
- * 0.3 and GGX 0.1, seen orthographically along the unit direction dir (the mean training
- * direction, refine_view_direction) — under the true and the recovered light (per-texel RGB
- * on domain `fine`, both averaged down to `level` ≤ fine's level) through the reference
- * integrator (tw_reference_eval), and writes each probe's relative RMS of recovered against
- * true to out[p]. */
-tw_result refine_transfer(const double dir[3], const tw_domain *fine, const float *truth_fine,
-                          const float *rec_fine, unsigned level, unsigned threads,
-                          double out[REFINE_PROBES], tw_error *err);
+/* ---- light metrics: solver/refine/metrics_internal.h ---------------------------- */
 
 /* ---- staged outputs (refine_output.c) ----------------------------------------------- */
 
@@ -208,12 +181,12 @@ typedef struct refine_frame_report {
     double held_seconds;              /* time of the held-out re-renders */
     double light_err_level;           /* vs truth at the light's level (−1: no truth) */
     double light_err_fine;            /* vs truth at the image level (−1: no truth) */
-    double light_err_coarse;          /* both low-passed to REFINE_COARSE_LEVEL (−1: none) */
-    double transfer[REFINE_PROBES];   /* probe spheres' relative RMS (−1: no truth) */
-    int near_black;                   /* 1: light_err_level ≥ REFINE_NEAR_BLACK */
+    double light_err_coarse;          /* both low-passed to TW_REFINE_COARSE_LEVEL (−1: none) */
+    double transfer[TW_REFINE_PROBES];   /* probe spheres' relative RMS (−1: no truth) */
+    int near_black;                   /* 1: light_err_level ≥ TW_REFINE_NEAR_BLACK */
     tw_coverage cov;                  /* which directions the views saw (refine_coverage.c;
                                          owned, freed with the run) */
-    double transfer_observed[REFINE_PROBES]; /* the probes with the unobserved directions
+    double transfer_observed[TW_REFINE_PROBES]; /* the probes with the unobserved directions
                                          zeroed in both lights (−1: no truth) */
     double cov_seconds;               /* time of the coverage (its columns included) */
 } refine_frame_report;
@@ -241,11 +214,5 @@ tw_result refine_coverage_frame(const refine_args *a, tw_colsrc *cs, const tw_re
  * error naming prog and returns −1 for any other word, 0 otherwise. */
 int refine_parse_prior(const char *prog, const char *word, int *mode);
 
-/* refine_transfer with every texel whose coarse texel cov leaves unobserved set to 0 in
- * both lights (tw_coverage_mask): what the probes differ by where the views saw. */
-tw_result refine_transfer_observed(const tw_coverage *cov, const double dir[3],
-                                   const tw_domain *fine, const float *truth_fine,
-                                   const float *rec_fine, unsigned level, unsigned threads,
-                                   double out[REFINE_PROBES], tw_error *err);
 
 #endif

@@ -84,25 +84,3 @@ int refine_parse_prior(const char *prog, const char *word, int *mode)
                        word), -1;
     return 0;
 }
-
-tw_result refine_transfer_observed(const tw_coverage *cov, const double dir[3],
-                                   const tw_domain *fine, const float *truth_fine,
-                                   const float *rec_fine, unsigned level, unsigned threads,
-                                   double out[REFINE_PROBES], tw_error *err)
-{
-    size_t n = 3 * tw_domain_texels(fine);
-    float *t = malloc(n * sizeof *t), *q = malloc(n * sizeof *q);
-    tw_result r = TW_OK;
-    if (!t || !q) {
-        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the masked probe lights");
-    } else {
-        memcpy(t, truth_fine, n * sizeof *t);
-        memcpy(q, rec_fine, n * sizeof *q);
-        tw_coverage_mask(cov, fine, t);
-        tw_coverage_mask(cov, fine, q);
-        r = refine_transfer(dir, fine, t, q, level, threads, out, err);
-
-    }
-    free(t), free(q);
-    return r;
-}

@@ -108,14 +108,14 @@ static void json_frame(const refine_args *a, const refine_frame_report *f)
         printf(", \"light_error_coarse\": ");
         json_num(f->light_err_coarse);
         printf(", \"light_error_coarse_level\": %d, \"light_near_black\": %s, \"transfer\": {",
-               REFINE_COARSE_LEVEL, f->near_black ? "true" : "false");
-        for (unsigned p = 0; p < REFINE_PROBES; p++) {
-            printf("%s\"%s\": ", p ? ", " : "", refine_probe_name(p));
+               TW_REFINE_COARSE_LEVEL, f->near_black ? "true" : "false");
+        for (unsigned p = 0; p < TW_REFINE_PROBES; p++) {
+            printf("%s\"%s\": ", p ? ", " : "", tw_refine_probe_name(p));
             json_num(f->transfer[p]);
         }
         printf("}, \"transfer_observed\": {");
-        for (unsigned p = 0; p < REFINE_PROBES; p++) {
-            printf("%s\"%s\": ", p ? ", " : "", refine_probe_name(p));
+        for (unsigned p = 0; p < TW_REFINE_PROBES; p++) {
+            printf("%s\"%s\": ", p ? ", " : "", tw_refine_probe_name(p));
             json_num(f->transfer_observed[p]);
         }
         printf("}");

@@ -1,4 +1,4 @@
-/* refine_metrics.c — what a recovered light is worth beyond the views it was fitted to:
+/* metrics.c — what a recovered light is worth beyond the views it was fitted to:
  * the light error of both maps low-passed to a coarse level, and the transfer error on
  * probe spheres the solve never saw.
  *
@@ -21,17 +21,17 @@
 #include <string.h>
 
 #include "format/common/error_internal.h"
-#include "solver/cli/refine_cmd_internal.h"
+#include "solver/refine/metrics_internal.h"
 #include "solver/render/reference_internal.h"
 
 #define PROBE_RES 16 /* pixels across a probe (~200 inside the disk) */
 
-static const char *const probe_spec[REFINE_PROBES] = {"lambert", "ggx:0.3", "ggx:0.1"};
-static const char *const probe_name[REFINE_PROBES] = {"lambert", "ggx0.3", "ggx0.1"};
+static const char *const probe_spec[TW_REFINE_PROBES] = {"lambert", "ggx:0.3", "ggx:0.1"};
+static const char *const probe_name[TW_REFINE_PROBES] = {"lambert", "ggx0.3", "ggx0.1"};
 
-const char *refine_probe_name(unsigned p)
+const char *tw_refine_probe_name(unsigned p)
 {
-    return p < REFINE_PROBES ? probe_name[p] : "unknown";
+    return p < TW_REFINE_PROBES ? probe_name[p] : "unknown";
 }
 
 /* Averages the per-texel light a (dom's level) down to `level` into out (3 per coarse
@@ -57,8 +57,8 @@ static void coarse_light(const tw_domain *dom, const float *a, unsigned level, d
     free(w);
 }
 
-double refine_light_error_coarse(const tw_domain *dom, const float *a, const float *b,
-                                 unsigned level)
+double tw_refine_light_error_coarse(const tw_domain *dom, const float *a, const float *b,
+                                    unsigned level)
 {
     if (level > dom->level) level = dom->level;
     tw_domain cd;
@@ -86,7 +86,7 @@ double refine_light_error_coarse(const tw_domain *dom, const float *a, const flo
     return den > 0 ? sqrt(num / den) : sqrt(num);
 }
 
-void refine_view_direction(tw_scene *scene, const unsigned *views, size_t n, double d[3])
+void tw_refine_view_direction(tw_scene *scene, const unsigned *views, size_t n, double d[3])
 {
     d[0] = d[1] = 0, d[2] = 1;
     double acc[3] = {0, 0, 0};
@@ -102,9 +102,9 @@ void refine_view_direction(tw_scene *scene, const unsigned *views, size_t n, dou
         for (int c = 0; c < 3; c++) d[c] = acc[c] / len;
 }
 
-tw_result refine_transfer(const double dir[3], const tw_domain *fine, const float *truth_fine,
-                          const float *rec_fine, unsigned level, unsigned threads,
-                          double out[REFINE_PROBES], tw_error *err)
+tw_result tw_refine_transfer(const double dir[3], const tw_domain *fine, const float *truth_fine,
+                             const float *rec_fine, unsigned level, unsigned threads,
+                             double out[TW_REFINE_PROBES], tw_error *err)
 {
     if (level > fine->level) level = fine->level;
     tw_domain dom;
@@ -136,7 +136,7 @@ tw_result refine_transfer(const double dir[3], const tw_domain *fine, const floa
     double ul = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     for (int c = 0; c < 3; c++) u[c] /= ul;
     v[0] = d[1] * u[2] - d[2] * u[1], v[1] = d[2] * u[0] - d[0] * u[2], v[2] = d[0] * u[1] - d[1] * u[0];
-    for (unsigned p = 0; p < REFINE_PROBES && r == TW_OK; p++) {
+    for (unsigned p = 0; p < TW_REFINE_PROBES && r == TW_OK; p++) {
         tw_brdf brdf;
         r = tw_brdf_parse(probe_spec[p], NULL, &brdf, err);
         if (r != TW_OK) break;
@@ -160,5 +160,28 @@ tw_result refine_transfer(const double dir[3], const tw_domain *fine, const floa
     }
     tw_ref_grid_free(&g);
     free(truth), free(rec);
+    return r;
+}
+
+/* Masks both lights to the observed directions, then tw_refine_transfer; see header. */
+tw_result tw_refine_transfer_observed(const tw_coverage *cov, const double dir[3],
+                                      const tw_domain *fine, const float *truth_fine,
+                                      const float *rec_fine, unsigned level, unsigned threads,
+                                      double out[TW_REFINE_PROBES], tw_error *err)
+{
+    size_t n = 3 * tw_domain_texels(fine);
+    float *t = malloc(n * sizeof *t), *q = malloc(n * sizeof *q);
+    tw_result r = TW_OK;
+    if (!t || !q) {
+        r = tw_error_set(err, TW_ERR_OUT_OF_MEMORY, "out of memory for the masked probe lights");
+    } else {
+        memcpy(t, truth_fine, n * sizeof *t);
+        memcpy(q, rec_fine, n * sizeof *q);
+        tw_coverage_mask(cov, fine, t);
+        tw_coverage_mask(cov, fine, q);
+        r = tw_refine_transfer(dir, fine, t, q, level, threads, out, err);
+
+    }
+    free(t), free(q);
     return r;
 }
